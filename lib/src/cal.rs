@@ -1,0 +1,327 @@
+//! The calibration model of the paper's eq. (1) and the file of contract section 2.
+//!
+//! The gyro measures `w_g = M w_b + w_0` (M: row = sensor axis, column = body input axis; w_0 the
+//! zero bias in the input unit). [`Calibration::correct_gyro`] inverts it, `w_b = M^-1 (w_g - w_0)`,
+//! with an LU factorisation made once when the file is loaded, so every record costs one
+//! triangular solve. Optional parts: an accelerometer model `a = A^-1 (a_raw - a_0)` and a gyro
+//! g-sensitivity G with `w_b = M^-1 (w_g - w_0 - G a)`.
+//!
+//! ```
+//! use gyrocal::cal::Calibration;
+//! let json = r#"{"kind":"gyrocal.gyro.v1","matrix":[[2,0,0],[0,2,0],[0,0,2]],
+//!                "bias":[1,1,1],"input_unit":"counts","output_unit":"deg/s"}"#;
+//! let cal = Calibration::from_json_str(json, "cal.json").unwrap();
+//! let w = cal.correct_gyro([3.0, 5.0, 1.0], None);
+//! assert_eq!(w, [1.0, 2.0, 0.0]);
+//! ```
+
+use nalgebra::{LU, Matrix3, U3, Vector3};
+use serde_json::{Map, Value, json};
+
+use crate::error::{Error, Result};
+
+/// The `kind` this version reads and writes.
+pub const KIND: &str = "gyrocal.gyro.v1";
+
+/// The only unit gyro-apply produces (contract section 1: deg/s after gyro-apply).
+pub const OUTPUT_UNIT: &str = "deg/s";
+
+/// Input units a calibration may declare.
+pub const INPUT_UNITS: &[&str] = &["counts", "deg/s", "rad/s"];
+
+/// Below this reciprocal condition number (smallest over largest singular value) a matrix is
+/// treated as singular: a 3x3 f64 solve then loses more than 12 of its ~16 digits.
+pub const MIN_RCOND: f64 = 1e-12;
+
+/// A loaded, validated calibration.
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    pub matrix: Matrix3<f64>,
+    pub bias: Vector3<f64>,
+    pub input_unit: String,
+    pub output_unit: String,
+    pub accel: Option<AccelModel>,
+    pub g_sensitivity: Option<Matrix3<f64>>,
+    /// Keys this version does not interpret (uncertainties, fit report, provenance), kept in
+    /// order so that a rewritten file still carries them.
+    pub extra: Map<String, Value>,
+    lu: LU<f64, U3, U3>,
+}
+
+/// The optional accelerometer part: `a_raw = A a + a_0`, in g.
+#[derive(Debug, Clone)]
+pub struct AccelModel {
+    pub matrix: Matrix3<f64>,
+    pub bias: Vector3<f64>,
+    lu: LU<f64, U3, U3>,
+}
+
+impl AccelModel {
+    pub fn new(matrix: Matrix3<f64>, bias: Vector3<f64>, place: &str) -> Result<Self> {
+        check_matrix(&matrix, place, "accel.matrix")?;
+        Ok(AccelModel { lu: matrix.lu(), matrix, bias })
+    }
+
+    /// Corrected specific force in g.
+    pub fn correct(&self, a_raw: [f64; 3]) -> [f64; 3] {
+        solve(&self.lu, &(Vector3::from(a_raw) - self.bias))
+    }
+}
+
+fn solve(lu: &LU<f64, U3, U3>, b: &Vector3<f64>) -> [f64; 3] {
+    // The matrix passed `check_matrix`, so the factorisation is regular and the solve succeeds;
+    // NaN is returned rather than a panic should that ever not hold.
+    lu.solve(b).map_or([f64::NAN; 3], |x| [x.x, x.y, x.z])
+}
+
+fn check_matrix(m: &Matrix3<f64>, place: &str, key: &str) -> Result<()> {
+    if m.iter().any(|v| !v.is_finite()) {
+        return Err(Error::usage(place, format!("{key}: has a non-finite element")));
+    }
+    let sv = m.singular_values();
+    let (max, min) = (sv.max(), sv.min());
+    if max == 0.0 || min / max < MIN_RCOND {
+        return Err(Error::usage(
+            place,
+            format!("{key}: singular (reciprocal condition number {:.3e}, needs at least {MIN_RCOND:e})", if max == 0.0 { 0.0 } else { min / max }),
+        ));
+    }
+    Ok(())
+}
+
+impl Calibration {
+    /// A calibration from its parts, validated.
+    pub fn new(matrix: Matrix3<f64>, bias: Vector3<f64>, input_unit: &str, place: &str) -> Result<Self> {
+        check_matrix(&matrix, place, "matrix")?;
+        if bias.iter().any(|v| !v.is_finite()) {
+            return Err(Error::usage(place, "bias: has a non-finite element"));
+        }
+        check_input_unit(input_unit, place)?;
+        Ok(Calibration {
+            lu: matrix.lu(),
+            matrix,
+            bias,
+            input_unit: input_unit.to_string(),
+            output_unit: OUTPUT_UNIT.to_string(),
+            accel: None,
+            g_sensitivity: None,
+            extra: Map::new(),
+        })
+    }
+
+    /// Reads and validates a calibration file. Every problem is a usage error (exit 2): the file
+    /// was named on the command line.
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        let place = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+        Self::from_json_str(&text, &place)
+    }
+
+    /// Parses and validates the JSON text of a calibration file; `place` names it in errors.
+    pub fn from_json_str(text: &str, place: &str) -> Result<Self> {
+        let value: Value = serde_json::from_str(text)
+            .map_err(|e| Error::usage(place, format!("not valid JSON: {e}")))?;
+        let Value::Object(mut obj) = value else {
+            return Err(Error::usage(place, "expected a JSON object"));
+        };
+        let kind = take_str(&mut obj, "kind", place)?;
+        if kind != KIND {
+            return Err(Error::usage(place, format!("kind: unknown calibration kind {kind:?} (this version reads {KIND:?})")));
+        }
+        let matrix = take_matrix(&mut obj, "matrix", place)?;
+        let bias = take_vector(&mut obj, "bias", place)?;
+        let input_unit = take_str(&mut obj, "input_unit", place)?;
+        let output_unit = take_str(&mut obj, "output_unit", place)?;
+        if output_unit != OUTPUT_UNIT {
+            return Err(Error::usage(
+                place,
+                format!("output_unit: {output_unit:?} does not match the toolkit's corrected unit {OUTPUT_UNIT:?}"),
+            ));
+        }
+        let mut cal = Calibration::new(matrix, bias, &input_unit, place)?;
+        if let Some(v) = obj.shift_remove("accel") {
+            let Value::Object(mut a) = v else {
+                return Err(Error::usage(place, "accel: expected an object with \"matrix\" and \"bias\""));
+            };
+            let m = take_matrix(&mut a, "matrix", place).map_err(|e| prefix(e, "accel."))?;
+            let b = take_vector(&mut a, "bias", place).map_err(|e| prefix(e, "accel."))?;
+            if let Some(unit) = a.get("unit").and_then(Value::as_str)
+                && unit != "g"
+            {
+                return Err(Error::usage(place, format!("accel.unit: {unit:?}, but specific force is in g")));
+            }
+            cal.accel = Some(AccelModel::new(m, b, place)?);
+        }
+        if obj.contains_key("g_sensitivity") {
+            let g = take_matrix(&mut obj, "g_sensitivity", place)?;
+            if g.iter().any(|v| !v.is_finite()) {
+                return Err(Error::usage(place, "g_sensitivity: has a non-finite element"));
+            }
+            cal.g_sensitivity = Some(g);
+        }
+        cal.extra = obj;
+        Ok(cal)
+    }
+
+    /// The corrected body rate in the output unit. `accel` (in g, already corrected when the
+    /// file has an accelerometer part) is used only when the file has a g-sensitivity.
+    pub fn correct_gyro(&self, w_g: [f64; 3], accel: Option<[f64; 3]>) -> [f64; 3] {
+        let mut rhs = Vector3::from(w_g) - self.bias;
+        if let (Some(g), Some(a)) = (&self.g_sensitivity, accel) {
+            rhs -= g * Vector3::from(a);
+        }
+        solve(&self.lu, &rhs)
+    }
+
+    /// The file's JSON, with the extra keys after the fixed ones.
+    pub fn to_json(&self) -> Value {
+        let rows = |m: &Matrix3<f64>| -> Value {
+            Value::Array((0..3).map(|r| json!([m[(r, 0)], m[(r, 1)], m[(r, 2)]])).collect())
+        };
+        let mut obj = Map::new();
+        obj.insert("kind".into(), json!(KIND));
+        obj.insert("matrix".into(), rows(&self.matrix));
+        obj.insert("bias".into(), json!([self.bias.x, self.bias.y, self.bias.z]));
+        obj.insert("input_unit".into(), json!(self.input_unit));
+        obj.insert("output_unit".into(), json!(self.output_unit));
+        if let Some(a) = &self.accel {
+            obj.insert("accel".into(), json!({"matrix": rows(&a.matrix), "bias": [a.bias.x, a.bias.y, a.bias.z]}));
+        }
+        if let Some(g) = &self.g_sensitivity {
+            obj.insert("g_sensitivity".into(), rows(g));
+        }
+        for (k, v) in &self.extra {
+            obj.insert(k.clone(), v.clone());
+        }
+        Value::Object(obj)
+    }
+
+    /// The file's text: pretty JSON with a final newline.
+    pub fn to_json_string(&self) -> String {
+        // Serialising a Value made of maps, arrays, strings and finite numbers cannot fail.
+        let mut s = serde_json::to_string_pretty(&self.to_json()).unwrap_or_default();
+        s.push('\n');
+        s
+    }
+}
+
+fn check_input_unit(unit: &str, place: &str) -> Result<()> {
+    if INPUT_UNITS.contains(&unit) {
+        Ok(())
+    } else {
+        Err(Error::usage(place, format!("input_unit: unknown unit {unit:?} (known: {})", INPUT_UNITS.join(", "))))
+    }
+}
+
+fn prefix(e: Error, p: &str) -> Error {
+    let place = e.place().unwrap_or("").to_string();
+    Error::usage(place, format!("{p}{}", e.what()))
+}
+
+fn take_str(obj: &mut Map<String, Value>, key: &str, place: &str) -> Result<String> {
+    match obj.shift_remove(key) {
+        Some(Value::String(s)) => Ok(s),
+        Some(other) => Err(Error::usage(place, format!("{key}: expected a string, found {other}"))),
+        None => Err(Error::usage(place, format!("{key}: missing"))),
+    }
+}
+
+fn number(v: &Value, key: &str, place: &str) -> Result<f64> {
+    match v.as_f64() {
+        Some(x) if x.is_finite() => Ok(x),
+        _ => Err(Error::usage(place, format!("{key}: expected a finite number, found {v}"))),
+    }
+}
+
+fn take_vector(obj: &mut Map<String, Value>, key: &str, place: &str) -> Result<Vector3<f64>> {
+    let v = obj.shift_remove(key).ok_or_else(|| Error::usage(place, format!("{key}: missing")))?;
+    match v.as_array() {
+        Some(a) if a.len() == 3 => Ok(Vector3::new(
+            number(&a[0], key, place)?,
+            number(&a[1], key, place)?,
+            number(&a[2], key, place)?,
+        )),
+        _ => Err(Error::usage(place, format!("{key}: expected an array of 3 numbers, found {v}"))),
+    }
+}
+
+fn take_matrix(obj: &mut Map<String, Value>, key: &str, place: &str) -> Result<Matrix3<f64>> {
+    let v = obj.shift_remove(key).ok_or_else(|| Error::usage(place, format!("{key}: missing")))?;
+    let shape = || Error::usage(place, format!("{key}: expected 3 rows of 3 numbers, found {v}"));
+    let rows = v.as_array().filter(|r| r.len() == 3).ok_or_else(shape)?;
+    let mut m = Matrix3::zeros();
+    for (r, row) in rows.iter().enumerate() {
+        let cols = row.as_array().filter(|c| c.len() == 3).ok_or_else(shape)?;
+        for (c, x) in cols.iter().enumerate() {
+            m[(r, c)] = number(x, &format!("{key}[{r}][{c}]"), place)?;
+        }
+    }
+    Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn file(matrix: &str, extra: &str) -> String {
+        format!(
+            r#"{{"kind":"gyrocal.gyro.v1","matrix":{matrix},"bias":[1,2,3],"input_unit":"counts","output_unit":"deg/s"{extra}}}"#
+        )
+    }
+
+    #[test]
+    fn correction_inverts_the_forward_model() {
+        // M w_b + w_0 computed by hand-expanded products (not by the library's solve), then
+        // corrected: the body rate must come back to rounding level (a 3x3 solve of a
+        // well-conditioned matrix loses a few ulps; 1e-12 relative is far above that).
+        let m = [[0.9, 0.01, -0.02], [0.005, 1.1, 0.03], [-0.01, 0.02, 1.05]];
+        let cal = Calibration::from_json_str(&file(&serde_json::to_string(&m).unwrap(), ""), "t").unwrap();
+        let wb = [12.5, -40.0, 99.0];
+        let wg: Vec<f64> = (0..3).map(|r| m[r][0] * wb[0] + m[r][1] * wb[1] + m[r][2] * wb[2] + [1.0, 2.0, 3.0][r]).collect();
+        let got = cal.correct_gyro([wg[0], wg[1], wg[2]], None);
+        for i in 0..3 {
+            assert_relative_eq!(got[i], wb[i], max_relative = 1e-12);
+        }
+    }
+
+    #[test]
+    fn g_sensitivity_is_subtracted_before_the_solve() {
+        let text = file("[[1,0,0],[0,1,0],[0,0,1]]", r#","g_sensitivity":[[0.5,0,0],[0,0,0],[0,0,2]]"#);
+        let cal = Calibration::from_json_str(&text, "t").unwrap();
+        // w_b = w_g - w_0 - G a with M = I: x: 10-1-0.5*2, y: 10-2, z: 10-3-2*(-1).
+        assert_eq!(cal.correct_gyro([10.0; 3], Some([2.0, 0.0, -1.0])), [8.0, 8.0, 9.0]);
+    }
+
+    #[test]
+    fn rejects_bad_files_with_a_usage_error() {
+        let cases = [
+            (r#"{"kind":"other.v9"}"#.to_string(), "kind: unknown calibration kind"),
+            (file("[[1,0,0],[0,1,0]]", ""), "matrix: expected 3 rows of 3 numbers"),
+            (file("[[1,0,0],[0,1,0],[0,1]]", ""), "matrix: expected 3 rows of 3 numbers"),
+            (file("[[1,2,3],[2,4,6],[0,0,1]]", ""), "matrix: singular"),
+            (file("[[1,0,0],[0,1,0],[0,0,\"x\"]]", ""), "matrix[2][2]: expected a finite number"),
+            (file("[[1,0,0],[0,1,0],[0,0,1]]", "").replace("\"deg/s\"", "\"rad/s\""), "output_unit"),
+            (file("[[1,0,0],[0,1,0],[0,0,1]]", "").replace("\"counts\"", "\"furlongs\""), "input_unit: unknown unit"),
+            (file("[[1,0,0],[0,1,0],[0,0,1]]", r#","accel":{"matrix":[[1,0,0],[0,1,0],[0,0,0]],"bias":[0,0,0]}"#), "accel.matrix: singular"),
+            ("{\"kind\":".to_string(), "not valid JSON"),
+            ("[1,2]".to_string(), "expected a JSON object"),
+        ];
+        for (text, want) in cases {
+            let e = Calibration::from_json_str(&text, "cal.json").expect_err(&text);
+            assert_eq!(e.exit_code(), 2, "{text}");
+            assert!(e.to_string().starts_with("cal.json: "), "{e}");
+            assert!(e.what().contains(want), "{text}: got {e}, want {want}");
+        }
+    }
+
+    #[test]
+    fn extra_keys_survive_a_rewrite_in_order() {
+        let text = file("[[1,0,0],[0,1,0],[0,0,1]]", r#","stderr":{"matrix":[[0.1]]},"fit_rms":0.002"#);
+        let cal = Calibration::from_json_str(&text, "t").unwrap();
+        let again = Calibration::from_json_str(&cal.to_json_string(), "t").unwrap();
+        let keys: Vec<_> = again.extra.keys().cloned().collect();
+        assert_eq!(keys, ["stderr", "fit_rms"]);
+        assert_eq!(again.matrix, cal.matrix);
+    }
+}

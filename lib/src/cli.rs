@@ -1,0 +1,70 @@
+//! The one exit path and the flags every streaming program shares.
+//!
+//! A program's `main` is `cli::run("gyro-apply", || { ... })`: the closure does the work and
+//! returns [`Result`]; `run` prints `program: where: what` on stderr and turns the error into the
+//! exit code of contract section 7 (broken pipe 0, data 1, usage 2). Nothing else in the library
+//! prints; [`note`] is for the few lines a program owes its user on stderr (skipped rows, summaries).
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::OnceLock;
+
+use crate::error::Result;
+use crate::io::Format;
+
+static PROGRAM: OnceLock<&'static str> = OnceLock::new();
+
+/// Runs a program's body and maps its outcome to an exit code.
+pub fn run(program: &'static str, body: impl FnOnce() -> Result<()>) -> ExitCode {
+    let _ = PROGRAM.set(program);
+    match body() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.is_broken_pipe() => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{program}: {e}");
+            // exit_code() is 1 or 2 here; both fit in u8.
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}
+
+/// Prints one line on stderr, prefixed with the program's name.
+pub fn note(msg: impl std::fmt::Display) {
+    let program = PROGRAM.get().copied().unwrap_or("gyrocal");
+    eprintln!("{program}: {msg}");
+}
+
+/// True when stderr is a terminal, so progress bars are worth drawing.
+pub fn stderr_is_terminal() -> bool {
+    std::io::stderr().is_terminal()
+}
+
+/// Input and output flags shared by every program that streams records.
+#[derive(Debug, Clone, clap::Args)]
+pub struct IoArgs {
+    /// Input file; `-` or nothing reads stdin. CSV or NDJSON, told apart by the first byte.
+    #[arg(value_name = "INPUT")]
+    pub input: Option<PathBuf>,
+
+    /// Output format; by default the format that was read.
+    #[arg(long, value_enum, value_name = "FORMAT")]
+    pub output: Option<Format>,
+
+    /// Skip rows with a missing or malformed value instead of stopping; the count and the first
+    /// such row are reported on stderr at the end.
+    #[arg(long)]
+    pub skip_bad: bool,
+}
+
+/// Reports skipped rows, if any, the way every program does it.
+pub fn report_skipped(summary: &crate::io::Summary) {
+    if summary.skipped > 0 {
+        let first = summary.first_skipped.as_deref().unwrap_or("");
+        note(format!(
+            "skipped {} bad row(s) of {} (first: {first})",
+            summary.skipped,
+            summary.skipped + summary.records
+        ));
+    }
+}

@@ -1,0 +1,124 @@
+//! The one error type of the toolkit, and the exit code each kind maps to.
+//!
+//! Contract section 7: data and device problems exit 1, usage problems exit 2, and a reader that
+//! closed our stdout early is not an error at all (exit 0). Every message has the form
+//! `WHERE: WHAT`; the program name is put in front by [`crate::cli::run`].
+
+use std::fmt;
+use std::io;
+
+/// What went wrong, at the level that decides the exit code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// Bad input data or a misbehaving device: exit 1.
+    Data,
+    /// Bad flags, or a missing or invalid file named on the command line: exit 2.
+    Usage,
+}
+
+/// An error with a place (`<stdin>:12`, `cal.json`, `/dev/ttyUSB0`) and a message.
+#[derive(Debug)]
+pub struct Error {
+    kind: Kind,
+    place: Option<String>,
+    what: String,
+    io: Option<io::Error>,
+}
+
+/// The toolkit's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// Bad data at `place` (a file and line, a device).
+    pub fn data(place: impl Into<String>, what: impl Into<String>) -> Self {
+        Error { kind: Kind::Data, place: Some(place.into()), what: what.into(), io: None }
+    }
+
+    /// Bad usage; `place` is usually the flag or the file named on the command line.
+    pub fn usage(place: impl Into<String>, what: impl Into<String>) -> Self {
+        Error { kind: Kind::Usage, place: Some(place.into()), what: what.into(), io: None }
+    }
+
+    /// Bad usage that has no natural place (two flags that exclude each other, say).
+    pub fn usage_msg(what: impl Into<String>) -> Self {
+        Error { kind: Kind::Usage, place: None, what: what.into(), io: None }
+    }
+
+    /// An I/O failure while reading or writing `place`. Counts as a data/device error (exit 1),
+    /// except a broken pipe on output, which [`crate::cli::run`] turns into a quiet exit 0.
+    pub fn io(place: impl Into<String>, source: io::Error) -> Self {
+        Error { kind: Kind::Data, place: Some(place.into()), what: source.to_string(), io: Some(source) }
+    }
+
+    /// The same error, re-classified as a usage error (a file named by a flag was bad).
+    pub fn into_usage(mut self) -> Self {
+        self.kind = Kind::Usage;
+        self
+    }
+
+    pub fn kind(&self) -> Kind {
+        self.kind
+    }
+
+    /// The message without the place.
+    pub fn what(&self) -> &str {
+        &self.what
+    }
+
+    /// The place, when there is one.
+    pub fn place(&self) -> Option<&str> {
+        self.place.as_deref()
+    }
+
+    /// True when the reader of our output went away (`head`, a closed pipe).
+    pub fn is_broken_pipe(&self) -> bool {
+        self.io.as_ref().is_some_and(|e| e.kind() == io::ErrorKind::BrokenPipe)
+    }
+
+    /// The exit code of contract section 7.
+    pub fn exit_code(&self) -> i32 {
+        if self.is_broken_pipe() {
+            return 0;
+        }
+        match self.kind {
+            Kind::Data => 1,
+            Kind::Usage => 2,
+        }
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.place {
+            Some(p) => write!(f, "{p}: {}", self.what),
+            None => f.write_str(&self.what),
+        }
+    }
+}
+
+impl std::error::Error for Error {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.io.as_ref().map(|e| e as &(dyn std::error::Error + 'static))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exit_codes_follow_the_contract() {
+        assert_eq!(Error::data("<stdin>:3", "bad").exit_code(), 1);
+        assert_eq!(Error::usage("--cal", "bad").exit_code(), 2);
+        let pipe = Error::io("<stdout>", io::Error::from(io::ErrorKind::BrokenPipe));
+        assert_eq!(pipe.exit_code(), 0);
+        let full = Error::io("<stdout>", io::Error::other("disk full"));
+        assert_eq!(full.exit_code(), 1);
+    }
+
+    #[test]
+    fn message_is_place_then_what() {
+        let e = Error::data("<stdin>:12", "column \"gy\": not a number: \"1.2.3\"");
+        assert_eq!(e.to_string(), "<stdin>:12: column \"gy\": not a number: \"1.2.3\"");
+    }
+}

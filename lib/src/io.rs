@@ -1,0 +1,892 @@
+//! Record streams of contract section 1: CSV or NDJSON in, the same (or the other) out.
+//!
+//! [`Stream`] is the one reader/writer every streaming program uses. It sniffs the format from
+//! the first non-blank byte (`{` is NDJSON), addresses columns by name ([`Stream::input_col`],
+//! [`Stream::output_col`]), and hands each record to a closure as a [`Row`] whose numbers can be
+//! read and replaced. Columns the program does not touch pass through unchanged and in order: in
+//! CSV the field's bytes, in NDJSON the JSON value. Columns a program adds go after the others.
+//!
+//! ```no_run
+//! # fn main() -> gyrocal::Result<()> {
+//! use gyrocal::io::{Stream, StreamOptions};
+//! let mut s = Stream::open(None, &StreamOptions::default())?;
+//! let gz = s.input_col("gz")?;
+//! let gz_dps = s.output_col("gz_dps");
+//! let summary = s.for_each(|row| {
+//!     let counts = row.f64(gz)?;
+//!     row.set(gz_dps, counts * 0.0175);
+//!     Ok(())
+//! })?;
+//! # Ok(()) }
+//! ```
+//!
+//! Output is written as records are processed and flushed whenever the reader is about to wait
+//! for more input, so a live stream (a capture feeding the pipe) is passed on at once while a file
+//! is written in large blocks; to a terminal every record is flushed. A bad value stops the
+//! stream with an error that names the line and the column; everything before it has been
+//! written. With `skip_bad` such rows are counted and dropped instead.
+
+use std::borrow::Cow;
+use std::cell::RefCell;
+use std::fs::File;
+use std::io::{self, BufRead, BufReader, BufWriter, IsTerminal, Read, Write};
+use std::path::Path;
+use std::rc::Rc;
+
+use serde_json::{Map, Number, Value};
+
+use crate::error::{Error, Kind, Result};
+
+/// A record stream's format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    Csv,
+    Ndjson,
+}
+
+/// How a [`Stream`] is opened; built from [`crate::cli::IoArgs`] by the programs.
+#[derive(Debug, Clone, Default)]
+pub struct StreamOptions {
+    /// Output format; `None` writes the format that was read.
+    pub output: Option<Format>,
+    /// Drop rows with bad values (counted in the [`Summary`]) instead of stopping.
+    pub skip_bad: bool,
+}
+
+impl From<&crate::cli::IoArgs> for StreamOptions {
+    fn from(a: &crate::cli::IoArgs) -> Self {
+        StreamOptions { output: a.output, skip_bad: a.skip_bad }
+    }
+}
+
+/// What a finished stream did.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Summary {
+    /// Records read and written.
+    pub records: u64,
+    /// Records dropped because of a bad value (only with `skip_bad`).
+    pub skipped: u64,
+    /// The message of the first dropped record.
+    pub first_skipped: Option<String>,
+}
+
+/// A column handle, from [`Stream::input_col`] or [`Stream::output_col`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Col(usize);
+
+// ---------------------------------------------------------------------------------------------
+// Output side
+
+/// Where records go. Shared (through `Rc<RefCell<_>>`) with the input adapter below, which
+/// flushes it before every read that may block.
+enum Sink {
+    Csv(csv::Writer<Box<dyn Write>>),
+    Ndjson(BufWriter<Box<dyn Write>>),
+}
+
+impl Sink {
+    fn new(format: Format, out: Box<dyn Write>) -> Self {
+        const BLOCK: usize = 64 * 1024;
+        match format {
+            Format::Csv => Sink::Csv(csv::WriterBuilder::new().buffer_capacity(BLOCK).from_writer(out)),
+            Format::Ndjson => Sink::Ndjson(BufWriter::with_capacity(BLOCK, out)),
+        }
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        match self {
+            Sink::Csv(w) => w.flush(),
+            Sink::Ndjson(w) => w.flush(),
+        }
+    }
+}
+
+fn csv_to_io(e: csv::Error) -> io::Error {
+    match e.into_kind() {
+        csv::ErrorKind::Io(e) => e,
+        other => io::Error::other(format!("{other:?}")),
+    }
+}
+
+/// Writes records that a program makes itself (capture, simulator), with a fixed list of columns.
+pub struct RecordWriter {
+    sink: Sink,
+    columns: Vec<String>,
+    flush_each: bool,
+    num: ryu::Buffer,
+    json: Map<String, Value>,
+}
+
+impl std::fmt::Debug for RecordWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecordWriter").field("columns", &self.columns).finish()
+    }
+}
+
+/// One value of a record made by a [`RecordWriter`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Cell<'a> {
+    Num(f64),
+    Int(i64),
+    Text(&'a str),
+    Missing,
+}
+
+impl RecordWriter {
+    /// A writer on stdout. Flushes every record when stdout is a terminal or `live` is set (a
+    /// capture from a device), else writes blocks.
+    pub fn stdout(format: Format, columns: &[&str], live: bool) -> Result<Self> {
+        let flush_each = live || io::stdout().is_terminal();
+        Self::new(format, columns, Box::new(io::stdout()), flush_each)
+    }
+
+    /// A writer on any byte sink.
+    pub fn new(format: Format, columns: &[&str], out: Box<dyn Write>, flush_each: bool) -> Result<Self> {
+        let mut w = RecordWriter {
+            sink: Sink::new(format, out),
+            columns: columns.iter().map(|s| s.to_string()).collect(),
+            flush_each,
+            num: ryu::Buffer::new(),
+            json: Map::new(),
+        };
+        if let Sink::Csv(c) = &mut w.sink {
+            c.write_record(columns).map_err(|e| Error::io("<stdout>", csv_to_io(e)))?;
+        }
+        Ok(w)
+    }
+
+    /// Writes one record; `cells` are in the order of the columns.
+    pub fn write(&mut self, cells: &[Cell<'_>]) -> Result<()> {
+        debug_assert_eq!(cells.len(), self.columns.len());
+        let r = match &mut self.sink {
+            Sink::Csv(c) => {
+                let mut r = Ok(());
+                for cell in cells {
+                    let bytes: Cow<'_, [u8]> = match *cell {
+                        Cell::Num(v) if v.is_finite() => Cow::Owned(self.num.format_finite(v).as_bytes().to_vec()),
+                        Cell::Int(i) => Cow::Owned(i.to_string().into_bytes()),
+                        Cell::Text(s) => Cow::Borrowed(s.as_bytes()),
+                        Cell::Num(_) | Cell::Missing => Cow::Borrowed(&b""[..]),
+                    };
+                    if let Err(e) = c.write_field(&bytes) {
+                        r = Err(csv_to_io(e));
+                        break;
+                    }
+                }
+                r.and_then(|()| c.write_record(None::<&[u8]>).map_err(csv_to_io))
+            }
+            Sink::Ndjson(w) => {
+                self.json.clear();
+                for (name, cell) in self.columns.iter().zip(cells) {
+                    let v = match *cell {
+                        Cell::Num(v) => Number::from_f64(v).map_or(Value::Null, Value::Number),
+                        Cell::Int(i) => Value::Number(i.into()),
+                        Cell::Text(s) => Value::String(s.to_string()),
+                        Cell::Missing => continue,
+                    };
+                    self.json.insert(name.clone(), v);
+                }
+                serde_json::to_writer(&mut *w, &self.json)
+                    .map_err(io::Error::from)
+                    .and_then(|()| w.write_all(b"\n"))
+            }
+        };
+        r.map_err(|e| Error::io("<stdout>", e))?;
+        if self.flush_each {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Writes out everything buffered.
+    pub fn flush(&mut self) -> Result<()> {
+        self.sink.flush().map_err(|e| Error::io("<stdout>", e))
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Input side
+
+/// Reads from the input, but first flushes the output whenever the reader has consumed what it
+/// had and is about to ask for more: that read may wait on a live producer, and the records
+/// already processed must not wait with it. A flush failure (the consumer went away, the disk is
+/// full) is kept and reported as an output error; the read then reports end of input.
+struct FlushBeforeRead {
+    inner: Box<dyn Read>,
+    sink: Rc<RefCell<Sink>>,
+    failure: Rc<RefCell<Option<io::Error>>>,
+}
+
+impl Read for FlushBeforeRead {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        if let Ok(mut sink) = self.sink.try_borrow_mut()
+            && let Err(e) = sink.flush()
+        {
+            *self.failure.borrow_mut() = Some(e);
+            return Ok(0);
+        }
+        self.inner.read(buf)
+    }
+}
+
+enum Reader {
+    Csv { rdr: csv::Reader<BufReader<FlushBeforeRead>>, rec: csv::ByteRecord, line_offset: u64 },
+    Ndjson { rdr: BufReader<FlushBeforeRead>, buf: String, line: u64, pending: Option<Map<String, Value>> },
+}
+
+/// A record as the program sees it.
+enum Data {
+    Csv,
+    Json(Map<String, Value>),
+}
+
+/// One record handed to the closure of [`Stream::for_each`].
+#[derive(Debug)]
+pub struct Row<'a> {
+    place: &'a str,
+    line: u64,
+    columns: &'a [String],
+    csv: Option<&'a csv::ByteRecord>,
+    json: Option<&'a Map<String, Value>>,
+    slots: &'a mut [Option<f64>],
+}
+
+impl Row<'_> {
+    /// The line of the input this record starts on (1 is the CSV header).
+    pub fn line(&self) -> u64 {
+        self.line
+    }
+
+    /// `INPUT:LINE`, the place an error about this record names.
+    pub fn place(&self) -> String {
+        format!("{}:{}", self.place, self.line)
+    }
+
+    fn col_err(&self, col: Col, what: impl std::fmt::Display) -> Error {
+        Error::data(self.place(), format!("column \"{}\": {what}", self.columns[col.0]))
+    }
+
+    /// The raw text of a column, `None` when missing (empty field, null or absent key).
+    pub fn text(&self, col: Col) -> Result<Option<Cow<'_, str>>> {
+        if let Some(rec) = self.csv {
+            let Some(bytes) = rec.get(col.0) else { return Ok(None) };
+            if bytes.is_empty() {
+                return Ok(None);
+            }
+            return match std::str::from_utf8(bytes) {
+                Ok(s) => Ok(Some(Cow::Borrowed(s))),
+                Err(_) => Err(self.col_err(col, "not valid UTF-8")),
+            };
+        }
+        let v = self.json.and_then(|m| m.get(&self.columns[col.0]));
+        Ok(match v {
+            None | Some(Value::Null) => None,
+            Some(Value::String(s)) => Some(Cow::Borrowed(s.as_str())),
+            Some(other) => Some(Cow::Owned(other.to_string())),
+        })
+    }
+
+    /// A number that may be missing: `None` for an empty field, null or an absent key; an error
+    /// for anything that is present but not a finite number.
+    pub fn opt_f64(&self, col: Col) -> Result<Option<f64>> {
+        if let Some(rec) = self.csv {
+            let bytes = rec.get(col.0).unwrap_or(b"");
+            if bytes.is_empty() {
+                return Ok(None);
+            }
+            return parse_number(bytes).map(Some).map_err(|what| self.col_err(col, what));
+        }
+        match self.json.and_then(|m| m.get(&self.columns[col.0])) {
+            None | Some(Value::Null) => Ok(None),
+            Some(Value::Number(n)) => match n.as_f64() {
+                Some(v) if v.is_finite() => Ok(Some(v)),
+                _ => Err(self.col_err(col, format!("not a finite number: {n}"))),
+            },
+            Some(Value::String(s)) => Err(self.col_err(col, format!("not a number: {:?}", s))),
+            Some(other) => Err(self.col_err(col, format!("not a number: {other}"))),
+        }
+    }
+
+    /// A number that must be there.
+    pub fn f64(&self, col: Col) -> Result<f64> {
+        self.opt_f64(col)?.ok_or_else(|| self.col_err(col, "missing value"))
+    }
+
+    /// Sets a column's value in the output record (an input column is replaced in place).
+    pub fn set(&mut self, col: Col, value: f64) {
+        self.slots[col.0] = Some(value);
+    }
+
+    /// An error about this record that names no column.
+    pub fn error(&self, what: impl Into<String>) -> Error {
+        Error::data(self.place(), what)
+    }
+
+    /// An error about one column of this record.
+    pub fn column_error(&self, col: Col, what: impl std::fmt::Display) -> Error {
+        self.col_err(col, what)
+    }
+}
+
+/// Parses a CSV field as a finite f64, with the contract's distinction between "not a number"
+/// and "not finite" (NaN, inf). Surrounding ASCII spaces are allowed.
+fn parse_number(bytes: &[u8]) -> std::result::Result<f64, String> {
+    let quoted = || format!("{:?}", String::from_utf8_lossy(bytes));
+    let s = std::str::from_utf8(bytes).map_err(|_| format!("not a number: {}", quoted()))?.trim();
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(_) => Err(format!("not a finite number: {}", quoted())),
+        Err(_) => Err(format!("not a number: {}", quoted())),
+    }
+}
+
+/// A record stream from an input to stdout. See the module documentation.
+pub struct Stream {
+    place: String,
+    reader: Reader,
+    input_format: Format,
+    output_format: Format,
+    /// Input columns, then the ones the program appends.
+    columns: Vec<String>,
+    n_input: usize,
+    sink: Rc<RefCell<Sink>>,
+    flush_failure: Rc<RefCell<Option<io::Error>>>,
+    flush_each: bool,
+    header_written: bool,
+    skip_bad: bool,
+    slots: Vec<Option<f64>>,
+    out_rec: csv::ByteRecord,
+    num: ryu::Buffer,
+}
+
+impl std::fmt::Debug for Stream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Stream").field("place", &self.place).field("columns", &self.columns).finish()
+    }
+}
+
+impl Stream {
+    /// Opens `path` (`None` or `-` is stdin) and writes to stdout.
+    pub fn open(path: Option<&Path>, opts: &StreamOptions) -> Result<Self> {
+        let (place, input): (String, Box<dyn Read>) = match path {
+            None => ("<stdin>".into(), Box::new(io::stdin())),
+            Some(p) if p == Path::new("-") => ("<stdin>".into(), Box::new(io::stdin())),
+            Some(p) => {
+                let f = File::open(p).map_err(|e| Error::io(p.display().to_string(), e).into_usage())?;
+                (p.display().to_string(), Box::new(f))
+            }
+        };
+        let flush_each = io::stdout().is_terminal();
+        Self::from_parts(place, input, Box::new(io::stdout()), flush_each, opts)
+    }
+
+    /// A stream over any reader and writer (tests, in-process pipelines).
+    pub fn from_parts(
+        place: String,
+        input: Box<dyn Read>,
+        output: Box<dyn Write>,
+        flush_each: bool,
+        opts: &StreamOptions,
+    ) -> Result<Self> {
+        // The sink's format is only known after sniffing; start with a placeholder that is
+        // replaced below before anything is written.
+        let sink = Rc::new(RefCell::new(Sink::Ndjson(BufWriter::new(Box::new(io::sink())))));
+        let failure = Rc::new(RefCell::new(None));
+        let src = FlushBeforeRead { inner: input, sink: Rc::clone(&sink), failure: Rc::clone(&failure) };
+        let mut buf = BufReader::with_capacity(64 * 1024, src);
+
+        // Sniff: skip leading blank lines (counting them, so line numbers stay true).
+        let mut blank_lines = 0u64;
+        let first = loop {
+            let chunk = buf.fill_buf().map_err(|e| Error::io(place.clone(), e))?;
+            if chunk.is_empty() {
+                break None;
+            }
+            match chunk.iter().position(|b| !b.is_ascii_whitespace()) {
+                Some(i) => {
+                    blank_lines += chunk[..i].iter().filter(|&&b| b == b'\n').count() as u64;
+                    let b = chunk[i];
+                    // Keep the bytes of the first line's own indentation; csv trims nothing, so
+                    // only whole blank lines are consumed.
+                    let last_nl = chunk[..i].iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
+                    buf.consume(last_nl);
+                    break Some(b);
+                }
+                None => {
+                    let n = chunk.len();
+                    blank_lines += chunk.iter().filter(|&&b| b == b'\n').count() as u64;
+                    buf.consume(n);
+                }
+            }
+        };
+        let Some(first) = first else {
+            return Err(Error::data(place, "empty input: expected a CSV header or NDJSON records"));
+        };
+
+        let input_format = if first == b'{' { Format::Ndjson } else { Format::Csv };
+        let output_format = opts.output.unwrap_or(input_format);
+        *sink.borrow_mut() = Sink::new(output_format, output);
+
+        let (reader, columns) = match input_format {
+            Format::Csv => {
+                let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(buf);
+                let header = rdr
+                    .byte_headers()
+                    .map_err(|e| csv_error(&place, blank_lines, e))?
+                    .clone();
+                let mut columns = Vec::with_capacity(header.len());
+                for (i, h) in header.iter().enumerate() {
+                    let name = String::from_utf8(h.to_vec()).map_err(|_| {
+                        Error::data(format!("{place}:{}", blank_lines + 1), format!("header field {} is not valid UTF-8", i + 1))
+                    })?;
+                    if columns.contains(&name) {
+                        return Err(Error::data(
+                            format!("{place}:{}", blank_lines + 1),
+                            format!("column \"{name}\" appears twice in the header"),
+                        ));
+                    }
+                    columns.push(name);
+                }
+                (Reader::Csv { rdr, rec: csv::ByteRecord::new(), line_offset: blank_lines }, columns)
+            }
+            Format::Ndjson => {
+                let mut reader = Reader::Ndjson { rdr: buf, buf: String::new(), line: blank_lines, pending: None };
+                let first = read_json(&mut reader, &place)?;
+                let Some(map) = first else {
+                    return Err(Error::data(place, "empty input: expected a CSV header or NDJSON records"));
+                };
+                let columns = map.keys().cloned().collect();
+                if let Reader::Ndjson { pending, .. } = &mut reader {
+                    *pending = Some(map);
+                }
+                (reader, columns)
+            }
+        };
+
+        let n_input = columns.len();
+        Ok(Stream {
+            place,
+            reader,
+            input_format,
+            output_format,
+            columns,
+            n_input,
+            sink,
+            flush_failure: failure,
+            flush_each,
+            header_written: false,
+            skip_bad: opts.skip_bad,
+            slots: Vec::new(),
+            out_rec: csv::ByteRecord::new(),
+            num: ryu::Buffer::new(),
+        })
+    }
+
+    /// The input's name as errors show it (`<stdin>` or the path).
+    pub fn place(&self) -> &str {
+        &self.place
+    }
+
+    /// The format that was read.
+    pub fn input_format(&self) -> Format {
+        self.input_format
+    }
+
+    /// The input's columns, in order.
+    pub fn input_columns(&self) -> &[String] {
+        &self.columns[..self.n_input]
+    }
+
+    /// A column the input must have.
+    pub fn input_col(&self, name: &str) -> Result<Col> {
+        self.maybe_col(name).ok_or_else(|| {
+            let line = match &self.reader {
+                Reader::Csv { line_offset, .. } => line_offset + 1,
+                Reader::Ndjson { line, .. } => *line,
+            };
+            Error::data(
+                format!("{}:{line}", self.place),
+                format!("column \"{name}\": not in the input (it has: {})", self.input_columns().join(",")),
+            )
+        })
+    }
+
+    /// A column the input may have.
+    pub fn maybe_col(&self, name: &str) -> Option<Col> {
+        self.columns[..self.n_input].iter().position(|c| c == name).map(Col)
+    }
+
+    /// A column the program writes: an input column of that name is replaced in place, else the
+    /// column is appended after all others.
+    pub fn output_col(&mut self, name: &str) -> Col {
+        if let Some(i) = self.columns.iter().position(|c| c == name) {
+            return Col(i);
+        }
+        self.columns.push(name.to_string());
+        Col(self.columns.len() - 1)
+    }
+
+    fn write_header(&mut self) -> Result<()> {
+        self.header_written = true;
+        if let Sink::Csv(w) = &mut *self.sink.borrow_mut() {
+            w.write_record(&self.columns).map_err(|e| Error::io("<stdout>", csv_to_io(e)))?;
+        }
+        Ok(())
+    }
+
+    /// Passes every record through `f`, writing each one `f` accepts. Returns when the input
+    /// ends or at the first error (after writing out everything before it). An input with no
+    /// records is an error: a calibration stage that received nothing has nothing to say.
+    pub fn for_each(&mut self, mut f: impl FnMut(&mut Row<'_>) -> Result<()>) -> Result<Summary> {
+        let mut summary = Summary::default();
+        let r = self.run(&mut f, &mut summary);
+        let flushed = self.flush();
+        r?;
+        flushed?;
+        if summary.records == 0 && summary.skipped == 0 {
+            return Err(Error::data(self.place.clone(), "no records in the input"));
+        }
+        if summary.records == 0 {
+            return Err(Error::data(
+                self.place.clone(),
+                format!(
+                    "every one of the {} record(s) was bad (first: {})",
+                    summary.skipped,
+                    summary.first_skipped.as_deref().unwrap_or("")
+                ),
+            ));
+        }
+        Ok(summary)
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        if let Some(e) = self.flush_failure.borrow_mut().take() {
+            return Err(Error::io("<stdout>", e));
+        }
+        self.sink.borrow_mut().flush().map_err(|e| Error::io("<stdout>", e))
+    }
+
+    fn run(&mut self, f: &mut impl FnMut(&mut Row<'_>) -> Result<()>, summary: &mut Summary) -> Result<()> {
+        if !self.header_written {
+            self.write_header()?;
+        }
+        self.slots.clear();
+        self.slots.resize(self.columns.len(), None);
+        loop {
+            let next = self.next_record();
+            // A flush that failed while reading means the output is gone: stop before using
+            // what the reader returned (possibly a record cut short by the pretend end).
+            if let Some(e) = self.flush_failure.borrow_mut().take() {
+                return Err(Error::io("<stdout>", e));
+            }
+            let data = match next {
+                Ok(Some(d)) => d,
+                Ok(None) => return Ok(()),
+                Err(e) if e.kind() == Kind::Data && self.skip_bad && !is_io(&e) => {
+                    self.skipped(summary, &e);
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
+            let (line, csv_rec, json) = match (&self.reader, &data) {
+                (Reader::Csv { rec, line_offset, .. }, Data::Csv) => {
+                    (rec.position().map_or(0, |p| p.line()) + line_offset, Some(rec), None)
+                }
+                (Reader::Ndjson { line, .. }, Data::Json(m)) => (*line, None, Some(m)),
+                _ => unreachable!("the record's kind follows the reader's"),
+            };
+            let mut row = Row { place: &self.place, line, columns: &self.columns, csv: csv_rec, json, slots: &mut self.slots };
+            match f(&mut row) {
+                Ok(()) => {
+                    self.write_row(data, line)?;
+                    summary.records += 1;
+                    if self.flush_each {
+                        self.flush()?;
+                    }
+                }
+                Err(e) if e.kind() == Kind::Data && self.skip_bad => {
+                    self.slots.iter_mut().for_each(|s| *s = None);
+                    self.skipped(summary, &e);
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    fn skipped(&self, summary: &mut Summary, e: &Error) {
+        summary.skipped += 1;
+        if summary.first_skipped.is_none() {
+            summary.first_skipped = Some(e.to_string());
+        }
+    }
+
+    fn next_record(&mut self) -> Result<Option<Data>> {
+        match &mut self.reader {
+            Reader::Csv { rdr, rec, line_offset } => match rdr.read_byte_record(rec) {
+                Ok(true) => Ok(Some(Data::Csv)),
+                Ok(false) => Ok(None),
+                Err(e) => Err(csv_error(&self.place, *line_offset, e)),
+            },
+            r @ Reader::Ndjson { .. } => {
+                if let Reader::Ndjson { pending, .. } = r
+                    && let Some(m) = pending.take()
+                {
+                    return Ok(Some(Data::Json(m)));
+                }
+                Ok(read_json(r, &self.place)?.map(Data::Json))
+            }
+        }
+    }
+
+    fn write_row(&mut self, data: Data, line: u64) -> Result<()> {
+        let mut sink = self.sink.borrow_mut();
+        let res = match (&mut *sink, data, &self.reader) {
+            (Sink::Csv(w), Data::Csv, Reader::Csv { rec, .. }) => {
+                // The hot path: CSV in, CSV out.
+                self.out_rec.clear();
+                for (i, slot) in self.slots.iter_mut().enumerate() {
+                    match slot.take() {
+                        Some(v) if v.is_finite() => self.out_rec.push_field(self.num.format_finite(v).as_bytes()),
+                        Some(_) => self.out_rec.push_field(b""),
+                        None => self.out_rec.push_field(rec.get(i).unwrap_or(b"")),
+                    }
+                }
+                w.write_byte_record(&self.out_rec).map_err(csv_to_io)
+            }
+            (Sink::Ndjson(w), Data::Json(mut m), _) => {
+                // Value for value: the parsed object, with the program's columns replaced or
+                // appended (insertion keeps the place of an existing key).
+                for (i, slot) in self.slots.iter_mut().enumerate() {
+                    if let Some(v) = slot.take() {
+                        m.insert(self.columns[i].clone(), Number::from_f64(v).map_or(Value::Null, Value::Number));
+                    }
+                }
+                serde_json::to_writer(&mut *w, &m).map_err(io::Error::from).and_then(|()| w.write_all(b"\n"))
+            }
+            (Sink::Ndjson(w), Data::Csv, Reader::Csv { rec, .. }) => {
+                let mut m = Map::new();
+                for (i, slot) in self.slots.iter_mut().enumerate() {
+                    let v = match slot.take() {
+                        Some(v) => Number::from_f64(v).map_or(Value::Null, Value::Number),
+                        None => csv_field_to_json(rec.get(i).unwrap_or(b"")),
+                    };
+                    m.insert(self.columns[i].clone(), v);
+                }
+                serde_json::to_writer(&mut *w, &m).map_err(io::Error::from).and_then(|()| w.write_all(b"\n"))
+            }
+            (Sink::Csv(w), Data::Json(m), _) => {
+                if let Some(extra) = m.keys().find(|k| !self.columns.contains(k)) {
+                    return Err(Error::data(
+                        format!("{}:{line}", self.place),
+                        format!(
+                            "key \"{extra}\" is not among the first record's keys ({}); CSV output needs one header",
+                            self.columns[..self.n_input].join(",")
+                        ),
+                    ));
+                }
+                self.out_rec.clear();
+                for (i, slot) in self.slots.iter_mut().enumerate() {
+                    match slot.take() {
+                        Some(v) if v.is_finite() => self.out_rec.push_field(self.num.format_finite(v).as_bytes()),
+                        Some(_) => self.out_rec.push_field(b""),
+                        None => match m.get(&self.columns[i]) {
+                            None | Some(Value::Null) => self.out_rec.push_field(b""),
+                            Some(Value::String(s)) => self.out_rec.push_field(s.as_bytes()),
+                            Some(other) => self.out_rec.push_field(other.to_string().as_bytes()),
+                        },
+                    }
+                }
+                w.write_byte_record(&self.out_rec).map_err(csv_to_io)
+            }
+            _ => unreachable!("the record's kind follows the reader's"),
+        };
+        res.map_err(|e| Error::io("<stdout>", e))
+    }
+
+    /// The output format in use.
+    pub fn output_format(&self) -> Format {
+        self.output_format
+    }
+}
+
+fn is_io(e: &Error) -> bool {
+    std::error::Error::source(e).is_some()
+}
+
+/// A CSV field as a JSON value: a finite number stays a number, empty is null, else a string.
+fn csv_field_to_json(bytes: &[u8]) -> Value {
+    if bytes.is_empty() {
+        return Value::Null;
+    }
+    let s = String::from_utf8_lossy(bytes);
+    if let Ok(v) = s.parse::<f64>()
+        && v.is_finite()
+        && let Some(n) = Number::from_f64(v)
+    {
+        // Integers stay integers ("3", not "3.0").
+        if let Ok(i) = s.parse::<i64>() {
+            return Value::Number(i.into());
+        }
+        return Value::Number(n);
+    }
+    Value::String(s.into_owned())
+}
+
+fn csv_error(place: &str, line_offset: u64, e: csv::Error) -> Error {
+    let line = e.position().map(|p| p.line() + line_offset);
+    let at = match line {
+        Some(l) => format!("{place}:{l}"),
+        None => place.to_string(),
+    };
+    match e.into_kind() {
+        csv::ErrorKind::Io(io) => Error::io(place.to_string(), io),
+        csv::ErrorKind::UnequalLengths { expected_len, len, .. } => {
+            Error::data(at, format!("row has {len} field(s), the header has {expected_len}"))
+        }
+        csv::ErrorKind::Utf8 { err, .. } => Error::data(at, format!("field {} is not valid UTF-8", err.field() + 1)),
+        other => Error::data(at, format!("{other:?}")),
+    }
+}
+
+/// Reads the next non-blank NDJSON line as an object.
+fn read_json(reader: &mut Reader, place: &str) -> Result<Option<Map<String, Value>>> {
+    let Reader::Ndjson { rdr, buf, line, .. } = reader else { unreachable!("called on an NDJSON reader") };
+    loop {
+        buf.clear();
+        let n = match rdr.read_line(buf) {
+            Ok(n) => n,
+            Err(e) if e.kind() == io::ErrorKind::InvalidData => {
+                *line += 1;
+                // Skip the rest of the bad line so a caller that skips bad rows can go on.
+                let mut rest = Vec::new();
+                let _ = rdr.read_until(b'\n', &mut rest);
+                return Err(Error::data(format!("{place}:{line}"), "not valid UTF-8"));
+            }
+            Err(e) => return Err(Error::io(place.to_string(), e)),
+        };
+        if n == 0 {
+            return Ok(None);
+        }
+        *line += 1;
+        let text = buf.trim();
+        if text.is_empty() {
+            continue;
+        }
+        return match serde_json::from_str::<Value>(text) {
+            Ok(Value::Object(m)) => Ok(Some(m)),
+            Ok(other) => Err(Error::data(
+                format!("{place}:{line}"),
+                format!("expected a JSON object, found {}", json_kind(&other)),
+            )),
+            Err(e) => Err(Error::data(format!("{place}:{line}"), format!("not valid JSON: {e}"))),
+        };
+    }
+}
+
+fn json_kind(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `Write` that tests can read back after the stream is done with it.
+    #[derive(Clone, Default)]
+    struct Shared(Rc<RefCell<Vec<u8>>>);
+    impl Write for Shared {
+        fn write(&mut self, b: &[u8]) -> io::Result<usize> {
+            self.0.borrow_mut().extend_from_slice(b);
+            Ok(b.len())
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    /// Doubles `gx` and appends `n`, the line number; returns (stdout, result).
+    fn double_gx(input: &str, opts: StreamOptions) -> (String, Result<Summary>) {
+        let out = Shared::default();
+        let r = Stream::from_parts("<stdin>".into(), Box::new(io::Cursor::new(input.to_string())), Box::new(out.clone()), false, &opts)
+            .and_then(|mut s| {
+                let gx = s.input_col("gx")?;
+                let n = s.output_col("n");
+                s.for_each(|row| {
+                    let v = row.f64(gx)?;
+                    row.set(gx, v * 2.0);
+                    row.set(n, row.line() as f64);
+                    Ok(())
+                })
+            });
+        let text = String::from_utf8(out.0.borrow().clone()).expect("the writer writes UTF-8");
+        (text, r)
+    }
+
+    #[test]
+    fn csv_passes_other_columns_through_byte_for_byte() {
+        let (out, r) = double_gx("t,gx,note\n0.10,1.5,\"a,b\"\n0.20,-2,x\n", StreamOptions::default());
+        assert_eq!(r.expect("valid input").records, 2);
+        assert_eq!(out, "t,gx,note,n\n0.10,3.0,\"a,b\",2.0\n0.20,-4.0,x,3.0\n");
+    }
+
+    #[test]
+    fn ndjson_keeps_key_order_and_values() {
+        let (out, r) = double_gx("{\"t\":0.1,\"gx\":1.5,\"s\":\"q\"}\n\n{\"gx\":2,\"t\":0.2}\n", StreamOptions::default());
+        assert!(r.is_ok());
+        assert_eq!(out, "{\"t\":0.1,\"gx\":3.0,\"s\":\"q\",\"n\":1.0}\n{\"gx\":4.0,\"t\":0.2,\"n\":3.0}\n");
+    }
+
+    #[test]
+    fn csv_to_ndjson_and_back() {
+        let opts = StreamOptions { output: Some(Format::Ndjson), ..Default::default() };
+        let (out, r) = double_gx("t,gx,seg,axis\n0.5,1,3,z\n1.5,2,,z\n", opts);
+        assert!(r.is_ok());
+        assert_eq!(
+            out,
+            "{\"t\":0.5,\"gx\":2.0,\"seg\":3,\"axis\":\"z\",\"n\":2.0}\n{\"t\":1.5,\"gx\":4.0,\"seg\":null,\"axis\":\"z\",\"n\":3.0}\n"
+        );
+        let opts = StreamOptions { output: Some(Format::Csv), ..Default::default() };
+        let (out, r) = double_gx("{\"t\":0.5,\"gx\":1,\"axis\":\"z\"}\n{\"t\":1,\"gx\":2,\"axis\":null}\n", opts);
+        assert!(r.is_ok());
+        assert_eq!(out, "t,gx,axis,n\n0.5,2.0,z,1.0\n1,4.0,,2.0\n");
+    }
+
+    #[test]
+    fn error_names_line_and_column_after_writing_good_rows() {
+        let (out, r) = double_gx("t,gx\n0,1\n1,1.2.3\n2,3\n", StreamOptions::default());
+        let e = r.expect_err("1.2.3 is not a number");
+        assert_eq!(e.to_string(), "<stdin>:3: column \"gx\": not a number: \"1.2.3\"");
+        assert_eq!(out, "t,gx,n\n0,2.0,2.0\n");
+    }
+
+    #[test]
+    fn blank_lines_before_the_header_keep_line_numbers_true() {
+        let (_, r) = double_gx("\n\nt,gx\n0,x\n", StreamOptions::default());
+        assert_eq!(r.expect_err("x").to_string(), "<stdin>:4: column \"gx\": not a number: \"x\"");
+    }
+
+    #[test]
+    fn skip_bad_counts_and_keeps_going() {
+        let opts = StreamOptions { skip_bad: true, ..Default::default() };
+        let (out, r) = double_gx("t,gx\n0,1\n1,nan\n2,3,4\n3,\n4,5\n", opts);
+        let s = r.expect("skip_bad keeps going");
+        assert_eq!((s.records, s.skipped), (2, 3));
+        assert_eq!(s.first_skipped.as_deref(), Some("<stdin>:3: column \"gx\": not a finite number: \"nan\""));
+        assert_eq!(out, "t,gx,n\n0,2.0,2.0\n4,10.0,6.0\n");
+    }
+
+    #[test]
+    fn number_parsing_distinguishes_the_failures() {
+        assert_eq!(parse_number(b" 1.5 "), Ok(1.5));
+        assert!(parse_number(b"inf").unwrap_err().starts_with("not a finite number"));
+        assert!(parse_number(b"NaN").unwrap_err().starts_with("not a finite number"));
+        assert!(parse_number(b"1,5").unwrap_err().starts_with("not a number"));
+    }
+}

@@ -1,0 +1,29 @@
+//! gyrocal: calibration of three-axis MEMS gyroscopes on a rate table, after Cao & Zhang,
+//! "A New On-line Calibration Method Based on Three-axis MEMS Gyroscope".
+//!
+//! The data flow of a calibration run, one program per stage, each a thin `main` over a module
+//! of this library:
+//!
+//! ```text
+//! gyro-capture  ->  gyro-kalman  ->  gyro-fitk  ->  cal.json
+//!  (wit frames)     (kalman)         (fit)            |
+//!                                                      v
+//! gyro-capture  ->  gyro-apply (cal)  ->  gyro-attitude (attitude)
+//! ```
+//!
+//! - [`io`]: the record streams of the interchange contract (CSV / NDJSON, columns by name).
+//! - [`cal`]: the model `w_g = M w_b + w_0` and its calibration file.
+//! - [`kalman`]: the per-axis rate filter of the paper's section 2.1, with restarts at steps.
+//! - [`attitude`]: initial attitude from gravity and field, quaternion update, Euler angles.
+//! - [`error`] and [`cli`]: the one error type and the one exit path.
+//!
+//! Algorithms know nothing of files or flags: each is a settings struct and an `update` step.
+
+pub mod attitude;
+pub mod cal;
+pub mod cli;
+pub mod error;
+pub mod io;
+pub mod kalman;
+
+pub use error::{Error, Result};
