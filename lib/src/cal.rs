@@ -71,7 +71,8 @@ impl AccelModel {
 fn solve(lu: &LU<f64, U3, U3>, b: &Vector3<f64>) -> [f64; 3] {
     // The matrix passed `check_matrix`, so the factorisation is regular and the solve succeeds;
     // NaN is returned rather than a panic should that ever not hold.
-    lu.solve(b).map_or([f64::NAN; 3], |x| [x.x, x.y, x.z])
+    let mut x = *b;
+    if lu.solve_mut(&mut x) { [x.x, x.y, x.z] } else { [f64::NAN; 3] }
 }
 
 fn check_matrix(m: &Matrix3<f64>, place: &str, key: &str) -> Result<()> {

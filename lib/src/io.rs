@@ -113,7 +113,7 @@ pub struct RecordWriter {
     sink: Sink,
     columns: Vec<String>,
     flush_each: bool,
-    num: ryu::Buffer,
+    num: zmij::Buffer,
     json: Map<String, Value>,
 }
 
@@ -146,7 +146,7 @@ impl RecordWriter {
             sink: Sink::new(format, out),
             columns: columns.iter().map(|s| s.to_string()).collect(),
             flush_each,
-            num: ryu::Buffer::new(),
+            num: zmij::Buffer::new(),
             json: Map::new(),
         };
         if let Sink::Csv(c) = &mut w.sink {
@@ -229,9 +229,12 @@ impl Read for FlushBeforeRead {
     }
 }
 
+/// The input after sniffing: the bytes read to sniff, then the rest of the source.
+type Source = io::Chain<io::Cursor<Vec<u8>>, FlushBeforeRead>;
+
 enum Reader {
-    Csv { rdr: csv::Reader<BufReader<FlushBeforeRead>>, rec: csv::ByteRecord, line_offset: u64 },
-    Ndjson { rdr: BufReader<FlushBeforeRead>, buf: String, line: u64, pending: Option<Map<String, Value>> },
+    Csv { rdr: csv::Reader<Source>, rec: csv::ByteRecord, line_offset: u64 },
+    Ndjson { rdr: BufReader<Source>, buf: String, line: u64, pending: Option<Map<String, Value>> },
 }
 
 /// A record as the program sees it.
@@ -248,7 +251,17 @@ pub struct Row<'a> {
     columns: &'a [String],
     csv: Option<&'a csv::ByteRecord>,
     json: Option<&'a Map<String, Value>>,
-    slots: &'a mut [Option<f64>],
+    slots: &'a mut [Slot],
+}
+
+/// What the program put in an output column for the current record.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Slot {
+    /// Nothing: the input's value passes through (or an appended column stays empty).
+    Keep,
+    Num(f64),
+    /// The value of another input column, copied as it is (bytes in CSV, the value in NDJSON).
+    Copy(usize),
 }
 
 impl Row<'_> {
@@ -314,7 +327,12 @@ impl Row<'_> {
 
     /// Sets a column's value in the output record (an input column is replaced in place).
     pub fn set(&mut self, col: Col, value: f64) {
-        self.slots[col.0] = Some(value);
+        self.slots[col.0] = Slot::Num(value);
+    }
+
+    /// Sets a column to the value of input column `from`, unchanged (no number round trip).
+    pub fn copy(&mut self, to: Col, from: Col) {
+        self.slots[to.0] = Slot::Copy(from.0);
     }
 
     /// An error about this record that names no column.
@@ -332,8 +350,8 @@ impl Row<'_> {
 /// and "not finite" (NaN, inf). Surrounding ASCII spaces are allowed.
 fn parse_number(bytes: &[u8]) -> std::result::Result<f64, String> {
     let quoted = || format!("{:?}", String::from_utf8_lossy(bytes));
-    let s = std::str::from_utf8(bytes).map_err(|_| format!("not a number: {}", quoted()))?.trim();
-    match s.parse::<f64>() {
+    let trimmed = bytes.trim_ascii();
+    match fast_float2::parse::<f64, _>(trimmed) {
         Ok(v) if v.is_finite() => Ok(v),
         Ok(_) => Err(format!("not a finite number: {}", quoted())),
         Err(_) => Err(format!("not a number: {}", quoted())),
@@ -354,9 +372,9 @@ pub struct Stream {
     flush_each: bool,
     header_written: bool,
     skip_bad: bool,
-    slots: Vec<Option<f64>>,
+    slots: Vec<Slot>,
     out_rec: csv::ByteRecord,
-    num: ryu::Buffer,
+    num: zmij::Buffer,
 }
 
 impl std::fmt::Debug for Stream {
@@ -392,36 +410,36 @@ impl Stream {
         // replaced below before anything is written.
         let sink = Rc::new(RefCell::new(Sink::Ndjson(BufWriter::new(Box::new(io::sink())))));
         let failure = Rc::new(RefCell::new(None));
-        let src = FlushBeforeRead { inner: input, sink: Rc::clone(&sink), failure: Rc::clone(&failure) };
-        let mut buf = BufReader::with_capacity(64 * 1024, src);
+        let mut src = FlushBeforeRead { inner: input, sink: Rc::clone(&sink), failure: Rc::clone(&failure) };
 
-        // Sniff: skip leading blank lines (counting them, so line numbers stay true).
-        let mut blank_lines = 0u64;
+        // Sniff: read until the first non-blank byte. Whole blank lines before it are dropped
+        // (and counted, so line numbers stay true); what was read is put back in front of the
+        // rest, so the CSV reader reads straight from the source without a second buffer.
+        let mut prefix = Vec::new();
+        let mut chunk = vec![0u8; 64 * 1024];
         let first = loop {
-            let chunk = buf.fill_buf().map_err(|e| Error::io(place.clone(), e))?;
-            if chunk.is_empty() {
+            let n = match src.read(&mut chunk) {
+                Ok(n) => n,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(Error::io(place.clone(), e)),
+            };
+            if n == 0 {
                 break None;
             }
-            match chunk.iter().position(|b| !b.is_ascii_whitespace()) {
-                Some(i) => {
-                    blank_lines += chunk[..i].iter().filter(|&&b| b == b'\n').count() as u64;
-                    let b = chunk[i];
-                    // Keep the bytes of the first line's own indentation; csv trims nothing, so
-                    // only whole blank lines are consumed.
-                    let last_nl = chunk[..i].iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
-                    buf.consume(last_nl);
-                    break Some(b);
-                }
-                None => {
-                    let n = chunk.len();
-                    blank_lines += chunk.iter().filter(|&&b| b == b'\n').count() as u64;
-                    buf.consume(n);
-                }
+            let start = prefix.len();
+            prefix.extend_from_slice(&chunk[..n]);
+            if let Some(i) = prefix[start..].iter().position(|b| !b.is_ascii_whitespace()) {
+                break Some(start + i);
             }
         };
-        let Some(first) = first else {
+        let Some(first_at) = first else {
             return Err(Error::data(place, "empty input: expected a CSV header or NDJSON records"));
         };
+        let first = prefix[first_at];
+        let cut = prefix[..first_at].iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
+        let blank_lines = prefix[..cut].iter().filter(|&&b| b == b'\n').count() as u64;
+        prefix.drain(..cut);
+        let buf = io::Cursor::new(prefix).chain(src);
 
         let input_format = if first == b'{' { Format::Ndjson } else { Format::Csv };
         let output_format = opts.output.unwrap_or(input_format);
@@ -429,7 +447,11 @@ impl Stream {
 
         let (reader, columns) = match input_format {
             Format::Csv => {
-                let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(buf);
+                let mut rdr = csv::ReaderBuilder::new()
+                    .has_headers(true)
+                    .flexible(false)
+                    .buffer_capacity(64 * 1024)
+                    .from_reader(buf);
                 let header = rdr
                     .byte_headers()
                     .map_err(|e| csv_error(&place, blank_lines, e))?
@@ -450,7 +472,8 @@ impl Stream {
                 (Reader::Csv { rdr, rec: csv::ByteRecord::new(), line_offset: blank_lines }, columns)
             }
             Format::Ndjson => {
-                let mut reader = Reader::Ndjson { rdr: buf, buf: String::new(), line: blank_lines, pending: None };
+                let rdr = BufReader::with_capacity(64 * 1024, buf);
+                let mut reader = Reader::Ndjson { rdr, buf: String::new(), line: blank_lines, pending: None };
                 let first = read_json(&mut reader, &place)?;
                 let Some(map) = first else {
                     return Err(Error::data(place, "empty input: expected a CSV header or NDJSON records"));
@@ -478,7 +501,7 @@ impl Stream {
             skip_bad: opts.skip_bad,
             slots: Vec::new(),
             out_rec: csv::ByteRecord::new(),
-            num: ryu::Buffer::new(),
+            num: zmij::Buffer::new(),
         })
     }
 
@@ -571,7 +594,7 @@ impl Stream {
             self.write_header()?;
         }
         self.slots.clear();
-        self.slots.resize(self.columns.len(), None);
+        self.slots.resize(self.columns.len(), Slot::Keep);
         loop {
             let next = self.next_record();
             // A flush that failed while reading means the output is gone: stop before using
@@ -605,7 +628,7 @@ impl Stream {
                     }
                 }
                 Err(e) if e.kind() == Kind::Data && self.skip_bad => {
-                    self.slots.iter_mut().for_each(|s| *s = None);
+                    self.slots.iter_mut().for_each(|s| *s = Slot::Keep);
                     self.skipped(summary, &e);
                 }
                 Err(e) => return Err(e),
@@ -640,35 +663,50 @@ impl Stream {
 
     fn write_row(&mut self, data: Data, line: u64) -> Result<()> {
         let mut sink = self.sink.borrow_mut();
+        let slots = &mut self.slots;
         let res = match (&mut *sink, data, &self.reader) {
             (Sink::Csv(w), Data::Csv, Reader::Csv { rec, .. }) => {
-                // The hot path: CSV in, CSV out.
-                self.out_rec.clear();
-                for (i, slot) in self.slots.iter_mut().enumerate() {
-                    match slot.take() {
-                        Some(v) if v.is_finite() => self.out_rec.push_field(self.num.format_finite(v).as_bytes()),
-                        Some(_) => self.out_rec.push_field(b""),
-                        None => self.out_rec.push_field(rec.get(i).unwrap_or(b"")),
+                // The hot path: CSV in, CSV out, field by field without an intermediate record.
+                let mut r = Ok(());
+                for (i, slot) in slots.iter_mut().enumerate() {
+                    let field: &[u8] = match std::mem::replace(slot, Slot::Keep) {
+                        Slot::Num(v) if v.is_finite() => self.num.format_finite(v).as_bytes(),
+                        Slot::Num(_) => b"",
+                        Slot::Keep => rec.get(i).unwrap_or(b""),
+                        Slot::Copy(j) => rec.get(j).unwrap_or(b""),
+                    };
+                    if let Err(e) = w.write_field(field) {
+                        r = Err(e);
+                        break;
                     }
                 }
-                w.write_byte_record(&self.out_rec).map_err(csv_to_io)
+                r.and_then(|()| w.write_record(None::<&[u8]>)).map_err(csv_to_io)
             }
             (Sink::Ndjson(w), Data::Json(mut m), _) => {
                 // Value for value: the parsed object, with the program's columns replaced or
                 // appended (insertion keeps the place of an existing key).
-                for (i, slot) in self.slots.iter_mut().enumerate() {
-                    if let Some(v) = slot.take() {
-                        m.insert(self.columns[i].clone(), Number::from_f64(v).map_or(Value::Null, Value::Number));
-                    }
+                // Copies read the input's values, so all are taken before anything is replaced.
+                let updates: Vec<(usize, Value)> = slots
+                    .iter_mut()
+                    .enumerate()
+                    .filter_map(|(i, slot)| match std::mem::replace(slot, Slot::Keep) {
+                        Slot::Keep => None,
+                        Slot::Num(v) => Some((i, Number::from_f64(v).map_or(Value::Null, Value::Number))),
+                        Slot::Copy(j) => Some((i, m.get(&self.columns[j]).cloned().unwrap_or(Value::Null))),
+                    })
+                    .collect();
+                for (i, v) in updates {
+                    m.insert(self.columns[i].clone(), v);
                 }
                 serde_json::to_writer(&mut *w, &m).map_err(io::Error::from).and_then(|()| w.write_all(b"\n"))
             }
             (Sink::Ndjson(w), Data::Csv, Reader::Csv { rec, .. }) => {
                 let mut m = Map::new();
-                for (i, slot) in self.slots.iter_mut().enumerate() {
-                    let v = match slot.take() {
-                        Some(v) => Number::from_f64(v).map_or(Value::Null, Value::Number),
-                        None => csv_field_to_json(rec.get(i).unwrap_or(b"")),
+                for (i, slot) in slots.iter_mut().enumerate() {
+                    let v = match std::mem::replace(slot, Slot::Keep) {
+                        Slot::Num(v) => Number::from_f64(v).map_or(Value::Null, Value::Number),
+                        Slot::Keep => csv_field_to_json(rec.get(i).unwrap_or(b"")),
+                        Slot::Copy(j) => csv_field_to_json(rec.get(j).unwrap_or(b"")),
                     };
                     m.insert(self.columns[i].clone(), v);
                 }
@@ -676,6 +714,7 @@ impl Stream {
             }
             (Sink::Csv(w), Data::Json(m), _) => {
                 if let Some(extra) = m.keys().find(|k| !self.columns.contains(k)) {
+                    slots.iter_mut().for_each(|s| *s = Slot::Keep);
                     return Err(Error::data(
                         format!("{}:{line}", self.place),
                         format!(
@@ -685,15 +724,23 @@ impl Stream {
                     ));
                 }
                 self.out_rec.clear();
-                for (i, slot) in self.slots.iter_mut().enumerate() {
-                    match slot.take() {
-                        Some(v) if v.is_finite() => self.out_rec.push_field(self.num.format_finite(v).as_bytes()),
-                        Some(_) => self.out_rec.push_field(b""),
-                        None => match m.get(&self.columns[i]) {
-                            None | Some(Value::Null) => self.out_rec.push_field(b""),
-                            Some(Value::String(s)) => self.out_rec.push_field(s.as_bytes()),
-                            Some(other) => self.out_rec.push_field(other.to_string().as_bytes()),
-                        },
+                for (i, slot) in slots.iter_mut().enumerate() {
+                    let from = match std::mem::replace(slot, Slot::Keep) {
+                        Slot::Num(v) if v.is_finite() => {
+                            self.out_rec.push_field(self.num.format_finite(v).as_bytes());
+                            continue;
+                        }
+                        Slot::Num(_) => {
+                            self.out_rec.push_field(b"");
+                            continue;
+                        }
+                        Slot::Keep => i,
+                        Slot::Copy(j) => j,
+                    };
+                    match m.get(&self.columns[from]) {
+                        None | Some(Value::Null) => self.out_rec.push_field(b""),
+                        Some(Value::String(s)) => self.out_rec.push_field(s.as_bytes()),
+                        Some(other) => self.out_rec.push_field(other.to_string().as_bytes()),
                     }
                 }
                 w.write_byte_record(&self.out_rec).map_err(csv_to_io)

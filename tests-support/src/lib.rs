@@ -99,3 +99,97 @@ pub fn scratch(name: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).expect("create a scratch folder");
     dir
 }
+
+/// One malformed input for a program that reads `t gx gy gz`.
+#[derive(Debug, Clone, Copy)]
+pub struct BadInput {
+    pub name: &'static str,
+    pub stdin: &'static str,
+    /// Text stderr must contain: the line and the column, or what is wrong.
+    pub needle: &'static str,
+    /// Records that come before the fault and must have been written.
+    pub good_records: usize,
+}
+
+/// The bad-input classes of the foundation issue (#2), shared by every streaming program's tests.
+pub fn bad_inputs() -> Vec<BadInput> {
+    vec![
+        BadInput { name: "empty", stdin: "", needle: "<stdin>: empty input", good_records: 0 },
+        BadInput { name: "blank lines only", stdin: "\n \n", needle: "<stdin>: empty input", good_records: 0 },
+        BadInput { name: "header only", stdin: "t,gx,gy,gz\n", needle: "<stdin>: no records", good_records: 0 },
+        BadInput {
+            name: "missing column",
+            stdin: "t,gx,gy\n0,1,2\n",
+            needle: "<stdin>:1: column \"gz\": not in the input (it has: t,gx,gy)",
+            good_records: 0,
+        },
+        BadInput {
+            name: "non-numeric",
+            stdin: "t,gx,gy,gz\n0,1,2,3\n0.01,1.2.3,2,3\n0.02,1,2,3\n",
+            needle: "<stdin>:3: column \"gx\": not a number: \"1.2.3\"",
+            good_records: 1,
+        },
+        BadInput {
+            name: "NaN",
+            stdin: "t,gx,gy,gz\n0,1,2,3\n0.01,1,2,3\n0.02,1,NaN,3\n",
+            needle: "<stdin>:4: column \"gy\": not a finite number: \"NaN\"",
+            good_records: 2,
+        },
+        BadInput {
+            name: "infinity",
+            stdin: "t,gx,gy,gz\n0,1,2,3\n0.01,1,2,-inf\n",
+            needle: "<stdin>:3: column \"gz\": not a finite number: \"-inf\"",
+            good_records: 1,
+        },
+        BadInput {
+            name: "empty field",
+            stdin: "t,gx,gy,gz\n0,1,2,3\n0.01,1,,3\n",
+            needle: "<stdin>:3: column \"gy\": missing value",
+            good_records: 1,
+        },
+        BadInput {
+            name: "ragged row",
+            stdin: "t,gx,gy,gz\n0,1,2,3\n0.01,1,2\n",
+            needle: "<stdin>:3: row has 3 field(s), the header has 4",
+            good_records: 1,
+        },
+        BadInput {
+            name: "broken NDJSON line",
+            stdin: "{\"t\":0,\"gx\":1,\"gy\":2,\"gz\":3}\n{\"t\":0.01,\"gx\":1,\"gy\":\n",
+            needle: "<stdin>:2: not valid JSON",
+            good_records: 1,
+        },
+        BadInput {
+            name: "non-object NDJSON",
+            stdin: "{\"t\":0,\"gx\":1,\"gy\":2,\"gz\":3}\n[0.01,1,2,3]\n",
+            needle: "<stdin>:2: expected a JSON object, found an array",
+            good_records: 1,
+        },
+        BadInput {
+            name: "NDJSON string where a number belongs",
+            stdin: "{\"t\":0,\"gx\":1,\"gy\":2,\"gz\":3}\n{\"t\":0.01,\"gx\":\"1.5\",\"gy\":2,\"gz\":3}\n",
+            needle: "<stdin>:2: column \"gx\": not a number: \"1.5\"",
+            good_records: 1,
+        },
+        BadInput {
+            name: "NDJSON null",
+            stdin: "{\"t\":0,\"gx\":1,\"gy\":2,\"gz\":3}\n{\"t\":0.01,\"gx\":1,\"gy\":2,\"gz\":null}\n",
+            needle: "<stdin>:2: column \"gz\": missing value",
+            good_records: 1,
+        },
+    ]
+}
+
+/// Runs every [`bad_inputs`] case through `exe args`: exit 1, the named place on stderr, and
+/// exactly the good records before the fault on stdout (a CSV output also has its header).
+pub fn check_bad_inputs(exe: &str, args: &[&str]) {
+    for case in bad_inputs() {
+        let out = run(exe, args, case.stdin);
+        assert_eq!(out.code, Some(1), "{}: expected exit 1\n{}", case.name, out.show());
+        assert!(out.stderr.contains(case.needle), "{}: stderr lacks {:?}\n{}", case.name, case.needle, out.show());
+        assert!(!out.stderr.contains("panicked"), "{}: panicked\n{}", case.name, out.show());
+        let csv = !case.stdin.trim_start().starts_with('{');
+        let header = usize::from(csv && !out.stdout.is_empty());
+        assert_eq!(out.lines().len(), case.good_records + header, "{}: good records before the fault\n{}", case.name, out.show());
+    }
+}

@@ -151,7 +151,7 @@ fn main() -> ExitCode {
             for i in 0..3 {
                 row.set(g[i], x[i]);
                 if let Some(raw) = raw {
-                    row.set(raw[i], z[i]);
+                    row.copy(raw[i], g[i]);
                 }
             }
             Ok(())

@@ -1,0 +1,49 @@
+//! gyro-kalman run as a program.
+
+use gyrotest::{check_bad_inputs, run};
+
+const EXE: &str = env!("CARGO_BIN_EXE_gyro-kalman");
+
+#[test]
+fn q_zero_gives_the_running_mean_and_keeps_raw() {
+    // Closed form: with Q = 0 and the diffuse prior, the estimate is the mean of the samples so
+    // far (1, then (1+3)/2, then (1+3+2)/3 on gz, with x and y constant).
+    let input = "t,gx,gy,gz,temp\n0,1,5,1,20\n1,1,5,3,20\n2,1,5,2,20\n";
+    let out = run(EXE, &["--r", "1", "--q", "0", "--keep-raw"], input);
+    out.success().stdout_is(
+        // The raw columns are the input's own bytes, not a number written back.
+        "t,gx,gy,gz,temp,gx_raw,gy_raw,gz_raw\n0,1.0,5.0,1.0,20,1,5,1\n1,1.0,5.0,2.0,20,1,5,3\n2,1.0,5.0,2.0,20,1,5,2\n",
+    );
+}
+
+#[test]
+fn a_new_seg_restarts_the_filter() {
+    let input = "t,gx,gy,gz,seg\n0,1,1,1,0\n1,3,3,3,0\n2,10,10,10,1\n3,12,12,12,1\n";
+    let out = run(EXE, &["--bias-stability", "100", "--q", "0"], input);
+    // R = 100^2, so no sample is beyond the gate: only the seg change restarts.
+    out.success().stdout_is("t,gx,gy,gz,seg\n0,1.0,1.0,1.0,0\n1,2.0,2.0,2.0,0\n2,10.0,10.0,10.0,1\n3,11.0,11.0,11.0,1\n");
+    let out = run(EXE, &["--bias-stability", "100", "--q", "0", "--ignore-seg"], input);
+    out.success();
+    // Without restarts, the third estimate is the mean of 1, 3 and 10 (to the rounding of the
+    // recursive update, a few ulps).
+    let gx: f64 = out.lines()[3].split(',').nth(1).unwrap().parse().unwrap();
+    assert!((gx - 14.0 / 3.0).abs() < 1e-12, "{gx}");
+}
+
+#[test]
+fn per_axis_r_is_accepted_and_checked() {
+    run(EXE, &["--r", "1,2,3"], "t,gx,gy,gz\n0,1,2,3\n").success();
+    run(EXE, &["--r", "1,2"], "").fails(2, "expected one value or three");
+    run(EXE, &["--r=-1"], "").fails(2, "not negative");
+    run(EXE, &[], "").fails(2, "give --r VARIANCE or --bias-stability SIGMA");
+}
+
+#[test]
+fn a_bad_seg_names_line_and_column() {
+    run(EXE, &["--r", "1"], "t,gx,gy,gz,seg\n0,1,2,3,0\n1,1,2,3,1.5\n").fails(1, "<stdin>:3: column \"seg\": not a plateau id");
+}
+
+#[test]
+fn bad_inputs_stop_with_line_and_column() {
+    check_bad_inputs(EXE, &["--r", "0.01"]);
+}
