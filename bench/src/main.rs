@@ -21,6 +21,8 @@ struct Measured {
 }
 
 /// Runs `exe args < input > /dev/null` and measures wall time and peak RSS of that child alone.
+// The child is reaped by wait4 below (which also yields its rusage), not by Child::wait.
+#[allow(clippy::zombie_processes)]
 fn measure(exe: &Path, args: &[&str], input: &Path) -> Measured {
     let stdin = File::open(input).expect("open the generated input");
     let start = Instant::now();
@@ -38,8 +40,15 @@ fn measure(exe: &Path, args: &[&str], input: &Path) -> Measured {
     let r = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
     let seconds = start.elapsed().as_secs_f64();
     assert_eq!(r, pid, "wait4 failed");
-    assert!(libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0, "{} {args:?} failed", exe.display());
-    Measured { seconds, max_rss_kib: usage.ru_maxrss }
+    assert!(
+        libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0,
+        "{} {args:?} failed",
+        exe.display()
+    );
+    Measured {
+        seconds,
+        max_rss_kib: usage.ru_maxrss,
+    }
 }
 
 /// A recording like a capture's: t, three gyro, accelerometer and magnetometer axes (10 columns),
@@ -51,7 +60,18 @@ fn generate(path: &Path, rows: usize) {
     for i in 0..rows {
         let t = 1_765_630_000.0 + i as f64 * 0.001;
         let s = (i as f64 * 0.0007).sin();
-        let vals = [t, -22.0 + 0.3 * s, 100.0 - 0.2 * s, -44.0 + 0.5 * s, 0.01 * s, -0.02, 0.998, 21.5, 3.25 * s, -40.125];
+        let vals = [
+            t,
+            -22.0 + 0.3 * s,
+            100.0 - 0.2 * s,
+            -44.0 + 0.5 * s,
+            0.01 * s,
+            -0.02,
+            0.998,
+            21.5,
+            3.25 * s,
+            -40.125,
+        ];
         buf.line(&vals);
         w.write_all(buf.as_bytes()).unwrap();
     }
@@ -83,11 +103,15 @@ mod ryu_like {
 fn main() {
     let mut args = std::env::args().skip(1);
     let bin_dir = PathBuf::from(args.next().expect("usage: gyrocal-bench BIN_DIR [ROWS...]"));
-    let mut sizes: Vec<usize> = args.map(|a| a.parse().expect("ROWS is a whole number")).collect();
+    let mut sizes: Vec<usize> = args
+        .map(|a| a.parse().expect("ROWS is a whole number"))
+        .collect();
     if sizes.is_empty() {
         sizes = vec![1_000_000, 4_000_000];
     }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("bench/ is inside the repository");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("bench/ is inside the repository");
     let cal = root.join("testdata/cal/paper-eq2.json");
     let cal = cal.to_str().expect("a UTF-8 path");
     let tmp = std::env::temp_dir().join(format!("gyrocal-bench-{}", std::process::id()));
@@ -97,10 +121,16 @@ fn main() {
         ("csv-passthrough", vec![]),
         ("gyro-apply", vec!["--cal", cal]),
         ("gyro-kalman", vec!["--r", "0.0004", "--keep-raw"]),
-        ("gyro-attitude", vec!["--init", "0,0,0", "--method", "exact"]),
+        (
+            "gyro-attitude",
+            vec!["--init", "0,0,0", "--method", "exact"],
+        ),
     ];
 
-    println!("{:>9}  {:<16} {:>9} {:>12} {:>9} {:>10}", "rows", "program", "seconds", "rows/s", "ratio", "peak MiB");
+    println!(
+        "{:>9}  {:<16} {:>9} {:>12} {:>9} {:>10}",
+        "rows", "program", "seconds", "rows/s", "ratio", "peak MiB"
+    );
     for &rows in &sizes {
         let input = tmp.join(format!("bench-{rows}.csv"));
         generate(&input, rows);

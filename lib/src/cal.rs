@@ -59,7 +59,11 @@ pub struct AccelModel {
 impl AccelModel {
     pub fn new(matrix: Matrix3<f64>, bias: Vector3<f64>, place: &str) -> Result<Self> {
         check_matrix(&matrix, place, "accel.matrix")?;
-        Ok(AccelModel { lu: matrix.lu(), matrix, bias })
+        Ok(AccelModel {
+            lu: matrix.lu(),
+            matrix,
+            bias,
+        })
     }
 
     /// Corrected specific force in g.
@@ -72,19 +76,29 @@ fn solve(lu: &LU<f64, U3, U3>, b: &Vector3<f64>) -> [f64; 3] {
     // The matrix passed `check_matrix`, so the factorisation is regular and the solve succeeds;
     // NaN is returned rather than a panic should that ever not hold.
     let mut x = *b;
-    if lu.solve_mut(&mut x) { [x.x, x.y, x.z] } else { [f64::NAN; 3] }
+    if lu.solve_mut(&mut x) {
+        [x.x, x.y, x.z]
+    } else {
+        [f64::NAN; 3]
+    }
 }
 
 fn check_matrix(m: &Matrix3<f64>, place: &str, key: &str) -> Result<()> {
     if m.iter().any(|v| !v.is_finite()) {
-        return Err(Error::usage(place, format!("{key}: has a non-finite element")));
+        return Err(Error::usage(
+            place,
+            format!("{key}: has a non-finite element"),
+        ));
     }
     let sv = m.singular_values();
     let (max, min) = (sv.max(), sv.min());
     if max == 0.0 || min / max < MIN_RCOND {
         return Err(Error::usage(
             place,
-            format!("{key}: singular (reciprocal condition number {:.3e}, needs at least {MIN_RCOND:e})", if max == 0.0 { 0.0 } else { min / max }),
+            format!(
+                "{key}: singular (reciprocal condition number {:.3e}, needs at least {MIN_RCOND:e})",
+                if max == 0.0 { 0.0 } else { min / max }
+            ),
         ));
     }
     Ok(())
@@ -92,7 +106,12 @@ fn check_matrix(m: &Matrix3<f64>, place: &str, key: &str) -> Result<()> {
 
 impl Calibration {
     /// A calibration from its parts, validated.
-    pub fn new(matrix: Matrix3<f64>, bias: Vector3<f64>, input_unit: &str, place: &str) -> Result<Self> {
+    pub fn new(
+        matrix: Matrix3<f64>,
+        bias: Vector3<f64>,
+        input_unit: &str,
+        place: &str,
+    ) -> Result<Self> {
         check_matrix(&matrix, place, "matrix")?;
         if bias.iter().any(|v| !v.is_finite()) {
             return Err(Error::usage(place, "bias: has a non-finite element"));
@@ -114,7 +133,8 @@ impl Calibration {
     /// was named on the command line.
     pub fn load(path: &std::path::Path) -> Result<Self> {
         let place = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
         Self::from_json_str(&text, &place)
     }
 
@@ -127,7 +147,10 @@ impl Calibration {
         };
         let kind = take_str(&mut obj, "kind", place)?;
         if kind != KIND {
-            return Err(Error::usage(place, format!("kind: unknown calibration kind {kind:?} (this version reads {KIND:?})")));
+            return Err(Error::usage(
+                place,
+                format!("kind: unknown calibration kind {kind:?} (this version reads {KIND:?})"),
+            ));
         }
         let matrix = take_matrix(&mut obj, "matrix", place)?;
         let bias = take_vector(&mut obj, "bias", place)?;
@@ -136,27 +159,38 @@ impl Calibration {
         if output_unit != OUTPUT_UNIT {
             return Err(Error::usage(
                 place,
-                format!("output_unit: {output_unit:?} does not match the toolkit's corrected unit {OUTPUT_UNIT:?}"),
+                format!(
+                    "output_unit: {output_unit:?} does not match the toolkit's corrected unit {OUTPUT_UNIT:?}"
+                ),
             ));
         }
         let mut cal = Calibration::new(matrix, bias, &input_unit, place)?;
         if let Some(v) = obj.shift_remove("accel") {
             let Value::Object(mut a) = v else {
-                return Err(Error::usage(place, "accel: expected an object with \"matrix\" and \"bias\""));
+                return Err(Error::usage(
+                    place,
+                    "accel: expected an object with \"matrix\" and \"bias\"",
+                ));
             };
             let m = take_matrix(&mut a, "matrix", place).map_err(|e| prefix(e, "accel."))?;
             let b = take_vector(&mut a, "bias", place).map_err(|e| prefix(e, "accel."))?;
             if let Some(unit) = a.get("unit").and_then(Value::as_str)
                 && unit != "g"
             {
-                return Err(Error::usage(place, format!("accel.unit: {unit:?}, but specific force is in g")));
+                return Err(Error::usage(
+                    place,
+                    format!("accel.unit: {unit:?}, but specific force is in g"),
+                ));
             }
             cal.accel = Some(AccelModel::new(m, b, place)?);
         }
         if obj.contains_key("g_sensitivity") {
             let g = take_matrix(&mut obj, "g_sensitivity", place)?;
             if g.iter().any(|v| !v.is_finite()) {
-                return Err(Error::usage(place, "g_sensitivity: has a non-finite element"));
+                return Err(Error::usage(
+                    place,
+                    "g_sensitivity: has a non-finite element",
+                ));
             }
             cal.g_sensitivity = Some(g);
         }
@@ -177,16 +211,26 @@ impl Calibration {
     /// The file's JSON, with the extra keys after the fixed ones.
     pub fn to_json(&self) -> Value {
         let rows = |m: &Matrix3<f64>| -> Value {
-            Value::Array((0..3).map(|r| json!([m[(r, 0)], m[(r, 1)], m[(r, 2)]])).collect())
+            Value::Array(
+                (0..3)
+                    .map(|r| json!([m[(r, 0)], m[(r, 1)], m[(r, 2)]]))
+                    .collect(),
+            )
         };
         let mut obj = Map::new();
         obj.insert("kind".into(), json!(KIND));
         obj.insert("matrix".into(), rows(&self.matrix));
-        obj.insert("bias".into(), json!([self.bias.x, self.bias.y, self.bias.z]));
+        obj.insert(
+            "bias".into(),
+            json!([self.bias.x, self.bias.y, self.bias.z]),
+        );
         obj.insert("input_unit".into(), json!(self.input_unit));
         obj.insert("output_unit".into(), json!(self.output_unit));
         if let Some(a) = &self.accel {
-            obj.insert("accel".into(), json!({"matrix": rows(&a.matrix), "bias": [a.bias.x, a.bias.y, a.bias.z]}));
+            obj.insert(
+                "accel".into(),
+                json!({"matrix": rows(&a.matrix), "bias": [a.bias.x, a.bias.y, a.bias.z]}),
+            );
         }
         if let Some(g) = &self.g_sensitivity {
             obj.insert("g_sensitivity".into(), rows(g));
@@ -210,7 +254,13 @@ fn check_input_unit(unit: &str, place: &str) -> Result<()> {
     if INPUT_UNITS.contains(&unit) {
         Ok(())
     } else {
-        Err(Error::usage(place, format!("input_unit: unknown unit {unit:?} (known: {})", INPUT_UNITS.join(", "))))
+        Err(Error::usage(
+            place,
+            format!(
+                "input_unit: unknown unit {unit:?} (known: {})",
+                INPUT_UNITS.join(", ")
+            ),
+        ))
     }
 }
 
@@ -222,7 +272,10 @@ fn prefix(e: Error, p: &str) -> Error {
 fn take_str(obj: &mut Map<String, Value>, key: &str, place: &str) -> Result<String> {
     match obj.shift_remove(key) {
         Some(Value::String(s)) => Ok(s),
-        Some(other) => Err(Error::usage(place, format!("{key}: expected a string, found {other}"))),
+        Some(other) => Err(Error::usage(
+            place,
+            format!("{key}: expected a string, found {other}"),
+        )),
         None => Err(Error::usage(place, format!("{key}: missing"))),
     }
 }
@@ -230,25 +283,40 @@ fn take_str(obj: &mut Map<String, Value>, key: &str, place: &str) -> Result<Stri
 fn number(v: &Value, key: &str, place: &str) -> Result<f64> {
     match v.as_f64() {
         Some(x) if x.is_finite() => Ok(x),
-        _ => Err(Error::usage(place, format!("{key}: expected a finite number, found {v}"))),
+        _ => Err(Error::usage(
+            place,
+            format!("{key}: expected a finite number, found {v}"),
+        )),
     }
 }
 
 fn take_vector(obj: &mut Map<String, Value>, key: &str, place: &str) -> Result<Vector3<f64>> {
-    let v = obj.shift_remove(key).ok_or_else(|| Error::usage(place, format!("{key}: missing")))?;
+    let v = obj
+        .shift_remove(key)
+        .ok_or_else(|| Error::usage(place, format!("{key}: missing")))?;
     match v.as_array() {
         Some(a) if a.len() == 3 => Ok(Vector3::new(
             number(&a[0], key, place)?,
             number(&a[1], key, place)?,
             number(&a[2], key, place)?,
         )),
-        _ => Err(Error::usage(place, format!("{key}: expected an array of 3 numbers, found {v}"))),
+        _ => Err(Error::usage(
+            place,
+            format!("{key}: expected an array of 3 numbers, found {v}"),
+        )),
     }
 }
 
 fn take_matrix(obj: &mut Map<String, Value>, key: &str, place: &str) -> Result<Matrix3<f64>> {
-    let v = obj.shift_remove(key).ok_or_else(|| Error::usage(place, format!("{key}: missing")))?;
-    let shape = || Error::usage(place, format!("{key}: expected 3 rows of 3 numbers, found {v}"));
+    let v = obj
+        .shift_remove(key)
+        .ok_or_else(|| Error::usage(place, format!("{key}: missing")))?;
+    let shape = || {
+        Error::usage(
+            place,
+            format!("{key}: expected 3 rows of 3 numbers, found {v}"),
+        )
+    };
     let rows = v.as_array().filter(|r| r.len() == 3).ok_or_else(shape)?;
     let mut m = Matrix3::zeros();
     for (r, row) in rows.iter().enumerate() {
@@ -277,9 +345,12 @@ mod tests {
         // corrected: the body rate must come back to rounding level (a 3x3 solve of a
         // well-conditioned matrix loses a few ulps; 1e-12 relative is far above that).
         let m = [[0.9, 0.01, -0.02], [0.005, 1.1, 0.03], [-0.01, 0.02, 1.05]];
-        let cal = Calibration::from_json_str(&file(&serde_json::to_string(&m).unwrap(), ""), "t").unwrap();
+        let cal = Calibration::from_json_str(&file(&serde_json::to_string(&m).unwrap(), ""), "t")
+            .unwrap();
         let wb = [12.5, -40.0, 99.0];
-        let wg: Vec<f64> = (0..3).map(|r| m[r][0] * wb[0] + m[r][1] * wb[1] + m[r][2] * wb[2] + [1.0, 2.0, 3.0][r]).collect();
+        let wg: Vec<f64> = (0..3)
+            .map(|r| m[r][0] * wb[0] + m[r][1] * wb[1] + m[r][2] * wb[2] + [1.0, 2.0, 3.0][r])
+            .collect();
         let got = cal.correct_gyro([wg[0], wg[1], wg[2]], None);
         for i in 0..3 {
             assert_relative_eq!(got[i], wb[i], max_relative = 1e-12);
@@ -288,23 +359,53 @@ mod tests {
 
     #[test]
     fn g_sensitivity_is_subtracted_before_the_solve() {
-        let text = file("[[1,0,0],[0,1,0],[0,0,1]]", r#","g_sensitivity":[[0.5,0,0],[0,0,0],[0,0,2]]"#);
+        let text = file(
+            "[[1,0,0],[0,1,0],[0,0,1]]",
+            r#","g_sensitivity":[[0.5,0,0],[0,0,0],[0,0,2]]"#,
+        );
         let cal = Calibration::from_json_str(&text, "t").unwrap();
         // w_b = w_g - w_0 - G a with M = I: x: 10-1-0.5*2, y: 10-2, z: 10-3-2*(-1).
-        assert_eq!(cal.correct_gyro([10.0; 3], Some([2.0, 0.0, -1.0])), [8.0, 8.0, 9.0]);
+        assert_eq!(
+            cal.correct_gyro([10.0; 3], Some([2.0, 0.0, -1.0])),
+            [8.0, 8.0, 9.0]
+        );
     }
 
     #[test]
     fn rejects_bad_files_with_a_usage_error() {
         let cases = [
-            (r#"{"kind":"other.v9"}"#.to_string(), "kind: unknown calibration kind"),
-            (file("[[1,0,0],[0,1,0]]", ""), "matrix: expected 3 rows of 3 numbers"),
-            (file("[[1,0,0],[0,1,0],[0,1]]", ""), "matrix: expected 3 rows of 3 numbers"),
+            (
+                r#"{"kind":"other.v9"}"#.to_string(),
+                "kind: unknown calibration kind",
+            ),
+            (
+                file("[[1,0,0],[0,1,0]]", ""),
+                "matrix: expected 3 rows of 3 numbers",
+            ),
+            (
+                file("[[1,0,0],[0,1,0],[0,1]]", ""),
+                "matrix: expected 3 rows of 3 numbers",
+            ),
             (file("[[1,2,3],[2,4,6],[0,0,1]]", ""), "matrix: singular"),
-            (file("[[1,0,0],[0,1,0],[0,0,\"x\"]]", ""), "matrix[2][2]: expected a finite number"),
-            (file("[[1,0,0],[0,1,0],[0,0,1]]", "").replace("\"deg/s\"", "\"rad/s\""), "output_unit"),
-            (file("[[1,0,0],[0,1,0],[0,0,1]]", "").replace("\"counts\"", "\"furlongs\""), "input_unit: unknown unit"),
-            (file("[[1,0,0],[0,1,0],[0,0,1]]", r#","accel":{"matrix":[[1,0,0],[0,1,0],[0,0,0]],"bias":[0,0,0]}"#), "accel.matrix: singular"),
+            (
+                file("[[1,0,0],[0,1,0],[0,0,\"x\"]]", ""),
+                "matrix[2][2]: expected a finite number",
+            ),
+            (
+                file("[[1,0,0],[0,1,0],[0,0,1]]", "").replace("\"deg/s\"", "\"rad/s\""),
+                "output_unit",
+            ),
+            (
+                file("[[1,0,0],[0,1,0],[0,0,1]]", "").replace("\"counts\"", "\"furlongs\""),
+                "input_unit: unknown unit",
+            ),
+            (
+                file(
+                    "[[1,0,0],[0,1,0],[0,0,1]]",
+                    r#","accel":{"matrix":[[1,0,0],[0,1,0],[0,0,0]],"bias":[0,0,0]}"#,
+                ),
+                "accel.matrix: singular",
+            ),
             ("{\"kind\":".to_string(), "not valid JSON"),
             ("[1,2]".to_string(), "expected a JSON object"),
         ];
@@ -318,7 +419,10 @@ mod tests {
 
     #[test]
     fn extra_keys_survive_a_rewrite_in_order() {
-        let text = file("[[1,0,0],[0,1,0],[0,0,1]]", r#","stderr":{"matrix":[[0.1]]},"fit_rms":0.002"#);
+        let text = file(
+            "[[1,0,0],[0,1,0],[0,0,1]]",
+            r#","stderr":{"matrix":[[0.1]]},"fit_rms":0.002"#,
+        );
         let cal = Calibration::from_json_str(&text, "t").unwrap();
         let again = Calibration::from_json_str(&cal.to_json_string(), "t").unwrap();
         let keys: Vec<_> = again.extra.keys().cloned().collect();

@@ -31,23 +31,43 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 impl Error {
     /// Bad data at `place` (a file and line, a device).
     pub fn data(place: impl Into<String>, what: impl Into<String>) -> Self {
-        Error { kind: Kind::Data, place: Some(place.into()), what: what.into(), io: None }
+        Error {
+            kind: Kind::Data,
+            place: Some(place.into()),
+            what: what.into(),
+            io: None,
+        }
     }
 
     /// Bad usage; `place` is usually the flag or the file named on the command line.
     pub fn usage(place: impl Into<String>, what: impl Into<String>) -> Self {
-        Error { kind: Kind::Usage, place: Some(place.into()), what: what.into(), io: None }
+        Error {
+            kind: Kind::Usage,
+            place: Some(place.into()),
+            what: what.into(),
+            io: None,
+        }
     }
 
     /// Bad usage that has no natural place (two flags that exclude each other, say).
     pub fn usage_msg(what: impl Into<String>) -> Self {
-        Error { kind: Kind::Usage, place: None, what: what.into(), io: None }
+        Error {
+            kind: Kind::Usage,
+            place: None,
+            what: what.into(),
+            io: None,
+        }
     }
 
     /// An I/O failure while reading or writing `place`. Counts as a data/device error (exit 1),
     /// except a broken pipe on output, which [`crate::cli::run`] turns into a quiet exit 0.
     pub fn io(place: impl Into<String>, source: io::Error) -> Self {
-        Error { kind: Kind::Data, place: Some(place.into()), what: source.to_string(), io: Some(source) }
+        Error {
+            kind: Kind::Data,
+            place: Some(place.into()),
+            what: source.to_string(),
+            io: Some(source),
+        }
     }
 
     /// The same error, re-classified as a usage error (a file named by a flag was bad).
@@ -72,7 +92,9 @@ impl Error {
 
     /// True when the reader of our output went away (`head`, a closed pipe).
     pub fn is_broken_pipe(&self) -> bool {
-        self.io.as_ref().is_some_and(|e| e.kind() == io::ErrorKind::BrokenPipe)
+        self.io
+            .as_ref()
+            .is_some_and(|e| e.kind() == io::ErrorKind::BrokenPipe)
     }
 
     /// The exit code of contract section 7.
@@ -98,7 +120,9 @@ impl fmt::Display for Error {
 
 impl std::error::Error for Error {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        self.io.as_ref().map(|e| e as &(dyn std::error::Error + 'static))
+        self.io
+            .as_ref()
+            .map(|e| e as &(dyn std::error::Error + 'static))
     }
 }
 
@@ -119,6 +143,9 @@ mod tests {
     #[test]
     fn message_is_place_then_what() {
         let e = Error::data("<stdin>:12", "column \"gy\": not a number: \"1.2.3\"");
-        assert_eq!(e.to_string(), "<stdin>:12: column \"gy\": not a number: \"1.2.3\"");
+        assert_eq!(
+            e.to_string(),
+            "<stdin>:12: column \"gy\": not a number: \"1.2.3\""
+        );
     }
 }

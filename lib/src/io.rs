@@ -32,6 +32,8 @@ use std::fs::File;
 use std::io::{self, BufRead, BufReader, BufWriter, IsTerminal, Read, Write};
 use std::path::Path;
 use std::rc::Rc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, mpsc};
 
 use serde_json::{Map, Number, Value};
 
@@ -55,7 +57,10 @@ pub struct StreamOptions {
 
 impl From<&crate::cli::IoArgs> for StreamOptions {
     fn from(a: &crate::cli::IoArgs) -> Self {
-        StreamOptions { output: a.output, skip_bad: a.skip_bad }
+        StreamOptions {
+            output: a.output,
+            skip_bad: a.skip_bad,
+        }
     }
 }
 
@@ -77,18 +82,23 @@ pub struct Col(usize);
 // ---------------------------------------------------------------------------------------------
 // Output side
 
-/// Where records go. Shared (through `Rc<RefCell<_>>`) with the input adapter below, which
-/// flushes it before every read that may block.
+/// Where records go.
 enum Sink {
-    Csv(csv::Writer<Box<dyn Write>>),
-    Ndjson(BufWriter<Box<dyn Write>>),
+    Csv(CsvOut),
+    Ndjson(BufWriter<Box<dyn Write + Send>>),
 }
 
+const BLOCK: usize = 64 * 1024;
+
 impl Sink {
-    fn new(format: Format, out: Box<dyn Write>) -> Self {
-        const BLOCK: usize = 64 * 1024;
+    fn new(format: Format, out: Box<dyn Write + Send>) -> Self {
         match format {
-            Format::Csv => Sink::Csv(csv::WriterBuilder::new().buffer_capacity(BLOCK).from_writer(out)),
+            Format::Csv => Sink::Csv(CsvOut {
+                out,
+                buf: Vec::with_capacity(2 * BLOCK),
+                fields: 0,
+                last_empty: false,
+            }),
             Format::Ndjson => Sink::Ndjson(BufWriter::with_capacity(BLOCK, out)),
         }
     }
@@ -101,10 +111,79 @@ impl Sink {
     }
 }
 
-fn csv_to_io(e: csv::Error) -> io::Error {
-    match e.into_kind() {
-        csv::ErrorKind::Io(e) => e,
-        other => io::Error::other(format!("{other:?}")),
+/// CSV output, written the way the csv crate writes with its default `QuoteStyle::Necessary`:
+/// a field is quoted (inner quotes doubled) only when it holds a comma, a quote or a line end,
+/// and a record made of one empty field is written as `""` so that it is not read back as a
+/// blank line. Doing it here rather than through `csv::Writer` lets numbers, which never need
+/// quotes, go straight into the buffer: the csv writer's per-field state machine was the
+/// largest cost of the writing thread. The reading side is the csv crate's, and a test reads
+/// this output back with it.
+struct CsvOut {
+    out: Box<dyn Write + Send>,
+    buf: Vec<u8>,
+    fields: usize,
+    last_empty: bool,
+}
+
+impl CsvOut {
+    fn sep(&mut self) {
+        if self.fields > 0 {
+            self.buf.push(b',');
+        }
+        self.fields += 1;
+    }
+
+    /// A field that may need quoting.
+    fn field(&mut self, f: &[u8]) {
+        self.sep();
+        self.last_empty = f.is_empty();
+        if f.iter().any(|&b| matches!(b, b',' | b'"' | b'\n' | b'\r')) {
+            self.buf.push(b'"');
+            for &b in f {
+                if b == b'"' {
+                    self.buf.push(b'"');
+                }
+                self.buf.push(b);
+            }
+            self.buf.push(b'"');
+        } else {
+            self.buf.extend_from_slice(f);
+        }
+    }
+
+    /// A field known to need no quoting (a formatted number).
+    fn plain(&mut self, f: &[u8]) {
+        self.sep();
+        self.last_empty = f.is_empty();
+        self.buf.extend_from_slice(f);
+    }
+
+    fn end_record(&mut self) -> io::Result<()> {
+        if self.fields == 1 && self.last_empty {
+            self.buf.extend_from_slice(b"\"\"");
+        }
+        self.buf.push(b'\n');
+        self.fields = 0;
+        if self.buf.len() >= BLOCK {
+            self.out.write_all(&self.buf)?;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        if !self.buf.is_empty() {
+            self.out.write_all(&self.buf)?;
+            self.buf.clear();
+        }
+        self.out.flush()
+    }
+
+    fn record<'a>(&mut self, fields: impl IntoIterator<Item = &'a [u8]>) -> io::Result<()> {
+        for f in fields {
+            self.field(f);
+        }
+        self.end_record()
     }
 }
 
@@ -119,7 +198,9 @@ pub struct RecordWriter {
 
 impl std::fmt::Debug for RecordWriter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("RecordWriter").field("columns", &self.columns).finish()
+        f.debug_struct("RecordWriter")
+            .field("columns", &self.columns)
+            .finish()
     }
 }
 
@@ -141,7 +222,12 @@ impl RecordWriter {
     }
 
     /// A writer on any byte sink.
-    pub fn new(format: Format, columns: &[&str], out: Box<dyn Write>, flush_each: bool) -> Result<Self> {
+    pub fn new(
+        format: Format,
+        columns: &[&str],
+        out: Box<dyn Write + Send>,
+        flush_each: bool,
+    ) -> Result<Self> {
         let mut w = RecordWriter {
             sink: Sink::new(format, out),
             columns: columns.iter().map(|s| s.to_string()).collect(),
@@ -150,7 +236,8 @@ impl RecordWriter {
             json: Map::new(),
         };
         if let Sink::Csv(c) = &mut w.sink {
-            c.write_record(columns).map_err(|e| Error::io("<stdout>", csv_to_io(e)))?;
+            c.record(columns.iter().map(|c| c.as_bytes()))
+                .map_err(|e| Error::io("<stdout>", e))?;
         }
         Ok(w)
     }
@@ -160,20 +247,17 @@ impl RecordWriter {
         debug_assert_eq!(cells.len(), self.columns.len());
         let r = match &mut self.sink {
             Sink::Csv(c) => {
-                let mut r = Ok(());
                 for cell in cells {
-                    let bytes: Cow<'_, [u8]> = match *cell {
-                        Cell::Num(v) if v.is_finite() => Cow::Owned(self.num.format_finite(v).as_bytes().to_vec()),
-                        Cell::Int(i) => Cow::Owned(i.to_string().into_bytes()),
-                        Cell::Text(s) => Cow::Borrowed(s.as_bytes()),
-                        Cell::Num(_) | Cell::Missing => Cow::Borrowed(&b""[..]),
-                    };
-                    if let Err(e) = c.write_field(&bytes) {
-                        r = Err(csv_to_io(e));
-                        break;
+                    match *cell {
+                        Cell::Num(v) if v.is_finite() => {
+                            c.plain(self.num.format_finite(v).as_bytes())
+                        }
+                        Cell::Int(i) => c.plain(i.to_string().as_bytes()),
+                        Cell::Text(s) => c.field(s.as_bytes()),
+                        Cell::Num(_) | Cell::Missing => c.plain(b""),
                     }
                 }
-                r.and_then(|()| c.write_record(None::<&[u8]>).map_err(csv_to_io))
+                c.end_record()
             }
             Sink::Ndjson(w) => {
                 self.json.clear();
@@ -207,23 +291,22 @@ impl RecordWriter {
 // ---------------------------------------------------------------------------------------------
 // Input side
 
-/// Reads from the input, but first flushes the output whenever the reader has consumed what it
-/// had and is about to ask for more: that read may wait on a live producer, and the records
-/// already processed must not wait with it. A flush failure (the consumer went away, the disk is
-/// full) is kept and reported as an output error; the read then reports end of input.
+/// Reads from the input, but first hands the records processed so far to the writer thread,
+/// with the order to flush them, whenever the reader has consumed what it had and is about to
+/// ask for more: that read may wait on a live producer, and those records must not wait with
+/// it. Reading a file, this happens once per 64 KiB block; reading a live capture, at every
+/// record.
 struct FlushBeforeRead {
     inner: Box<dyn Read>,
-    sink: Rc<RefCell<Sink>>,
-    failure: Rc<RefCell<Option<io::Error>>>,
+    batcher: Rc<RefCell<Option<Batcher>>>,
 }
 
 impl Read for FlushBeforeRead {
     fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
-        if let Ok(mut sink) = self.sink.try_borrow_mut()
-            && let Err(e) = sink.flush()
+        if let Ok(mut b) = self.batcher.try_borrow_mut()
+            && let Some(b) = b.as_mut()
         {
-            *self.failure.borrow_mut() = Some(e);
-            return Ok(0);
+            b.send(true);
         }
         self.inner.read(buf)
     }
@@ -233,14 +316,240 @@ impl Read for FlushBeforeRead {
 type Source = io::Chain<io::Cursor<Vec<u8>>, FlushBeforeRead>;
 
 enum Reader {
-    Csv { rdr: csv::Reader<Source>, rec: csv::ByteRecord, line_offset: u64 },
-    Ndjson { rdr: BufReader<Source>, buf: String, line: u64, pending: Option<Map<String, Value>> },
+    Csv {
+        rdr: csv::Reader<Source>,
+        line_offset: u64,
+    },
+    Ndjson {
+        rdr: BufReader<Source>,
+        buf: String,
+        line: u64,
+        pending: Option<Map<String, Value>>,
+    },
 }
 
-/// A record as the program sees it.
-enum Data {
-    Csv,
-    Json(Map<String, Value>),
+// ---------------------------------------------------------------------------------------------
+// The writer thread
+//
+// Parsing the input and running the program's step happen on the caller's thread; formatting
+// numbers and writing the output happen on a second one. Records travel in batches that go
+// back and forth between the two, so no record is allocated twice.
+
+/// One processed record on its way to the writer.
+struct RowBuf {
+    csv: csv::ByteRecord,
+    json: Option<Map<String, Value>>,
+    line: u64,
+    slots: Vec<Slot>,
+}
+
+struct Batch {
+    rows: Vec<RowBuf>,
+    len: usize,
+    flush: bool,
+}
+
+const BATCH_ROWS: usize = 512;
+
+/// The reading side's end of the pipe to the writer thread.
+struct Batcher {
+    batch: Batch,
+    n_cols: usize,
+    tx: mpsc::SyncSender<Batch>,
+    recycled: mpsc::Receiver<Batch>,
+    failed: Arc<AtomicBool>,
+}
+
+impl Batcher {
+    fn new_batch(&self) -> Batch {
+        self.recycled.try_recv().unwrap_or_else(|_| Batch {
+            rows: Vec::with_capacity(BATCH_ROWS),
+            len: 0,
+            flush: false,
+        })
+    }
+
+    /// Moves the record and its slots into the batch (swapping in recycled buffers).
+    fn push(
+        &mut self,
+        rec: &mut csv::ByteRecord,
+        json: Option<Map<String, Value>>,
+        line: u64,
+        slots: &mut Vec<Slot>,
+    ) {
+        let n_cols = self.n_cols;
+        let b = &mut self.batch;
+        if b.len == b.rows.len() {
+            b.rows.push(RowBuf {
+                csv: csv::ByteRecord::new(),
+                json: None,
+                line: 0,
+                slots: vec![Slot::Keep; n_cols],
+            });
+        }
+        let r = &mut b.rows[b.len];
+        std::mem::swap(&mut r.csv, rec);
+        std::mem::swap(&mut r.slots, slots);
+        r.json = json;
+        r.line = line;
+        b.len += 1;
+        if b.len == BATCH_ROWS {
+            self.send(false);
+        }
+    }
+
+    /// Sends the pending records (and, with `flush`, the order to flush). A writer that has
+    /// stopped is noticed through `failed`.
+    fn send(&mut self, flush: bool) {
+        if self.batch.len == 0 && !flush {
+            return;
+        }
+        let mut next = self.new_batch();
+        next.len = 0;
+        next.flush = false;
+        let mut full = std::mem::replace(&mut self.batch, next);
+        full.flush = flush;
+        if self.tx.send(full).is_err() {
+            self.failed.store(true, Ordering::Relaxed);
+        }
+    }
+}
+
+/// The writing side: owns the sink and turns processed records into output bytes.
+struct RowWriter {
+    sink: Sink,
+    place: String,
+    columns: Vec<String>,
+    n_input: usize,
+    num: zmij::Buffer,
+}
+
+impl RowWriter {
+    fn run(
+        mut self,
+        rx: mpsc::Receiver<Batch>,
+        recycle: mpsc::SyncSender<Batch>,
+        failed: Arc<AtomicBool>,
+    ) -> Result<()> {
+        if let Sink::Csv(w) = &mut self.sink {
+            w.record(self.columns.iter().map(|c| c.as_bytes()))
+                .map_err(|e| Error::io("<stdout>", e))?;
+        }
+        let mut result = Ok(());
+        for mut batch in rx {
+            if result.is_ok() {
+                for row in &mut batch.rows[..batch.len] {
+                    if let Err(e) = self.write_row(row) {
+                        result = Err(e);
+                        failed.store(true, Ordering::Relaxed);
+                        break;
+                    }
+                }
+                if result.is_ok() && batch.flush {
+                    result = self.sink.flush().map_err(|e| Error::io("<stdout>", e));
+                }
+            }
+            // After a failure the batches are still taken (and dropped), so the reading side
+            // never waits on a full channel.
+            batch.len = 0;
+            let _ = recycle.try_send(batch);
+        }
+        result?;
+        self.sink.flush().map_err(|e| Error::io("<stdout>", e))
+    }
+
+    fn write_row(&mut self, row: &mut RowBuf) -> Result<()> {
+        let line = row.line;
+        let rec = &row.csv;
+        let slots = &mut row.slots;
+        let res = match (&mut self.sink, row.json.take()) {
+            (Sink::Csv(w), None) => {
+                // The hot path: CSV in, CSV out.
+                for (i, slot) in slots.iter_mut().enumerate() {
+                    match std::mem::replace(slot, Slot::Keep) {
+                        Slot::Num(v) if v.is_finite() => {
+                            w.plain(self.num.format_finite(v).as_bytes())
+                        }
+                        Slot::Num(_) => w.plain(b""),
+                        Slot::Keep => w.field(rec.get(i).unwrap_or(b"")),
+                        Slot::Copy(j) => w.field(rec.get(j).unwrap_or(b"")),
+                    }
+                }
+                w.end_record()
+            }
+            (Sink::Ndjson(w), Some(mut m)) => {
+                // Value for value: the parsed object, with the program's columns replaced or
+                // appended (insertion keeps the place of an existing key). Copies read the
+                // input's values, so all are taken before anything is replaced.
+                let updates: Vec<(usize, Value)> = slots
+                    .iter_mut()
+                    .enumerate()
+                    .filter_map(|(i, slot)| match std::mem::replace(slot, Slot::Keep) {
+                        Slot::Keep => None,
+                        Slot::Num(v) => {
+                            Some((i, Number::from_f64(v).map_or(Value::Null, Value::Number)))
+                        }
+                        Slot::Copy(j) => {
+                            Some((i, m.get(&self.columns[j]).cloned().unwrap_or(Value::Null)))
+                        }
+                    })
+                    .collect();
+                for (i, v) in updates {
+                    m.insert(self.columns[i].clone(), v);
+                }
+                serde_json::to_writer(&mut *w, &m)
+                    .map_err(io::Error::from)
+                    .and_then(|()| w.write_all(b"\n"))
+            }
+            (Sink::Ndjson(w), None) => {
+                let mut m = Map::new();
+                for (i, slot) in slots.iter_mut().enumerate() {
+                    let v = match std::mem::replace(slot, Slot::Keep) {
+                        Slot::Num(v) => Number::from_f64(v).map_or(Value::Null, Value::Number),
+                        Slot::Keep => csv_field_to_json(rec.get(i).unwrap_or(b"")),
+                        Slot::Copy(j) => csv_field_to_json(rec.get(j).unwrap_or(b"")),
+                    };
+                    m.insert(self.columns[i].clone(), v);
+                }
+                serde_json::to_writer(&mut *w, &m)
+                    .map_err(io::Error::from)
+                    .and_then(|()| w.write_all(b"\n"))
+            }
+            (Sink::Csv(w), Some(m)) => {
+                if let Some(extra) = m.keys().find(|k| !self.columns.contains(k)) {
+                    slots.iter_mut().for_each(|s| *s = Slot::Keep);
+                    return Err(Error::data(
+                        format!("{}:{line}", self.place),
+                        format!(
+                            "key \"{extra}\" is not among the first record's keys ({}); CSV output needs one header",
+                            self.columns[..self.n_input].join(",")
+                        ),
+                    ));
+                }
+                for (i, slot) in slots.iter_mut().enumerate() {
+                    let from = match std::mem::replace(slot, Slot::Keep) {
+                        Slot::Num(v) if v.is_finite() => {
+                            w.plain(self.num.format_finite(v).as_bytes());
+                            continue;
+                        }
+                        Slot::Num(_) => {
+                            w.plain(b"");
+                            continue;
+                        }
+                        Slot::Keep => i,
+                        Slot::Copy(j) => j,
+                    };
+                    match m.get(&self.columns[from]) {
+                        None | Some(Value::Null) => w.plain(b""),
+                        Some(Value::String(s)) => w.field(s.as_bytes()),
+                        Some(other) => w.field(other.to_string().as_bytes()),
+                    }
+                }
+                w.end_record()
+            }
+        };
+        res.map_err(|e| Error::io("<stdout>", e))
+    }
 }
 
 /// One record handed to the closure of [`Stream::for_each`].
@@ -276,13 +585,18 @@ impl Row<'_> {
     }
 
     fn col_err(&self, col: Col, what: impl std::fmt::Display) -> Error {
-        Error::data(self.place(), format!("column \"{}\": {what}", self.columns[col.0]))
+        Error::data(
+            self.place(),
+            format!("column \"{}\": {what}", self.columns[col.0]),
+        )
     }
 
     /// The raw text of a column, `None` when missing (empty field, null or absent key).
     pub fn text(&self, col: Col) -> Result<Option<Cow<'_, str>>> {
         if let Some(rec) = self.csv {
-            let Some(bytes) = rec.get(col.0) else { return Ok(None) };
+            let Some(bytes) = rec.get(col.0) else {
+                return Ok(None);
+            };
             if bytes.is_empty() {
                 return Ok(None);
             }
@@ -307,7 +621,9 @@ impl Row<'_> {
             if bytes.is_empty() {
                 return Ok(None);
             }
-            return parse_number(bytes).map(Some).map_err(|what| self.col_err(col, what));
+            return parse_number(bytes)
+                .map(Some)
+                .map_err(|what| self.col_err(col, what));
         }
         match self.json.and_then(|m| m.get(&self.columns[col.0])) {
             None | Some(Value::Null) => Ok(None),
@@ -322,7 +638,8 @@ impl Row<'_> {
 
     /// A number that must be there.
     pub fn f64(&self, col: Col) -> Result<f64> {
-        self.opt_f64(col)?.ok_or_else(|| self.col_err(col, "missing value"))
+        self.opt_f64(col)?
+            .ok_or_else(|| self.col_err(col, "missing value"))
     }
 
     /// Sets a column's value in the output record (an input column is replaced in place).
@@ -367,19 +684,21 @@ pub struct Stream {
     /// Input columns, then the ones the program appends.
     columns: Vec<String>,
     n_input: usize,
-    sink: Rc<RefCell<Sink>>,
-    flush_failure: Rc<RefCell<Option<io::Error>>>,
+    /// The output until [`Stream::for_each`] hands it to the writer thread.
+    output: Option<Box<dyn Write + Send>>,
+    batcher: Rc<RefCell<Option<Batcher>>>,
     flush_each: bool,
-    header_written: bool,
     skip_bad: bool,
     slots: Vec<Slot>,
-    out_rec: csv::ByteRecord,
-    num: zmij::Buffer,
+    rec: csv::ByteRecord,
 }
 
 impl std::fmt::Debug for Stream {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Stream").field("place", &self.place).field("columns", &self.columns).finish()
+        f.debug_struct("Stream")
+            .field("place", &self.place)
+            .field("columns", &self.columns)
+            .finish()
     }
 }
 
@@ -390,7 +709,8 @@ impl Stream {
             None => ("<stdin>".into(), Box::new(io::stdin())),
             Some(p) if p == Path::new("-") => ("<stdin>".into(), Box::new(io::stdin())),
             Some(p) => {
-                let f = File::open(p).map_err(|e| Error::io(p.display().to_string(), e).into_usage())?;
+                let f = File::open(p)
+                    .map_err(|e| Error::io(p.display().to_string(), e).into_usage())?;
                 (p.display().to_string(), Box::new(f))
             }
         };
@@ -402,15 +722,15 @@ impl Stream {
     pub fn from_parts(
         place: String,
         input: Box<dyn Read>,
-        output: Box<dyn Write>,
+        output: Box<dyn Write + Send>,
         flush_each: bool,
         opts: &StreamOptions,
     ) -> Result<Self> {
-        // The sink's format is only known after sniffing; start with a placeholder that is
-        // replaced below before anything is written.
-        let sink = Rc::new(RefCell::new(Sink::Ndjson(BufWriter::new(Box::new(io::sink())))));
-        let failure = Rc::new(RefCell::new(None));
-        let mut src = FlushBeforeRead { inner: input, sink: Rc::clone(&sink), failure: Rc::clone(&failure) };
+        let batcher = Rc::new(RefCell::new(None));
+        let mut src = FlushBeforeRead {
+            inner: input,
+            batcher: Rc::clone(&batcher),
+        };
 
         // Sniff: read until the first non-blank byte. Whole blank lines before it are dropped
         // (and counted, so line numbers stay true); what was read is put back in front of the
@@ -428,22 +748,34 @@ impl Stream {
             }
             let start = prefix.len();
             prefix.extend_from_slice(&chunk[..n]);
-            if let Some(i) = prefix[start..].iter().position(|b| !b.is_ascii_whitespace()) {
+            if let Some(i) = prefix[start..]
+                .iter()
+                .position(|b| !b.is_ascii_whitespace())
+            {
                 break Some(start + i);
             }
         };
         let Some(first_at) = first else {
-            return Err(Error::data(place, "empty input: expected a CSV header or NDJSON records"));
+            return Err(Error::data(
+                place,
+                "empty input: expected a CSV header or NDJSON records",
+            ));
         };
         let first = prefix[first_at];
-        let cut = prefix[..first_at].iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
+        let cut = prefix[..first_at]
+            .iter()
+            .rposition(|&b| b == b'\n')
+            .map_or(0, |p| p + 1);
         let blank_lines = prefix[..cut].iter().filter(|&&b| b == b'\n').count() as u64;
         prefix.drain(..cut);
         let buf = io::Cursor::new(prefix).chain(src);
 
-        let input_format = if first == b'{' { Format::Ndjson } else { Format::Csv };
+        let input_format = if first == b'{' {
+            Format::Ndjson
+        } else {
+            Format::Csv
+        };
         let output_format = opts.output.unwrap_or(input_format);
-        *sink.borrow_mut() = Sink::new(output_format, output);
 
         let (reader, columns) = match input_format {
             Format::Csv => {
@@ -456,27 +788,42 @@ impl Stream {
                     .byte_headers()
                     .map_err(|e| csv_error(&place, blank_lines, e))?
                     .clone();
+                let at = format!("{place}:{}", blank_lines + 1);
                 let mut columns = Vec::with_capacity(header.len());
                 for (i, h) in header.iter().enumerate() {
                     let name = String::from_utf8(h.to_vec()).map_err(|_| {
-                        Error::data(format!("{place}:{}", blank_lines + 1), format!("header field {} is not valid UTF-8", i + 1))
+                        Error::data(&at, format!("header field {} is not valid UTF-8", i + 1))
                     })?;
                     if columns.contains(&name) {
                         return Err(Error::data(
-                            format!("{place}:{}", blank_lines + 1),
+                            &at,
                             format!("column \"{name}\" appears twice in the header"),
                         ));
                     }
                     columns.push(name);
                 }
-                (Reader::Csv { rdr, rec: csv::ByteRecord::new(), line_offset: blank_lines }, columns)
+                (
+                    Reader::Csv {
+                        rdr,
+                        line_offset: blank_lines,
+                    },
+                    columns,
+                )
             }
             Format::Ndjson => {
                 let rdr = BufReader::with_capacity(64 * 1024, buf);
-                let mut reader = Reader::Ndjson { rdr, buf: String::new(), line: blank_lines, pending: None };
+                let mut reader = Reader::Ndjson {
+                    rdr,
+                    buf: String::new(),
+                    line: blank_lines,
+                    pending: None,
+                };
                 let first = read_json(&mut reader, &place)?;
                 let Some(map) = first else {
-                    return Err(Error::data(place, "empty input: expected a CSV header or NDJSON records"));
+                    return Err(Error::data(
+                        place,
+                        "empty input: expected a CSV header or NDJSON records",
+                    ));
                 };
                 let columns = map.keys().cloned().collect();
                 if let Reader::Ndjson { pending, .. } = &mut reader {
@@ -494,14 +841,12 @@ impl Stream {
             output_format,
             columns,
             n_input,
-            sink,
-            flush_failure: failure,
+            output: Some(output),
+            batcher,
             flush_each,
-            header_written: false,
             skip_bad: opts.skip_bad,
             slots: Vec::new(),
-            out_rec: csv::ByteRecord::new(),
-            num: zmij::Buffer::new(),
+            rec: csv::ByteRecord::new(),
         })
     }
 
@@ -513,6 +858,11 @@ impl Stream {
     /// The format that was read.
     pub fn input_format(&self) -> Format {
         self.input_format
+    }
+
+    /// The output format in use.
+    pub fn output_format(&self) -> Format {
+        self.output_format
     }
 
     /// The input's columns, in order.
@@ -529,18 +879,24 @@ impl Stream {
             };
             Error::data(
                 format!("{}:{line}", self.place),
-                format!("column \"{name}\": not in the input (it has: {})", self.input_columns().join(",")),
+                format!(
+                    "column \"{name}\": not in the input (it has: {})",
+                    self.input_columns().join(",")
+                ),
             )
         })
     }
 
     /// A column the input may have.
     pub fn maybe_col(&self, name: &str) -> Option<Col> {
-        self.columns[..self.n_input].iter().position(|c| c == name).map(Col)
+        self.columns[..self.n_input]
+            .iter()
+            .position(|c| c == name)
+            .map(Col)
     }
 
     /// A column the program writes: an input column of that name is replaced in place, else the
-    /// column is appended after all others.
+    /// column is appended after all others. Call before [`Stream::for_each`].
     pub fn output_col(&mut self, name: &str) -> Col {
         if let Some(i) = self.columns.iter().position(|c| c == name) {
             return Col(i);
@@ -549,23 +905,56 @@ impl Stream {
         Col(self.columns.len() - 1)
     }
 
-    fn write_header(&mut self) -> Result<()> {
-        self.header_written = true;
-        if let Sink::Csv(w) = &mut *self.sink.borrow_mut() {
-            w.write_record(&self.columns).map_err(|e| Error::io("<stdout>", csv_to_io(e)))?;
-        }
-        Ok(())
-    }
-
     /// Passes every record through `f`, writing each one `f` accepts. Returns when the input
-    /// ends or at the first error (after writing out everything before it). An input with no
-    /// records is an error: a calibration stage that received nothing has nothing to say.
+    /// ends or at the first error, after everything before it has been written out. An input
+    /// with no records is an error: a calibration stage that received nothing has nothing to
+    /// say. Call once.
     pub fn for_each(&mut self, mut f: impl FnMut(&mut Row<'_>) -> Result<()>) -> Result<Summary> {
+        let Some(output) = self.output.take() else {
+            return Err(Error::usage_msg("a stream is read once"));
+        };
+        let n_cols = self.columns.len();
+        let (tx, rx) = mpsc::sync_channel::<Batch>(4);
+        let (recycle_tx, recycled) = mpsc::sync_channel::<Batch>(8);
+        let failed = Arc::new(AtomicBool::new(false));
+        let writer = RowWriter {
+            sink: Sink::new(self.output_format, output),
+            place: self.place.clone(),
+            columns: self.columns.clone(),
+            n_input: self.n_input,
+            num: zmij::Buffer::new(),
+        };
+        let thread_failed = Arc::clone(&failed);
+        let handle = std::thread::Builder::new()
+            .name("gyrocal-writer".into())
+            .spawn(move || writer.run(rx, recycle_tx, thread_failed))
+            .map_err(|e| Error::io("<stdout>", e))?;
+        let batch = Batch {
+            rows: Vec::with_capacity(BATCH_ROWS),
+            len: 0,
+            flush: false,
+        };
+        *self.batcher.borrow_mut() = Some(Batcher {
+            batch,
+            n_cols,
+            tx,
+            recycled,
+            failed: Arc::clone(&failed),
+        });
+        self.slots = vec![Slot::Keep; n_cols];
+
         let mut summary = Summary::default();
-        let r = self.run(&mut f, &mut summary);
-        let flushed = self.flush();
+        let r = self.run(&mut f, &mut summary, &failed);
+        // Hand over the last records, close the channel, and wait until all is written.
+        if let Some(mut b) = self.batcher.borrow_mut().take() {
+            b.send(true);
+        }
+        let written = handle
+            .join()
+            .unwrap_or_else(|_| Err(Error::data("<stdout>", "the output thread failed")));
+        // An output failure explains any reading that stopped early: report it first.
+        written?;
         r?;
-        flushed?;
         if summary.records == 0 && summary.skipped == 0 {
             return Err(Error::data(self.place.clone(), "no records in the input"));
         }
@@ -582,71 +971,67 @@ impl Stream {
         Ok(summary)
     }
 
-    fn flush(&mut self) -> Result<()> {
-        if let Some(e) = self.flush_failure.borrow_mut().take() {
-            return Err(Error::io("<stdout>", e));
-        }
-        self.sink.borrow_mut().flush().map_err(|e| Error::io("<stdout>", e))
-    }
-
-    fn run(&mut self, f: &mut impl FnMut(&mut Row<'_>) -> Result<()>, summary: &mut Summary) -> Result<()> {
-        if !self.header_written {
-            self.write_header()?;
-        }
-        self.slots.clear();
-        self.slots.resize(self.columns.len(), Slot::Keep);
+    fn run(
+        &mut self,
+        f: &mut impl FnMut(&mut Row<'_>) -> Result<()>,
+        summary: &mut Summary,
+        failed: &AtomicBool,
+    ) -> Result<()> {
         loop {
-            let next = self.next_record();
-            // A flush that failed while reading means the output is gone: stop before using
-            // what the reader returned (possibly a record cut short by the pretend end).
-            if let Some(e) = self.flush_failure.borrow_mut().take() {
-                return Err(Error::io("<stdout>", e));
+            if failed.load(Ordering::Relaxed) {
+                // The writer stopped; its error is the one to report.
+                return Ok(());
             }
-            let data = match next {
-                Ok(Some(d)) => d,
+            let json = match self.next_record() {
+                Ok(Some(json)) => json,
                 Ok(None) => return Ok(()),
                 Err(e) if e.kind() == Kind::Data && self.skip_bad && !is_io(&e) => {
-                    self.skipped(summary, &e);
+                    skipped(summary, &e);
                     continue;
                 }
                 Err(e) => return Err(e),
             };
-            let (line, csv_rec, json) = match (&self.reader, &data) {
-                (Reader::Csv { rec, line_offset, .. }, Data::Csv) => {
-                    (rec.position().map_or(0, |p| p.line()) + line_offset, Some(rec), None)
+            let line = match &self.reader {
+                Reader::Csv { line_offset, .. } => {
+                    self.rec.position().map_or(0, |p| p.line()) + line_offset
                 }
-                (Reader::Ndjson { line, .. }, Data::Json(m)) => (*line, None, Some(m)),
-                _ => unreachable!("the record's kind follows the reader's"),
+                Reader::Ndjson { line, .. } => *line,
             };
-            let mut row = Row { place: &self.place, line, columns: &self.columns, csv: csv_rec, json, slots: &mut self.slots };
+            let csv = json.is_none().then_some(&self.rec);
+            let mut row = Row {
+                place: &self.place,
+                line,
+                columns: &self.columns,
+                csv,
+                json: json.as_ref(),
+                slots: &mut self.slots,
+            };
             match f(&mut row) {
                 Ok(()) => {
-                    self.write_row(data, line)?;
-                    summary.records += 1;
-                    if self.flush_each {
-                        self.flush()?;
+                    let mut b = self.batcher.borrow_mut();
+                    if let Some(b) = b.as_mut() {
+                        b.push(&mut self.rec, json, line, &mut self.slots);
+                        if self.flush_each {
+                            b.send(true);
+                        }
                     }
+                    summary.records += 1;
                 }
                 Err(e) if e.kind() == Kind::Data && self.skip_bad => {
                     self.slots.iter_mut().for_each(|s| *s = Slot::Keep);
-                    self.skipped(summary, &e);
+                    skipped(summary, &e);
                 }
                 Err(e) => return Err(e),
             }
         }
     }
 
-    fn skipped(&self, summary: &mut Summary, e: &Error) {
-        summary.skipped += 1;
-        if summary.first_skipped.is_none() {
-            summary.first_skipped = Some(e.to_string());
-        }
-    }
-
-    fn next_record(&mut self) -> Result<Option<Data>> {
+    /// Reads the next record: into `self.rec` for CSV (returning `None` inside), or as an
+    /// object for NDJSON. `Ok(None)` at the end.
+    fn next_record(&mut self) -> Result<Option<Option<Map<String, Value>>>> {
         match &mut self.reader {
-            Reader::Csv { rdr, rec, line_offset } => match rdr.read_byte_record(rec) {
-                Ok(true) => Ok(Some(Data::Csv)),
+            Reader::Csv { rdr, line_offset } => match rdr.read_byte_record(&mut self.rec) {
+                Ok(true) => Ok(Some(None)),
                 Ok(false) => Ok(None),
                 Err(e) => Err(csv_error(&self.place, *line_offset, e)),
             },
@@ -654,105 +1039,18 @@ impl Stream {
                 if let Reader::Ndjson { pending, .. } = r
                     && let Some(m) = pending.take()
                 {
-                    return Ok(Some(Data::Json(m)));
+                    return Ok(Some(Some(m)));
                 }
-                Ok(read_json(r, &self.place)?.map(Data::Json))
+                Ok(read_json(r, &self.place)?.map(Some))
             }
         }
     }
+}
 
-    fn write_row(&mut self, data: Data, line: u64) -> Result<()> {
-        let mut sink = self.sink.borrow_mut();
-        let slots = &mut self.slots;
-        let res = match (&mut *sink, data, &self.reader) {
-            (Sink::Csv(w), Data::Csv, Reader::Csv { rec, .. }) => {
-                // The hot path: CSV in, CSV out, field by field without an intermediate record.
-                let mut r = Ok(());
-                for (i, slot) in slots.iter_mut().enumerate() {
-                    let field: &[u8] = match std::mem::replace(slot, Slot::Keep) {
-                        Slot::Num(v) if v.is_finite() => self.num.format_finite(v).as_bytes(),
-                        Slot::Num(_) => b"",
-                        Slot::Keep => rec.get(i).unwrap_or(b""),
-                        Slot::Copy(j) => rec.get(j).unwrap_or(b""),
-                    };
-                    if let Err(e) = w.write_field(field) {
-                        r = Err(e);
-                        break;
-                    }
-                }
-                r.and_then(|()| w.write_record(None::<&[u8]>)).map_err(csv_to_io)
-            }
-            (Sink::Ndjson(w), Data::Json(mut m), _) => {
-                // Value for value: the parsed object, with the program's columns replaced or
-                // appended (insertion keeps the place of an existing key).
-                // Copies read the input's values, so all are taken before anything is replaced.
-                let updates: Vec<(usize, Value)> = slots
-                    .iter_mut()
-                    .enumerate()
-                    .filter_map(|(i, slot)| match std::mem::replace(slot, Slot::Keep) {
-                        Slot::Keep => None,
-                        Slot::Num(v) => Some((i, Number::from_f64(v).map_or(Value::Null, Value::Number))),
-                        Slot::Copy(j) => Some((i, m.get(&self.columns[j]).cloned().unwrap_or(Value::Null))),
-                    })
-                    .collect();
-                for (i, v) in updates {
-                    m.insert(self.columns[i].clone(), v);
-                }
-                serde_json::to_writer(&mut *w, &m).map_err(io::Error::from).and_then(|()| w.write_all(b"\n"))
-            }
-            (Sink::Ndjson(w), Data::Csv, Reader::Csv { rec, .. }) => {
-                let mut m = Map::new();
-                for (i, slot) in slots.iter_mut().enumerate() {
-                    let v = match std::mem::replace(slot, Slot::Keep) {
-                        Slot::Num(v) => Number::from_f64(v).map_or(Value::Null, Value::Number),
-                        Slot::Keep => csv_field_to_json(rec.get(i).unwrap_or(b"")),
-                        Slot::Copy(j) => csv_field_to_json(rec.get(j).unwrap_or(b"")),
-                    };
-                    m.insert(self.columns[i].clone(), v);
-                }
-                serde_json::to_writer(&mut *w, &m).map_err(io::Error::from).and_then(|()| w.write_all(b"\n"))
-            }
-            (Sink::Csv(w), Data::Json(m), _) => {
-                if let Some(extra) = m.keys().find(|k| !self.columns.contains(k)) {
-                    slots.iter_mut().for_each(|s| *s = Slot::Keep);
-                    return Err(Error::data(
-                        format!("{}:{line}", self.place),
-                        format!(
-                            "key \"{extra}\" is not among the first record's keys ({}); CSV output needs one header",
-                            self.columns[..self.n_input].join(",")
-                        ),
-                    ));
-                }
-                self.out_rec.clear();
-                for (i, slot) in slots.iter_mut().enumerate() {
-                    let from = match std::mem::replace(slot, Slot::Keep) {
-                        Slot::Num(v) if v.is_finite() => {
-                            self.out_rec.push_field(self.num.format_finite(v).as_bytes());
-                            continue;
-                        }
-                        Slot::Num(_) => {
-                            self.out_rec.push_field(b"");
-                            continue;
-                        }
-                        Slot::Keep => i,
-                        Slot::Copy(j) => j,
-                    };
-                    match m.get(&self.columns[from]) {
-                        None | Some(Value::Null) => self.out_rec.push_field(b""),
-                        Some(Value::String(s)) => self.out_rec.push_field(s.as_bytes()),
-                        Some(other) => self.out_rec.push_field(other.to_string().as_bytes()),
-                    }
-                }
-                w.write_byte_record(&self.out_rec).map_err(csv_to_io)
-            }
-            _ => unreachable!("the record's kind follows the reader's"),
-        };
-        res.map_err(|e| Error::io("<stdout>", e))
-    }
-
-    /// The output format in use.
-    pub fn output_format(&self) -> Format {
-        self.output_format
+fn skipped(summary: &mut Summary, e: &Error) {
+    summary.skipped += 1;
+    if summary.first_skipped.is_none() {
+        summary.first_skipped = Some(e.to_string());
     }
 }
 
@@ -787,17 +1085,24 @@ fn csv_error(place: &str, line_offset: u64, e: csv::Error) -> Error {
     };
     match e.into_kind() {
         csv::ErrorKind::Io(io) => Error::io(place.to_string(), io),
-        csv::ErrorKind::UnequalLengths { expected_len, len, .. } => {
-            Error::data(at, format!("row has {len} field(s), the header has {expected_len}"))
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => Error::data(
+            at,
+            format!("row has {len} field(s), the header has {expected_len}"),
+        ),
+        csv::ErrorKind::Utf8 { err, .. } => {
+            Error::data(at, format!("field {} is not valid UTF-8", err.field() + 1))
         }
-        csv::ErrorKind::Utf8 { err, .. } => Error::data(at, format!("field {} is not valid UTF-8", err.field() + 1)),
         other => Error::data(at, format!("{other:?}")),
     }
 }
 
 /// Reads the next non-blank NDJSON line as an object.
 fn read_json(reader: &mut Reader, place: &str) -> Result<Option<Map<String, Value>>> {
-    let Reader::Ndjson { rdr, buf, line, .. } = reader else { unreachable!("called on an NDJSON reader") };
+    let Reader::Ndjson { rdr, buf, line, .. } = reader else {
+        unreachable!("called on an NDJSON reader")
+    };
     loop {
         buf.clear();
         let n = match rdr.read_line(buf) {
@@ -825,7 +1130,10 @@ fn read_json(reader: &mut Reader, place: &str) -> Result<Option<Map<String, Valu
                 format!("{place}:{line}"),
                 format!("expected a JSON object, found {}", json_kind(&other)),
             )),
-            Err(e) => Err(Error::data(format!("{place}:{line}"), format!("not valid JSON: {e}"))),
+            Err(e) => Err(Error::data(
+                format!("{place}:{line}"),
+                format!("not valid JSON: {e}"),
+            )),
         };
     }
 }
@@ -847,10 +1155,10 @@ mod tests {
 
     /// A `Write` that tests can read back after the stream is done with it.
     #[derive(Clone, Default)]
-    struct Shared(Rc<RefCell<Vec<u8>>>);
+    struct Shared(Arc<std::sync::Mutex<Vec<u8>>>);
     impl Write for Shared {
         fn write(&mut self, b: &[u8]) -> io::Result<usize> {
-            self.0.borrow_mut().extend_from_slice(b);
+            self.0.lock().unwrap().extend_from_slice(b);
             Ok(b.len())
         }
         fn flush(&mut self) -> io::Result<()> {
@@ -861,46 +1169,71 @@ mod tests {
     /// Doubles `gx` and appends `n`, the line number; returns (stdout, result).
     fn double_gx(input: &str, opts: StreamOptions) -> (String, Result<Summary>) {
         let out = Shared::default();
-        let r = Stream::from_parts("<stdin>".into(), Box::new(io::Cursor::new(input.to_string())), Box::new(out.clone()), false, &opts)
-            .and_then(|mut s| {
-                let gx = s.input_col("gx")?;
-                let n = s.output_col("n");
-                s.for_each(|row| {
-                    let v = row.f64(gx)?;
-                    row.set(gx, v * 2.0);
-                    row.set(n, row.line() as f64);
-                    Ok(())
-                })
-            });
-        let text = String::from_utf8(out.0.borrow().clone()).expect("the writer writes UTF-8");
+        let r = Stream::from_parts(
+            "<stdin>".into(),
+            Box::new(io::Cursor::new(input.to_string())),
+            Box::new(out.clone()),
+            false,
+            &opts,
+        )
+        .and_then(|mut s| {
+            let gx = s.input_col("gx")?;
+            let n = s.output_col("n");
+            s.for_each(|row| {
+                let v = row.f64(gx)?;
+                row.set(gx, v * 2.0);
+                row.set(n, row.line() as f64);
+                Ok(())
+            })
+        });
+        let text =
+            String::from_utf8(out.0.lock().unwrap().clone()).expect("the writer writes UTF-8");
         (text, r)
     }
 
     #[test]
     fn csv_passes_other_columns_through_byte_for_byte() {
-        let (out, r) = double_gx("t,gx,note\n0.10,1.5,\"a,b\"\n0.20,-2,x\n", StreamOptions::default());
+        let (out, r) = double_gx(
+            "t,gx,note\n0.10,1.5,\"a,b\"\n0.20,-2,x\n",
+            StreamOptions::default(),
+        );
         assert_eq!(r.expect("valid input").records, 2);
         assert_eq!(out, "t,gx,note,n\n0.10,3.0,\"a,b\",2.0\n0.20,-4.0,x,3.0\n");
     }
 
     #[test]
     fn ndjson_keeps_key_order_and_values() {
-        let (out, r) = double_gx("{\"t\":0.1,\"gx\":1.5,\"s\":\"q\"}\n\n{\"gx\":2,\"t\":0.2}\n", StreamOptions::default());
+        let (out, r) = double_gx(
+            "{\"t\":0.1,\"gx\":1.5,\"s\":\"q\"}\n\n{\"gx\":2,\"t\":0.2}\n",
+            StreamOptions::default(),
+        );
         assert!(r.is_ok());
-        assert_eq!(out, "{\"t\":0.1,\"gx\":3.0,\"s\":\"q\",\"n\":1.0}\n{\"gx\":4.0,\"t\":0.2,\"n\":3.0}\n");
+        assert_eq!(
+            out,
+            "{\"t\":0.1,\"gx\":3.0,\"s\":\"q\",\"n\":1.0}\n{\"gx\":4.0,\"t\":0.2,\"n\":3.0}\n"
+        );
     }
 
     #[test]
     fn csv_to_ndjson_and_back() {
-        let opts = StreamOptions { output: Some(Format::Ndjson), ..Default::default() };
+        let opts = StreamOptions {
+            output: Some(Format::Ndjson),
+            ..Default::default()
+        };
         let (out, r) = double_gx("t,gx,seg,axis\n0.5,1,3,z\n1.5,2,,z\n", opts);
         assert!(r.is_ok());
         assert_eq!(
             out,
             "{\"t\":0.5,\"gx\":2.0,\"seg\":3,\"axis\":\"z\",\"n\":2.0}\n{\"t\":1.5,\"gx\":4.0,\"seg\":null,\"axis\":\"z\",\"n\":3.0}\n"
         );
-        let opts = StreamOptions { output: Some(Format::Csv), ..Default::default() };
-        let (out, r) = double_gx("{\"t\":0.5,\"gx\":1,\"axis\":\"z\"}\n{\"t\":1,\"gx\":2,\"axis\":null}\n", opts);
+        let opts = StreamOptions {
+            output: Some(Format::Csv),
+            ..Default::default()
+        };
+        let (out, r) = double_gx(
+            "{\"t\":0.5,\"gx\":1,\"axis\":\"z\"}\n{\"t\":1,\"gx\":2,\"axis\":null}\n",
+            opts,
+        );
         assert!(r.is_ok());
         assert_eq!(out, "t,gx,axis,n\n0.5,2.0,z,1.0\n1,4.0,,2.0\n");
     }
@@ -909,31 +1242,103 @@ mod tests {
     fn error_names_line_and_column_after_writing_good_rows() {
         let (out, r) = double_gx("t,gx\n0,1\n1,1.2.3\n2,3\n", StreamOptions::default());
         let e = r.expect_err("1.2.3 is not a number");
-        assert_eq!(e.to_string(), "<stdin>:3: column \"gx\": not a number: \"1.2.3\"");
+        assert_eq!(
+            e.to_string(),
+            "<stdin>:3: column \"gx\": not a number: \"1.2.3\""
+        );
         assert_eq!(out, "t,gx,n\n0,2.0,2.0\n");
     }
 
     #[test]
     fn blank_lines_before_the_header_keep_line_numbers_true() {
         let (_, r) = double_gx("\n\nt,gx\n0,x\n", StreamOptions::default());
-        assert_eq!(r.expect_err("x").to_string(), "<stdin>:4: column \"gx\": not a number: \"x\"");
+        assert_eq!(
+            r.expect_err("x").to_string(),
+            "<stdin>:4: column \"gx\": not a number: \"x\""
+        );
     }
 
     #[test]
     fn skip_bad_counts_and_keeps_going() {
-        let opts = StreamOptions { skip_bad: true, ..Default::default() };
+        let opts = StreamOptions {
+            skip_bad: true,
+            ..Default::default()
+        };
         let (out, r) = double_gx("t,gx\n0,1\n1,nan\n2,3,4\n3,\n4,5\n", opts);
         let s = r.expect("skip_bad keeps going");
         assert_eq!((s.records, s.skipped), (2, 3));
-        assert_eq!(s.first_skipped.as_deref(), Some("<stdin>:3: column \"gx\": not a finite number: \"nan\""));
+        assert_eq!(
+            s.first_skipped.as_deref(),
+            Some("<stdin>:3: column \"gx\": not a finite number: \"nan\"")
+        );
         assert_eq!(out, "t,gx,n\n0,2.0,2.0\n4,10.0,6.0\n");
     }
 
     #[test]
     fn number_parsing_distinguishes_the_failures() {
         assert_eq!(parse_number(b" 1.5 "), Ok(1.5));
-        assert!(parse_number(b"inf").unwrap_err().starts_with("not a finite number"));
-        assert!(parse_number(b"NaN").unwrap_err().starts_with("not a finite number"));
-        assert!(parse_number(b"1,5").unwrap_err().starts_with("not a number"));
+        assert!(
+            parse_number(b"inf")
+                .unwrap_err()
+                .starts_with("not a finite number")
+        );
+        assert!(
+            parse_number(b"NaN")
+                .unwrap_err()
+                .starts_with("not a finite number")
+        );
+        assert!(
+            parse_number(b"1,5")
+                .unwrap_err()
+                .starts_with("not a number")
+        );
+    }
+
+    #[test]
+    fn csv_output_reads_back_with_the_csv_crate() {
+        // The quoting rule is ours; the csv crate's reader is the judge of it.
+        let tricky = [
+            "plain",
+            "a,b",
+            "say \"hi\"",
+            "two\nlines",
+            "cr\rhere",
+            "",
+            " padded ",
+        ];
+        let out = Shared::default();
+        let mut w =
+            RecordWriter::new(Format::Csv, &["a", "b"], Box::new(out.clone()), false).unwrap();
+        for t in tricky {
+            w.write(&[Cell::Text(t), Cell::Num(0.1)]).unwrap();
+        }
+        w.flush().unwrap();
+        let mut single =
+            RecordWriter::new(Format::Csv, &["only"], Box::new(out.clone()), false).unwrap();
+        single.write(&[Cell::Missing]).unwrap();
+        single.flush().unwrap();
+        let bytes = out.0.lock().unwrap().clone();
+        let text = String::from_utf8(bytes).unwrap();
+        let (first, second) = text.split_at(text.find("only\n").unwrap());
+        let mut rdr = csv::Reader::from_reader(first.as_bytes());
+        let got: Vec<(String, String)> = rdr
+            .records()
+            .map(|r| {
+                let r = r.unwrap();
+                (r[0].to_string(), r[1].to_string())
+            })
+            .collect();
+        assert_eq!(got.len(), tricky.len());
+        for (g, t) in got.iter().zip(tricky) {
+            assert_eq!((g.0.as_str(), g.1.as_str()), (t, "0.1"));
+        }
+        let mut rdr = csv::Reader::from_reader(second.as_bytes());
+        let rows: Vec<_> = rdr.records().map(|r| r.unwrap()).collect();
+        assert_eq!(
+            rows.len(),
+            1,
+            "a record of one empty field is not a blank line: {second:?}"
+        );
+        assert_eq!(&rows[0][0], "");
     }
 }

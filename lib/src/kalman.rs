@@ -51,7 +51,13 @@ pub const DEFAULT_GATE_COUNT: usize = 2;
 impl Settings {
     /// Settings with the given R and the documented defaults for everything else.
     pub fn new(r: [f64; 3]) -> Self {
-        Settings { r, q: [DEFAULT_Q; 3], p0: None, gate_sigma: DEFAULT_GATE_SIGMA, gate_count: DEFAULT_GATE_COUNT }
+        Settings {
+            r,
+            q: [DEFAULT_Q; 3],
+            p0: None,
+            gate_sigma: DEFAULT_GATE_SIGMA,
+            gate_count: DEFAULT_GATE_COUNT,
+        }
     }
 }
 
@@ -68,7 +74,13 @@ pub struct Scalar {
 
 impl Scalar {
     pub fn new(q: f64, r: f64, p0: Option<f64>) -> Self {
-        Scalar { x: 0.0, p: p0.unwrap_or(f64::INFINITY), q, r, gain: 0.0 }
+        Scalar {
+            x: 0.0,
+            p: p0.unwrap_or(f64::INFINITY),
+            q,
+            r,
+            gain: 0.0,
+        }
     }
 
     /// Predicted variance of the next innovation.
@@ -112,7 +124,13 @@ pub struct RateFilter {
 impl RateFilter {
     pub fn new(settings: Settings) -> Self {
         let axes = std::array::from_fn(|i| Scalar::new(settings.q[i], settings.r[i], settings.p0));
-        RateFilter { settings, axes, seg: None, held: Vec::new(), restarts: 0 }
+        RateFilter {
+            settings,
+            axes,
+            seg: None,
+            held: Vec::new(),
+            restarts: 0,
+        }
     }
 
     fn restart(&mut self) {
@@ -214,7 +232,10 @@ mod tests {
         let var = finals.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (runs - 1) as f64;
         let want = sigma * sigma / k as f64;
         let tol = 4.0 * (2.0 / (runs as f64 - 1.0)).sqrt();
-        assert!((var / want - 1.0).abs() < tol, "variance {var}, want {want} within {tol}");
+        assert!(
+            (var / want - 1.0).abs() < tol,
+            "variance {var}, want {want} within {tol}"
+        );
     }
 
     #[test]
@@ -253,7 +274,11 @@ mod tests {
             if i < gate_count {
                 assert!((out[0] - 10.0).abs() < 3.0 * sd, "held back at sample {i}");
             } else {
-                assert!((out[0] - 12.0).abs() < 3.0 * sd, "sample {i}: {} vs 12 (sd {sd})", out[0]);
+                assert!(
+                    (out[0] - 12.0).abs() < 3.0 * sd,
+                    "sample {i}: {} vs 12 (sd {sd})",
+                    out[0]
+                );
             }
         }
         assert_eq!(f.restarts(), 1);

@@ -19,6 +19,9 @@
 //!
 //! Algorithms know nothing of files or flags: each is a settings struct and an `update` step.
 
+// Library code never unwraps user data; tests may (clippy.toml allows it there).
+#![warn(clippy::unwrap_used)]
+
 pub mod attitude;
 pub mod cal;
 pub mod cli;

@@ -15,7 +15,10 @@ pub struct Output {
 
 impl Output {
     fn show(&self) -> String {
-        format!("exit {:?}\n--- stdout\n{}\n--- stderr\n{}", self.code, self.stdout, self.stderr)
+        format!(
+            "exit {:?}\n--- stdout\n{}\n--- stderr\n{}",
+            self.code, self.stdout, self.stderr
+        )
     }
 
     /// Asserts exit 0 and returns self.
@@ -28,8 +31,17 @@ impl Output {
     /// Asserts the exit code and that stderr contains `needle`.
     #[track_caller]
     pub fn fails(&self, code: i32, needle: &str) -> &Self {
-        assert_eq!(self.code, Some(code), "expected exit {code}\n{}", self.show());
-        assert!(self.stderr.contains(needle), "stderr lacks {needle:?}\n{}", self.show());
+        assert_eq!(
+            self.code,
+            Some(code),
+            "expected exit {code}\n{}",
+            self.show()
+        );
+        assert!(
+            self.stderr.contains(needle),
+            "stderr lacks {needle:?}\n{}",
+            self.show()
+        );
         self
     }
 
@@ -114,9 +126,24 @@ pub struct BadInput {
 /// The bad-input classes of the foundation issue (#2), shared by every streaming program's tests.
 pub fn bad_inputs() -> Vec<BadInput> {
     vec![
-        BadInput { name: "empty", stdin: "", needle: "<stdin>: empty input", good_records: 0 },
-        BadInput { name: "blank lines only", stdin: "\n \n", needle: "<stdin>: empty input", good_records: 0 },
-        BadInput { name: "header only", stdin: "t,gx,gy,gz\n", needle: "<stdin>: no records", good_records: 0 },
+        BadInput {
+            name: "empty",
+            stdin: "",
+            needle: "<stdin>: empty input",
+            good_records: 0,
+        },
+        BadInput {
+            name: "blank lines only",
+            stdin: "\n \n",
+            needle: "<stdin>: empty input",
+            good_records: 0,
+        },
+        BadInput {
+            name: "header only",
+            stdin: "t,gx,gy,gz\n",
+            needle: "<stdin>: no records",
+            good_records: 0,
+        },
         BadInput {
             name: "missing column",
             stdin: "t,gx,gy\n0,1,2\n",
@@ -185,11 +212,34 @@ pub fn bad_inputs() -> Vec<BadInput> {
 pub fn check_bad_inputs(exe: &str, args: &[&str]) {
     for case in bad_inputs() {
         let out = run(exe, args, case.stdin);
-        assert_eq!(out.code, Some(1), "{}: expected exit 1\n{}", case.name, out.show());
-        assert!(out.stderr.contains(case.needle), "{}: stderr lacks {:?}\n{}", case.name, case.needle, out.show());
-        assert!(!out.stderr.contains("panicked"), "{}: panicked\n{}", case.name, out.show());
+        assert_eq!(
+            out.code,
+            Some(1),
+            "{}: expected exit 1\n{}",
+            case.name,
+            out.show()
+        );
+        assert!(
+            out.stderr.contains(case.needle),
+            "{}: stderr lacks {:?}\n{}",
+            case.name,
+            case.needle,
+            out.show()
+        );
+        assert!(
+            !out.stderr.contains("panicked"),
+            "{}: panicked\n{}",
+            case.name,
+            out.show()
+        );
         let csv = !case.stdin.trim_start().starts_with('{');
         let header = usize::from(csv && !out.stdout.is_empty());
-        assert_eq!(out.lines().len(), case.good_records + header, "{}: good records before the fault\n{}", case.name, out.show());
+        assert_eq!(
+            out.lines().len(),
+            case.good_records + header,
+            "{}: good records before the fault\n{}",
+            case.name,
+            out.show()
+        );
     }
 }

@@ -4,8 +4,12 @@
 use std::io::{self, Write};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut rdr = csv::ReaderBuilder::new().buffer_capacity(64 * 1024).from_reader(io::stdin().lock());
-    let mut wtr = csv::WriterBuilder::new().buffer_capacity(64 * 1024).from_writer(io::stdout().lock());
+    let mut rdr = csv::ReaderBuilder::new()
+        .buffer_capacity(64 * 1024)
+        .from_reader(io::stdin().lock());
+    let mut wtr = csv::WriterBuilder::new()
+        .buffer_capacity(64 * 1024)
+        .from_writer(io::stdout().lock());
     wtr.write_byte_record(rdr.byte_headers()?)?;
     let mut rec = csv::ByteRecord::new();
     while rdr.read_byte_record(&mut rec)? {

@@ -43,13 +43,20 @@ fn main() -> ExitCode {
         {
             return Err(Error::usage(
                 args.cal.display().to_string(),
-                format!("input_unit: the file expects {:?}, the input is in {unit:?}", cal.input_unit),
+                format!(
+                    "input_unit: the file expects {:?}, the input is in {unit:?}",
+                    cal.input_unit
+                ),
             ));
         }
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
         let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
         let needs_accel = cal.accel.is_some() || cal.g_sensitivity.is_some();
-        let a = if needs_accel { Some([s.input_col("ax")?, s.input_col("ay")?, s.input_col("az")?]) } else { None };
+        let a = if needs_accel {
+            Some([s.input_col("ax")?, s.input_col("ay")?, s.input_col("az")?])
+        } else {
+            None
+        };
         let summary = s.for_each(|row| -> Result<()> {
             let w_g = [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?];
             let mut accel = None;

@@ -22,10 +22,17 @@ fn paper_eq2_corrects_to_rates_worked_out_by_the_forward_model() {
     // out term by term here (the program solves the system instead), and expect the body rates
     // back. The matrix's condition number is about 3, so the solve loses at most a digit:
     // 1e-10 relative leaves a wide margin over rounding and still catches a transposed M.
-    let bodies = [[1000.0, 0.0, 0.0], [0.0, -2500.0, 0.0], [0.0, 0.0, 1782.3], [-120.5, 333.0, 4000.0]];
+    let bodies = [
+        [1000.0, 0.0, 0.0],
+        [0.0, -2500.0, 0.0],
+        [0.0, 0.0, 1782.3],
+        [-120.5, 333.0, 4000.0],
+    ];
     let mut input = String::from("t,gx,gy,gz,temp\n");
     for (i, wb) in bodies.iter().enumerate() {
-        let wg: Vec<f64> = (0..3).map(|r| P[r][0] * wb[0] + P[r][1] * wb[1] + P[r][2] * wb[2] + W0[r]).collect();
+        let wg: Vec<f64> = (0..3)
+            .map(|r| P[r][0] * wb[0] + P[r][1] * wb[1] + P[r][2] * wb[2] + W0[r])
+            .collect();
         input += &format!("{i},{},{},{},25.5\n", wg[0], wg[1], wg[2]);
     }
     let out = run(EXE, &["--cal", &cal("paper-eq2.json")], &input);
@@ -37,27 +44,45 @@ fn paper_eq2_corrects_to_rates_worked_out_by_the_forward_model() {
         assert_eq!(f[4], "25.5", "temp passes through");
         for a in 0..3 {
             let got: f64 = f[a + 1].parse().unwrap();
-            assert!((got - wb[a]).abs() <= 1e-10 * wb.iter().fold(1.0_f64, |m, v| m.max(v.abs())), "{line}: axis {a}");
+            assert!(
+                (got - wb[a]).abs() <= 1e-10 * wb.iter().fold(1.0_f64, |m, v| m.max(v.abs())),
+                "{line}: axis {a}"
+            );
         }
     }
 }
 
 #[test]
 fn ndjson_in_ndjson_out_with_extra_keys_in_place() {
-    let out = run(EXE, &["--cal", &cal("identity.json")], "{\"t\":1,\"gx\":1.5,\"note\":\"a\",\"gy\":2,\"gz\":-3}\n");
-    out.success().stdout_is("{\"t\":1,\"gx\":1.5,\"note\":\"a\",\"gy\":2.0,\"gz\":-3.0}\n");
+    let out = run(
+        EXE,
+        &["--cal", &cal("identity.json")],
+        "{\"t\":1,\"gx\":1.5,\"note\":\"a\",\"gy\":2,\"gz\":-3}\n",
+    );
+    out.success()
+        .stdout_is("{\"t\":1,\"gx\":1.5,\"note\":\"a\",\"gy\":2.0,\"gz\":-3.0}\n");
 }
 
 #[test]
 fn csv_extra_columns_pass_through_byte_for_byte() {
-    let out = run(EXE, &["--cal", &cal("identity.json")], "t,note,gx,gy,gz,x\n0.100,\"a, b\",1,2,3,007\n");
-    out.success().stdout_is("t,note,gx,gy,gz,x\n0.100,\"a, b\",1.0,2.0,3.0,007\n");
+    let out = run(
+        EXE,
+        &["--cal", &cal("identity.json")],
+        "t,note,gx,gy,gz,x\n0.100,\"a, b\",1,2,3,007\n",
+    );
+    out.success()
+        .stdout_is("t,note,gx,gy,gz,x\n0.100,\"a, b\",1.0,2.0,3.0,007\n");
 }
 
 #[test]
 fn output_format_can_be_chosen() {
-    let out = run(EXE, &["--cal", &cal("identity.json"), "--output", "ndjson"], "t,gx,gy,gz\n0,1,2,3\n");
-    out.success().stdout_is("{\"t\":0,\"gx\":1.0,\"gy\":2.0,\"gz\":3.0}\n");
+    let out = run(
+        EXE,
+        &["--cal", &cal("identity.json"), "--output", "ndjson"],
+        "t,gx,gy,gz\n0,1,2,3\n",
+    );
+    out.success()
+        .stdout_is("{\"t\":0,\"gx\":1.0,\"gy\":2.0,\"gz\":3.0}\n");
 }
 
 #[test]
@@ -67,16 +92,29 @@ fn bad_inputs_stop_with_line_and_column() {
 
 #[test]
 fn skip_bad_reports_the_count() {
-    let out = run(EXE, &["--cal", &cal("identity.json"), "--skip-bad"], "t,gx,gy,gz\n0,1,2,3\n1,x,2,3\n2,1,2,3\n");
+    let out = run(
+        EXE,
+        &["--cal", &cal("identity.json"), "--skip-bad"],
+        "t,gx,gy,gz\n0,1,2,3\n1,x,2,3\n2,1,2,3\n",
+    );
     out.success();
     assert_eq!(out.lines().len(), 3);
-    assert!(out.stderr.contains("skipped 1 bad row(s) of 3 (first: <stdin>:3: column \"gx\": not a number: \"x\")"), "{}", out.stderr);
+    assert!(
+        out.stderr.contains(
+            "skipped 1 bad row(s) of 3 (first: <stdin>:3: column \"gx\": not a number: \"x\")"
+        ),
+        "{}",
+        out.stderr
+    );
 }
 
 #[test]
 fn bad_calibration_files_are_usage_errors() {
     let cases = [
-        ("bad-kind.json", "kind: unknown calibration kind \"gyrocal.gyro.v0\""),
+        (
+            "bad-kind.json",
+            "kind: unknown calibration kind \"gyrocal.gyro.v0\"",
+        ),
         ("bad-shape.json", "matrix: expected 3 rows of 3 numbers"),
         ("bad-singular.json", "matrix: singular"),
         ("bad-unit.json", "output_unit: \"rad/s\""),
@@ -93,11 +131,86 @@ fn bad_calibration_files_are_usage_errors() {
 
 #[test]
 fn unit_mismatch_is_refused() {
-    let out = run(EXE, &["--cal", &cal("paper-eq2.json"), "--input-unit", "deg/s"], "t,gx,gy,gz\n0,1,2,3\n");
-    out.fails(2, "input_unit: the file expects \"counts\", the input is in \"deg/s\"");
+    let out = run(
+        EXE,
+        &["--cal", &cal("paper-eq2.json"), "--input-unit", "deg/s"],
+        "t,gx,gy,gz\n0,1,2,3\n",
+    );
+    out.fails(
+        2,
+        "input_unit: the file expects \"counts\", the input is in \"deg/s\"",
+    );
 }
 
 #[test]
 fn missing_input_file_is_a_usage_error() {
-    run(EXE, &["--cal", &cal("identity.json"), "/no/such/input.csv"], "").fails(2, "/no/such/input.csv");
+    run(
+        EXE,
+        &["--cal", &cal("identity.json"), "/no/such/input.csv"],
+        "",
+    )
+    .fails(2, "/no/such/input.csv");
+}
+
+#[test]
+fn live_input_is_passed_on_without_waiting_for_more() {
+    // A capture feeding the pipe: one record in, stdin left open. The record must come out
+    // while the program still waits for input (contract section 1: flushed within 100 ms when
+    // input is slower than that; 5 s here only bounds a failing test).
+    use std::io::{BufRead, BufReader, Write};
+    use std::process::{Command, Stdio};
+    use std::sync::mpsc;
+    let mut child = Command::new(EXE)
+        .args(["--cal", &cal("identity.json")])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    stdin.write_all(b"t,gx,gy,gz\n0,1,2,3\n").unwrap();
+    stdin.flush().unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let mut lines = BufReader::new(stdout).lines();
+        let _ = tx.send((lines.next(), lines.next()));
+    });
+    let got = rx.recv_timeout(std::time::Duration::from_secs(5));
+    drop(stdin);
+    let _ = child.wait();
+    let (header, record) = got.expect("the record came out before the input ended");
+    assert_eq!(header.unwrap().unwrap(), "t,gx,gy,gz");
+    assert_eq!(record.unwrap().unwrap(), "0,1.0,2.0,3.0");
+}
+
+#[test]
+fn a_reader_that_goes_away_is_not_an_error() {
+    // `gyro-apply big.csv | head -1`: the pipe closes early; exit 0, nothing on stderr.
+    use std::process::{Command, Stdio};
+    let dir = gyrotest::scratch("broken-pipe");
+    let input = dir.join("big.csv");
+    let mut text = String::from("t,gx,gy,gz\n");
+    for i in 0..200_000 {
+        text += &format!("{i},1,2,3\n");
+    }
+    std::fs::write(&input, text).unwrap();
+    let script = format!(
+        "{EXE} --cal {} {} | head -n 1",
+        cal("identity.json"),
+        input.display()
+    );
+    let out = Command::new("bash")
+        .args(["-c", &format!("set -o pipefail; {script}")])
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    assert_eq!(String::from_utf8_lossy(&out.stdout), "t,gx,gy,gz\n");
+    assert!(
+        out.stderr.is_empty(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "pipefail status {:?}", out.status);
+    let _ = std::fs::remove_dir_all(dir);
 }

@@ -74,14 +74,22 @@ struct Triple([f64; 3]);
 impl std::fmt::Display for Triple {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let [a, b, c] = self.0;
-        if a == b && b == c { write!(f, "{a:e}") } else { write!(f, "{a:e},{b:e},{c:e}") }
+        if a == b && b == c {
+            write!(f, "{a:e}")
+        } else {
+            write!(f, "{a:e},{b:e},{c:e}")
+        }
     }
 }
 
 fn per_axis_values(s: &str) -> std::result::Result<[f64; 3], String> {
     let vals: Vec<f64> = s
         .split(',')
-        .map(|p| p.trim().parse::<f64>().map_err(|_| format!("not a number: {p:?}")))
+        .map(|p| {
+            p.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("not a number: {p:?}"))
+        })
         .collect::<std::result::Result<_, _>>()?;
     let v = match vals.as_slice() {
         [v] => [*v; 3],
@@ -125,24 +133,50 @@ fn main() -> ExitCode {
             }
         };
         if r.iter().any(|&x| x <= 0.0) {
-            return Err(Error::usage("--r", "the measurement variance must be positive"));
+            return Err(Error::usage(
+                "--r",
+                "the measurement variance must be positive",
+            ));
         }
-        if !(args.gate > 0.0) || args.gate_count == 0 {
-            return Err(Error::usage("--gate", "the gate and its count must be positive"));
+        if args.gate.is_nan() || args.gate <= 0.0 || args.gate_count == 0 {
+            return Err(Error::usage(
+                "--gate",
+                "the gate and its count must be positive",
+            ));
         }
-        let settings = Settings { r, q: args.q.0, p0: args.p0, gate_sigma: args.gate, gate_count: args.gate_count };
+        let settings = Settings {
+            r,
+            q: args.q.0,
+            p0: args.p0,
+            gate_sigma: args.gate,
+            gate_count: args.gate_count,
+        };
 
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
         let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
-        let seg = if args.ignore_seg { None } else { s.maybe_col("seg") };
-        let raw = args.keep_raw.then(|| [s.output_col("gx_raw"), s.output_col("gy_raw"), s.output_col("gz_raw")]);
+        let seg = if args.ignore_seg {
+            None
+        } else {
+            s.maybe_col("seg")
+        };
+        let raw = args.keep_raw.then(|| {
+            [
+                s.output_col("gx_raw"),
+                s.output_col("gy_raw"),
+                s.output_col("gz_raw"),
+            ]
+        });
         let mut filter = RateFilter::new(settings);
         let summary = s.for_each(|row| -> Result<()> {
             let z = [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?];
             let seg = match seg {
                 Some(c) => match row.opt_f64(c)? {
                     Some(v) if v >= 0.0 && v.fract() == 0.0 && v < 9.0e15 => Some(v as i64),
-                    Some(v) => return Err(row.column_error(c, format!("not a plateau id (an integer >= 0): {v}"))),
+                    Some(v) => {
+                        return Err(
+                            row.column_error(c, format!("not a plateau id (an integer >= 0): {v}"))
+                        );
+                    }
                     None => None,
                 },
                 None => None,

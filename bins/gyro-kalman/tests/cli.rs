@@ -22,7 +22,11 @@ fn a_new_seg_restarts_the_filter() {
     let out = run(EXE, &["--bias-stability", "100", "--q", "0"], input);
     // R = 100^2, so no sample is beyond the gate: only the seg change restarts.
     out.success().stdout_is("t,gx,gy,gz,seg\n0,1.0,1.0,1.0,0\n1,2.0,2.0,2.0,0\n2,10.0,10.0,10.0,1\n3,11.0,11.0,11.0,1\n");
-    let out = run(EXE, &["--bias-stability", "100", "--q", "0", "--ignore-seg"], input);
+    let out = run(
+        EXE,
+        &["--bias-stability", "100", "--q", "0", "--ignore-seg"],
+        input,
+    );
     out.success();
     // Without restarts, the third estimate is the mean of 1, 3 and 10 (to the rounding of the
     // recursive update, a few ulps).
@@ -40,7 +44,12 @@ fn per_axis_r_is_accepted_and_checked() {
 
 #[test]
 fn a_bad_seg_names_line_and_column() {
-    run(EXE, &["--r", "1"], "t,gx,gy,gz,seg\n0,1,2,3,0\n1,1,2,3,1.5\n").fails(1, "<stdin>:3: column \"seg\": not a plateau id");
+    run(
+        EXE,
+        &["--r", "1"],
+        "t,gx,gy,gz,seg\n0,1,2,3,0\n1,1,2,3,1.5\n",
+    )
+    .fails(1, "<stdin>:3: column \"seg\": not a plateau id");
 }
 
 #[test]
