@@ -51,53 +51,32 @@ fn measure(exe: &Path, args: &[&str], input: &Path) -> Measured {
     }
 }
 
-/// A recording like a capture's: t, three gyro, accelerometer and magnetometer axes (10 columns),
-/// with rates that move so the filter and the attitude integration do real work.
+/// A recording like a capture's: t (ms resolution), raw gyro counts, accelerometer in g (4
+/// decimals) and magnetometer counts: 10 columns, with rates that move so that the filter and
+/// the attitude integration do real work.
 fn generate(path: &Path, rows: usize) {
     let mut w = BufWriter::with_capacity(1 << 20, File::create(path).expect("create the input"));
     writeln!(w, "t,gx,gy,gz,ax,ay,az,mx,my,mz").unwrap();
-    let mut buf = ryu_like::Buf::default();
     for i in 0..rows {
         let t = 1_765_630_000.0 + i as f64 * 0.001;
         let s = (i as f64 * 0.0007).sin();
-        let vals = [
-            t,
-            -22.0 + 0.3 * s,
-            100.0 - 0.2 * s,
-            -44.0 + 0.5 * s,
+        let g = [-403.0 + 300.0 * s, 4972.0 - 200.0 * s, -795.0 + 500.0 * s].map(f64::round);
+        writeln!(
+            w,
+            "{t:.3},{},{},{},{:.4},{:.4},{:.4},{},{},{}",
+            g[0],
+            g[1],
+            g[2],
             0.01 * s,
             -0.02,
             0.998,
-            21.5,
-            3.25 * s,
-            -40.125,
-        ];
-        buf.line(&vals);
-        w.write_all(buf.as_bytes()).unwrap();
+            215,
+            (325.0 * s).round(),
+            -401
+        )
+        .unwrap();
     }
     w.flush().unwrap();
-}
-
-/// Enough number formatting for the generator (std's shortest round-trip Display).
-mod ryu_like {
-    use std::fmt::Write;
-    #[derive(Default)]
-    pub struct Buf(String);
-    impl Buf {
-        pub fn line(&mut self, vals: &[f64]) {
-            self.0.clear();
-            for (i, v) in vals.iter().enumerate() {
-                if i > 0 {
-                    self.0.push(',');
-                }
-                let _ = write!(self.0, "{v}");
-            }
-            self.0.push('\n');
-        }
-        pub fn as_bytes(&self) -> &[u8] {
-            self.0.as_bytes()
-        }
-    }
 }
 
 fn main() {

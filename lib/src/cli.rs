@@ -68,3 +68,43 @@ pub fn report_skipped(summary: &crate::io::Summary) {
         ));
     }
 }
+
+/// A flag value for the three axes: one number (for all) or three, comma-separated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Triple(pub [f64; 3]);
+
+impl std::fmt::Display for Triple {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let [a, b, c] = self.0;
+        if a == b && b == c {
+            write!(f, "{a:e}")
+        } else {
+            write!(f, "{a:e},{b:e},{c:e}")
+        }
+    }
+}
+
+impl std::str::FromStr for Triple {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let vals: Vec<f64> = s
+            .split(',')
+            .map(|p| match p.trim().parse::<f64>() {
+                Ok(v) if v.is_finite() => Ok(v),
+                _ => Err(format!("not a finite number: {p:?}")),
+            })
+            .collect::<std::result::Result<_, _>>()?;
+        match vals.as_slice() {
+            [v] => Ok(Triple([*v; 3])),
+            [a, b, c] => Ok(Triple([*a, *b, *c])),
+            _ => Err(format!("expected one value or three, got {}", vals.len())),
+        }
+    }
+}
+
+impl clap::builder::ValueParserFactory for Triple {
+    type Parser = clap::builder::ValueParser;
+    fn value_parser() -> Self::Parser {
+        clap::builder::ValueParser::new(|s: &str| s.parse::<Triple>())
+    }
+}

@@ -312,6 +312,9 @@ impl Read for FlushBeforeRead {
     }
 }
 
+/// An NDJSON record.
+type Object = Map<String, Value>;
+
 /// The input after sniffing: the bytes read to sniff, then the rest of the source.
 type Source = io::Chain<io::Cursor<Vec<u8>>, FlushBeforeRead>;
 
@@ -691,6 +694,12 @@ pub struct Stream {
     skip_bad: bool,
     slots: Vec<Slot>,
     rec: csv::ByteRecord,
+    /// Records read ahead by [`Stream::look_ahead`], with their lines.
+    held: std::collections::VecDeque<(csv::ByteRecord, Option<Object>, u64)>,
+    /// Records skipped while looking ahead.
+    pre_summary: Summary,
+    /// The error that stopped a look-ahead, raised once the records before it are written.
+    deferred: Option<Error>,
 }
 
 impl std::fmt::Debug for Stream {
@@ -847,6 +856,9 @@ impl Stream {
             skip_bad: opts.skip_bad,
             slots: Vec::new(),
             rec: csv::ByteRecord::new(),
+            held: std::collections::VecDeque::new(),
+            pre_summary: Summary::default(),
+            deferred: None,
         })
     }
 
@@ -914,8 +926,8 @@ impl Stream {
             return Err(Error::usage_msg("a stream is read once"));
         };
         let n_cols = self.columns.len();
-        let (tx, rx) = mpsc::sync_channel::<Batch>(4);
-        let (recycle_tx, recycled) = mpsc::sync_channel::<Batch>(8);
+        let (tx, rx) = mpsc::sync_channel::<Batch>(2);
+        let (recycle_tx, recycled) = mpsc::sync_channel::<Batch>(4);
         let failed = Arc::new(AtomicBool::new(false));
         let writer = RowWriter {
             sink: Sink::new(self.output_format, output),
@@ -943,7 +955,7 @@ impl Stream {
         });
         self.slots = vec![Slot::Keep; n_cols];
 
-        let mut summary = Summary::default();
+        let mut summary = std::mem::take(&mut self.pre_summary);
         let r = self.run(&mut f, &mut summary, &failed);
         // Hand over the last records, close the channel, and wait until all is written.
         if let Some(mut b) = self.batcher.borrow_mut().take() {
@@ -982,20 +994,14 @@ impl Stream {
                 // The writer stopped; its error is the one to report.
                 return Ok(());
             }
-            let json = match self.next_record() {
-                Ok(Some(json)) => json,
+            let (json, line) = match self.next_record() {
+                Ok(Some(r)) => r,
                 Ok(None) => return Ok(()),
                 Err(e) if e.kind() == Kind::Data && self.skip_bad && !is_io(&e) => {
                     skipped(summary, &e);
                     continue;
                 }
                 Err(e) => return Err(e),
-            };
-            let line = match &self.reader {
-                Reader::Csv { line_offset, .. } => {
-                    self.rec.position().map_or(0, |p| p.line()) + line_offset
-                }
-                Reader::Ndjson { line, .. } => *line,
             };
             let csv = json.is_none().then_some(&self.rec);
             let mut row = Row {
@@ -1026,24 +1032,108 @@ impl Stream {
         }
     }
 
-    /// Reads the next record: into `self.rec` for CSV (returning `None` inside), or as an
-    /// object for NDJSON. `Ok(None)` at the end.
-    fn next_record(&mut self) -> Result<Option<Option<Map<String, Value>>>> {
+    /// The next record with its line: a held one (see [`Stream::look_ahead`]) or a new one,
+    /// in `self.rec` for CSV (returning `None` for the object) or as an object for NDJSON.
+    /// `Ok(None)` at the end.
+    fn next_record(&mut self) -> Result<Option<(Option<Object>, u64)>> {
+        if let Some((mut rec, json, line)) = self.held.pop_front() {
+            std::mem::swap(&mut self.rec, &mut rec);
+            return Ok(Some((json, line)));
+        }
+        if let Some(e) = self.deferred.take() {
+            return Err(e);
+        }
         match &mut self.reader {
             Reader::Csv { rdr, line_offset } => match rdr.read_byte_record(&mut self.rec) {
-                Ok(true) => Ok(Some(None)),
+                Ok(true) => Ok(Some((
+                    None,
+                    self.rec.position().map_or(0, |p| p.line()) + *line_offset,
+                ))),
                 Ok(false) => Ok(None),
                 Err(e) => Err(csv_error(&self.place, *line_offset, e)),
             },
             r @ Reader::Ndjson { .. } => {
-                if let Reader::Ndjson { pending, .. } = r
+                if let Reader::Ndjson { pending, line, .. } = r
                     && let Some(m) = pending.take()
                 {
-                    return Ok(Some(Some(m)));
+                    return Ok(Some((Some(m), *line)));
                 }
-                Ok(read_json(r, &self.place)?.map(Some))
+                let m = read_json(r, &self.place)?;
+                let Reader::Ndjson { line, .. } = r else {
+                    unreachable!("matched above")
+                };
+                Ok(m.map(|m| (Some(m), *line)))
             }
         }
+    }
+
+    /// Reads records ahead without writing them, for as long as `f` returns true; they are
+    /// handed to [`Stream::for_each`] first, in order, as if just read. The record for which
+    /// `f` returned false is kept too. For programs that need a stretch of input before their
+    /// first output (an initial attitude from the first seconds at rest); what is held is that
+    /// stretch, so memory stays bounded by it.
+    ///
+    /// A bad record is skipped with `skip_bad`; otherwise looking ahead stops there and the
+    /// error is kept ([`Stream::deferred_error`]): `for_each` first writes the good records
+    /// before it and then returns it, so that nothing good is lost.
+    pub fn look_ahead(&mut self, mut f: impl FnMut(&Row<'_>) -> Result<bool>) -> Result<()> {
+        let mut scratch = vec![Slot::Keep; self.columns.len()];
+        let mut held = std::collections::VecDeque::new();
+        while self.deferred.is_none() {
+            let (json, line) = match self.next_record() {
+                Ok(Some(r)) => r,
+                Ok(None) => break,
+                Err(e) if e.kind() == Kind::Data && self.skip_bad && !is_io(&e) => {
+                    skipped(&mut self.pre_summary, &e);
+                    continue;
+                }
+                Err(e) if e.kind() == Kind::Data && !is_io(&e) => {
+                    self.deferred = Some(e);
+                    break;
+                }
+                Err(e) => return Err(e),
+            };
+            let csv = json.is_none().then_some(&self.rec);
+            let row = Row {
+                place: &self.place,
+                line,
+                columns: &self.columns,
+                csv,
+                json: json.as_ref(),
+                slots: &mut scratch,
+            };
+            let more = match f(&row) {
+                Ok(more) => more,
+                Err(e) if e.kind() == Kind::Data && self.skip_bad => {
+                    skipped(&mut self.pre_summary, &e);
+                    continue;
+                }
+                Err(e) if e.kind() == Kind::Data => {
+                    self.deferred = Some(e);
+                    break;
+                }
+                Err(e) => return Err(e),
+            };
+            held.push_back((std::mem::take(&mut self.rec), json, line));
+            if !more {
+                break;
+            }
+        }
+        // A second look-ahead re-reads what the first one held (next_record takes held records
+        // first), so `held` is the whole queue, in order.
+        self.held = held;
+        Ok(())
+    }
+
+    /// The data error that stopped [`Stream::look_ahead`], if any; `for_each` returns it after
+    /// writing the records before it.
+    pub fn deferred_error(&self) -> Option<&Error> {
+        self.deferred.as_ref()
+    }
+
+    /// Takes the deferred error, for a program that cannot go on without the look-ahead.
+    pub fn take_deferred_error(&mut self) -> Option<Error> {
+        self.deferred.take()
     }
 }
 
@@ -1340,5 +1430,42 @@ mod tests {
             "a record of one empty field is not a blank line: {second:?}"
         );
         assert_eq!(&rows[0][0], "");
+    }
+
+    #[test]
+    fn look_ahead_holds_records_for_for_each_in_order() {
+        let out = Shared::default();
+        let input = "t,gx\n0,1\n1,2\n2,3\n3,4\n";
+        let mut s = Stream::from_parts(
+            "<stdin>".into(),
+            Box::new(io::Cursor::new(input)),
+            Box::new(out.clone()),
+            false,
+            &StreamOptions::default(),
+        )
+        .unwrap();
+        let gx = s.input_col("gx").unwrap();
+        let mut seen = Vec::new();
+        s.look_ahead(|row| {
+            seen.push((row.line(), row.f64(gx)?));
+            Ok(seen.len() < 2)
+        })
+        .unwrap();
+        assert_eq!(seen, [(2, 1.0), (3, 2.0)]);
+        let sum = s.output_col("sum");
+        let mut total = 0.0;
+        let mut lines = Vec::new();
+        s.for_each(|row| {
+            total += row.f64(gx)?;
+            lines.push(row.line());
+            row.set(sum, total);
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(lines, [2, 3, 4, 5]);
+        assert_eq!(
+            String::from_utf8(out.0.lock().unwrap().clone()).unwrap(),
+            "t,gx,sum\n0,1,1.0\n1,2,3.0\n2,3,6.0\n3,4,10.0\n"
+        );
     }
 }

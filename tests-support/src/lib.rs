@@ -243,3 +243,45 @@ pub fn check_bad_inputs(exe: &str, args: &[&str]) {
         );
     }
 }
+
+/// A program of the workspace, from the target folder the running test was built into.
+/// `cargo test --workspace` builds every binary before it runs a test.
+pub fn workspace_bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test's own path");
+    // target/<profile>/deps/<test> -> target/<profile>/<name>
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("a test binary lives in target/<profile>/deps");
+    let bin = dir.join(name);
+    assert!(
+        bin.exists(),
+        "{} is not built: run `cargo test --workspace` (or `make test`)",
+        bin.display()
+    );
+    bin
+}
+
+/// Runs a shell line with the workspace's binaries first on PATH, from the repository root.
+pub fn shell(line: &str) -> Output {
+    let bin_dir = workspace_bin("gyro-apply")
+        .parent()
+        .expect("a folder")
+        .to_path_buf();
+    let path = format!(
+        "{}:{}",
+        bin_dir.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let out = Command::new("bash")
+        .args(["-c", &format!("set -o pipefail; {line}")])
+        .current_dir(repo_root())
+        .env("PATH", path)
+        .output()
+        .expect("run bash");
+    Output {
+        code: out.status.code(),
+        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+    }
+}

@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use gyrocal::cli::{self, IoArgs};
+use gyrocal::cli::{self, IoArgs, Triple};
 use gyrocal::io::Stream;
 use gyrocal::kalman::{DEFAULT_GATE_COUNT, DEFAULT_GATE_SIGMA, DEFAULT_Q, RateFilter, Settings};
 use gyrocal::{Error, Result};
@@ -32,12 +32,12 @@ use gyrocal::{Error, Result};
 )]
 struct Cli {
     /// Measurement noise variance R in squared input units: one value or `Rx,Ry,Rz`.
-    #[arg(long, value_name = "VARIANCE", value_parser = per_axis, conflicts_with = "bias_stability")]
-    r: Option<[f64; 3]>,
+    #[arg(long, value_name = "VARIANCE", conflicts_with = "bias_stability")]
+    r: Option<Triple>,
 
     /// Zero-bias stability (standard deviation, input units): R is its square. One value or three.
-    #[arg(long, value_name = "SIGMA", value_parser = per_axis)]
-    bias_stability: Option<[f64; 3]>,
+    #[arg(long, value_name = "SIGMA")]
+    bias_stability: Option<Triple>,
 
     /// Process noise variance Q per sample, in squared input units: one value or `Qx,Qy,Qz`.
     #[arg(long, value_name = "VARIANCE", default_value_t = Triple([DEFAULT_Q; 3]))]
@@ -67,65 +67,12 @@ struct Cli {
     io: IoArgs,
 }
 
-/// Three values, given as one (for all axes) or three comma-separated.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Triple([f64; 3]);
-
-impl std::fmt::Display for Triple {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let [a, b, c] = self.0;
-        if a == b && b == c {
-            write!(f, "{a:e}")
-        } else {
-            write!(f, "{a:e},{b:e},{c:e}")
-        }
-    }
-}
-
-fn per_axis_values(s: &str) -> std::result::Result<[f64; 3], String> {
-    let vals: Vec<f64> = s
-        .split(',')
-        .map(|p| {
-            p.trim()
-                .parse::<f64>()
-                .map_err(|_| format!("not a number: {p:?}"))
-        })
-        .collect::<std::result::Result<_, _>>()?;
-    let v = match vals.as_slice() {
-        [v] => [*v; 3],
-        [a, b, c] => [*a, *b, *c],
-        _ => return Err(format!("expected one value or three, got {}", vals.len())),
-    };
-    if v.iter().any(|x| !x.is_finite() || *x < 0.0) {
-        return Err("values must be finite and not negative".into());
-    }
-    Ok(v)
-}
-
-fn per_axis(s: &str) -> std::result::Result<[f64; 3], String> {
-    per_axis_values(s)
-}
-
-impl std::str::FromStr for Triple {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        per_axis_values(s).map(Triple)
-    }
-}
-
-impl clap::builder::ValueParserFactory for Triple {
-    type Parser = clap::builder::ValueParser;
-    fn value_parser() -> Self::Parser {
-        clap::builder::ValueParser::new(|s: &str| s.parse::<Triple>())
-    }
-}
-
 fn main() -> ExitCode {
     cli::run("gyro-kalman", || {
         let args = Cli::parse();
         let r = match (args.r, args.bias_stability) {
-            (Some(r), _) => r,
-            (None, Some(s)) => s.map(|x| x * x),
+            (Some(r), _) => r.0,
+            (None, Some(s)) => s.0.map(|x| x * x),
             (None, None) => {
                 return Err(Error::usage_msg(
                     "give --r VARIANCE or --bias-stability SIGMA (gyro-allan measures it on a static recording)",

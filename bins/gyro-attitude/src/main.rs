@@ -1,0 +1,235 @@
+//! gyro-attitude: attitude from gyro rates by quaternion update (Cao & Zhang, section 3).
+
+use std::process::ExitCode;
+
+use clap::{Parser, ValueEnum};
+use gyrocal::attitude::{
+    InitWindow, Integrator, Method, RestLimits, compass_deg, euler_deg, from_euler,
+};
+use gyrocal::cli::{self, IoArgs, Triple};
+use gyrocal::io::Stream;
+use gyrocal::{Error, Result};
+
+/// Attitude from gyro rates: quaternion update (eq. 3 to 7) and Euler angles (eq. 8).
+///
+/// The initial attitude comes from the mean of `ax ay az` and `mx my mz` over the first
+/// `--init-s` seconds, with the instrument at rest: pitch and roll from gravity, heading from the
+/// tilt-compensated field, in East-North-Up (level with body y pointing north is zero). The
+/// program refuses to start when the instrument moves during that window (a sample more than
+/// 2 deg, accelerometer, or 5 deg, magnetometer, from the window's mean) or a vector is near
+/// zero. `--init` gives the attitude outright instead.
+///
+/// The rates `gx gy gz` are integrated as given, so correct them first (gyro-apply,
+/// gyro-kalman); dt comes from `t`. Time must increase; a gap longer than `--max-gap-s`
+/// (default: ten times the median sampling interval of the first records) is an error.
+///
+/// Appends `q0 q1 q2 q3` (body to ENU, scalar first) and `pitch roll heading` in degrees:
+/// pitch about x in [-90, 90], roll about y and heading about z in (-180, 180]. As eq. (8)
+/// defines it, heading grows counter-clockwise about Up (towards west); `--compass` adds a
+/// `compass` column, clockwise from north in [0, 360). Within 1e-9 of pitch = +-90 deg, where
+/// roll and heading are not separable, roll is reported as 0 and heading carries the rotation.
+#[derive(Debug, Parser)]
+#[command(
+    version,
+    about,
+    long_about,
+    after_help = "Example:\n  gyro-capture --port /dev/ttyUSB0 | gyro-apply --cal cal.json | gyro-attitude --method coning --compass"
+)]
+struct Cli {
+    /// Update method: `first-order` is eq. (6), `exact` eq. (5), `coning` the two-sample
+    /// update with the coning correction (for vibrating mounts).
+    #[arg(long, value_enum, default_value_t = MethodArg::Exact)]
+    method: MethodArg,
+
+    /// With `--method first-order`, leave out the renormalisation (as the paper does).
+    #[arg(long)]
+    no_normalize: bool,
+
+    /// Unit of `gx gy gz`.
+    #[arg(long, value_enum, default_value_t = GyroUnit::DegPerS)]
+    gyro_unit: GyroUnit,
+
+    /// Seconds at the start, at rest, whose accelerometer and magnetometer means give the
+    /// initial attitude.
+    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+    init_s: f64,
+
+    /// Initial attitude given outright, `pitch,roll,heading` in degrees (eq. 8's angles).
+    #[arg(long, value_name = "P,R,H", allow_hyphen_values = true)]
+    init: Option<Triple>,
+
+    /// Magnetic declination in degrees, east of true north positive.
+    #[arg(
+        long,
+        value_name = "DEG",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
+    declination_deg: f64,
+
+    /// Longest allowed interval between records, in seconds.
+    #[arg(long, value_name = "SECONDS")]
+    max_gap_s: Option<f64>,
+
+    /// Add a `compass` column: heading clockwise from north, in [0, 360).
+    #[arg(long)]
+    compass: bool,
+
+    #[command(flatten)]
+    io: IoArgs,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum MethodArg {
+    FirstOrder,
+    Exact,
+    Coning,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum GyroUnit {
+    #[value(name = "deg/s")]
+    DegPerS,
+    #[value(name = "rad/s")]
+    RadPerS,
+}
+
+/// Records looked at to find the nominal sampling interval when no --init-s window is used.
+const PERIOD_RECORDS: usize = 17;
+
+fn main() -> ExitCode {
+    cli::run("gyro-attitude", || {
+        let args = Cli::parse();
+        if !(args.init_s.is_finite() && args.init_s > 0.0) {
+            return Err(Error::usage(
+                "--init-s",
+                "must be a positive number of seconds",
+            ));
+        }
+        if args.max_gap_s.is_some_and(|g| !(g.is_finite() && g > 0.0)) {
+            return Err(Error::usage(
+                "--max-gap-s",
+                "must be a positive number of seconds",
+            ));
+        }
+        let method = match args.method {
+            MethodArg::FirstOrder => Method::FirstOrder {
+                normalize: !args.no_normalize,
+            },
+            MethodArg::Exact => Method::Exact,
+            MethodArg::Coning => Method::Coning,
+        };
+        let to_rad = match args.gyro_unit {
+            GyroUnit::DegPerS => std::f64::consts::PI / 180.0,
+            GyroUnit::RadPerS => 1.0,
+        };
+
+        let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
+        let t = s.input_col("t")?;
+        let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
+
+        // Look ahead: the rest window (for the initial attitude) or a few records (for the
+        // sampling interval). Both are bounded, so memory stays constant.
+        let mut times = Vec::new();
+        let q0 = if let Some(Triple([p, r, h])) = args.init {
+            s.look_ahead(|row| {
+                times.push(row.f64(t)?);
+                Ok(times.len() < PERIOD_RECORDS)
+            })?;
+            from_euler(p.to_radians(), r.to_radians(), h.to_radians())
+        } else {
+            let a = [s.input_col("ax")?, s.input_col("ay")?, s.input_col("az")?];
+            let m = [s.input_col("mx")?, s.input_col("my")?, s.input_col("mz")?];
+            let mut window = InitWindow::default();
+            let mut lines = (0, 0);
+            s.look_ahead(|row| {
+                let ti = row.f64(t)?;
+                if times.first().is_some_and(|&t0| ti - t0 >= args.init_s) {
+                    return Ok(false);
+                }
+                times.push(ti);
+                lines = (if lines.0 == 0 { row.line() } else { lines.0 }, row.line());
+                window.push(
+                    ti,
+                    [row.f64(a[0])?, row.f64(a[1])?, row.f64(a[2])?],
+                    [row.f64(m[0])?, row.f64(m[1])?, row.f64(m[2])?],
+                );
+                Ok(true)
+            })?;
+            let place = format!("{}:{}-{}", s.place(), lines.0, lines.1);
+            match window.solve(RestLimits::default(), args.declination_deg.to_radians()) {
+                Ok((p, r, h)) => from_euler(p, r, h),
+                // A bad record that cut the window short explains the failure better.
+                Err(e) => {
+                    return Err(s
+                        .take_deferred_error()
+                        .unwrap_or_else(|| Error::data(place, e.to_string())));
+                }
+            }
+        };
+        let max_gap_s = match args.max_gap_s {
+            Some(g) => g,
+            None => 10.0 * median_interval(&times).unwrap_or(0.1),
+        };
+
+        let qc = [
+            s.output_col("q0"),
+            s.output_col("q1"),
+            s.output_col("q2"),
+            s.output_col("q3"),
+        ];
+        let ec = [
+            s.output_col("pitch"),
+            s.output_col("roll"),
+            s.output_col("heading"),
+        ];
+        let compass = args.compass.then(|| s.output_col("compass"));
+        let mut att = Integrator::new(method, q0);
+        let mut last_t: Option<f64> = None;
+        let summary = s.for_each(|row| -> Result<()> {
+            let ti = row.f64(t)?;
+            let w = [row.f64(g[0])? * to_rad, row.f64(g[1])? * to_rad, row.f64(g[2])? * to_rad];
+            let q = match last_t {
+                None => att.quaternion(),
+                Some(prev) => {
+                    let dt = ti - prev;
+                    if dt <= 0.0 {
+                        return Err(row.column_error(t, format!("time does not increase ({prev} then {ti})")));
+                    }
+                    if dt > max_gap_s {
+                        return Err(row.column_error(t, format!("gap of {dt} s after t = {prev} (longest allowed {max_gap_s} s; see --max-gap-s)")));
+                    }
+                    att.step(w, dt)
+                }
+            };
+            last_t = Some(ti);
+            for (c, v) in qc.iter().zip([q.w, q.i, q.j, q.k]) {
+                row.set(*c, v);
+            }
+            let (p, r, h) = euler_deg(q);
+            for (c, v) in ec.iter().zip([p, r, h]) {
+                row.set(*c, v);
+            }
+            if let Some(c) = compass {
+                row.set(c, compass_deg(h));
+            }
+            Ok(())
+        })?;
+        cli::report_skipped(&summary);
+        Ok(())
+    })
+}
+
+/// The median of the positive intervals between successive times.
+fn median_interval(times: &[f64]) -> Option<f64> {
+    let mut d: Vec<f64> = times
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0)
+        .collect();
+    if d.is_empty() {
+        return None;
+    }
+    d.sort_by(f64::total_cmp);
+    Some(d[d.len() / 2])
+}

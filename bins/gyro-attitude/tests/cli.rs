@@ -1,0 +1,146 @@
+//! gyro-attitude run as a program.
+
+use gyrotest::{check_bad_inputs, run};
+
+const EXE: &str = env!("CARGO_BIN_EXE_gyro-attitude");
+
+fn field(line: &str, header: &str, name: &str) -> f64 {
+    let i = header
+        .split(',')
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name}"));
+    line.split(',').nth(i).unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_turn_about_up_at_90_dps_for_one_second_is_90_deg_of_heading() {
+    // Closed form: a constant rate about body z with the body level integrates to heading =
+    // rate x time, pitch = roll = 0. 101 records, 10 ms apart: 1 s of rotation.
+    let mut input = String::from("t,gx,gy,gz,temp\n");
+    for k in 0..=100 {
+        input += &format!("{},0,0,90,21\n", k as f64 * 0.01);
+    }
+    for method in ["exact", "first-order", "coning"] {
+        let out = run(
+            EXE,
+            &["--init", "0,0,0", "--method", method, "--compass"],
+            &input,
+        );
+        out.success();
+        let lines = out.lines();
+        assert_eq!(
+            lines[0],
+            "t,gx,gy,gz,temp,q0,q1,q2,q3,pitch,roll,heading,compass"
+        );
+        let last = lines.last().unwrap();
+        // exact: rounding only. first-order (renormalised): 100 steps of theta^3/12 lag,
+        // theta = 0.0157 rad, 3.2e-5 rad = 1.8e-3 deg in all; 5e-3 deg bounds both.
+        let h = field(last, lines[0], "heading");
+        assert!((h - 90.0).abs() < 5e-3, "{method}: heading {h}");
+        assert!((field(last, lines[0], "compass") - 270.0).abs() < 5e-3);
+        assert!(
+            field(last, lines[0], "pitch").abs() < 1e-9
+                && field(last, lines[0], "roll").abs() < 1e-9
+        );
+        assert_eq!(last.split(',').nth(4), Some("21"), "temp passes through");
+    }
+}
+
+#[test]
+fn initial_attitude_from_accelerometer_and_magnetometer() {
+    // At rest, pitched up 30 deg about x: the accelerometer sees Up at (0, sin 30, cos 30) and
+    // the field (0, 20, -40) north-down rotated the same way. Expect pitch 30, roll 0, heading 0.
+    let (s, c) = (30f64.to_radians().sin(), 30f64.to_radians().cos());
+    let mut input = String::from("t,gx,gy,gz,ax,ay,az,mx,my,mz\n");
+    // Body-frame field: C^T m_n with C = Rx(30): m_b = (0, c*20 + s*(-40), -s*20 + c*(-40)).
+    let (my, mz) = (c * 20.0 - s * 40.0, -s * 20.0 - c * 40.0);
+    for k in 0..300 {
+        input += &format!("{},0,0,0,0,{s},{c},0,{my},{mz}\n", k as f64 * 0.01);
+    }
+    let out = run(EXE, &["--init-s", "2"], &input);
+    out.success();
+    let lines = out.lines();
+    let last = lines.last().unwrap();
+    assert!((field(last, lines[0], "pitch") - 30.0).abs() < 1e-9);
+    assert!(field(last, lines[0], "roll").abs() < 1e-9);
+    assert!(field(last, lines[0], "heading").abs() < 1e-9);
+    // All 300 records come out, the 200 of the window included.
+    assert_eq!(lines.len(), 301);
+}
+
+#[test]
+fn motion_during_the_rest_window_is_refused() {
+    let mut input = String::from("t,gx,gy,gz,ax,ay,az,mx,my,mz\n");
+    for k in 0..300 {
+        let tilt = if k == 50 { 0.3 } else { 0.0 };
+        input += &format!("{},0,0,0,{tilt},0,1,0,20,-40\n", k as f64 * 0.01);
+    }
+    let out = run(EXE, &["--init-s", "2"], &input);
+    out.fails(1, "<stdin>:2-201: the instrument moved during the initialisation window: at t = 0.5 the accelerometer");
+    assert!(
+        out.stdout.is_empty() || out.lines().len() == 1,
+        "no attitude is written: {}",
+        out.stdout
+    );
+}
+
+#[test]
+fn missing_rest_columns_without_init_is_an_error() {
+    run(EXE, &[], "t,gx,gy,gz\n0,0,0,0\n").fails(1, "column \"ax\": not in the input");
+}
+
+#[test]
+fn time_must_increase_and_gaps_are_bounded() {
+    let mut input = String::from("t,gx,gy,gz\n");
+    for k in 0..30 {
+        input += &format!("{},0,0,1\n", k as f64 * 0.01);
+    }
+    let back = format!("{input}0.2,0,0,1\n");
+    run(EXE, &["--init", "0,0,0"], &back).fails(
+        1,
+        "<stdin>:32: column \"t\": time does not increase (0.29 then 0.2)",
+    );
+    // The median interval is 10 ms, so the default limit is 0.1 s; a 0.5 s gap is refused
+    // unless --max-gap-s allows it.
+    let gap = format!("{input}0.79,0,0,1\n");
+    run(EXE, &["--init", "0,0,0"], &gap).fails(1, "<stdin>:32: column \"t\": gap of 0.5");
+    let out = run(EXE, &["--init", "0,0,0", "--max-gap-s", "1"], &gap);
+    out.success();
+    assert_eq!(out.lines().len(), 32);
+}
+
+#[test]
+fn radians_per_second_are_accepted() {
+    let input = "t,gx,gy,gz\n0,0,0,0\n1,0,0,0.5\n";
+    let out = run(
+        EXE,
+        &[
+            "--init",
+            "0,0,0",
+            "--gyro-unit",
+            "rad/s",
+            "--max-gap-s",
+            "2",
+        ],
+        input,
+    );
+    out.success();
+    let lines = out.lines();
+    let h = field(lines[2], lines[0], "heading");
+    assert!((h - 0.5f64.to_degrees()).abs() < 1e-9, "{h}");
+}
+
+#[test]
+fn ndjson_in_ndjson_out() {
+    let out = run(
+        EXE,
+        &["--init", "0,0,0"],
+        "{\"t\":0,\"gx\":0,\"gy\":0,\"gz\":0,\"id\":\"a\"}\n",
+    );
+    out.success().stdout_is("{\"t\":0,\"gx\":0,\"gy\":0,\"gz\":0,\"id\":\"a\",\"q0\":1.0,\"q1\":0.0,\"q2\":0.0,\"q3\":0.0,\"pitch\":0.0,\"roll\":0.0,\"heading\":0.0}\n");
+}
+
+#[test]
+fn bad_inputs_stop_with_line_and_column() {
+    check_bad_inputs(EXE, &["--init", "0,0,0", "--max-gap-s", "10"]);
+}
