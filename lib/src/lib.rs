@@ -15,6 +15,8 @@
 //! - [`cal`]: the model `w_g = M w_b + w_0` and its calibration file.
 //! - [`kalman`]: the per-axis rate filter of the paper's section 2.1, with restarts at steps.
 //! - [`attitude`]: initial attitude from gravity and field, quaternion update, Euler angles.
+//! - [`plan`] and [`events`]: the turntable plan and the event log that delimits plateaus.
+//! - [`sim`] and [`rig`]: the simulated table and instrument, and a rate test run on them.
 //! - [`error`] and [`cli`]: the one error type and the one exit path.
 //!
 //! Algorithms know nothing of files or flags: each is a settings struct and an `update` step.
@@ -26,7 +28,11 @@ pub mod attitude;
 pub mod cal;
 pub mod cli;
 pub mod error;
+pub mod events;
 pub mod io;
 pub mod kalman;
+pub mod plan;
+pub mod rig;
+pub mod sim;
 
 pub use error::{Error, Result};
