@@ -241,11 +241,28 @@ impl Calibration {
         Value::Object(obj)
     }
 
-    /// The file's text: pretty JSON with a final newline.
+    /// The file's text: one key per line, each value on that line (so a matrix reads as its
+    /// rows), except arrays of objects (the fit's plateaus), one element per line.
     pub fn to_json_string(&self) -> String {
         // Serialising a Value made of maps, arrays, strings and finite numbers cannot fail.
-        let mut s = serde_json::to_string_pretty(&self.to_json()).unwrap_or_default();
-        s.push('\n');
+        let compact = |v: &Value| serde_json::to_string(v).unwrap_or_default();
+        let Value::Object(obj) = self.to_json() else { return String::new() };
+        let mut s = String::from("{\n");
+        for (i, (k, v)) in obj.iter().enumerate() {
+            s += &format!("  {}: ", compact(&Value::String(k.clone())));
+            match v {
+                Value::Array(items) if !items.is_empty() && items.iter().all(Value::is_object) => {
+                    s += "[\n";
+                    for (j, item) in items.iter().enumerate() {
+                        s += &format!("    {}{}\n", compact(item), if j + 1 < items.len() { "," } else { "" });
+                    }
+                    s += "  ]";
+                }
+                _ => s += &compact(v),
+            }
+            s += if i + 1 < obj.len() { ",\n" } else { "\n" };
+        }
+        s += "}\n";
         s
     }
 }

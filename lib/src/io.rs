@@ -1067,6 +1067,36 @@ impl Stream {
         }
     }
 
+    /// Reads every record without writing anything: for programs whose output is not a record
+    /// stream (a calibration file, a table). Bad records stop the reading or, with `skip_bad`,
+    /// are counted and left out, as in [`Stream::for_each`].
+    pub fn read_each(&mut self, mut f: impl FnMut(&Row<'_>) -> Result<()>) -> Result<Summary> {
+        let mut summary = std::mem::take(&mut self.pre_summary);
+        let mut scratch = vec![Slot::Keep; self.columns.len()];
+        loop {
+            let (json, line) = match self.next_record() {
+                Ok(Some(r)) => r,
+                Ok(None) => break,
+                Err(e) if e.kind() == Kind::Data && self.skip_bad && !is_io(&e) => {
+                    skipped(&mut summary, &e);
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
+            let csv = json.is_none().then_some(&self.rec);
+            let row = Row { place: &self.place, line, columns: &self.columns, csv, json: json.as_ref(), slots: &mut scratch };
+            match f(&row) {
+                Ok(()) => summary.records += 1,
+                Err(e) if e.kind() == Kind::Data && self.skip_bad => skipped(&mut summary, &e),
+                Err(e) => return Err(e),
+            }
+        }
+        if summary.records == 0 {
+            return Err(Error::data(self.place.clone(), "no records in the input"));
+        }
+        Ok(summary)
+    }
+
     /// Reads records ahead without writing them, for as long as `f` returns true; they are
     /// handed to [`Stream::for_each`] first, in order, as if just read. The record for which
     /// `f` returned false is kept too. For programs that need a stretch of input before their

@@ -13,6 +13,7 @@
 //!
 //! - [`io`]: the record streams of the interchange contract (CSV / NDJSON, columns by name).
 //! - [`cal`]: the model `w_g = M w_b + w_0` and its calibration file.
+//! - [`fit`]: the 12-parameter fit of eq. (1) to plateau means, and the report's figures.
 //! - [`kalman`]: the per-axis rate filter of the paper's section 2.1, with restarts at steps.
 //! - [`attitude`]: initial attitude from gravity and field, quaternion update, Euler angles.
 //! - [`plan`] and [`events`]: the turntable plan and the event log that delimits plateaus.
@@ -29,6 +30,7 @@ pub mod cal;
 pub mod cli;
 pub mod error;
 pub mod events;
+pub mod fit;
 pub mod io;
 pub mod kalman;
 pub mod plan;

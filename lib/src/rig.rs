@@ -27,7 +27,8 @@ pub struct Rig {
     pub table: Table,
     pub instrument: Instrument,
     dt: f64,
-    t: f64,
+    start: f64,
+    ticks: u64,
 }
 
 impl Rig {
@@ -36,23 +37,25 @@ impl Rig {
             table: Table::new(cfg.table.clone(), cfg.site.clone()),
             instrument: Instrument::new(cfg)?,
             dt: 1.0 / cfg.rate_hz,
-            t: cfg.start_epoch_s,
+            start: cfg.start_epoch_s,
+            ticks: 0,
         })
     }
 
     /// The clock, host epoch seconds.
     pub fn now(&self) -> f64 {
-        self.t
+        // From the tick count, not a running sum, so that times stay exact multiples of dt.
+        self.start + self.ticks as f64 * self.dt
     }
 
     /// Advances one sample period and returns the new sample.
     pub fn tick(&mut self) -> TruthSample {
         self.table.advance(self.dt);
-        self.t += self.dt;
+        self.ticks += 1;
         let rate = self.table.body_rate();
         let att: Rotation3<f64> = self.table.attitude();
         let sample = self.instrument.sample(rate, &att, self.dt);
-        TruthSample { t: self.t, sample, rate_dps: rate, attitude: UnitQuaternion::from_rotation_matrix(&att) }
+        TruthSample { t: self.now(), sample, rate_dps: rate, attitude: UnitQuaternion::from_rotation_matrix(&att) }
     }
 
     /// Runs for `seconds`, handing every sample to `out`.
@@ -66,9 +69,9 @@ impl Rig {
 
     /// Runs until `axis` reports `state`, at most `timeout_s`; false on time-out.
     pub fn run_until(&mut self, axis: u8, state: AxisState, timeout_s: f64, out: &mut impl FnMut(&TruthSample)) -> bool {
-        let start = self.t;
+        let start = self.now();
         while self.table.state(axis) != state {
-            if self.t - start > timeout_s {
+            if self.now() - start > timeout_s {
                 return false;
             }
             let s = self.tick();

@@ -1,1 +1,143 @@
-fn main() {}
+//! gyro-fitk: the installation-error matrix and zero bias from a rate test.
+
+mod plateaus;
+mod plot;
+mod report;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, ValueEnum};
+use gyrocal::cli::{self, IoArgs, Triple};
+use gyrocal::fit::{self, FitOptions};
+use gyrocal::{Error, Result};
+use serde_json::{Value, json};
+
+/// Fit the gyro model of eq. (1), w_g = M w_b + w_0, to a rate test (Cao & Zhang, section 2.2).
+///
+/// Input: records with `t gx gy gz` and the plateau columns `seg axis rate` (contract section
+/// 1), or raw records and `--events FILE`, the turntable log, whose `settled`/`dwell_end` pairs
+/// delimit the plateaus. `--trim-s` drops the start of every plateau. Per plateau the mean and
+/// scatter of each sensor axis are found (with polars); the 12 parameters are then fitted at
+/// once by weighted least squares (SVD), each plateau weighted by the inverse variance of its
+/// mean, standard errors scaled by the fit's reduced chi-square.
+///
+/// Output on stdout: the calibration file of contract section 2, with `stderr` (standard errors
+/// of matrix and bias), `plateaus` (statistics and residual of each), `fit` (RMS and reduced
+/// chi-square per sensor axis) and `source`. `--report` writes the paper's Table 1 for every axis
+/// (with a nominal datasheet scale and offset for "before") and the figures a gyro test report
+/// gives: scale factor, nonlinearity, asymmetry, misalignment, bias.
+#[derive(Debug, Parser)]
+#[command(
+    version,
+    about,
+    long_about,
+    after_help = "Example:\n  gyro-fitk --events run/events.ndjson --trim-s 0.5 --report run/report.md run/raw.csv > run/cal.json"
+)]
+struct Cli {
+    /// Turntable event log (NDJSON, contract section 3); else the input's seg/axis/rate columns.
+    #[arg(long, value_name = "FILE")]
+    events: Option<PathBuf>,
+
+    /// Seconds dropped at the start of every plateau.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0)]
+    trim_s: f64,
+
+    /// Fewest samples a plateau may have (after trimming).
+    #[arg(long, value_name = "N", default_value_t = 20)]
+    min_samples: usize,
+
+    /// Unit of the input's gx gy gz, written into the calibration.
+    #[arg(long, value_name = "UNIT", default_value = "counts")]
+    input_unit: String,
+
+    /// Nominal (datasheet) scale, input units per deg/s, for the "before" columns: one or three.
+    #[arg(long, value_name = "S", default_value = "1")]
+    nominal_scale: Triple,
+
+    /// Nominal (datasheet) offset, input units, for the "before" columns: one or three.
+    #[arg(long, value_name = "O", default_value = "0", allow_hyphen_values = true)]
+    nominal_offset: Triple,
+
+    /// Write the report (Table 1 for every axis, per-axis figures) to FILE.
+    #[arg(long, value_name = "FILE")]
+    report: Option<PathBuf>,
+
+    /// The report's format.
+    #[arg(long, value_enum, default_value_t = ReportFormat::Md)]
+    report_format: ReportFormat,
+
+    /// Draw the before and after errors against the input rate (SVG).
+    #[arg(long, value_name = "FILE.svg")]
+    plot: Option<PathBuf>,
+
+    #[command(flatten)]
+    io: IoArgs,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ReportFormat {
+    Md,
+    Csv,
+    Json,
+}
+
+fn main() -> ExitCode {
+    cli::run("gyro-fitk", || {
+        let args = Cli::parse();
+        if !(args.trim_s.is_finite() && args.trim_s >= 0.0) {
+            return Err(Error::usage("--trim-s", "must be a number of seconds >= 0"));
+        }
+        if args.nominal_scale.0.contains(&0.0) {
+            return Err(Error::usage("--nominal-scale", "must not be zero"));
+        }
+        let input = plateaus::read(args.io.input.as_deref(), &(&args.io).into(), args.events.as_deref(), args.trim_s)?;
+        let stats = plateaus::statistics(&input)?;
+        let fit = fit::fit(&stats, FitOptions { min_samples: args.min_samples })?;
+        let mut cal = fit.calibration(&args.input_unit)?;
+        let rows3 = |m: &nalgebra::Matrix3<f64>| -> Value { json!((0..3).map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)]]).collect::<Vec<_>>()) };
+        cal.extra.insert("stderr".into(), json!({"matrix": rows3(&fit.se_matrix), "bias": [fit.se_bias.x, fit.se_bias.y, fit.se_bias.z]}));
+        cal.extra.insert(
+            "fit".into(),
+            json!({
+                "method": "weighted least squares by SVD, 12 parameters, weights n/s^2 per plateau, errors scaled by reduced chi-square",
+                "rms": fit.rms,
+                "chi2_red": fit.chi2_red,
+                "trim_s": args.trim_s,
+            }),
+        );
+        cal.extra.insert(
+            "plateaus".into(),
+            Value::Array(
+                stats
+                    .iter()
+                    .zip(&fit.residuals)
+                    .map(|(p, r)| json!({"seg": p.seg, "axis": p.axis.name(), "rate": p.rate_dps, "n": p.count, "mean": p.mean, "std": p.std, "residual": r}))
+                    .collect(),
+            ),
+        );
+        cal.extra.insert("source".into(), json!(input.source));
+        let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
+        let figures = fit::axis_figures(&fit, &stats);
+        if let Some(path) = &args.report {
+            let text = report::render(args.report_format, &input.source, &fit, &stats, &table, &figures);
+            std::fs::write(path, text).map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
+        }
+        if let Some(path) = &args.plot {
+            plot::errors(path, &table)?;
+        }
+        let worst = table.iter().map(|r| r.after_error().abs()).fold(0.0, f64::max);
+        cli::note(format!(
+            "{} plateaus from {} records; largest after-calibration error {worst:.4} deg/s",
+            stats.len(),
+            input.records
+        ));
+        let text = cal.to_json_string();
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
+        out.write_all(text.as_bytes()).and_then(|()| out.flush()).map_err(|e| Error::io("<stdout>", e))
+    })
+}
+
+/// For `Result` in the modules.
+pub type R<T> = Result<T>;

@@ -1,0 +1,167 @@
+//! gyro-sim: the simulated turntable and attitude instrument.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use gyrocal::cli;
+use gyrocal::io::{Cell, Format, RecordWriter};
+use gyrocal::plan::Plan;
+use gyrocal::rig::{self, TruthSample};
+use gyrocal::sim::SimConfig;
+use gyrocal::{Error, Result};
+
+/// The lab in simulation: a dual-axis turntable carrying an attitude instrument.
+///
+/// `record` runs a whole rate test in-process, faster than real time, on one simulated clock
+/// (host epoch seconds from the config's `start_epoch_s`), and writes a run folder:
+/// `raw.csv` (what gyro-capture would record), `events.ndjson` (what turntable-step would log)
+/// and `truth.csv` (the true body rate in deg/s and attitude). `static` writes a recording at
+/// rest on stdout. The model and its configuration are described in lib/src/sim.rs and
+/// testdata/sim/paper.toml.
+#[derive(Debug, Parser)]
+#[command(
+    version,
+    about,
+    long_about,
+    after_help = "Example:\n  gyro-sim record --config testdata/sim/paper.toml --plan testdata/sim/table1-plan.toml --out run/"
+)]
+struct Cli {
+    #[command(subcommand)]
+    mode: Mode,
+}
+
+#[derive(Debug, Subcommand)]
+enum Mode {
+    /// Run a plan and write raw.csv, events.ndjson and truth.csv into a folder.
+    Record {
+        /// Simulator configuration (TOML).
+        #[arg(long, value_name = "FILE")]
+        config: PathBuf,
+        /// Turntable plan (TOML, contract section 5).
+        #[arg(long, value_name = "FILE")]
+        plan: PathBuf,
+        /// The run folder (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Seconds at rest before the first and after the last plateau.
+        #[arg(long, value_name = "SECONDS", default_value_t = 10.0)]
+        rest_s: f64,
+    },
+    /// Write a recording of the instrument at rest on stdout.
+    Static {
+        #[arg(long, value_name = "FILE")]
+        config: PathBuf,
+        #[arg(long, value_name = "SECONDS")]
+        seconds: f64,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = Format::Csv)]
+        output: Format,
+        /// Override the config's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+}
+
+const RAW: [&str; 11] = ["t", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz", "temp"];
+const TRUTH: [&str; 8] = ["t", "wx", "wy", "wz", "q0", "q1", "q2", "q3"];
+
+fn raw_cells(s: &TruthSample) -> [Cell<'static>; 11] {
+    let x = &s.sample;
+    [
+        Cell::Num(s.t),
+        Cell::Num(x.gyro[0]),
+        Cell::Num(x.gyro[1]),
+        Cell::Num(x.gyro[2]),
+        Cell::Num(x.accel_g[0]),
+        Cell::Num(x.accel_g[1]),
+        Cell::Num(x.accel_g[2]),
+        Cell::Num(x.mag_ut[0]),
+        Cell::Num(x.mag_ut[1]),
+        Cell::Num(x.mag_ut[2]),
+        Cell::Num(x.temp_c),
+    ]
+}
+
+fn create(path: PathBuf) -> Result<Box<dyn Write + Send>> {
+    let f = File::create(&path).map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
+    Ok(Box::new(BufWriter::new(f)))
+}
+
+fn main() -> ExitCode {
+    cli::run("gyro-sim", || match Cli::parse().mode {
+        Mode::Record { config, plan, out, rest_s } => {
+            let cfg = SimConfig::load(&config)?;
+            let plan = Plan::load(&plan)?;
+            std::fs::create_dir_all(&out).map_err(|e| Error::io(out.display().to_string(), e).into_usage())?;
+            let mut raw = RecordWriter::new(Format::Csv, &RAW, create(out.join("raw.csv"))?, false)?;
+            let mut truth = RecordWriter::new(Format::Csv, &TRUTH, create(out.join("truth.csv"))?, false)?;
+            let mut log = create(out.join("events.ndjson"))?;
+            let mut failure: Option<Error> = None;
+            let mut keep = |r: Result<()>| {
+                if let (Err(e), None) = (r, &failure) {
+                    failure = Some(e);
+                }
+            };
+            let mut log_failure = None;
+            let run = rig::run_plan(
+                &cfg,
+                &plan,
+                rest_s,
+                &mut |s| {
+                    keep(raw.write(&raw_cells(s)));
+                    let q = s.attitude.quaternion();
+                    keep(truth.write(&[
+                        Cell::Num(s.t),
+                        Cell::Num(s.rate_dps.x),
+                        Cell::Num(s.rate_dps.y),
+                        Cell::Num(s.rate_dps.z),
+                        Cell::Num(q.w),
+                        Cell::Num(q.i),
+                        Cell::Num(q.j),
+                        Cell::Num(q.k),
+                    ]));
+                },
+                &mut |e| {
+                    if let Err(err) = writeln!(log, "{}", e.to_line()) {
+                        log_failure.get_or_insert(err);
+                    }
+                },
+            );
+            raw.flush()?;
+            truth.flush()?;
+            log.flush().map_err(|e| Error::io("events.ndjson", e))?;
+            if let Some(e) = failure {
+                return Err(e);
+            }
+            if let Some(e) = log_failure {
+                return Err(Error::io("events.ndjson", e));
+            }
+            run
+        }
+        Mode::Static { config, seconds, output, seed } => {
+            if !(seconds.is_finite() && seconds > 0.0) {
+                return Err(Error::usage("--seconds", "must be positive"));
+            }
+            let mut cfg = SimConfig::load(&config)?;
+            if let Some(s) = seed {
+                cfg.seed = s;
+            }
+            let mut w = RecordWriter::stdout(output, &RAW, false)?;
+            let mut failure = None;
+            rig::run_static(&cfg, seconds, &mut |s| {
+                if failure.is_none()
+                    && let Err(e) = w.write(&raw_cells(s))
+                {
+                    failure = Some(e);
+                }
+            })?;
+            if let Some(e) = failure {
+                return Err(e);
+            }
+            w.flush()
+        }
+    })
+}

@@ -1,0 +1,324 @@
+//! The installation-error matrix and zero bias from a rate test (the paper's section 2.2).
+//!
+//! Each plateau p gives an input rate `u_p = rate_p e_axis` (deg/s, in body axes) and the mean
+//! sensor output `m_p` (input units). The model of eq. (1), `m_p = M u_p + w_0`, is linear in
+//! its 12 parameters; sensor row r reads `m_p[r] = M[r,:] u_p + w_0[r]`, so the 12-parameter
+//! least-squares problem is block-diagonal: three 4-parameter problems with the same design
+//! rows `(u_p, 1)`, solved together. Each observation is weighted by the inverse variance of
+//! its plateau mean (`n / s^2`), and each block is solved by SVD of the weighted design
+//! matrix, never by forming normal equations.
+//!
+//! Standard errors come from the same SVD, `cov = V S^-2 V^T`, scaled by the block's reduced
+//! chi-square (the Birge ratio): the plateau scatter underestimates what moves a plateau mean
+//! (bias instability, table ripple, Earth's rate), and the residuals between plateaus show it.
+
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+
+use crate::cal::Calibration;
+use crate::error::{Error, Result};
+use crate::plan::BodyAxis;
+
+/// Statistics of one plateau, in the sensor's input unit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlateauStats {
+    pub seg: i64,
+    pub axis: BodyAxis,
+    pub rate_dps: f64,
+    pub count: usize,
+    pub mean: [f64; 3],
+    pub std: [f64; 3],
+}
+
+/// What must hold before a fit is attempted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitOptions {
+    /// Fewer samples than this on a plateau is an error.
+    pub min_samples: usize,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        FitOptions { min_samples: 20 }
+    }
+}
+
+/// The fit: the calibration, its uncertainties and the residual of every plateau.
+#[derive(Debug, Clone)]
+pub struct Fit {
+    pub matrix: Matrix3<f64>,
+    pub bias: Vector3<f64>,
+    pub se_matrix: Matrix3<f64>,
+    pub se_bias: Vector3<f64>,
+    /// Per plateau, measured minus modelled mean (input units).
+    pub residuals: Vec<[f64; 3]>,
+    /// Per sensor axis: the weighted RMS residual (input units) and the reduced chi-square.
+    pub rms: [f64; 3],
+    pub chi2_red: [f64; 3],
+}
+
+/// Fits `M` and `w_0` to plateaus. The errors say what the data lacks: a plateau with too few
+/// samples, too few plateaus, or inputs that do not separate three axes and a bias.
+pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
+    for p in plateaus {
+        if p.count < opts.min_samples {
+            return Err(Error::data(
+                format!("seg {}", p.seg),
+                format!("{} samples on this plateau, at least {} are needed (a longer dwell or a smaller --trim-s)", p.count, opts.min_samples),
+            ));
+        }
+    }
+    let mut missing: Vec<&str> = Vec::new();
+    for a in [BodyAxis::X, BodyAxis::Y, BodyAxis::Z] {
+        if !plateaus.iter().any(|p| p.axis == a && p.rate_dps != 0.0) {
+            missing.push(a.name());
+        }
+    }
+    if !missing.is_empty() {
+        return Err(Error::data(
+            "plateaus",
+            format!("no plateau turns about body {}: the matrix column(s) of that axis cannot be found", missing.join(", ")),
+        ));
+    }
+    let n = plateaus.len();
+    // 4 unknowns per row, and at least one degree of freedom for the uncertainties.
+    if n < 5 {
+        return Err(Error::data("plateaus", format!("{n} plateau(s); the 12-parameter fit needs at least 5 (4 per sensor row, and one more to judge the fit)")));
+    }
+    let design = DMatrix::from_fn(n, 4, |i, j| {
+        let p = &plateaus[i];
+        if j == 3 { 1.0 } else if j == p.axis.index() { p.rate_dps } else { 0.0 }
+    });
+    let sv = design.clone().svd(false, false).singular_values;
+    if sv.min() <= 1e-9 * sv.max() {
+        return Err(Error::data(
+            "plateaus",
+            "the rates do not separate scale from bias: give at least two different rates about one axis (or a plateau at rest)",
+        ));
+    }
+
+    let mut matrix = Matrix3::zeros();
+    let mut bias = Vector3::zeros();
+    let mut se_matrix = Matrix3::zeros();
+    let mut se_bias = Vector3::zeros();
+    let mut residuals = vec![[0.0; 3]; n];
+    let mut rms = [0.0; 3];
+    let mut chi2_red = [0.0; 3];
+    for r in 0..3 {
+        // sigma of a plateau mean; a plateau with no scatter at all (a noiseless simulation,
+        // a quantised constant) would get an infinite weight, so it is floored at a small
+        // fraction of the largest.
+        let sigma: Vec<f64> = plateaus.iter().map(|p| p.std[r] / (p.count as f64).sqrt()).collect();
+        let floor = sigma.iter().cloned().fold(0.0, f64::max).max(f64::MIN_POSITIVE) * 1e-6;
+        let w: Vec<f64> = sigma.iter().map(|s| 1.0 / s.max(floor)).collect();
+        let a = DMatrix::from_fn(n, 4, |i, j| design[(i, j)] * w[i]);
+        let b = DVector::from_fn(n, |i, _| plateaus[i].mean[r] * w[i]);
+        let svd = a.svd(true, true);
+        let x = svd.solve(&b, 1e-12).map_err(|e| Error::data("fit", e.to_string()))?;
+        let mut ss = 0.0;
+        let mut rss = 0.0;
+        for (i, p) in plateaus.iter().enumerate() {
+            let model = (0..3).map(|c| design[(i, c)] * x[c]).sum::<f64>() + x[3];
+            residuals[i][r] = p.mean[r] - model;
+            ss += residuals[i][r].powi(2);
+            rss += (residuals[i][r] * w[i]).powi(2);
+        }
+        let dof = (n - 4) as f64;
+        chi2_red[r] = rss / dof;
+        // cov = V S^-2 V^T of the weighted problem, times the Birge ratio.
+        let v_t = svd.v_t.as_ref().ok_or_else(|| Error::data("fit", "SVD without V"))?;
+        let s_inv2 = svd.singular_values.map(|s| 1.0 / (s * s));
+        let cov = v_t.transpose() * DMatrix::from_diagonal(&s_inv2) * v_t * chi2_red[r];
+        for c in 0..3 {
+            matrix[(r, c)] = x[c];
+            se_matrix[(r, c)] = cov[(c, c)].sqrt();
+        }
+        bias[r] = x[3];
+        se_bias[r] = cov[(3, 3)].sqrt();
+        rms[r] = (ss / n as f64).sqrt();
+    }
+    Ok(Fit { matrix, bias, se_matrix, se_bias, residuals, rms, chi2_red })
+}
+
+impl Fit {
+    /// The calibration of this fit.
+    pub fn calibration(&self, input_unit: &str) -> Result<Calibration> {
+        Calibration::new(self.matrix, self.bias, input_unit, "fit")
+    }
+}
+
+/// The figures a gyro test report gives per axis (IEEE Std 952-style), from a fit and its
+/// plateaus.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AxisFigures {
+    pub axis: BodyAxis,
+    /// M's diagonal element: input units per deg/s.
+    pub scale: f64,
+    /// Largest residual of the axis's own plateaus from the fitted line, ppm of full scale.
+    pub nonlinearity_ppm: f64,
+    /// Scale fitted on positive rates minus that on negative ones, over their mean, in ppm;
+    /// `None` unless the axis was measured at both signs.
+    pub asymmetry_ppm: Option<f64>,
+    /// Misalignment of this sensor axis towards the two other body axes, mrad (M[r][c]/M[r][r]).
+    pub misalignment_mrad: [(BodyAxis, f64); 2],
+    /// Zero bias, input units and deg/s.
+    pub bias: f64,
+    pub bias_dps: f64,
+}
+
+/// The figures of every body axis.
+pub fn axis_figures(fit: &Fit, plateaus: &[PlateauStats]) -> Vec<AxisFigures> {
+    let axes = [BodyAxis::X, BodyAxis::Y, BodyAxis::Z];
+    axes.iter()
+        .map(|&a| {
+            let r = a.index();
+            let scale = fit.matrix[(r, r)];
+            let own: Vec<(usize, &PlateauStats)> = plateaus.iter().enumerate().filter(|(_, p)| p.axis == a).collect();
+            let full_scale = own.iter().map(|(_, p)| p.rate_dps.abs()).fold(0.0, f64::max) * scale.abs();
+            let worst = own.iter().map(|(i, _)| fit.residuals[*i][r].abs()).fold(0.0, f64::max);
+            let nonlinearity_ppm = if full_scale > 0.0 { worst / full_scale * 1e6 } else { 0.0 };
+            // Slopes through the fitted bias, each side alone: sum(u (m - b)) / sum(u^2).
+            let side = |positive: bool| -> Option<f64> {
+                let (mut num, mut den) = (0.0, 0.0);
+                for (_, p) in own.iter().filter(|(_, p)| (p.rate_dps > 0.0) == positive && p.rate_dps != 0.0) {
+                    num += p.rate_dps * (p.mean[r] - fit.bias[r]);
+                    den += p.rate_dps * p.rate_dps;
+                }
+                (den > 0.0).then(|| num / den)
+            };
+            let asymmetry_ppm = match (side(true), side(false)) {
+                (Some(kp), Some(kn)) => Some((kp - kn) / ((kp + kn) / 2.0) * 1e6),
+                _ => None,
+            };
+            let others: Vec<BodyAxis> = axes.iter().copied().filter(|&b| b != a).collect();
+            let mis = [
+                (others[0], fit.matrix[(r, others[0].index())] / scale * 1e3),
+                (others[1], fit.matrix[(r, others[1].index())] / scale * 1e3),
+            ];
+            AxisFigures {
+                axis: a,
+                scale,
+                nonlinearity_ppm,
+                asymmetry_ppm,
+                misalignment_mrad: mis,
+                bias: fit.bias[r],
+                bias_dps: fit.bias[r] / scale,
+            }
+        })
+        .collect()
+}
+
+/// One row of the paper's Table 1 for one axis: the input, the reading with a nominal scale
+/// ("before") and with the fitted calibration ("after"), and both errors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TableRow {
+    pub axis: BodyAxis,
+    pub input_dps: f64,
+    pub before_dps: f64,
+    pub after_dps: f64,
+}
+
+impl TableRow {
+    pub fn before_error(&self) -> f64 {
+        self.before_dps - self.input_dps
+    }
+    pub fn after_error(&self) -> f64 {
+        self.after_dps - self.input_dps
+    }
+}
+
+/// Table 1 for every plateau: "before" is `(mean - offset) / scale` per sensor axis with the
+/// nominal (datasheet) scale and offset; "after" applies the calibration to the plateau mean.
+pub fn table1(cal: &Calibration, plateaus: &[PlateauStats], nominal_scale: [f64; 3], nominal_offset: [f64; 3]) -> Vec<TableRow> {
+    plateaus
+        .iter()
+        .map(|p| {
+            let r = p.axis.index();
+            let after = cal.correct_gyro(p.mean, None);
+            TableRow {
+                axis: p.axis,
+                input_dps: p.rate_dps,
+                before_dps: (p.mean[r] - nominal_offset[r]) / nominal_scale[r],
+                after_dps: after[r],
+            }
+        })
+        .collect()
+}
+
+/// The paper's Table 1 (Cao & Zhang, Z axis, deg/s): input, before, after.
+pub const PAPER_TABLE1: [(f64, f64, f64); 12] = [
+    (-100.0, -97.2562, -100.0052),
+    (-80.0, -78.9821, -80.0624),
+    (-60.0, -59.1321, -60.0451),
+    (-40.0, -38.6261, -40.0405),
+    (-20.0, -17.2652, -19.9959),
+    (-10.0, -9.1515, -10.0024),
+    (10.0, 9.7265, 10.0168),
+    (20.0, 18.6247, 20.0025),
+    (40.0, 39.1675, 40.0068),
+    (60.0, 59.1564, 60.0054),
+    (80.0, 79.4298, 79.9926),
+    (100.0, 98.4871, 100.0098),
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plateaus(m: &Matrix3<f64>, b: &Vector3<f64>, rates: &[f64]) -> Vec<PlateauStats> {
+        let mut out = Vec::new();
+        for a in [BodyAxis::X, BodyAxis::Y, BodyAxis::Z] {
+            for &r in rates {
+                let mut u = Vector3::zeros();
+                u[a.index()] = r;
+                let mean = m * u + b;
+                out.push(PlateauStats { seg: out.len() as i64, axis: a, rate_dps: r, count: 2000, mean: [mean.x, mean.y, mean.z], std: [1.0; 3] });
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn exact_plateaus_give_the_model_back() {
+        // Noiseless plateau means of a known instrument: the fit must return it to rounding
+        // (the weighted design is well conditioned: relative 1e-10 is far above rounding).
+        let m = Matrix3::new(17.77, 0.01, -0.2, 0.3, 49.4, 0.05, -0.07, 0.12, 17.82);
+        let b = Vector3::new(-22.67, 100.717, -44.6);
+        let p = plateaus(&m, &b, &[-100.0, -50.0, 10.0, 100.0]);
+        let f = fit(&p, FitOptions::default()).unwrap();
+        assert!((f.matrix - m).abs().max() < 1e-10 * 50.0, "{}", f.matrix - m);
+        // The means reach 5,000 counts: 1e-10 of that for the bias.
+        assert!((f.bias - b).abs().max() < 1e-10 * 5000.0);
+        assert!(f.rms.iter().all(|r| *r < 1e-10 * 5000.0), "{:?}", f.rms);
+    }
+
+    #[test]
+    fn identifiability_errors_say_what_is_missing() {
+        let m = Matrix3::identity() * 10.0;
+        let b = Vector3::zeros();
+        let mut p = plateaus(&m, &b, &[-100.0, 100.0]);
+        let few = [p[0].clone(), p[1].clone(), p[2].clone(), p[5].clone()];
+        assert!(fit(&few, FitOptions::default()).unwrap_err().what().contains("4 plateau(s); the 12-parameter fit needs at least 5"));
+        let no_y: Vec<_> = p.iter().filter(|q| q.axis != BodyAxis::Y).cloned().collect();
+        assert!(fit(&no_y, FitOptions::default()).unwrap_err().what().contains("no plateau turns about body y"));
+        let one_rate = plateaus(&m, &b, &[50.0]);
+        let mut one_rate_more = one_rate.clone();
+        one_rate_more.extend(one_rate.iter().cloned());
+        assert!(fit(&one_rate_more, FitOptions::default()).unwrap_err().what().contains("do not separate scale from bias"));
+        p[3].count = 5;
+        let e = fit(&p, FitOptions::default()).unwrap_err();
+        assert_eq!(e.to_string(), "seg 3: 5 samples on this plateau, at least 20 are needed (a longer dwell or a smaller --trim-s)");
+    }
+
+    #[test]
+    fn figures_of_a_known_instrument() {
+        // Misalignment M[r][c]/M[r][r]; no nonlinearity or asymmetry in a linear model.
+        let m = Matrix3::new(20.0, 0.02, 0.0, 0.0, 50.0, 0.0, 0.0, 0.0, 10.0);
+        let p = plateaus(&m, &Vector3::new(5.0, 0.0, 0.0), &[-100.0, -10.0, 10.0, 100.0]);
+        let f = fit(&p, FitOptions::default()).unwrap();
+        let figs = axis_figures(&f, &p);
+        assert!((figs[0].misalignment_mrad[0].1 - 1.0).abs() < 1e-9, "{:?}", figs[0]);
+        assert_eq!(figs[0].misalignment_mrad[0].0, BodyAxis::Y);
+        assert!(figs[0].nonlinearity_ppm < 1e-6 && figs[0].asymmetry_ppm.unwrap().abs() < 1e-6);
+        assert!((figs[0].bias_dps - 0.25).abs() < 1e-12);
+    }
+}
