@@ -246,7 +246,9 @@ impl Calibration {
     pub fn to_json_string(&self) -> String {
         // Serialising a Value made of maps, arrays, strings and finite numbers cannot fail.
         let compact = |v: &Value| serde_json::to_string(v).unwrap_or_default();
-        let Value::Object(obj) = self.to_json() else { return String::new() };
+        let Value::Object(obj) = self.to_json() else {
+            return String::new();
+        };
         let mut s = String::from("{\n");
         for (i, (k, v)) in obj.iter().enumerate() {
             s += &format!("  {}: ", compact(&Value::String(k.clone())));
@@ -254,7 +256,11 @@ impl Calibration {
                 Value::Array(items) if !items.is_empty() && items.iter().all(Value::is_object) => {
                     s += "[\n";
                     for (j, item) in items.iter().enumerate() {
-                        s += &format!("    {}{}\n", compact(item), if j + 1 < items.len() { "," } else { "" });
+                        s += &format!(
+                            "    {}{}\n",
+                            compact(item),
+                            if j + 1 < items.len() { "," } else { "" }
+                        );
                     }
                     s += "  ]";
                 }

@@ -38,15 +38,32 @@ pub struct Event {
 
 impl Event {
     pub fn new(t: f64, event: Kind) -> Self {
-        Event { t, event, seg: None, axis: None, rate: None, reason: None }
+        Event {
+            t,
+            event,
+            seg: None,
+            axis: None,
+            rate: None,
+            reason: None,
+        }
     }
 
     pub fn plateau(t: f64, event: Kind, seg: u32, axis: BodyAxis, rate: f64) -> Self {
-        Event { t, event, seg: Some(seg), axis: Some(axis.name().to_string()), rate: Some(rate), reason: None }
+        Event {
+            t,
+            event,
+            seg: Some(seg),
+            axis: Some(axis.name().to_string()),
+            rate: Some(rate),
+            reason: None,
+        }
     }
 
     pub fn abort(t: f64, reason: impl Into<String>) -> Self {
-        Event { reason: Some(reason.into()), ..Event::new(t, Kind::Abort) }
+        Event {
+            reason: Some(reason.into()),
+            ..Event::new(t, Kind::Abort)
+        }
     }
 
     /// The NDJSON line, without the newline.
@@ -79,26 +96,41 @@ pub fn read_windows(path: &std::path::Path) -> Result<Vec<Window>> {
         if line.trim().is_empty() {
             continue;
         }
-        let ev: Event = serde_json::from_str(&line).map_err(|e| Error::data(&at, format!("not an event: {e}")))?;
+        let ev: Event = serde_json::from_str(&line)
+            .map_err(|e| Error::data(&at, format!("not an event: {e}")))?;
         if !ev.t.is_finite() {
             return Err(Error::data(&at, "t is not finite"));
         }
         match ev.event {
             Kind::Settled => {
-                let (Some(seg), Some(axis), Some(rate)) = (ev.seg, ev.axis.as_deref(), ev.rate) else {
+                let (Some(seg), Some(axis), Some(rate)) = (ev.seg, ev.axis.as_deref(), ev.rate)
+                else {
                     return Err(Error::data(&at, "a settled event needs seg, axis and rate"));
                 };
-                let axis = BodyAxis::parse(axis).ok_or_else(|| Error::data(&at, format!("axis {axis:?} is not x, y or z")))?;
+                let axis = BodyAxis::parse(axis)
+                    .ok_or_else(|| Error::data(&at, format!("axis {axis:?} is not x, y or z")))?;
                 open.insert(seg, (ev.t, axis, rate));
             }
             Kind::DwellEnd => {
-                let seg = ev.seg.ok_or_else(|| Error::data(&at, "a dwell_end event needs seg"))?;
-                let (start_t, axis, rate_dps) =
-                    open.remove(&seg).ok_or_else(|| Error::data(&at, format!("dwell_end of seg {seg} without its settled")))?;
+                let seg = ev
+                    .seg
+                    .ok_or_else(|| Error::data(&at, "a dwell_end event needs seg"))?;
+                let (start_t, axis, rate_dps) = open.remove(&seg).ok_or_else(|| {
+                    Error::data(&at, format!("dwell_end of seg {seg} without its settled"))
+                })?;
                 if ev.t <= start_t {
-                    return Err(Error::data(&at, format!("dwell_end of seg {seg} is not after its settled")));
+                    return Err(Error::data(
+                        &at,
+                        format!("dwell_end of seg {seg} is not after its settled"),
+                    ));
                 }
-                out.push(Window { seg, axis, rate_dps, start_t, end_t: ev.t });
+                out.push(Window {
+                    seg,
+                    axis,
+                    rate_dps,
+                    start_t,
+                    end_t: ev.t,
+                });
             }
             _ => {}
         }
@@ -150,7 +182,16 @@ mod tests {
         assert!(text.starts_with("{\"t\":0.0,\"event\":\"start\"}\n{\"t\":1.0,\"event\":\"command\",\"seg\":0,\"axis\":\"z\",\"rate\":-100.0}\n"));
         std::fs::write(&path, text).unwrap();
         let w = read_windows(&path).unwrap();
-        assert_eq!(w, [Window { seg: 0, axis: BodyAxis::Z, rate_dps: -100.0, start_t: 3.0, end_t: 13.0 }]);
+        assert_eq!(
+            w,
+            [Window {
+                seg: 0,
+                axis: BodyAxis::Z,
+                rate_dps: -100.0,
+                start_t: 3.0,
+                end_t: 13.0
+            }]
+        );
         let mut l = Labeller::new(w);
         assert!(l.label(2.9).is_none());
         assert_eq!(l.label(3.0).map(|w| w.seg), Some(0));

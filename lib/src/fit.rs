@@ -63,7 +63,10 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
         if p.count < opts.min_samples {
             return Err(Error::data(
                 format!("seg {}", p.seg),
-                format!("{} samples on this plateau, at least {} are needed (a longer dwell or a smaller --trim-s)", p.count, opts.min_samples),
+                format!(
+                    "{} samples on this plateau, at least {} are needed (a longer dwell or a smaller --trim-s)",
+                    p.count, opts.min_samples
+                ),
             ));
         }
     }
@@ -76,17 +79,31 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
     if !missing.is_empty() {
         return Err(Error::data(
             "plateaus",
-            format!("no plateau turns about body {}: the matrix column(s) of that axis cannot be found", missing.join(", ")),
+            format!(
+                "no plateau turns about body {}: the matrix column(s) of that axis cannot be found",
+                missing.join(", ")
+            ),
         ));
     }
     let n = plateaus.len();
     // 4 unknowns per row, and at least one degree of freedom for the uncertainties.
     if n < 5 {
-        return Err(Error::data("plateaus", format!("{n} plateau(s); the 12-parameter fit needs at least 5 (4 per sensor row, and one more to judge the fit)")));
+        return Err(Error::data(
+            "plateaus",
+            format!(
+                "{n} plateau(s); the 12-parameter fit needs at least 5 (4 per sensor row, and one more to judge the fit)"
+            ),
+        ));
     }
     let design = DMatrix::from_fn(n, 4, |i, j| {
         let p = &plateaus[i];
-        if j == 3 { 1.0 } else if j == p.axis.index() { p.rate_dps } else { 0.0 }
+        if j == 3 {
+            1.0
+        } else if j == p.axis.index() {
+            p.rate_dps
+        } else {
+            0.0
+        }
     });
     let sv = design.clone().svd(false, false).singular_values;
     if sv.min() <= 1e-9 * sv.max() {
@@ -107,13 +124,23 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
         // sigma of a plateau mean; a plateau with no scatter at all (a noiseless simulation,
         // a quantised constant) would get an infinite weight, so it is floored at a small
         // fraction of the largest.
-        let sigma: Vec<f64> = plateaus.iter().map(|p| p.std[r] / (p.count as f64).sqrt()).collect();
-        let floor = sigma.iter().cloned().fold(0.0, f64::max).max(f64::MIN_POSITIVE) * 1e-6;
+        let sigma: Vec<f64> = plateaus
+            .iter()
+            .map(|p| p.std[r] / (p.count as f64).sqrt())
+            .collect();
+        let floor = sigma
+            .iter()
+            .cloned()
+            .fold(0.0, f64::max)
+            .max(f64::MIN_POSITIVE)
+            * 1e-6;
         let w: Vec<f64> = sigma.iter().map(|s| 1.0 / s.max(floor)).collect();
         let a = DMatrix::from_fn(n, 4, |i, j| design[(i, j)] * w[i]);
         let b = DVector::from_fn(n, |i, _| plateaus[i].mean[r] * w[i]);
         let svd = a.svd(true, true);
-        let x = svd.solve(&b, 1e-12).map_err(|e| Error::data("fit", e.to_string()))?;
+        let x = svd
+            .solve(&b, 1e-12)
+            .map_err(|e| Error::data("fit", e.to_string()))?;
         let mut ss = 0.0;
         let mut rss = 0.0;
         for (i, p) in plateaus.iter().enumerate() {
@@ -125,7 +152,10 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
         let dof = (n - 4) as f64;
         chi2_red[r] = rss / dof;
         // cov = V S^-2 V^T of the weighted problem, times the Birge ratio.
-        let v_t = svd.v_t.as_ref().ok_or_else(|| Error::data("fit", "SVD without V"))?;
+        let v_t = svd
+            .v_t
+            .as_ref()
+            .ok_or_else(|| Error::data("fit", "SVD without V"))?;
         let s_inv2 = svd.singular_values.map(|s| 1.0 / (s * s));
         let cov = v_t.transpose() * DMatrix::from_diagonal(&s_inv2) * v_t * chi2_red[r];
         for c in 0..3 {
@@ -136,7 +166,15 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
         se_bias[r] = cov[(3, 3)].sqrt();
         rms[r] = (ss / n as f64).sqrt();
     }
-    Ok(Fit { matrix, bias, se_matrix, se_bias, residuals, rms, chi2_red })
+    Ok(Fit {
+        matrix,
+        bias,
+        se_matrix,
+        se_bias,
+        residuals,
+        rms,
+        chi2_red,
+    })
 }
 
 impl Fit {
@@ -172,14 +210,32 @@ pub fn axis_figures(fit: &Fit, plateaus: &[PlateauStats]) -> Vec<AxisFigures> {
         .map(|&a| {
             let r = a.index();
             let scale = fit.matrix[(r, r)];
-            let own: Vec<(usize, &PlateauStats)> = plateaus.iter().enumerate().filter(|(_, p)| p.axis == a).collect();
-            let full_scale = own.iter().map(|(_, p)| p.rate_dps.abs()).fold(0.0, f64::max) * scale.abs();
-            let worst = own.iter().map(|(i, _)| fit.residuals[*i][r].abs()).fold(0.0, f64::max);
-            let nonlinearity_ppm = if full_scale > 0.0 { worst / full_scale * 1e6 } else { 0.0 };
+            let own: Vec<(usize, &PlateauStats)> = plateaus
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| p.axis == a)
+                .collect();
+            let full_scale = own
+                .iter()
+                .map(|(_, p)| p.rate_dps.abs())
+                .fold(0.0, f64::max)
+                * scale.abs();
+            let worst = own
+                .iter()
+                .map(|(i, _)| fit.residuals[*i][r].abs())
+                .fold(0.0, f64::max);
+            let nonlinearity_ppm = if full_scale > 0.0 {
+                worst / full_scale * 1e6
+            } else {
+                0.0
+            };
             // Slopes through the fitted bias, each side alone: sum(u (m - b)) / sum(u^2).
             let side = |positive: bool| -> Option<f64> {
                 let (mut num, mut den) = (0.0, 0.0);
-                for (_, p) in own.iter().filter(|(_, p)| (p.rate_dps > 0.0) == positive && p.rate_dps != 0.0) {
+                for (_, p) in own
+                    .iter()
+                    .filter(|(_, p)| (p.rate_dps > 0.0) == positive && p.rate_dps != 0.0)
+                {
                     num += p.rate_dps * (p.mean[r] - fit.bias[r]);
                     den += p.rate_dps * p.rate_dps;
                 }
@@ -228,7 +284,12 @@ impl TableRow {
 
 /// Table 1 for every plateau: "before" is `(mean - offset) / scale` per sensor axis with the
 /// nominal (datasheet) scale and offset; "after" applies the calibration to the plateau mean.
-pub fn table1(cal: &Calibration, plateaus: &[PlateauStats], nominal_scale: [f64; 3], nominal_offset: [f64; 3]) -> Vec<TableRow> {
+pub fn table1(
+    cal: &Calibration,
+    plateaus: &[PlateauStats],
+    nominal_scale: [f64; 3],
+    nominal_offset: [f64; 3],
+) -> Vec<TableRow> {
     plateaus
         .iter()
         .map(|p| {
@@ -271,7 +332,14 @@ mod tests {
                 let mut u = Vector3::zeros();
                 u[a.index()] = r;
                 let mean = m * u + b;
-                out.push(PlateauStats { seg: out.len() as i64, axis: a, rate_dps: r, count: 2000, mean: [mean.x, mean.y, mean.z], std: [1.0; 3] });
+                out.push(PlateauStats {
+                    seg: out.len() as i64,
+                    axis: a,
+                    rate_dps: r,
+                    count: 2000,
+                    mean: [mean.x, mean.y, mean.z],
+                    std: [1.0; 3],
+                });
             }
         }
         out
@@ -285,7 +353,11 @@ mod tests {
         let b = Vector3::new(-22.67, 100.717, -44.6);
         let p = plateaus(&m, &b, &[-100.0, -50.0, 10.0, 100.0]);
         let f = fit(&p, FitOptions::default()).unwrap();
-        assert!((f.matrix - m).abs().max() < 1e-10 * 50.0, "{}", f.matrix - m);
+        assert!(
+            (f.matrix - m).abs().max() < 1e-10 * 50.0,
+            "{}",
+            f.matrix - m
+        );
         // The means reach 5,000 counts: 1e-10 of that for the bias.
         assert!((f.bias - b).abs().max() < 1e-10 * 5000.0);
         assert!(f.rms.iter().all(|r| *r < 1e-10 * 5000.0), "{:?}", f.rms);
@@ -297,28 +369,197 @@ mod tests {
         let b = Vector3::zeros();
         let mut p = plateaus(&m, &b, &[-100.0, 100.0]);
         let few = [p[0].clone(), p[1].clone(), p[2].clone(), p[5].clone()];
-        assert!(fit(&few, FitOptions::default()).unwrap_err().what().contains("4 plateau(s); the 12-parameter fit needs at least 5"));
-        let no_y: Vec<_> = p.iter().filter(|q| q.axis != BodyAxis::Y).cloned().collect();
-        assert!(fit(&no_y, FitOptions::default()).unwrap_err().what().contains("no plateau turns about body y"));
+        assert!(
+            fit(&few, FitOptions::default())
+                .unwrap_err()
+                .what()
+                .contains("4 plateau(s); the 12-parameter fit needs at least 5")
+        );
+        let no_y: Vec<_> = p
+            .iter()
+            .filter(|q| q.axis != BodyAxis::Y)
+            .cloned()
+            .collect();
+        assert!(
+            fit(&no_y, FitOptions::default())
+                .unwrap_err()
+                .what()
+                .contains("no plateau turns about body y")
+        );
         let one_rate = plateaus(&m, &b, &[50.0]);
         let mut one_rate_more = one_rate.clone();
         one_rate_more.extend(one_rate.iter().cloned());
-        assert!(fit(&one_rate_more, FitOptions::default()).unwrap_err().what().contains("do not separate scale from bias"));
+        assert!(
+            fit(&one_rate_more, FitOptions::default())
+                .unwrap_err()
+                .what()
+                .contains("do not separate scale from bias")
+        );
         p[3].count = 5;
         let e = fit(&p, FitOptions::default()).unwrap_err();
-        assert_eq!(e.to_string(), "seg 3: 5 samples on this plateau, at least 20 are needed (a longer dwell or a smaller --trim-s)");
+        assert_eq!(
+            e.to_string(),
+            "seg 3: 5 samples on this plateau, at least 20 are needed (a longer dwell or a smaller --trim-s)"
+        );
     }
 
     #[test]
     fn figures_of_a_known_instrument() {
         // Misalignment M[r][c]/M[r][r]; no nonlinearity or asymmetry in a linear model.
         let m = Matrix3::new(20.0, 0.02, 0.0, 0.0, 50.0, 0.0, 0.0, 0.0, 10.0);
-        let p = plateaus(&m, &Vector3::new(5.0, 0.0, 0.0), &[-100.0, -10.0, 10.0, 100.0]);
+        let p = plateaus(
+            &m,
+            &Vector3::new(5.0, 0.0, 0.0),
+            &[-100.0, -10.0, 10.0, 100.0],
+        );
         let f = fit(&p, FitOptions::default()).unwrap();
         let figs = axis_figures(&f, &p);
-        assert!((figs[0].misalignment_mrad[0].1 - 1.0).abs() < 1e-9, "{:?}", figs[0]);
+        assert!(
+            (figs[0].misalignment_mrad[0].1 - 1.0).abs() < 1e-9,
+            "{:?}",
+            figs[0]
+        );
         assert_eq!(figs[0].misalignment_mrad[0].0, BodyAxis::Y);
         assert!(figs[0].nonlinearity_ppm < 1e-6 && figs[0].asymmetry_ppm.unwrap().abs() < 1e-6);
         assert!((figs[0].bias_dps - 0.25).abs() < 1e-12);
+    }
+}
+
+#[cfg(test)]
+mod monte_carlo {
+    //! The fit on whole simulated rate tests (table dynamics, quantised counts, white noise),
+    //! with a different random instrument each run.
+    use super::*;
+    use crate::plan::Plan;
+    use crate::rig;
+    use crate::sim::SimConfig;
+    use rand::{Rng, SeedableRng};
+
+    const PLAN: &str = r#"
+        max_rate_dps = 200.0
+        settle_s = 0.5
+        dwell_s = 2.0
+        [[step]]
+        axis = "z"
+        table_axis = 1
+        rates_dps = [-100.0, -50.0, -10.0, 10.0, 50.0, 100.0]
+        [[step]]
+        axis = "x"
+        table_axis = 2
+        position = { axis = 1, deg = 0.0 }
+        rates_dps = [-100.0, -50.0, -10.0, 10.0, 50.0, 100.0]
+        [[step]]
+        axis = "y"
+        table_axis = 2
+        position = { axis = 1, deg = -90.0 }
+        rates_dps = [-100.0, -50.0, -10.0, 10.0, 50.0, 100.0]
+    "#;
+
+    /// Runs the plan on an instrument and returns the plateau statistics, from the event log
+    /// as gyro-fitk would find them.
+    fn rate_test(cfg: &SimConfig, plan: &Plan) -> Vec<PlateauStats> {
+        let mut samples = Vec::new();
+        let mut events = Vec::new();
+        rig::run_plan(
+            cfg,
+            plan,
+            0.5,
+            &mut |s| samples.push((s.t, s.sample.gyro)),
+            &mut |e| events.push(e.clone()),
+        )
+        .unwrap();
+        let mut out = Vec::new();
+        for e in events
+            .iter()
+            .filter(|e| e.event == crate::events::Kind::Settled)
+        {
+            let end = events
+                .iter()
+                .find(|d| d.event == crate::events::Kind::DwellEnd && d.seg == e.seg)
+                .unwrap()
+                .t;
+            let vals: Vec<[f64; 3]> = samples
+                .iter()
+                .filter(|(t, _)| *t >= e.t && *t < end)
+                .map(|(_, g)| *g)
+                .collect();
+            let n = vals.len() as f64;
+            let mean: [f64; 3] =
+                std::array::from_fn(|r| vals.iter().map(|v| v[r]).sum::<f64>() / n);
+            let std: [f64; 3] = std::array::from_fn(|r| {
+                (vals.iter().map(|v| (v[r] - mean[r]).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+            });
+            out.push(PlateauStats {
+                seg: i64::from(e.seg.unwrap()),
+                axis: BodyAxis::parse(e.axis.as_deref().unwrap()).unwrap(),
+                rate_dps: e.rate.unwrap(),
+                count: vals.len(),
+                mean,
+                std,
+            });
+        }
+        out
+    }
+
+    #[test]
+    fn estimates_are_unbiased_and_their_standard_errors_are_right() {
+        // 200 runs, each a random instrument: scales 10 to 60 counts per deg/s, misalignments up
+        // to 1 %, biases up to 100 counts, white noise 0.02 to 0.05 deg/s/sqrt(Hz) at 100 Hz,
+        // output rounded to counts. Per parameter the normalised error z = (estimate - truth) /
+        // reported standard error must have mean 0 within 3 standard errors of a mean
+        // (3/sqrt(200) = 0.21) and spread 1 within 20 %. With 18 plateaus the Birge-scaled error
+        // has 14 degrees of freedom, so z follows Student's t: spread sqrt(14/12) = 1.08; the
+        // spread of a 200-sample standard deviation is about 5 %.
+        let plan = Plan::from_toml_str(PLAN, "plan").unwrap();
+        let mut rng = rand_chacha::ChaCha12Rng::seed_from_u64(20181213);
+        let runs = 200;
+        let mut z: Vec<[f64; 12]> = Vec::with_capacity(runs);
+        for run in 0..runs {
+            let scale = [
+                rng.random_range(10.0..60.0),
+                rng.random_range(10.0..60.0),
+                rng.random_range(10.0..60.0),
+            ];
+            let m = Matrix3::from_fn(|r, c| {
+                if r == c {
+                    scale[r]
+                } else {
+                    scale[r] * rng.random_range(-0.01..0.01)
+                }
+            });
+            let b = Vector3::from_fn(|_, _| rng.random_range(-100.0..100.0));
+            let toml = format!(
+                "seed = {run}\nrate_hz = 100.0\n[gyro]\nmatrix = {:?}\nbias_counts = {:?}\nwhite_dps_rthz = {}\nquantise = true\n",
+                [
+                    [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+                    [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+                    [m[(2, 0)], m[(2, 1)], m[(2, 2)]]
+                ],
+                [b.x, b.y, b.z],
+                rng.random_range(0.02..0.05),
+            );
+            let cfg = SimConfig::from_toml_str(&toml, "mc").unwrap();
+            let stats = rate_test(&cfg, &plan);
+            assert_eq!(stats.len(), 18);
+            let f = fit(&stats, FitOptions::default()).unwrap();
+            let mut zr = [0.0; 12];
+            for r in 0..3 {
+                for c in 0..3 {
+                    zr[r * 4 + c] = (f.matrix[(r, c)] - m[(r, c)]) / f.se_matrix[(r, c)];
+                }
+                zr[r * 4 + 3] = (f.bias[r] - b[r]) / f.se_bias[r];
+            }
+            z.push(zr);
+        }
+        for k in 0..12 {
+            let mean = z.iter().map(|v| v[k]).sum::<f64>() / runs as f64;
+            let sd =
+                (z.iter().map(|v| (v[k] - mean).powi(2)).sum::<f64>() / (runs as f64 - 1.0)).sqrt();
+            assert!(
+                mean.abs() < 3.0 * sd / (runs as f64).sqrt(),
+                "parameter {k}: mean z {mean} (sd {sd})"
+            );
+            assert!((sd - 1.0).abs() < 0.2, "parameter {k}: spread of z {sd}");
+        }
     }
 }

@@ -1084,7 +1084,14 @@ impl Stream {
                 Err(e) => return Err(e),
             };
             let csv = json.is_none().then_some(&self.rec);
-            let row = Row { place: &self.place, line, columns: &self.columns, csv, json: json.as_ref(), slots: &mut scratch };
+            let row = Row {
+                place: &self.place,
+                line,
+                columns: &self.columns,
+                csv,
+                json: json.as_ref(),
+                slots: &mut scratch,
+            };
             match f(&row) {
                 Ok(()) => summary.records += 1,
                 Err(e) if e.kind() == Kind::Data && self.skip_bad => skipped(&mut summary, &e),

@@ -104,13 +104,15 @@ impl Plan {
     /// Reads and checks a plan file; every problem is a usage error (exit 2).
     pub fn load(path: &std::path::Path) -> Result<Self> {
         let place = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
         Self::from_toml_str(&text, &place)
     }
 
     /// Parses and checks a plan; `place` names it in errors.
     pub fn from_toml_str(text: &str, place: &str) -> Result<Self> {
-        let plan: Plan = toml::from_str(text).map_err(|e| Error::usage(place, format!("not a valid plan: {}", e.message())))?;
+        let plan: Plan = toml::from_str(text)
+            .map_err(|e| Error::usage(place, format!("not a valid plan: {}", e.message())))?;
         plan.check(place)?;
         Ok(plan)
     }
@@ -120,9 +122,16 @@ impl Plan {
     pub fn check(&self, place: &str) -> Result<()> {
         let bad = |what: String| Err(Error::usage(place, what));
         if !(self.max_rate_dps.is_finite() && self.max_rate_dps > 0.0) {
-            return bad(format!("max_rate_dps must be a positive number, not {}", self.max_rate_dps));
+            return bad(format!(
+                "max_rate_dps must be a positive number, not {}",
+                self.max_rate_dps
+            ));
         }
-        for (name, v) in [("settle_s", self.settle_s), ("dwell_s", self.dwell_s), ("stable_timeout_s", self.stable_timeout_s)] {
+        for (name, v) in [
+            ("settle_s", self.settle_s),
+            ("dwell_s", self.dwell_s),
+            ("stable_timeout_s", self.stable_timeout_s),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(format!("{name} must be a number of seconds >= 0, not {v}"));
             }
@@ -136,22 +145,34 @@ impl Plan {
         for (i, s) in self.steps.iter().enumerate() {
             let at = format!("step {}", i + 1);
             if !matches!(s.table_axis, 1 | 2) {
-                return bad(format!("{at}: table_axis must be 1 (inner) or 2 (outer), not {}", s.table_axis));
+                return bad(format!(
+                    "{at}: table_axis must be 1 (inner) or 2 (outer), not {}",
+                    s.table_axis
+                ));
             }
             if s.rates_dps.is_empty() {
                 return bad(format!("{at}: rates_dps is empty"));
             }
             for r in &s.rates_dps {
                 if !r.is_finite() || r.abs() > self.max_rate_dps {
-                    return bad(format!("{at}: rate {r} deg/s exceeds max_rate_dps = {} (the plan is refused before anything moves)", self.max_rate_dps));
+                    return bad(format!(
+                        "{at}: rate {r} deg/s exceeds max_rate_dps = {} (the plan is refused before anything moves)",
+                        self.max_rate_dps
+                    ));
                 }
             }
             if let Some(p) = s.position {
                 if !matches!(p.axis, 1 | 2) || p.axis == s.table_axis {
-                    return bad(format!("{at}: position.axis must be the table axis that does not turn ({})", 3 - s.table_axis));
+                    return bad(format!(
+                        "{at}: position.axis must be the table axis that does not turn ({})",
+                        3 - s.table_axis
+                    ));
                 }
                 if !p.deg.is_finite() || p.deg.abs() > 360.0 {
-                    return bad(format!("{at}: position.deg must be within +-360, not {}", p.deg));
+                    return bad(format!(
+                        "{at}: position.deg must be within +-360, not {}",
+                        p.deg
+                    ));
                 }
             }
         }
@@ -199,22 +220,52 @@ mod tests {
     #[test]
     fn plateaus_are_numbered_in_plan_order() {
         let p = Plan::from_toml_str(OK, "p").unwrap();
-        let segs: Vec<_> = p.plateaus().iter().map(|q| (q.seg, q.axis, q.rate_dps, q.position.is_some())).collect();
+        let segs: Vec<_> = p
+            .plateaus()
+            .iter()
+            .map(|q| (q.seg, q.axis, q.rate_dps, q.position.is_some()))
+            .collect();
         assert_eq!(
             segs,
-            [(0, BodyAxis::Z, -100.0, false), (1, BodyAxis::Z, 100.0, false), (2, BodyAxis::X, -100.0, true), (3, BodyAxis::X, 100.0, false)]
+            [
+                (0, BodyAxis::Z, -100.0, false),
+                (1, BodyAxis::Z, 100.0, false),
+                (2, BodyAxis::X, -100.0, true),
+                (3, BodyAxis::X, 100.0, false)
+            ]
         );
     }
 
     #[test]
     fn unsafe_or_malformed_plans_are_refused() {
         let cases = [
-            (OK.replace("100.0, 100.0]\n        [[step]]\n        axis = \"x\"", "100.0, 250.0]\n        [[step]]\n        axis = \"x\""), "step 1: rate 250 deg/s exceeds max_rate_dps = 200"),
-            (OK.replace("table_axis = 1", "table_axis = 3"), "table_axis must be 1 (inner) or 2 (outer)"),
-            (OK.replace("dwell_s = 10.0", "dwell_s = -1.0"), "dwell_s must be"),
-            (OK.replace("axis = 1, deg", "axis = 2, deg"), "step 2: position.axis must be the table axis that does not turn (1)"),
-            (OK.replace("axis = \"z\"", "axis = \"w\""), "not a valid plan"),
-            ("max_rate_dps = 200.0\nsettle_s = 1.0\ndwell_s = 1.0\nstep = []\n".to_string(), "the plan has no [[step]]"),
+            (
+                OK.replace(
+                    "100.0, 100.0]\n        [[step]]\n        axis = \"x\"",
+                    "100.0, 250.0]\n        [[step]]\n        axis = \"x\"",
+                ),
+                "step 1: rate 250 deg/s exceeds max_rate_dps = 200",
+            ),
+            (
+                OK.replace("table_axis = 1", "table_axis = 3"),
+                "table_axis must be 1 (inner) or 2 (outer)",
+            ),
+            (
+                OK.replace("dwell_s = 10.0", "dwell_s = -1.0"),
+                "dwell_s must be",
+            ),
+            (
+                OK.replace("axis = 1, deg", "axis = 2, deg"),
+                "step 2: position.axis must be the table axis that does not turn (1)",
+            ),
+            (
+                OK.replace("axis = \"z\"", "axis = \"w\""),
+                "not a valid plan",
+            ),
+            (
+                "max_rate_dps = 200.0\nsettle_s = 1.0\ndwell_s = 1.0\nstep = []\n".to_string(),
+                "the plan has no [[step]]",
+            ),
         ];
         for (text, want) in cases {
             let e = Plan::from_toml_str(&text, "plan.toml").expect_err(want);

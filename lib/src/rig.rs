@@ -55,7 +55,12 @@ impl Rig {
         let rate = self.table.body_rate();
         let att: Rotation3<f64> = self.table.attitude();
         let sample = self.instrument.sample(rate, &att, self.dt);
-        TruthSample { t: self.now(), sample, rate_dps: rate, attitude: UnitQuaternion::from_rotation_matrix(&att) }
+        TruthSample {
+            t: self.now(),
+            sample,
+            rate_dps: rate,
+            attitude: UnitQuaternion::from_rotation_matrix(&att),
+        }
     }
 
     /// Runs for `seconds`, handing every sample to `out`.
@@ -68,7 +73,13 @@ impl Rig {
     }
 
     /// Runs until `axis` reports `state`, at most `timeout_s`; false on time-out.
-    pub fn run_until(&mut self, axis: u8, state: AxisState, timeout_s: f64, out: &mut impl FnMut(&TruthSample)) -> bool {
+    pub fn run_until(
+        &mut self,
+        axis: u8,
+        state: AxisState,
+        timeout_s: f64,
+        out: &mut impl FnMut(&TruthSample),
+    ) -> bool {
         let start = self.now();
         while self.table.state(axis) != state {
             if self.now() - start > timeout_s {
@@ -105,21 +116,46 @@ pub fn run_plan(
             }
             if let Some(pos) = p.position {
                 rig.table.command(pos.axis, Command::Position(pos.deg));
-                events(&Event { reason: Some(format!("POS {} {}", pos.axis, pos.deg)), ..Event::new(rig.now(), Kind::Command) });
+                events(&Event {
+                    reason: Some(format!("POS {} {}", pos.axis, pos.deg)),
+                    ..Event::new(rig.now(), Kind::Command)
+                });
                 if !rig.run_until(pos.axis, AxisState::Stable, timeout, samples) {
                     return abort(&mut rig, events, "the position move did not settle in time");
                 }
             }
         }
         rig.table.command(p.table_axis, Command::Rate(p.rate_dps));
-        events(&Event::plateau(rig.now(), Kind::Command, p.seg, p.axis, p.rate_dps));
+        events(&Event::plateau(
+            rig.now(),
+            Kind::Command,
+            p.seg,
+            p.axis,
+            p.rate_dps,
+        ));
         if !rig.run_until(p.table_axis, AxisState::Stable, timeout, samples) {
-            return abort(&mut rig, events, format!("seg {}: no STABLE within {timeout} s", p.seg));
+            return abort(
+                &mut rig,
+                events,
+                format!("seg {}: no STABLE within {timeout} s", p.seg),
+            );
         }
         rig.run_for(plan.settle_s, samples);
-        events(&Event::plateau(rig.now(), Kind::Settled, p.seg, p.axis, p.rate_dps));
+        events(&Event::plateau(
+            rig.now(),
+            Kind::Settled,
+            p.seg,
+            p.axis,
+            p.rate_dps,
+        ));
         rig.run_for(plan.dwell_s, samples);
-        events(&Event::plateau(rig.now(), Kind::DwellEnd, p.seg, p.axis, p.rate_dps));
+        events(&Event::plateau(
+            rig.now(),
+            Kind::DwellEnd,
+            p.seg,
+            p.axis,
+            p.rate_dps,
+        ));
     }
     rig.table.stop_all();
     events(&Event::new(rig.now(), Kind::Stop));
@@ -139,7 +175,11 @@ fn abort(rig: &mut Rig, events: &mut impl FnMut(&Event), why: impl Into<String>)
 }
 
 /// `seconds` of the instrument at rest on the stopped table.
-pub fn run_static(cfg: &SimConfig, seconds: f64, samples: &mut impl FnMut(&TruthSample)) -> Result<()> {
+pub fn run_static(
+    cfg: &SimConfig,
+    seconds: f64,
+    samples: &mut impl FnMut(&TruthSample),
+) -> Result<()> {
     let mut rig = Rig::new(cfg)?;
     rig.run_for(seconds, samples);
     Ok(())

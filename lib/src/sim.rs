@@ -109,7 +109,10 @@ pub struct AccelConfig {
 
 impl Default for AccelConfig {
     fn default() -> Self {
-        AccelConfig { bias_g: [0.0; 3], noise_g: 0.002 }
+        AccelConfig {
+            bias_g: [0.0; 3],
+            noise_g: 0.002,
+        }
     }
 }
 
@@ -124,7 +127,11 @@ pub struct MagConfig {
 
 impl Default for MagConfig {
     fn default() -> Self {
-        MagConfig { field_enu_ut: [0.0, 35.0, -38.0], hard_iron_ut: [0.0; 3], noise_ut: 0.1 }
+        MagConfig {
+            field_enu_ut: [0.0, 35.0, -38.0],
+            hard_iron_ut: [0.0; 3],
+            noise_ut: 0.1,
+        }
     }
 }
 
@@ -181,7 +188,11 @@ pub struct TemperatureConfig {
 
 impl Default for TemperatureConfig {
     fn default() -> Self {
-        TemperatureConfig { mean_c: 25.0, noise_c: 0.05, drift_c_per_h: 0.0 }
+        TemperatureConfig {
+            mean_c: 25.0,
+            noise_c: 0.05,
+            drift_c_per_h: 0.0,
+        }
     }
 }
 
@@ -196,12 +207,18 @@ pub struct Datasheet {
 impl SimConfig {
     pub fn load(path: &std::path::Path) -> Result<Self> {
         let place = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
         Self::from_toml_str(&text, &place)
     }
 
     pub fn from_toml_str(text: &str, place: &str) -> Result<Self> {
-        let cfg: SimConfig = toml::from_str(text).map_err(|e| Error::usage(place, format!("not a valid simulator config: {}", e.message())))?;
+        let cfg: SimConfig = toml::from_str(text).map_err(|e| {
+            Error::usage(
+                place,
+                format!("not a valid simulator config: {}", e.message()),
+            )
+        })?;
         cfg.gyro_matrix(place)?;
         if !(cfg.rate_hz.is_finite() && cfg.rate_hz > 0.0) {
             return Err(Error::usage(place, "rate_hz must be positive"));
@@ -217,7 +234,10 @@ impl SimConfig {
             (None, Some(p)) => rows(p)
                 .try_inverse()
                 .ok_or_else(|| Error::usage(place, "gyro.correction_matrix is singular")),
-            _ => Err(Error::usage(place, "give exactly one of gyro.matrix and gyro.correction_matrix")),
+            _ => Err(Error::usage(
+                place,
+                "give exactly one of gyro.matrix and gyro.correction_matrix",
+            )),
         }
     }
 }
@@ -252,7 +272,14 @@ impl Instrument {
             let n: f64 = StandardNormal.sample(&mut rng);
             cfg.gyro.gm_sigma_dps * n
         });
-        Ok(Instrument { cfg: cfg.clone(), m, rng, gm, rrw: Vector3::zeros(), elapsed_s: 0.0 })
+        Ok(Instrument {
+            cfg: cfg.clone(),
+            m,
+            rng,
+            gm,
+            rrw: Vector3::zeros(),
+            elapsed_s: 0.0,
+        })
     }
 
     fn normal(&mut self) -> f64 {
@@ -285,8 +312,10 @@ impl Instrument {
         }
         // White noise of density N (deg/s/sqrt(Hz)) sampled at 1/dt: sigma = N / sqrt(dt).
         let white = self.normal3() * (g.white_dps_rthz / dt_s.sqrt());
-        let temp = self.cfg.temperature.mean_c + self.cfg.temperature.drift_c_per_h * self.elapsed_s / 3600.0;
-        let tempco = Vector3::repeat(g.bias_tempco_dps_per_c * (temp - self.cfg.temperature.mean_c));
+        let temp = self.cfg.temperature.mean_c
+            + self.cfg.temperature.drift_c_per_h * self.elapsed_s / 3600.0;
+        let tempco =
+            Vector3::repeat(g.bias_tempco_dps_per_c * (temp - self.cfg.temperature.mean_c));
         let w = w_b_dps + white + self.gm + self.rrw + tempco;
         let mut out = self.m * w + Vector3::from(g.bias_counts);
         for v in out.iter_mut() {
@@ -296,12 +325,18 @@ impl Instrument {
             *v = v.clamp(-g.range_counts, g.range_counts);
         }
         let up_b = c_bn.transpose() * Vector3::z();
-        let a = up_b + Vector3::from(self.cfg.accel.bias_g) + self.normal3() * self.cfg.accel.noise_g;
+        let a =
+            up_b + Vector3::from(self.cfg.accel.bias_g) + self.normal3() * self.cfg.accel.noise_g;
         let m_b = c_bn.transpose() * Vector3::from(self.cfg.mag.field_enu_ut)
             + Vector3::from(self.cfg.mag.hard_iron_ut)
             + self.normal3() * self.cfg.mag.noise_ut;
         let temp_c = temp + self.cfg.temperature.noise_c * self.normal();
-        Sample { gyro: [out.x, out.y, out.z], accel_g: [a.x, a.y, a.z], mag_ut: [m_b.x, m_b.y, m_b.z], temp_c }
+        Sample {
+            gyro: [out.x, out.y, out.z],
+            accel_g: [a.x, a.y, a.z],
+            mag_ut: [m_b.x, m_b.y, m_b.z],
+            temp_c,
+        }
     }
 }
 
@@ -346,7 +381,14 @@ pub struct TableAxis {
 
 impl Default for TableAxis {
     fn default() -> Self {
-        TableAxis { rate_dps: 0.0, accel_dps2: 0.0, angle_deg: 0.0, command: Command::Stop, in_tol_s: 0.0, fault: false }
+        TableAxis {
+            rate_dps: 0.0,
+            accel_dps2: 0.0,
+            angle_deg: 0.0,
+            command: Command::Stop,
+            in_tol_s: 0.0,
+            fault: false,
+        }
     }
 }
 
@@ -370,13 +412,18 @@ impl TableAxis {
         let wn = std::f64::consts::TAU * cfg.natural_hz;
         for _ in 0..n {
             let target = self.target_rate(cfg);
-            let jerk = wn * wn * (target - self.rate_dps) - 2.0 * cfg.damping * wn * self.accel_dps2;
-            self.accel_dps2 = (self.accel_dps2 + jerk * h).clamp(-cfg.accel_limit_dps2, cfg.accel_limit_dps2);
+            let jerk =
+                wn * wn * (target - self.rate_dps) - 2.0 * cfg.damping * wn * self.accel_dps2;
+            self.accel_dps2 =
+                (self.accel_dps2 + jerk * h).clamp(-cfg.accel_limit_dps2, cfg.accel_limit_dps2);
             self.rate_dps += self.accel_dps2 * h;
             self.angle_deg += self.rate_dps * h;
         }
         let settled = match self.command {
-            Command::Position(target) => (target - self.angle_deg).abs() < cfg.position_tol_deg && self.rate_dps.abs() < cfg.stable_tol_dps,
+            Command::Position(target) => {
+                (target - self.angle_deg).abs() < cfg.position_tol_deg
+                    && self.rate_dps.abs() < cfg.stable_tol_dps
+            }
             _ => (self.target_rate(cfg) - self.rate_dps).abs() < cfg.stable_tol_dps,
         };
         self.in_tol_s = if settled { self.in_tol_s + dt_s } else { 0.0 };
@@ -406,7 +453,12 @@ pub struct Table {
 
 impl Table {
     pub fn new(cfg: TableConfig, site: SiteConfig) -> Self {
-        Table { cfg, axes: Default::default(), site, t_s: 0.0 }
+        Table {
+            cfg,
+            axes: Default::default(),
+            site,
+            t_s: 0.0,
+        }
     }
 
     pub fn command(&mut self, axis: u8, c: Command) {
@@ -433,14 +485,16 @@ impl Table {
     /// Rate of an axis including the ripple, deg/s.
     fn rate_with_ripple(&self, i: usize) -> f64 {
         let r = self.axes[i].rate_dps;
-        r * (1.0 + self.cfg.ripple_rel * (std::f64::consts::TAU * self.cfg.ripple_hz * self.t_s).sin())
+        r * (1.0
+            + self.cfg.ripple_rel * (std::f64::consts::TAU * self.cfg.ripple_hz * self.t_s).sin())
     }
 
     /// Body-to-ENU rotation: `Rx(angle2) Rz(angle1)`.
     pub fn attitude(&self) -> Rotation3<f64> {
         let a1 = self.axes[0].angle_deg.to_radians();
         let a2 = self.axes[1].angle_deg.to_radians();
-        Rotation3::from_axis_angle(&Vector3::x_axis(), a2) * Rotation3::from_axis_angle(&Vector3::z_axis(), a1)
+        Rotation3::from_axis_angle(&Vector3::x_axis(), a2)
+            * Rotation3::from_axis_angle(&Vector3::z_axis(), a1)
     }
 
     /// True body rate, deg/s: the table's two rates and (optionally) Earth's.
@@ -463,7 +517,12 @@ impl Table {
     /// The answer to `STATUS <axis>` of the reference protocol.
     pub fn status_line(&self, axis: u8) -> String {
         let a = &self.axes[usize::from(axis) - 1];
-        format!("STATUS {axis} {:.4} {:.4} {}", a.rate_dps, a.angle_deg, self.state(axis).word())
+        format!(
+            "STATUS {axis} {:.4} {:.4} {}",
+            a.rate_dps,
+            a.angle_deg,
+            self.state(axis).word()
+        )
     }
 }
 
@@ -510,7 +569,10 @@ mod tests {
         let mut b = Instrument::new(&c).unwrap();
         for _ in 0..100 {
             let w = Vector3::new(0.1, 0.2, 0.3);
-            assert_eq!(a.sample(w, &Rotation3::identity(), 0.005), b.sample(w, &Rotation3::identity(), 0.005));
+            assert_eq!(
+                a.sample(w, &Rotation3::identity(), 0.005),
+                b.sample(w, &Rotation3::identity(), 0.005)
+            );
         }
     }
 
@@ -521,7 +583,10 @@ mod tests {
             "t",
         )
         .unwrap();
-        assert_eq!(c.gyro_matrix("t").unwrap(), Matrix3::from_diagonal(&Vector3::new(2.0, 4.0, 0.5)));
+        assert_eq!(
+            c.gyro_matrix("t").unwrap(),
+            Matrix3::from_diagonal(&Vector3::new(2.0, 4.0, 0.5))
+        );
     }
 
     #[test]
@@ -574,14 +639,21 @@ mod tests {
         for _ in 0..4000 {
             t.advance(0.005);
         }
-        assert!((t.axes[0].angle_deg + 90.0).abs() < 0.005, "{}", t.axes[0].angle_deg);
+        assert!(
+            (t.axes[0].angle_deg + 90.0).abs() < 0.005,
+            "{}",
+            t.axes[0].angle_deg
+        );
         assert_eq!(t.state(1), AxisState::Stable);
         assert!(t.status_line(1).starts_with("STATUS 1 "));
     }
 
     #[test]
     fn earth_rate_is_seen_at_rest() {
-        let site = SiteConfig { earth_rate: true, latitude_deg: 30.0 };
+        let site = SiteConfig {
+            earth_rate: true,
+            latitude_deg: 30.0,
+        };
         let t = Table::new(TableConfig::default(), site);
         let w = t.body_rate();
         assert!((w.norm() - EARTH_RATE_DPS).abs() < 1e-15);

@@ -56,7 +56,12 @@ struct Cli {
     nominal_scale: Triple,
 
     /// Nominal (datasheet) offset, input units, for the "before" columns: one or three.
-    #[arg(long, value_name = "O", default_value = "0", allow_hyphen_values = true)]
+    #[arg(
+        long,
+        value_name = "O",
+        default_value = "0",
+        allow_hyphen_values = true
+    )]
     nominal_offset: Triple,
 
     /// Write the report (Table 1 for every axis, per-axis figures) to FILE.
@@ -91,11 +96,27 @@ fn main() -> ExitCode {
         if args.nominal_scale.0.contains(&0.0) {
             return Err(Error::usage("--nominal-scale", "must not be zero"));
         }
-        let input = plateaus::read(args.io.input.as_deref(), &(&args.io).into(), args.events.as_deref(), args.trim_s)?;
+        let input = plateaus::read(
+            args.io.input.as_deref(),
+            &(&args.io).into(),
+            args.events.as_deref(),
+            args.trim_s,
+        )?;
         let stats = plateaus::statistics(&input)?;
-        let fit = fit::fit(&stats, FitOptions { min_samples: args.min_samples })?;
+        let fit = fit::fit(
+            &stats,
+            FitOptions {
+                min_samples: args.min_samples,
+            },
+        )?;
         let mut cal = fit.calibration(&args.input_unit)?;
-        let rows3 = |m: &nalgebra::Matrix3<f64>| -> Value { json!((0..3).map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)]]).collect::<Vec<_>>()) };
+        let rows3 = |m: &nalgebra::Matrix3<f64>| -> Value {
+            json!(
+                (0..3)
+                    .map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)]])
+                    .collect::<Vec<_>>()
+            )
+        };
         cal.extra.insert("stderr".into(), json!({"matrix": rows3(&fit.se_matrix), "bias": [fit.se_bias.x, fit.se_bias.y, fit.se_bias.z]}));
         cal.extra.insert(
             "fit".into(),
@@ -120,13 +141,24 @@ fn main() -> ExitCode {
         let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
         let figures = fit::axis_figures(&fit, &stats);
         if let Some(path) = &args.report {
-            let text = report::render(args.report_format, &input.source, &fit, &stats, &table, &figures);
-            std::fs::write(path, text).map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
+            let text = report::render(
+                args.report_format,
+                &input.source,
+                &fit,
+                &stats,
+                &table,
+                &figures,
+            );
+            std::fs::write(path, text)
+                .map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
         }
         if let Some(path) = &args.plot {
             plot::errors(path, &table)?;
         }
-        let worst = table.iter().map(|r| r.after_error().abs()).fold(0.0, f64::max);
+        let worst = table
+            .iter()
+            .map(|r| r.after_error().abs())
+            .fold(0.0, f64::max);
         cli::note(format!(
             "{} plateaus from {} records; largest after-calibration error {worst:.4} deg/s",
             stats.len(),
@@ -135,7 +167,9 @@ fn main() -> ExitCode {
         let text = cal.to_json_string();
         use std::io::Write;
         let mut out = std::io::stdout().lock();
-        out.write_all(text.as_bytes()).and_then(|()| out.flush()).map_err(|e| Error::io("<stdout>", e))
+        out.write_all(text.as_bytes())
+            .and_then(|()| out.flush())
+            .map_err(|e| Error::io("<stdout>", e))
     })
 }
 

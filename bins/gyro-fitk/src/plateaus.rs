@@ -26,12 +26,23 @@ pub struct Input {
 }
 
 /// Reads the records; labels them from `events` or from their seg/axis/rate columns.
-pub fn read(path: Option<&Path>, opts: &StreamOptions, events: Option<&Path>, trim_s: f64) -> Result<Input> {
+pub fn read(
+    path: Option<&Path>,
+    opts: &StreamOptions,
+    events: Option<&Path>,
+    trim_s: f64,
+) -> Result<Input> {
     let mut s = Stream::open(path, opts)?;
     let t = s.input_col("t")?;
     let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
     let mut labeller = match events {
-        Some(p) => Some(Labeller::new(events::read_windows(p).map_err(|e| if e.exit_code() == 1 { e } else { e.into_usage() })?)),
+        Some(p) => Some(Labeller::new(events::read_windows(p).map_err(|e| {
+            if e.exit_code() == 1 {
+                e
+            } else {
+                e.into_usage()
+            }
+        })?)),
         None => None,
     };
     let cols = if labeller.is_none() {
@@ -47,7 +58,10 @@ pub fn read(path: Option<&Path>, opts: &StreamOptions, events: Option<&Path>, tr
     } else {
         None
     };
-    let mut input = Input { source: s.place().to_string(), ..Default::default() };
+    let mut input = Input {
+        source: s.place().to_string(),
+        ..Default::default()
+    };
     // Plateau starts, to trim; and the label of each seg, which must not change within it.
     let mut starts: std::collections::HashMap<i64, (f64, i64, f64)> = Default::default();
     let mut last_t = f64::NEG_INFINITY;
@@ -84,8 +98,8 @@ pub fn read(path: Option<&Path>, opts: &StreamOptions, events: Option<&Path>, tr
         input.seg.push(seg);
         input.axis.push(axis);
         input.rate.push(rate);
-        for i in 0..3 {
-            input.g[i].push(w[i]);
+        for (column, v) in input.g.iter_mut().zip(w) {
+            column.push(v);
         }
         Ok(())
     })?;
@@ -101,7 +115,10 @@ fn polars_err(e: PolarsError) -> Error {
 /// Count, mean and standard deviation of each sensor axis per plateau, in seg order.
 pub fn statistics(input: &Input) -> Result<Vec<PlateauStats>> {
     if input.seg.is_empty() {
-        return Err(Error::data(input.source.clone(), "no samples on any plateau (check the seg column or the event log, and --trim-s)"));
+        return Err(Error::data(
+            input.source.clone(),
+            "no samples on any plateau (check the seg column or the event log, and --trim-s)",
+        ));
     }
     let df = DataFrame::new_infer_height(vec![
         Column::new("seg".into(), &input.seg),
@@ -112,7 +129,11 @@ pub fn statistics(input: &Input) -> Result<Vec<PlateauStats>> {
         Column::new("gz".into(), &input.g[2]),
     ])
     .map_err(polars_err)?;
-    let mut aggs = vec![col("gx").count().alias("n"), col("axis").first().alias("axis"), col("rate").first().alias("rate")];
+    let mut aggs = vec![
+        col("gx").count().alias("n"),
+        col("axis").first().alias("axis"),
+        col("rate").first().alias("rate"),
+    ];
     for g in ["gx", "gy", "gz"] {
         aggs.push(col(g).mean().alias(format!("{g}_mean")));
         aggs.push(col(g).std(1).alias(format!("{g}_std")));
@@ -125,13 +146,19 @@ pub fn statistics(input: &Input) -> Result<Vec<PlateauStats>> {
         .collect()
         .map_err(polars_err)?;
     let f64s = |name: &str| -> Result<Vec<f64>> {
-        let c = out.column(name).map_err(polars_err)?.cast(&DataType::Float64).map_err(polars_err)?;
+        let c = out
+            .column(name)
+            .map_err(polars_err)?
+            .cast(&DataType::Float64)
+            .map_err(polars_err)?;
         let ca = c.f64().map_err(polars_err)?;
         Ok((0..ca.len()).map(|i| ca.get(i).unwrap_or(0.0)).collect())
     };
     let seg_col = out.column("seg").map_err(polars_err)?;
     let seg_ca = seg_col.i64().map_err(polars_err)?;
-    let segs: Vec<i64> = (0..seg_ca.len()).map(|i| seg_ca.get(i).unwrap_or(-1)).collect();
+    let segs: Vec<i64> = (0..seg_ca.len())
+        .map(|i| seg_ca.get(i).unwrap_or(-1))
+        .collect();
     let n = f64s("n")?;
     let axis = f64s("axis")?;
     let rate = f64s("rate")?;

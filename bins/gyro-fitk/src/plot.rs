@@ -13,9 +13,26 @@ pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
     let root = SVGBackend::new(path, (900, 700)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
     let (top, bottom) = root.split_vertically(350);
-    let colours = [RGBColor(200, 40, 40), RGBColor(30, 120, 30), RGBColor(30, 60, 200)];
-    for (area, title, before) in [(top, "Before calibration (nominal scale): error, deg/s", true), (bottom, "After calibration: error, deg/s", false)] {
-        let err = |r: &TableRow| if before { r.before_error() } else { r.after_error() };
+    let colours = [
+        RGBColor(200, 40, 40),
+        RGBColor(30, 120, 30),
+        RGBColor(30, 60, 200),
+    ];
+    for (area, title, before) in [
+        (
+            top,
+            "Before calibration (nominal scale): error, deg/s",
+            true,
+        ),
+        (bottom, "After calibration: error, deg/s", false),
+    ] {
+        let err = |r: &TableRow| {
+            if before {
+                r.before_error()
+            } else {
+                r.after_error()
+            }
+        };
         let max_in = table.iter().map(|r| r.input_dps.abs()).fold(1.0, f64::max) * 1.1;
         let max_err = table.iter().map(|r| err(r).abs()).fold(1e-6, f64::max) * 1.2;
         let mut chart = ChartBuilder::on(&area)
@@ -25,9 +42,20 @@ pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
             .y_label_area_size(70)
             .build_cartesian_2d(-max_in..max_in, -max_err..max_err)
             .map_err(|e| fail(e.to_string()))?;
-        chart.configure_mesh().x_desc("input rate, deg/s").draw().map_err(|e| fail(e.to_string()))?;
-        for (i, a) in [BodyAxis::X, BodyAxis::Y, BodyAxis::Z].into_iter().enumerate() {
-            let mut pts: Vec<(f64, f64)> = table.iter().filter(|r| r.axis == a).map(|r| (r.input_dps, err(r))).collect();
+        chart
+            .configure_mesh()
+            .x_desc("input rate, deg/s")
+            .draw()
+            .map_err(|e| fail(e.to_string()))?;
+        for (i, a) in [BodyAxis::X, BodyAxis::Y, BodyAxis::Z]
+            .into_iter()
+            .enumerate()
+        {
+            let mut pts: Vec<(f64, f64)> = table
+                .iter()
+                .filter(|r| r.axis == a)
+                .map(|r| (r.input_dps, err(r)))
+                .collect();
             if pts.is_empty() {
                 continue;
             }
@@ -37,10 +65,19 @@ pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
                 .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
                 .map_err(|e| fail(e.to_string()))?
                 .label(format!("{} axis", a.name()))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-            chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled()))).map_err(|e| fail(e.to_string()))?;
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
+            chart
+                .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))
+                .map_err(|e| fail(e.to_string()))?;
         }
-        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| fail(e.to_string()))?;
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| fail(e.to_string()))?;
     }
     root.present().map_err(|e| fail(e.to_string()))?;
     Ok(())

@@ -9,13 +9,31 @@ use serde_json::json;
 
 use crate::ReportFormat;
 
-pub fn render(format: ReportFormat, source: &str, fit: &Fit, stats: &[PlateauStats], table: &[TableRow], figures: &[AxisFigures]) -> String {
+pub fn render(
+    format: ReportFormat,
+    source: &str,
+    fit: &Fit,
+    stats: &[PlateauStats],
+    table: &[TableRow],
+    figures: &[AxisFigures],
+) -> String {
     match format {
         ReportFormat::Md => markdown(source, fit, stats, table, figures),
         ReportFormat::Csv => {
-            let mut s = String::from("axis,input_dps,before_dps,after_dps,before_error_dps,after_error_dps\n");
+            let mut s = String::from(
+                "axis,input_dps,before_dps,after_dps,before_error_dps,after_error_dps\n",
+            );
             for r in table {
-                let _ = writeln!(s, "{},{},{},{},{},{}", r.axis.name(), r.input_dps, r.before_dps, r.after_dps, r.before_error(), r.after_error());
+                let _ = writeln!(
+                    s,
+                    "{},{},{},{},{},{}",
+                    r.axis.name(),
+                    r.input_dps,
+                    r.before_dps,
+                    r.after_dps,
+                    r.before_error(),
+                    r.after_error()
+                );
             }
             s
         }
@@ -25,7 +43,10 @@ pub fn render(format: ReportFormat, source: &str, fit: &Fit, stats: &[PlateauSta
                 .map(|r| json!({"axis": r.axis.name(), "input": r.input_dps, "before": r.before_dps, "after": r.after_dps, "before_error": r.before_error(), "after_error": r.after_error()}))
                 .collect();
             let figs: Vec<_> = figures.iter().map(figure_json).collect();
-            let mut s = serde_json::to_string_pretty(&json!({"source": source, "table1": rows, "figures": figs})).unwrap_or_default();
+            let mut s = serde_json::to_string_pretty(
+                &json!({"source": source, "table1": rows, "figures": figs}),
+            )
+            .unwrap_or_default();
             s.push('\n');
             s
         }
@@ -44,11 +65,27 @@ fn figure_json(f: &AxisFigures) -> serde_json::Value {
     })
 }
 
-fn markdown(source: &str, fit: &Fit, stats: &[PlateauStats], table: &[TableRow], figures: &[AxisFigures]) -> String {
+fn markdown(
+    source: &str,
+    fit: &Fit,
+    stats: &[PlateauStats],
+    table: &[TableRow],
+    figures: &[AxisFigures],
+) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "# Gyro calibration report\n\nInput: `{source}`, {} plateaus.\n", stats.len());
-    let _ = writeln!(s, "## Model w_g = M w_b + w_0 (standard errors in brackets)\n");
-    let _ = writeln!(s, "| sensor | M[.,x] | M[.,y] | M[.,z] | w_0 |\n|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "# Gyro calibration report\n\nInput: `{source}`, {} plateaus.\n",
+        stats.len()
+    );
+    let _ = writeln!(
+        s,
+        "## Model w_g = M w_b + w_0 (standard errors in brackets)\n"
+    );
+    let _ = writeln!(
+        s,
+        "| sensor | M[.,x] | M[.,y] | M[.,z] | w_0 |\n|---|---|---|---|---|"
+    );
     for r in 0..3 {
         let _ = writeln!(
             s,
@@ -64,38 +101,100 @@ fn markdown(source: &str, fit: &Fit, stats: &[PlateauStats], table: &[TableRow],
             fit.se_bias[r]
         );
     }
-    let _ = writeln!(s, "\nFit RMS per sensor axis: {:.4e}, {:.4e}, {:.4e}; reduced chi-square {:.2}, {:.2}, {:.2}.\n", fit.rms[0], fit.rms[1], fit.rms[2], fit.chi2_red[0], fit.chi2_red[1], fit.chi2_red[2]);
+    let _ = writeln!(
+        s,
+        "\nFit RMS per sensor axis: {:.4e}, {:.4e}, {:.4e}; reduced chi-square {:.2}, {:.2}, {:.2}.\n",
+        fit.rms[0], fit.rms[1], fit.rms[2], fit.chi2_red[0], fit.chi2_red[1], fit.chi2_red[2]
+    );
     for a in [BodyAxis::X, BodyAxis::Y, BodyAxis::Z] {
         let rows: Vec<&TableRow> = table.iter().filter(|r| r.axis == a).collect();
         if rows.is_empty() {
             continue;
         }
-        let paper = |input: f64| PAPER_TABLE1.iter().find(|p| p.0 == input).filter(|_| a == BodyAxis::Z);
+        let paper = |input: f64| {
+            PAPER_TABLE1
+                .iter()
+                .find(|p| p.0 == input)
+                .filter(|_| a == BodyAxis::Z)
+        };
         let with_paper = rows.iter().all(|r| paper(r.input_dps).is_some());
         let _ = writeln!(s, "## Table 1, {} axis (deg/s)\n", a.name());
         if with_paper {
-            let _ = writeln!(s, "Beside it, the paper's own Table 1 (Cao & Zhang, Z axis).\n");
-            let _ = writeln!(s, "| input | before | after | before error | after error | paper before | paper after | paper before error | paper after error |\n|---|---|---|---|---|---|---|---|---|");
+            let _ = writeln!(
+                s,
+                "Beside it, the paper's own Table 1 (Cao & Zhang, Z axis).\n"
+            );
+            let _ = writeln!(
+                s,
+                "| input | before | after | before error | after error | paper before | paper after | paper before error | paper after error |\n|---|---|---|---|---|---|---|---|---|"
+            );
         } else {
-            let _ = writeln!(s, "| input | before | after | before error | after error |\n|---|---|---|---|---|");
+            let _ = writeln!(
+                s,
+                "| input | before | after | before error | after error |\n|---|---|---|---|---|"
+            );
         }
         for r in rows {
-            let _ = write!(s, "| {} | {:.4} | {:.4} | {:.4} | {:.4} |", r.input_dps, r.before_dps, r.after_dps, r.before_error(), r.after_error());
+            let _ = write!(
+                s,
+                "| {} | {:.4} | {:.4} | {:.4} | {:.4} |",
+                r.input_dps,
+                r.before_dps,
+                r.after_dps,
+                r.before_error(),
+                r.after_error()
+            );
             if let (true, Some(p)) = (with_paper, paper(r.input_dps)) {
-                let _ = write!(s, " {:.4} | {:.4} | {:.4} | {:.4} |", p.1, p.2, p.1 - p.0, p.2 - p.0);
+                let _ = write!(
+                    s,
+                    " {:.4} | {:.4} | {:.4} | {:.4} |",
+                    p.1,
+                    p.2,
+                    p.1 - p.0,
+                    p.2 - p.0
+                );
             }
             s.push('\n');
         }
-        let worst_before = table.iter().filter(|r| r.axis == a).map(|r| r.before_error().abs()).fold(0.0, f64::max);
-        let worst_after = table.iter().filter(|r| r.axis == a).map(|r| r.after_error().abs()).fold(0.0, f64::max);
-        let _ = writeln!(s, "\nLargest error: before {worst_before:.4}, after {worst_after:.4} deg/s.\n");
+        let worst_before = table
+            .iter()
+            .filter(|r| r.axis == a)
+            .map(|r| r.before_error().abs())
+            .fold(0.0, f64::max);
+        let worst_after = table
+            .iter()
+            .filter(|r| r.axis == a)
+            .map(|r| r.after_error().abs())
+            .fold(0.0, f64::max);
+        let _ = writeln!(
+            s,
+            "\nLargest error: before {worst_before:.4}, after {worst_after:.4} deg/s.\n"
+        );
     }
     let _ = writeln!(s, "## Per-axis figures\n");
-    let _ = writeln!(s, "| axis | scale (units per deg/s) | nonlinearity (ppm FS) | asymmetry (ppm) | misalignment (mrad) | bias (units) | bias (deg/s) |\n|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| axis | scale (units per deg/s) | nonlinearity (ppm FS) | asymmetry (ppm) | misalignment (mrad) | bias (units) | bias (deg/s) |\n|---|---|---|---|---|---|---|"
+    );
     for f in figures {
-        let asym = f.asymmetry_ppm.map_or("-".to_string(), |v| format!("{v:.1}"));
-        let mis = f.misalignment_mrad.iter().map(|(b, v)| format!("{v:.3} to {}", b.name())).collect::<Vec<_>>().join(", ");
-        let _ = writeln!(s, "| {} | {:.6} | {:.1} | {asym} | {mis} | {:.4} | {:.4} |", f.axis.name(), f.scale, f.nonlinearity_ppm, f.bias, f.bias_dps);
+        let asym = f
+            .asymmetry_ppm
+            .map_or("-".to_string(), |v| format!("{v:.1}"));
+        let mis = f
+            .misalignment_mrad
+            .iter()
+            .map(|(b, v)| format!("{v:.3} to {}", b.name()))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let _ = writeln!(
+            s,
+            "| {} | {:.6} | {:.1} | {asym} | {mis} | {:.4} | {:.4} |",
+            f.axis.name(),
+            f.scale,
+            f.nonlinearity_ppm,
+            f.bias,
+            f.bias_dps
+        );
     }
     s
 }

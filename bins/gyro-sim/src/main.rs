@@ -65,7 +65,9 @@ enum Mode {
     },
 }
 
-const RAW: [&str; 11] = ["t", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz", "temp"];
+const RAW: [&str; 11] = [
+    "t", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz", "temp",
+];
 const TRUTH: [&str; 8] = ["t", "wx", "wy", "wz", "q0", "q1", "q2", "q3"];
 
 fn raw_cells(s: &TruthSample) -> [Cell<'static>; 11] {
@@ -86,18 +88,27 @@ fn raw_cells(s: &TruthSample) -> [Cell<'static>; 11] {
 }
 
 fn create(path: PathBuf) -> Result<Box<dyn Write + Send>> {
-    let f = File::create(&path).map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
+    let f =
+        File::create(&path).map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
     Ok(Box::new(BufWriter::new(f)))
 }
 
 fn main() -> ExitCode {
     cli::run("gyro-sim", || match Cli::parse().mode {
-        Mode::Record { config, plan, out, rest_s } => {
+        Mode::Record {
+            config,
+            plan,
+            out,
+            rest_s,
+        } => {
             let cfg = SimConfig::load(&config)?;
             let plan = Plan::load(&plan)?;
-            std::fs::create_dir_all(&out).map_err(|e| Error::io(out.display().to_string(), e).into_usage())?;
-            let mut raw = RecordWriter::new(Format::Csv, &RAW, create(out.join("raw.csv"))?, false)?;
-            let mut truth = RecordWriter::new(Format::Csv, &TRUTH, create(out.join("truth.csv"))?, false)?;
+            std::fs::create_dir_all(&out)
+                .map_err(|e| Error::io(out.display().to_string(), e).into_usage())?;
+            let mut raw =
+                RecordWriter::new(Format::Csv, &RAW, create(out.join("raw.csv"))?, false)?;
+            let mut truth =
+                RecordWriter::new(Format::Csv, &TRUTH, create(out.join("truth.csv"))?, false)?;
             let mut log = create(out.join("events.ndjson"))?;
             let mut failure: Option<Error> = None;
             let mut keep = |r: Result<()>| {
@@ -141,7 +152,12 @@ fn main() -> ExitCode {
             }
             run
         }
-        Mode::Static { config, seconds, output, seed } => {
+        Mode::Static {
+            config,
+            seconds,
+            output,
+            seed,
+        } => {
             if !(seconds.is_finite() && seconds > 0.0) {
                 return Err(Error::usage("--seconds", "must be positive"));
             }

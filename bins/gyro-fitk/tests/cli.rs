@@ -1,0 +1,135 @@
+//! gyro-fitk run as a program, on small synthetic rate tests.
+
+use gyrotest::run;
+
+const EXE: &str = env!("CARGO_BIN_EXE_gyro-fitk");
+
+/// A rate test from a known model: M = diag(20, 30, 40) with a small misalignment, bias
+/// (5, -7, 9); `n` samples a plateau alternating +-1 count of noise so that every plateau has
+/// scatter. Each plateau mean is the model exactly.
+fn rate_test(axes: &[&str], rates: &[f64], n: usize) -> String {
+    let m = [[20.0, 0.1, 0.0], [0.0, 30.0, -0.2], [0.05, 0.0, 40.0]];
+    let b = [5.0, -7.0, 9.0];
+    let mut s = String::from("t,gx,gy,gz,seg,axis,rate\n");
+    let (mut t, mut seg) = (0.0, 0);
+    for axis in axes {
+        let c = ["x", "y", "z"].iter().position(|a| a == axis).unwrap();
+        for &r in rates {
+            for k in 0..n {
+                let d = if k % 2 == 0 { 1.0 } else { -1.0 };
+                let g: Vec<f64> = (0..3).map(|i| m[i][c] * r + b[i] + d).collect();
+                s += &format!("{t},{},{},{},{seg},{axis},{r}\n", g[0], g[1], g[2]);
+                t += 0.01;
+            }
+            // a few samples off the plateau, between plateaus
+            s += &format!("{t},0,0,0,,,\n");
+            t += 0.01;
+            seg += 1;
+        }
+    }
+    s
+}
+
+#[test]
+fn recovers_a_known_model_from_seg_axis_rate_columns() {
+    let out = run(
+        EXE,
+        &[],
+        &rate_test(&["x", "y", "z"], &[-100.0, -10.0, 10.0, 100.0], 40),
+    );
+    out.success();
+    let cal: serde_json::Value = serde_json::from_str(&out.stdout).expect("JSON on stdout");
+    assert_eq!(cal["kind"], "gyrocal.gyro.v1");
+    let m = &cal["matrix"];
+    // Exact plateau means: the model to rounding (values of 4,000 counts, 1e-9 relative).
+    let want = [[20.0, 0.1, 0.0], [0.0, 30.0, -0.2], [0.05, 0.0, 40.0]];
+    for r in 0..3 {
+        for c in 0..3 {
+            let got = m[r][c].as_f64().unwrap();
+            assert!(
+                (got - want[r][c]).abs() < 1e-9 * 4000.0,
+                "M[{r}][{c}] = {got}"
+            );
+        }
+    }
+    assert!((cal["bias"][1].as_f64().unwrap() + 7.0).abs() < 1e-6);
+    assert_eq!(cal["plateaus"].as_array().unwrap().len(), 12);
+    assert!(cal["stderr"]["matrix"][0][0].is_number());
+}
+
+#[test]
+fn identifiability_errors_exit_1_and_say_what_is_missing() {
+    run(
+        EXE,
+        &[],
+        &rate_test(&["x", "z"], &[-100.0, -10.0, 10.0, 100.0], 40),
+    )
+    .fails(1, "no plateau turns about body y");
+    run(EXE, &[], &rate_test(&["x", "y", "z"], &[50.0], 40))
+        .fails(1, "3 plateau(s); the 12-parameter fit needs at least 5");
+    run(EXE, &[], &rate_test(&["x", "y", "z"], &[-100.0, 100.0], 10)).fails(
+        1,
+        "seg 0: 10 samples on this plateau, at least 20 are needed",
+    );
+    run(
+        EXE,
+        &["--min-samples", "5"],
+        &rate_test(&["x", "y", "z"], &[-100.0, 100.0], 10),
+    )
+    .success();
+    run(EXE, &[], "t,gx,gy,gz\n0,1,2,3\n").fails(1, "column \"seg\": not in the input; give the plateau columns seg, axis, rate or --events FILE");
+    run(EXE, &[], "t,gx,gy,gz,seg,axis,rate\n0,1,2,3,,,\n").fails(1, "no samples on any plateau");
+    run(EXE, &[], "t,gx,gy,gz,seg,axis,rate\n0,1,2,3,0,w,10\n")
+        .fails(1, "<stdin>:2: column \"axis\": not x, y or z: \"w\"");
+}
+
+#[test]
+fn trim_drops_the_start_of_each_plateau() {
+    // 40 samples 10 ms apart; trimming 0.3 s leaves 10 per plateau, too few by default.
+    run(
+        EXE,
+        &["--trim-s", "0.3"],
+        &rate_test(&["x", "y", "z"], &[-100.0, 100.0], 40),
+    )
+    .fails(1, "10 samples on this plateau");
+}
+
+#[test]
+fn report_formats_and_plot() {
+    let dir = gyrotest::scratch("fitk-report");
+    let input = rate_test(&["x", "y", "z"], &[-100.0, -10.0, 10.0, 100.0], 40);
+    for (fmt, want) in [
+        ("md", "## Table 1, z axis (deg/s)"),
+        (
+            "csv",
+            "axis,input_dps,before_dps,after_dps,before_error_dps,after_error_dps\nx,-100,",
+        ),
+        ("json", "\"table1\""),
+    ] {
+        let path = dir.join(format!("report.{fmt}"));
+        let svg = dir.join("errors.svg");
+        let out = run(
+            EXE,
+            &[
+                "--report",
+                path.to_str().unwrap(),
+                "--report-format",
+                fmt,
+                "--plot",
+                svg.to_str().unwrap(),
+                "--nominal-scale",
+                "20,30,40",
+            ],
+            &input,
+        );
+        out.success();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains(want), "{fmt}: {text}");
+        let svg_text = std::fs::read_to_string(&svg).unwrap();
+        assert!(
+            svg_text.starts_with("<svg") && svg_text.contains("After calibration"),
+            "an SVG with both panels"
+        );
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
