@@ -15,6 +15,7 @@
 //! - [`cal`]: the model `w_g = M w_b + w_0` and its calibration file.
 //! - [`fit`]: the 12-parameter fit of eq. (1) to plateau means, and the report's figures.
 //! - [`kalman`]: the per-axis rate filter of the paper's section 2.1, with restarts at steps.
+//! - [`allan`]: Allan deviation and the noise parameters that set the filter's R.
 //! - [`attitude`]: initial attitude from gravity and field, quaternion update, Euler angles.
 //! - [`plan`] and [`events`]: the turntable plan and the event log that delimits plateaus.
 //! - [`sim`] and [`rig`]: the simulated table and instrument, and a rate test run on them.
@@ -25,6 +26,7 @@
 // Library code never unwraps user data; tests may (clippy.toml allows it there).
 #![warn(clippy::unwrap_used)]
 
+pub mod allan;
 pub mod attitude;
 pub mod cal;
 pub mod cli;

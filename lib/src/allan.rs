@@ -1,0 +1,516 @@
+//! Allan deviation of gyro rates, and the noise parameters read off it.
+//!
+//! Rates `y_k` sampled every `tau0` are integrated into an angle (the "phase" of time and
+//! frequency metrology), `x_0 = 0`, `x_{k+1} = x_k + y_k tau0`; then for an averaging time
+//! `tau = m tau0` the overlapping Allan variance is (NIST SP 1065, eq. 14)
+//!
+//! `sigma^2(tau) = sum_{i} (x_{i+2m} - 2 x_{i+m} + x_i)^2 / (2 tau^2 (N - 2m))`
+//!
+//! over the N - 2m overlapping second differences of the N phase points: O(N) per tau. The
+//! non-overlapping variant steps i by m.
+//!
+//! Confidence intervals: chi-square with the equivalent degrees of freedom of the dominant
+//! noise type (NIST SP 1065, section 5.2.4 and its table of simple edf approximations after
+//! Howe, Allan and Barnes), the type chosen from the local slope of the curve.
+//!
+//! Noise parameters (IEEE Std 952-1997, annex C): a weighted least-squares fit of the Allan
+//! variance model `3 Q^2/tau^2 + N^2/tau + (2 ln 2/pi) B^2 + K^2 tau/3` with non-negative terms
+//! gives the angle random walk N (the slope -1/2 line at tau = 1 s), the rate random walk K
+//! (the +1/2 line at tau = 3 s) and the quantisation noise Q (the -1 line); the bias
+//! instability B is the flat minimum of the measured curve divided by sqrt(2 ln 2 / pi) = 0.664,
+//! with the tau where it occurs.
+
+use statrs::distribution::{ChiSquared, ContinuousCDF};
+
+/// Which taus to evaluate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Grid {
+    /// m = 1, 2, 4, 8, ...
+    Octave,
+    /// m = 1, 2, 5, 10, 20, 50, ...
+    Decade,
+    /// About this many points per decade, log-spaced (distinct whole m).
+    PerDecade(u32),
+}
+
+/// Averaging factors m for `n_phase` phase points: up to (n_phase - 1) / 2, so at least one
+/// second difference remains.
+pub fn factors(n_phase: usize, grid: Grid) -> Vec<usize> {
+    let max = n_phase.saturating_sub(1) / 2;
+    let mut out = Vec::new();
+    match grid {
+        Grid::Octave => {
+            let mut m = 1;
+            while m <= max {
+                out.push(m);
+                m *= 2;
+            }
+        }
+        Grid::Decade => {
+            let mut base = 1;
+            'outer: loop {
+                for k in [1, 2, 5] {
+                    let m = base * k;
+                    if m > max {
+                        break 'outer;
+                    }
+                    out.push(m);
+                }
+                base *= 10;
+            }
+        }
+        Grid::PerDecade(n) => {
+            let n = f64::from(n.max(1));
+            let mut k = 0.0;
+            loop {
+                let m = 10f64.powf(k / n).round() as usize;
+                if m > max {
+                    break;
+                }
+                if out.last() != Some(&m) {
+                    out.push(m);
+                }
+                k += 1.0;
+            }
+        }
+    }
+    out
+}
+
+/// Integrates rates into phase in place: returns x with x[0] = 0 and x[k+1] = x[k] + y[k] tau0.
+pub fn phase_from_rates(y: &[f64], tau0: f64) -> Vec<f64> {
+    let mut x = Vec::with_capacity(y.len() + 1);
+    let mut acc = 0.0;
+    x.push(0.0);
+    for v in y {
+        acc += v * tau0;
+        x.push(acc);
+    }
+    x
+}
+
+/// The Allan variance at `m`, from phase `x`: (variance, number of second differences).
+/// `overlapping` false steps by m (the original, non-overlapping estimator).
+pub fn avar(x: &[f64], tau0: f64, m: usize, overlapping: bool) -> (f64, usize) {
+    let n = x.len();
+    if m == 0 || n < 2 * m + 1 {
+        return (f64::NAN, 0);
+    }
+    let step = if overlapping { 1 } else { m };
+    let mut sum = 0.0;
+    let mut count = 0;
+    let mut i = 0;
+    while i + 2 * m < n {
+        let d = x[i + 2 * m] - 2.0 * x[i + m] + x[i];
+        sum += d * d;
+        count += 1;
+        i += step;
+    }
+    let tau = m as f64 * tau0;
+    (sum / (2.0 * tau * tau * count as f64), count)
+}
+
+/// The noise types of the power-law model, by the exponent alpha of frequency (rate) noise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Noise {
+    /// alpha = 2: Allan deviation slope -1 (gyro: quantisation).
+    WhitePm,
+    /// alpha = 1: slope -1.
+    FlickerPm,
+    /// alpha = 0: slope -1/2 (gyro: angle random walk).
+    WhiteFm,
+    /// alpha = -1: slope 0 (gyro: bias instability).
+    FlickerFm,
+    /// alpha = -2: slope +1/2 (gyro: rate random walk).
+    RandomWalkFm,
+}
+
+impl Noise {
+    /// The type whose Allan-deviation slope (d log sigma / d log tau) is nearest `mu`. White
+    /// and flicker phase noise share slope -1; the steeper end is read as white phase.
+    pub fn from_slope(mu: f64) -> Self {
+        if mu < -0.75 {
+            Noise::WhitePm
+        } else if mu < -0.25 {
+            Noise::WhiteFm
+        } else if mu < 0.25 {
+            Noise::FlickerFm
+        } else {
+            Noise::RandomWalkFm
+        }
+    }
+
+    pub fn alpha(self) -> i32 {
+        match self {
+            Noise::WhitePm => 2,
+            Noise::FlickerPm => 1,
+            Noise::WhiteFm => 0,
+            Noise::FlickerFm => -1,
+            Noise::RandomWalkFm => -2,
+        }
+    }
+}
+
+/// Equivalent degrees of freedom of the overlapping Allan variance at `m` for `n` phase points
+/// (NIST SP 1065, table 5: simple approximations). The approximations hold for the noise type
+/// they are for; where the curve's slope names the wrong type (the last few taus of a record,
+/// where the estimate itself scatters) the white-phase formula would claim thousands of degrees
+/// of freedom from a handful of averages. So the result is capped at 3(n-1)/(2m), the value
+/// the white-FM formula (angle random walk, the noise the overlapping estimator gains most on
+/// among the long-tau ones) tends to at large m.
+pub fn edf(noise: Noise, n: usize, m: usize) -> f64 {
+    let cap = 1.5 * (n as f64 - 1.0) / m as f64;
+    edf_formula(noise, n, m).min(cap.max(1.0))
+}
+
+fn edf_formula(noise: Noise, n: usize, m: usize) -> f64 {
+    let (n, m) = (n as f64, m as f64);
+    let v = match noise {
+        Noise::WhitePm => (n + 1.0) * (n - 2.0 * m) / (2.0 * (n - m)),
+        Noise::FlickerPm => (((n - 1.0) / (2.0 * m)).ln() * ((2.0 * m + 1.0) * (n - 1.0) / 4.0).ln()).sqrt().exp(),
+        Noise::WhiteFm => (3.0 * (n - 1.0) / (2.0 * m) - 2.0 * (n - 2.0) / n) * 4.0 * m * m / (4.0 * m * m + 5.0),
+        Noise::FlickerFm if m == 1.0 => 2.0 * (n - 2.0) / (2.3 * n - 4.9),
+        Noise::FlickerFm => 5.0 * n * n / (4.0 * m * (n + 3.0 * m)),
+        Noise::RandomWalkFm => (n - 2.0) / m * ((n - 1.0).powi(2) - 3.0 * m * (n - 1.0) + 4.0 * m * m) / (n - 3.0).powi(2),
+    };
+    v.max(1.0)
+}
+
+/// The two-sided confidence interval of a deviation `sigma` with `edf` degrees of freedom at
+/// confidence `cl` (0.683 for "1 sigma"): `sigma sqrt(edf / chi2(p))`.
+pub fn interval(sigma: f64, edf: f64, cl: f64) -> (f64, f64) {
+    let Ok(chi) = ChiSquared::new(edf) else { return (f64::NAN, f64::NAN) };
+    let lo_p = (1.0 - cl) / 2.0;
+    let hi_q = chi.inverse_cdf(1.0 - lo_p);
+    let lo_q = chi.inverse_cdf(lo_p);
+    (sigma * (edf / hi_q).sqrt(), sigma * (edf / lo_q).sqrt())
+}
+
+/// One point of an Allan curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Point {
+    pub m: usize,
+    pub tau: f64,
+    pub dev: f64,
+    pub terms: usize,
+    pub noise: Noise,
+    pub edf: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// The overlapping (or not) Allan deviation of phase `x` at the given factors, with 68.3 %
+/// confidence intervals for the locally dominant noise type.
+pub fn curve(x: &[f64], tau0: f64, factors: &[usize], overlapping: bool) -> Vec<Point> {
+    let raw: Vec<(usize, f64, usize)> = factors
+        .iter()
+        .map(|&m| {
+            let (v, c) = avar(x, tau0, m, overlapping);
+            (m, v.sqrt(), c)
+        })
+        .filter(|p| p.2 > 0)
+        .collect();
+    (0..raw.len())
+        .map(|i| {
+            // Local slope from the neighbours (one-sided at the ends).
+            let (a, b) = (i.saturating_sub(1), (i + 1).min(raw.len() - 1));
+            let mu = if a == b || raw[a].1 <= 0.0 || raw[b].1 <= 0.0 {
+                -0.5
+            } else {
+                (raw[b].1 / raw[a].1).ln() / (raw[b].0 as f64 / raw[a].0 as f64).ln()
+            };
+            let noise = Noise::from_slope(mu);
+            let (m, dev, terms) = raw[i];
+            let edf = if overlapping { edf(noise, x.len(), m) } else { (terms as f64).max(1.0) };
+            let (lo, hi) = interval(dev, edf, 0.683);
+            Point { m, tau: m as f64 * tau0, dev, terms, noise, edf, lo, hi }
+        })
+        .collect()
+}
+
+/// Noise parameters of one axis, in the input's rate unit (u) and seconds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseParams {
+    /// Angle random walk: u/sqrt(Hz) (= u sqrt(s)); the -1/2 line read at tau = 1 s.
+    pub n: Option<f64>,
+    /// Rate random walk: u/sqrt(s); the +1/2 line read at tau = 3 s.
+    pub k: Option<f64>,
+    /// Quantisation: u s; the -1 line is sqrt(3) Q / tau.
+    pub q: Option<f64>,
+    /// Bias instability: the curve's minimum / 0.664, and where it is.
+    pub b: f64,
+    pub b_tau: f64,
+    /// The curve's minimum itself.
+    pub min_dev: f64,
+    /// The Allan deviation at the shortest tau (the scatter of one sample, for white noise):
+    /// the zero-bias stability the paper squares into the filter's R.
+    pub sample_dev: f64,
+}
+
+/// sqrt(2 ln 2 / pi): the flicker floor of the Allan deviation per unit bias instability.
+pub const FLICKER_FLOOR: f64 = 0.664_282_410_7;
+
+/// Reads the noise parameters off a curve (see the module documentation). Points with fewer
+/// than 10 degrees of freedom are left out of the fit and of the minimum: their scatter would
+/// dominate.
+pub fn noise_params(points: &[Point]) -> NoiseParams {
+    let usable: Vec<&Point> = points.iter().filter(|p| p.edf >= 10.0 && p.dev.is_finite() && p.dev > 0.0).collect();
+    let usable = if usable.is_empty() { points.iter().collect() } else { usable };
+    // Weighted least squares in variance: var(sigma^2 estimate) = 2 sigma^4 / edf. The model's
+    // basis at tau: [1/tau^2, 1/tau, 1, tau]; coefficients >= 0 (exact NNLS over the 16
+    // subsets of this 4-term model).
+    let basis = |t: f64| [1.0 / (t * t), 1.0 / t, 1.0, t];
+    let mut best: Option<(f64, [f64; 4])> = None;
+    for mask in 1u32..16 {
+        let idx: Vec<usize> = (0..4).filter(|j| mask & (1 << j) != 0).collect();
+        if idx.len() > usable.len() {
+            continue;
+        }
+        let rows = usable.len();
+        let a = nalgebra::DMatrix::from_fn(rows, idx.len(), |i, j| {
+            let p = usable[i];
+            let w = (p.edf / 2.0).sqrt() / (p.dev * p.dev);
+            basis(p.tau)[idx[j]] * w
+        });
+        let b = nalgebra::DVector::from_fn(rows, |i, _| {
+            let p = usable[i];
+            (p.edf / 2.0).sqrt()
+        });
+        let svd = a.clone().svd(true, true);
+        let Ok(x) = svd.solve(&b, 1e-14) else { continue };
+        if x.iter().any(|v| *v < 0.0 || !v.is_finite()) {
+            continue;
+        }
+        let r = (&a * &x - &b).norm_squared();
+        let mut coef = [0.0; 4];
+        for (j, &k) in idx.iter().enumerate() {
+            coef[k] = x[j];
+        }
+        if best.as_ref().is_none_or(|(rb, _)| r < *rb) {
+            best = Some((r, coef));
+        }
+    }
+    let coef = best.map_or([0.0; 4], |b| b.1);
+    let nonzero = |v: f64| (v > 0.0).then_some(v);
+    let min = usable.iter().min_by(|a, b| a.dev.total_cmp(&b.dev)).copied();
+    NoiseParams {
+        n: nonzero(coef[1]).map(f64::sqrt),
+        k: nonzero(coef[3]).map(|c| (3.0 * c).sqrt()),
+        q: nonzero(coef[0]).map(|c| (c / 3.0).sqrt()),
+        b: min.map_or(f64::NAN, |p| p.dev / FLICKER_FLOOR),
+        b_tau: min.map_or(f64::NAN, |p| p.tau),
+        min_dev: min.map_or(f64::NAN, |p| p.dev),
+        sample_dev: points.first().map_or(f64::NAN, |p| p.dev),
+    }
+}
+
+/// The Allan variance of a first-order Gauss-Markov process of variance `sigma^2` and
+/// correlation time `t_c` (for tests and the simulator's truth):
+/// `(2 sigma^2 t_c / tau) [1 - (t_c / 2 tau)(3 - 4 e^(-tau/t_c) + e^(-2 tau/t_c))]`.
+pub fn gauss_markov_avar(sigma: f64, t_c: f64, tau: f64) -> f64 {
+    let r = tau / t_c;
+    2.0 * sigma * sigma * t_c / tau * (1.0 - (3.0 - 4.0 * (-r).exp() + (-2.0 * r).exp()) / (2.0 * r))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// NIST SP 1065 p. 107-108, the NBS14 10-point set as phase.
+    const NBS14_PHASE: [f64; 10] = [0.0, 103.11111, 123.22222, 157.33333, 166.44444, 48.55555, -96.33333, -2.22222, 111.88889, 0.0];
+
+    #[test]
+    fn nbs14_ten_points_match_the_handbook() {
+        // The handbook prints 7 significant digits; the phase above is rounded to 5 decimals,
+        // which moves the results by about 1e-7 relative.
+        let close = |got: f64, want: f64| (got / want - 1.0).abs() < 5e-7;
+        let o1 = avar(&NBS14_PHASE, 1.0, 1, true).0.sqrt();
+        let o2 = avar(&NBS14_PHASE, 1.0, 2, true).0.sqrt();
+        let a2 = avar(&NBS14_PHASE, 1.0, 2, false).0.sqrt();
+        assert!(close(o1, 91.22945), "{o1}");
+        assert!(close(o2, 85.95287), "{o2}");
+        assert!(close(a2, 115.8082), "{a2}");
+    }
+
+    #[test]
+    fn nbs14_thousand_points_match_the_handbook() {
+        // y = n/2147483647 with n(i+1) = 16807 n(i) mod 2147483647, n0 = 1234567890: 1000 values
+        // from n0 on (the handbook's check values n1, n2, n3 below).
+        let mut n: u64 = 1_234_567_890;
+        let mut y = Vec::with_capacity(1000);
+        for i in 0..1000 {
+            y.push(n as f64 / 2_147_483_647.0);
+            n = n * 16807 % 2_147_483_647;
+            if i < 3 {
+                assert_eq!(n, [395_529_916, 1_209_410_747, 633_705_974][i]);
+            }
+        }
+        let x = phase_from_rates(&y, 1.0);
+        for (m, oadev, adev) in [(1, 2.922319e-01, 2.922319e-01), (10, 9.159953e-02, 9.965736e-02), (100, 3.241343e-02, 3.897804e-02)] {
+            let o = avar(&x, 1.0, m, true).0.sqrt();
+            let a = avar(&x, 1.0, m, false).0.sqrt();
+            // Printed to 7 digits: half a unit of the last is 1.7e-7 relative at worst.
+            assert!((o / oadev - 1.0).abs() < 2e-6, "oadev({m}) {o}");
+            assert!((a / adev - 1.0).abs() < 2e-6, "adev({m}) {a}");
+        }
+    }
+
+    #[test]
+    fn grids() {
+        assert_eq!(factors(100, Grid::Octave), [1, 2, 4, 8, 16, 32]);
+        assert_eq!(factors(250, Grid::Decade), [1, 2, 5, 10, 20, 50, 100]);
+        assert_eq!(factors(50, Grid::PerDecade(4)), [1, 2, 3, 6, 10, 18]);
+    }
+
+    /// Rows (tau, n, alpha, min, sigma, max) of a Stable32 table in testdata/allan.
+    fn stable32(name: &str) -> Vec<(f64, usize, i32, f64, f64, f64)> {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../testdata/allan").join(name);
+        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        text.lines()
+            .filter(|l| !l.trim_start().starts_with('#') && !l.trim().is_empty())
+            .map(|l| {
+                let f: Vec<&str> = l.split_whitespace().collect();
+                (f[1].parse().unwrap(), f[2].parse().unwrap(), f[3].parse().unwrap(), f[4].parse().unwrap(), f[5].parse().unwrap(), f[6].parse().unwrap())
+            })
+            .collect()
+    }
+
+    fn phase_dat() -> Vec<f64> {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../testdata/allan/PHASE.DAT");
+        std::fs::read_to_string(path).unwrap().lines().filter(|l| !l.starts_with('#') && !l.trim().is_empty()).map(|l| l.trim().parse().unwrap()).collect()
+    }
+
+    #[test]
+    fn phase_dat_matches_stable32_to_the_printed_digits() {
+        // Stable32 prints 5 significant digits: half a unit of the last is at most 5e-5 relative.
+        let x = phase_dat();
+        assert_eq!(x.len(), 1001);
+        for (file, overlapping) in [("phase_dat_oadev_octave.txt", true), ("phase_dat_adev_octave.txt", false)] {
+            for (tau, n, _alpha, _lo, sigma, _hi) in stable32(file) {
+                let (v, terms) = avar(&x, 1.0, tau as usize, overlapping);
+                assert_eq!(terms, n, "{file} tau {tau}: number of terms");
+                assert!((v.sqrt() / sigma - 1.0).abs() < 5e-5, "{file} tau {tau}: {} vs {sigma}", v.sqrt());
+            }
+        }
+    }
+
+    #[test]
+    fn ocxo_frequency_data_matches_stable32() {
+        // Frequency readings of a 10 MHz OCXO (allantools' test data), as fractional frequency.
+        // Stable32's two tables for this file do not agree with each other: at tau = 1, where
+        // the overlapping and non-overlapping estimators are the same number, they differ by
+        // 4.9e-4 (7.6106e-11 and 7.6143e-11), so the overlapping table was made from data
+        // converted differently. We match the non-overlapping table to its printed digits
+        // (5e-5; 2e-4 at tau = 2048, where 9 differences remain and the handling of the data's
+        // end decides the last digit) and the overlapping one to 1.5e-3, three times that
+        // disagreement.
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../testdata/allan/ocxo_frequency.txt");
+        let y: Vec<f64> = std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+            .map(|l| (l.trim().parse::<f64>().unwrap() - 1e7) / 1e7)
+            .collect();
+        let x = phase_from_rates(&y, 1.0);
+        for (tau, n, _alpha, _lo, sigma, _hi) in stable32("adev_octave.txt") {
+            let (v, terms) = avar(&x, 1.0, tau as usize, false);
+            assert_eq!(terms, n, "adev tau {tau}: number of terms");
+            let tol = if tau < 2000.0 { 5e-5 } else { 2e-4 };
+            assert!((v.sqrt() / sigma - 1.0).abs() < tol, "adev tau {tau}: {} vs {sigma}", v.sqrt());
+        }
+        for (tau, _n, _alpha, _lo, sigma, _hi) in stable32("oadev_octave.txt") {
+            let (v, _) = avar(&x, 1.0, tau as usize, true);
+            assert!((v.sqrt() / sigma - 1.0).abs() < 1.5e-3, "oadev tau {tau}: {} vs {sigma}", v.sqrt());
+        }
+    }
+
+    #[test]
+    fn confidence_intervals_are_close_to_stable32s() {
+        // PHASE.DAT is white FM (Stable32's alpha 0) at every tau. Stable32 computes the edf of
+        // the overlapping estimator with Greenhall's exact algorithm, we with the handbook's
+        // simple approximation, which differs from it by a few per cent of the edf; an edf
+        // off by 5 % moves an interval end by about 2.5 % of the half-width. We ask for the ends
+        // to agree within 10 % of the half-width (or 0.5 % of sigma where the interval is narrow).
+        let x = phase_dat();
+        let factors: Vec<usize> = stable32("phase_dat_oadev_octave.txt").iter().map(|r| r.0 as usize).collect();
+        let pts = curve(&x, 1.0, &factors, true);
+        for (p, (tau, _, alpha, lo, sigma, hi)) in pts.iter().zip(stable32("phase_dat_oadev_octave.txt")) {
+            assert_eq!(alpha, 0);
+            let (dlo, dhi) = ((p.lo - lo).abs(), (p.hi - hi).abs());
+            let tol = 0.1 * (hi - lo) / 2.0;
+            assert!(dlo < tol.max(0.005 * sigma) && dhi < tol.max(0.005 * sigma), "tau {tau}: ours {} {} vs {lo} {hi} ({:?})", p.lo, p.hi, p.noise);
+        }
+    }
+
+    #[test]
+    fn gauss_markov_allan_variance_limits() {
+        // For tau << t_c the process looks like a rate random walk with K^2 = 2 sigma^2 / t_c,
+        // so sigma_A^2 -> K^2 tau / 3 = 2 sigma^2 tau / (3 t_c) (the series of the formula is
+        // that times 1 - 3 tau / (4 t_c)); for tau >> t_c, like white rate noise:
+        // 2 sigma^2 t_c / tau.
+        let (s, t) = (0.01, 50.0);
+        let long = gauss_markov_avar(s, t, 1e5);
+        assert!((long / (2.0 * s * s * t / 1e5) - 1.0).abs() < 2e-3);
+        let short = gauss_markov_avar(s, t, 0.01);
+        assert!((short / (2.0 * s * s * 0.01 / (3.0 * t)) - 1.0).abs() < 1e-3, "{short}");
+    }
+}
+
+#[cfg(test)]
+mod simulated {
+    //! Noise parameters read off simulated static gyros whose N, B and K are known.
+    use super::*;
+    use crate::sim::{Instrument, SimConfig};
+    use nalgebra::{Rotation3, Vector3};
+
+    fn config(seed: u64, hz: f64, n: f64, gm: f64, gm_tau: f64, k: f64) -> SimConfig {
+        SimConfig::from_toml_str(
+            &format!(
+                "seed = {seed}\nrate_hz = {hz}\n[gyro]\nmatrix = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]\nbias_counts = [0.0, 0.0, 0.0]\n\
+                 white_dps_rthz = {n}\ngm_sigma_dps = {gm}\ngm_tau_s = {gm_tau}\nrrw_dps_rts = {k}\nquantise = false\nrange_counts = 1e9\n"
+            ),
+            "sim",
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn n_b_and_k_are_recovered_from_simulated_static_gyros() {
+        // 24 h at 10 Hz (864,000 samples) of white rate noise N = 0.002 deg/s/sqrt(Hz), a
+        // Gauss-Markov bias (sigma 0.0005 deg/s, 30 s) and a rate random walk K = 1e-3
+        // deg/s/sqrt(s), on three axes and three seeds. The relative standard error of one
+        // Allan point is about 1/sqrt(2 edf), and edf is about 1.5 T/tau for the white and
+        // random-walk parts. N rests on taus under 2 s (edf above 60,000: 0.3 % a point); K on
+        // taus from 10 s, where the random walk dominates, up to T/10 (edf 13,000 down to 15),
+        // whose weighted fit comes to about 1 %; so 5 % is three to five of those errors. B is
+        // the minimum of the curve near tau = 3 s (edf ~ 40,000, 0.4 % a point), biased a little
+        // low by taking a minimum of noisy points; 15 % is the issue's bound and far above it.
+        // B's truth is the same definition applied to the model's own curve: the minimum over
+        // tau of sqrt(N^2/tau + GM(tau) + K^2 tau/3), over 0.664.
+        let (hz, n, gm, gm_tau, k) = (10.0, 0.002, 0.0005, 30.0, 1e-3);
+        let hours = 24.0;
+        let samples = (hours * 3600.0 * hz) as usize;
+        let truth_curve = |tau: f64| (n * n / tau + gauss_markov_avar(gm, gm_tau, tau) + k * k * tau / 3.0).sqrt();
+        let b_true = (0..4000).map(|i| truth_curve(10f64.powf(-1.0 + i as f64 * 0.001))).fold(f64::INFINITY, f64::min) / FLICKER_FLOOR;
+        for seed in [1, 2, 3] {
+            let cfg = config(seed, hz, n, gm, gm_tau, k);
+            let mut inst = Instrument::new(&cfg).unwrap();
+            let mut y = vec![Vec::with_capacity(samples); 3];
+            for _ in 0..samples {
+                let s = inst.sample(Vector3::zeros(), &Rotation3::identity(), 1.0 / hz);
+                for a in 0..3 {
+                    y[a].push(s.gyro[a]);
+                }
+            }
+            for a in 0..3 {
+                let x = phase_from_rates(&y[a], 1.0 / hz);
+                let pts = curve(&x, 1.0 / hz, &factors(x.len(), Grid::PerDecade(8)), true);
+                let p = noise_params(&pts);
+                let (ne, ke) = (p.n.unwrap(), p.k.unwrap());
+                assert!((ne / n - 1.0).abs() < 0.05, "seed {seed} axis {a}: N {ne} vs {n}");
+                assert!((ke / k - 1.0).abs() < 0.05, "seed {seed} axis {a}: K {ke} vs {k}");
+                assert!((p.b / b_true - 1.0).abs() < 0.15, "seed {seed} axis {a}: B {} vs {b_true}", p.b);
+            }
+        }
+    }
+}
