@@ -167,11 +167,19 @@ fn edf_formula(noise: Noise, n: usize, m: usize) -> f64 {
     let (n, m) = (n as f64, m as f64);
     let v = match noise {
         Noise::WhitePm => (n + 1.0) * (n - 2.0 * m) / (2.0 * (n - m)),
-        Noise::FlickerPm => (((n - 1.0) / (2.0 * m)).ln() * ((2.0 * m + 1.0) * (n - 1.0) / 4.0).ln()).sqrt().exp(),
-        Noise::WhiteFm => (3.0 * (n - 1.0) / (2.0 * m) - 2.0 * (n - 2.0) / n) * 4.0 * m * m / (4.0 * m * m + 5.0),
+        Noise::FlickerPm => (((n - 1.0) / (2.0 * m)).ln()
+            * ((2.0 * m + 1.0) * (n - 1.0) / 4.0).ln())
+        .sqrt()
+        .exp(),
+        Noise::WhiteFm => {
+            (3.0 * (n - 1.0) / (2.0 * m) - 2.0 * (n - 2.0) / n) * 4.0 * m * m / (4.0 * m * m + 5.0)
+        }
         Noise::FlickerFm if m == 1.0 => 2.0 * (n - 2.0) / (2.3 * n - 4.9),
         Noise::FlickerFm => 5.0 * n * n / (4.0 * m * (n + 3.0 * m)),
-        Noise::RandomWalkFm => (n - 2.0) / m * ((n - 1.0).powi(2) - 3.0 * m * (n - 1.0) + 4.0 * m * m) / (n - 3.0).powi(2),
+        Noise::RandomWalkFm => {
+            (n - 2.0) / m * ((n - 1.0).powi(2) - 3.0 * m * (n - 1.0) + 4.0 * m * m)
+                / (n - 3.0).powi(2)
+        }
     };
     v.max(1.0)
 }
@@ -179,7 +187,9 @@ fn edf_formula(noise: Noise, n: usize, m: usize) -> f64 {
 /// The two-sided confidence interval of a deviation `sigma` with `edf` degrees of freedom at
 /// confidence `cl` (0.683 for "1 sigma"): `sigma sqrt(edf / chi2(p))`.
 pub fn interval(sigma: f64, edf: f64, cl: f64) -> (f64, f64) {
-    let Ok(chi) = ChiSquared::new(edf) else { return (f64::NAN, f64::NAN) };
+    let Ok(chi) = ChiSquared::new(edf) else {
+        return (f64::NAN, f64::NAN);
+    };
     let lo_p = (1.0 - cl) / 2.0;
     let hi_q = chi.inverse_cdf(1.0 - lo_p);
     let lo_q = chi.inverse_cdf(lo_p);
@@ -202,14 +212,40 @@ pub struct Point {
 /// The overlapping (or not) Allan deviation of phase `x` at the given factors, with 68.3 %
 /// confidence intervals for the locally dominant noise type.
 pub fn curve(x: &[f64], tau0: f64, factors: &[usize], overlapping: bool) -> Vec<Point> {
-    let raw: Vec<(usize, f64, usize)> = factors
+    annotate(
+        &deviations(x, tau0, factors, overlapping, || {}),
+        x.len(),
+        tau0,
+        overlapping,
+    )
+}
+
+/// The deviations alone, `(m, deviation, terms)`, calling `tick` after each factor (progress).
+pub fn deviations(
+    x: &[f64],
+    tau0: f64,
+    factors: &[usize],
+    overlapping: bool,
+    mut tick: impl FnMut(),
+) -> Vec<(usize, f64, usize)> {
+    factors
         .iter()
         .map(|&m| {
             let (v, c) = avar(x, tau0, m, overlapping);
+            tick();
             (m, v.sqrt(), c)
         })
         .filter(|p| p.2 > 0)
-        .collect();
+        .collect()
+}
+
+/// Noise type, degrees of freedom and interval of each deviation, for `n_phase` phase points.
+pub fn annotate(
+    raw: &[(usize, f64, usize)],
+    n_phase: usize,
+    tau0: f64,
+    overlapping: bool,
+) -> Vec<Point> {
     (0..raw.len())
         .map(|i| {
             // Local slope from the neighbours (one-sided at the ends).
@@ -221,9 +257,22 @@ pub fn curve(x: &[f64], tau0: f64, factors: &[usize], overlapping: bool) -> Vec<
             };
             let noise = Noise::from_slope(mu);
             let (m, dev, terms) = raw[i];
-            let edf = if overlapping { edf(noise, x.len(), m) } else { (terms as f64).max(1.0) };
+            let edf = if overlapping {
+                edf(noise, n_phase, m)
+            } else {
+                (terms as f64).max(1.0)
+            };
             let (lo, hi) = interval(dev, edf, 0.683);
-            Point { m, tau: m as f64 * tau0, dev, terms, noise, edf, lo, hi }
+            Point {
+                m,
+                tau: m as f64 * tau0,
+                dev,
+                terms,
+                noise,
+                edf,
+                lo,
+                hi,
+            }
         })
         .collect()
 }
@@ -254,8 +303,15 @@ pub const FLICKER_FLOOR: f64 = 0.664_282_410_7;
 /// than 10 degrees of freedom are left out of the fit and of the minimum: their scatter would
 /// dominate.
 pub fn noise_params(points: &[Point]) -> NoiseParams {
-    let usable: Vec<&Point> = points.iter().filter(|p| p.edf >= 10.0 && p.dev.is_finite() && p.dev > 0.0).collect();
-    let usable = if usable.is_empty() { points.iter().collect() } else { usable };
+    let usable: Vec<&Point> = points
+        .iter()
+        .filter(|p| p.edf >= 10.0 && p.dev.is_finite() && p.dev > 0.0)
+        .collect();
+    let usable = if usable.is_empty() {
+        points.iter().collect()
+    } else {
+        usable
+    };
     // Weighted least squares in variance: var(sigma^2 estimate) = 2 sigma^4 / edf. The model's
     // basis at tau: [1/tau^2, 1/tau, 1, tau]; coefficients >= 0 (exact NNLS over the 16
     // subsets of this 4-term model).
@@ -277,7 +333,9 @@ pub fn noise_params(points: &[Point]) -> NoiseParams {
             (p.edf / 2.0).sqrt()
         });
         let svd = a.clone().svd(true, true);
-        let Ok(x) = svd.solve(&b, 1e-14) else { continue };
+        let Ok(x) = svd.solve(&b, 1e-14) else {
+            continue;
+        };
         if x.iter().any(|v| *v < 0.0 || !v.is_finite()) {
             continue;
         }
@@ -292,7 +350,10 @@ pub fn noise_params(points: &[Point]) -> NoiseParams {
     }
     let coef = best.map_or([0.0; 4], |b| b.1);
     let nonzero = |v: f64| (v > 0.0).then_some(v);
-    let min = usable.iter().min_by(|a, b| a.dev.total_cmp(&b.dev)).copied();
+    let min = usable
+        .iter()
+        .min_by(|a, b| a.dev.total_cmp(&b.dev))
+        .copied();
     NoiseParams {
         n: nonzero(coef[1]).map(f64::sqrt),
         k: nonzero(coef[3]).map(|c| (3.0 * c).sqrt()),
@@ -309,7 +370,8 @@ pub fn noise_params(points: &[Point]) -> NoiseParams {
 /// `(2 sigma^2 t_c / tau) [1 - (t_c / 2 tau)(3 - 4 e^(-tau/t_c) + e^(-2 tau/t_c))]`.
 pub fn gauss_markov_avar(sigma: f64, t_c: f64, tau: f64) -> f64 {
     let r = tau / t_c;
-    2.0 * sigma * sigma * t_c / tau * (1.0 - (3.0 - 4.0 * (-r).exp() + (-2.0 * r).exp()) / (2.0 * r))
+    2.0 * sigma * sigma * t_c / tau
+        * (1.0 - (3.0 - 4.0 * (-r).exp() + (-2.0 * r).exp()) / (2.0 * r))
 }
 
 #[cfg(test)]
@@ -317,7 +379,10 @@ mod tests {
     use super::*;
 
     /// NIST SP 1065 p. 107-108, the NBS14 10-point set as phase.
-    const NBS14_PHASE: [f64; 10] = [0.0, 103.11111, 123.22222, 157.33333, 166.44444, 48.55555, -96.33333, -2.22222, 111.88889, 0.0];
+    const NBS14_PHASE: [f64; 10] = [
+        0.0, 103.11111, 123.22222, 157.33333, 166.44444, 48.55555, -96.33333, -2.22222, 111.88889,
+        0.0,
+    ];
 
     #[test]
     fn nbs14_ten_points_match_the_handbook() {
@@ -346,7 +411,11 @@ mod tests {
             }
         }
         let x = phase_from_rates(&y, 1.0);
-        for (m, oadev, adev) in [(1, 2.922319e-01, 2.922319e-01), (10, 9.159953e-02, 9.965736e-02), (100, 3.241343e-02, 3.897804e-02)] {
+        for (m, oadev, adev) in [
+            (1, 2.922319e-01, 2.922319e-01),
+            (10, 9.159953e-02, 9.965736e-02),
+            (100, 3.241343e-02, 3.897804e-02),
+        ] {
             let o = avar(&x, 1.0, m, true).0.sqrt();
             let a = avar(&x, 1.0, m, false).0.sqrt();
             // Printed to 7 digits: half a unit of the last is 1.7e-7 relative at worst.
@@ -364,20 +433,36 @@ mod tests {
 
     /// Rows (tau, n, alpha, min, sigma, max) of a Stable32 table in testdata/allan.
     fn stable32(name: &str) -> Vec<(f64, usize, i32, f64, f64, f64)> {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../testdata/allan").join(name);
-        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../testdata/allan")
+            .join(name);
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         text.lines()
             .filter(|l| !l.trim_start().starts_with('#') && !l.trim().is_empty())
             .map(|l| {
                 let f: Vec<&str> = l.split_whitespace().collect();
-                (f[1].parse().unwrap(), f[2].parse().unwrap(), f[3].parse().unwrap(), f[4].parse().unwrap(), f[5].parse().unwrap(), f[6].parse().unwrap())
+                (
+                    f[1].parse().unwrap(),
+                    f[2].parse().unwrap(),
+                    f[3].parse().unwrap(),
+                    f[4].parse().unwrap(),
+                    f[5].parse().unwrap(),
+                    f[6].parse().unwrap(),
+                )
             })
             .collect()
     }
 
     fn phase_dat() -> Vec<f64> {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../testdata/allan/PHASE.DAT");
-        std::fs::read_to_string(path).unwrap().lines().filter(|l| !l.starts_with('#') && !l.trim().is_empty()).map(|l| l.trim().parse().unwrap()).collect()
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../testdata/allan/PHASE.DAT");
+        std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+            .map(|l| l.trim().parse().unwrap())
+            .collect()
     }
 
     #[test]
@@ -385,11 +470,18 @@ mod tests {
         // Stable32 prints 5 significant digits: half a unit of the last is at most 5e-5 relative.
         let x = phase_dat();
         assert_eq!(x.len(), 1001);
-        for (file, overlapping) in [("phase_dat_oadev_octave.txt", true), ("phase_dat_adev_octave.txt", false)] {
+        for (file, overlapping) in [
+            ("phase_dat_oadev_octave.txt", true),
+            ("phase_dat_adev_octave.txt", false),
+        ] {
             for (tau, n, _alpha, _lo, sigma, _hi) in stable32(file) {
                 let (v, terms) = avar(&x, 1.0, tau as usize, overlapping);
                 assert_eq!(terms, n, "{file} tau {tau}: number of terms");
-                assert!((v.sqrt() / sigma - 1.0).abs() < 5e-5, "{file} tau {tau}: {} vs {sigma}", v.sqrt());
+                assert!(
+                    (v.sqrt() / sigma - 1.0).abs() < 5e-5,
+                    "{file} tau {tau}: {} vs {sigma}",
+                    v.sqrt()
+                );
             }
         }
     }
@@ -404,7 +496,8 @@ mod tests {
         // (5e-5; 2e-4 at tau = 2048, where 9 differences remain and the handling of the data's
         // end decides the last digit) and the overlapping one to 1.5e-3, three times that
         // disagreement.
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../testdata/allan/ocxo_frequency.txt");
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../testdata/allan/ocxo_frequency.txt");
         let y: Vec<f64> = std::fs::read_to_string(path)
             .unwrap()
             .lines()
@@ -416,11 +509,19 @@ mod tests {
             let (v, terms) = avar(&x, 1.0, tau as usize, false);
             assert_eq!(terms, n, "adev tau {tau}: number of terms");
             let tol = if tau < 2000.0 { 5e-5 } else { 2e-4 };
-            assert!((v.sqrt() / sigma - 1.0).abs() < tol, "adev tau {tau}: {} vs {sigma}", v.sqrt());
+            assert!(
+                (v.sqrt() / sigma - 1.0).abs() < tol,
+                "adev tau {tau}: {} vs {sigma}",
+                v.sqrt()
+            );
         }
         for (tau, _n, _alpha, _lo, sigma, _hi) in stable32("oadev_octave.txt") {
             let (v, _) = avar(&x, 1.0, tau as usize, true);
-            assert!((v.sqrt() / sigma - 1.0).abs() < 1.5e-3, "oadev tau {tau}: {} vs {sigma}", v.sqrt());
+            assert!(
+                (v.sqrt() / sigma - 1.0).abs() < 1.5e-3,
+                "oadev tau {tau}: {} vs {sigma}",
+                v.sqrt()
+            );
         }
     }
 
@@ -432,13 +533,24 @@ mod tests {
         // off by 5 % moves an interval end by about 2.5 % of the half-width. We ask for the ends
         // to agree within 10 % of the half-width (or 0.5 % of sigma where the interval is narrow).
         let x = phase_dat();
-        let factors: Vec<usize> = stable32("phase_dat_oadev_octave.txt").iter().map(|r| r.0 as usize).collect();
+        let factors: Vec<usize> = stable32("phase_dat_oadev_octave.txt")
+            .iter()
+            .map(|r| r.0 as usize)
+            .collect();
         let pts = curve(&x, 1.0, &factors, true);
-        for (p, (tau, _, alpha, lo, sigma, hi)) in pts.iter().zip(stable32("phase_dat_oadev_octave.txt")) {
+        for (p, (tau, _, alpha, lo, sigma, hi)) in
+            pts.iter().zip(stable32("phase_dat_oadev_octave.txt"))
+        {
             assert_eq!(alpha, 0);
             let (dlo, dhi) = ((p.lo - lo).abs(), (p.hi - hi).abs());
             let tol = 0.1 * (hi - lo) / 2.0;
-            assert!(dlo < tol.max(0.005 * sigma) && dhi < tol.max(0.005 * sigma), "tau {tau}: ours {} {} vs {lo} {hi} ({:?})", p.lo, p.hi, p.noise);
+            assert!(
+                dlo < tol.max(0.005 * sigma) && dhi < tol.max(0.005 * sigma),
+                "tau {tau}: ours {} {} vs {lo} {hi} ({:?})",
+                p.lo,
+                p.hi,
+                p.noise
+            );
         }
     }
 
@@ -452,7 +564,10 @@ mod tests {
         let long = gauss_markov_avar(s, t, 1e5);
         assert!((long / (2.0 * s * s * t / 1e5) - 1.0).abs() < 2e-3);
         let short = gauss_markov_avar(s, t, 0.01);
-        assert!((short / (2.0 * s * s * 0.01 / (3.0 * t)) - 1.0).abs() < 1e-3, "{short}");
+        assert!(
+            (short / (2.0 * s * s * 0.01 / (3.0 * t)) - 1.0).abs() < 1e-3,
+            "{short}"
+        );
     }
 }
 
@@ -490,26 +605,41 @@ mod simulated {
         let (hz, n, gm, gm_tau, k) = (10.0, 0.002, 0.0005, 30.0, 1e-3);
         let hours = 24.0;
         let samples = (hours * 3600.0 * hz) as usize;
-        let truth_curve = |tau: f64| (n * n / tau + gauss_markov_avar(gm, gm_tau, tau) + k * k * tau / 3.0).sqrt();
-        let b_true = (0..4000).map(|i| truth_curve(10f64.powf(-1.0 + i as f64 * 0.001))).fold(f64::INFINITY, f64::min) / FLICKER_FLOOR;
+        let truth_curve = |tau: f64| {
+            (n * n / tau + gauss_markov_avar(gm, gm_tau, tau) + k * k * tau / 3.0).sqrt()
+        };
+        let b_true = (0..4000)
+            .map(|i| truth_curve(10f64.powf(-1.0 + i as f64 * 0.001)))
+            .fold(f64::INFINITY, f64::min)
+            / FLICKER_FLOOR;
         for seed in [1, 2, 3] {
             let cfg = config(seed, hz, n, gm, gm_tau, k);
             let mut inst = Instrument::new(&cfg).unwrap();
-            let mut y = vec![Vec::with_capacity(samples); 3];
+            let mut y: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(samples));
             for _ in 0..samples {
                 let s = inst.sample(Vector3::zeros(), &Rotation3::identity(), 1.0 / hz);
-                for a in 0..3 {
-                    y[a].push(s.gyro[a]);
+                for (axis, v) in y.iter_mut().zip(s.gyro) {
+                    axis.push(v);
                 }
             }
-            for a in 0..3 {
-                let x = phase_from_rates(&y[a], 1.0 / hz);
+            for (a, ya) in y.iter().enumerate() {
+                let x = phase_from_rates(ya, 1.0 / hz);
                 let pts = curve(&x, 1.0 / hz, &factors(x.len(), Grid::PerDecade(8)), true);
                 let p = noise_params(&pts);
                 let (ne, ke) = (p.n.unwrap(), p.k.unwrap());
-                assert!((ne / n - 1.0).abs() < 0.05, "seed {seed} axis {a}: N {ne} vs {n}");
-                assert!((ke / k - 1.0).abs() < 0.05, "seed {seed} axis {a}: K {ke} vs {k}");
-                assert!((p.b / b_true - 1.0).abs() < 0.15, "seed {seed} axis {a}: B {} vs {b_true}", p.b);
+                assert!(
+                    (ne / n - 1.0).abs() < 0.05,
+                    "seed {seed} axis {a}: N {ne} vs {n}"
+                );
+                assert!(
+                    (ke / k - 1.0).abs() < 0.05,
+                    "seed {seed} axis {a}: K {ke} vs {k}"
+                );
+                assert!(
+                    (p.b / b_true - 1.0).abs() < 0.15,
+                    "seed {seed} axis {a}: B {} vs {b_true}",
+                    p.b
+                );
             }
         }
     }

@@ -1,0 +1,305 @@
+//! gyro-allan: Allan deviation of a static recording and the gyro's noise parameters.
+
+mod plot;
+mod read;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, ValueEnum};
+use gyrocal::allan::{self, Grid, NoiseParams, Point};
+use gyrocal::cli;
+use gyrocal::io::{Cell, Format, RecordWriter};
+use gyrocal::{Error, Result};
+use serde_json::json;
+
+/// Allan deviation of a static gyro recording, and the noise parameters read off it.
+///
+/// Reads `t gx gy gz` (a file is read with polars' multi-threaded CSV reader; stdin and NDJSON
+/// record by record) and writes `tau,adev_gx,adev_gy,adev_gz` with 68.3 % error bars
+/// (`lo_gx hi_gx ...`, chi-square with the equivalent degrees of freedom of the noise type the
+/// curve's local slope shows: NIST SP 1065, table 5). The overlapping estimator, from the
+/// cumulative sum, costs O(N) per tau.
+///
+/// Noise parameters per axis, on stderr and with `--params FILE` as JSON (IEEE Std 952 annex
+/// C): angle random walk N (slope -1/2 line at tau = 1 s), bias instability B (the minimum over
+/// 0.664, and its tau), rate random walk K (slope +1/2 line at tau = 3 s) and quantisation Q
+/// (slope -1), N, K and Q from a weighted least-squares fit of the Allan variance with
+/// non-negative terms. Also the zero-bias stability for the paper's filter: the deviation at
+/// the shortest tau (one sample's scatter), whose square is gyro-kalman's --r.
+#[derive(Debug, Parser)]
+#[command(
+    version,
+    about,
+    long_about,
+    after_help = "Example:\n  gyro-sim static --config testdata/sim/paper.toml --seconds 600 | gyro-apply --cal cal.json | gyro-allan --params noise.json --plot allan.svg > allan.csv"
+)]
+struct Cli {
+    /// Input file; `-` or nothing reads stdin.
+    #[arg(value_name = "INPUT")]
+    input: Option<PathBuf>,
+
+    /// The tau grid.
+    #[arg(long, value_enum, default_value_t = GridArg::Octave)]
+    grid: GridArg,
+
+    /// Points per decade of a dense log grid (implies --grid dense).
+    #[arg(long, value_name = "N")]
+    per_decade: Option<u32>,
+
+    /// Use the non-overlapping estimator (the original Allan variance).
+    #[arg(long)]
+    non_overlapping: bool,
+
+    /// The columns are integrated angle (phase), not rate.
+    #[arg(long)]
+    phase: bool,
+
+    /// Sampling interval in seconds; by default the median interval of `t`.
+    #[arg(long, value_name = "SECONDS")]
+    tau0: Option<f64>,
+
+    /// The unit of the rates (for the parameters' derived units).
+    #[arg(long, value_enum, default_value_t = Unit::DegPerS)]
+    unit: Unit,
+
+    /// Write the noise parameters as JSON.
+    #[arg(long, value_name = "FILE")]
+    params: Option<PathBuf>,
+
+    /// Write a Kalibr-style imu.yaml (gyroscope noise density and random walk, rad/s units).
+    #[arg(long, value_name = "FILE")]
+    imu_yaml: Option<PathBuf>,
+
+    /// Draw the curves with error bars and the fitted lines (SVG).
+    #[arg(long, value_name = "FILE.svg")]
+    plot: Option<PathBuf>,
+
+    /// Output format of the table.
+    #[arg(long, value_enum, default_value_t = Format::Csv)]
+    output: Format,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum GridArg {
+    Octave,
+    Decade,
+    Dense,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Unit {
+    #[value(name = "deg/s")]
+    DegPerS,
+    #[value(name = "rad/s")]
+    RadPerS,
+    Counts,
+}
+
+const AXES: [&str; 3] = ["gx", "gy", "gz"];
+
+fn main() -> ExitCode {
+    cli::run("gyro-allan", || {
+        let args = Cli::parse();
+        let grid = match (args.per_decade, args.grid) {
+            (Some(0), _) => return Err(Error::usage("--per-decade", "must be at least 1")),
+            (Some(n), _) => Grid::PerDecade(n),
+            (None, GridArg::Octave) => Grid::Octave,
+            (None, GridArg::Decade) => Grid::Decade,
+            (None, GridArg::Dense) => Grid::PerDecade(10),
+        };
+        let data = read::read(args.input.as_deref())?;
+        let tau0 = match args.tau0 {
+            Some(t) if t.is_finite() && t > 0.0 => t,
+            Some(_) => return Err(Error::usage("--tau0", "must be a positive number of seconds")),
+            None => data.tau0.ok_or_else(|| Error::data(data.source.clone(), "cannot find the sampling interval from t (fewer than two increasing times); give --tau0"))?,
+        };
+        let n = data.axes[0].len();
+        let n_phase = if args.phase { n } else { n + 1 };
+        let factors = allan::factors(n_phase, grid);
+        if factors.is_empty() {
+            return Err(Error::data(
+                data.source.clone(),
+                format!("{n} samples: too few for an Allan deviation (at least 3 are needed)"),
+            ));
+        }
+        let bar = progress(3 * factors.len() as u64);
+        let mut curves: Vec<Vec<Point>> = Vec::with_capacity(3);
+        for y in data.axes {
+            // One axis at a time, its rate column turned into phase and dropped, so that memory
+            // stays near the recording itself.
+            let x = if args.phase {
+                y
+            } else {
+                allan::phase_from_rates(&y, tau0)
+            };
+            let raw = allan::deviations(&x, tau0, &factors, !args.non_overlapping, || {
+                if let Some(b) = &bar {
+                    b.inc(1);
+                }
+            });
+            curves.push(allan::annotate(&raw, x.len(), tau0, !args.non_overlapping));
+        }
+        if let Some(b) = bar {
+            b.finish_and_clear();
+        }
+        let params: Vec<NoiseParams> = curves.iter().map(|c| allan::noise_params(c)).collect();
+
+        let mut names: Vec<String> = ["tau", "adev_gx", "adev_gy", "adev_gz"]
+            .map(String::from)
+            .to_vec();
+        for a in AXES {
+            names.push(format!("lo_{a}"));
+            names.push(format!("hi_{a}"));
+        }
+        let cols: Vec<&str> = names.iter().map(String::as_str).collect();
+        let mut out = RecordWriter::stdout(args.output, &cols, false)?;
+        let rows = curves.iter().map(Vec::len).min().unwrap_or(0);
+        for i in 0..rows {
+            let mut cells = vec![Cell::Num(curves[0][i].tau)];
+            cells.extend(curves.iter().map(|c| Cell::Num(c[i].dev)));
+            for c in &curves {
+                cells.push(Cell::Num(c[i].lo));
+                cells.push(Cell::Num(c[i].hi));
+            }
+            out.write(&cells)?;
+        }
+        out.flush()?;
+
+        for (a, p) in AXES.iter().zip(&params) {
+            cli::note(summary_line(a, p, args.unit));
+        }
+        let r: Vec<f64> = params.iter().map(|p| p.sample_dev * p.sample_dev).collect();
+        cli::note(format!(
+            "for gyro-kalman: --r {:e},{:e},{:e}",
+            r[0], r[1], r[2]
+        ));
+        if let Some(path) = &args.params {
+            let doc = json!({
+                "source": data.source,
+                "samples": n,
+                "tau0_s": tau0,
+                "unit": unit_name(args.unit),
+                "axes": AXES.iter().zip(&params).map(|(a, p)| (a.to_string(), params_json(p, args.unit))).collect::<serde_json::Map<_, _>>(),
+                "kalman_r": r,
+                "method": "N, K, Q: weighted least squares of the Allan variance model 3Q^2/tau^2 + N^2/tau + c + K^2 tau/3 with non-negative terms, points with edf >= 10; B: minimum of the curve / 0.664 (IEEE Std 952-1997 annex C)",
+            });
+            write(
+                path,
+                &(serde_json::to_string_pretty(&doc).unwrap_or_default() + "\n"),
+            )?;
+        }
+        if let Some(path) = &args.imu_yaml {
+            write(path, &imu_yaml(&params, args.unit, 1.0 / tau0))?;
+        }
+        if let Some(path) = &args.plot {
+            plot::curves(path, &curves, &params, unit_name(args.unit))?;
+        }
+        Ok(())
+    })
+}
+
+fn write(path: &std::path::Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).map_err(|e| Error::io(path.display().to_string(), e).into_usage())
+}
+
+fn progress(len: u64) -> Option<indicatif::ProgressBar> {
+    if !cli::stderr_is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("gyro-allan {bar:40} {pos}/{len} taus")
+    {
+        bar.set_style(style);
+    }
+    Some(bar)
+}
+
+fn unit_name(u: Unit) -> &'static str {
+    match u {
+        Unit::DegPerS => "deg/s",
+        Unit::RadPerS => "rad/s",
+        Unit::Counts => "counts",
+    }
+}
+
+/// Factor from the input unit to deg/s, when it is an angle rate.
+fn to_dps(u: Unit) -> Option<f64> {
+    match u {
+        Unit::DegPerS => Some(1.0),
+        Unit::RadPerS => Some(180.0 / std::f64::consts::PI),
+        Unit::Counts => None,
+    }
+}
+
+fn summary_line(axis: &str, p: &NoiseParams, unit: Unit) -> String {
+    let u = unit_name(unit);
+    let fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4e}"));
+    let mut s = format!(
+        "{axis}: N {} {u}/sqrt(Hz), B {:.4e} {u} at tau {:.3} s, K {} {u}/sqrt(s), Q {} {u}*s",
+        fmt(p.n),
+        p.b,
+        p.b_tau,
+        fmt(p.k),
+        fmt(p.q)
+    );
+    if let Some(f) = to_dps(unit) {
+        s += &format!(
+            " (ARW {} deg/sqrt(h), bias instability {:.3} deg/h)",
+            p.n.map_or("-".to_string(), |n| format!("{:.4}", n * f * 60.0)),
+            p.b * f * 3600.0
+        );
+    }
+    s
+}
+
+fn params_json(p: &NoiseParams, unit: Unit) -> serde_json::Value {
+    let u = unit_name(unit);
+    let mut v = json!({
+        format!("angle_random_walk_{u}_per_rt_hz"): p.n,
+        format!("bias_instability_{u}"): p.b,
+        "bias_instability_tau_s": p.b_tau,
+        format!("rate_random_walk_{u}_per_rt_s"): p.k,
+        format!("quantisation_{u}_s"): p.q,
+        format!("allan_minimum_{u}"): p.min_dev,
+        format!("zero_bias_stability_{u}"): p.sample_dev,
+        "kalman_r": p.sample_dev * p.sample_dev,
+    });
+    if let (Some(f), Some(obj)) = (to_dps(unit), v.as_object_mut()) {
+        obj.insert(
+            "angle_random_walk_deg_per_rt_h".into(),
+            json!(p.n.map(|n| n * f * 60.0)),
+        );
+        obj.insert("bias_instability_deg_per_h".into(), json!(p.b * f * 3600.0));
+        obj.insert(
+            "rate_random_walk_deg_per_h_per_rt_h".into(),
+            json!(p.k.map(|k| k * f * 3600.0 * 60.0)),
+        );
+    }
+    v
+}
+
+fn imu_yaml(params: &[NoiseParams], unit: Unit, rate_hz: f64) -> String {
+    let to_rad = to_dps(unit).map(|f| f * std::f64::consts::PI / 180.0);
+    let worst =
+        |f: &dyn Fn(&NoiseParams) -> Option<f64>| params.iter().filter_map(f).fold(0.0, f64::max);
+    let (n, k) = (worst(&|p| p.n), worst(&|p| p.k));
+    match to_rad {
+        Some(r) => format!(
+            "# Gyroscope noise from gyro-allan (the largest of the three axes), Kalibr's imu.yaml keys.\n\
+             # Accelerometer entries are not measured by gyro-allan and are left out.\n\
+             gyroscope_noise_density: {:e}   # rad/s/sqrt(Hz)\n\
+             gyroscope_random_walk: {:e}     # rad/s^2/sqrt(Hz)\n\
+             update_rate: {rate_hz}\n",
+            n * r,
+            k * r
+        ),
+        None => format!(
+            "# Gyroscope noise from gyro-allan in counts: calibrate first (gyro-apply) for rad/s.\n\
+             gyroscope_noise_density: {n:e}   # counts/sqrt(Hz)\n\
+             gyroscope_random_walk: {k:e}     # counts/s/sqrt(Hz)\n\
+             update_rate: {rate_hz}\n"
+        ),
+    }
+}
