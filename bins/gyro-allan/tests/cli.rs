@@ -54,12 +54,8 @@ fn phase_input_reproduces_stable32_through_the_program() {
         for (line, (tau, sigma)) in lines[1..].iter().zip(want) {
             let f: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
             assert_eq!(f[0], tau);
-            for a in 1..=3 {
-                assert!(
-                    (f[a] / sigma - 1.0).abs() < 5e-5,
-                    "tau {tau}: {} vs {sigma}",
-                    f[a]
-                );
+            for v in &f[1..=3] {
+                assert!((v / sigma - 1.0).abs() < 5e-5, "tau {tau}: {v} vs {sigma}");
             }
             assert!(
                 f[4] < f[1] && f[1] < f[5],
