@@ -38,5 +38,8 @@ lint:
 bench: release
 	$(RELEASE_BIN)/gyrocal-bench $(RELEASE_BIN) $(BENCH_ROWS)
 
+demo: build
+	bash pipelines/demo.sh $(DEBUG_BIN) $(RUN)
+
 clean:
 	$(CARGO) clean

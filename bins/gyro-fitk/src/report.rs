@@ -168,7 +168,8 @@ fn markdown(
             .fold(0.0, f64::max);
         let _ = writeln!(
             s,
-            "\nLargest error: before {worst_before:.4}, after {worst_after:.4} deg/s.\n"
+            "\nLargest error on {}: before {worst_before:.4}, after {worst_after:.4} deg/s.\n",
+            a.name()
         );
     }
     let _ = writeln!(s, "## Per-axis figures\n");

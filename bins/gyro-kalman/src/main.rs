@@ -4,6 +4,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use gyrocal::cli::{self, IoArgs, Triple};
+use gyrocal::events::{self, Labeller};
 use gyrocal::io::Stream;
 use gyrocal::kalman::{DEFAULT_GATE_COUNT, DEFAULT_GATE_SIGMA, DEFAULT_Q, RateFilter, Settings};
 use gyrocal::{Error, Result};
@@ -36,8 +37,12 @@ struct Cli {
     r: Option<Triple>,
 
     /// Zero-bias stability (standard deviation, input units): R is its square. One value or three.
-    #[arg(long, value_name = "SIGMA")]
+    #[arg(long, value_name = "SIGMA", conflicts_with = "noise")]
     bias_stability: Option<Triple>,
+
+    /// Take R from gyro-allan's `--params` file (its `kalman_r`).
+    #[arg(long, value_name = "FILE", conflicts_with = "r")]
+    noise: Option<std::path::PathBuf>,
 
     /// Process noise variance Q per sample, in squared input units: one value or `Qx,Qy,Qz`.
     #[arg(long, value_name = "VARIANCE", default_value_t = Triple([DEFAULT_Q; 3]))]
@@ -59,6 +64,11 @@ struct Cli {
     #[arg(long)]
     ignore_seg: bool,
 
+    /// Take the plateaus from a turntable event log instead of a `seg` column: the filter
+    /// restarts where each plateau begins and ends (records must be in time order).
+    #[arg(long, value_name = "FILE", conflicts_with = "ignore_seg")]
+    events: Option<std::path::PathBuf>,
+
     /// Append the raw rates as `gx_raw gy_raw gz_raw`.
     #[arg(long)]
     keep_raw: bool,
@@ -70,12 +80,13 @@ struct Cli {
 fn main() -> ExitCode {
     cli::run("gyro-kalman", || {
         let args = Cli::parse();
-        let r = match (args.r, args.bias_stability) {
-            (Some(r), _) => r.0,
-            (None, Some(s)) => s.0.map(|x| x * x),
-            (None, None) => {
+        let r = match (args.r, args.bias_stability, &args.noise) {
+            (Some(r), _, _) => r.0,
+            (None, Some(s), _) => s.0.map(|x| x * x),
+            (None, None, Some(path)) => r_from_allan(path)?,
+            (None, None, None) => {
                 return Err(Error::usage_msg(
-                    "give --r VARIANCE or --bias-stability SIGMA (gyro-allan measures it on a static recording)",
+                    "give --r VARIANCE, --bias-stability SIGMA or --noise FILE (gyro-allan measures it on a static recording)",
                 ));
             }
         };
@@ -101,10 +112,25 @@ fn main() -> ExitCode {
 
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
         let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
-        let seg = if args.ignore_seg {
+        let seg = if args.ignore_seg || args.events.is_some() {
             None
         } else {
             s.maybe_col("seg")
+        };
+        let mut labeller = match &args.events {
+            Some(p) => Some(Labeller::new(events::read_windows(p).map_err(|e| {
+                if e.exit_code() == 1 {
+                    e
+                } else {
+                    e.into_usage()
+                }
+            })?)),
+            None => None,
+        };
+        let t_col = if labeller.is_some() {
+            Some(s.input_col("t")?)
+        } else {
+            None
         };
         let raw = args.keep_raw.then(|| {
             [
@@ -116,8 +142,8 @@ fn main() -> ExitCode {
         let mut filter = RateFilter::new(settings);
         let summary = s.for_each(|row| -> Result<()> {
             let z = [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?];
-            let seg = match seg {
-                Some(c) => match row.opt_f64(c)? {
+            let seg = match (seg, &mut labeller, t_col) {
+                (Some(c), _, _) => match row.opt_f64(c)? {
                     Some(v) if v >= 0.0 && v.fract() == 0.0 && v < 9.0e15 => Some(v as i64),
                     Some(v) => {
                         return Err(
@@ -126,7 +152,8 @@ fn main() -> ExitCode {
                     }
                     None => None,
                 },
-                None => None,
+                (None, Some(l), Some(tc)) => l.label(row.f64(tc)?).map(|w| i64::from(w.seg)),
+                _ => None,
             };
             let x = filter.update(z, seg);
             for i in 0..3 {
@@ -139,5 +166,27 @@ fn main() -> ExitCode {
         })?;
         cli::report_skipped(&summary);
         Ok(())
+    })
+}
+
+/// `kalman_r` of a gyro-allan parameters file.
+fn r_from_allan(path: &std::path::Path) -> Result<[f64; 3]> {
+    let place = path.display().to_string();
+    let text =
+        std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| Error::usage(&place, format!("not valid JSON: {e}")))?;
+    let r = v["kalman_r"]
+        .as_array()
+        .filter(|a| a.len() == 3)
+        .and_then(|a| {
+            let x: Vec<f64> = a.iter().filter_map(serde_json::Value::as_f64).collect();
+            (x.len() == 3).then(|| [x[0], x[1], x[2]])
+        });
+    r.ok_or_else(|| {
+        Error::usage(
+            place,
+            "kalman_r: expected an array of three numbers (a gyro-allan --params file)",
+        )
     })
 }

@@ -40,7 +40,10 @@ fn per_axis_r_is_accepted_and_checked() {
     run(EXE, &["--r", "1,2"], "").fails(2, "expected one value or three");
     run(EXE, &["--r=-1"], "t,gx,gy,gz\n0,1,2,3\n")
         .fails(2, "--r: the measurement variance must be positive");
-    run(EXE, &[], "").fails(2, "give --r VARIANCE or --bias-stability SIGMA");
+    run(EXE, &[], "").fails(
+        2,
+        "give --r VARIANCE, --bias-stability SIGMA or --noise FILE",
+    );
 }
 
 #[test]
@@ -56,4 +59,50 @@ fn a_bad_seg_names_line_and_column() {
 #[test]
 fn bad_inputs_stop_with_line_and_column() {
     check_bad_inputs(EXE, &["--r", "0.01"]);
+}
+
+#[test]
+fn an_event_log_restarts_the_filter_at_each_plateau() {
+    // Plateau 0 from t = 1 to 3, plateau 1 from t = 3 to 5 (settled/dwell_end pairs). With a
+    // huge R no sample passes the gate, so only the plateau starts restart the running mean.
+    let dir = gyrotest::scratch("kalman-events");
+    let log = dir.join("events.ndjson");
+    std::fs::write(
+        &log,
+        concat!(
+            "{\"t\":1.0,\"event\":\"settled\",\"seg\":0,\"axis\":\"z\",\"rate\":10.0}\n",
+            "{\"t\":3.0,\"event\":\"dwell_end\",\"seg\":0,\"axis\":\"z\",\"rate\":10.0}\n",
+            "{\"t\":3.0,\"event\":\"settled\",\"seg\":1,\"axis\":\"z\",\"rate\":20.0}\n",
+            "{\"t\":5.0,\"event\":\"dwell_end\",\"seg\":1,\"axis\":\"z\",\"rate\":20.0}\n"
+        ),
+    )
+    .unwrap();
+    let input = "t,gx,gy,gz\n1,1,1,1\n2,3,3,3\n3,10,10,10\n4,12,12,12\n";
+    let out = run(
+        EXE,
+        &["--r", "1e6", "--q", "0", "--events", log.to_str().unwrap()],
+        input,
+    );
+    out.success().stdout_is(
+        "t,gx,gy,gz\n1,1.0,1.0,1.0\n2,2.0,2.0,2.0\n3,10.0,10.0,10.0\n4,11.0,11.0,11.0\n",
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn r_can_come_from_a_gyro_allan_parameters_file() {
+    let dir = gyrotest::scratch("kalman-noise");
+    let noise = dir.join("noise.json");
+    std::fs::write(&noise, "{\"kalman_r\": [1e6, 1e6, 1e6]}").unwrap();
+    let out = run(
+        EXE,
+        &["--noise", noise.to_str().unwrap(), "--q", "0"],
+        "t,gx,gy,gz\n0,1,1,1\n1,3,3,3\n",
+    );
+    out.success()
+        .stdout_is("t,gx,gy,gz\n0,1.0,1.0,1.0\n1,2.0,2.0,2.0\n");
+    std::fs::write(&noise, "{\"kalman_r\": [1, 2]}").unwrap();
+    run(EXE, &["--noise", noise.to_str().unwrap()], "")
+        .fails(2, "kalman_r: expected an array of three numbers");
+    let _ = std::fs::remove_dir_all(dir);
 }

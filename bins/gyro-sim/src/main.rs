@@ -18,7 +18,8 @@ use gyrocal::{Error, Result};
 /// `record` runs a whole rate test in-process, faster than real time, on one simulated clock
 /// (host epoch seconds from the config's `start_epoch_s`), and writes a run folder:
 /// `raw.csv` (what gyro-capture would record), `events.ndjson` (what turntable-step would log)
-/// and `truth.csv` (the true body rate in deg/s and attitude). `static` writes a recording at
+/// and `truth.csv` (the true body rate in deg/s, and the true attitude as a quaternion and as
+/// eq. (8)'s Euler angles). `static` writes a recording at
 /// rest on stdout. The model and its configuration are described in lib/src/sim.rs and
 /// testdata/sim/paper.toml.
 #[derive(Debug, Parser)]
@@ -68,7 +69,9 @@ enum Mode {
 const RAW: [&str; 11] = [
     "t", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz", "temp",
 ];
-const TRUTH: [&str; 8] = ["t", "wx", "wy", "wz", "q0", "q1", "q2", "q3"];
+const TRUTH: [&str; 11] = [
+    "t", "wx", "wy", "wz", "q0", "q1", "q2", "q3", "pitch", "roll", "heading",
+];
 
 fn raw_cells(s: &TruthSample) -> [Cell<'static>; 11] {
     let x = &s.sample;
@@ -124,6 +127,7 @@ fn main() -> ExitCode {
                 &mut |s| {
                     keep(raw.write(&raw_cells(s)));
                     let q = s.attitude.quaternion();
+                    let (p, r, h) = gyrocal::attitude::euler_deg(*q);
                     keep(truth.write(&[
                         Cell::Num(s.t),
                         Cell::Num(s.rate_dps.x),
@@ -133,6 +137,9 @@ fn main() -> ExitCode {
                         Cell::Num(q.i),
                         Cell::Num(q.j),
                         Cell::Num(q.k),
+                        Cell::Num(p),
+                        Cell::Num(r),
+                        Cell::Num(h),
                     ]));
                 },
                 &mut |e| {

@@ -1,0 +1,175 @@
+//! gyro-plot: columns of a record stream against another, as an SVG figure.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use gyrocal::cli::{self, IoArgs};
+use gyrocal::io::Stream;
+use gyrocal::{Error, Result};
+use plotters::prelude::*;
+
+/// Draw columns of a record stream against another (default `t`) as an SVG line chart.
+///
+/// For figures like the paper's Fig. 2 (raw and filtered rates) or an attitude history. Long
+/// recordings are reduced to at most `--points` per series by keeping each bucket's minimum
+/// and maximum, so that spikes stay visible. Rows with a missing value in a plotted column are
+/// left out of that series.
+#[derive(Debug, Parser)]
+#[command(
+    version,
+    about,
+    long_about,
+    after_help = "Example:\n  gyro-kalman --r 1.7 --keep-raw static.csv | gyro-plot --y gz_raw,gz --title 'Fig. 2' --out fig2.svg"
+)]
+struct Cli {
+    /// The x column.
+    #[arg(long, default_value = "t")]
+    x: String,
+    /// The y columns, comma-separated.
+    #[arg(long, value_delimiter = ',', required = true)]
+    y: Vec<String>,
+    /// Output SVG file.
+    #[arg(long, value_name = "FILE.svg")]
+    out: PathBuf,
+    #[arg(long, default_value = "")]
+    title: String,
+    /// Label of the y axis.
+    #[arg(long, default_value = "")]
+    y_label: String,
+    /// Plot x relative to its first value (times since the start).
+    #[arg(long)]
+    relative_x: bool,
+    /// Most points per series.
+    #[arg(long, default_value_t = 4000)]
+    points: usize,
+    #[command(flatten)]
+    io: IoArgs,
+}
+
+fn main() -> ExitCode {
+    cli::run("gyro-plot", || {
+        let args = Cli::parse();
+        let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
+        let xc = s.input_col(&args.x)?;
+        let ycs = args
+            .y
+            .iter()
+            .map(|n| s.input_col(n))
+            .collect::<Result<Vec<_>>>()?;
+        let mut series: Vec<Vec<(f64, f64)>> = vec![Vec::new(); ycs.len()];
+        let summary = s.read_each(|row| {
+            let Some(x) = row.opt_f64(xc)? else {
+                return Ok(());
+            };
+            for (sv, c) in series.iter_mut().zip(&ycs) {
+                if let Some(y) = row.opt_f64(*c)? {
+                    sv.push((x, y));
+                }
+            }
+            Ok(())
+        })?;
+        cli::report_skipped(&summary);
+        let x0 = series
+            .iter()
+            .filter_map(|s| s.first())
+            .map(|p| p.0)
+            .fold(f64::INFINITY, f64::min);
+        if args.relative_x && x0.is_finite() {
+            for sv in &mut series {
+                sv.iter_mut().for_each(|p| p.0 -= x0);
+            }
+        }
+        let series: Vec<Vec<(f64, f64)>> = series
+            .into_iter()
+            .map(|s| reduce(s, args.points.max(2)))
+            .collect();
+        draw(&args, &series)
+    })
+}
+
+/// At most `max` points: per bucket, the minimum and the maximum in x order.
+fn reduce(s: Vec<(f64, f64)>, max: usize) -> Vec<(f64, f64)> {
+    if s.len() <= max {
+        return s;
+    }
+    let per = s.len().div_ceil(max / 2);
+    let mut out = Vec::with_capacity(max + 2);
+    for chunk in s.chunks(per) {
+        let lo = chunk.iter().min_by(|a, b| a.1.total_cmp(&b.1)).copied();
+        let hi = chunk.iter().max_by(|a, b| a.1.total_cmp(&b.1)).copied();
+        if let (Some(lo), Some(hi)) = (lo, hi) {
+            if lo.0 <= hi.0 {
+                out.extend([lo, hi])
+            } else {
+                out.extend([hi, lo])
+            }
+        }
+    }
+    out
+}
+
+fn draw(args: &Cli, series: &[Vec<(f64, f64)>]) -> Result<()> {
+    let place = args.out.display().to_string();
+    let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
+    let pts = series.iter().flatten();
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &(x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if !x0.is_finite() {
+        return Err(Error::data(
+            place,
+            "nothing to draw: no values in the plotted columns",
+        ));
+    }
+    let pad = ((y1 - y0) * 0.05).max(1e-12);
+    let root = SVGBackend::new(&args.out, (1000, 520)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(&args.title, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x0..x1.max(x0 + 1e-9), (y0 - pad)..(y1 + pad))
+        .map_err(|e| fail(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc(args.x.as_str())
+        .y_desc(args.y_label.as_str())
+        .draw()
+        .map_err(|e| fail(e.to_string()))?;
+    let colours = [
+        RGBColor(160, 160, 160),
+        RGBColor(200, 40, 40),
+        RGBColor(30, 60, 200),
+        RGBColor(30, 120, 30),
+        RGBColor(150, 60, 170),
+    ];
+    for (i, (s, name)) in series.iter().zip(&args.y).enumerate() {
+        let c = colours[i % colours.len()];
+        chart
+            .draw_series(LineSeries::new(
+                s.iter().copied(),
+                c.stroke_width(if i == 0 { 1 } else { 2 }),
+            ))
+            .map_err(|e| fail(e.to_string()))?
+            .label(name.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| fail(e.to_string()))?;
+    root.present().map_err(|e| fail(e.to_string()))
+}

@@ -1,0 +1,41 @@
+//! gyro-plot run as a program.
+
+use gyrotest::{run, scratch};
+
+const EXE: &str = env!("CARGO_BIN_EXE_gyro-plot");
+
+#[test]
+fn draws_the_named_columns_and_refuses_unknown_ones() {
+    let dir = scratch("plot");
+    let svg = dir.join("f.svg");
+    let mut input = String::from("t,a,b\n");
+    for i in 0..10_000 {
+        input += &format!(
+            "{i},{},{}\n",
+            (i as f64 * 0.01).sin(),
+            if i % 7 == 0 {
+                String::new()
+            } else {
+                "1".into()
+            }
+        );
+    }
+    run(
+        EXE,
+        &[
+            "--y",
+            "a,b",
+            "--out",
+            svg.to_str().unwrap(),
+            "--title",
+            "sine",
+        ],
+        &input,
+    )
+    .success();
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg") && text.contains("sine"));
+    run(EXE, &["--y", "c", "--out", svg.to_str().unwrap()], &input)
+        .fails(1, "column \"c\": not in the input");
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# demo.sh BIN_DIR [RUN_DIR]: the paper's on-line calibration, end to end, on the simulator.
+#
+# 1. Ten minutes of the instrument at rest (the paper's static record), analysed by gyro-allan:
+#    the noise parameters and the filter's R.
+# 2. The Kalman filter on that record: raw and filtered rates, as in the paper's Fig. 2.
+# 3. The rate test: the Table 1 rates about every body axis, the instrument mounted once
+#    (testdata/sim/table1-plan.toml), filtered, then fitted by gyro-fitk: cal.json, the report
+#    with our Table 1 beside the paper's, the errors figure.
+# 4. A manoeuvre, corrected with cal.json by gyro-apply and integrated by gyro-attitude from an
+#    initial attitude found at rest; its end compared with the simulator's truth.
+#
+# Needs: bash, awk, sed and the built programs in BIN_DIR. Writes everything into RUN_DIR
+# (default runs/demo-DATE). The simulator runs faster than real time on its own clock.
+set -euo pipefail
+
+bin=$(cd "${1:?usage: demo.sh BIN_DIR [RUN_DIR]}" && pwd)
+root=$(cd "$(dirname "$0")/.." && pwd)
+run=${2:-$root/runs/demo-$(date +%Y%m%d-%H%M%S)}
+mkdir -p "$run"
+export PATH="$bin:$PATH"
+cfg=$root/testdata/sim/paper.toml
+start=$(date +%s.%N)
+
+echo "gyrocal demo: run folder $run"
+echo "== 1. static record (600 s at 200 Hz) and its Allan deviation"
+gyro-sim static --config "$cfg" --seconds 600 > "$run/static.csv"
+gyro-allan --unit counts --per-decade 8 --params "$run/noise.json" --plot "$run/allan.svg" "$run/static.csv" > "$run/allan.csv" 2> "$run/allan.log"
+sed 's/^/   /' "$run/allan.log"
+
+echo "== 2. the Kalman filter on the static record (Fig. 2)"
+gyro-kalman --noise "$run/noise.json" --keep-raw "$run/static.csv" > "$run/static_filtered.csv"
+gyro-plot --y gz_raw,gz --relative-x --title "Z rate at rest: raw and Kalman-filtered (cf. Fig. 2)" --y-label counts \
+    --out "$run/fig2.svg" "$run/static_filtered.csv"
+
+echo "== 3. the rate test: record, filter, fit"
+gyro-sim record --config "$cfg" --plan "$root/testdata/sim/table1-plan.toml" --out "$run/ratetest"
+gyro-kalman --noise "$run/noise.json" --events "$run/ratetest/events.ndjson" --keep-raw "$run/ratetest/raw.csv" > "$run/ratetest/filtered.csv"
+gyro-fitk --events "$run/ratetest/events.ndjson" --trim-s 0.5 \
+    --nominal-scale 18.2,50.5,18.2 --nominal-offset=-12,90,-55.8 \
+    --report "$run/report.md" --plot "$run/table1.svg" "$run/ratetest/filtered.csv" > "$run/cal.json"
+echo
+sed -n '/^## Table 1, z axis/,/^Largest error on z/p' "$run/report.md"
+echo
+grep '^Largest error' "$run/report.md" | sed 's/^/   /'
+
+echo "== 4. a manoeuvre, corrected and integrated"
+gyro-sim record --config "$cfg" --plan "$root/testdata/sim/manoeuvre-plan.toml" --rest-s 5 --out "$run/manoeuvre"
+gyro-apply --cal "$run/cal.json" "$run/manoeuvre/raw.csv" \
+    | gyro-attitude --init-s 4 --method exact --declination-deg=-2.7 > "$run/manoeuvre/attitude.csv"
+gyro-plot --y heading,pitch,roll --relative-x --title "Attitude during the manoeuvre" --y-label deg \
+    --out "$run/attitude.svg" "$run/manoeuvre/attitude.csv"
+# First and last attitude of the estimate and of the truth: the difference at the start is the
+# initial alignment (accelerometer bias, magnetometer), its growth to the end the integration.
+ends='NR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; next }
+      NR == 2 { p0 = $c["pitch"]; r0 = $c["roll"]; h0 = $c["heading"] }
+      { p = $c["pitch"]; r = $c["roll"]; h = $c["heading"] }
+      END { printf "   %-9s start: pitch %8.3f roll %8.3f heading %8.3f   end: pitch %8.3f roll %8.3f heading %8.3f deg\n", who, p0, r0, h0, p, r, h }'
+awk -F, -v who=estimate "$ends" "$run/manoeuvre/attitude.csv"
+awk -F, -v who=truth "$ends" "$run/manoeuvre/truth.csv"
+
+end=$(date +%s.%N)
+echo "== done in $(awk -v a="$start" -v b="$end" 'BEGIN { printf "%.1f", b - a }') s; figures: $run/{fig2,allan,table1,attitude}.svg"
