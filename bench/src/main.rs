@@ -21,18 +21,28 @@ struct Measured {
 }
 
 /// Runs `exe args < input > /dev/null` and measures wall time and peak RSS of that child alone.
+fn measure(exe: &Path, args: &[&str], input: &Path) -> Measured {
+    measure_with(exe, args, input, Stdio::inherit()).0
+}
+
+/// Like [`measure`], and returns the child's stderr when `stderr` is piped.
 // The child is reaped by wait4 below (which also yields its rusage), not by Child::wait.
 #[allow(clippy::zombie_processes)]
-fn measure(exe: &Path, args: &[&str], input: &Path) -> Measured {
+fn measure_with(exe: &Path, args: &[&str], input: &Path, stderr: Stdio) -> (Measured, String) {
+    use std::io::Read;
     let stdin = File::open(input).expect("open the generated input");
     let start = Instant::now();
-    let child = Command::new(exe)
+    let mut child = Command::new(exe)
         .args(args)
         .stdin(stdin)
         .stdout(Stdio::null())
-        .stderr(Stdio::inherit())
+        .stderr(stderr)
         .spawn()
         .unwrap_or_else(|e| panic!("cannot start {}: {e}", exe.display()));
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut err);
+    }
     let pid = child.id() as libc::pid_t;
     let mut status = 0;
     let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
@@ -135,5 +145,7 @@ fn main() {
         }
         let _ = std::fs::remove_file(&input);
     }
+    bench_fitk(&bin_dir, root, &tmp);
+    bench_allan(&bin_dir, &tmp, 10_000_000);
     let _ = std::fs::remove_dir_all(&tmp);
 }

@@ -78,6 +78,10 @@ struct Cli {
     /// Output format of the table.
     #[arg(long, value_enum, default_value_t = Format::Csv)]
     output: Format,
+
+    /// Print on stderr how long reading and analysing took (for `make bench`).
+    #[arg(long)]
+    timing: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -108,7 +112,9 @@ fn main() -> ExitCode {
             (None, GridArg::Decade) => Grid::Decade,
             (None, GridArg::Dense) => Grid::PerDecade(10),
         };
+        let started = std::time::Instant::now();
         let data = read::read(args.input.as_deref())?;
+        let read_s = started.elapsed().as_secs_f64();
         let tau0 = match args.tau0 {
             Some(t) if t.is_finite() && t > 0.0 => t,
             Some(_) => return Err(Error::usage("--tau0", "must be a positive number of seconds")),
@@ -144,6 +150,10 @@ fn main() -> ExitCode {
             b.finish_and_clear();
         }
         let params: Vec<NoiseParams> = curves.iter().map(|c| allan::noise_params(c)).collect();
+        if args.timing {
+            let total = started.elapsed().as_secs_f64();
+            cli::note(format!("timing: read {read_s:.3} s, analysis {:.3} s, {n} samples", total - read_s));
+        }
 
         let mut names: Vec<String> = ["tau", "adev_gx", "adev_gy", "adev_gz"]
             .map(String::from)
