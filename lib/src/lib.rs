@@ -18,6 +18,7 @@
 //! - [`allan`]: Allan deviation and the noise parameters that set the filter's R.
 //! - [`attitude`]: initial attitude from gravity and field, quaternion update, Euler angles.
 //! - [`plan`] and [`events`]: the turntable plan and the event log that delimits plateaus.
+//! - [`wit`]: the instrument's serial frames (WitMotion protocol), decoder and encoder.
 //! - [`sim`] and [`rig`]: the simulated table and instrument, and a rate test run on them.
 //! - [`error`] and [`cli`]: the one error type and the one exit path.
 //!
@@ -38,5 +39,6 @@ pub mod kalman;
 pub mod plan;
 pub mod rig;
 pub mod sim;
+pub mod wit;
 
 pub use error::{Error, Result};

@@ -5,6 +5,8 @@ use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+mod serve;
+
 use clap::{Parser, Subcommand};
 use gyrocal::cli;
 use gyrocal::io::{Cell, Format, RecordWriter};
@@ -36,6 +38,9 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Mode {
+    /// The table and the instrument on two pseudo-terminals, in real time (or `--speed` times
+    /// faster): the table speaks the reference protocol, the instrument streams WitMotion frames.
+    Serve(serve::ServeArgs),
     /// Run a plan and write raw.csv, events.ndjson and truth.csv into a folder.
     Record {
         /// Simulator configuration (TOML).
@@ -98,6 +103,7 @@ fn create(path: PathBuf) -> Result<Box<dyn Write + Send>> {
 
 fn main() -> ExitCode {
     cli::run("gyro-sim", || match Cli::parse().mode {
+        Mode::Serve(args) => serve::serve(args),
         Mode::Record {
             config,
             plan,

@@ -1,0 +1,236 @@
+//! gyro-capture: records from an attitude instrument on a serial port.
+
+use std::io::Read;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use clap::{Parser, ValueEnum};
+use gyrocal::cli;
+use gyrocal::io::{Cell, Format, RecordWriter};
+use gyrocal::wit::{self, Assembler, Decoder, RawRecord};
+use gyrocal::{Error, Result};
+
+/// Record an attitude instrument on a serial port, one record per rate frame.
+///
+/// `t` is the host clock (Unix epoch seconds) when the bytes arrived, the clock turntable-step
+/// logs on, so the two line up; `t_dev` is the device's own time of day when its frames carry
+/// it. Protocol `wit`: 11-byte WitMotion frames (0x50 time, 0x51 acceleration, 0x52 rate, 0x53
+/// angle, 0x54 field), a record per rate frame with the latest acceleration and field; after
+/// garbage it resynchronises on the next intact frame and never records a frame whose checksum
+/// failed. Protocol `csv`: the instrument prints text lines `gx,gy,gz[,ax,ay,az[,mx,my,mz]]`.
+///
+/// Values are the raw words (counts) unless `--scaled` applies the protocol's documented
+/// scaling (rate deg/s, acceleration g). `--port` may also be a recorded byte file, or `-` for
+/// stdin, which are replayed. Ends at `--duration`, at the end of a replay, or on SIGINT or
+/// SIGTERM (exit 0, every record written); a device that vanishes ends it with exit 1 after
+/// writing what arrived. A summary (frames, bad checksums, skipped bytes) goes to stderr.
+#[derive(Debug, Parser)]
+#[command(
+    version,
+    about,
+    long_about,
+    after_help = "Example:\n  gyro-capture --port /dev/ttyUSB0 --baud 115200 --protocol wit --duration 600 > static.csv"
+)]
+struct Cli {
+    /// Serial device, a recorded byte file, or `-` for stdin.
+    #[arg(long, value_name = "DEV")]
+    port: PathBuf,
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+    #[arg(long, value_enum, default_value_t = Protocol::Wit)]
+    protocol: Protocol,
+    /// Stop after this many seconds.
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
+    /// Apply the protocol's documented scaling instead of writing raw counts.
+    #[arg(long)]
+    scaled: bool,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Csv)]
+    output: Format,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Protocol {
+    Wit,
+    Csv,
+}
+
+const COLUMNS: [&str; 12] = ["t", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz", "temp", "t_dev"];
+
+fn now_s() -> f64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// Where the bytes come from.
+enum Source {
+    Serial(Box<dyn serialport::SerialPort>),
+    Replay(Box<dyn Read>),
+}
+
+fn open(args: &Cli) -> Result<Source> {
+    let p = &args.port;
+    let place = p.display().to_string();
+    if p.as_os_str() == "-" {
+        return Ok(Source::Replay(Box::new(std::io::stdin())));
+    }
+    let meta = std::fs::metadata(p).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+    if meta.is_file() {
+        let f = std::fs::File::open(p).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+        return Ok(Source::Replay(Box::new(f)));
+    }
+    let port = serialport::new(place.clone(), args.baud)
+        .timeout(Duration::from_millis(50))
+        .open()
+        .map_err(|e| Error::usage(place, format!("cannot open the serial port: {e}")))?;
+    Ok(Source::Serial(port))
+}
+
+fn main() -> ExitCode {
+    cli::run("gyro-capture", || {
+        let args = Cli::parse();
+        if args.duration.is_some_and(|d| !(d.is_finite() && d > 0.0)) {
+            return Err(Error::usage("--duration", "must be a positive number of seconds"));
+        }
+        let stop = Arc::new(AtomicBool::new(false));
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            signal_hook::flag::register(sig, Arc::clone(&stop)).map_err(|e| Error::io("signals", e))?;
+        }
+        let mut source = open(&args)?;
+        let place = args.port.display().to_string();
+        let mut out = RecordWriter::stdout(args.output, &COLUMNS, true)?;
+        let started = Instant::now();
+        let mut capture = Capture { decoder: Decoder::default(), asm: Assembler::default(), line: Vec::new(), records: 0, bad_lines: 0, scaled: args.scaled };
+        let bar = progress(args.duration);
+        let mut buf = vec![0u8; 4096];
+        let result: Result<()> = loop {
+            if stop.load(Ordering::Relaxed) || args.duration.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
+                break Ok(());
+            }
+            let n = match &mut source {
+                Source::Serial(p) => match p.read(&mut buf) {
+                    Ok(0) => break Err(Error::data(&place, "the device closed the port")),
+                    Ok(n) => n,
+                    Err(e) if e.kind() == std::io::ErrorKind::TimedOut || e.kind() == std::io::ErrorKind::Interrupted => continue,
+                    Err(e) => break Err(Error::data(&place, format!("the device vanished: {e}"))),
+                },
+                Source::Replay(r) => match r.read(&mut buf) {
+                    Ok(0) => break Ok(()),
+                    Ok(n) => n,
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                    Err(e) => break Err(Error::io(&place, e)),
+                },
+            };
+            let t = now_s();
+            if let Err(e) = capture.bytes(&buf[..n], args.protocol, t, &mut out) {
+                break Err(e);
+            }
+            if let Some(b) = &bar {
+                b.set_position(started.elapsed().as_secs());
+            }
+        };
+        // Whatever ended the capture, the records that arrived are written out first.
+        let flushed = out.flush();
+        if let Some(b) = bar {
+            b.finish_and_clear();
+        }
+        let st = capture.decoder.stats();
+        match args.protocol {
+            Protocol::Wit => cli::note(format!(
+                "{} records; {} frames, {} bad checksums, {} bytes skipped",
+                capture.records, st.frames, st.bad_checksums, st.skipped_bytes
+            )),
+            Protocol::Csv => cli::note(format!("{} records; {} lines not understood", capture.records, capture.bad_lines)),
+        }
+        result?;
+        flushed
+    })
+}
+
+fn progress(duration: Option<f64>) -> Option<indicatif::ProgressBar> {
+    let d = duration?;
+    if !cli::stderr_is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(d.ceil() as u64);
+    if let Ok(s) = indicatif::ProgressStyle::with_template("gyro-capture {bar:40} {pos}/{len} s") {
+        bar.set_style(s);
+    }
+    Some(bar)
+}
+
+struct Capture {
+    decoder: Decoder,
+    asm: Assembler,
+    line: Vec<u8>,
+    records: u64,
+    bad_lines: u64,
+    scaled: bool,
+}
+
+impl Capture {
+    fn bytes(&mut self, bytes: &[u8], protocol: Protocol, t: f64, out: &mut RecordWriter) -> Result<()> {
+        match protocol {
+            Protocol::Wit => {
+                let mut recs: Vec<RawRecord> = Vec::new();
+                let asm = &mut self.asm;
+                self.decoder.push(bytes, |f| recs.extend(asm.frame(f)));
+                for r in recs {
+                    self.write_wit(&r, t, out)?;
+                }
+            }
+            Protocol::Csv => {
+                for &b in bytes {
+                    if b == b'\n' {
+                        let line = std::mem::take(&mut self.line);
+                        self.write_csv(&line, t, out)?;
+                    } else {
+                        self.line.push(b);
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn write_wit(&mut self, r: &RawRecord, t: f64, out: &mut RecordWriter) -> Result<()> {
+        let rate = |w: i16| if self.scaled { wit::rate_dps(w) } else { f64::from(w) };
+        let acc = |w: i16| if self.scaled { wit::accel_g(w) } else { f64::from(w) };
+        let num = |v: Option<f64>| v.map_or(Cell::Missing, Cell::Num);
+        let a = r.accel.map(|a| a.map(acc));
+        let m = r.mag.map(|m| m.map(f64::from));
+        out.write(&[
+            Cell::Num(t),
+            Cell::Num(rate(r.gyro[0])),
+            Cell::Num(rate(r.gyro[1])),
+            Cell::Num(rate(r.gyro[2])),
+            num(a.map(|a| a[0])),
+            num(a.map(|a| a[1])),
+            num(a.map(|a| a[2])),
+            num(m.map(|m| m[0])),
+            num(m.map(|m| m[1])),
+            num(m.map(|m| m[2])),
+            num(r.temp_c),
+            num(r.device_time_s),
+        ])?;
+        self.records += 1;
+        Ok(())
+    }
+
+    fn write_csv(&mut self, line: &[u8], t: f64, out: &mut RecordWriter) -> Result<()> {
+        let text = String::from_utf8_lossy(line);
+        let vals: Option<Vec<f64>> = text.trim().split(',').map(|v| v.trim().parse::<f64>().ok().filter(|x| x.is_finite())).collect();
+        let Some(v) = vals.filter(|v| matches!(v.len(), 3 | 6 | 9)) else {
+            // A header, a partial first line, a damaged line: counted, not recorded.
+            self.bad_lines += 1;
+            return Ok(());
+        };
+        let get = |i: usize| v.get(i).copied().map_or(Cell::Missing, Cell::Num);
+        out.write(&[Cell::Num(t), get(0), get(1), get(2), get(3), get(4), get(5), get(6), get(7), get(8), Cell::Missing, Cell::Missing])?;
+        self.records += 1;
+        Ok(())
+    }
+}

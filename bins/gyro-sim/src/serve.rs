@@ -1,0 +1,264 @@
+//! `gyro-sim serve`: the table and the instrument on two pseudo-terminals, in real time.
+//!
+//! The physics runs on the simulator's clock, advanced by `speed` times the host's elapsed
+//! time; the instrument streams WitMotion frames at `rate_hz` of that clock (so at
+//! `rate_hz * speed` frames a second of host time). The table answers the reference protocol
+//! of contract section 4 at once. Clocks: gyro-capture stamps samples and turntable-step stamps
+//! events with the same host clock, so plateaus and samples line up whatever the speed; a
+//! plan's `settle_s` and `dwell_s` are host seconds, `speed` times as long on the table.
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use gyrocal::rig::Rig;
+use gyrocal::sim::{Command, SimConfig};
+use gyrocal::wit;
+use gyrocal::{Error, Result};
+use rand::{Rng, SeedableRng};
+use serialport::{SerialPort, TTYPort};
+
+/// Faults on demand.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct Faults {
+    /// Random garbage bytes inserted into the instrument's stream, per second of host time.
+    #[arg(long, default_value_t = 0.0)]
+    pub garbage_per_s: f64,
+    /// Probability that a byte of the instrument's stream has one bit flipped.
+    #[arg(long, default_value_t = 0.0)]
+    pub flip_prob: f64,
+    /// Probability that a byte of the instrument's stream is dropped.
+    #[arg(long, default_value_t = 0.0)]
+    pub drop_prob: f64,
+    /// The table stops answering after this many commands (it still logs them).
+    #[arg(long)]
+    pub silent_after: Option<u64>,
+    /// The instrument's port closes after this many host seconds (a pulled cable).
+    #[arg(long)]
+    pub close_after_s: Option<f64>,
+    /// Axis 1 reports FAULT after this many host seconds.
+    #[arg(long)]
+    pub fault_after_s: Option<f64>,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ServeArgs {
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+    /// Create this symlink to the table's port.
+    #[arg(long, value_name = "PATH")]
+    pub table_link: Option<PathBuf>,
+    /// Create this symlink to the instrument's port.
+    #[arg(long, value_name = "PATH")]
+    pub imu_link: Option<PathBuf>,
+    /// Log every command the table receives, with host times (NDJSON).
+    #[arg(long, value_name = "FILE")]
+    pub log: Option<PathBuf>,
+    /// Simulated seconds per host second.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Stop after this many host seconds (else at SIGINT or SIGTERM).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    #[command(flatten)]
+    pub faults: Faults,
+}
+
+/// The instrument loop's period, host seconds: frames go out in batches this often.
+const LOOP_S: f64 = 0.002;
+
+fn now_s() -> f64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+}
+
+fn pty(link: Option<&Path>, what: &str) -> Result<(TTYPort, String)> {
+    let (master, slave) = TTYPort::pair().map_err(|e| Error::data(what, format!("cannot open a pseudo-terminal: {e}")))?;
+    // The slave end is the client's: close ours (it holds a lock the client's open would
+    // meet). The terminal lives as long as the master end is open.
+    let name = slave.name().ok_or_else(|| Error::data(what, "the pseudo-terminal has no name"))?;
+    drop(slave);
+    if let Some(l) = link {
+        let _ = std::fs::remove_file(l);
+        std::os::unix::fs::symlink(&name, l).map_err(|e| Error::io(l.display().to_string(), e).into_usage())?;
+    }
+    Ok((master, name))
+}
+
+pub fn serve(args: ServeArgs) -> Result<()> {
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        return Err(Error::usage("--speed", "must be positive"));
+    }
+    let cfg = SimConfig::load(&args.config)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).map_err(|e| Error::io("signals", e))?;
+    }
+    let (mut table_port, table_name) = pty(args.table_link.as_deref(), "table")?;
+    let (mut imu_port, imu_name) = pty(args.imu_link.as_deref(), "instrument")?;
+    gyrocal::cli::note(format!("table on {table_name}, instrument on {imu_name}"));
+    let rig = Arc::new(Mutex::new(Rig::new(&cfg)?));
+    let log: Option<Arc<Mutex<std::fs::File>>> = match &args.log {
+        Some(p) => Some(Arc::new(Mutex::new(std::fs::File::create(p).map_err(|e| Error::io(p.display().to_string(), e).into_usage())?))),
+        None => None,
+    };
+
+    // The table's protocol, on its own thread.
+    let table_rig = Arc::clone(&rig);
+    let table_stop = Arc::clone(&stop);
+    let silent_after = args.faults.silent_after;
+    let table = std::thread::spawn(move || {
+        let _ = table_port.set_timeout(Duration::from_millis(20));
+        let mut line = Vec::new();
+        let mut buf = [0u8; 256];
+        let mut count = 0u64;
+        while !table_stop.load(Ordering::Relaxed) {
+            let n = match table_port.read(&mut buf) {
+                Ok(n) => n,
+                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => continue,
+                Err(_) => {
+                    std::thread::sleep(Duration::from_millis(20));
+                    continue;
+                }
+            };
+            for &b in &buf[..n] {
+                if b != b'\n' {
+                    line.push(b);
+                    continue;
+                }
+                let cmd = String::from_utf8_lossy(&line).trim().to_string();
+                line.clear();
+                count += 1;
+                let silent = silent_after.is_some_and(|s| count > s);
+                let reply = answer(&cmd, &table_rig);
+                if let Some(log) = &log
+                    && let Ok(mut f) = log.lock()
+                {
+                    let entry = serde_json::json!({"t": now_s(), "cmd": cmd, "reply": if silent { None } else { Some(&reply) }});
+                    let _ = writeln!(f, "{entry}");
+                }
+                if !silent {
+                    let _ = table_port.write_all(format!("{reply}\n").as_bytes());
+                }
+            }
+        }
+    });
+
+    // The instrument: frames at the simulator's rate, written as the host clock allows.
+    let _ = imu_port.set_timeout(Duration::from_millis(2));
+    let mut rng = rand_chacha::ChaCha12Rng::seed_from_u64(cfg.seed ^ 0x5eed);
+    let started = Instant::now();
+    let dt = 1.0 / cfg.rate_hz;
+    let mut sim_t = 0.0;
+    let mut imu_open = Some(imu_port);
+    let mut out = Vec::with_capacity(4096);
+    let mut ticks: u64 = 0;
+    while !stop.load(Ordering::Relaxed) {
+        let host = started.elapsed().as_secs_f64();
+        if args.duration.is_some_and(|d| host >= d) {
+            break;
+        }
+        if args.faults.close_after_s.is_some_and(|c| host >= c) {
+            // Pulled cable: the master end closed, the client's reads fail.
+            imu_open = None;
+        }
+        if let (Some(f), Ok(mut r)) = (args.faults.fault_after_s, rig.lock())
+            && host >= f
+        {
+            r.table.axes[0].fault = true;
+        }
+        let due = host * args.speed;
+        out.clear();
+        if let Ok(mut r) = rig.lock() {
+            while sim_t + dt <= due {
+                let s = r.tick();
+                sim_t += dt;
+                ticks += 1;
+                let x = &s.sample;
+                if ticks % 10 == 0 {
+                    out.extend_from_slice(&wit::encode_time((r.now()).rem_euclid(86_400.0)));
+                }
+                let acc = x.accel_g.map(|a| wit::word(a / wit::ACCEL_FULL_SCALE_G * 32768.0));
+                let temp = wit::word(x.temp_c * 100.0);
+                out.extend_from_slice(&wit::encode(wit::ACCEL, [acc[0], acc[1], acc[2], temp]));
+                // Field in units of 0.01 uT.
+                let mag = x.mag_ut.map(|m| wit::word(m * 100.0));
+                out.extend_from_slice(&wit::encode(wit::MAG, [mag[0], mag[1], mag[2], 0]));
+                let g = x.gyro.map(wit::word);
+                out.extend_from_slice(&wit::encode(wit::RATE, [g[0], g[1], g[2], temp]));
+            }
+        }
+        let bytes = damage(&out, &args.faults, LOOP_S, &mut rng);
+        if let Some(port) = imu_open.as_mut()
+            && !bytes.is_empty()
+        {
+            // Nobody reading: the bytes are lost, as on a real UART.
+            let _ = port.write_all(&bytes);
+        }
+        std::thread::sleep(Duration::from_secs_f64(LOOP_S));
+    }
+    stop.store(true, Ordering::Relaxed);
+    let _ = table.join();
+    for l in [&args.table_link, &args.imu_link].into_iter().flatten() {
+        let _ = std::fs::remove_file(l);
+    }
+    Ok(())
+}
+
+/// Applies the byte faults to a batch.
+fn damage(bytes: &[u8], f: &Faults, host_s: f64, rng: &mut impl Rng) -> Vec<u8> {
+    let mut out = Vec::with_capacity(bytes.len() + 16);
+    for &b in bytes {
+        if f.drop_prob > 0.0 && rng.random_bool(f.drop_prob.min(1.0)) {
+            continue;
+        }
+        let mut b = b;
+        if f.flip_prob > 0.0 && rng.random_bool(f.flip_prob.min(1.0)) {
+            b ^= 1 << rng.random_range(0..8);
+        }
+        out.push(b);
+    }
+    if f.garbage_per_s > 0.0 && rng.random_bool((f.garbage_per_s * host_s).min(1.0)) {
+        let at = rng.random_range(0..=out.len());
+        let n = rng.random_range(1..16);
+        let junk: Vec<u8> = (0..n).map(|_| rng.random()).collect();
+        out.splice(at..at, junk);
+    }
+    out
+}
+
+/// The reference protocol (contract section 4).
+fn answer(cmd: &str, rig: &Mutex<Rig>) -> String {
+    let Ok(mut r) = rig.lock() else { return "ERR internal".into() };
+    let words: Vec<&str> = cmd.split_whitespace().collect();
+    let axis = |w: Option<&&str>| w.and_then(|a| a.parse::<u8>().ok()).filter(|a| matches!(a, 1 | 2));
+    let num = |w: Option<&&str>| w.and_then(|v| v.parse::<f64>().ok()).filter(|v| v.is_finite());
+    match words.first().copied() {
+        Some("ID") => "ID gyrocal-sim-table 1.0".into(),
+        Some("STOP") => {
+            r.table.stop_all();
+            "OK".into()
+        }
+        Some("RATE") => match (axis(words.get(1)), num(words.get(2))) {
+            (Some(a), Some(v)) if v.abs() <= 1000.0 => {
+                r.table.command(a, Command::Rate(v));
+                "OK".into()
+            }
+            _ => "ERR usage: RATE <1|2> <deg/s>".into(),
+        },
+        Some("POS") => match (axis(words.get(1)), num(words.get(2))) {
+            (Some(a), Some(v)) => {
+                r.table.command(a, Command::Position(v));
+                "OK".into()
+            }
+            _ => "ERR usage: POS <1|2> <deg>".into(),
+        },
+        Some("STATUS") => match axis(words.get(1)) {
+            Some(a) => r.table.status_line(a),
+            None => "ERR usage: STATUS <1|2>".into(),
+        },
+        _ => format!("ERR unknown command {cmd:?}"),
+    }
+}
+

@@ -1,0 +1,277 @@
+//! The WitMotion standard serial protocol, as attitude instruments of this class speak it.
+//!
+//! A frame is 11 bytes: `0x55`, a type byte, four little-endian `i16` words, and a checksum,
+//! the low byte of the sum of the first ten. Types: `0x50` time, `0x51` acceleration, `0x52`
+//! angular rate, `0x53` angle, `0x54` magnetic field. The fourth word of 0x51 and 0x52 is the
+//! temperature in hundredths of a degree. Documented scaling: acceleration `w / 32768 * 16` g,
+//! rate `w / 32768 * 2000` deg/s, angle `w / 32768 * 180` deg; the field is in raw units.
+//!
+//! [`Decoder`] takes bytes as they come, in any pieces, and yields one [`Frame`] per intact
+//! frame: after garbage, a dropped byte or a frame whose checksum fails it slides forward one
+//! byte and looks for the next header, and it never yields a frame that failed its checksum.
+//!
+//! ```
+//! use gyrocal::wit::{Decoder, Frame, encode};
+//! let bytes = encode(0x52, [100, -200, 300, 2512]);
+//! let mut d = Decoder::default();
+//! let mut frames = Vec::new();
+//! d.push(&[0xAA, 0x55], |f| frames.push(f)); // garbage, and a header that is not one
+//! d.push(&bytes, |f| frames.push(f));
+//! assert_eq!(frames, [Frame { kind: 0x52, words: [100, -200, 300, 2512] }]);
+//! assert_eq!(d.stats().skipped_bytes, 2);
+//! ```
+
+pub const HEADER: u8 = 0x55;
+pub const TIME: u8 = 0x50;
+pub const ACCEL: u8 = 0x51;
+pub const RATE: u8 = 0x52;
+pub const ANGLE: u8 = 0x53;
+pub const MAG: u8 = 0x54;
+pub const FRAME_LEN: usize = 11;
+
+/// Full scale of the documented conversions.
+pub const ACCEL_FULL_SCALE_G: f64 = 16.0;
+pub const RATE_FULL_SCALE_DPS: f64 = 2000.0;
+
+/// One intact frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Frame {
+    pub kind: u8,
+    pub words: [i16; 4],
+}
+
+impl Frame {
+    /// The raw bytes of the time frame's payload (YY MM DD hh mm ss, ms low, ms high).
+    pub fn bytes(&self) -> [u8; 8] {
+        let mut b = [0u8; 8];
+        for (i, w) in self.words.iter().enumerate() {
+            b[2 * i..2 * i + 2].copy_from_slice(&w.to_le_bytes());
+        }
+        b
+    }
+
+    /// For a time frame: seconds since midnight of the device clock.
+    pub fn time_of_day_s(&self) -> Option<f64> {
+        if self.kind != TIME {
+            return None;
+        }
+        let b = self.bytes();
+        let ms = u16::from_le_bytes([b[6], b[7]]);
+        Some(f64::from(b[3]) * 3600.0 + f64::from(b[4]) * 60.0 + f64::from(b[5]) + f64::from(ms) / 1000.0)
+    }
+}
+
+/// A frame's bytes.
+pub fn encode(kind: u8, words: [i16; 4]) -> [u8; FRAME_LEN] {
+    let mut f = [0u8; FRAME_LEN];
+    f[0] = HEADER;
+    f[1] = kind;
+    for (i, w) in words.iter().enumerate() {
+        f[2 + 2 * i..4 + 2 * i].copy_from_slice(&w.to_le_bytes());
+    }
+    f[10] = checksum(&f[..10]);
+    f
+}
+
+/// A time frame for seconds since midnight (the date bytes left at zero).
+pub fn encode_time(time_of_day_s: f64) -> [u8; FRAME_LEN] {
+    let t = time_of_day_s.rem_euclid(86_400.0);
+    let (h, m, s) = ((t / 3600.0) as u8, ((t % 3600.0) / 60.0) as u8, (t % 60.0) as u8);
+    let ms = ((t.fract()) * 1000.0).round().min(999.0) as u16;
+    let b = [0, 0, 0, h, m, s, ms.to_le_bytes()[0], ms.to_le_bytes()[1]];
+    let words = [0, 1, 2, 3].map(|i| i16::from_le_bytes([b[2 * i], b[2 * i + 1]]));
+    encode(TIME, words)
+}
+
+fn checksum(bytes: &[u8]) -> u8 {
+    bytes.iter().fold(0u8, |s, b| s.wrapping_add(*b))
+}
+
+/// Counts kept by a [`Decoder`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Stats {
+    pub frames: u64,
+    pub bad_checksums: u64,
+    pub skipped_bytes: u64,
+}
+
+/// The streaming frame decoder.
+#[derive(Debug, Clone, Default)]
+pub struct Decoder {
+    buf: Vec<u8>,
+    stats: Stats,
+}
+
+impl Decoder {
+    /// Feeds bytes; `out` gets every intact frame completed by them, in order.
+    pub fn push(&mut self, bytes: &[u8], mut out: impl FnMut(Frame)) {
+        self.buf.extend_from_slice(bytes);
+        let mut i = 0;
+        while self.buf.len() - i >= FRAME_LEN {
+            if self.buf[i] != HEADER {
+                // Skip to the next possible header in one step.
+                let next = self.buf[i..].iter().position(|&b| b == HEADER).map_or(self.buf.len(), |p| i + p);
+                self.stats.skipped_bytes += (next - i) as u64;
+                i = next;
+                continue;
+            }
+            let f = &self.buf[i..i + FRAME_LEN];
+            if checksum(&f[..10]) == f[10] && (TIME..=MAG).contains(&f[1]) {
+                let words = [0, 1, 2, 3].map(|k| i16::from_le_bytes([f[2 + 2 * k], f[3 + 2 * k]]));
+                self.stats.frames += 1;
+                out(Frame { kind: f[1], words });
+                i += FRAME_LEN;
+            } else {
+                // Not a frame here: a false header in data, or a damaged frame. Slide one byte.
+                if checksum(&f[..10]) != f[10] {
+                    self.stats.bad_checksums += 1;
+                }
+                self.stats.skipped_bytes += 1;
+                i += 1;
+            }
+        }
+        // Keep only what may still begin a frame.
+        let keep_from = self.buf[i..].iter().position(|&b| b == HEADER).map_or(self.buf.len(), |p| i + p);
+        self.stats.skipped_bytes += (keep_from - i) as u64;
+        self.buf.drain(..keep_from);
+    }
+
+    pub fn stats(&self) -> Stats {
+        self.stats
+    }
+
+    /// Bytes held that do not yet make a frame (at the end of input, left unused).
+    pub fn pending(&self) -> usize {
+        self.buf.len()
+    }
+}
+
+/// The latest acceleration, field and device time, combined with each rate frame into a
+/// record (one record per rate frame, as gyro-capture writes them).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Assembler {
+    pub accel: Option<[i16; 3]>,
+    pub mag: Option<[i16; 3]>,
+    pub temp: Option<i16>,
+    pub device_time_s: Option<f64>,
+}
+
+/// One instrument record, in raw words.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RawRecord {
+    pub gyro: [i16; 3],
+    pub accel: Option<[i16; 3]>,
+    pub mag: Option<[i16; 3]>,
+    pub temp_c: Option<f64>,
+    pub device_time_s: Option<f64>,
+}
+
+impl Assembler {
+    /// Takes a frame; a rate frame completes a record.
+    pub fn frame(&mut self, f: Frame) -> Option<RawRecord> {
+        let [a, b, c, d] = f.words;
+        match f.kind {
+            ACCEL => {
+                self.accel = Some([a, b, c]);
+                self.temp = Some(d);
+            }
+            MAG => self.mag = Some([a, b, c]),
+            TIME => self.device_time_s = f.time_of_day_s(),
+            RATE => {
+                self.temp = Some(d);
+                return Some(RawRecord {
+                    gyro: [a, b, c],
+                    accel: self.accel,
+                    mag: self.mag,
+                    temp_c: self.temp.map(|t| f64::from(t) / 100.0),
+                    device_time_s: self.device_time_s,
+                });
+            }
+            _ => {}
+        }
+        None
+    }
+}
+
+/// The documented conversions.
+pub fn rate_dps(w: i16) -> f64 {
+    f64::from(w) / 32768.0 * RATE_FULL_SCALE_DPS
+}
+
+pub fn accel_g(w: i16) -> f64 {
+    f64::from(w) / 32768.0 * ACCEL_FULL_SCALE_G
+}
+
+/// A physical value as the word a frame carries, rounded and saturated.
+pub fn word(v: f64) -> i16 {
+    v.round().clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn decode_all(chunks: &[&[u8]]) -> (Vec<Frame>, Stats) {
+        let mut d = Decoder::default();
+        let mut v = Vec::new();
+        for c in chunks {
+            d.push(c, |f| v.push(f));
+        }
+        (v, d.stats())
+    }
+
+    #[test]
+    fn frames_split_anywhere_are_reassembled() {
+        let mut bytes = Vec::new();
+        for k in 0..50i16 {
+            bytes.extend_from_slice(&encode(RATE, [k, -k, 2 * k, 2500]));
+        }
+        for split in [1, 3, 10, 11, 12, 64] {
+            let chunks: Vec<&[u8]> = bytes.chunks(split).collect();
+            let (frames, stats) = decode_all(&chunks);
+            assert_eq!(frames.len(), 50, "split {split}");
+            assert_eq!(frames[49].words, [49, -49, 98, 2500]);
+            assert_eq!(stats, Stats { frames: 50, bad_checksums: 0, skipped_bytes: 0 });
+        }
+    }
+
+    #[test]
+    fn a_damaged_frame_is_never_yielded_and_the_next_one_is_found() {
+        let good = encode(RATE, [1, 2, 3, 4]);
+        let mut bad = encode(RATE, [5, 6, 7, 8]);
+        bad[4] ^= 0x10; // a flipped bit
+        let mut dropped = encode(RATE, [9, 9, 9, 9]).to_vec();
+        dropped.remove(6); // a dropped byte
+        let stream = [&good[..], &bad[..], &dropped[..], &[0x55, 0x55, 0x00][..], &good[..]].concat();
+        let (frames, stats) = decode_all(&[&stream]);
+        assert_eq!(frames, [Frame { kind: RATE, words: [1, 2, 3, 4] }; 2]);
+        assert!(stats.bad_checksums >= 1);
+        assert_eq!(stats.frames, 2);
+    }
+
+    #[test]
+    fn records_carry_the_latest_acceleration_and_field() {
+        let mut a = Assembler::default();
+        assert!(a.frame(Frame { kind: ACCEL, words: [10, 20, 30, 2550] }).is_none());
+        assert!(a.frame(Frame { kind: MAG, words: [-1, -2, -3, 0] }).is_none());
+        let r = a.frame(Frame { kind: RATE, words: [7, 8, 9, 2512] }).unwrap();
+        assert_eq!(r.gyro, [7, 8, 9]);
+        assert_eq!(r.accel, Some([10, 20, 30]));
+        assert_eq!(r.mag, Some([-1, -2, -3]));
+        assert_eq!(r.temp_c, Some(25.12));
+    }
+
+    #[test]
+    fn time_frames_round_trip() {
+        let f = encode_time(3600.0 * 13.0 + 60.0 * 7.0 + 9.25);
+        let (frames, _) = decode_all(&[&f]);
+        assert_eq!(frames[0].time_of_day_s(), Some(47229.25));
+    }
+
+    #[test]
+    fn documented_scaling() {
+        assert_eq!(rate_dps(16384), 1000.0);
+        assert_eq!(accel_g(-2048), -1.0);
+        assert_eq!(word(1e9), i16::MAX);
+    }
+}
