@@ -1,0 +1,209 @@
+//! The lab over real pseudo-terminals (issue #3): gyro-sim serves the table and the
+//! instrument, turntable-step drives the table, gyro-capture records, and every fault leaves
+//! the capture with intact records only and the table commanded to STOP.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use gyrotest::{scratch, testdata, workspace_bin};
+
+const PLAN: &str = "max_rate_dps = 200.0\nsettle_s = 0.2\ndwell_s = 0.5\nstable_timeout_s = 10.0\n\
+    [[step]]\naxis = \"z\"\ntable_axis = 1\nrates_dps = [-50.0, 50.0]\n\
+    [[step]]\naxis = \"x\"\ntable_axis = 2\nposition = { axis = 1, deg = 0.0 }\nrates_dps = [30.0]\n";
+
+struct Lab {
+    dir: PathBuf,
+    sim: Child,
+}
+
+impl Lab {
+    /// Starts gyro-sim serve (4x real time) with the given fault flags.
+    fn start(name: &str, faults: &[&str]) -> Lab {
+        let dir = scratch(name);
+        let mut args: Vec<String> = vec!["serve".into(), "--config".into(), testdata("sim/paper.toml").display().to_string()];
+        for (flag, file) in [("--table-link", "table"), ("--imu-link", "imu"), ("--log", "commands.ndjson")] {
+            args.push(flag.into());
+            args.push(dir.join(file).display().to_string());
+        }
+        args.extend(["--speed", "4", "--duration", "30"].map(String::from));
+        args.extend(faults.iter().map(|s| s.to_string()));
+        let sim = Command::new(workspace_bin("gyro-sim")).args(&args).stderr(Stdio::null()).spawn().expect("start gyro-sim");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !(dir.join("table").exists() && dir.join("imu").exists()) {
+            assert!(Instant::now() < deadline, "gyro-sim did not open its ports");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        std::fs::write(dir.join("plan.toml"), PLAN).unwrap();
+        Lab { dir, sim }
+    }
+
+    fn path(&self, f: &str) -> String {
+        self.dir.join(f).display().to_string()
+    }
+
+    fn capture(&self, seconds: f64) -> Child {
+        Command::new(workspace_bin("gyro-capture"))
+            .args(["--port", &self.path("imu"), "--duration", &seconds.to_string()])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start gyro-capture")
+    }
+
+    fn step(&self) -> Child {
+        Command::new(workspace_bin("turntable-step"))
+            .args(["--port", &self.path("table"), "--plan", &self.path("plan.toml"), "--reply-timeout-s", "0.3", "--retries", "2"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start turntable-step")
+    }
+
+    /// The commands the table received, in order.
+    fn commands(&self) -> Vec<(f64, String)> {
+        let text = std::fs::read_to_string(self.dir.join("commands.ndjson")).unwrap_or_default();
+        text.lines()
+            .map(|l| {
+                let v: serde_json::Value = serde_json::from_str(l).unwrap();
+                (v["t"].as_f64().unwrap(), v["cmd"].as_str().unwrap().to_string())
+            })
+            .collect()
+    }
+}
+
+impl Drop for Lab {
+    fn drop(&mut self) {
+        let _ = self.sim.kill();
+        let _ = self.sim.wait();
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// Collects a child's output on a thread, so that its pipes never fill while the test waits
+/// on something else (a capture blocked on a full stdout would stop reading its port).
+fn collect(child: Child) -> std::thread::JoinHandle<(Option<i32>, String, String)> {
+    std::thread::spawn(move || output(child))
+}
+
+fn output(child: Child) -> (Option<i32>, String, String) {
+    let out = child.wait_with_output().unwrap();
+    (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+fn events(stdout: &str) -> Vec<String> {
+    stdout.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["event"].as_str().unwrap().to_string()).collect()
+}
+
+/// Every record parses and its rates are plausible for the simulated instrument (within 2,000
+/// counts of the bias: 112 deg/s, the plan's fastest plateau is 50): a corrupted frame would
+/// show as a wild value or a broken row.
+fn check_records(csv: &str) -> usize {
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("t,gx,gy,gz,ax,ay,az,mx,my,mz,temp,t_dev"));
+    let mut n = 0;
+    let mut last_t = 0.0;
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        assert_eq!(f.len(), 12, "{l}");
+        let t: f64 = f[0].parse().unwrap();
+        assert!(t >= last_t, "time goes back: {l}");
+        last_t = t;
+        let g: Vec<f64> = f[1..4].iter().map(|v| v.parse().unwrap()).collect();
+        let bias = [-22.7, 100.7, -44.6];
+        for i in 0..3 {
+            assert!((g[i] - bias[i]).abs() < 2000.0, "implausible record {l}");
+        }
+        n += 1;
+    }
+    n
+}
+
+#[test]
+fn a_short_plan_runs_with_the_right_commands_in_order() {
+    let lab = Lab::start("lab-plan", &[]);
+    let cap = collect(lab.capture(4.0));
+    let (code, stdout, stderr) = output(lab.step());
+    assert_eq!(code, Some(0), "{stderr}");
+    assert_eq!(events(&stdout), ["start", "command", "settled", "dwell_end", "command", "settled", "dwell_end", "command", "command", "settled", "dwell_end", "stop"]);
+    let cmds: Vec<String> = lab.commands().into_iter().map(|c| c.1).filter(|c| !c.starts_with("STATUS")).collect();
+    assert_eq!(cmds, ["ID", "STOP", "RATE 1 -50", "RATE 1 50", "STOP", "POS 1 0", "RATE 2 30", "STOP"]);
+    let (code, csv, stderr) = cap.join().unwrap();
+    assert_eq!(code, Some(0), "{stderr}");
+    // 4 s of host time at 4x speed and 200 Hz: 3,200 records, less what arrives before the
+    // capture opens the port.
+    let n = check_records(&csv);
+    assert!(n > 2500, "{n} records");
+    assert!(stderr.contains("0 bad checksums"), "{stderr}");
+}
+
+#[test]
+fn garbage_flips_and_drops_leave_only_intact_records() {
+    let lab = Lab::start("lab-noise", &["--garbage-per-s", "50", "--flip-prob", "0.0005", "--drop-prob", "0.0005"]);
+    let (code, csv, stderr) = output(lab.capture(3.0));
+    assert_eq!(code, Some(0), "{stderr}");
+    let n = check_records(&csv);
+    // 2,400 rate frames in 3 s; each of a record's three frames survives a byte fault with
+    // (1 - 0.001)^11, and garbage lands in about 150 frames: well over 80 % remain.
+    assert!(n > 1900, "{n} records");
+    let bad: u64 = stderr.split(", ").find(|s| s.ends_with("bad checksums")).and_then(|s| s.split(' ').next()).and_then(|v| v.parse().ok()).unwrap_or(0);
+    assert!(bad > 0, "faults were injected and must show: {stderr}");
+}
+
+#[test]
+fn a_pulled_port_ends_the_capture_with_exit_1_after_writing_what_arrived() {
+    let lab = Lab::start("lab-pulled", &["--close-after-s", "1.5"]);
+    let (code, csv, stderr) = output(lab.capture(10.0));
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("gyro-capture: ") && (stderr.contains("vanished") || stderr.contains("closed")), "{stderr}");
+    assert!(check_records(&csv) > 500);
+}
+
+#[test]
+fn a_silent_table_aborts_the_run_and_is_sent_stop() {
+    let lab = Lab::start("lab-silent", &["--silent-after", "6"]);
+    let (code, stdout, stderr) = output(lab.step());
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("did not answer"), "{stderr}");
+    let ev = events(&stdout);
+    assert_eq!(&ev[ev.len() - 2..], ["abort", "stop"]);
+    assert_eq!(lab.commands().last().map(|c| c.1.as_str()), Some("STOP"));
+}
+
+#[test]
+fn a_fault_status_aborts_the_run_and_is_sent_stop() {
+    let lab = Lab::start("lab-fault", &["--fault-after-s", "0.8"]);
+    let (code, stdout, stderr) = output(lab.step());
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("FAULT"), "{stderr}");
+    let ev = events(&stdout);
+    assert_eq!(&ev[ev.len() - 2..], ["abort", "stop"]);
+    assert_eq!(lab.commands().last().map(|c| c.1.as_str()), Some("STOP"));
+}
+
+#[test]
+fn sigint_stops_the_table_within_100_ms_and_sigterm_ends_a_capture_cleanly() {
+    let lab = Lab::start("lab-signal", &[]);
+    let cap = lab.capture(30.0);
+    let cap_pid = cap.id();
+    let cap = collect(cap);
+    let step = lab.step();
+    std::thread::sleep(Duration::from_millis(1200));
+    let sent = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_secs_f64();
+    signal(step.id(), "INT");
+    let (code, stdout, _) = output(step);
+    assert_eq!(code, Some(1));
+    let ev = events(&stdout);
+    assert_eq!(&ev[ev.len() - 2..], ["abort", "stop"]);
+    let stop_t = lab.commands().iter().rev().find(|c| c.1 == "STOP").map(|c| c.0).expect("STOP sent");
+    assert!(stop_t - sent < 0.1, "STOP {:.3} s after the signal", stop_t - sent);
+    signal(cap_pid, "TERM");
+    let (code, csv, stderr) = cap.join().unwrap();
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(check_records(&csv) > 500);
+}
+
+fn signal(pid: u32, sig: &str) {
+    let ok = Command::new("kill").args([&format!("-{sig}"), &pid.to_string()]).status().unwrap().success();
+    assert!(ok);
+}
