@@ -52,13 +52,115 @@ fn measure_with(exe: &Path, args: &[&str], input: &Path, stderr: Stdio) -> (Meas
     assert_eq!(r, pid, "wait4 failed");
     assert!(
         libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0,
-        "{} {args:?} failed",
+        "{} {args:?} failed: {err}",
         exe.display()
     );
-    Measured {
-        seconds,
-        max_rss_kib: usage.ru_maxrss,
+    (
+        Measured {
+            seconds,
+            max_rss_kib: usage.ru_maxrss,
+        },
+        err,
+    )
+}
+
+/// gyro-fitk on the rate test: 3 axes x 12 rates x 10 s dwell at 1 kHz, against
+/// reading the same file.
+fn bench_fitk(bin_dir: &Path, root: &Path, tmp: &Path) {
+    let cfg = std::fs::read_to_string(root.join("testdata/sim/paper.toml")).expect("paper.toml");
+    let cfg = cfg.replace("rate_hz = 200.0", "rate_hz = 1000.0");
+    let cfg_path = tmp.join("paper-1khz.toml");
+    std::fs::write(&cfg_path, cfg).expect("write the config");
+    let run = tmp.join("ratetest");
+    let status = Command::new(bin_dir.join("gyro-sim"))
+        .args(["record", "--config", cfg_path.to_str().unwrap(), "--plan"])
+        .arg(root.join("testdata/sim/table1-plan.toml"))
+        .args(["--out", run.to_str().unwrap(), "--rest-s", "1"])
+        .status()
+        .expect("run gyro-sim");
+    assert!(status.success());
+    let raw = run.join("raw.csv");
+    let rows = std::fs::read_to_string(&raw)
+        .map(|t| t.lines().count() - 1)
+        .unwrap_or(0);
+    let events = run.join("events.ndjson");
+    let read = best(|| measure(&bin_dir.join("csv-passthrough"), &[], &raw));
+    let fit = best(|| {
+        measure(
+            &bin_dir.join("gyro-fitk"),
+            &["--events", events.to_str().unwrap(), "--trim-s", "0.5"],
+            &raw,
+        )
+    });
+    println!("\ngyro-fitk: {rows} rows at 1 kHz (360,000 on plateaus), 36 plateaus");
+    println!(
+        "  read the file (csv passthrough) {:.3} s; fit {:.3} s (target: under 1 s); ratio {:.2}",
+        read.seconds,
+        fit.seconds,
+        fit.seconds / read.seconds
+    );
+}
+
+/// gyro-allan on 10,000,000 samples x 3 axes, octave grid: its own split of reading and
+/// analysis, and peak memory per sample.
+fn bench_allan(bin_dir: &Path, tmp: &Path, samples: usize) {
+    let path = tmp.join("static.csv");
+    let mut w = BufWriter::with_capacity(1 << 20, File::create(&path).expect("create the input"));
+    writeln!(w, "t,gx,gy,gz").unwrap();
+    let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut next = || {
+        // xorshift64*: a fast deterministic source for a benchmark input, not a noise model.
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    for i in 0..samples {
+        writeln!(
+            w,
+            "{:.2},{:.5},{:.5},{:.5}",
+            i as f64 * 0.01,
+            next(),
+            next(),
+            next()
+        )
+        .unwrap();
     }
+    w.flush().unwrap();
+    drop(w);
+    let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    let (m, err) = measure_with(
+        &bin_dir.join("gyro-allan"),
+        &["--timing", path.to_str().unwrap()],
+        &path,
+        Stdio::piped(),
+    );
+    let timing = err
+        .lines()
+        .find(|l| l.contains("timing:"))
+        .unwrap_or("")
+        .to_string();
+    let field = |key: &str| -> f64 {
+        timing
+            .split(key)
+            .nth(1)
+            .and_then(|s| s.split(' ').next())
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(f64::NAN)
+    };
+    let (read_s, analysis_s) = (field("read "), field("analysis "));
+    println!(
+        "\ngyro-allan: {samples} samples x 3 axes ({:.0} MB of CSV), octave grid",
+        size as f64 / 1e6
+    );
+    println!(
+        "  wall {:.2} s: read {read_s:.2} s, analysis {analysis_s:.2} s (analysis / read {:.2}, target under 1); peak {:.0} MiB = {:.1} bytes a sample",
+        m.seconds,
+        analysis_s / read_s,
+        m.max_rss_kib as f64 / 1024.0,
+        m.max_rss_kib as f64 * 1024.0 / samples as f64
+    );
+    let _ = std::fs::remove_file(path);
 }
 
 /// A recording like a capture's: t (ms resolution), raw gyro counts, accelerometer in g (4
@@ -145,7 +247,65 @@ fn main() {
         }
         let _ = std::fs::remove_file(&input);
     }
+    bench_decode(&bin_dir, &tmp);
     bench_fitk(&bin_dir, root, &tmp);
     bench_allan(&bin_dir, &tmp, 10_000_000);
     let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// gyro-capture decoding a recorded byte stream of WitMotion frames (replayed from a file),
+/// in MB of frames a second; target at least 50.
+fn bench_decode(bin_dir: &Path, tmp: &Path) {
+    let path = tmp.join("frames.bin");
+    let mut w = BufWriter::with_capacity(1 << 20, File::create(&path).expect("create the input"));
+    let frames = 3_000_000usize; // 33 MB: an acceleration, a field and a rate frame per sample
+    for i in 0..frames / 3 {
+        let k = (i % 1000) as i16;
+        for (kind, words) in [
+            (0x51u8, [k, -k, 2048, 2500]),
+            (0x54, [300, -k, 410, 0]),
+            (0x52, [k, 2 * k, -k, 2500]),
+        ] {
+            let mut f = [0u8; 11];
+            f[0] = 0x55;
+            f[1] = kind;
+            for (j, v) in words.iter().enumerate() {
+                f[2 + 2 * j..4 + 2 * j].copy_from_slice(&v.to_le_bytes());
+            }
+            f[10] = f[..10].iter().fold(0u8, |a, b| a.wrapping_add(*b));
+            w.write_all(&f).unwrap();
+        }
+    }
+    w.flush().unwrap();
+    drop(w);
+    let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0) as f64;
+    let m = best(|| {
+        measure(
+            &bin_dir.join("gyro-capture"),
+            &["--port", path.to_str().unwrap()],
+            &path,
+        )
+    });
+    println!(
+        "\ngyro-capture: decoding {:.0} MB of recorded frames ({} records)",
+        bytes / 1e6,
+        frames / 3
+    );
+    println!(
+        "  {:.3} s: {:.0} MB/s of frames (target at least 50), records written as CSV",
+        m.seconds,
+        bytes / 1e6 / m.seconds
+    );
+    let _ = std::fs::remove_file(path);
+}
+
+/// The best of three runs: the machine is shared, and the fastest run is the least disturbed.
+fn best(mut f: impl FnMut() -> Measured) -> Measured {
+    let runs: Vec<Measured> = (0..3).map(|_| f()).collect();
+    let seconds = runs.iter().map(|m| m.seconds).fold(f64::INFINITY, f64::min);
+    let max_rss_kib = runs.iter().map(|m| m.max_rss_kib).max().unwrap_or(0);
+    Measured {
+        seconds,
+        max_rss_kib,
+    }
 }

@@ -21,14 +21,26 @@ impl Lab {
     /// Starts gyro-sim serve (4x real time) with the given fault flags.
     fn start(name: &str, faults: &[&str]) -> Lab {
         let dir = scratch(name);
-        let mut args: Vec<String> = vec!["serve".into(), "--config".into(), testdata("sim/paper.toml").display().to_string()];
-        for (flag, file) in [("--table-link", "table"), ("--imu-link", "imu"), ("--log", "commands.ndjson")] {
+        let mut args: Vec<String> = vec![
+            "serve".into(),
+            "--config".into(),
+            testdata("sim/paper.toml").display().to_string(),
+        ];
+        for (flag, file) in [
+            ("--table-link", "table"),
+            ("--imu-link", "imu"),
+            ("--log", "commands.ndjson"),
+        ] {
             args.push(flag.into());
             args.push(dir.join(file).display().to_string());
         }
         args.extend(["--speed", "4", "--duration", "30"].map(String::from));
         args.extend(faults.iter().map(|s| s.to_string()));
-        let sim = Command::new(workspace_bin("gyro-sim")).args(&args).stderr(Stdio::null()).spawn().expect("start gyro-sim");
+        let sim = Command::new(workspace_bin("gyro-sim"))
+            .args(&args)
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start gyro-sim");
         let deadline = Instant::now() + Duration::from_secs(10);
         while !(dir.join("table").exists() && dir.join("imu").exists()) {
             assert!(Instant::now() < deadline, "gyro-sim did not open its ports");
@@ -44,7 +56,12 @@ impl Lab {
 
     fn capture(&self, seconds: f64) -> Child {
         Command::new(workspace_bin("gyro-capture"))
-            .args(["--port", &self.path("imu"), "--duration", &seconds.to_string()])
+            .args([
+                "--port",
+                &self.path("imu"),
+                "--duration",
+                &seconds.to_string(),
+            ])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -53,7 +70,16 @@ impl Lab {
 
     fn step(&self) -> Child {
         Command::new(workspace_bin("turntable-step"))
-            .args(["--port", &self.path("table"), "--plan", &self.path("plan.toml"), "--reply-timeout-s", "0.3", "--retries", "2"])
+            .args([
+                "--port",
+                &self.path("table"),
+                "--plan",
+                &self.path("plan.toml"),
+                "--reply-timeout-s",
+                "0.3",
+                "--retries",
+                "2",
+            ])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -66,7 +92,10 @@ impl Lab {
         text.lines()
             .map(|l| {
                 let v: serde_json::Value = serde_json::from_str(l).unwrap();
-                (v["t"].as_f64().unwrap(), v["cmd"].as_str().unwrap().to_string())
+                (
+                    v["t"].as_f64().unwrap(),
+                    v["cmd"].as_str().unwrap().to_string(),
+                )
             })
             .collect()
     }
@@ -88,11 +117,23 @@ fn collect(child: Child) -> std::thread::JoinHandle<(Option<i32>, String, String
 
 fn output(child: Child) -> (Option<i32>, String, String) {
     let out = child.wait_with_output().unwrap();
-    (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 fn events(stdout: &str) -> Vec<String> {
-    stdout.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["event"].as_str().unwrap().to_string()).collect()
+    stdout
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["event"]
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
+        .collect()
 }
 
 /// Every record parses and its rates are plausible for the simulated instrument (within 2,000
@@ -100,7 +141,10 @@ fn events(stdout: &str) -> Vec<String> {
 /// show as a wild value or a broken row.
 fn check_records(csv: &str) -> usize {
     let mut lines = csv.lines();
-    assert_eq!(lines.next(), Some("t,gx,gy,gz,ax,ay,az,mx,my,mz,temp,t_dev"));
+    assert_eq!(
+        lines.next(),
+        Some("t,gx,gy,gz,ax,ay,az,mx,my,mz,temp,t_dev")
+    );
     let mut n = 0;
     let mut last_t = 0.0;
     for l in lines {
@@ -125,9 +169,42 @@ fn a_short_plan_runs_with_the_right_commands_in_order() {
     let cap = collect(lab.capture(4.0));
     let (code, stdout, stderr) = output(lab.step());
     assert_eq!(code, Some(0), "{stderr}");
-    assert_eq!(events(&stdout), ["start", "command", "settled", "dwell_end", "command", "settled", "dwell_end", "command", "command", "settled", "dwell_end", "stop"]);
-    let cmds: Vec<String> = lab.commands().into_iter().map(|c| c.1).filter(|c| !c.starts_with("STATUS")).collect();
-    assert_eq!(cmds, ["ID", "STOP", "RATE 1 -50", "RATE 1 50", "STOP", "POS 1 0", "RATE 2 30", "STOP"]);
+    assert_eq!(
+        events(&stdout),
+        [
+            "start",
+            "command",
+            "settled",
+            "dwell_end",
+            "command",
+            "settled",
+            "dwell_end",
+            "command",
+            "command",
+            "settled",
+            "dwell_end",
+            "stop"
+        ]
+    );
+    let cmds: Vec<String> = lab
+        .commands()
+        .into_iter()
+        .map(|c| c.1)
+        .filter(|c| !c.starts_with("STATUS"))
+        .collect();
+    assert_eq!(
+        cmds,
+        [
+            "ID",
+            "STOP",
+            "RATE 1 -50",
+            "RATE 1 50",
+            "STOP",
+            "POS 1 0",
+            "RATE 2 30",
+            "STOP"
+        ]
+    );
     let (code, csv, stderr) = cap.join().unwrap();
     assert_eq!(code, Some(0), "{stderr}");
     // 4 s of host time at 4x speed and 200 Hz: 3,200 records, less what arrives before the
@@ -139,14 +216,29 @@ fn a_short_plan_runs_with_the_right_commands_in_order() {
 
 #[test]
 fn garbage_flips_and_drops_leave_only_intact_records() {
-    let lab = Lab::start("lab-noise", &["--garbage-per-s", "50", "--flip-prob", "0.0005", "--drop-prob", "0.0005"]);
+    let lab = Lab::start(
+        "lab-noise",
+        &[
+            "--garbage-per-s",
+            "50",
+            "--flip-prob",
+            "0.0005",
+            "--drop-prob",
+            "0.0005",
+        ],
+    );
     let (code, csv, stderr) = output(lab.capture(3.0));
     assert_eq!(code, Some(0), "{stderr}");
     let n = check_records(&csv);
     // 2,400 rate frames in 3 s; each of a record's three frames survives a byte fault with
     // (1 - 0.001)^11, and garbage lands in about 150 frames: well over 80 % remain.
     assert!(n > 1900, "{n} records");
-    let bad: u64 = stderr.split(", ").find(|s| s.ends_with("bad checksums")).and_then(|s| s.split(' ').next()).and_then(|v| v.parse().ok()).unwrap_or(0);
+    let bad: u64 = stderr
+        .split(", ")
+        .find(|s| s.ends_with("bad checksums"))
+        .and_then(|s| s.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
     assert!(bad > 0, "faults were injected and must show: {stderr}");
 }
 
@@ -155,7 +247,11 @@ fn a_pulled_port_ends_the_capture_with_exit_1_after_writing_what_arrived() {
     let lab = Lab::start("lab-pulled", &["--close-after-s", "1.5"]);
     let (code, csv, stderr) = output(lab.capture(10.0));
     assert_eq!(code, Some(1), "{stderr}");
-    assert!(stderr.contains("gyro-capture: ") && (stderr.contains("vanished") || stderr.contains("closed")), "{stderr}");
+    assert!(
+        stderr.contains("gyro-capture: ")
+            && (stderr.contains("vanished") || stderr.contains("closed")),
+        "{stderr}"
+    );
     assert!(check_records(&csv) > 500);
 }
 
@@ -189,14 +285,27 @@ fn sigint_stops_the_table_within_100_ms_and_sigterm_ends_a_capture_cleanly() {
     let cap = collect(cap);
     let step = lab.step();
     std::thread::sleep(Duration::from_millis(1200));
-    let sent = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_secs_f64();
+    let sent = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64();
     signal(step.id(), "INT");
     let (code, stdout, _) = output(step);
     assert_eq!(code, Some(1));
     let ev = events(&stdout);
     assert_eq!(&ev[ev.len() - 2..], ["abort", "stop"]);
-    let stop_t = lab.commands().iter().rev().find(|c| c.1 == "STOP").map(|c| c.0).expect("STOP sent");
-    assert!(stop_t - sent < 0.1, "STOP {:.3} s after the signal", stop_t - sent);
+    let stop_t = lab
+        .commands()
+        .iter()
+        .rev()
+        .find(|c| c.1 == "STOP")
+        .map(|c| c.0)
+        .expect("STOP sent");
+    assert!(
+        stop_t - sent < 0.1,
+        "STOP {:.3} s after the signal",
+        stop_t - sent
+    );
     signal(cap_pid, "TERM");
     let (code, csv, stderr) = cap.join().unwrap();
     assert_eq!(code, Some(0), "{stderr}");
@@ -204,6 +313,10 @@ fn sigint_stops_the_table_within_100_ms_and_sigterm_ends_a_capture_cleanly() {
 }
 
 fn signal(pid: u32, sig: &str) {
-    let ok = Command::new("kill").args([&format!("-{sig}"), &pid.to_string()]).status().unwrap().success();
+    let ok = Command::new("kill")
+        .args([&format!("-{sig}"), &pid.to_string()])
+        .status()
+        .unwrap()
+        .success();
     assert!(ok);
 }

@@ -57,7 +57,12 @@ impl Frame {
         }
         let b = self.bytes();
         let ms = u16::from_le_bytes([b[6], b[7]]);
-        Some(f64::from(b[3]) * 3600.0 + f64::from(b[4]) * 60.0 + f64::from(b[5]) + f64::from(ms) / 1000.0)
+        Some(
+            f64::from(b[3]) * 3600.0
+                + f64::from(b[4]) * 60.0
+                + f64::from(b[5])
+                + f64::from(ms) / 1000.0,
+        )
     }
 }
 
@@ -76,7 +81,11 @@ pub fn encode(kind: u8, words: [i16; 4]) -> [u8; FRAME_LEN] {
 /// A time frame for seconds since midnight (the date bytes left at zero).
 pub fn encode_time(time_of_day_s: f64) -> [u8; FRAME_LEN] {
     let t = time_of_day_s.rem_euclid(86_400.0);
-    let (h, m, s) = ((t / 3600.0) as u8, ((t % 3600.0) / 60.0) as u8, (t % 60.0) as u8);
+    let (h, m, s) = (
+        (t / 3600.0) as u8,
+        ((t % 3600.0) / 60.0) as u8,
+        (t % 60.0) as u8,
+    );
     let ms = ((t.fract()) * 1000.0).round().min(999.0) as u16;
     let b = [0, 0, 0, h, m, s, ms.to_le_bytes()[0], ms.to_le_bytes()[1]];
     let words = [0, 1, 2, 3].map(|i| i16::from_le_bytes([b[2 * i], b[2 * i + 1]]));
@@ -110,7 +119,10 @@ impl Decoder {
         while self.buf.len() - i >= FRAME_LEN {
             if self.buf[i] != HEADER {
                 // Skip to the next possible header in one step.
-                let next = self.buf[i..].iter().position(|&b| b == HEADER).map_or(self.buf.len(), |p| i + p);
+                let next = self.buf[i..]
+                    .iter()
+                    .position(|&b| b == HEADER)
+                    .map_or(self.buf.len(), |p| i + p);
                 self.stats.skipped_bytes += (next - i) as u64;
                 i = next;
                 continue;
@@ -131,7 +143,10 @@ impl Decoder {
             }
         }
         // Keep only what may still begin a frame.
-        let keep_from = self.buf[i..].iter().position(|&b| b == HEADER).map_or(self.buf.len(), |p| i + p);
+        let keep_from = self.buf[i..]
+            .iter()
+            .position(|&b| b == HEADER)
+            .map_or(self.buf.len(), |p| i + p);
         self.stats.skipped_bytes += (keep_from - i) as u64;
         self.buf.drain(..keep_from);
     }
@@ -231,7 +246,14 @@ mod tests {
             let (frames, stats) = decode_all(&chunks);
             assert_eq!(frames.len(), 50, "split {split}");
             assert_eq!(frames[49].words, [49, -49, 98, 2500]);
-            assert_eq!(stats, Stats { frames: 50, bad_checksums: 0, skipped_bytes: 0 });
+            assert_eq!(
+                stats,
+                Stats {
+                    frames: 50,
+                    bad_checksums: 0,
+                    skipped_bytes: 0
+                }
+            );
         }
     }
 
@@ -242,9 +264,22 @@ mod tests {
         bad[4] ^= 0x10; // a flipped bit
         let mut dropped = encode(RATE, [9, 9, 9, 9]).to_vec();
         dropped.remove(6); // a dropped byte
-        let stream = [&good[..], &bad[..], &dropped[..], &[0x55, 0x55, 0x00][..], &good[..]].concat();
+        let stream = [
+            &good[..],
+            &bad[..],
+            &dropped[..],
+            &[0x55, 0x55, 0x00][..],
+            &good[..],
+        ]
+        .concat();
         let (frames, stats) = decode_all(&[&stream]);
-        assert_eq!(frames, [Frame { kind: RATE, words: [1, 2, 3, 4] }; 2]);
+        assert_eq!(
+            frames,
+            [Frame {
+                kind: RATE,
+                words: [1, 2, 3, 4]
+            }; 2]
+        );
         assert!(stats.bad_checksums >= 1);
         assert_eq!(stats.frames, 2);
     }
@@ -252,9 +287,26 @@ mod tests {
     #[test]
     fn records_carry_the_latest_acceleration_and_field() {
         let mut a = Assembler::default();
-        assert!(a.frame(Frame { kind: ACCEL, words: [10, 20, 30, 2550] }).is_none());
-        assert!(a.frame(Frame { kind: MAG, words: [-1, -2, -3, 0] }).is_none());
-        let r = a.frame(Frame { kind: RATE, words: [7, 8, 9, 2512] }).unwrap();
+        assert!(
+            a.frame(Frame {
+                kind: ACCEL,
+                words: [10, 20, 30, 2550]
+            })
+            .is_none()
+        );
+        assert!(
+            a.frame(Frame {
+                kind: MAG,
+                words: [-1, -2, -3, 0]
+            })
+            .is_none()
+        );
+        let r = a
+            .frame(Frame {
+                kind: RATE,
+                words: [7, 8, 9, 2512],
+            })
+            .unwrap();
         assert_eq!(r.gyro, [7, 8, 9]);
         assert_eq!(r.accel, Some([10, 20, 30]));
         assert_eq!(r.mag, Some([-1, -2, -3]));

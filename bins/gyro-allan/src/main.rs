@@ -152,7 +152,10 @@ fn main() -> ExitCode {
         let params: Vec<NoiseParams> = curves.iter().map(|c| allan::noise_params(c)).collect();
         if args.timing {
             let total = started.elapsed().as_secs_f64();
-            cli::note(format!("timing: read {read_s:.3} s, analysis {:.3} s, {n} samples", total - read_s));
+            cli::note(format!(
+                "timing: read {read_s:.3} s, analysis {:.3} s, {n} samples",
+                total - read_s
+            ));
         }
 
         let mut names: Vec<String> = ["tau", "adev_gx", "adev_gy", "adev_gz"]

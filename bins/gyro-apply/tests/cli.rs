@@ -214,3 +214,33 @@ fn a_reader_that_goes_away_is_not_an_error() {
     assert!(out.status.success(), "pipefail status {:?}", out.status);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn a_full_disk_on_stdout_is_a_clear_error() {
+    // /dev/full fails every write with ENOSPC.
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .expect("/dev/full on Linux");
+    let out = std::process::Command::new(EXE)
+        .args(["--cal", &cal("identity.json")])
+        .stdin(std::process::Stdio::piped())
+        .stdout(full)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .and_then(|mut c| {
+            use std::io::Write;
+            c.stdin
+                .take()
+                .unwrap()
+                .write_all(b"t,gx,gy,gz\n0,1,2,3\n")?;
+            c.wait_with_output()
+        })
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.starts_with("gyro-apply: <stdout>: No space left on device"),
+        "{err}"
+    );
+}

@@ -59,10 +59,14 @@ enum Protocol {
     Csv,
 }
 
-const COLUMNS: [&str; 12] = ["t", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz", "temp", "t_dev"];
+const COLUMNS: [&str; 12] = [
+    "t", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz", "temp", "t_dev",
+];
 
 fn now_s() -> f64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 /// Where the bytes come from.
@@ -93,28 +97,48 @@ fn main() -> ExitCode {
     cli::run("gyro-capture", || {
         let args = Cli::parse();
         if args.duration.is_some_and(|d| !(d.is_finite() && d > 0.0)) {
-            return Err(Error::usage("--duration", "must be a positive number of seconds"));
+            return Err(Error::usage(
+                "--duration",
+                "must be a positive number of seconds",
+            ));
         }
         let stop = Arc::new(AtomicBool::new(false));
         for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-            signal_hook::flag::register(sig, Arc::clone(&stop)).map_err(|e| Error::io("signals", e))?;
+            signal_hook::flag::register(sig, Arc::clone(&stop))
+                .map_err(|e| Error::io("signals", e))?;
         }
         let mut source = open(&args)?;
         let place = args.port.display().to_string();
         let mut out = RecordWriter::stdout(args.output, &COLUMNS, true)?;
         let started = Instant::now();
-        let mut capture = Capture { decoder: Decoder::default(), asm: Assembler::default(), line: Vec::new(), records: 0, bad_lines: 0, scaled: args.scaled };
+        let mut capture = Capture {
+            decoder: Decoder::default(),
+            asm: Assembler::default(),
+            line: Vec::new(),
+            records: 0,
+            bad_lines: 0,
+            scaled: args.scaled,
+        };
         let bar = progress(args.duration);
         let mut buf = vec![0u8; 4096];
         let result: Result<()> = loop {
-            if stop.load(Ordering::Relaxed) || args.duration.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
+            if stop.load(Ordering::Relaxed)
+                || args
+                    .duration
+                    .is_some_and(|d| started.elapsed().as_secs_f64() >= d)
+            {
                 break Ok(());
             }
             let n = match &mut source {
                 Source::Serial(p) => match p.read(&mut buf) {
                     Ok(0) => break Err(Error::data(&place, "the device closed the port")),
                     Ok(n) => n,
-                    Err(e) if e.kind() == std::io::ErrorKind::TimedOut || e.kind() == std::io::ErrorKind::Interrupted => continue,
+                    Err(e)
+                        if e.kind() == std::io::ErrorKind::TimedOut
+                            || e.kind() == std::io::ErrorKind::Interrupted =>
+                    {
+                        continue;
+                    }
                     Err(e) => break Err(Error::data(&place, format!("the device vanished: {e}"))),
                 },
                 Source::Replay(r) => match r.read(&mut buf) {
@@ -143,7 +167,10 @@ fn main() -> ExitCode {
                 "{} records; {} frames, {} bad checksums, {} bytes skipped",
                 capture.records, st.frames, st.bad_checksums, st.skipped_bytes
             )),
-            Protocol::Csv => cli::note(format!("{} records; {} lines not understood", capture.records, capture.bad_lines)),
+            Protocol::Csv => cli::note(format!(
+                "{} records; {} lines not understood",
+                capture.records, capture.bad_lines
+            )),
         }
         result?;
         flushed
@@ -172,7 +199,13 @@ struct Capture {
 }
 
 impl Capture {
-    fn bytes(&mut self, bytes: &[u8], protocol: Protocol, t: f64, out: &mut RecordWriter) -> Result<()> {
+    fn bytes(
+        &mut self,
+        bytes: &[u8],
+        protocol: Protocol,
+        t: f64,
+        out: &mut RecordWriter,
+    ) -> Result<()> {
         match protocol {
             Protocol::Wit => {
                 let mut recs: Vec<RawRecord> = Vec::new();
@@ -197,8 +230,20 @@ impl Capture {
     }
 
     fn write_wit(&mut self, r: &RawRecord, t: f64, out: &mut RecordWriter) -> Result<()> {
-        let rate = |w: i16| if self.scaled { wit::rate_dps(w) } else { f64::from(w) };
-        let acc = |w: i16| if self.scaled { wit::accel_g(w) } else { f64::from(w) };
+        let rate = |w: i16| {
+            if self.scaled {
+                wit::rate_dps(w)
+            } else {
+                f64::from(w)
+            }
+        };
+        let acc = |w: i16| {
+            if self.scaled {
+                wit::accel_g(w)
+            } else {
+                f64::from(w)
+            }
+        };
         let num = |v: Option<f64>| v.map_or(Cell::Missing, Cell::Num);
         let a = r.accel.map(|a| a.map(acc));
         let m = r.mag.map(|m| m.map(f64::from));
@@ -222,14 +267,31 @@ impl Capture {
 
     fn write_csv(&mut self, line: &[u8], t: f64, out: &mut RecordWriter) -> Result<()> {
         let text = String::from_utf8_lossy(line);
-        let vals: Option<Vec<f64>> = text.trim().split(',').map(|v| v.trim().parse::<f64>().ok().filter(|x| x.is_finite())).collect();
+        let vals: Option<Vec<f64>> = text
+            .trim()
+            .split(',')
+            .map(|v| v.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
+            .collect();
         let Some(v) = vals.filter(|v| matches!(v.len(), 3 | 6 | 9)) else {
             // A header, a partial first line, a damaged line: counted, not recorded.
             self.bad_lines += 1;
             return Ok(());
         };
         let get = |i: usize| v.get(i).copied().map_or(Cell::Missing, Cell::Num);
-        out.write(&[Cell::Num(t), get(0), get(1), get(2), get(3), get(4), get(5), get(6), get(7), get(8), Cell::Missing, Cell::Missing])?;
+        out.write(&[
+            Cell::Num(t),
+            get(0),
+            get(1),
+            get(2),
+            get(3),
+            get(4),
+            get(5),
+            get(6),
+            get(7),
+            get(8),
+            Cell::Missing,
+            Cell::Missing,
+        ])?;
         self.records += 1;
         Ok(())
     }

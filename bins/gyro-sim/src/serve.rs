@@ -13,6 +13,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use gyrocal::io::{Cell, Format, RecordWriter};
 use gyrocal::rig::Rig;
 use gyrocal::sim::{Command, SimConfig};
 use gyrocal::wit;
@@ -62,6 +63,10 @@ pub struct ServeArgs {
     /// Stop after this many host seconds (else at SIGINT or SIGTERM).
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
+    /// Write the truth of every sample (CSV: host time `t`, simulator time `t_sim`, true body
+    /// rate in deg/s, attitude quaternion).
+    #[arg(long, value_name = "FILE")]
+    pub truth: Option<PathBuf>,
     #[command(flatten)]
     pub faults: Faults,
 }
@@ -70,18 +75,24 @@ pub struct ServeArgs {
 const LOOP_S: f64 = 0.002;
 
 fn now_s() -> f64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 fn pty(link: Option<&Path>, what: &str) -> Result<(TTYPort, String)> {
-    let (master, slave) = TTYPort::pair().map_err(|e| Error::data(what, format!("cannot open a pseudo-terminal: {e}")))?;
+    let (master, slave) = TTYPort::pair()
+        .map_err(|e| Error::data(what, format!("cannot open a pseudo-terminal: {e}")))?;
     // The slave end is the client's: close ours (it holds a lock the client's open would
     // meet). The terminal lives as long as the master end is open.
-    let name = slave.name().ok_or_else(|| Error::data(what, "the pseudo-terminal has no name"))?;
+    let name = slave
+        .name()
+        .ok_or_else(|| Error::data(what, "the pseudo-terminal has no name"))?;
     drop(slave);
     if let Some(l) = link {
         let _ = std::fs::remove_file(l);
-        std::os::unix::fs::symlink(&name, l).map_err(|e| Error::io(l.display().to_string(), e).into_usage())?;
+        std::os::unix::fs::symlink(&name, l)
+            .map_err(|e| Error::io(l.display().to_string(), e).into_usage())?;
     }
     Ok((master, name))
 }
@@ -100,7 +111,10 @@ pub fn serve(args: ServeArgs) -> Result<()> {
     gyrocal::cli::note(format!("table on {table_name}, instrument on {imu_name}"));
     let rig = Arc::new(Mutex::new(Rig::new(&cfg)?));
     let log: Option<Arc<Mutex<std::fs::File>>> = match &args.log {
-        Some(p) => Some(Arc::new(Mutex::new(std::fs::File::create(p).map_err(|e| Error::io(p.display().to_string(), e).into_usage())?))),
+        Some(p) => Some(Arc::new(Mutex::new(
+            std::fs::File::create(p)
+                .map_err(|e| Error::io(p.display().to_string(), e).into_usage())?,
+        ))),
         None => None,
     };
 
@@ -154,6 +168,20 @@ pub fn serve(args: ServeArgs) -> Result<()> {
     let mut imu_open = Some(imu_port);
     let mut out = Vec::with_capacity(4096);
     let mut ticks: u64 = 0;
+    let mut truth = match &args.truth {
+        Some(p) => {
+            let f = std::fs::File::create(p)
+                .map_err(|e| Error::io(p.display().to_string(), e).into_usage())?;
+            let cols = ["t", "t_sim", "wx", "wy", "wz", "q0", "q1", "q2", "q3"];
+            Some(RecordWriter::new(
+                Format::Csv,
+                &cols,
+                Box::new(std::io::BufWriter::new(f)),
+                false,
+            )?)
+        }
+        None => None,
+    };
     while !stop.load(Ordering::Relaxed) {
         let host = started.elapsed().as_secs_f64();
         if args.duration.is_some_and(|d| host >= d) {
@@ -175,11 +203,31 @@ pub fn serve(args: ServeArgs) -> Result<()> {
                 let s = r.tick();
                 sim_t += dt;
                 ticks += 1;
+                if let Some(w) = truth.as_mut() {
+                    let q = s.attitude.quaternion();
+                    let host_t = now_s();
+                    w.write(
+                        &[
+                            host_t,
+                            s.t,
+                            s.rate_dps.x,
+                            s.rate_dps.y,
+                            s.rate_dps.z,
+                            q.w,
+                            q.i,
+                            q.j,
+                            q.k,
+                        ]
+                        .map(Cell::Num),
+                    )?;
+                }
                 let x = &s.sample;
-                if ticks % 10 == 0 {
+                if ticks.is_multiple_of(10) {
                     out.extend_from_slice(&wit::encode_time((r.now()).rem_euclid(86_400.0)));
                 }
-                let acc = x.accel_g.map(|a| wit::word(a / wit::ACCEL_FULL_SCALE_G * 32768.0));
+                let acc = x
+                    .accel_g
+                    .map(|a| wit::word(a / wit::ACCEL_FULL_SCALE_G * 32768.0));
                 let temp = wit::word(x.temp_c * 100.0);
                 out.extend_from_slice(&wit::encode(wit::ACCEL, [acc[0], acc[1], acc[2], temp]));
                 // Field in units of 0.01 uT.
@@ -200,6 +248,9 @@ pub fn serve(args: ServeArgs) -> Result<()> {
     }
     stop.store(true, Ordering::Relaxed);
     let _ = table.join();
+    if let Some(w) = truth.as_mut() {
+        w.flush()?;
+    }
     for l in [&args.table_link, &args.imu_link].into_iter().flatten() {
         let _ = std::fs::remove_file(l);
     }
@@ -230,10 +281,18 @@ fn damage(bytes: &[u8], f: &Faults, host_s: f64, rng: &mut impl Rng) -> Vec<u8> 
 
 /// The reference protocol (contract section 4).
 fn answer(cmd: &str, rig: &Mutex<Rig>) -> String {
-    let Ok(mut r) = rig.lock() else { return "ERR internal".into() };
+    let Ok(mut r) = rig.lock() else {
+        return "ERR internal".into();
+    };
     let words: Vec<&str> = cmd.split_whitespace().collect();
-    let axis = |w: Option<&&str>| w.and_then(|a| a.parse::<u8>().ok()).filter(|a| matches!(a, 1 | 2));
-    let num = |w: Option<&&str>| w.and_then(|v| v.parse::<f64>().ok()).filter(|v| v.is_finite());
+    let axis = |w: Option<&&str>| {
+        w.and_then(|a| a.parse::<u8>().ok())
+            .filter(|a| matches!(a, 1 | 2))
+    };
+    let num = |w: Option<&&str>| {
+        w.and_then(|v| v.parse::<f64>().ok())
+            .filter(|v| v.is_finite())
+    };
     match words.first().copied() {
         Some("ID") => "ID gyrocal-sim-table 1.0".into(),
         Some("STOP") => {
@@ -261,4 +320,3 @@ fn answer(cmd: &str, rig: &Mutex<Rig>) -> String {
         _ => format!("ERR unknown command {cmd:?}"),
     }
 }
-

@@ -68,7 +68,9 @@ enum Backend {
 }
 
 fn now_s() -> f64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 /// The event log on stdout, one flushed line per event.
@@ -79,7 +81,9 @@ struct Log {
 impl Log {
     fn emit(&mut self, e: &Event) -> Result<()> {
         let mut o = self.out.lock();
-        writeln!(o, "{}", e.to_line()).and_then(|()| o.flush()).map_err(|e| Error::io("<stdout>", e))
+        writeln!(o, "{}", e.to_line())
+            .and_then(|()| o.flush())
+            .map_err(|e| Error::io("<stdout>", e))
     }
 }
 
@@ -87,18 +91,24 @@ fn main() -> ExitCode {
     cli::run("turntable-step", || {
         let args = Cli::parse();
         let plan = Plan::load(&args.plan)?;
-        let mut log = Log { out: std::io::stdout() };
+        let mut log = Log {
+            out: std::io::stdout(),
+        };
         if args.dry_run {
             return dry_run(&plan, &mut log);
         }
         let stop = Arc::new(AtomicBool::new(false));
         for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-            signal_hook::flag::register(sig, Arc::clone(&stop)).map_err(|e| Error::io("signals", e))?;
+            signal_hook::flag::register(sig, Arc::clone(&stop))
+                .map_err(|e| Error::io("signals", e))?;
         }
         let timeout = Duration::from_secs_f64(args.reply_timeout_s.max(0.01));
         let mut table: Box<dyn Table> = match args.backend {
             Backend::Ascii => {
-                let port = args.port.as_ref().ok_or_else(|| Error::usage_msg("--port is needed with the ascii backend"))?;
+                let port = args
+                    .port
+                    .as_ref()
+                    .ok_or_else(|| Error::usage_msg("--port is needed with the ascii backend"))?;
                 Box::new(Ascii::open(port, args.baud, timeout, args.retries)?)
             }
             Backend::Manual => Box::new(Manual::new()?),
@@ -108,7 +118,11 @@ fn main() -> ExitCode {
         // Whatever happened: command the table to rest, and say so.
         let stopped = table.stop();
         if let Err(e) = &outcome {
-            let reason = if e.kind() == gyrocal::error::Kind::Data { e.to_string() } else { e.what().to_string() };
+            let reason = if e.kind() == gyrocal::error::Kind::Data {
+                e.to_string()
+            } else {
+                e.what().to_string()
+            };
             log.emit(&Event::abort(now_s(), reason))?;
         }
         log.emit(&Event::new(now_s(), Kind::Stop))?;
@@ -119,7 +133,12 @@ fn main() -> ExitCode {
 
 /// Sleeps `s` seconds in steps short enough to answer a signal within 100 ms; with `watch`,
 /// polls the table every half second and checks its state and rate.
-fn wait(s: f64, stop: &AtomicBool, table: &mut dyn Table, watch: Option<(u8, f64, f64)>) -> Result<()> {
+fn wait(
+    s: f64,
+    stop: &AtomicBool,
+    table: &mut dyn Table,
+    watch: Option<(u8, f64, f64)>,
+) -> Result<()> {
     let end = Instant::now() + Duration::from_secs_f64(s.max(0.0));
     let mut next_poll = Instant::now();
     while Instant::now() < end {
@@ -134,16 +153,30 @@ fn wait(s: f64, stop: &AtomicBool, table: &mut dyn Table, watch: Option<(u8, f64
                 return Err(Error::data(format!("table axis {axis}"), "FAULT"));
             }
             if (st.rate_dps - rate).abs() > tol {
-                return Err(Error::data(format!("table axis {axis}"), format!("rate {} deg/s, commanded {rate} (tolerance {tol})", st.rate_dps)));
+                return Err(Error::data(
+                    format!("table axis {axis}"),
+                    format!(
+                        "rate {} deg/s, commanded {rate} (tolerance {tol})",
+                        st.rate_dps
+                    ),
+                ));
             }
             next_poll = Instant::now() + Duration::from_millis(500);
         }
-        std::thread::sleep(Duration::from_millis(20).min(end.saturating_duration_since(Instant::now())));
+        std::thread::sleep(
+            Duration::from_millis(20).min(end.saturating_duration_since(Instant::now())),
+        );
     }
     Ok(())
 }
 
-fn wait_state(table: &mut dyn Table, axis: u8, want: State, timeout_s: f64, stop: &AtomicBool) -> Result<()> {
+fn wait_state(
+    table: &mut dyn Table,
+    axis: u8,
+    want: State,
+    timeout_s: f64,
+    stop: &AtomicBool,
+) -> Result<()> {
     let end = Instant::now() + Duration::from_secs_f64(timeout_s);
     loop {
         if stop.load(Ordering::Relaxed) {
@@ -157,19 +190,33 @@ fn wait_state(table: &mut dyn Table, axis: u8, want: State, timeout_s: f64, stop
             return Ok(());
         }
         if Instant::now() > end {
-            return Err(Error::data(format!("table axis {axis}"), format!("not {want:?} within {timeout_s} s")));
+            return Err(Error::data(
+                format!("table axis {axis}"),
+                format!("not {want:?} within {timeout_s} s"),
+            ));
         }
         std::thread::sleep(Duration::from_millis(50));
     }
 }
 
-fn run(plan: &Plan, table: &mut dyn Table, log: &mut Log, stop: &AtomicBool, tol: f64) -> Result<()> {
+fn run(
+    plan: &Plan,
+    table: &mut dyn Table,
+    log: &mut Log,
+    stop: &AtomicBool,
+    tol: f64,
+) -> Result<()> {
     table.hello()?;
     let plateaus = plan.plateaus();
     let bar = progress(plateaus.len() as u64);
     for p in &plateaus {
         if let Some(b) = &bar {
-            b.set_message(format!("seg {} {} {} deg/s", p.seg, p.axis.name(), p.rate_dps));
+            b.set_message(format!(
+                "seg {} {} {} deg/s",
+                p.seg,
+                p.axis.name(),
+                p.rate_dps
+            ));
         }
         if p.first_of_step {
             table.stop()?;
@@ -178,17 +225,54 @@ fn run(plan: &Plan, table: &mut dyn Table, log: &mut Log, stop: &AtomicBool, tol
             }
             if let Some(pos) = p.position {
                 table.position(pos.axis, pos.deg)?;
-                log.emit(&Event { reason: Some(format!("POS {} {}", pos.axis, pos.deg)), ..Event::new(now_s(), Kind::Command) })?;
+                log.emit(&Event {
+                    reason: Some(format!("POS {} {}", pos.axis, pos.deg)),
+                    ..Event::new(now_s(), Kind::Command)
+                })?;
                 wait_state(table, pos.axis, State::Stable, plan.stable_timeout_s, stop)?;
             }
         }
         table.rate(p.table_axis, p.rate_dps)?;
-        log.emit(&Event::plateau(now_s(), Kind::Command, p.seg, p.axis, p.rate_dps))?;
-        wait_state(table, p.table_axis, State::Stable, plan.stable_timeout_s, stop)?;
-        wait(plan.settle_s, stop, table, Some((p.table_axis, p.rate_dps, tol)))?;
-        log.emit(&Event::plateau(now_s(), Kind::Settled, p.seg, p.axis, p.rate_dps))?;
-        wait(plan.dwell_s, stop, table, Some((p.table_axis, p.rate_dps, tol)))?;
-        log.emit(&Event::plateau(now_s(), Kind::DwellEnd, p.seg, p.axis, p.rate_dps))?;
+        log.emit(&Event::plateau(
+            now_s(),
+            Kind::Command,
+            p.seg,
+            p.axis,
+            p.rate_dps,
+        ))?;
+        wait_state(
+            table,
+            p.table_axis,
+            State::Stable,
+            plan.stable_timeout_s,
+            stop,
+        )?;
+        wait(
+            plan.settle_s,
+            stop,
+            table,
+            Some((p.table_axis, p.rate_dps, tol)),
+        )?;
+        log.emit(&Event::plateau(
+            now_s(),
+            Kind::Settled,
+            p.seg,
+            p.axis,
+            p.rate_dps,
+        ))?;
+        wait(
+            plan.dwell_s,
+            stop,
+            table,
+            Some((p.table_axis, p.rate_dps, tol)),
+        )?;
+        log.emit(&Event::plateau(
+            now_s(),
+            Kind::DwellEnd,
+            p.seg,
+            p.axis,
+            p.rate_dps,
+        ))?;
         if let Some(b) = &bar {
             b.inc(1);
         }
@@ -204,7 +288,9 @@ fn progress(n: u64) -> Option<indicatif::ProgressBar> {
         return None;
     }
     let bar = indicatif::ProgressBar::new(n);
-    if let Ok(s) = indicatif::ProgressStyle::with_template("turntable-step {bar:30} step {pos}/{len} {msg}") {
+    if let Ok(s) =
+        indicatif::ProgressStyle::with_template("turntable-step {bar:30} step {pos}/{len} {msg}")
+    {
         bar.set_style(s);
     }
     Some(bar)
@@ -219,9 +305,19 @@ fn dry_run(plan: &Plan, log: &mut Log) -> Result<()> {
         t += plan.settle_s;
         log.emit(&Event::plateau(t, Kind::Settled, p.seg, p.axis, p.rate_dps))?;
         t += plan.dwell_s;
-        log.emit(&Event::plateau(t, Kind::DwellEnd, p.seg, p.axis, p.rate_dps))?;
+        log.emit(&Event::plateau(
+            t,
+            Kind::DwellEnd,
+            p.seg,
+            p.axis,
+            p.rate_dps,
+        ))?;
     }
     log.emit(&Event::new(t, Kind::Stop))?;
-    cli::note(format!("{} plateaus, at least {:.0} s without the table's moves", plan.plateaus().len(), t - now_s()));
+    cli::note(format!(
+        "{} plateaus, at least {:.0} s without the table's moves",
+        plan.plateaus().len(),
+        t - now_s()
+    ));
     Ok(())
 }

@@ -46,7 +46,13 @@ impl Ascii {
             .timeout(Duration::from_millis(20))
             .open()
             .map_err(|e| Error::usage(&place, format!("cannot open the serial port: {e}")))?;
-        Ok(Ascii { port, place, timeout, retries: retries.max(1), pending: Vec::new() })
+        Ok(Ascii {
+            port,
+            place,
+            timeout,
+            retries: retries.max(1),
+            pending: Vec::new(),
+        })
     }
 
     /// Sends a line and returns the answer; no answer within the timeout is retried, then an
@@ -55,20 +61,27 @@ impl Ascii {
         for _ in 0..self.retries {
             self.pending.clear();
             let _ = self.port.clear(serialport::ClearBuffer::Input);
-            self.port.write_all(format!("{cmd}\n").as_bytes()).map_err(|e| Error::data(&self.place, format!("cannot send {cmd:?}: {e}")))?;
+            self.port
+                .write_all(format!("{cmd}\n").as_bytes())
+                .map_err(|e| Error::data(&self.place, format!("cannot send {cmd:?}: {e}")))?;
             let deadline = Instant::now() + self.timeout;
             let mut buf = [0u8; 128];
             while Instant::now() < deadline {
                 match self.port.read(&mut buf) {
                     Ok(n) => self.pending.extend_from_slice(&buf[..n]),
                     Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
-                    Err(e) => return Err(Error::data(&self.place, format!("the port failed: {e}"))),
+                    Err(e) => {
+                        return Err(Error::data(&self.place, format!("the port failed: {e}")));
+                    }
                 }
                 while let Some(nl) = self.pending.iter().position(|&b| b == b'\n') {
                     let line: Vec<u8> = self.pending.drain(..=nl).collect();
                     let line = String::from_utf8_lossy(&line).trim().to_string();
                     if line.starts_with("ERR") {
-                        return Err(Error::data(&self.place, format!("the table refused {cmd:?}: {line}")));
+                        return Err(Error::data(
+                            &self.place,
+                            format!("the table refused {cmd:?}: {line}"),
+                        ));
                     }
                     if line.starts_with(expect) {
                         return Ok(line);
@@ -76,7 +89,13 @@ impl Ascii {
                 }
             }
         }
-        Err(Error::data(&self.place, format!("the table did not answer {cmd:?} ({} tries of {:?})", self.retries, self.timeout)))
+        Err(Error::data(
+            &self.place,
+            format!(
+                "the table did not answer {cmd:?} ({} tries of {:?})",
+                self.retries, self.timeout
+            ),
+        ))
     }
 }
 
@@ -113,7 +132,11 @@ impl Table for Ascii {
             "FAULT" => State::Fault,
             _ => return Err(bad()),
         };
-        Ok(Status { rate_dps, angle_deg, state })
+        Ok(Status {
+            rate_dps,
+            angle_deg,
+            state,
+        })
     }
 }
 
@@ -125,14 +148,24 @@ pub struct Manual {
 
 impl Manual {
     pub fn new() -> Result<Self> {
-        let f = std::fs::File::open("/dev/tty").map_err(|e| Error::usage("/dev/tty", format!("the manual backend needs a terminal: {e}")))?;
-        Ok(Manual { tty: std::io::BufReader::new(f), last: [(0.0, State::Stopped); 2] })
+        let f = std::fs::File::open("/dev/tty").map_err(|e| {
+            Error::usage(
+                "/dev/tty",
+                format!("the manual backend needs a terminal: {e}"),
+            )
+        })?;
+        Ok(Manual {
+            tty: std::io::BufReader::new(f),
+            last: [(0.0, State::Stopped); 2],
+        })
     }
 
     fn confirm(&mut self, what: &str) -> Result<()> {
         eprint!("turntable-step: {what}, then press Enter ");
         let mut line = String::new();
-        self.tty.read_line(&mut line).map_err(|e| Error::io("/dev/tty", e))?;
+        self.tty
+            .read_line(&mut line)
+            .map_err(|e| Error::io("/dev/tty", e))?;
         Ok(())
     }
 }
@@ -142,7 +175,9 @@ impl Table for Manual {
         self.confirm("make sure the table is at rest and both axes at 0 deg")
     }
     fn rate(&mut self, axis: u8, dps: f64) -> Result<()> {
-        self.confirm(&format!("set axis {axis} to {dps} deg/s and wait until it is steady"))?;
+        self.confirm(&format!(
+            "set axis {axis} to {dps} deg/s and wait until it is steady"
+        ))?;
         self.last[usize::from(axis - 1) % 2] = (dps, State::Stable);
         Ok(())
     }
@@ -157,7 +192,10 @@ impl Table for Manual {
     }
     fn status(&mut self, axis: u8) -> Result<Status> {
         let (rate_dps, state) = self.last[usize::from(axis.saturating_sub(1)) % 2];
-        Ok(Status { rate_dps, angle_deg: 0.0, state })
+        Ok(Status {
+            rate_dps,
+            angle_deg: 0.0,
+            state,
+        })
     }
 }
-

@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# lab.sh BIN_DIR TABLE IMU PLAN RUN_DIR: a rate test on a table and an instrument on serial
+# ports, and its calibration.
+#
+# gyro-capture records the instrument (IMU, WitMotion frames) into RUN_DIR/raw.csv while
+# turntable-step drives the table (TABLE, reference protocol) through PLAN and logs the
+# plateaus into RUN_DIR/events.ndjson; both stamp with this host's clock. When the plan ends
+# (or fails: the table is then commanded to STOP by turntable-step itself) the capture is
+# ended with SIGTERM, which flushes it. Then gyro-fitk fits RUN_DIR/cal.json and writes the
+# report and the errors figure.
+#
+# Needs: bash and the built programs in BIN_DIR; read and write access to both ports.
+set -euo pipefail
+
+bin=$(cd "${1:?usage: lab.sh BIN_DIR TABLE IMU PLAN RUN_DIR}" && pwd)
+table=${2:?TABLE port}
+imu=${3:?IMU port}
+plan=${4:?PLAN file}
+run=${5:?RUN_DIR}
+export PATH="$bin:$PATH"
+mkdir -p "$run"
+
+gyro-capture --port "$imu" > "$run/raw.csv" 2> "$run/capture.log" &
+capture=$!
+# Give the capture its port before the table moves; stop it however this script ends.
+trap 'kill -TERM $capture 2>/dev/null || true' EXIT
+sleep 0.5
+status=0
+turntable-step --port "$table" --plan "$plan" > "$run/events.ndjson" 2> "$run/turntable.log" || status=$?
+sleep 0.3
+kill -TERM $capture 2>/dev/null || true
+wait $capture || true
+trap - EXIT
+cat "$run/capture.log" "$run/turntable.log" >&2
+if [ "$status" -ne 0 ]; then
+    echo "lab.sh: turntable-step failed (exit $status); the recording is kept in $run" >&2
+    exit "$status"
+fi
+gyro-fitk --events "$run/events.ndjson" --trim-s 0.1 --report "$run/report.md" --plot "$run/table1.svg" \
+    "$run/raw.csv" > "$run/cal.json"
+echo "lab.sh: calibration in $run/cal.json, report in $run/report.md" >&2
