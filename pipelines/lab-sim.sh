@@ -26,7 +26,8 @@ for _ in $(seq 100); do
     sleep 0.05
 done
 start=$(date +%s)
-bash "$root/pipelines/lab.sh" "$bin" "$run/table.port" "$run/imu.port" "$root/testdata/sim/table1-plan-fast.toml" "$run"
+FITK_ARGS="--nominal-scale 18.2,50.5,18.2 --nominal-offset=-12,90,-55.8" \
+    bash "$root/pipelines/lab.sh" "$bin" "$run/table.port" "$run/imu.port" "$root/testdata/sim/table1-plan-fast.toml" "$run"
 kill -TERM $sim 2>/dev/null || true
 wait $sim || true
 trap - EXIT

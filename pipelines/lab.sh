@@ -7,7 +7,8 @@
 # plateaus into RUN_DIR/events.ndjson; both stamp with this host's clock. When the plan ends
 # (or fails: the table is then commanded to STOP by turntable-step itself) the capture is
 # ended with SIGTERM, which flushes it. Then gyro-fitk fits RUN_DIR/cal.json and writes the
-# report and the errors figure.
+# report and the errors figure. FITK_ARGS, if set, is passed on to gyro-fitk (a datasheet scale
+# and offset for the report's "before" columns, say).
 #
 # Needs: bash and the built programs in BIN_DIR; read and write access to both ports.
 set -euo pipefail
@@ -36,6 +37,7 @@ if [ "$status" -ne 0 ]; then
     echo "lab.sh: turntable-step failed (exit $status); the recording is kept in $run" >&2
     exit "$status"
 fi
+# shellcheck disable=SC2086 # FITK_ARGS is a list of flags
 gyro-fitk --events "$run/events.ndjson" --trim-s 0.1 --report "$run/report.md" --plot "$run/table1.svg" \
-    "$run/raw.csv" > "$run/cal.json"
+    ${FITK_ARGS:-} "$run/raw.csv" > "$run/cal.json"
 echo "lab.sh: calibration in $run/cal.json, report in $run/report.md" >&2
