@@ -1,8 +1,9 @@
 # gyrocal: the lab runs and the developer chores. `make help` lists the targets.
 
 CARGO ?= cargo
-RELEASE_BIN := target/release
-DEBUG_BIN := target/debug
+TARGET_DIR := $(or $(CARGO_TARGET_DIR),target)
+RELEASE_BIN := $(TARGET_DIR)/release
+DEBUG_BIN := $(TARGET_DIR)/debug
 
 .PHONY: help build release test unit golden golden-update lint bench demo lab lab-sim clean
 
