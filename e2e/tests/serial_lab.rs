@@ -15,11 +15,17 @@ const PLAN: &str = "max_rate_dps = 200.0\nsettle_s = 0.2\ndwell_s = 0.5\nstable_
 struct Lab {
     dir: PathBuf,
     sim: Child,
+    // One lab at a time: these tests measure time (STOP within 100 ms of a signal), and six
+    // simulators sharing two cores would measure the machine's load instead.
+    _turn: std::sync::MutexGuard<'static, ()>,
 }
+
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 impl Lab {
     /// Starts gyro-sim serve (4x real time) with the given fault flags.
     fn start(name: &str, faults: &[&str]) -> Lab {
+        let turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
         let dir = scratch(name);
         let mut args: Vec<String> = vec![
             "serve".into(),
@@ -47,7 +53,11 @@ impl Lab {
             std::thread::sleep(Duration::from_millis(20));
         }
         std::fs::write(dir.join("plan.toml"), PLAN).unwrap();
-        Lab { dir, sim }
+        Lab {
+            dir,
+            sim,
+            _turn: turn,
+        }
     }
 
     fn path(&self, f: &str) -> String {

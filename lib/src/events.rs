@@ -160,6 +160,22 @@ impl Labeller {
     }
 }
 
+/// The median of the first 100,000 positive intervals between successive sample times: the
+/// nominal sampling interval of a recording, robust to the odd gap or duplicate.
+pub fn median_interval(times: &[f64]) -> Option<f64> {
+    let mut d: Vec<f64> = times
+        .windows(2)
+        .take(100_000)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0)
+        .collect();
+    if d.is_empty() {
+        return None;
+    }
+    d.sort_by(f64::total_cmp);
+    Some(d[d.len() / 2])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -17,6 +17,7 @@
 //! let mut frames = Vec::new();
 //! d.push(&[0xAA, 0x55], |f| frames.push(f)); // garbage, and a header that is not one
 //! d.push(&bytes, |f| frames.push(f));
+//! d.finish(|f| frames.push(f)); // the end of the input confirms the last frame
 //! assert_eq!(frames, [Frame { kind: 0x52, words: [100, -200, 300, 2512] }]);
 //! assert_eq!(d.stats().skipped_bytes, 2);
 //! ```
@@ -105,10 +106,17 @@ pub struct Stats {
 }
 
 /// The streaming frame decoder.
+///
+/// An 8-bit checksum passes one damaged or misaligned frame in 256, so while it is looking for
+/// the frame boundary again (at the start, after garbage or a failed checksum) the decoder
+/// accepts a frame only when the next frame's header follows it: a false frame must then also
+/// be followed by 0x55, one chance in 65,536 with the type check. Once in step, frames are taken
+/// as they come.
 #[derive(Debug, Clone, Default)]
 pub struct Decoder {
     buf: Vec<u8>,
     stats: Stats,
+    synced: bool,
 }
 
 impl Decoder {
@@ -124,11 +132,26 @@ impl Decoder {
                     .position(|&b| b == HEADER)
                     .map_or(self.buf.len(), |p| i + p);
                 self.stats.skipped_bytes += (next - i) as u64;
+                self.synced = false;
                 i = next;
                 continue;
             }
             let f = &self.buf[i..i + FRAME_LEN];
-            if checksum(&f[..10]) == f[10] && (TIME..=MAG).contains(&f[1]) {
+            let intact = checksum(&f[..10]) == f[10] && (TIME..=MAG).contains(&f[1]);
+            if intact && !self.synced {
+                match self.buf.get(i + FRAME_LEN) {
+                    // Wait for the byte that confirms (or not) this boundary.
+                    None => break,
+                    Some(&HEADER) => self.synced = true,
+                    Some(_) => {
+                        self.stats.skipped_bytes += 1;
+                        i += 1;
+                        continue;
+                    }
+                }
+            }
+            if intact {
+                let f = &self.buf[i..i + FRAME_LEN];
                 let words = [0, 1, 2, 3].map(|k| i16::from_le_bytes([f[2 + 2 * k], f[3 + 2 * k]]));
                 self.stats.frames += 1;
                 out(Frame { kind: f[1], words });
@@ -139,6 +162,7 @@ impl Decoder {
                     self.stats.bad_checksums += 1;
                 }
                 self.stats.skipped_bytes += 1;
+                self.synced = false;
                 i += 1;
             }
         }
@@ -149,6 +173,23 @@ impl Decoder {
             .map_or(self.buf.len(), |p| i + p);
         self.stats.skipped_bytes += (keep_from - i) as u64;
         self.buf.drain(..keep_from);
+    }
+
+    /// At the end of the input: a last intact frame still waiting for its confirmation is
+    /// taken (nothing can follow it), the rest counted as skipped.
+    pub fn finish(&mut self, mut out: impl FnMut(Frame)) {
+        if self.buf.len() == FRAME_LEN
+            && checksum(&self.buf[..10]) == self.buf[10]
+            && (TIME..=MAG).contains(&self.buf[1])
+        {
+            let f = &self.buf;
+            let words = [0, 1, 2, 3].map(|k| i16::from_le_bytes([f[2 + 2 * k], f[3 + 2 * k]]));
+            self.stats.frames += 1;
+            out(Frame { kind: f[1], words });
+        } else {
+            self.stats.skipped_bytes += self.buf.len() as u64;
+        }
+        self.buf.clear();
     }
 
     pub fn stats(&self) -> Stats {
@@ -232,6 +273,7 @@ mod tests {
         for c in chunks {
             d.push(c, |f| v.push(f));
         }
+        d.finish(|f| v.push(f));
         (v, d.stats())
     }
 
@@ -282,6 +324,30 @@ mod tests {
         );
         assert!(stats.bad_checksums >= 1);
         assert_eq!(stats.frames, 2);
+    }
+
+    #[test]
+    fn a_false_frame_while_resynchronising_is_refused() {
+        // After garbage, bytes that happen to look like a frame with a right checksum, but are
+        // not followed by a header, are not taken; the real frame after them is.
+        let fake = encode(MAG, [1, 1, 1, 1]);
+        let good = encode(RATE, [4, 5, 6, 7]);
+        let stream = [
+            &[0x13, 0x37][..],
+            &fake[..],
+            &[0x00][..],
+            &good[..],
+            &good[..],
+        ]
+        .concat();
+        let (frames, _) = decode_all(&[&stream]);
+        assert_eq!(
+            frames,
+            [Frame {
+                kind: RATE,
+                words: [4, 5, 6, 7]
+            }; 2]
+        );
     }
 
     #[test]

@@ -104,9 +104,12 @@ pub fn testdata(rel: impl AsRef<Path>) -> PathBuf {
     repo_root().join("testdata").join(rel)
 }
 
-/// A fresh temporary folder for one test, removed by the caller if it likes.
+/// A fresh temporary folder for one test, removed by the caller if it likes. Each call gets
+/// its own folder, also when tests running at once ask for the same name.
 pub fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("gyrocal-test-{}-{name}", std::process::id()));
+    static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("gyrocal-test-{}-{n}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("create a scratch folder");
     dir

@@ -110,22 +110,12 @@ fn read_records(path: Option<&Path>) -> Result<Data> {
     })
 }
 
-/// The sampling interval: the median of the first 100,000 positive intervals of `t`, refined
+/// The sampling interval: the median interval of `t` (`events::median_interval`), refined
 /// to the span over the count when every interval is within 1 % of it. Epoch times carry about
 /// 2e-7 s of rounding each, so a single interval is a poor measure of a 5 ms period; the span
 /// of a whole regular recording is not.
 fn median_interval(t: &[f64]) -> Option<f64> {
-    let mut d: Vec<f64> = t
-        .windows(2)
-        .take(100_000)
-        .map(|w| w[1] - w[0])
-        .filter(|d| *d > 0.0)
-        .collect();
-    if d.is_empty() {
-        return None;
-    }
-    d.sort_by(f64::total_cmp);
-    let median = d[d.len() / 2];
+    let median = gyrocal::events::median_interval(t)?;
     let regular = t
         .windows(2)
         .all(|w| ((w[1] - w[0]) / median - 1.0).abs() < 0.01);

@@ -169,7 +169,7 @@ fn main() -> ExitCode {
         };
         let max_gap_s = match args.max_gap_s {
             Some(g) => g,
-            None => 10.0 * median_interval(&times).unwrap_or(0.1),
+            None => 10.0 * gyrocal::events::median_interval(&times).unwrap_or(0.1),
         };
 
         let qc = [
@@ -218,18 +218,4 @@ fn main() -> ExitCode {
         cli::report_skipped(&summary);
         Ok(())
     })
-}
-
-/// The median of the positive intervals between successive times.
-fn median_interval(times: &[f64]) -> Option<f64> {
-    let mut d: Vec<f64> = times
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .filter(|d| *d > 0.0)
-        .collect();
-    if d.is_empty() {
-        return None;
-    }
-    d.sort_by(f64::total_cmp);
-    Some(d[d.len() / 2])
 }

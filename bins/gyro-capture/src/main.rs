@@ -157,7 +157,8 @@ fn main() -> ExitCode {
             }
         };
         // Whatever ended the capture, the records that arrived are written out first.
-        let flushed = out.flush();
+        let last = capture.finish(args.protocol, now_s(), &mut out);
+        let flushed = last.and(out.flush());
         if let Some(b) = bar {
             b.finish_and_clear();
         }
@@ -227,6 +228,26 @@ impl Capture {
             }
         }
         Ok(())
+    }
+
+    /// The end of the input: a last frame or line still held.
+    fn finish(&mut self, protocol: Protocol, t: f64, out: &mut RecordWriter) -> Result<()> {
+        match protocol {
+            Protocol::Wit => {
+                let mut recs: Vec<RawRecord> = Vec::new();
+                let asm = &mut self.asm;
+                self.decoder.finish(|f| recs.extend(asm.frame(f)));
+                for r in recs {
+                    self.write_wit(&r, t, out)?;
+                }
+                Ok(())
+            }
+            Protocol::Csv if !self.line.is_empty() => {
+                let line = std::mem::take(&mut self.line);
+                self.write_csv(&line, t, out)
+            }
+            Protocol::Csv => Ok(()),
+        }
     }
 
     fn write_wit(&mut self, r: &RawRecord, t: f64, out: &mut RecordWriter) -> Result<()> {

@@ -36,13 +36,7 @@ pub fn read(
     let t = s.input_col("t")?;
     let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
     let mut labeller = match events {
-        Some(p) => Some(Labeller::new(events::read_windows(p).map_err(|e| {
-            if e.exit_code() == 1 {
-                e
-            } else {
-                e.into_usage()
-            }
-        })?)),
+        Some(p) => Some(Labeller::new(events::read_windows(p)?)),
         None => None,
     };
     let cols = if labeller.is_none() {

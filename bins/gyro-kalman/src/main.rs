@@ -118,13 +118,7 @@ fn main() -> ExitCode {
             s.maybe_col("seg")
         };
         let mut labeller = match &args.events {
-            Some(p) => Some(Labeller::new(events::read_windows(p).map_err(|e| {
-                if e.exit_code() == 1 {
-                    e
-                } else {
-                    e.into_usage()
-                }
-            })?)),
+            Some(p) => Some(Labeller::new(events::read_windows(p)?)),
             None => None,
         };
         let t_col = if labeller.is_some() {

@@ -109,7 +109,13 @@ fn main() -> ExitCode {
                     .port
                     .as_ref()
                     .ok_or_else(|| Error::usage_msg("--port is needed with the ascii backend"))?;
-                Box::new(Ascii::open(port, args.baud, timeout, args.retries)?)
+                Box::new(Ascii::open(
+                    port,
+                    args.baud,
+                    timeout,
+                    args.retries,
+                    Arc::clone(&stop),
+                )?)
             }
             Backend::Manual => Box::new(Manual::new()?),
         };
@@ -195,7 +201,7 @@ fn wait_state(
                 format!("not {want:?} within {timeout_s} s"),
             ));
         }
-        std::thread::sleep(Duration::from_millis(50));
+        std::thread::sleep(Duration::from_millis(20));
     }
 }
 

@@ -2,6 +2,8 @@
 
 use std::io::{BufRead, Write};
 use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use gyrocal::{Error, Result};
@@ -37,10 +39,18 @@ pub struct Ascii {
     timeout: Duration,
     retries: u32,
     pending: Vec<u8>,
+    /// Set by SIGINT/SIGTERM: a wait for an answer gives up at once, so that STOP goes out.
+    interrupt: Arc<AtomicBool>,
 }
 
 impl Ascii {
-    pub fn open(path: &Path, baud: u32, timeout: Duration, retries: u32) -> Result<Self> {
+    pub fn open(
+        path: &Path,
+        baud: u32,
+        timeout: Duration,
+        retries: u32,
+        interrupt: Arc<AtomicBool>,
+    ) -> Result<Self> {
         let place = path.display().to_string();
         let port = serialport::new(place.clone(), baud)
             .timeout(Duration::from_millis(20))
@@ -52,6 +62,7 @@ impl Ascii {
             timeout,
             retries: retries.max(1),
             pending: Vec::new(),
+            interrupt,
         })
     }
 
@@ -67,6 +78,11 @@ impl Ascii {
             let deadline = Instant::now() + self.timeout;
             let mut buf = [0u8; 128];
             while Instant::now() < deadline {
+                // The STOP that follows an interruption must not wait for this answer; STOP
+                // itself is still waited for (the flag is read only for other commands).
+                if cmd != "STOP" && self.interrupt.load(Ordering::Relaxed) {
+                    return Err(Error::data("signal", "interrupted"));
+                }
                 match self.port.read(&mut buf) {
                     Ok(n) => self.pending.extend_from_slice(&buf[..n]),
                     Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
