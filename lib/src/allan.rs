@@ -89,6 +89,15 @@ pub fn phase_from_rates(y: &[f64], tau0: f64) -> Vec<f64> {
     x
 }
 
+/// [`phase_from_rates`] without a second vector: `v` holds the rates and becomes the phase
+/// (one element longer).
+pub fn phase_in_place(v: &mut Vec<f64>, tau0: f64) {
+    v.insert(0, 0.0);
+    for k in 1..v.len() {
+        v[k] = v[k - 1] + v[k] * tau0;
+    }
+}
+
 /// The Allan variance at `m`, from phase `x`: (variance, number of second differences).
 /// `overlapping` false steps by m (the original, non-overlapping estimator).
 pub fn avar(x: &[f64], tau0: f64, m: usize, overlapping: bool) -> (f64, usize) {
@@ -422,6 +431,14 @@ mod tests {
             assert!((o / oadev - 1.0).abs() < 2e-6, "oadev({m}) {o}");
             assert!((a / adev - 1.0).abs() < 2e-6, "adev({m}) {a}");
         }
+    }
+
+    #[test]
+    fn phase_in_place_is_phase_from_rates() {
+        let y = vec![1.0, -2.0, 0.5, 4.0];
+        let mut v = y.clone();
+        phase_in_place(&mut v, 0.1);
+        assert_eq!(v, phase_from_rates(&y, 0.1));
     }
 
     #[test]

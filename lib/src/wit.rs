@@ -107,16 +107,16 @@ pub struct Stats {
 
 /// The streaming frame decoder.
 ///
-/// An 8-bit checksum passes one damaged or misaligned frame in 256, so while it is looking for
-/// the frame boundary again (at the start, after garbage or a failed checksum) the decoder
-/// accepts a frame only when the next frame's header follows it: a false frame must then also
-/// be followed by 0x55, one chance in 65,536 with the type check. Once in step, frames are taken
-/// as they come.
+/// An 8-bit checksum passes one damaged or misaligned frame in 256: a frame that lost a byte
+/// reads the next frame's header as its checksum, and garbage holds chance headers. So a frame
+/// is taken only when the next frame's header follows it (or the input ends there): a false
+/// frame must then also be followed by 0x55, one chance in 65,536. The price is that a good
+/// frame directly followed by damage is given up, and a live stream's latest frame waits for the
+/// first byte of the next one (a few milliseconds).
 #[derive(Debug, Clone, Default)]
 pub struct Decoder {
     buf: Vec<u8>,
     stats: Stats,
-    synced: bool,
 }
 
 impl Decoder {
@@ -132,17 +132,16 @@ impl Decoder {
                     .position(|&b| b == HEADER)
                     .map_or(self.buf.len(), |p| i + p);
                 self.stats.skipped_bytes += (next - i) as u64;
-                self.synced = false;
                 i = next;
                 continue;
             }
             let f = &self.buf[i..i + FRAME_LEN];
             let intact = checksum(&f[..10]) == f[10] && (TIME..=MAG).contains(&f[1]);
-            if intact && !self.synced {
+            if intact {
                 match self.buf.get(i + FRAME_LEN) {
                     // Wait for the byte that confirms (or not) this boundary.
                     None => break,
-                    Some(&HEADER) => self.synced = true,
+                    Some(&HEADER) => {}
                     Some(_) => {
                         self.stats.skipped_bytes += 1;
                         i += 1;
@@ -162,7 +161,6 @@ impl Decoder {
                     self.stats.bad_checksums += 1;
                 }
                 self.stats.skipped_bytes += 1;
-                self.synced = false;
                 i += 1;
             }
         }
@@ -324,6 +322,32 @@ mod tests {
         );
         assert!(stats.bad_checksums >= 1);
         assert_eq!(stats.frames, 2);
+    }
+
+    #[test]
+    fn a_frame_that_lost_a_byte_is_refused_even_in_step() {
+        // Dropping a byte makes the next header the checksum; when that happens to match, the
+        // missing confirmation still refuses it. Build such a case by search.
+        for k in 0..2000i16 {
+            let mut lost = encode(RATE, [k, 7, 0, 100]).to_vec();
+            lost.remove(4);
+            let next = encode(RATE, [1, 2, 3, 4]);
+            let candidate = [&lost[..], &next[..1]].concat();
+            if checksum(&candidate[..10]) != candidate[10] {
+                continue;
+            }
+            let good = encode(RATE, [9, 9, 9, 9]);
+            let stream = [&good[..], &lost[..], &next[..], &good[..]].concat();
+            let (frames, _) = decode_all(&[&stream]);
+            assert!(
+                frames
+                    .iter()
+                    .all(|f| f.words == [9, 9, 9, 9] || f.words == [1, 2, 3, 4]),
+                "{frames:?}"
+            );
+            return;
+        }
+        panic!("no test case found");
     }
 
     #[test]

@@ -130,22 +130,35 @@ fn main() -> ExitCode {
             ));
         }
         let bar = progress(3 * factors.len() as u64);
-        let mut curves: Vec<Vec<Point>> = Vec::with_capacity(3);
-        for y in data.axes {
-            // One axis at a time, its rate column turned into phase and dropped, so that memory
-            // stays near the recording itself.
-            let x = if args.phase {
-                y
-            } else {
-                allan::phase_from_rates(&y, tau0)
-            };
-            let raw = allan::deviations(&x, tau0, &factors, !args.non_overlapping, || {
-                if let Some(b) = &bar {
-                    b.inc(1);
-                }
-            });
-            curves.push(allan::annotate(&raw, x.len(), tau0, !args.non_overlapping));
-        }
+        // The three axes at once, one thread each (the work is memory-bound sums over the
+        // whole recording); each rate column is turned into phase in place, so no second copy
+        // of the recording is made.
+        let overlapping = !args.non_overlapping;
+        let phase_input = args.phase;
+        let curves: Vec<Vec<Point>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = data
+                .axes
+                .into_iter()
+                .map(|mut x| {
+                    let (factors, bar) = (&factors, &bar);
+                    scope.spawn(move || {
+                        if !phase_input {
+                            allan::phase_in_place(&mut x, tau0);
+                        }
+                        let raw = allan::deviations(&x, tau0, factors, overlapping, || {
+                            if let Some(b) = bar {
+                                b.inc(1);
+                            }
+                        });
+                        allan::annotate(&raw, x.len(), tau0, overlapping)
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_default())
+                .collect()
+        });
         if let Some(b) = bar {
             b.finish_and_clear();
         }

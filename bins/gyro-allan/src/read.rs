@@ -63,7 +63,8 @@ fn read_polars(p: &Path) -> Option<Data> {
         if ca.null_count() > 0 {
             return None;
         }
-        let mut v = Vec::with_capacity(ca.len());
+        // One more than the samples: the phase made from them in place is one longer.
+        let mut v = Vec::with_capacity(ca.len() + 1);
         for arr in ca.downcast_iter() {
             v.extend_from_slice(arr.values().as_slice());
         }
