@@ -330,3 +330,29 @@ fn signal(pid: u32, sig: &str) {
         .success();
     assert!(ok);
 }
+
+#[test]
+fn a_record_reaches_stdout_within_100_ms_of_its_frame() {
+    // The record's `t` is the host time its bytes arrived; the test reads each line as it
+    // comes and compares. The 99th percentile must be under 100 ms (contract section 1 and the
+    // issue); in practice it is the pipe's and the scheduler's few milliseconds.
+    use std::io::BufRead;
+    let lab = Lab::start("lab-latency", &[]);
+    let mut cap = lab.capture(3.0);
+    let stdout = cap.stdout.take().unwrap();
+    let mut lags = Vec::new();
+    for line in std::io::BufReader::new(stdout).lines().skip(1) {
+        let line = line.unwrap();
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_secs_f64();
+        let t: f64 = line.split(',').next().unwrap().parse().unwrap();
+        lags.push(now - t);
+    }
+    let _ = cap.wait();
+    assert!(lags.len() > 1000, "{} records", lags.len());
+    lags.sort_by(f64::total_cmp);
+    let p99 = lags[lags.len() * 99 / 100];
+    assert!(p99 < 0.1, "p99 latency {p99:.4} s");
+}

@@ -138,16 +138,24 @@ fn main() -> ExitCode {
 }
 
 /// Sleeps `s` seconds in steps short enough to answer a signal within 100 ms; with `watch`,
-/// polls the table every half second and checks its state and rate.
+/// polls the table every half second and checks its state and rate; with `countdown`, shows
+/// the seconds left on the progress bar.
 fn wait(
     s: f64,
     stop: &AtomicBool,
     table: &mut dyn Table,
     watch: Option<(u8, f64, f64)>,
+    countdown: Option<(&indicatif::ProgressBar, &str)>,
 ) -> Result<()> {
     let end = Instant::now() + Duration::from_secs_f64(s.max(0.0));
     let mut next_poll = Instant::now();
     while Instant::now() < end {
+        if let Some((bar, what)) = countdown {
+            bar.set_message(format!(
+                "{what}, {:.1} s left",
+                end.saturating_duration_since(Instant::now()).as_secs_f64()
+            ));
+        }
         if stop.load(Ordering::Relaxed) {
             return Err(Error::data("signal", "interrupted"));
         }
@@ -253,11 +261,14 @@ fn run(
             plan.stable_timeout_s,
             stop,
         )?;
+        let what = format!("seg {} {} {} deg/s", p.seg, p.axis.name(), p.rate_dps);
+        let settling = format!("{what}: settling");
         wait(
             plan.settle_s,
             stop,
             table,
             Some((p.table_axis, p.rate_dps, tol)),
+            bar.as_ref().map(|b| (b, settling.as_str())),
         )?;
         log.emit(&Event::plateau(
             now_s(),
@@ -266,11 +277,13 @@ fn run(
             p.axis,
             p.rate_dps,
         ))?;
+        let dwelling = format!("{what}: dwell");
         wait(
             plan.dwell_s,
             stop,
             table,
             Some((p.table_axis, p.rate_dps, tol)),
+            bar.as_ref().map(|b| (b, dwelling.as_str())),
         )?;
         log.emit(&Event::plateau(
             now_s(),
