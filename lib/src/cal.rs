@@ -132,9 +132,7 @@ impl Calibration {
     /// Reads and validates a calibration file. Every problem is a usage error (exit 2): the file
     /// was named on the command line.
     pub fn load(path: &std::path::Path) -> Result<Self> {
-        let place = path.display().to_string();
-        let text =
-            std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+        let (place, text) = crate::error::read_named_file(path)?;
         Self::from_json_str(&text, &place)
     }
 

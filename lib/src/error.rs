@@ -126,6 +126,15 @@ impl std::error::Error for Error {
     }
 }
 
+/// Reads a text file named on the command line: its name as errors show it, and its text. A
+/// file that cannot be read is a usage error (exit 2).
+pub fn read_named_file(path: &std::path::Path) -> Result<(String, String)> {
+    let place = path.display().to_string();
+    let text =
+        std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+    Ok((place, text))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

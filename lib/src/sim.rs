@@ -206,9 +206,7 @@ pub struct Datasheet {
 
 impl SimConfig {
     pub fn load(path: &std::path::Path) -> Result<Self> {
-        let place = path.display().to_string();
-        let text =
-            std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+        let (place, text) = crate::error::read_named_file(path)?;
         Self::from_toml_str(&text, &place)
     }
 
