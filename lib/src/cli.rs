@@ -40,6 +40,19 @@ pub fn stderr_is_terminal() -> bool {
     std::io::stderr().is_terminal()
 }
 
+/// A progress bar on stderr with an indicatif `template`, or `None` when stderr is not a
+/// terminal (a pipe or a log file gets no bar).
+pub fn progress_bar(len: u64, template: &str) -> Option<indicatif::ProgressBar> {
+    if !stderr_is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(template) {
+        bar.set_style(style);
+    }
+    Some(bar)
+}
+
 /// Input and output flags shared by every program that streams records.
 #[derive(Debug, Clone, clap::Args)]
 pub struct IoArgs {

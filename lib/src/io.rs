@@ -997,7 +997,7 @@ impl Stream {
             let (json, line) = match self.next_record() {
                 Ok(Some(r)) => r,
                 Ok(None) => return Ok(()),
-                Err(e) if e.kind() == Kind::Data && self.skip_bad && !is_io(&e) => {
+                Err(e) if self.skippable(&e) => {
                     skipped(summary, &e);
                     continue;
                 }
@@ -1023,7 +1023,7 @@ impl Stream {
                     }
                     summary.records += 1;
                 }
-                Err(e) if e.kind() == Kind::Data && self.skip_bad => {
+                Err(e) if self.skippable(&e) => {
                     self.slots.iter_mut().for_each(|s| *s = Slot::Keep);
                     skipped(summary, &e);
                 }
@@ -1067,6 +1067,12 @@ impl Stream {
         }
     }
 
+    /// A bad record that `skip_bad` lets the stream pass over: a data error, not a failing
+    /// device or file.
+    fn skippable(&self, e: &Error) -> bool {
+        self.skip_bad && e.kind() == Kind::Data && !is_io(e)
+    }
+
     /// Reads every record without writing anything: for programs whose output is not a record
     /// stream (a calibration file, a table). Bad records stop the reading or, with `skip_bad`,
     /// are counted and left out, as in [`Stream::for_each`].
@@ -1077,7 +1083,7 @@ impl Stream {
             let (json, line) = match self.next_record() {
                 Ok(Some(r)) => r,
                 Ok(None) => break,
-                Err(e) if e.kind() == Kind::Data && self.skip_bad && !is_io(&e) => {
+                Err(e) if self.skippable(&e) => {
                     skipped(&mut summary, &e);
                     continue;
                 }
@@ -1094,7 +1100,7 @@ impl Stream {
             };
             match f(&row) {
                 Ok(()) => summary.records += 1,
-                Err(e) if e.kind() == Kind::Data && self.skip_bad => skipped(&mut summary, &e),
+                Err(e) if self.skippable(&e) => skipped(&mut summary, &e),
                 Err(e) => return Err(e),
             }
         }
@@ -1120,7 +1126,7 @@ impl Stream {
             let (json, line) = match self.next_record() {
                 Ok(Some(r)) => r,
                 Ok(None) => break,
-                Err(e) if e.kind() == Kind::Data && self.skip_bad && !is_io(&e) => {
+                Err(e) if self.skippable(&e) => {
                     skipped(&mut self.pre_summary, &e);
                     continue;
                 }
@@ -1141,7 +1147,7 @@ impl Stream {
             };
             let more = match f(&row) {
                 Ok(more) => more,
-                Err(e) if e.kind() == Kind::Data && self.skip_bad => {
+                Err(e) if self.skippable(&e) => {
                     skipped(&mut self.pre_summary, &e);
                     continue;
                 }

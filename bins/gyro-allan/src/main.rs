@@ -129,7 +129,10 @@ fn main() -> ExitCode {
                 format!("{n} samples: too few for an Allan deviation (at least 3 are needed)"),
             ));
         }
-        let bar = progress(3 * factors.len() as u64);
+        let bar = cli::progress_bar(
+            3 * factors.len() as u64,
+            "gyro-allan {bar:40} {pos}/{len} taus",
+        );
         // The three axes at once, one thread each (the work is memory-bound sums over the
         // whole recording); each rate column is turned into phase in place, so no second copy
         // of the recording is made.
@@ -227,19 +230,6 @@ fn main() -> ExitCode {
 
 fn write(path: &std::path::Path, text: &str) -> Result<()> {
     std::fs::write(path, text).map_err(|e| Error::io(path.display().to_string(), e).into_usage())
-}
-
-fn progress(len: u64) -> Option<indicatif::ProgressBar> {
-    if !cli::stderr_is_terminal() {
-        return None;
-    }
-    let bar = indicatif::ProgressBar::new(len);
-    if let Ok(style) =
-        indicatif::ProgressStyle::with_template("gyro-allan {bar:40} {pos}/{len} taus")
-    {
-        bar.set_style(style);
-    }
-    Some(bar)
 }
 
 fn unit_name(u: Unit) -> &'static str {

@@ -119,7 +119,9 @@ fn main() -> ExitCode {
             bad_lines: 0,
             scaled: args.scaled,
         };
-        let bar = progress(args.duration);
+        let bar = args.duration.and_then(|d| {
+            cli::progress_bar(d.ceil() as u64, "gyro-capture {bar:40} {pos}/{len} s")
+        });
         let mut buf = vec![0u8; 4096];
         let result: Result<()> = loop {
             if stop.load(Ordering::Relaxed)
@@ -176,18 +178,6 @@ fn main() -> ExitCode {
         result?;
         flushed
     })
-}
-
-fn progress(duration: Option<f64>) -> Option<indicatif::ProgressBar> {
-    let d = duration?;
-    if !cli::stderr_is_terminal() {
-        return None;
-    }
-    let bar = indicatif::ProgressBar::new(d.ceil() as u64);
-    if let Ok(s) = indicatif::ProgressStyle::with_template("gyro-capture {bar:40} {pos}/{len} s") {
-        bar.set_style(s);
-    }
-    Some(bar)
 }
 
 struct Capture {

@@ -222,7 +222,10 @@ fn run(
 ) -> Result<()> {
     table.hello()?;
     let plateaus = plan.plateaus();
-    let bar = progress(plateaus.len() as u64);
+    let bar = cli::progress_bar(
+        plateaus.len() as u64,
+        "turntable-step {bar:30} step {pos}/{len} {msg}",
+    );
     for p in &plateaus {
         if let Some(b) = &bar {
             b.set_message(format!(
@@ -300,19 +303,6 @@ fn run(
         b.finish_and_clear();
     }
     Ok(())
-}
-
-fn progress(n: u64) -> Option<indicatif::ProgressBar> {
-    if !cli::stderr_is_terminal() {
-        return None;
-    }
-    let bar = indicatif::ProgressBar::new(n);
-    if let Ok(s) =
-        indicatif::ProgressStyle::with_template("turntable-step {bar:30} step {pos}/{len} {msg}")
-    {
-        bar.set_style(s);
-    }
-    Some(bar)
 }
 
 /// The timeline of the plan with instant table moves, from now.
