@@ -248,7 +248,11 @@ pub fn check_bad_inputs(exe: &str, args: &[&str]) {
 }
 
 /// A program of the workspace, from the target folder the running test was built into.
-/// `cargo test --workspace` builds every binary before it runs a test.
+///
+/// `cargo test --workspace` builds a package's binary only when that package has integration
+/// tests (`tests/`) or benches; a program without them is compiled as a unit-test harness and
+/// nothing else. So every program under `bins/` keeps a `tests/cli.rs`, which is also where its
+/// command-line behaviour is tested.
 pub fn workspace_bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("the test's own path");
     // target/<profile>/deps/<test> -> target/<profile>/<name>
