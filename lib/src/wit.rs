@@ -109,14 +109,47 @@ pub struct Stats {
 ///
 /// An 8-bit checksum passes one damaged or misaligned frame in 256: a frame that lost a byte
 /// reads the next frame's header as its checksum, and garbage holds chance headers. So a frame
-/// is taken only when the next frame's header follows it (or the input ends there): a false
-/// frame must then also be followed by 0x55, one chance in 65,536. The price is that a good
-/// frame directly followed by damage is given up, and a live stream's latest frame waits for the
-/// first byte of the next one (a few milliseconds).
+/// that passes its checksum is taken when one of two things confirms it:
+/// - the next frame's header follows it (or the input ends there): a false frame in garbage
+///   must then also be followed by 0x55;
+/// - damage follows it, but it starts exactly where the last frame taken ended (the stream was
+///   in step, or the input begins there) and no other frame that passes its checksum overlaps
+///   it. A frame that lost a byte
+///   is overlapped by the next frame, whose header it swallowed; a false frame in garbage is not
+///   in step unless the garbage itself begins with a frame's worth of chance.
+///
+/// So an intact frame is lost only when damage lies on both sides of it, or a chance frame
+/// inside it passes its checksum. A live stream's latest frame waits for the first byte of the
+/// next one (a few milliseconds at 200 Hz).
 #[derive(Debug, Clone, Default)]
 pub struct Decoder {
     buf: Vec<u8>,
-    stats: Stats,
+    /// Bytes of the input moved past (taken as frames or skipped).
+    consumed: u64,
+    /// Where, in the whole input, the last frame taken ended (`None`: the input's start).
+    last_end: Option<u64>,
+    pending: Option<Pending>,
+    frames: u64,
+    bad_checksums: u64,
+}
+
+/// A frame in step that damage follows, waiting for the scan to pass its end.
+#[derive(Debug, Clone)]
+struct Pending {
+    frame: Frame,
+    /// Its end, as an index into `buf`.
+    end: usize,
+    /// Chance headers inside it whose checksum failed: not counted if it is taken.
+    bad_inside: u64,
+}
+
+fn intact(f: &[u8]) -> bool {
+    checksum(&f[..10]) == f[10] && (TIME..=MAG).contains(&f[1])
+}
+
+fn frame_at(f: &[u8]) -> Frame {
+    let words = [0, 1, 2, 3].map(|k| i16::from_le_bytes([f[2 + 2 * k], f[3 + 2 * k]]));
+    Frame { kind: f[1], words }
 }
 
 impl Decoder {
@@ -124,44 +157,52 @@ impl Decoder {
     pub fn push(&mut self, bytes: &[u8], mut out: impl FnMut(Frame)) {
         self.buf.extend_from_slice(bytes);
         let mut i = 0;
-        while self.buf.len() - i >= FRAME_LEN {
+        loop {
+            if self.pending.as_ref().is_some_and(|p| i >= p.end) {
+                self.take_pending(&mut out);
+            }
+            if self.buf.len() - i < FRAME_LEN {
+                break;
+            }
             if self.buf[i] != HEADER {
                 // Skip to the next possible header in one step.
-                let next = self.buf[i..]
+                i = self.buf[i..]
                     .iter()
                     .position(|&b| b == HEADER)
                     .map_or(self.buf.len(), |p| i + p);
-                self.stats.skipped_bytes += (next - i) as u64;
-                i = next;
                 continue;
             }
             let f = &self.buf[i..i + FRAME_LEN];
-            let intact = checksum(&f[..10]) == f[10] && (TIME..=MAG).contains(&f[1]);
-            if intact {
-                match self.buf.get(i + FRAME_LEN) {
-                    // Wait for the byte that confirms (or not) this boundary.
-                    None => break,
-                    Some(&HEADER) => {}
-                    Some(_) => {
-                        self.stats.skipped_bytes += 1;
-                        i += 1;
-                        continue;
-                    }
-                }
-            }
-            if intact {
-                let f = &self.buf[i..i + FRAME_LEN];
-                let words = [0, 1, 2, 3].map(|k| i16::from_le_bytes([f[2 + 2 * k], f[3 + 2 * k]]));
-                self.stats.frames += 1;
-                out(Frame { kind: f[1], words });
-                i += FRAME_LEN;
-            } else {
+            if !intact(f) {
                 // Not a frame here: a false header in data, or a damaged frame. Slide one byte.
                 if checksum(&f[..10]) != f[10] {
-                    self.stats.bad_checksums += 1;
+                    self.bad_checksums += 1;
+                    if let Some(p) = &mut self.pending {
+                        p.bad_inside += 1;
+                    }
                 }
-                self.stats.skipped_bytes += 1;
                 i += 1;
+                continue;
+            }
+            let frame = frame_at(f);
+            // A frame that overlaps the one pending overrules it.
+            self.pending = None;
+            match self.buf.get(i + FRAME_LEN) {
+                // Wait for the byte that confirms (or not) this boundary.
+                None => break,
+                Some(&HEADER) => {
+                    self.take(frame, self.consumed + (i + FRAME_LEN) as u64, &mut out);
+                    i += FRAME_LEN;
+                }
+                Some(_) if self.last_end.unwrap_or(0) == self.consumed + i as u64 => {
+                    self.pending = Some(Pending {
+                        frame,
+                        end: i + FRAME_LEN,
+                        bad_inside: 0,
+                    });
+                    i += 1;
+                }
+                Some(_) => i += 1,
             }
         }
         // Keep only what may still begin a frame.
@@ -169,29 +210,53 @@ impl Decoder {
             .iter()
             .position(|&b| b == HEADER)
             .map_or(self.buf.len(), |p| i + p);
-        self.stats.skipped_bytes += (keep_from - i) as u64;
+        if let Some(p) = &mut self.pending {
+            if p.end <= keep_from {
+                // No header left inside it, so nothing can overlap it.
+                self.take_pending(&mut out);
+            } else {
+                p.end -= keep_from;
+            }
+        }
+        self.consumed += keep_from as u64;
         self.buf.drain(..keep_from);
+    }
+
+    fn take(&mut self, frame: Frame, end: u64, out: &mut impl FnMut(Frame)) {
+        self.frames += 1;
+        self.last_end = Some(end);
+        out(frame);
+    }
+
+    fn take_pending(&mut self, out: &mut impl FnMut(Frame)) {
+        if let Some(p) = self.pending.take() {
+            self.bad_checksums -= p.bad_inside;
+            self.take(p.frame, self.consumed + p.end as u64, out);
+        }
     }
 
     /// At the end of the input: a last intact frame still waiting for its confirmation is
     /// taken (nothing can follow it), the rest counted as skipped.
     pub fn finish(&mut self, mut out: impl FnMut(Frame)) {
-        if self.buf.len() == FRAME_LEN
-            && checksum(&self.buf[..10]) == self.buf[10]
-            && (TIME..=MAG).contains(&self.buf[1])
-        {
-            let f = &self.buf;
-            let words = [0, 1, 2, 3].map(|k| i16::from_le_bytes([f[2 + 2 * k], f[3 + 2 * k]]));
-            self.stats.frames += 1;
-            out(Frame { kind: f[1], words });
+        let last = self.buf.len() == FRAME_LEN && intact(&self.buf);
+        if last {
+            // It overlaps any frame still pending, and overrules it.
+            self.pending = None;
+            let f = frame_at(&self.buf);
+            self.take(f, self.consumed + FRAME_LEN as u64, &mut out);
         } else {
-            self.stats.skipped_bytes += self.buf.len() as u64;
+            self.take_pending(&mut out);
         }
+        self.consumed += self.buf.len() as u64;
         self.buf.clear();
     }
 
     pub fn stats(&self) -> Stats {
-        self.stats
+        Stats {
+            frames: self.frames,
+            bad_checksums: self.bad_checksums,
+            skipped_bytes: self.consumed.saturating_sub(self.frames * FRAME_LEN as u64),
+        }
     }
 
     /// Bytes held that do not yet make a frame (at the end of input, left unused).
@@ -372,6 +437,38 @@ mod tests {
                 words: [4, 5, 6, 7]
             }; 2]
         );
+    }
+
+    #[test]
+    fn a_frame_in_step_followed_by_damage_is_kept() {
+        // Garbage straight after a frame, a frame whose checksum byte was flipped, a frame
+        // that lost a byte: the intact frame before each is still taken.
+        let a = encode(RATE, [1, 1, 1, 1]);
+        let b = encode(RATE, [2, 2, 2, 2]);
+        let c = encode(RATE, [3, 3, 3, 3]);
+        let mut flipped = encode(RATE, [8, 8, 8, 8]);
+        flipped[10] ^= 0x01;
+        let mut lost = encode(RATE, [9, 9, 9, 9]).to_vec();
+        lost.remove(3);
+        let stream = [
+            &a[..],
+            &[0x00, 0x13, 0x55, 0x7f][..],
+            &b[..],
+            &flipped[..],
+            &c[..],
+            &lost[..],
+            &a[..],
+        ]
+        .concat();
+        for split in [1, 5, 11, stream.len()] {
+            let chunks: Vec<&[u8]> = stream.chunks(split).collect();
+            let (frames, stats) = decode_all(&chunks);
+            let words: Vec<i16> = frames.iter().map(|f| f.words[0]).collect();
+            assert_eq!(words, [1, 2, 3, 1], "split {split}");
+            // Skipped: the 4 garbage bytes, the flipped frame, the 10 bytes left of the other.
+            assert_eq!(stats.skipped_bytes, 4 + 11 + 10, "split {split}");
+            assert_eq!(stats.frames, 4);
+        }
     }
 
     #[test]

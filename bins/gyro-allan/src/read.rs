@@ -1,11 +1,13 @@
 //! Reading a static recording into one column per axis.
 //!
-//! A CSV file is read by polars' multi-threaded reader, only the four needed columns; if they
-//! do not come out as complete float columns (a missing, empty or malformed value), the file
-//! is read again by the toolkit's record reader, whose error names the line and the column.
+//! A CSV file is read by polars' multi-threaded reader, in pieces, only the four needed
+//! columns; if they do not come out as complete float columns (a missing, empty or malformed
+//! value), the file is read again by the toolkit's record reader, whose error names the line
+//! and the column. For a file of more than one piece whose sampling is irregular, the median
+//! interval is that of the first piece (about 200,000 samples).
 //! Stdin and NDJSON are read record by record.
 
-use std::io::Read;
+use std::io::{BufRead, BufReader, Cursor, Read};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -46,14 +48,78 @@ fn is_csv(p: &Path) -> Result<bool> {
         .is_some_and(|&b| b != b'{'))
 }
 
+/// Bytes of the file parsed at a time. Big enough that polars' threads share each piece well,
+/// small against the samples kept (24 bytes each): 10 M samples are 240 MB, a piece is 8 MiB.
+const PIECE: usize = 8 << 20;
+
 /// The fast path; `None` sends the caller to the record reader (which explains any problem).
+///
+/// The file is read in pieces of whole lines, each parsed by polars with the header line in
+/// front, and only gx, gy and gz are kept, so that memory stays near 24 bytes a sample (a
+/// memory-mapped whole-file read held the file's pages and all four columns at once).
 fn read_polars(p: &Path) -> Option<Data> {
+    let file = std::fs::File::open(p).ok()?;
+    let size = file.metadata().ok()?.len();
+    let mut reader = BufReader::with_capacity(1 << 16, file);
+    let mut header = Vec::new();
+    reader.read_until(b'\n', &mut header).ok()?;
+    if !header.ends_with(b"\n") {
+        return None;
+    }
+    let mut axes: [Vec<f64>; 3] = Default::default();
+    let mut times = Times::default();
+    let mut carry: Vec<u8> = Vec::new();
+    loop {
+        let mut buf = Vec::with_capacity(header.len() + carry.len() + PIECE);
+        buf.extend_from_slice(&header);
+        buf.append(&mut carry);
+        let start = buf.len();
+        let eof = (&mut reader)
+            .take(PIECE as u64)
+            .read_to_end(&mut buf)
+            .ok()?
+            < PIECE;
+        if !eof {
+            // Whole lines only; the rest goes in front of the next piece.
+            let cut = buf[start..].iter().rposition(|&b| b == b'\n')? + start + 1;
+            carry = buf[cut..].to_vec();
+            buf.truncate(cut);
+        }
+        let body = buf.len() - header.len();
+        if body > 0 {
+            let cols = parse_piece(buf)?;
+            if axes[0].is_empty() {
+                // One more than the samples: the phase made from them in place is one longer.
+                let rows = cols[0].len() as u64;
+                let estimate = (size * rows / body as u64 + 1) as usize;
+                for a in &mut axes {
+                    a.reserve_exact(estimate + estimate / 50 + 1);
+                }
+            }
+            times.push(&cols[0]);
+            for (a, c) in axes.iter_mut().zip(&cols[1..]) {
+                a.extend_from_slice(c);
+            }
+        }
+        if eof {
+            break;
+        }
+    }
+    Some(Data {
+        source: p.display().to_string(),
+        axes,
+        tau0: times.interval(),
+    })
+}
+
+/// t, gx, gy, gz of one piece (the header line and whole records), or `None` if a value is
+/// missing, malformed or not finite.
+fn parse_piece(buf: Vec<u8>) -> Option<[Vec<f64>; 4]> {
     let names: Arc<[PlSmallStr]> = COLUMNS.iter().map(|c| PlSmallStr::from(*c)).collect();
     let mut df = CsvReadOptions::default()
         .with_has_header(true)
         .with_columns(Some(names))
-        .try_into_reader_with_file_path(Some(p.to_path_buf()))
-        .ok()?
+        .into_reader_with_file_handle(Cursor::new(buf))
         .finish()
         .ok()?;
     let mut take = |name: &str| -> Option<Vec<f64>> {
@@ -63,22 +129,56 @@ fn read_polars(p: &Path) -> Option<Data> {
         if ca.null_count() > 0 {
             return None;
         }
-        // One more than the samples: the phase made from them in place is one longer.
-        let mut v = Vec::with_capacity(ca.len() + 1);
+        let mut v = Vec::with_capacity(ca.len());
         for arr in ca.downcast_iter() {
             v.extend_from_slice(arr.values().as_slice());
         }
         v.iter().all(|x| x.is_finite()).then_some(v)
     };
-    let t = take("t")?;
-    let tau0 = median_interval(&t);
-    drop(t);
-    let axes = [take("gx")?, take("gy")?, take("gz")?];
-    Some(Data {
-        source: p.display().to_string(),
-        axes,
-        tau0,
-    })
+    Some([take("t")?, take("gx")?, take("gy")?, take("gz")?])
+}
+
+/// The sampling interval: the median interval of `t` (`events::median_interval`), refined to
+/// the span over the count when every interval is within 1 % of it. Epoch times carry about
+/// 2e-7 s of rounding each, so a single interval is a poor measure of a 5 ms period; the span
+/// of a whole regular recording is not. Gathered piece by piece: the median is that of the
+/// first piece, the regularity test runs over every interval of the file.
+#[derive(Default)]
+struct Times {
+    first: Option<f64>,
+    last: Option<f64>,
+    count: usize,
+    median: Option<f64>,
+    regular: bool,
+}
+
+impl Times {
+    fn push(&mut self, t: &[f64]) {
+        let (Some(&a), Some(&b)) = (t.first(), t.last()) else {
+            return;
+        };
+        if self.median.is_none() {
+            self.median = gyrocal::events::median_interval(t);
+            self.regular = true;
+        }
+        if let Some(m) = self.median {
+            let within = |d: f64| (d / m - 1.0).abs() < 0.01;
+            self.regular = self.regular
+                && self.last.is_none_or(|l| within(a - l))
+                && t.windows(2).all(|w| within(w[1] - w[0]));
+        }
+        self.first.get_or_insert(a);
+        self.last = Some(b);
+        self.count += t.len();
+    }
+
+    fn interval(&self) -> Option<f64> {
+        let m = self.median?;
+        Some(match (self.regular, self.first, self.last) {
+            (true, Some(a), Some(b)) if self.count > 1 => (b - a) / (self.count - 1) as f64,
+            _ => m,
+        })
+    }
 }
 
 fn read_records(path: Option<&Path>) -> Result<Data> {
@@ -104,25 +204,11 @@ fn read_records(path: Option<&Path>) -> Result<Data> {
         }
         Ok(())
     })?;
+    let mut times = Times::default();
+    times.push(&t);
     Ok(Data {
         source: s.place().to_string(),
-        tau0: median_interval(&t),
+        tau0: times.interval(),
         axes,
-    })
-}
-
-/// The sampling interval: the median interval of `t` (`events::median_interval`), refined
-/// to the span over the count when every interval is within 1 % of it. Epoch times carry about
-/// 2e-7 s of rounding each, so a single interval is a poor measure of a 5 ms period; the span
-/// of a whole regular recording is not.
-fn median_interval(t: &[f64]) -> Option<f64> {
-    let median = gyrocal::events::median_interval(t)?;
-    let regular = t
-        .windows(2)
-        .all(|w| ((w[1] - w[0]) / median - 1.0).abs() < 0.01);
-    Some(if regular {
-        (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64
-    } else {
-        median
     })
 }

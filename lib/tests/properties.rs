@@ -1,0 +1,356 @@
+//! Property tests of the two parsers every recording passes through: the WitMotion frame
+//! decoder (bytes from a serial line) and the record reader (CSV and NDJSON text).
+//!
+//! The seed is fixed, so a run is reproducible and CI sees the same cases as a developer; to
+//! explore other cases, set `PROPTEST_RNG_SEED` (or raise `PROPTEST_CASES`). Failures are not
+//! persisted to files: a failing case is printed, shrunk, with the seed that found it.
+
+use std::io::Write;
+use std::sync::{Arc, Mutex};
+
+use gyrocal::io::{Cell, Format, RecordWriter, Stream, StreamOptions};
+use gyrocal::wit::{Decoder, FRAME_LEN, Frame, encode};
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngSeed};
+
+fn config(cases: u32) -> Config {
+    let seed = std::env::var("PROPTEST_RNG_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0x0067_7972_6f63_616c);
+    let cases = std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(cases);
+    Config {
+        cases,
+        rng_seed: RngSeed::Fixed(seed),
+        failure_persistence: None,
+        ..Config::default()
+    }
+}
+
+// ---------------------------------------------------------------- the frame decoder
+
+fn frame() -> impl Strategy<Value = Frame> {
+    (0x50u8..=0x54, any::<[i16; 4]>()).prop_map(|(kind, words)| Frame { kind, words })
+}
+
+/// What can happen to a frame on the line.
+#[derive(Debug, Clone)]
+enum Fault {
+    None,
+    /// One bit of one byte flipped.
+    Flip(usize, u8),
+    /// One byte lost.
+    Drop(usize),
+    /// Garbage inserted after the frame.
+    Garbage(Vec<u8>),
+}
+
+fn fault() -> impl Strategy<Value = Fault> {
+    prop_oneof![
+        3 => Just(Fault::None),
+        1 => (0..FRAME_LEN, 0u8..8).prop_map(|(i, b)| Fault::Flip(i, b)),
+        1 => (0..FRAME_LEN).prop_map(Fault::Drop),
+        1 => prop::collection::vec(any::<u8>(), 1..24).prop_map(Fault::Garbage),
+    ]
+}
+
+/// The bytes of `frames` with `faults` applied, and which frames left the line intact.
+fn line(frames: &[Frame], faults: &[Fault]) -> (Vec<u8>, Vec<bool>) {
+    let mut bytes = Vec::new();
+    let mut intact = Vec::new();
+    for (f, fault) in frames.iter().zip(faults) {
+        let mut b = encode(f.kind, f.words).to_vec();
+        match fault {
+            Fault::None => {}
+            Fault::Flip(i, bit) => b[*i] ^= 1 << bit,
+            Fault::Drop(i) => {
+                b.remove(*i);
+            }
+            Fault::Garbage(_) => {}
+        }
+        intact.push(!matches!(fault, Fault::Flip(..) | Fault::Drop(_)));
+        bytes.extend(b);
+        if let Fault::Garbage(g) = fault {
+            bytes.extend(g);
+        }
+    }
+    (bytes, intact)
+}
+
+fn decode(bytes: &[u8], piece: usize) -> (Vec<Frame>, gyrocal::wit::Stats) {
+    let mut d = Decoder::default();
+    let mut out = Vec::new();
+    for c in bytes.chunks(piece.max(1)) {
+        d.push(c, |f| out.push(f));
+    }
+    d.finish(|f| out.push(f));
+    (out, d.stats())
+}
+
+/// Faults kept apart: every damaged frame and every burst of garbage has at least two
+/// untouched frames between it and the next, so no intact frame has damage on both sides.
+fn isolated() -> impl Strategy<Value = (Vec<Frame>, Vec<Fault>)> {
+    (2usize..40)
+        .prop_flat_map(|n| {
+            (
+                prop::collection::vec(frame(), 3 * n),
+                prop::collection::vec(fault(), n),
+            )
+        })
+        .prop_map(|(frames, picked)| {
+            let mut faults = vec![Fault::None; frames.len()];
+            for (k, f) in picked.into_iter().enumerate() {
+                faults[3 * k] = f;
+            }
+            (frames, faults)
+        })
+}
+
+proptest! {
+    #![proptest_config(config(10_000))]
+
+    /// With isolated faults, every frame that comes out was sent, in the order sent, and every
+    /// intact frame comes out, but one: an intact frame whose checksum byte is 0x55 and that
+    /// damage follows looks exactly like a frame that lost a byte and swallowed the next
+    /// header, and the decoder gives it up (the other reading is the likelier). A frame that
+    /// lost only its header may then come out whole, its header read from that checksum. (A
+    /// chance frame in garbage, about one in 3.4 million garbage bytes, would break this; the
+    /// fixed seed makes the run repeatable.)
+    #[test]
+    fn isolated_faults_leave_every_intact_frame_and_nothing_else((frames, faults) in isolated(), piece in 1usize..64) {
+        let (bytes, intact) = line(&frames, &faults);
+        let required: Vec<bool> = (0..frames.len())
+            .map(|k| {
+                let ambiguous = encode(frames[k].kind, frames[k].words)[10] == 0x55
+                    && (!matches!(faults[k], Fault::None)
+                        || faults.get(k + 1).is_some_and(|f| !matches!(f, Fault::None)));
+                intact[k] && !ambiguous
+            })
+            .collect();
+        let (got, stats) = decode(&bytes, piece);
+        prop_assert!(embeds_covering(&got, &frames, &required), "got {:?}", got);
+        prop_assert_eq!(stats.frames as usize, got.len());
+        prop_assert_eq!(stats.frames * FRAME_LEN as u64 + stats.skipped_bytes, bytes.len() as u64);
+    }
+}
+
+/// Whether `got` is a subsequence of `sent` that includes every frame marked `required`.
+fn embeds_covering(got: &[Frame], sent: &[Frame], required: &[bool]) -> bool {
+    // ok[a][b]: got[a..] embeds in sent[b..] covering the required frames of sent[b..].
+    let (n, m) = (got.len(), sent.len());
+    let mut ok = vec![vec![false; m + 1]; n + 1];
+    ok[n][m] = true;
+    for b in (0..m).rev() {
+        ok[n][b] = ok[n][b + 1] && !required[b];
+    }
+    for a in (0..n).rev() {
+        for b in (0..m).rev() {
+            ok[a][b] = (!required[b] && ok[a][b + 1]) || (got[a] == sent[b] && ok[a + 1][b + 1]);
+        }
+    }
+    ok[0][0]
+}
+
+proptest! {
+    #![proptest_config(config(3_000))]
+
+    /// Any bytes at all, in any pieces: the same frames and counts as fed at once, every byte
+    /// accounted for (taken in a frame or skipped), and never a panic.
+    #[test]
+    fn any_bytes_in_any_pieces_decode_alike(bytes in prop::collection::vec(any::<u8>(), 0..600), piece in 1usize..80) {
+        let whole = decode(&bytes, bytes.len());
+        let split = decode(&bytes, piece);
+        prop_assert_eq!(&whole, &split);
+        prop_assert_eq!(whole.1.frames * FRAME_LEN as u64 + whole.1.skipped_bytes, bytes.len() as u64);
+    }
+
+    /// Faults anywhere, even on neighbouring frames: what comes out is still frames that were
+    /// sent, in the order they were sent (a subsequence), with the pieces not mattering.
+    #[test]
+    fn crowded_faults_never_reorder_and_split_alike(
+        frames in prop::collection::vec(frame(), 1..60),
+        faults in prop::collection::vec(fault(), 60),
+        piece in 1usize..64,
+    ) {
+        let (bytes, _) = line(&frames, &faults);
+        let (got, _) = decode(&bytes, bytes.len());
+        prop_assert_eq!(&got, &decode(&bytes, piece).0);
+        // A lost byte next to garbage can pass the 8-bit checksum (1 in 256), so the values
+        // of neighbouring faults are not promised; the kinds and order of intact ones are.
+        let mut rest = frames.iter();
+        for g in got.iter().filter(|g| frames.contains(g)) {
+            prop_assert!(rest.any(|f| f == g), "{:?} out of order", g);
+        }
+    }
+}
+
+// ---------------------------------------------------------------- the record reader
+
+/// A byte sink that the test can read after the writer has gone.
+#[derive(Clone, Default)]
+struct Shared(Arc<Mutex<Vec<u8>>>);
+
+impl Write for Shared {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        self.0.lock().unwrap().extend_from_slice(b);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Shared {
+    fn text(&self) -> String {
+        String::from_utf8(self.0.lock().unwrap().clone()).unwrap()
+    }
+}
+
+fn finite() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        any::<f64>().prop_filter("finite", |x| x.is_finite()),
+        -1e3f64..1e3,
+        Just(0.0),
+        Just(-0.0),
+        Just(f64::MIN_POSITIVE / 4.0),
+        Just(f64::MAX),
+    ]
+}
+
+fn table() -> impl Strategy<Value = (Vec<String>, Vec<Vec<f64>>)> {
+    // At least one record: a header alone is refused as input (a foundation bad-input class).
+    (1usize..6, 1usize..40).prop_flat_map(|(cols, rows)| {
+        let names = (0..cols).map(|c| format!("c{c}")).collect::<Vec<_>>();
+        (
+            Just(names),
+            prop::collection::vec(prop::collection::vec(finite(), cols), rows),
+        )
+    })
+}
+
+fn write_table(format: Format, names: &[String], rows: &[Vec<f64>]) -> String {
+    let sink = Shared::default();
+    let cols: Vec<&str> = names.iter().map(String::as_str).collect();
+    let mut w = RecordWriter::new(format, &cols, Box::new(sink.clone()), false).unwrap();
+    for r in rows {
+        let cells: Vec<Cell> = r.iter().map(|v| Cell::Num(*v)).collect();
+        w.write(&cells).unwrap();
+    }
+    w.flush().unwrap();
+    drop(w);
+    sink.text()
+}
+
+/// Reads every column of `text` as numbers, passing the records through; the values read, the
+/// result, and what was written out.
+fn read_table(text: &str, names: &[String]) -> (Vec<Vec<f64>>, gyrocal::Result<()>, String) {
+    let sink = Shared::default();
+    let mut got = Vec::new();
+    let result = (|| {
+        let mut s = Stream::from_parts(
+            "<test>".into(),
+            Box::new(std::io::Cursor::new(text.as_bytes().to_vec())),
+            Box::new(sink.clone()),
+            false,
+            &StreamOptions::default(),
+        )?;
+        let cols = names
+            .iter()
+            .map(|n| s.input_col(n))
+            .collect::<gyrocal::Result<Vec<_>>>()?;
+        s.for_each(|row| {
+            let v = cols
+                .iter()
+                .map(|c| row.f64(*c))
+                .collect::<gyrocal::Result<Vec<_>>>()?;
+            got.push(v);
+            Ok(())
+        })
+        .map(|_| ())
+    })();
+    (got, result, sink.text())
+}
+
+/// Things that are not a number, each a class of the foundation issue's bad input.
+fn bad_cell() -> impl Strategy<Value = String> {
+    prop_oneof![
+        Just(String::new()),
+        Just("1.2.3".to_string()),
+        Just("nan".to_string()),
+        Just("inf".to_string()),
+        Just("-Infinity".to_string()),
+        Just("1e999".to_string()),
+        Just("0x1F".to_string()),
+        "[a-zA-Z_]{1,8}",
+        Just("\"1 2\"".to_string()),
+    ]
+}
+
+proptest! {
+    #![proptest_config(config(3_000))]
+
+    /// Numbers written by the toolkit's writer read back to the same bits, in CSV and NDJSON.
+    #[test]
+    fn written_records_read_back_exactly((names, rows) in table(), ndjson in any::<bool>()) {
+        let format = if ndjson { Format::Ndjson } else { Format::Csv };
+        let text = write_table(format, &names, &rows);
+        let (got, result, _) = read_table(&text, &names);
+        prop_assert!(result.is_ok(), "{:?}\n{}", result, text);
+        prop_assert_eq!(got.len(), rows.len());
+        for (g, r) in got.iter().zip(&rows) {
+            for (a, b) in g.iter().zip(r) {
+                // -0 and 0 compare equal; everything else must be the same bits.
+                prop_assert!(a.to_bits() == b.to_bits() || (*a == 0.0 && *b == 0.0), "{} read as {}", b, a);
+            }
+        }
+    }
+
+    /// Any text at all: the reader returns, with records or an error, and never panics.
+    #[test]
+    fn any_text_is_read_or_refused_without_a_panic(text in "\\PC{0,200}", lines in prop::collection::vec("[0-9eE+.,\" -]{0,12}", 0..8)) {
+        let joined = format!("c0,c1\n{}\n{}", lines.join("\n"), text);
+        let names = vec!["c0".to_string(), "c1".to_string()];
+        let _ = read_table(&joined, &names);
+        let _ = read_table(&text, &names);
+    }
+}
+
+proptest! {
+    #![proptest_config(config(10_000))]
+
+    /// One bad cell in a CSV table: the error names its line (the header is line 1) and its
+    /// column, and every record before it is written out, unchanged.
+    #[test]
+    fn a_bad_cell_is_named_and_the_records_before_it_are_kept(
+        (names, rows) in table(),
+        pick in any::<prop::sample::Index>(),
+        col in any::<prop::sample::Index>(),
+        bad in bad_cell(),
+    ) {
+        // An empty cell alone on its line makes a blank line, which CSV skips.
+        prop_assume!(!(names.len() == 1 && bad.is_empty()));
+        let text = write_table(Format::Csv, &names, &rows);
+        let r = pick.index(rows.len());
+        let c = col.index(names.len());
+        let mut lines: Vec<String> = text.lines().map(String::from).collect();
+        let mut cells: Vec<String> = lines[r + 1].split(',').map(String::from).collect();
+        cells[c] = bad.clone();
+        lines[r + 1] = cells.join(",");
+        let spoiled = lines.join("\n") + "\n";
+        let (got, result, out) = read_table(&spoiled, &names);
+        let err = result.expect_err("a bad cell must be refused").to_string();
+        let line_no = format!(":{}:", r + 2);
+        prop_assert!(err.contains(&line_no), "{} lacks {}", err, line_no);
+        prop_assert!(err.contains(&format!("\"{}\"", names[c])), "{} lacks the column {}", err, names[c]);
+        prop_assert_eq!(got.len(), r);
+        // What was written out is the header and the good records, as they came in.
+        let kept: Vec<&str> = out.lines().collect();
+        prop_assert_eq!(kept.len(), r + 1);
+        for (k, l) in kept.iter().zip(text.lines()) {
+            prop_assert_eq!(k, &l);
+        }
+    }
+}
