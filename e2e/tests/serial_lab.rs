@@ -40,6 +40,8 @@ impl Lab {
             args.push(flag.into());
             args.push(dir.join(file).display().to_string());
         }
+        args.push("--frame-log".into());
+        args.push(dir.join("frames.csv").display().to_string());
         args.extend(["--speed", "4", "--duration", "30"].map(String::from));
         args.extend(faults.iter().map(|s| s.to_string()));
         let sim = Command::new(workspace_bin("gyro-sim"))
@@ -108,6 +110,14 @@ impl Lab {
                 )
             })
             .collect()
+    }
+}
+
+impl Lab {
+    /// Ends the simulator (SIGTERM, so that it flushes its logs) and waits for it.
+    fn stop_sim(&mut self) {
+        signal(self.sim.id(), "TERM");
+        let _ = self.sim.wait();
     }
 }
 
@@ -224,9 +234,91 @@ fn a_short_plan_runs_with_the_right_commands_in_order() {
     assert!(stderr.contains("0 bad checksums"), "{stderr}");
 }
 
+/// The raw rate counts of a capture's records.
+fn rates(csv: &str) -> Vec<[i16; 3]> {
+    csv.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            [1, 2, 3].map(|i| f[i].parse::<f64>().unwrap() as i16)
+        })
+        .collect()
+}
+
+/// A frame as gyro-sim's `--frame-log` reports it.
+struct Sent {
+    kind: u8,
+    words: [i16; 3],
+    sum: u8,
+    status: String,
+    garbage_before: bool,
+}
+
+fn frame_log(path: &str) -> Vec<Sent> {
+    let text = std::fs::read_to_string(path).expect("the frame log");
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Sent {
+                kind: f[0].parse().unwrap(),
+                words: [1, 2, 3].map(|i| f[i].parse().unwrap()),
+                sum: f[5].parse().unwrap(),
+                status: f[6].to_string(),
+                garbage_before: f[7] == "1",
+            }
+        })
+        .collect()
+}
+
+/// The rate frames the decoder promises to deliver, by its documented rule (`gyrocal::wit::
+/// Decoder`): every intact frame except one that damage follows when it also has damage
+/// before it, or checksum 0x55, or no acceleration or rate frame before it to continue the
+/// temperature of.
+fn promised(sent: &[Sent]) -> Vec<(usize, bool)> {
+    let damaged = |k: usize| sent.get(k).is_some_and(|f| f.status != "intact");
+    let mut temp_known = false;
+    let mut out = Vec::new();
+    for k in 0..sent.len() {
+        let f = &sent[k];
+        let before = f.garbage_before || (k > 0 && damaged(k - 1));
+        let after = sent.get(k + 1).is_some_and(|f| f.garbage_before) || damaged(k + 1);
+        let ok = f.status == "intact" && (!after || (!before && temp_known && f.sum != 0x55));
+        temp_known |= ok && matches!(f.kind, 0x51 | 0x52);
+        if f.kind == 0x52 {
+            out.push((k, ok));
+        }
+    }
+    out
+}
+
+/// Whether the captured rates are the sent rate frames in order, with every promised one
+/// between the first and the last captured (frames before the capture opened the port and
+/// after it closed are free to be missing).
+fn captured_exactly(got: &[[i16; 3]], sent: &[Sent]) -> bool {
+    let rates: Vec<([i16; 3], bool)> = promised(sent)
+        .into_iter()
+        .map(|(k, ok)| (sent[k].words, ok))
+        .collect();
+    let (n, m) = (got.len(), rates.len());
+    // ok[a][b]: got[a..] embeds in rates[b..], a promised frame skipped only before the
+    // first match (a == 0) or after the last (a == n).
+    let mut ok = vec![vec![false; m + 1]; n + 1];
+    for row in ok.iter_mut().take(n + 1).skip(n) {
+        row.fill(true);
+    }
+    for a in (0..n).rev() {
+        for b in (0..m).rev() {
+            let skip = (a == 0 || !rates[b].1) && ok[a][b + 1];
+            ok[a][b] = skip || (got[a] == rates[b].0 && ok[a + 1][b + 1]);
+        }
+    }
+    ok[0][0]
+}
+
 #[test]
 fn garbage_flips_and_drops_leave_only_intact_records() {
-    let lab = Lab::start(
+    let mut lab = Lab::start(
         "lab-noise",
         &[
             "--garbage-per-s",
@@ -239,6 +331,22 @@ fn garbage_flips_and_drops_leave_only_intact_records() {
     );
     let (code, csv, stderr) = output(lab.capture(3.0));
     assert_eq!(code, Some(0), "{stderr}");
+    // Frame by frame against what the simulator sent: nothing that was not sent, nothing
+    // out of order, and every intact rate frame the decoder's rule promises.
+    let got = rates(&csv);
+    lab.stop_sim();
+    let sent = frame_log(&lab.path("frames.csv"));
+    let damaged = sent.iter().filter(|f| f.status != "intact").count();
+    assert!(
+        damaged > 20,
+        "faults were injected: {damaged} frames damaged"
+    );
+    assert!(
+        captured_exactly(&got, &sent),
+        "the capture ({} records) differs from the intact rate frames of the {} frames sent",
+        got.len(),
+        sent.len()
+    );
     let n = check_records(&csv);
     // 2,400 rate frames in 3 s; each of a record's three frames survives a byte fault with
     // (1 - 0.001)^11, and garbage lands in about 150 frames: well over 80 % remain.
@@ -254,7 +362,7 @@ fn garbage_flips_and_drops_leave_only_intact_records() {
 
 #[test]
 fn a_pulled_port_ends_the_capture_with_exit_1_after_writing_what_arrived() {
-    let lab = Lab::start("lab-pulled", &["--close-after-s", "1.5"]);
+    let mut lab = Lab::start("lab-pulled", &["--close-after-s", "1.5"]);
     let (code, csv, stderr) = output(lab.capture(10.0));
     assert_eq!(code, Some(1), "{stderr}");
     assert!(
@@ -263,6 +371,12 @@ fn a_pulled_port_ends_the_capture_with_exit_1_after_writing_what_arrived() {
         "{stderr}"
     );
     assert!(check_records(&csv) > 500);
+    lab.stop_sim();
+    let sent = frame_log(&lab.path("frames.csv"));
+    assert!(
+        captured_exactly(&rates(&csv), &sent),
+        "the records before the pull differ from the frames sent"
+    );
 }
 
 #[test]

@@ -118,6 +118,11 @@ impl Sink {
 /// quotes, go straight into the buffer: the csv writer's per-field state machine was the
 /// largest cost of the writing thread. The reading side is the csv crate's, and a test reads
 /// this output back with it.
+/// Whether CSV text must be quoted: it holds a separator, a quote or a line break.
+fn needs_quoting(f: &[u8]) -> bool {
+    memchr::memchr3(b',', b'"', b'\n', f).is_some() || memchr::memchr(b'\r', f).is_some()
+}
+
 struct CsvOut {
     out: Box<dyn Write + Send>,
     buf: Vec<u8>,
@@ -137,7 +142,7 @@ impl CsvOut {
     fn field(&mut self, f: &[u8]) {
         self.sep();
         self.last_empty = f.is_empty();
-        if f.iter().any(|&b| matches!(b, b',' | b'"' | b'\n' | b'\r')) {
+        if needs_quoting(f) {
             self.buf.push(b'"');
             for &b in f {
                 if b == b'"' {
@@ -467,14 +472,20 @@ impl RowWriter {
         let slots = &mut row.slots;
         let res = match (&mut self.sink, row.json.take()) {
             (Sink::Csv(w), None) => {
-                // The hot path: CSV in, CSV out.
-                for (i, slot) in slots.iter_mut().enumerate() {
+                // The hot path: CSV in, CSV out. One look at the whole record decides whether
+                // any input field needs quoting (most records: none), and the input fields are
+                // walked in order rather than looked up one by one.
+                let plain = !needs_quoting(rec.as_slice());
+                let mut input = rec.iter();
+                for slot in slots.iter_mut() {
+                    let field = input.next();
                     match std::mem::replace(slot, Slot::Keep) {
                         Slot::Num(v) if v.is_finite() => {
                             w.plain(self.num.format_finite(v).as_bytes())
                         }
                         Slot::Num(_) => w.plain(b""),
-                        Slot::Keep => w.field(rec.get(i).unwrap_or(b"")),
+                        Slot::Keep if plain => w.plain(field.unwrap_or(b"")),
+                        Slot::Keep => w.field(field.unwrap_or(b"")),
                         Slot::Copy(j) => w.field(rec.get(j).unwrap_or(b"")),
                     }
                 }

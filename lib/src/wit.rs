@@ -97,6 +97,12 @@ fn checksum(bytes: &[u8]) -> u8 {
     bytes.iter().fold(0u8, |s, b| s.wrapping_add(*b))
 }
 
+/// The largest change of the temperature word (hundredths of a degree) between consecutive
+/// acceleration or rate frames that [`Decoder`] accepts in a frame confirmed only by its place:
+/// 5 deg C, far more than an instrument's temperature moves in a few frames, and 1.5 % of the
+/// word's range, so that a window of garbage passes it about once in 65.
+pub const TEMP_STEP: i32 = 500;
+
 /// Counts kept by a [`Decoder`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Stats {
@@ -108,26 +114,32 @@ pub struct Stats {
 /// The streaming frame decoder.
 ///
 /// An 8-bit checksum passes one damaged or misaligned frame in 256: a frame that lost a byte
-/// reads the next frame's header as its checksum, and garbage holds chance headers. So a frame
-/// that passes its checksum is taken when one of two things confirms it:
-/// - the next frame's header follows it (or the input ends there): a false frame in garbage
-///   must then also be followed by 0x55;
-/// - damage follows it, but it starts exactly where the last frame taken ended (the stream was
-///   in step, or the input begins there) and no other frame that passes its checksum overlaps
-///   it. A frame that lost a byte
-///   is overlapped by the next frame, whose header it swallowed; a false frame in garbage is not
-///   in step unless the garbage itself begins with a frame's worth of chance.
+/// reads the next frame's header as its checksum, garbage inside a frame makes a new 11-byte
+/// window, and garbage holds chance headers. So a frame that passes its checksum is taken only
+/// when something else confirms it:
+/// - the next frame's header follows it (or the input ends there): a false frame must then
+///   also be followed by 0x55;
+/// - or damage follows it, but it is an acceleration or rate frame that starts exactly where
+///   the last frame taken ended (the stream was in step), its temperature word is within
+///   [`TEMP_STEP`] of the last one taken, and no other frame that passes its checksum overlaps
+///   it. A frame that lost a byte is overlapped by the next frame, whose header it swallowed;
+///   a window made of part of a frame and garbage carries a temperature that jumps (the sim
+///   test in `e2e/tests/serial_lab.rs` met one at -55.86 deg C among readings of 25).
 ///
-/// So an intact frame is lost only when damage lies on both sides of it, or a chance frame
-/// inside it passes its checksum. A live stream's latest frame waits for the first byte of the
+/// So an intact acceleration or rate frame is lost only when damage lies on both sides of it,
+/// when its checksum byte is 0x55 and damage follows (it then reads exactly like a frame that
+/// lost a byte), or when a chance frame inside it passes its checksum; other kinds are lost
+/// when damage follows them. A live stream's latest frame waits for the first byte of the
 /// next one (a few milliseconds at 200 Hz).
 #[derive(Debug, Clone, Default)]
 pub struct Decoder {
     buf: Vec<u8>,
     /// Bytes of the input moved past (taken as frames or skipped).
     consumed: u64,
-    /// Where, in the whole input, the last frame taken ended (`None`: the input's start).
+    /// Where, in the whole input, the last frame taken ended.
     last_end: Option<u64>,
+    /// The temperature word of the last acceleration or rate frame taken.
+    last_temp: Option<i16>,
     pending: Option<Pending>,
     frames: u64,
     bad_checksums: u64,
@@ -194,7 +206,10 @@ impl Decoder {
                     self.take(frame, self.consumed + (i + FRAME_LEN) as u64, &mut out);
                     i += FRAME_LEN;
                 }
-                Some(_) if self.last_end.unwrap_or(0) == self.consumed + i as u64 => {
+                Some(_)
+                    if self.last_end == Some(self.consumed + i as u64)
+                        && self.plausible(&frame) =>
+                {
                     self.pending = Some(Pending {
                         frame,
                         end: i + FRAME_LEN,
@@ -222,9 +237,21 @@ impl Decoder {
         self.buf.drain(..keep_from);
     }
 
+    /// Whether a frame that only its place confirms carries a temperature that continues the
+    /// last one.
+    fn plausible(&self, f: &Frame) -> bool {
+        matches!(f.kind, ACCEL | RATE)
+            && self
+                .last_temp
+                .is_some_and(|t| (i32::from(f.words[3]) - i32::from(t)).abs() <= TEMP_STEP)
+    }
+
     fn take(&mut self, frame: Frame, end: u64, out: &mut impl FnMut(Frame)) {
         self.frames += 1;
         self.last_end = Some(end);
+        if matches!(frame.kind, ACCEL | RATE) {
+            self.last_temp = Some(frame.words[3]);
+        }
         out(frame);
     }
 
@@ -442,7 +469,8 @@ mod tests {
     #[test]
     fn a_frame_in_step_followed_by_damage_is_kept() {
         // Garbage straight after a frame, a frame whose checksum byte was flipped, a frame
-        // that lost a byte: the intact frame before each is still taken.
+        // that lost a byte: the intact frame before each is still taken (the first of all is
+        // confirmed by the header after it; the others by their place and temperature word).
         let a = encode(RATE, [1, 1, 1, 1]);
         let b = encode(RATE, [2, 2, 2, 2]);
         let c = encode(RATE, [3, 3, 3, 3]);
@@ -451,6 +479,7 @@ mod tests {
         let mut lost = encode(RATE, [9, 9, 9, 9]).to_vec();
         lost.remove(3);
         let stream = [
+            &a[..],
             &a[..],
             &[0x00, 0x13, 0x55, 0x7f][..],
             &b[..],
@@ -464,11 +493,31 @@ mod tests {
             let chunks: Vec<&[u8]> = stream.chunks(split).collect();
             let (frames, stats) = decode_all(&chunks);
             let words: Vec<i16> = frames.iter().map(|f| f.words[0]).collect();
-            assert_eq!(words, [1, 2, 3, 1], "split {split}");
+            assert_eq!(words, [1, 1, 2, 3, 1], "split {split}");
             // Skipped: the 4 garbage bytes, the flipped frame, the 10 bytes left of the other.
             assert_eq!(stats.skipped_bytes, 4 + 11 + 10, "split {split}");
-            assert_eq!(stats.frames, 4);
+            assert_eq!(stats.frames, 5);
         }
+    }
+
+    #[test]
+    fn a_window_of_frame_and_garbage_is_refused_by_its_temperature() {
+        // Garbage inside a frame makes an 11-byte window that passes its checksum once in
+        // 256; in step and followed by the rest of the frame, only its temperature word
+        // (-55.86 deg C after 25.00) gives it away.
+        let good = encode(RATE, [1, 2, 3, 2500]);
+        let window = encode(RATE, [17633, 18151, 14008, -5586]);
+        let stream = [
+            &good[..],
+            &good[..],
+            &window[..],
+            &[0x11, 0x22][..],
+            &good[..],
+        ]
+        .concat();
+        let (frames, _) = decode_all(&[&stream]);
+        assert_eq!(frames.len(), 3, "{frames:?}");
+        assert!(frames.iter().all(|f| f.words == [1, 2, 3, 2500]));
     }
 
     #[test]

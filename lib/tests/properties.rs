@@ -9,7 +9,7 @@ use std::io::Write;
 use std::sync::{Arc, Mutex};
 
 use gyrocal::io::{Cell, Format, RecordWriter, Stream, StreamOptions};
-use gyrocal::wit::{Decoder, FRAME_LEN, Frame, encode};
+use gyrocal::wit::{ACCEL, Decoder, FRAME_LEN, Frame, RATE, encode};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
 
@@ -32,8 +32,15 @@ fn config(cases: u32) -> Config {
 
 // ---------------------------------------------------------------- the frame decoder
 
+/// A frame of any kind; acceleration and rate frames carry a temperature word near 25 deg C,
+/// as an instrument's do (the decoder uses its continuity).
 fn frame() -> impl Strategy<Value = Frame> {
-    (0x50u8..=0x54, any::<[i16; 4]>()).prop_map(|(kind, words)| Frame { kind, words })
+    (0x50u8..=0x54, any::<[i16; 4]>(), 2480i16..2520).prop_map(|(kind, mut words, temp)| {
+        if matches!(kind, ACCEL | RATE) {
+            words[3] = temp;
+        }
+        Frame { kind, words }
+    })
 }
 
 /// What can happen to a frame on the line.
@@ -113,23 +120,28 @@ proptest! {
     #![proptest_config(config(10_000))]
 
     /// With isolated faults, every frame that comes out was sent, in the order sent, and every
-    /// intact frame comes out, but one: an intact frame whose checksum byte is 0x55 and that
-    /// damage follows looks exactly like a frame that lost a byte and swallowed the next
-    /// header, and the decoder gives it up (the other reading is the likelier). A frame that
-    /// lost only its header may then come out whole, its header read from that checksum. (A
-    /// chance frame in garbage, about one in 3.4 million garbage bytes, would break this; the
-    /// fixed seed makes the run repeatable.)
+    /// intact frame the decoder's rule promises comes out: all of them but a frame that damage
+    /// follows and that is not an acceleration or rate frame after an earlier one taken, or whose
+    /// checksum byte is 0x55 (it then reads exactly like a frame that lost a byte and swallowed
+    /// the next header). A frame that lost only its header may come out whole, its header read
+    /// from the checksum before it. (A chance frame in garbage would break this; the fixed seed
+    /// makes the run repeatable.)
     #[test]
     fn isolated_faults_leave_every_intact_frame_and_nothing_else((frames, faults) in isolated(), piece in 1usize..64) {
         let (bytes, intact) = line(&frames, &faults);
-        let required: Vec<bool> = (0..frames.len())
-            .map(|k| {
-                let ambiguous = encode(frames[k].kind, frames[k].words)[10] == 0x55
-                    && (!matches!(faults[k], Fault::None)
-                        || faults.get(k + 1).is_some_and(|f| !matches!(f, Fault::None)));
-                intact[k] && !ambiguous
-            })
-            .collect();
+        let mut required = Vec::with_capacity(frames.len());
+        let mut temp_known = false;
+        for k in 0..frames.len() {
+            let f = frames[k];
+            let damage_after = !matches!(faults[k], Fault::None)
+                || faults.get(k + 1).is_some_and(|f| !matches!(f, Fault::None));
+            let by_place = matches!(f.kind, ACCEL | RATE)
+                && temp_known
+                && encode(f.kind, f.words)[10] != 0x55;
+            let r = intact[k] && (!damage_after || by_place);
+            temp_known |= r && matches!(f.kind, ACCEL | RATE);
+            required.push(r);
+        }
         let (got, stats) = decode(&bytes, piece);
         prop_assert!(embeds_covering(&got, &frames, &required), "got {:?}", got);
         prop_assert_eq!(stats.frames as usize, got.len());

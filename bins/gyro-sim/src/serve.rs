@@ -67,6 +67,12 @@ pub struct ServeArgs {
     /// rate in deg/s, attitude quaternion).
     #[arg(long, value_name = "FILE")]
     pub truth: Option<PathBuf>,
+    /// Write every frame the instrument sent and what the faults did to it (CSV: `kind`, the
+    /// four words `w0..w3`, the checksum `sum`, `status` `intact`, `damaged` or `lost` (not
+    /// written: the port was closed or full), and `garbage_before`, 1 when garbage went onto
+    /// the line just before it). For tests that check a capture frame by frame.
+    #[arg(long, value_name = "FILE")]
+    pub frame_log: Option<PathBuf>,
     #[command(flatten)]
     pub faults: Faults,
 }
@@ -168,6 +174,18 @@ pub fn serve(args: ServeArgs) -> Result<()> {
     let mut imu_open = Some(imu_port);
     let mut out = Vec::with_capacity(4096);
     let mut ticks: u64 = 0;
+    let mut frame_log = match &args.frame_log {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p)
+                .map_err(|e| Error::io(p.display().to_string(), e).into_usage())?,
+        )),
+        None => None,
+    };
+    if let Some(w) = frame_log.as_mut() {
+        writeln!(w, "kind,w0,w1,w2,w3,sum,status,garbage_before")
+            .map_err(|e| Error::io("--frame-log", e))?;
+    }
+    let mut garbage_carry = false;
     let mut truth = match &args.truth {
         Some(p) => {
             let f = std::fs::File::create(p)
@@ -237,12 +255,20 @@ pub fn serve(args: ServeArgs) -> Result<()> {
                 out.extend_from_slice(&wit::encode(wit::RATE, [g[0], g[1], g[2], temp]));
             }
         }
-        let bytes = damage(&out, &args.faults, LOOP_S, &mut rng);
-        if let Some(port) = imu_open.as_mut()
-            && !bytes.is_empty()
-        {
-            // Nobody reading: the bytes are lost, as on a real UART.
-            let _ = port.write_all(&bytes);
+        let mut d = damage(&out, &args.faults, LOOP_S, &mut rng);
+        // Nobody reading, a full or a closed port: the bytes are lost, as on a real UART.
+        let written = match imu_open.as_mut() {
+            Some(port) if !d.bytes.is_empty() => write_some(port, &d.bytes),
+            _ => 0,
+        };
+        if let Some(w) = frame_log.as_mut() {
+            if out.is_empty() {
+                garbage_carry |= d.garbage_at_end;
+            } else {
+                d.garbage_before[0] |= garbage_carry;
+                garbage_carry = d.garbage_at_end;
+            }
+            log_frames(w, &out, &mut d, written).map_err(|e| Error::io("--frame-log", e))?;
         }
         std::thread::sleep(Duration::from_secs_f64(LOOP_S));
     }
@@ -251,32 +277,120 @@ pub fn serve(args: ServeArgs) -> Result<()> {
     if let Some(w) = truth.as_mut() {
         w.flush()?;
     }
+    if let Some(w) = frame_log.as_mut() {
+        w.flush().map_err(|e| Error::io("--frame-log", e))?;
+    }
     for l in [&args.table_link, &args.imu_link].into_iter().flatten() {
         let _ = std::fs::remove_file(l);
     }
     Ok(())
 }
 
-/// Applies the byte faults to a batch.
-fn damage(bytes: &[u8], f: &Faults, host_s: f64, rng: &mut impl Rng) -> Vec<u8> {
-    let mut out = Vec::with_capacity(bytes.len() + 16);
-    for &b in bytes {
+/// A batch of frames after the byte faults, and what became of each frame.
+struct Damaged {
+    bytes: Vec<u8>,
+    /// For each byte of `bytes`, the frame it belongs to (`None`: garbage).
+    owner: Vec<Option<usize>>,
+    /// Per frame: no byte of it dropped, flipped or split by garbage.
+    intact: Vec<bool>,
+    /// Per frame: garbage went onto the line just before it.
+    garbage_before: Vec<bool>,
+    /// Garbage after the batch's last frame (so before the next batch's first).
+    garbage_at_end: bool,
+}
+
+/// Applies the byte faults to a batch of whole frames.
+fn damage(frames: &[u8], f: &Faults, host_s: f64, rng: &mut impl Rng) -> Damaged {
+    let n = frames.len() / wit::FRAME_LEN;
+    let mut d = Damaged {
+        bytes: Vec::with_capacity(frames.len() + 16),
+        owner: Vec::with_capacity(frames.len() + 16),
+        intact: vec![true; n.max(1)],
+        garbage_before: vec![false; n.max(1)],
+        garbage_at_end: false,
+    };
+    for (i, &b) in frames.iter().enumerate() {
+        let k = i / wit::FRAME_LEN;
         if f.drop_prob > 0.0 && rng.random_bool(f.drop_prob.min(1.0)) {
+            d.intact[k] = false;
             continue;
         }
         let mut b = b;
         if f.flip_prob > 0.0 && rng.random_bool(f.flip_prob.min(1.0)) {
             b ^= 1 << rng.random_range(0..8);
+            d.intact[k] = false;
         }
-        out.push(b);
+        d.bytes.push(b);
+        d.owner.push(Some(k));
     }
     if f.garbage_per_s > 0.0 && rng.random_bool((f.garbage_per_s * host_s).min(1.0)) {
-        let at = rng.random_range(0..=out.len());
-        let n = rng.random_range(1..16);
-        let junk: Vec<u8> = (0..n).map(|_| rng.random()).collect();
-        out.splice(at..at, junk);
+        let at = rng.random_range(0..=d.bytes.len());
+        let len = rng.random_range(1..16);
+        let junk: Vec<u8> = (0..len).map(|_| rng.random()).collect();
+        match d.owner.get(at).copied().flatten() {
+            None => d.garbage_at_end = true,
+            // At the first byte of a frame: between frames.
+            Some(k) if at == 0 || d.owner[at - 1] != Some(k) => d.garbage_before[k] = true,
+            Some(k) => d.intact[k] = false,
+        }
+        d.bytes.splice(at..at, junk);
+        d.owner.splice(at..at, std::iter::repeat_n(None, len));
     }
-    out
+    d
+}
+
+/// Writes as much of `bytes` as the port takes; the count written.
+fn write_some(port: &mut TTYPort, bytes: &[u8]) -> usize {
+    let mut done = 0;
+    while done < bytes.len() {
+        match port.write(&bytes[done..]) {
+            Ok(0) | Err(_) => break,
+            Ok(k) => done += k,
+        }
+    }
+    done
+}
+
+/// One line per frame of the batch; a frame cut by a short write is damaged, one after it lost.
+fn log_frames(
+    w: &mut impl Write,
+    frames: &[u8],
+    d: &mut Damaged,
+    written: usize,
+) -> std::io::Result<()> {
+    // Per frame: its bytes that survived the faults, and those of them the port took.
+    let mut kept = vec![0usize; d.intact.len()];
+    let mut delivered = vec![0usize; d.intact.len()];
+    for (i, o) in d.owner.iter().enumerate() {
+        if let Some(k) = *o {
+            kept[k] += 1;
+            if i < written {
+                delivered[k] += 1;
+            }
+        }
+    }
+    for (k, f) in frames.chunks_exact(wit::FRAME_LEN).enumerate() {
+        let status = if delivered[k] == 0 && kept[k] > 0 {
+            "lost"
+        } else if d.intact[k] && delivered[k] == kept[k] {
+            "intact"
+        } else {
+            "damaged"
+        };
+        let word = |i: usize| i16::from_le_bytes([f[2 + 2 * i], f[3 + 2 * i]]);
+        writeln!(
+            w,
+            "{},{},{},{},{},{},{status},{}",
+            f[1],
+            word(0),
+            word(1),
+            word(2),
+            word(3),
+            f[10],
+            u8::from(d.garbage_before[k])
+        )?;
+    }
+    Ok(())
 }
 
 /// The reference protocol (contract section 4).
