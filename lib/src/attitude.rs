@@ -48,15 +48,26 @@ pub enum Method {
 
 /// The quaternion of a rotation vector `phi` (rad): axis `phi/|phi|`, angle `|phi|`.
 pub fn rotation_vector_quat(phi: Vector3<f64>) -> Quaternion<f64> {
-    let theta2 = phi.norm_squared();
-    let theta = theta2.sqrt();
-    // sin(theta/2)/theta: below 1e-4 rad its Taylor series to theta^4 is exact to rounding.
-    let (c, s) = if theta < 1e-4 {
+    let t = phi.norm_squared();
+    // cos(theta/2) and sin(theta/2)/theta. Below theta = 0.25 rad (14 deg in one sample, far
+    // beyond any gyro's range at its sampling rate) their Taylor series to theta^10 are exact
+    // to rounding: the first term left out is below theta^12 / 1.9e12 = 3e-20. They are also
+    // free of the 0/0 at theta = 0 and cheaper than a sine and a cosine.
+    let (c, s) = if t < 0.0625 {
         (
-            1.0 - theta2 / 8.0 + theta2 * theta2 / 384.0,
-            0.5 - theta2 / 48.0 + theta2 * theta2 / 3840.0,
+            1.0 + t
+                * (-1.0 / 8.0
+                    + t * (1.0 / 384.0
+                        + t * (-1.0 / 46_080.0
+                            + t * (1.0 / 10_321_920.0 + t * (-1.0 / 3_715_891_200.0))))),
+            0.5 + t
+                * (-1.0 / 48.0
+                    + t * (1.0 / 3_840.0
+                        + t * (-1.0 / 645_120.0
+                            + t * (1.0 / 185_794_560.0 + t * (-1.0 / 81_749_606_400.0))))),
         )
     } else {
+        let theta = t.sqrt();
         ((theta / 2.0).cos(), (theta / 2.0).sin() / theta)
     };
     Quaternion::new(c, s * phi.x, s * phi.y, s * phi.z)
@@ -351,6 +362,27 @@ pub fn inclination_heading_error(q_est: Quaternion<f64>, q_ref: Quaternion<f64>)
 mod tests {
     use super::*;
     use approx::assert_abs_diff_eq;
+
+    #[test]
+    fn the_small_angle_series_agrees_with_sine_and_cosine() {
+        // Over the series' whole range, to within 2 ulp of the closed forms computed with the
+        // library's sine and cosine (each of which is itself within 1 ulp).
+        for k in 1..=2500 {
+            let theta = 0.25 * f64::from(k) / 2500.0 - 1e-12;
+            let q = rotation_vector_quat(Vector3::new(theta, 0.0, 0.0));
+            let (c, s) = ((theta / 2.0).cos(), (theta / 2.0).sin());
+            assert!(
+                (q.w - c).abs() <= 2.0 * f64::EPSILON,
+                "cos at {theta}: {} {c}",
+                q.w
+            );
+            assert!(
+                (q.i - s).abs() <= 2.0 * f64::EPSILON * s.max(1e-300) + 1e-300,
+                "sin at {theta}: {} {s}",
+                q.i
+            );
+        }
+    }
 
     fn angle_between(a: Quaternion<f64>, b: Quaternion<f64>) -> f64 {
         let d = a.normalize() * b.normalize().conjugate();

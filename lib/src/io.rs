@@ -163,6 +163,39 @@ impl CsvOut {
         self.buf.extend_from_slice(f);
     }
 
+    /// A whole record of more than one field none of which needs quoting: the common case,
+    /// written in one pass with one reservation.
+    fn plain_record(
+        &mut self,
+        rec: &csv::ByteRecord,
+        slots: &mut [Slot],
+        num: &mut zmij::Buffer,
+    ) -> io::Result<()> {
+        // Input bytes, a separator and up to 24 bytes of number per field.
+        self.buf.reserve(rec.as_slice().len() + 25 * slots.len() + 1);
+        let mut input = rec.iter();
+        for (i, slot) in slots.iter_mut().enumerate() {
+            if i > 0 {
+                self.buf.push(b',');
+            }
+            let field = input.next();
+            let bytes = match std::mem::replace(slot, Slot::Keep) {
+                Slot::Num(v) if v.is_finite() => num.format_finite(v).as_bytes(),
+                Slot::Num(_) => b"",
+                Slot::Keep => field.unwrap_or(b""),
+                Slot::Copy(j) => rec.get(j).unwrap_or(b""),
+            };
+            self.buf.extend_from_slice(bytes);
+        }
+        self.fields = 0;
+        self.buf.push(b'\n');
+        if self.buf.len() >= BLOCK {
+            self.out.write_all(&self.buf)?;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+
     fn end_record(&mut self) -> io::Result<()> {
         if self.fields == 1 && self.last_empty {
             self.buf.extend_from_slice(b"\"\"");
@@ -475,21 +508,23 @@ impl RowWriter {
                 // The hot path: CSV in, CSV out. One look at the whole record decides whether
                 // any input field needs quoting (most records: none), and the input fields are
                 // walked in order rather than looked up one by one.
-                let plain = !needs_quoting(rec.as_slice());
-                let mut input = rec.iter();
-                for slot in slots.iter_mut() {
-                    let field = input.next();
-                    match std::mem::replace(slot, Slot::Keep) {
-                        Slot::Num(v) if v.is_finite() => {
-                            w.plain(self.num.format_finite(v).as_bytes())
+                if slots.len() > 1 && !needs_quoting(rec.as_slice()) {
+                    w.plain_record(rec, slots, &mut self.num)
+                } else {
+                    let mut input = rec.iter();
+                    for slot in slots.iter_mut() {
+                        let field = input.next();
+                        match std::mem::replace(slot, Slot::Keep) {
+                            Slot::Num(v) if v.is_finite() => {
+                                w.plain(self.num.format_finite(v).as_bytes())
+                            }
+                            Slot::Num(_) => w.plain(b""),
+                            Slot::Keep => w.field(field.unwrap_or(b"")),
+                            Slot::Copy(j) => w.field(rec.get(j).unwrap_or(b"")),
                         }
-                        Slot::Num(_) => w.plain(b""),
-                        Slot::Keep if plain => w.plain(field.unwrap_or(b"")),
-                        Slot::Keep => w.field(field.unwrap_or(b"")),
-                        Slot::Copy(j) => w.field(rec.get(j).unwrap_or(b"")),
                     }
+                    w.end_record()
                 }
-                w.end_record()
             }
             (Sink::Ndjson(w), Some(mut m)) => {
                 // Value for value: the parsed object, with the program's columns replaced or
