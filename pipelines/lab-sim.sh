@@ -6,8 +6,9 @@
 # (testdata/sim/table1-plan-fast.toml) into RUN_DIR: raw.csv, events.ndjson, the simulator's
 # truth.csv and commands.ndjson, then the calibration. Clocks: capture and events are both on
 # this host's clock; the table and the instrument run ten times faster on the simulator's, so
-# a plan's one-second dwell is ten seconds on the table (truth.csv has both times). Under a
-# minute on this machine.
+# a plan's one-second dwell is ten seconds on the table (truth.csv has both times). Then 3 s
+# (LIVE_S) of the live corrected stream, live.csv; its attitude integrates host-clock time, so
+# at ten times real time it turns a tenth as far as the table. Under a minute on this machine.
 #
 # Needs: bash and the built programs in BIN_DIR.
 set -euo pipefail
@@ -26,7 +27,7 @@ for _ in $(seq 100); do
     sleep 0.05
 done
 start=$(date +%s)
-FITK_ARGS="--nominal-scale 18.2,50.5,18.2 --nominal-offset=-12,90,-55.8" \
+FITK_ARGS="--nominal-scale 18.2,50.5,18.2 --nominal-offset=-12,90,-55.8" LIVE_S=${LIVE_S:-3} \
     bash "$root/pipelines/lab.sh" "$bin" "$run/table.port" "$run/imu.port" "$root/testdata/sim/table1-plan-fast.toml" "$run"
 kill -TERM $sim 2>/dev/null || true
 wait $sim || true

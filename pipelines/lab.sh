@@ -8,7 +8,11 @@
 # (or fails: the table is then commanded to STOP by turntable-step itself) the capture is
 # ended with SIGTERM, which flushes it. Then gyro-fitk fits RUN_DIR/cal.json and writes the
 # report and the errors figure. FITK_ARGS, if set, is passed on to gyro-fitk (a datasheet scale
-# and offset for the report's "before" columns, say).
+# and offset for the report's "before" columns, say). Last, the paper's on-line part: with the
+# table at rest, LIVE_S seconds (default 10; 0 leaves it out) of the live stream
+# gyro-capture | gyro-apply | gyro-attitude, corrected with the new calibration and started
+# from the attitude of its first 2 s, go to RUN_DIR/live.csv, and four records a second (time,
+# corrected rates, pitch, roll, heading) to the terminal.
 #
 # Needs: bash and the built programs in BIN_DIR; read and write access to both ports.
 set -euo pipefail
@@ -41,3 +45,11 @@ fi
 gyro-fitk --events "$run/events.ndjson" --trim-s 0.1 --report "$run/report.md" --plot "$run/table1.svg" \
     ${FITK_ARGS:-} "$run/raw.csv" > "$run/cal.json"
 echo "lab.sh: calibration in $run/cal.json, report in $run/report.md" >&2
+live_s=${LIVE_S:-10}
+if [ "$live_s" != 0 ]; then
+    echo "lab.sh: ${live_s} s of live corrected rates and attitude (t gx gy gz pitch roll heading):" >&2
+    gyro-capture --port "$imu" --duration "$live_s" 2>> "$run/capture.log" \
+        | gyro-apply --cal "$run/cal.json" \
+        | gyro-attitude --init-s 2 --method exact \
+        | tee "$run/live.csv" | awk -F, 'NR % 50 == 2 { print $1, $2, $3, $4, $(NF-2), $(NF-1), $NF }' >&2
+fi

@@ -25,6 +25,11 @@ static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 impl Lab {
     /// Starts gyro-sim serve (4x real time) with the given fault flags.
     fn start(name: &str, faults: &[&str]) -> Lab {
+        Lab::start_at(name, faults, 4.0)
+    }
+
+    /// Starts gyro-sim serve at `speed` times real time.
+    fn start_at(name: &str, faults: &[&str], speed: f64) -> Lab {
         let turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
         let dir = scratch(name);
         let mut args: Vec<String> = vec![
@@ -42,7 +47,7 @@ impl Lab {
         }
         args.push("--frame-log".into());
         args.push(dir.join("frames.csv").display().to_string());
-        args.extend(["--speed", "4", "--duration", "30"].map(String::from));
+        args.extend(["--speed".into(), speed.to_string(), "--duration".into(), "30".into()]);
         args.extend(faults.iter().map(|s| s.to_string()));
         let sim = Command::new(workspace_bin("gyro-sim"))
             .args(&args)
@@ -252,6 +257,8 @@ struct Sent {
     sum: u8,
     status: String,
     garbage_before: bool,
+    /// Host time when the port took it.
+    t_sent: f64,
 }
 
 fn frame_log(path: &str) -> Vec<Sent> {
@@ -266,6 +273,7 @@ fn frame_log(path: &str) -> Vec<Sent> {
                 sum: f[5].parse().unwrap(),
                 status: f[6].to_string(),
                 garbage_before: f[7] == "1",
+                t_sent: f[8].parse().unwrap(),
             }
         })
         .collect()
@@ -469,4 +477,75 @@ fn a_record_reaches_stdout_within_100_ms_of_its_frame() {
     lags.sort_by(f64::total_cmp);
     let p99 = lags[lags.len() * 99 / 100];
     assert!(p99 < 0.1, "p99 latency {p99:.4} s");
+}
+
+#[test]
+fn the_live_chain_delivers_attitude_within_50_ms_of_the_frame() {
+    // gyro-capture | gyro-apply | gyro-attitude on the simulated instrument in real time
+    // (200 Hz). Each attitude record is stamped as it reaches the end of the pipe and matched
+    // to the rate frame it came from (through the raw acceleration and field words that the
+    // chain passes on, which name the frame's sample); the simulator's frame log says when
+    // the port took that frame. The 99th percentile must be under 50 ms (issue #7). The
+    // decoder alone holds a frame until the next one's header, 5 ms at 200 Hz.
+    use std::io::BufRead;
+    let mut lab = Lab::start_at("lab-live", &[], 1.0);
+    let cal = testdata("cal/paper-eq2.json");
+    let mut cap = lab.capture(3.0);
+    let mut apply = Command::new(workspace_bin("gyro-apply"))
+        .args(["--cal", cal.to_str().unwrap()])
+        .stdin(Stdio::from(cap.stdout.take().unwrap()))
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("start gyro-apply");
+    let mut att = Command::new(workspace_bin("gyro-attitude"))
+        .args(["--init", "0,0,0", "--max-gap-s", "1"])
+        .stdin(Stdio::from(apply.stdout.take().unwrap()))
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("start gyro-attitude");
+    let mut arrivals: Vec<(f64, [i16; 6])> = Vec::new();
+    for line in std::io::BufReader::new(att.stdout.take().unwrap()).lines().skip(1) {
+        let line = line.unwrap();
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_secs_f64();
+        let f: Vec<&str> = line.split(',').collect();
+        // ax ay az mx my mz, passed through from the capture.
+        let words = [4, 5, 6, 7, 8, 9].map(|i| f[i].parse::<f64>().unwrap() as i16);
+        arrivals.push((now, words));
+    }
+    for c in [&mut cap, &mut apply, &mut att] {
+        assert!(c.wait().unwrap().success());
+    }
+    lab.stop_sim();
+    let sent = frame_log(&lab.path("frames.csv"));
+    let mut k = 2;
+    let mut lags = Vec::new();
+    for (now, words) in &arrivals {
+        let matches = |k: usize| {
+            sent[k].kind == 0x52
+                && sent[k - 2].kind == 0x51
+                && sent[k - 1].kind == 0x54
+                && sent[k - 2].words == [words[0], words[1], words[2]]
+                && sent[k - 1].words == [words[3], words[4], words[5]]
+        };
+        if let Some(j) = (k..sent.len()).find(|&j| matches(j)) {
+            lags.push(now - sent[j].t_sent);
+            k = j + 1;
+        }
+    }
+    assert!(arrivals.len() > 500, "{} records in 3 s at 200 Hz", arrivals.len());
+    assert!(lags.len() * 100 >= arrivals.len() * 99, "{} of {} records matched", lags.len(), arrivals.len());
+    lags.sort_by(f64::total_cmp);
+    let pct = |p: usize| lags[(lags.len() - 1) * p / 100] * 1000.0;
+    eprintln!(
+        "live chain latency over {} records: median {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+        lags.len(),
+        pct(50),
+        pct(99),
+        pct(100)
+    );
+    assert!(lags[0] > 0.0, "a record before its frame: the clocks differ");
+    assert!(pct(99) < 50.0, "p99 latency {:.1} ms", pct(99));
 }

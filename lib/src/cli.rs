@@ -70,8 +70,14 @@ pub struct IoArgs {
     pub skip_bad: bool,
 }
 
-/// Reports skipped rows, if any, the way every program does it.
+/// Reports skipped rows and a stop by a signal, if any, the way every program does it.
 pub fn report_skipped(summary: &crate::io::Summary) {
+    if summary.interrupted {
+        note(format!(
+            "stopped by a signal after {} record(s), all of them written",
+            summary.records
+        ));
+    }
     if summary.skipped > 0 {
         let first = summary.first_skipped.as_deref().unwrap_or("");
         note(format!(

@@ -73,6 +73,30 @@ pub struct Summary {
     pub skipped: u64,
     /// The message of the first dropped record.
     pub first_skipped: Option<String>,
+    /// A signal (SIGINT, SIGTERM) ended the stream before its input did.
+    pub interrupted: bool,
+}
+
+/// Set by SIGINT or SIGTERM once a stream runs (see [`stop_on_signals`]).
+static STOP: std::sync::LazyLock<Arc<AtomicBool>> =
+    std::sync::LazyLock::new(|| Arc::new(AtomicBool::new(false)));
+
+/// From the first [`Stream::for_each`] on, SIGINT and SIGTERM end the stream at the next
+/// record boundary, as the end of the input would: everything read so far is processed and
+/// written, and the program exits 0. A second signal ends the process at once (exit 130), for a
+/// stage left waiting on an input that sends nothing more. Whole-recording analyses
+/// ([`Stream::read_each`]), which write only at the end, keep the default: a signal ends them
+/// with nothing written.
+fn stop_on_signals() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            // If this fails the default action stays (the process ends at the signal): worse,
+            // but no reason to refuse to run.
+            let _ = signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&STOP))
+                .and_then(|_| signal_hook::flag::register(sig, Arc::clone(&STOP)));
+        }
+    });
 }
 
 /// A column handle, from [`Stream::input_col`] or [`Stream::output_col`].
@@ -1002,6 +1026,7 @@ impl Stream {
         self.slots = vec![Slot::Keep; n_cols];
 
         let mut summary = std::mem::take(&mut self.pre_summary);
+        stop_on_signals();
         let r = self.run(&mut f, &mut summary, &failed);
         // Hand over the last records, close the channel, and wait until all is written.
         if let Some(mut b) = self.batcher.borrow_mut().take() {
@@ -1013,6 +1038,9 @@ impl Stream {
         // An output failure explains any reading that stopped early: report it first.
         written?;
         r?;
+        if summary.interrupted {
+            return Ok(summary);
+        }
         if summary.records == 0 && summary.skipped == 0 {
             return Err(Error::data(self.place.clone(), "no records in the input"));
         }
@@ -1038,6 +1066,10 @@ impl Stream {
         loop {
             if failed.load(Ordering::Relaxed) {
                 // The writer stopped; its error is the one to report.
+                return Ok(());
+            }
+            if STOP.load(Ordering::Relaxed) {
+                summary.interrupted = true;
                 return Ok(());
             }
             let (json, line) = match self.next_record() {

@@ -132,10 +132,14 @@ fn main() -> ExitCode {
         // sampling interval). Both are bounded, so memory stays constant.
         let mut times = Vec::new();
         let q0 = if let Some(Triple([p, r, h])) = args.init {
-            s.look_ahead(|row| {
-                times.push(row.f64(t)?);
-                Ok(times.len() < PERIOD_RECORDS)
-            })?;
+            // The sampling interval is needed only for the default --max-gap-s; given one,
+            // nothing is held back and a live stream's first record goes out at once.
+            if args.max_gap_s.is_none() {
+                s.look_ahead(|row| {
+                    times.push(row.f64(t)?);
+                    Ok(times.len() < PERIOD_RECORDS)
+                })?;
+            }
             from_euler(p.to_radians(), r.to_radians(), h.to_radians())
         } else {
             let a = [s.input_col("ax")?, s.input_col("ay")?, s.input_col("az")?];

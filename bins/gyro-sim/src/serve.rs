@@ -69,8 +69,9 @@ pub struct ServeArgs {
     pub truth: Option<PathBuf>,
     /// Write every frame the instrument sent and what the faults did to it (CSV: `kind`, the
     /// four words `w0..w3`, the checksum `sum`, `status` `intact`, `damaged` or `lost` (not
-    /// written: the port was closed or full), and `garbage_before`, 1 when garbage went onto
-    /// the line just before it). For tests that check a capture frame by frame.
+    /// written: the port was closed or full), `garbage_before`, 1 when garbage went onto the
+    /// line just before it, and `t_sent`, the host time (Unix seconds) just after the port took
+    /// the frame's batch). For tests that check a capture frame by frame and time it.
     #[arg(long, value_name = "FILE")]
     pub frame_log: Option<PathBuf>,
     #[command(flatten)]
@@ -182,7 +183,7 @@ pub fn serve(args: ServeArgs) -> Result<()> {
         None => None,
     };
     if let Some(w) = frame_log.as_mut() {
-        writeln!(w, "kind,w0,w1,w2,w3,sum,status,garbage_before")
+        writeln!(w, "kind,w0,w1,w2,w3,sum,status,garbage_before,t_sent")
             .map_err(|e| Error::io("--frame-log", e))?;
     }
     let mut garbage_carry = false;
@@ -268,7 +269,8 @@ pub fn serve(args: ServeArgs) -> Result<()> {
                 d.garbage_before[0] |= garbage_carry;
                 garbage_carry = d.garbage_at_end;
             }
-            log_frames(w, &out, &mut d, written).map_err(|e| Error::io("--frame-log", e))?;
+            log_frames(w, &out, &mut d, written, now_s())
+                .map_err(|e| Error::io("--frame-log", e))?;
         }
         std::thread::sleep(Duration::from_secs_f64(LOOP_S));
     }
@@ -357,6 +359,7 @@ fn log_frames(
     frames: &[u8],
     d: &mut Damaged,
     written: usize,
+    t_sent: f64,
 ) -> std::io::Result<()> {
     // Per frame: its bytes that survived the faults, and those of them the port took.
     let mut kept = vec![0usize; d.intact.len()];
@@ -380,7 +383,7 @@ fn log_frames(
         let word = |i: usize| i16::from_le_bytes([f[2 + 2 * i], f[3 + 2 * i]]);
         writeln!(
             w,
-            "{},{},{},{},{},{},{status},{}",
+            "{},{},{},{},{},{},{status},{},{t_sent}",
             f[1],
             word(0),
             word(1),
