@@ -12,7 +12,9 @@
 # table at rest, LIVE_S seconds (default 10; 0 leaves it out) of the live stream
 # gyro-capture | gyro-apply | gyro-attitude, corrected with the new calibration and started
 # from the attitude of its first 2 s, go to RUN_DIR/live.csv, and four records a second (time,
-# corrected rates, pitch, roll, heading) to the terminal.
+# corrected rates, pitch, roll, heading) to the terminal. The attitude integrates with the
+# instrument's sampling interval, LIVE_RATE_HZ (default 200), since frames that arrive together
+# share one host time.
 #
 # Needs: bash and the built programs in BIN_DIR; read and write access to both ports.
 set -euo pipefail
@@ -50,6 +52,6 @@ if [ "$live_s" != 0 ]; then
     echo "lab.sh: ${live_s} s of live corrected rates and attitude (t gx gy gz pitch roll heading):" >&2
     gyro-capture --port "$imu" --duration "$live_s" 2>> "$run/capture.log" \
         | gyro-apply --cal "$run/cal.json" \
-        | gyro-attitude --init-s 2 --method exact \
+        | gyro-attitude --init-s 2 --method exact --rate-hz "${LIVE_RATE_HZ:-200}" \
         | tee "$run/live.csv" | awk -F, 'NR % 50 == 2 { print $1, $2, $3, $4, $(NF-2), $(NF-1), $NF }' >&2
 fi

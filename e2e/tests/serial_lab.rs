@@ -47,7 +47,12 @@ impl Lab {
         }
         args.push("--frame-log".into());
         args.push(dir.join("frames.csv").display().to_string());
-        args.extend(["--speed".into(), speed.to_string(), "--duration".into(), "30".into()]);
+        args.extend([
+            "--speed".into(),
+            speed.to_string(),
+            "--duration".into(),
+            "30".into(),
+        ]);
         args.extend(faults.iter().map(|s| s.to_string()));
         let sim = Command::new(workspace_bin("gyro-sim"))
             .args(&args)
@@ -504,7 +509,10 @@ fn the_live_chain_delivers_attitude_within_50_ms_of_the_frame() {
         .spawn()
         .expect("start gyro-attitude");
     let mut arrivals: Vec<(f64, [i16; 6])> = Vec::new();
-    for line in std::io::BufReader::new(att.stdout.take().unwrap()).lines().skip(1) {
+    for line in std::io::BufReader::new(att.stdout.take().unwrap())
+        .lines()
+        .skip(1)
+    {
         let line = line.unwrap();
         let now = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -535,8 +543,17 @@ fn the_live_chain_delivers_attitude_within_50_ms_of_the_frame() {
             k = j + 1;
         }
     }
-    assert!(arrivals.len() > 500, "{} records in 3 s at 200 Hz", arrivals.len());
-    assert!(lags.len() * 100 >= arrivals.len() * 99, "{} of {} records matched", lags.len(), arrivals.len());
+    assert!(
+        arrivals.len() > 500,
+        "{} records in 3 s at 200 Hz",
+        arrivals.len()
+    );
+    assert!(
+        lags.len() * 100 >= arrivals.len() * 99,
+        "{} of {} records matched",
+        lags.len(),
+        arrivals.len()
+    );
     lags.sort_by(f64::total_cmp);
     let pct = |p: usize| lags[(lags.len() - 1) * p / 100] * 1000.0;
     eprintln!(
@@ -546,6 +563,9 @@ fn the_live_chain_delivers_attitude_within_50_ms_of_the_frame() {
         pct(99),
         pct(100)
     );
-    assert!(lags[0] > 0.0, "a record before its frame: the clocks differ");
+    assert!(
+        lags[0] > 0.0,
+        "a record before its frame: the clocks differ"
+    );
     assert!(pct(99) < 50.0, "p99 latency {:.1} ms", pct(99));
 }

@@ -13,7 +13,10 @@ use gyrotest::{testdata, workspace_bin};
 const HEADER: &str = "t,gx,gy,gz,ax,ay,az,mx,my,mz\n";
 
 fn record(i: usize) -> String {
-    format!("{},1.5,-2.25,0.5,0,0,1,20,0,-40\n", 1000.0 + 0.005 * i as f64)
+    format!(
+        "{},1.5,-2.25,0.5,0,0,1,20,0,-40\n",
+        1000.0 + 0.005 * i as f64
+    )
 }
 
 /// The streaming stages, with the flags each needs.
@@ -24,7 +27,12 @@ fn stages() -> Vec<(&'static str, Vec<String>)> {
         ("gyro-kalman", vec!["--r".into(), "0.01".into()]),
         (
             "gyro-attitude",
-            vec!["--init".into(), "0,0,0".into(), "--max-gap-s".into(), "1".into()],
+            vec![
+                "--init".into(),
+                "0,0,0".into(),
+                "--max-gap-s".into(),
+                "1".into(),
+            ],
         ),
     ]
 }
@@ -144,7 +152,10 @@ fn a_signal_ends_each_stage_at_a_record_boundary_with_everything_written() {
                 let f: Vec<&str> = l.split(',').collect();
                 assert_eq!(f.len(), width, "{name} SIG{sig}: {l}");
                 let t: f64 = f[0].parse().unwrap();
-                assert!((t - (1000.0 + 0.005 * i as f64)).abs() < 1e-9, "{name}: {l}");
+                assert!(
+                    (t - (1000.0 + 0.005 * i as f64)).abs() < 1e-9,
+                    "{name}: {l}"
+                );
             }
             assert!(
                 err.contains("stopped by a signal"),

@@ -196,7 +196,8 @@ impl CsvOut {
         num: &mut zmij::Buffer,
     ) -> io::Result<()> {
         // Input bytes, a separator and up to 24 bytes of number per field.
-        self.buf.reserve(rec.as_slice().len() + 25 * slots.len() + 1);
+        self.buf
+            .reserve(rec.as_slice().len() + 25 * slots.len() + 1);
         let mut input = rec.iter();
         for (i, slot) in slots.iter_mut().enumerate() {
             if i > 0 {

@@ -21,7 +21,10 @@ use gyrocal::{Error, Result};
 ///
 /// The rates `gx gy gz` are integrated as given, so correct them first (gyro-apply,
 /// gyro-kalman); dt comes from `t`. Time must increase; a gap longer than `--max-gap-s`
-/// (default: ten times the median sampling interval of the first records) is an error.
+/// (default: ten times the median sampling interval of the first records) is an error. A live
+/// capture stamps `t` when bytes arrive, so frames that arrive together share one `t`: for it,
+/// `--rate-hz` integrates with the instrument's fixed interval instead (`t` may then repeat
+/// but not go back, and the gap check, by default 10 intervals, still reads it).
 ///
 /// Appends `q0 q1 q2 q3` (body to ENU, scalar first) and `pitch roll heading` in degrees:
 /// pitch about x in [-90, 90], roll about y and heading about z in (-180, 180]. As eq. (8)
@@ -71,6 +74,11 @@ struct Cli {
     #[arg(long, value_name = "SECONDS")]
     max_gap_s: Option<f64>,
 
+    /// Integrate with a fixed interval of 1/HZ seconds (the instrument's sampling rate)
+    /// rather than the differences of `t`.
+    #[arg(long, value_name = "HZ")]
+    rate_hz: Option<f64>,
+
     /// Add a `compass` column: heading clockwise from north, in [0, 360).
     #[arg(long)]
     compass: bool,
@@ -100,6 +108,12 @@ const PERIOD_RECORDS: usize = 17;
 fn main() -> ExitCode {
     cli::run("gyro-attitude", || {
         let args = Cli::parse();
+        if args.rate_hz.is_some_and(|hz| !(hz.is_finite() && hz > 0.0)) {
+            return Err(Error::usage(
+                "--rate-hz",
+                "must be a positive number of hertz",
+            ));
+        }
         if !(args.init_s.is_finite() && args.init_s > 0.0) {
             return Err(Error::usage(
                 "--init-s",
@@ -132,9 +146,10 @@ fn main() -> ExitCode {
         // sampling interval). Both are bounded, so memory stays constant.
         let mut times = Vec::new();
         let q0 = if let Some(Triple([p, r, h])) = args.init {
-            // The sampling interval is needed only for the default --max-gap-s; given one,
-            // nothing is held back and a live stream's first record goes out at once.
-            if args.max_gap_s.is_none() {
+            // The sampling interval is needed only for the default --max-gap-s; given one
+            // (or --rate-hz), nothing is held back and a live stream's first record goes out
+            // at once.
+            if args.max_gap_s.is_none() && args.rate_hz.is_none() {
                 s.look_ahead(|row| {
                     times.push(row.f64(t)?);
                     Ok(times.len() < PERIOD_RECORDS)
@@ -171,9 +186,10 @@ fn main() -> ExitCode {
                 }
             }
         };
-        let max_gap_s = match args.max_gap_s {
-            Some(g) => g,
-            None => 10.0 * gyrocal::events::median_interval(&times).unwrap_or(0.1),
+        let max_gap_s = match (args.max_gap_s, args.rate_hz) {
+            (Some(g), _) => g,
+            (None, Some(hz)) => 10.0 / hz,
+            (None, None) => 10.0 * gyrocal::events::median_interval(&times).unwrap_or(0.1),
         };
 
         let qc = [
@@ -188,6 +204,7 @@ fn main() -> ExitCode {
             s.output_col("heading"),
         ];
         let compass = args.compass.then(|| s.output_col("compass"));
+        let fixed_dt = args.rate_hz.map(|hz| 1.0 / hz);
         let mut att = Integrator::new(method, q0);
         let mut last_t: Option<f64> = None;
         let summary = s.for_each(|row| -> Result<()> {
@@ -197,13 +214,13 @@ fn main() -> ExitCode {
                 None => att.quaternion(),
                 Some(prev) => {
                     let dt = ti - prev;
-                    if dt <= 0.0 {
-                        return Err(row.column_error(t, format!("time does not increase ({prev} then {ti})")));
+                    if dt < 0.0 || (dt == 0.0 && fixed_dt.is_none()) {
+                        return Err(row.column_error(t, format!("time does not increase ({prev} then {ti}; see --rate-hz for a live capture)")));
                     }
                     if dt > max_gap_s {
                         return Err(row.column_error(t, format!("gap of {dt} s after t = {prev} (longest allowed {max_gap_s} s; see --max-gap-s)")));
                     }
-                    att.step(w, dt)
+                    att.step(w, fixed_dt.unwrap_or(dt))
                 }
             };
             last_t = Some(ti);

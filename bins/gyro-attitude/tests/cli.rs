@@ -47,6 +47,38 @@ fn a_turn_about_up_at_90_dps_for_one_second_is_90_deg_of_heading() {
 }
 
 #[test]
+fn a_live_capture_whose_frames_share_arrival_times_integrates_with_rate_hz() {
+    // 100 Hz samples at 90 deg/s about Up that arrived four at a time (one `t` per read, as
+    // gyro-capture stamps them): 101 records are 1 s of rotation, 90 deg of heading with a
+    // fixed interval of 10 ms. Integrating on `t` would be wrong, and is refused.
+    let mut input = String::from(
+        "t,gx,gy,gz
+",
+    );
+    for k in 0..=100 {
+        input += &format!(
+            "{},0,0,90
+",
+            1000.0 + (k / 4) as f64 * 0.04
+        );
+    }
+    run(EXE, &["--init", "0,0,0"], &input).fails(1, "see --rate-hz");
+    let out = run(EXE, &["--init", "0,0,0", "--rate-hz", "100"], &input);
+    out.success();
+    let lines = out.lines();
+    let h = field(lines.last().unwrap(), lines[0], "heading");
+    // The exact method: rounding only.
+    assert!((h - 90.0).abs() < 1e-9, "heading {h}");
+    // Going back in time is still an error, and so is a gap of more than 10 intervals.
+    let back = format!("{input}999,0,0,90\n");
+    run(EXE, &["--init", "0,0,0", "--rate-hz", "100"], &back)
+        .fails(1, "<stdin>:103: column \"t\": time does not increase");
+    let gap = format!("{input}1001.2,0,0,90\n");
+    run(EXE, &["--init", "0,0,0", "--rate-hz", "100"], &gap).fails(1, "gap of");
+    run(EXE, &["--init", "0,0,0", "--rate-hz", "0"], &input).fails(2, "--rate-hz");
+}
+
+#[test]
 fn initial_attitude_from_accelerometer_and_magnetometer() {
     // At rest, pitched up 30 deg about x: the accelerometer sees Up at (0, sin 30, cos 30) and
     // the field (0, 20, -40) north-down rotated the same way. Expect pitch 30, roll 0, heading 0.
@@ -98,7 +130,7 @@ fn time_must_increase_and_gaps_are_bounded() {
     let back = format!("{input}0.2,0,0,1\n");
     run(EXE, &["--init", "0,0,0"], &back).fails(
         1,
-        "<stdin>:32: column \"t\": time does not increase (0.29 then 0.2)",
+        "<stdin>:32: column \"t\": time does not increase (0.29 then 0.2;",
     );
     // The median interval is 10 ms, so the default limit is 0.1 s; a 0.5 s gap is refused
     // unless --max-gap-s allows it.
