@@ -33,6 +33,7 @@ pub mod cal;
 pub mod cli;
 pub mod error;
 pub mod events;
+pub mod ferraris;
 pub mod fit;
 pub mod io;
 pub mod kalman;

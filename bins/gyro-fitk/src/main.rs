@@ -1,5 +1,6 @@
 //! gyro-fitk: the installation-error matrix and zero bias from a rate test.
 
+mod known_angle;
 mod plateaus;
 mod plot;
 mod report;
@@ -76,6 +77,33 @@ struct Cli {
     #[arg(long, value_name = "FILE.svg")]
     plot: Option<PathBuf>,
 
+    /// Known-angle mode for labs without a rate table (Ferraris et al. 1995, as imucal does
+    /// it): six static poses and a rotation through a known angle about each axis give the
+    /// gyro matrix, bias and g-sensitivity and the accelerometer model. The input needs
+    /// `gx gy gz ax ay az` and a `part` column naming each sample's section (x_p x_a y_p y_a
+    /// z_p z_a x_rot y_rot z_rot), or `--sections`.
+    #[arg(long, conflicts_with_all = ["events", "report", "plot"])]
+    ferraris: bool,
+
+    /// With --ferraris: the sections as record ranges (JSON, imucal's section list:
+    /// `{"x_p": {"start": 540, "end": 1271}, ...}`, records counted from 0, end excluded).
+    #[arg(long, value_name = "FILE", requires = "ferraris")]
+    sections: Option<PathBuf>,
+
+    /// With --ferraris: the sampling rate, which turns the rotations' sums into angles.
+    #[arg(long, value_name = "HZ", requires = "ferraris")]
+    rate_hz: Option<f64>,
+
+    /// With --ferraris: gravity in the accelerometer's unit (9.81 for m/s^2, 1 for g, the
+    /// counts per g of a raw sensor): the magnitude the static poses measure.
+    #[arg(long, value_name = "G", default_value_t = 9.81, requires = "ferraris")]
+    grav: f64,
+
+    /// With --ferraris: the known angle of each rotation, degrees (imucal's default, -360:
+    /// one turn clockwise, the gyro reading negative).
+    #[arg(long, value_name = "DEG", default_value_t = -360.0, allow_hyphen_values = true, requires = "ferraris")]
+    angle_deg: f64,
+
     #[command(flatten)]
     io: IoArgs,
 }
@@ -95,6 +123,9 @@ fn main() -> ExitCode {
         }
         if args.nominal_scale.0.contains(&0.0) {
             return Err(Error::usage("--nominal-scale", "must not be zero"));
+        }
+        if args.ferraris {
+            return known_angle_main(&args);
         }
         let input = plateaus::read(
             args.io.input.as_deref(),
@@ -171,6 +202,53 @@ fn main() -> ExitCode {
             .and_then(|()| out.flush())
             .map_err(|e| Error::io("<stdout>", e))
     })
+}
+
+fn known_angle_main(args: &Cli) -> Result<()> {
+    let rate_hz = args
+        .rate_hz
+        .ok_or_else(|| Error::usage_msg("--ferraris needs --rate-hz"))?;
+    for (flag, v) in [
+        ("--rate-hz", rate_hz),
+        ("--grav", args.grav),
+        ("--angle-deg", args.angle_deg),
+    ] {
+        if !(v.is_finite() && v != 0.0) || (flag != "--angle-deg" && v < 0.0) {
+            return Err(Error::usage(
+                flag,
+                "must be a non-zero number (positive for rates and gravity)",
+            ));
+        }
+    }
+    let labels = match &args.sections {
+        Some(p) => known_angle::Labels::load(p)?,
+        None => known_angle::Labels::Column,
+    };
+    let opts = gyrocal::ferraris::Options {
+        rate_hz,
+        grav: args.grav,
+        angle_deg: args.angle_deg,
+    };
+    let (sol, source, counts) =
+        known_angle::run(args.io.input.as_deref(), &(&args.io).into(), &labels, &opts)?;
+    let mut cal = sol.calibration(&args.input_unit)?;
+    let per: serde_json::Map<String, Value> = gyrocal::ferraris::SECTIONS
+        .iter()
+        .zip(counts)
+        .map(|(s, n)| (s.to_string(), json!(n)))
+        .collect();
+    cal.extra.insert("samples".into(), Value::Object(per));
+    cal.extra.insert("source".into(), json!(source));
+    cli::note(format!(
+        "known-angle calibration from {} samples in nine sections",
+        counts.iter().sum::<usize>()
+    ));
+    let text = cal.to_json_string();
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .map_err(|e| Error::io("<stdout>", e))
 }
 
 /// For `Result` in the modules.

@@ -1,0 +1,272 @@
+//! Known-angle calibration without a rate table: the method of Ferraris et al. (1995), as the
+//! imucal package (mad-lab-fau/imucal, `FerrarisCalibration`) computes it.
+//!
+//! Nine sections of a recording: six static poses with each sensor axis in turn along and
+//! against gravity (`x_p x_a y_p y_a z_p z_a`), then a rotation through a known angle about
+//! each axis (`x_rot y_rot z_rot`). With `U_p` and `U_a` the 3x3 matrices whose columns are
+//! the mean accelerometer readings of the `_p` and the `_a` poses (x, y, z):
+//! - accelerometer: bias `b_a = diag(U_p + U_a) / 2`; `U_d = U_p - U_a` is `2 g K_a R_a`, whose
+//!   row lengths give the scales `K_a` and whose normalised rows the misalignment `R_a`;
+//! - gyro bias `b_g`: the mean of every gyro sample of the six poses (Earth's rate ignored);
+//! - g-sensitivity `K_ga = (V_p - V_a) / (2 g)`, with `V` the poses' mean gyro readings;
+//! - gyro matrix: each rotation's samples with the bias and the g-sensitivity removed (the
+//!   specific force from the accelerometer model), summed over the rotation and divided by the
+//!   sampling rate, give a column `W`; `W / angle` is `K_g R_g` (scales from its row lengths).
+//!
+//! In the contract's calibration file (section 2), with `g` the gravity the method was given:
+//! `matrix` is `K_g R_g`, `bias` is `b_g`, `accel.matrix` is `g K_a R_a` (input units per g),
+//! `accel.bias` is `b_a`, and `g_sensitivity` is `g K_ga` (gyro input units per g), so that
+//! gyro-apply's `a = A^-1 (a_raw - a_0)` and `w = M^-1 (w_g - w_0 - G a)` are imucal's
+//! `acc = R_a^-1 K_a^-1 (acc_raw - b_a) / g` and `gyr = R_g^-1 K_g^-1 (gyr_raw - K_ga acc -
+//! b_g)`.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::cal::{AccelModel, Calibration};
+use crate::error::{Error, Result};
+
+/// The sections, in the order [`Ferraris::push`] numbers them.
+pub const SECTIONS: [&str; 9] = [
+    "x_p", "x_a", "y_p", "y_a", "z_p", "z_a", "x_rot", "y_rot", "z_rot",
+];
+
+/// The method's settings (imucal's defaults: 9.81 and -360 deg, a clockwise turn).
+#[derive(Debug, Clone, Copy)]
+pub struct Options {
+    pub rate_hz: f64,
+    /// Gravity in the accelerometer's output unit per g: what the static poses measure.
+    pub grav: f64,
+    /// The known rotation angle of each `_rot` section, degrees.
+    pub angle_deg: f64,
+}
+
+/// Sums and counts per section, gathered sample by sample.
+#[derive(Debug, Clone, Default)]
+pub struct Ferraris {
+    n: [usize; 9],
+    gyro: [Vector3<f64>; 9],
+    acc: [Vector3<f64>; 9],
+}
+
+/// The result in imucal's terms; [`Solution::calibration`] turns it into the contract's file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solution {
+    pub k_a: Matrix3<f64>,
+    pub r_a: Matrix3<f64>,
+    pub b_a: Vector3<f64>,
+    pub k_g: Matrix3<f64>,
+    pub r_g: Matrix3<f64>,
+    pub k_ga: Matrix3<f64>,
+    pub b_g: Vector3<f64>,
+    pub grav: f64,
+}
+
+/// A section's index in [`SECTIONS`].
+pub fn section(name: &str) -> Option<usize> {
+    SECTIONS.iter().position(|s| *s == name)
+}
+
+impl Ferraris {
+    /// One sample of section `s` (an index into [`SECTIONS`]).
+    pub fn push(&mut self, s: usize, gyro: [f64; 3], acc: [f64; 3]) {
+        self.n[s] += 1;
+        self.gyro[s] += Vector3::from(gyro);
+        self.acc[s] += Vector3::from(acc);
+    }
+
+    pub fn counts(&self) -> [usize; 9] {
+        self.n
+    }
+
+    pub fn solve(&self, o: &Options) -> Result<Solution> {
+        if let Some(s) = (0..9).find(|&s| self.n[s] == 0) {
+            return Err(Error::data(
+                "ferraris",
+                format!(
+                    "section {} has no samples (the method needs all of {})",
+                    SECTIONS[s],
+                    SECTIONS.join(" ")
+                ),
+            ));
+        }
+        let mean = |v: &Vector3<f64>, s: usize| v / self.n[s] as f64;
+        let cols = |m: &[Vector3<f64>; 9], first: usize| {
+            Matrix3::from_columns(&[
+                mean(&m[first], first),
+                mean(&m[first + 2], first + 2),
+                mean(&m[first + 4], first + 4),
+            ])
+        };
+        let g = o.grav;
+        // Accelerometer.
+        let (u_p, u_a) = (cols(&self.acc, 0), cols(&self.acc, 1));
+        let b_a = (u_p + u_a).diagonal() / 2.0;
+        let u_d = u_p - u_a;
+        let k_a = row_lengths(&u_d) / (2.0 * g);
+        let r_a = inverse_diag(&k_a) * u_d / (2.0 * g);
+        // Gyro bias and g-sensitivity from the poses.
+        let statics = 0..6;
+        let n_static: usize = statics.clone().map(|s| self.n[s]).sum();
+        let b_g = statics.map(|s| self.gyro[s]).sum::<Vector3<f64>>() / n_static as f64;
+        let k_ga = (cols(&self.gyro, 0) - cols(&self.gyro, 1)) / (2.0 * g);
+        // Gyro matrix from the rotations: the corrections are linear, so they apply to sums.
+        let acc_model = k_a * r_a;
+        let lu = acc_model.lu();
+        let mut w = Matrix3::zeros();
+        for (k, s) in (6..9).enumerate() {
+            let n = self.n[s] as f64;
+            let acc_sum = lu
+                .solve(&(self.acc[s] - b_a * n))
+                .ok_or_else(|| Error::data("ferraris", "the accelerometer's matrix is singular"))?;
+            let gyro_sum = self.gyro[s] - k_ga * acc_sum - b_g * n;
+            w.set_column(k, &(gyro_sum / o.rate_hz));
+        }
+        let m = w / o.angle_deg;
+        let k_g = row_lengths(&m);
+        let r_g = inverse_diag(&k_g) * m;
+        let sol = Solution {
+            k_a,
+            r_a,
+            b_a,
+            k_g,
+            r_g,
+            k_ga,
+            b_g,
+            grav: g,
+        };
+        if ![k_a, r_a, k_g, r_g, k_ga]
+            .iter()
+            .all(|m| m.iter().all(|x| x.is_finite()))
+        {
+            return Err(Error::data("ferraris", "the solution is not finite"));
+        }
+        Ok(sol)
+    }
+}
+
+impl Solution {
+    /// The contract's calibration file (see the module documentation for the mapping), with
+    /// imucal's own parameters kept as an extra key `ferraris`.
+    pub fn calibration(&self, input_unit: &str) -> Result<Calibration> {
+        let mut cal = Calibration::new(self.k_g * self.r_g, self.b_g, input_unit, "ferraris")?;
+        cal.accel = Some(AccelModel::new(
+            self.k_a * self.r_a * self.grav,
+            self.b_a,
+            "ferraris",
+        )?);
+        cal.g_sensitivity = Some(self.k_ga * self.grav);
+        let rows = |m: &Matrix3<f64>| -> serde_json::Value {
+            (0..3)
+                .map(|r| serde_json::json!([m[(r, 0)], m[(r, 1)], m[(r, 2)]]))
+                .collect()
+        };
+        let v = |x: &Vector3<f64>| serde_json::json!([x.x, x.y, x.z]);
+        cal.extra.insert(
+            "ferraris".into(),
+            serde_json::json!({
+                "method": "Ferraris et al. (1995) as imucal's FerrarisCalibration; acc = R_a^-1 K_a^-1 (acc_raw - b_a), gyr = R_g^-1 K_g^-1 (gyr_raw - K_ga acc - b_g)",
+                "grav": self.grav,
+                "K_a": rows(&self.k_a), "R_a": rows(&self.r_a), "b_a": v(&self.b_a),
+                "K_g": rows(&self.k_g), "R_g": rows(&self.r_g), "K_ga": rows(&self.k_ga), "b_g": v(&self.b_g),
+            }),
+        );
+        Ok(cal)
+    }
+}
+
+/// The diagonal matrix of the rows' lengths.
+fn row_lengths(m: &Matrix3<f64>) -> Matrix3<f64> {
+    Matrix3::from_diagonal(&Vector3::from_fn(|r, _| m.row(r).norm()))
+}
+
+fn inverse_diag(d: &Matrix3<f64>) -> Matrix3<f64> {
+    Matrix3::from_diagonal(&d.diagonal().map(|x| 1.0 / x))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+
+    /// Samples from a known sensor: A, a_0, M, w_0 and G, exact (no noise), through the nine
+    /// sections; the method must return them to rounding.
+    #[test]
+    fn a_noise_free_sensor_is_recovered_exactly() {
+        let g = 9.81;
+        let ka = Matrix3::from_diagonal(&Vector3::new(1.02, 0.97, 1.01));
+        let ra = *Rotation3::from_euler_angles(0.01, -0.02, 0.015).matrix();
+        let acc_m = ka * ra; // raw per m/s^2
+        let b_a = Vector3::new(0.3, -0.2, 0.1);
+        let kg = Matrix3::from_diagonal(&Vector3::new(1.1, 0.9, 1.05));
+        let rg = *Rotation3::from_euler_angles(-0.01, 0.005, 0.02).matrix();
+        let k_ga = Matrix3::new(1e-3, -2e-3, 5e-4, 3e-4, 1e-3, -1e-3, 2e-4, 4e-4, -6e-4);
+        let b_g = Vector3::new(0.5, -0.4, 0.2);
+        let raw = |w: Vector3<f64>, f: Vector3<f64>| {
+            let acc = acc_m * f + b_a;
+            let gyr = kg * rg * w + k_ga * f + b_g;
+            ([gyr.x, gyr.y, gyr.z], [acc.x, acc.y, acc.z])
+        };
+        let mut fr = Ferraris::default();
+        for (s, f) in [
+            Vector3::new(g, 0.0, 0.0),
+            Vector3::new(-g, 0.0, 0.0),
+            Vector3::new(0.0, g, 0.0),
+            Vector3::new(0.0, -g, 0.0),
+            Vector3::new(0.0, 0.0, g),
+            Vector3::new(0.0, 0.0, -g),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            for _ in 0..100 {
+                let (gy, ac) = raw(Vector3::zeros(), f);
+                fr.push(s, gy, ac);
+            }
+        }
+        // -360 deg about each axis in 2 s at 100 Hz, held in the axis's `_p` pose.
+        let rate = 100.0;
+        for k in 0..3 {
+            let mut w = Vector3::zeros();
+            w[k] = -180.0;
+            let mut f = Vector3::zeros();
+            f[k] = g;
+            for _ in 0..200 {
+                let (gy, ac) = raw(w, f);
+                fr.push(6 + k, gy, ac);
+            }
+        }
+        let s = fr
+            .solve(&Options {
+                rate_hz: rate,
+                grav: g,
+                angle_deg: -360.0,
+            })
+            .unwrap();
+        let close = |a: &Matrix3<f64>, b: &Matrix3<f64>| (a - b).abs().max() < 1e-12;
+        assert!(
+            close(&(s.k_a * s.r_a), &acc_m),
+            "{} {}",
+            s.k_a * s.r_a,
+            acc_m
+        );
+        assert!(close(&(s.k_g * s.r_g), &(kg * rg)));
+        assert!(close(&s.k_ga, &k_ga));
+        assert!((s.b_a - b_a).abs().max() < 1e-12 && (s.b_g - b_g).abs().max() < 1e-12);
+        // Scales and rows: K_a from a rotation's unit rows.
+        assert!(close(&s.k_a, &ka) && close(&s.k_g, &kg));
+    }
+
+    #[test]
+    fn a_missing_section_is_named() {
+        let mut fr = Ferraris::default();
+        fr.push(0, [0.0; 3], [9.81, 0.0, 0.0]);
+        let e = fr
+            .solve(&Options {
+                rate_hz: 100.0,
+                grav: 9.81,
+                angle_deg: -360.0,
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("section x_a has no samples"), "{e}");
+    }
+}
