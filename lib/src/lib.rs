@@ -31,6 +31,7 @@ pub mod allan;
 pub mod attitude;
 pub mod cal;
 pub mod cli;
+pub mod detect;
 pub mod error;
 pub mod events;
 pub mod ferraris;

@@ -77,6 +77,35 @@ struct Cli {
     #[arg(long, value_name = "FILE.svg")]
     plot: Option<PathBuf>,
 
+    /// Find the plateaus in a recording without an event log (see the library's `detect`):
+    /// steady runs of block means after a rest at the start, named in time order by
+    /// --axis-order and --rates. It refuses when the count or the readings do not fit them.
+    #[arg(long, conflicts_with = "events", requires_all = ["rates", "axis_order"])]
+    auto: bool,
+
+    /// With --auto: the rates of each axis's step, deg/s, in the order the table ran them.
+    #[arg(
+        long,
+        value_name = "LIST",
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        requires = "auto"
+    )]
+    rates: Vec<f64>,
+
+    /// With --auto: the body axes in the order the recording steps through them, e.g. z,x,y.
+    #[arg(long, value_name = "LIST", value_delimiter = ',', requires = "auto")]
+    axis_order: Vec<String>,
+
+    /// With --auto: the shortest steady run that counts as a plateau, seconds.
+    #[arg(long, value_name = "SECONDS", default_value_t = 1.0, requires = "auto")]
+    min_dwell_s: f64,
+
+    /// With --auto: how far (input units) a block mean may stray from its run's mean; by
+    /// default 6 noise sigmas of a block mean, the noise estimated from the recording.
+    #[arg(long, value_name = "UNITS", requires = "auto")]
+    steady_tol: Option<f64>,
+
     /// Known-angle mode for labs without a rate table (Ferraris et al. 1995, as imucal does
     /// it): six static poses and a rotation through a known angle about each axis give the
     /// gyro matrix, bias and g-sensitivity and the accelerometer model. The input needs
@@ -127,12 +156,48 @@ fn main() -> ExitCode {
         if args.ferraris {
             return known_angle_main(&args);
         }
-        let input = plateaus::read(
-            args.io.input.as_deref(),
-            &(&args.io).into(),
-            args.events.as_deref(),
-            args.trim_s,
-        )?;
+        let mut auto_windows = None;
+        let input = if args.auto {
+            let axes = args
+                .axis_order
+                .iter()
+                .map(|a| {
+                    gyrocal::plan::BodyAxis::parse(a.trim()).ok_or_else(|| {
+                        Error::usage("--axis-order", format!("not x, y or z: {a:?}"))
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
+            if !(args.min_dwell_s.is_finite() && args.min_dwell_s > 0.0)
+                || args.steady_tol.is_some_and(|v| !(v.is_finite() && v > 0.0))
+            {
+                return Err(Error::usage(
+                    "--min-dwell-s, --steady-tol",
+                    "must be positive numbers",
+                ));
+            }
+            let detect = gyrocal::detect::Options {
+                min_dwell_s: args.min_dwell_s,
+                tol: args.steady_tol,
+                ..Default::default()
+            };
+            let (input, windows) = plateaus::read_auto(
+                args.io.input.as_deref(),
+                &(&args.io).into(),
+                &axes,
+                &args.rates,
+                &detect,
+                args.trim_s,
+            )?;
+            auto_windows = Some(windows);
+            input
+        } else {
+            plateaus::read(
+                args.io.input.as_deref(),
+                &(&args.io).into(),
+                args.events.as_deref(),
+                args.trim_s,
+            )?
+        };
         let stats = plateaus::statistics(&input)?;
         let fit = fit::fit(
             &stats,
@@ -169,6 +234,15 @@ fn main() -> ExitCode {
             ),
         );
         cal.extra.insert("source".into(), json!(input.source));
+        if let Some(w) = &auto_windows {
+            cal.extra.insert(
+                "auto".into(),
+                json!({
+                    "method": "steady runs of 0.2 s block means after a rest at the start, named in time order by the listed axes and rates",
+                    "windows": w.iter().map(|w| json!({"seg": w.seg, "axis": w.axis.name(), "rate": w.rate_dps, "start_t": w.start_t, "end_t": w.end_t})).collect::<Vec<_>>(),
+                }),
+            );
+        }
         let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
         let figures = fit::axis_figures(&fit, &stats);
         if let Some(path) = &args.report {

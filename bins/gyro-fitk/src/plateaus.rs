@@ -107,6 +107,62 @@ fn polars_err(e: PolarsError) -> Error {
 }
 
 /// Count, mean and standard deviation of each sensor axis per plateau, in seg order.
+/// `--auto`: reads the whole recording, finds its plateaus (`gyrocal::detect`) and labels the
+/// samples with them as an event log would; the windows found come back too.
+pub fn read_auto(
+    path: Option<&Path>,
+    opts: &StreamOptions,
+    axes: &[BodyAxis],
+    rates: &[f64],
+    detect: &gyrocal::detect::Options,
+    trim_s: f64,
+) -> Result<(Input, Vec<events::Window>)> {
+    let mut s = Stream::open(path, opts)?;
+    let t = s.input_col("t")?;
+    let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
+    let mut times = Vec::new();
+    let mut cols: [Vec<f64>; 3] = Default::default();
+    let mut last_t = f64::NEG_INFINITY;
+    let summary = s.read_each(|row| {
+        let ti = row.f64(t)?;
+        if ti < last_t {
+            return Err(row.column_error(
+                t,
+                format!("time goes back ({last_t} then {ti}); --auto needs records in time order"),
+            ));
+        }
+        last_t = ti;
+        times.push(ti);
+        for (c, col) in g.iter().zip(cols.iter_mut()) {
+            col.push(row.f64(*c)?);
+        }
+        Ok(())
+    })?;
+    gyrocal::cli::report_skipped(&summary);
+    let windows = gyrocal::detect::detect(&times, &cols, axes, rates, detect)?;
+    let mut input = Input {
+        source: s.place().to_string(),
+        records: summary.records,
+        ..Default::default()
+    };
+    let mut labeller = Labeller::new(windows.clone());
+    for (k, &ti) in times.iter().enumerate() {
+        let Some(w) = labeller.label(ti) else {
+            continue;
+        };
+        if ti - w.start_t < trim_s {
+            continue;
+        }
+        input.seg.push(i64::from(w.seg));
+        input.axis.push(w.axis.index() as i64);
+        input.rate.push(w.rate_dps);
+        for (column, c) in input.g.iter_mut().zip(&cols) {
+            column.push(c[k]);
+        }
+    }
+    Ok((input, windows))
+}
+
 pub fn statistics(input: &Input) -> Result<Vec<PlateauStats>> {
     if input.seg.is_empty() {
         return Err(Error::data(
