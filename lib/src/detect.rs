@@ -252,7 +252,7 @@ mod tests {
         let mut push = |v: [f64; 3], k: usize| {
             t.push(k as f64 * 0.01);
             for i in 0..3 {
-                g[i].push(v[i] + if k % 2 == 0 { 0.5 } else { -0.5 });
+                g[i].push(v[i] + if k.is_multiple_of(2) { 0.5 } else { -0.5 });
             }
         };
         let mut k = 0;
