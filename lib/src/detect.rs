@@ -218,6 +218,8 @@ pub fn detect(
             rate_dps: rates[i % rates.len()],
             start_t: r.start_t,
             end_t: r.end_t,
+            table_axis: None,
+            angles_deg: None,
         })
         .collect())
 }

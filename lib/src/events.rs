@@ -34,6 +34,14 @@ pub struct Event {
     pub rate: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub reason: Option<String>,
+    /// On `settled`: the table axis that turns (1 inner, 2 outer). An extension of contract
+    /// section 3, which readers that do not know it ignore.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub table_axis: Option<u8>,
+    /// On `settled`: both axes' angles, degrees, as the table reported them (for Earth-rate
+    /// removal). The same kind of extension.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub angles_deg: Option<[f64; 2]>,
 }
 
 impl Event {
@@ -45,6 +53,8 @@ impl Event {
             axis: None,
             rate: None,
             reason: None,
+            table_axis: None,
+            angles_deg: None,
         }
     }
 
@@ -56,6 +66,8 @@ impl Event {
             axis: Some(axis.name().to_string()),
             rate: Some(rate),
             reason: None,
+            table_axis: None,
+            angles_deg: None,
         }
     }
 
@@ -81,6 +93,10 @@ pub struct Window {
     pub rate_dps: f64,
     pub start_t: f64,
     pub end_t: f64,
+    /// From the `settled` event, when the log has them: the turning table axis and both
+    /// angles at `start_t`.
+    pub table_axis: Option<u8>,
+    pub angles_deg: Option<[f64; 2]>,
 }
 
 /// Reads an event log and returns its plateaus in time order. A `settled` without its
@@ -88,7 +104,8 @@ pub struct Window {
 pub fn read_windows(path: &std::path::Path) -> Result<Vec<Window>> {
     let place = path.display().to_string();
     let f = std::fs::File::open(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
-    let mut open: std::collections::HashMap<u32, (f64, BodyAxis, f64)> = Default::default();
+    type Open = (f64, BodyAxis, f64, Option<u8>, Option<[f64; 2]>);
+    let mut open: std::collections::HashMap<u32, Open> = Default::default();
     let mut out = Vec::new();
     for (i, line) in std::io::BufReader::new(f).lines().enumerate() {
         let at = format!("{place}:{}", i + 1);
@@ -109,15 +126,16 @@ pub fn read_windows(path: &std::path::Path) -> Result<Vec<Window>> {
                 };
                 let axis = BodyAxis::parse(axis)
                     .ok_or_else(|| Error::data(&at, format!("axis {axis:?} is not x, y or z")))?;
-                open.insert(seg, (ev.t, axis, rate));
+                open.insert(seg, (ev.t, axis, rate, ev.table_axis, ev.angles_deg));
             }
             Kind::DwellEnd => {
                 let seg = ev
                     .seg
                     .ok_or_else(|| Error::data(&at, "a dwell_end event needs seg"))?;
-                let (start_t, axis, rate_dps) = open.remove(&seg).ok_or_else(|| {
-                    Error::data(&at, format!("dwell_end of seg {seg} without its settled"))
-                })?;
+                let (start_t, axis, rate_dps, table_axis, angles_deg) =
+                    open.remove(&seg).ok_or_else(|| {
+                        Error::data(&at, format!("dwell_end of seg {seg} without its settled"))
+                    })?;
                 if ev.t <= start_t {
                     return Err(Error::data(
                         &at,
@@ -130,6 +148,8 @@ pub fn read_windows(path: &std::path::Path) -> Result<Vec<Window>> {
                     rate_dps,
                     start_t,
                     end_t: ev.t,
+                    table_axis,
+                    angles_deg,
                 });
             }
             _ => {}
@@ -205,7 +225,9 @@ mod tests {
                 axis: BodyAxis::Z,
                 rate_dps: -100.0,
                 start_t: 3.0,
-                end_t: 13.0
+                end_t: 13.0,
+                table_axis: None,
+                angles_deg: None,
             }]
         );
         let mut l = Labeller::new(w);

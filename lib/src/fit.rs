@@ -27,6 +27,9 @@ pub struct PlateauStats {
     pub count: usize,
     pub mean: [f64; 3],
     pub std: [f64; 3],
+    /// The mean body-frame Earth rate over the plateau, deg/s, when it is removed (gyro-fitk
+    /// `--latitude`); zero otherwise. It adds to the plateau's input: `w_b = rate e_axis + earth`.
+    pub earth_dps: [f64; 3],
 }
 
 /// What must hold before a fit is attempted.
@@ -100,9 +103,9 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
         if j == 3 {
             1.0
         } else if j == p.axis.index() {
-            p.rate_dps
+            p.rate_dps + p.earth_dps[j]
         } else {
-            0.0
+            p.earth_dps[j]
         }
     });
     let sv = design.clone().svd(false, false).singular_values;
@@ -283,7 +286,8 @@ impl TableRow {
 }
 
 /// Table 1 for every plateau: "before" is `(mean - offset) / scale` per sensor axis with the
-/// nominal (datasheet) scale and offset; "after" applies the calibration to the plateau mean.
+/// nominal (datasheet) scale and offset; "after" applies the calibration to the plateau mean
+/// (less Earth's rate along the axis when it was removed, so that it compares with the table's).
 pub fn table1(
     cal: &Calibration,
     plateaus: &[PlateauStats],
@@ -299,10 +303,60 @@ pub fn table1(
                 axis: p.axis,
                 input_dps: p.rate_dps,
                 before_dps: (p.mean[r] - nominal_offset[r]) / nominal_scale[r],
-                after_dps: after[r],
+                after_dps: after[r] - p.earth_dps[r],
             }
         })
         .collect()
+}
+
+/// Where a dual-axis table stands, for Earth-rate removal: its site's latitude and the heading
+/// (azimuth, clockwise from north) of its outer axis 2. The table's frame has axis 2 along x,
+/// the inner axis 1 along z (up when axis 2 is at 0 deg), and y = z x x; the body frame is the
+/// table's rotated as `Rx(angle2) Rz(angle1)` (the mounting of `lib/src/sim.rs`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Site {
+    pub latitude_deg: f64,
+    pub table_heading_deg: f64,
+}
+
+/// The mean body-frame Earth rate, deg/s, over `[from_s, to_s]` seconds after a plateau's
+/// `settled`, when table axis `table_axis` turns at `rate_dps` from `angles_deg` (both axes at
+/// `settled`). The component along the turning axis is constant; the two across it turn with
+/// the table and average out only over whole turns, which is why the angles are needed.
+pub fn plateau_earth_rate(
+    site: Site,
+    table_axis: u8,
+    angles_deg: [f64; 2],
+    rate_dps: f64,
+    from_s: f64,
+    to_s: f64,
+) -> [f64; 3] {
+    use nalgebra::Rotation3;
+    let (lat, psi) = (
+        site.latitude_deg.to_radians(),
+        site.table_heading_deg.to_radians(),
+    );
+    let earth_enu = Vector3::new(0.0, lat.cos(), lat.sin()) * crate::sim::EARTH_RATE_DPS;
+    // Table frame in ENU: x = axis 2 at azimuth psi, z = up.
+    let h = Matrix3::from_columns(&[
+        Vector3::new(psi.sin(), psi.cos(), 0.0),
+        Vector3::new(-psi.cos(), psi.sin(), 0.0),
+        Vector3::z(),
+    ]);
+    let earth_table = h.transpose() * earth_enu;
+    // The midpoint rule over 2,000 steps: below 1e-7 of the rate for any plateau.
+    const STEPS: usize = 2000;
+    let mut sum = Vector3::zeros();
+    for k in 0..STEPS {
+        let t = from_s + (to_s - from_s) * (k as f64 + 0.5) / STEPS as f64;
+        let mut a = angles_deg;
+        a[usize::from(table_axis == 2)] += rate_dps * t;
+        let c = Rotation3::from_axis_angle(&Vector3::x_axis(), a[1].to_radians())
+            * Rotation3::from_axis_angle(&Vector3::z_axis(), a[0].to_radians());
+        sum += c.inverse() * earth_table;
+    }
+    let m = sum / STEPS as f64;
+    [m.x, m.y, m.z]
 }
 
 /// The paper's Table 1 (Cao & Zhang, Z axis, deg/s): input, before, after.
@@ -325,6 +379,33 @@ pub const PAPER_TABLE1: [(f64, f64, f64); 12] = [
 mod tests {
     use super::*;
 
+    #[test]
+    fn earth_rate_over_whole_turns_is_its_component_along_the_axis() {
+        // At 45 deg N with axis 2 pointing east, the table's z is up: a whole number of turns
+        // about axis 1 leaves only the vertical component, sin(45) of Earth's rate; about
+        // axis 2 (east), nothing. Half a turn about axis 1 from 0 deg averages the north
+        // component over 180 deg: (2/pi) of it, along body x.
+        let site = Site {
+            latitude_deg: 45.0,
+            table_heading_deg: 90.0,
+        };
+        let we = crate::sim::EARTH_RATE_DPS;
+        let s45 = std::f64::consts::FRAC_1_SQRT_2;
+        let z = plateau_earth_rate(site, 1, [0.0, 0.0], 36.0, 0.0, 20.0);
+        assert!((z[0]).abs() < 1e-9 * we && z[1].abs() < 1e-9 * we, "{z:?}");
+        assert!((z[2] - we * s45).abs() < 1e-9 * we);
+        let x = plateau_earth_rate(site, 2, [0.0, 0.0], -72.0, 0.0, 10.0);
+        assert!(x.iter().all(|v| v.abs() < 1e-9 * we), "{x:?}");
+        let half = plateau_earth_rate(site, 1, [0.0, 0.0], 18.0, 0.0, 10.0);
+        // In the body the north component is N (sin a1, cos a1, 0): over a1 from 0 to 180 deg
+        // its mean is (2/pi) N along x and nothing along y.
+        assert!(
+            (half[0] - we * s45 * 2.0 / std::f64::consts::PI).abs() < 1e-7 * we,
+            "{half:?}"
+        );
+        assert!(half[1].abs() < 1e-7 * we, "{half:?}");
+    }
+
     fn plateaus(m: &Matrix3<f64>, b: &Vector3<f64>, rates: &[f64]) -> Vec<PlateauStats> {
         let mut out = Vec::new();
         for a in [BodyAxis::X, BodyAxis::Y, BodyAxis::Z] {
@@ -339,6 +420,7 @@ mod tests {
                     count: 2000,
                     mean: [mean.x, mean.y, mean.z],
                     std: [1.0; 3],
+                    earth_dps: [0.0; 3],
                 });
             }
         }
@@ -496,6 +578,7 @@ mod monte_carlo {
                 count: vals.len(),
                 mean,
                 std,
+                earth_dps: [0.0; 3],
             });
         }
         out

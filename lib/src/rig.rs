@@ -141,13 +141,11 @@ pub fn run_plan(
             );
         }
         rig.run_for(plan.settle_s, samples);
-        events(&Event::plateau(
-            rig.now(),
-            Kind::Settled,
-            p.seg,
-            p.axis,
-            p.rate_dps,
-        ));
+        events(&Event {
+            table_axis: Some(p.table_axis),
+            angles_deg: Some([rig.table.axes[0].angle_deg, rig.table.axes[1].angle_deg]),
+            ..Event::plateau(rig.now(), Kind::Settled, p.seg, p.axis, p.rate_dps)
+        });
         rig.run_for(plan.dwell_s, samples);
         events(&Event::plateau(
             rig.now(),

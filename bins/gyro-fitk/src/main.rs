@@ -77,6 +77,24 @@ struct Cli {
     #[arg(long, value_name = "FILE.svg")]
     plot: Option<PathBuf>,
 
+    /// Remove Earth's rate: the site's latitude, degrees north. Each plateau's input then
+    /// includes the mean body-frame Earth rate over its samples, found from the table's angles
+    /// that the event log gives at `settled` (turntable-step and gyro-sim record log them) and
+    /// --table-heading. Without it, Earth's rate (up to 15 deg/h) stays in the fitted bias,
+    /// unevenly where plateaus are not whole turns.
+    #[arg(long, value_name = "DEG", allow_hyphen_values = true, requires_all = ["events", "table_heading"])]
+    latitude: Option<f64>,
+
+    /// With --latitude: the heading of the table's outer axis 2, degrees clockwise from north
+    /// (the simulator's points east: 90).
+    #[arg(
+        long,
+        value_name = "DEG",
+        allow_hyphen_values = true,
+        requires = "latitude"
+    )]
+    table_heading: Option<f64>,
+
     /// Find the plateaus in a recording without an event log (see the library's `detect`):
     /// steady runs of block means after a rest at the start, named in time order by
     /// --axis-order and --rates. It refuses when the count or the readings do not fit them.
@@ -198,7 +216,12 @@ fn main() -> ExitCode {
                 args.trim_s,
             )?
         };
-        let stats = plateaus::statistics(&input)?;
+        let mut stats = plateaus::statistics(&input)?;
+        if let (Some(lat), Some(heading), Some(ev)) =
+            (args.latitude, args.table_heading, &args.events)
+        {
+            remove_earth_rate(&mut stats, ev, lat, heading, args.trim_s)?;
+        }
         let fit = fit::fit(
             &stats,
             FitOptions {
@@ -234,6 +257,12 @@ fn main() -> ExitCode {
             ),
         );
         cal.extra.insert("source".into(), json!(input.source));
+        if let (Some(lat), Some(heading)) = (args.latitude, args.table_heading) {
+            cal.extra.insert(
+                "earth_rate".into(),
+                json!({"removed": true, "latitude_deg": lat, "table_heading_deg": heading, "per_plateau_dps": stats.iter().map(|p| p.earth_dps).collect::<Vec<_>>()}),
+            );
+        }
         if let Some(w) = &auto_windows {
             cal.extra.insert(
                 "auto".into(),
@@ -276,6 +305,56 @@ fn main() -> ExitCode {
             .and_then(|()| out.flush())
             .map_err(|e| Error::io("<stdout>", e))
     })
+}
+
+/// Each plateau's mean body-frame Earth rate, from its window's table angles.
+fn remove_earth_rate(
+    stats: &mut [gyrocal::fit::PlateauStats],
+    events: &std::path::Path,
+    latitude_deg: f64,
+    table_heading_deg: f64,
+    trim_s: f64,
+) -> Result<()> {
+    if !(latitude_deg.abs() <= 90.0 && table_heading_deg.is_finite()) {
+        return Err(Error::usage(
+            "--latitude, --table-heading",
+            "a latitude within +-90 deg and a finite heading",
+        ));
+    }
+    let windows = gyrocal::events::read_windows(events)?;
+    let site = gyrocal::fit::Site {
+        latitude_deg,
+        table_heading_deg,
+    };
+    for p in stats.iter_mut() {
+        let w = windows
+            .iter()
+            .find(|w| i64::from(w.seg) == p.seg)
+            .ok_or_else(|| {
+                Error::data(
+                    events.display().to_string(),
+                    format!("no plateau {} in the log", p.seg),
+                )
+            })?;
+        let (Some(axis), Some(angles)) = (w.table_axis, w.angles_deg) else {
+            return Err(Error::data(
+                events.display().to_string(),
+                format!(
+                    "the settled event of seg {} has no table_axis and angles_deg, which --latitude needs (turntable-step and gyro-sim record log them)",
+                    p.seg
+                ),
+            ));
+        };
+        p.earth_dps = gyrocal::fit::plateau_earth_rate(
+            site,
+            axis,
+            angles,
+            p.rate_dps,
+            trim_s,
+            w.end_t - w.start_t,
+        );
+    }
+    Ok(())
 }
 
 fn known_angle_main(args: &Cli) -> Result<()> {

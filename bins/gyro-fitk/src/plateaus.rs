@@ -223,6 +223,7 @@ pub fn statistics(input: &Input) -> Result<Vec<PlateauStats>> {
             mean: [mean[0][i], mean[1][i], mean[2][i]],
             // A single sample has no scatter (polars gives null): 0, and the fit floors it.
             std: [std[0][i], std[1][i], std[2][i]],
+            earth_dps: [0.0; 3],
         })
         .collect())
 }

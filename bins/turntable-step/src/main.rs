@@ -273,13 +273,12 @@ fn run(
             Some((p.table_axis, p.rate_dps, tol)),
             bar.as_ref().map(|b| (b, settling.as_str())),
         )?;
-        log.emit(&Event::plateau(
-            now_s(),
-            Kind::Settled,
-            p.seg,
-            p.axis,
-            p.rate_dps,
-        ))?;
+        let angles = table.angles()?;
+        log.emit(&Event {
+            table_axis: Some(p.table_axis),
+            angles_deg: angles,
+            ..Event::plateau(now_s(), Kind::Settled, p.seg, p.axis, p.rate_dps)
+        })?;
         let dwelling = format!("{what}: dwell");
         wait(
             plan.dwell_s,

@@ -30,6 +30,10 @@ pub trait Table {
     fn position(&mut self, axis: u8, deg: f64) -> Result<()>;
     fn stop(&mut self) -> Result<()>;
     fn status(&mut self, axis: u8) -> Result<Status>;
+    /// Both axes' angles, degrees, if the table reports them (for the event log).
+    fn angles(&mut self) -> Result<Option<[f64; 2]>> {
+        Ok(Some([self.status(1)?.angle_deg, self.status(2)?.angle_deg]))
+    }
 }
 
 /// The reference ASCII protocol (contract section 4) on a serial port.
@@ -187,6 +191,11 @@ impl Manual {
 }
 
 impl Table for Manual {
+    /// An operator's table reports no angles.
+    fn angles(&mut self) -> Result<Option<[f64; 2]>> {
+        Ok(None)
+    }
+
     fn hello(&mut self) -> Result<()> {
         self.confirm("make sure the table is at rest and both axes at 0 deg")
     }
