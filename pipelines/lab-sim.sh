@@ -27,7 +27,7 @@ for _ in $(seq 100); do
     sleep 0.05
 done
 start=$(date +%s)
-FITK_ARGS="--nominal-scale 18.2,50.5,18.2 --nominal-offset=-12,90,-55.8 --latitude 29.5 --table-heading 90" LIVE_S=${LIVE_S:-3} \
+FITK_ARGS="--nominal-scale 18.2,50.5,18.2 --nominal-offset=-12,90,-55.8" LIVE_S=${LIVE_S:-3} \
     bash "$root/pipelines/lab.sh" "$bin" "$run/table.port" "$run/imu.port" "$root/testdata/sim/table1-plan-fast.toml" "$run"
 kill -TERM $sim 2>/dev/null || true
 wait $sim || true

@@ -81,7 +81,8 @@ struct Cli {
     /// includes the mean body-frame Earth rate over its samples, found from the table's angles
     /// that the event log gives at `settled` (turntable-step and gyro-sim record log them) and
     /// --table-heading. Without it, Earth's rate (up to 15 deg/h) stays in the fitted bias,
-    /// unevenly where plateaus are not whole turns.
+    /// unevenly where plateaus are not whole turns. The table's angle is taken to advance at
+    /// the plateau's rate on the log's clock (so not for a simulator run faster than real time).
     #[arg(long, value_name = "DEG", allow_hyphen_values = true, requires_all = ["events", "table_heading"])]
     latitude: Option<f64>,
 
