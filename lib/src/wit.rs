@@ -339,6 +339,18 @@ impl Assembler {
     }
 }
 
+/// A whole byte string decoded as it would arrive in pieces of `piece` bytes, with the end of
+/// the input at its end: every frame and the counts (for tests, fuzzing and replays).
+pub fn decode_pieces(bytes: &[u8], piece: usize) -> (Vec<Frame>, Stats) {
+    let mut d = Decoder::default();
+    let mut out = Vec::new();
+    for c in bytes.chunks(piece.max(1)) {
+        d.push(c, |f| out.push(f));
+    }
+    d.finish(|f| out.push(f));
+    (out, d.stats())
+}
+
 /// The documented conversions.
 pub fn rate_dps(w: i16) -> f64 {
     f64::from(w) / 32768.0 * RATE_FULL_SCALE_DPS

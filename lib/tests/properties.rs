@@ -9,7 +9,7 @@ use std::io::Write;
 use std::sync::{Arc, Mutex};
 
 use gyrocal::io::{Cell, Format, RecordWriter, Stream, StreamOptions};
-use gyrocal::wit::{ACCEL, Decoder, FRAME_LEN, Frame, RATE, encode};
+use gyrocal::wit::{ACCEL, FRAME_LEN, Frame, RATE, encode};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
 
@@ -88,13 +88,7 @@ fn line(frames: &[Frame], faults: &[Fault]) -> (Vec<u8>, Vec<bool>) {
 }
 
 fn decode(bytes: &[u8], piece: usize) -> (Vec<Frame>, gyrocal::wit::Stats) {
-    let mut d = Decoder::default();
-    let mut out = Vec::new();
-    for c in bytes.chunks(piece.max(1)) {
-        d.push(c, |f| out.push(f));
-    }
-    d.finish(|f| out.push(f));
-    (out, d.stats())
+    gyrocal::wit::decode_pieces(bytes, piece)
 }
 
 /// Faults kept apart: every damaged frame and every burst of garbage has at least two
