@@ -742,7 +742,7 @@ impl Row<'_> {
 fn parse_number(bytes: &[u8]) -> std::result::Result<f64, String> {
     let quoted = || format!("{:?}", String::from_utf8_lossy(bytes));
     let trimmed = bytes.trim_ascii();
-    match fast_float2::parse::<f64, _>(trimmed) {
+    match lexical_core::parse::<f64>(trimmed) {
         Ok(v) if v.is_finite() => Ok(v),
         Ok(_) => Err(format!("not a finite number: {}", quoted())),
         Err(_) => Err(format!("not a number: {}", quoted())),
