@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use gyrotest::{scratch, testdata, workspace_bin};
+use gyrotest::{event_kinds as events, scratch, signal, testdata, workspace_bin};
 
 const PLAN: &str = "max_rate_dps = 200.0\nsettle_s = 0.2\ndwell_s = 0.5\nstable_timeout_s = 10.0\n\
     [[step]]\naxis = \"z\"\ntable_axis = 1\nrates_dps = [-50.0, 50.0]\n\
@@ -152,18 +152,6 @@ fn output(child: Child) -> (Option<i32>, String, String) {
         String::from_utf8_lossy(&out.stdout).into_owned(),
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
-}
-
-fn events(stdout: &str) -> Vec<String> {
-    stdout
-        .lines()
-        .map(|l| {
-            serde_json::from_str::<serde_json::Value>(l).unwrap()["event"]
-                .as_str()
-                .unwrap()
-                .to_string()
-        })
-        .collect()
 }
 
 /// Every record parses and its rates are plausible for the simulated instrument (within 2,000
@@ -447,15 +435,6 @@ fn sigint_stops_the_table_within_100_ms_and_sigterm_ends_a_capture_cleanly() {
     let (code, csv, stderr) = cap.join().unwrap();
     assert_eq!(code, Some(0), "{stderr}");
     assert!(check_records(&csv) > 500);
-}
-
-fn signal(pid: u32, sig: &str) {
-    let ok = Command::new("kill")
-        .args([&format!("-{sig}"), &pid.to_string()])
-        .status()
-        .unwrap()
-        .success();
-    assert!(ok);
 }
 
 #[test]

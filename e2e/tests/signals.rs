@@ -94,12 +94,7 @@ impl Stage {
     }
 
     fn signal(&self, sig: &str) {
-        let ok = Command::new("kill")
-            .args([&format!("-{sig}"), &self.child.id().to_string()])
-            .status()
-            .map(|s| s.success())
-            .unwrap_or(false);
-        assert!(ok, "kill -{sig}");
+        gyrotest::signal(self.child.id(), sig);
     }
 
     /// Waits for the stage to end by itself (its stdin still open), with its exit code and

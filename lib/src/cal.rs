@@ -33,6 +33,20 @@ pub const INPUT_UNITS: &[&str] = &["counts", "deg/s", "rad/s"];
 /// treated as singular: a 3x3 f64 solve then loses more than 12 of its ~16 digits.
 pub const MIN_RCOND: f64 = 1e-12;
 
+/// A 3x3 matrix as the file writes it: an array of its rows.
+pub fn matrix_json(m: &Matrix3<f64>) -> Value {
+    Value::Array(
+        (0..3)
+            .map(|r| json!([m[(r, 0)], m[(r, 1)], m[(r, 2)]]))
+            .collect(),
+    )
+}
+
+/// A vector as an array of its three elements.
+pub fn vector_json(v: &Vector3<f64>) -> Value {
+    json!([v.x, v.y, v.z])
+}
+
 /// A loaded, validated calibration.
 #[derive(Debug, Clone)]
 pub struct Calibration {
@@ -208,13 +222,7 @@ impl Calibration {
 
     /// The file's JSON, with the extra keys after the fixed ones.
     pub fn to_json(&self) -> Value {
-        let rows = |m: &Matrix3<f64>| -> Value {
-            Value::Array(
-                (0..3)
-                    .map(|r| json!([m[(r, 0)], m[(r, 1)], m[(r, 2)]]))
-                    .collect(),
-            )
-        };
+        let rows = matrix_json;
         let mut obj = Map::new();
         obj.insert("kind".into(), json!(KIND));
         obj.insert("matrix".into(), rows(&self.matrix));
@@ -237,6 +245,16 @@ impl Calibration {
             obj.insert(k.clone(), v.clone());
         }
         Value::Object(obj)
+    }
+
+    /// Writes the file's text to stdout, as gyro-fitk's modes end.
+    pub fn write_stdout(&self) -> Result<()> {
+        use std::io::Write;
+        let text = self.to_json_string();
+        let mut out = std::io::stdout().lock();
+        out.write_all(text.as_bytes())
+            .and_then(|()| out.flush())
+            .map_err(|e| Error::io("<stdout>", e))
     }
 
     /// The file's text: one key per line, each value on that line (so a matrix reads as its

@@ -22,7 +22,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::cal::{AccelModel, Calibration};
+use crate::cal::{AccelModel, Calibration, matrix_json, vector_json};
 use crate::error::{Error, Result};
 
 /// The sections, in the order [`Ferraris::push`] numbers them.
@@ -155,12 +155,7 @@ impl Solution {
             "ferraris",
         )?);
         cal.g_sensitivity = Some(self.k_ga * self.grav);
-        let rows = |m: &Matrix3<f64>| -> serde_json::Value {
-            (0..3)
-                .map(|r| serde_json::json!([m[(r, 0)], m[(r, 1)], m[(r, 2)]]))
-                .collect()
-        };
-        let v = |x: &Vector3<f64>| serde_json::json!([x.x, x.y, x.z]);
+        let (rows, v) = (matrix_json, vector_json);
         cal.extra.insert(
             "ferraris".into(),
             serde_json::json!({

@@ -212,13 +212,9 @@ impl CsvOut {
             };
             self.buf.extend_from_slice(bytes);
         }
-        self.fields = 0;
-        self.buf.push(b'\n');
-        if self.buf.len() >= BLOCK {
-            self.out.write_all(&self.buf)?;
-            self.buf.clear();
-        }
-        Ok(())
+        // More than one field, so end_record's rule for a lone empty field does not apply.
+        self.fields = slots.len();
+        self.end_record()
     }
 
     fn end_record(&mut self) -> io::Result<()> {
@@ -1064,12 +1060,14 @@ impl Stream {
         summary: &mut Summary,
         failed: &AtomicBool,
     ) -> Result<()> {
+        // Resolved once, not at every record.
+        let stop: &AtomicBool = &STOP;
         loop {
             if failed.load(Ordering::Relaxed) {
                 // The writer stopped; its error is the one to report.
                 return Ok(());
             }
-            if STOP.load(Ordering::Relaxed) {
+            if stop.load(Ordering::Relaxed) {
                 summary.interrupted = true;
                 return Ok(());
             }

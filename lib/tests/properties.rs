@@ -9,7 +9,7 @@ use std::io::Write;
 use std::sync::{Arc, Mutex};
 
 use gyrocal::io::{Cell, Format, RecordWriter, Stream, StreamOptions};
-use gyrocal::wit::{ACCEL, FRAME_LEN, Frame, RATE, encode};
+use gyrocal::wit::{ACCEL, FRAME_LEN, Frame, RATE, decode_pieces as decode, encode};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
 
@@ -85,10 +85,6 @@ fn line(frames: &[Frame], faults: &[Fault]) -> (Vec<u8>, Vec<bool>) {
         }
     }
     (bytes, intact)
-}
-
-fn decode(bytes: &[u8], piece: usize) -> (Vec<Frame>, gyrocal::wit::Stats) {
-    gyrocal::wit::decode_pieces(bytes, piece)
 }
 
 /// Faults kept apart: every damaged frame and every burst of garbage has at least two

@@ -292,3 +292,27 @@ pub fn shell(line: &str) -> Output {
         stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
     }
 }
+
+/// Sends signal `sig` (`INT`, `TERM`, ...) to process `pid` with kill(1), asserting it went.
+pub fn signal(pid: u32, sig: &str) {
+    let ok = Command::new("kill")
+        .args([&format!("-{sig}"), &pid.to_string()])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(ok, "kill -{sig} {pid}");
+}
+
+/// The `event` of each line of an event log (contract section 3), in order.
+pub fn event_kinds(ndjson: &str) -> Vec<String> {
+    ndjson
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value =
+                serde_json::from_str(l).unwrap_or_else(|e| panic!("not an event: {l}: {e}"));
+            v["event"]
+                .as_str()
+                .unwrap_or_else(|| panic!("no event: {l}"))
+                .to_string()
+        })
+        .collect()
+}

@@ -9,6 +9,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, ValueEnum};
+use gyrocal::cal::{matrix_json, vector_json};
 use gyrocal::cli::{self, IoArgs, Triple};
 use gyrocal::fit::{self, FitOptions};
 use gyrocal::{Error, Result};
@@ -175,7 +176,6 @@ fn main() -> ExitCode {
         if args.ferraris {
             return known_angle_main(&args);
         }
-        let mut auto_windows = None;
         let input = if args.auto {
             let axes = args
                 .axis_order
@@ -199,16 +199,14 @@ fn main() -> ExitCode {
                 tol: args.steady_tol,
                 ..Default::default()
             };
-            let (input, windows) = plateaus::read_auto(
+            plateaus::read_auto(
                 args.io.input.as_deref(),
                 &(&args.io).into(),
                 &axes,
                 &args.rates,
                 &detect,
                 args.trim_s,
-            )?;
-            auto_windows = Some(windows);
-            input
+            )?
         } else {
             plateaus::read(
                 args.io.input.as_deref(),
@@ -221,7 +219,7 @@ fn main() -> ExitCode {
         if let (Some(lat), Some(heading), Some(ev)) =
             (args.latitude, args.table_heading, &args.events)
         {
-            remove_earth_rate(&mut stats, ev, lat, heading, args.trim_s)?;
+            remove_earth_rate(&mut stats, &input.windows, ev, lat, heading, args.trim_s)?;
         }
         let fit = fit::fit(
             &stats,
@@ -230,14 +228,10 @@ fn main() -> ExitCode {
             },
         )?;
         let mut cal = fit.calibration(&args.input_unit)?;
-        let rows3 = |m: &nalgebra::Matrix3<f64>| -> Value {
-            json!(
-                (0..3)
-                    .map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)]])
-                    .collect::<Vec<_>>()
-            )
-        };
-        cal.extra.insert("stderr".into(), json!({"matrix": rows3(&fit.se_matrix), "bias": [fit.se_bias.x, fit.se_bias.y, fit.se_bias.z]}));
+        cal.extra.insert(
+            "stderr".into(),
+            json!({"matrix": matrix_json(&fit.se_matrix), "bias": vector_json(&fit.se_bias)}),
+        );
         cal.extra.insert(
             "fit".into(),
             json!({
@@ -264,7 +258,7 @@ fn main() -> ExitCode {
                 json!({"removed": true, "latitude_deg": lat, "table_heading_deg": heading, "per_plateau_dps": stats.iter().map(|p| p.earth_dps).collect::<Vec<_>>()}),
             );
         }
-        if let Some(w) = &auto_windows {
+        if let Some(w) = args.auto.then_some(&input.windows) {
             cal.extra.insert(
                 "auto".into(),
                 json!({
@@ -299,18 +293,14 @@ fn main() -> ExitCode {
             stats.len(),
             input.records
         ));
-        let text = cal.to_json_string();
-        use std::io::Write;
-        let mut out = std::io::stdout().lock();
-        out.write_all(text.as_bytes())
-            .and_then(|()| out.flush())
-            .map_err(|e| Error::io("<stdout>", e))
+        cal.write_stdout()
     })
 }
 
 /// Each plateau's mean body-frame Earth rate, from its window's table angles.
 fn remove_earth_rate(
     stats: &mut [gyrocal::fit::PlateauStats],
+    windows: &[gyrocal::events::Window],
     events: &std::path::Path,
     latitude_deg: f64,
     table_heading_deg: f64,
@@ -322,7 +312,6 @@ fn remove_earth_rate(
             "a latitude within +-90 deg and a finite heading",
         ));
     }
-    let windows = gyrocal::events::read_windows(events)?;
     let site = gyrocal::fit::Site {
         latitude_deg,
         table_heading_deg,
@@ -397,12 +386,7 @@ fn known_angle_main(args: &Cli) -> Result<()> {
         "known-angle calibration from {} samples in nine sections",
         counts.iter().sum::<usize>()
     ));
-    let text = cal.to_json_string();
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    out.write_all(text.as_bytes())
-        .and_then(|()| out.flush())
-        .map_err(|e| Error::io("<stdout>", e))
+    cal.write_stdout()
 }
 
 /// For `Result` in the modules.

@@ -23,6 +23,8 @@ pub struct Input {
     pub axis: Vec<i64>,
     pub rate: Vec<f64>,
     pub g: [Vec<f64>; 3],
+    /// The plateaus' windows, from the event log or found by `--auto` (none from columns).
+    pub windows: Vec<events::Window>,
 }
 
 /// Reads the records; labels them from `events` or from their seg/axis/rate columns.
@@ -35,10 +37,11 @@ pub fn read(
     let mut s = Stream::open(path, opts)?;
     let t = s.input_col("t")?;
     let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
-    let mut labeller = match events {
-        Some(p) => Some(Labeller::new(events::read_windows(p)?)),
-        None => None,
+    let windows = match events {
+        Some(p) => events::read_windows(p)?,
+        None => Vec::new(),
     };
+    let mut labeller = events.map(|_| Labeller::new(windows.clone()));
     let cols = if labeller.is_none() {
         let need = |n: &str| {
             s.maybe_col(n).ok_or_else(|| {
@@ -54,6 +57,7 @@ pub fn read(
     };
     let mut input = Input {
         source: s.place().to_string(),
+        windows,
         ..Default::default()
     };
     // Plateau starts, to trim; and the label of each seg, which must not change within it.
@@ -108,7 +112,7 @@ fn polars_err(e: PolarsError) -> Error {
 
 /// Count, mean and standard deviation of each sensor axis per plateau, in seg order.
 /// `--auto`: reads the whole recording, finds its plateaus (`gyrocal::detect`) and labels the
-/// samples with them as an event log would; the windows found come back too.
+/// samples with them as an event log would (the windows found are in `Input::windows`).
 pub fn read_auto(
     path: Option<&Path>,
     opts: &StreamOptions,
@@ -116,7 +120,7 @@ pub fn read_auto(
     rates: &[f64],
     detect: &gyrocal::detect::Options,
     trim_s: f64,
-) -> Result<(Input, Vec<events::Window>)> {
+) -> Result<Input> {
     let mut s = Stream::open(path, opts)?;
     let t = s.input_col("t")?;
     let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
@@ -143,9 +147,10 @@ pub fn read_auto(
     let mut input = Input {
         source: s.place().to_string(),
         records: summary.records,
+        windows: windows.clone(),
         ..Default::default()
     };
-    let mut labeller = Labeller::new(windows.clone());
+    let mut labeller = Labeller::new(windows);
     for (k, &ti) in times.iter().enumerate() {
         let Some(w) = labeller.label(ti) else {
             continue;
@@ -160,7 +165,7 @@ pub fn read_auto(
             column.push(c[k]);
         }
     }
-    Ok((input, windows))
+    Ok(input)
 }
 
 pub fn statistics(input: &Input) -> Result<Vec<PlateauStats>> {

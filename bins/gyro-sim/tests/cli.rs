@@ -26,15 +26,7 @@ fn record_writes_a_run_folder_whose_events_follow_the_contract() {
     );
     out.success();
     let events = std::fs::read_to_string(dir.join("events.ndjson")).unwrap();
-    let kinds: Vec<String> = events
-        .lines()
-        .map(|l| {
-            serde_json::from_str::<serde_json::Value>(l).unwrap()["event"]
-                .as_str()
-                .unwrap()
-                .to_string()
-        })
-        .collect();
+    let kinds = gyrotest::event_kinds(&events);
     assert_eq!(kinds.first().map(String::as_str), Some("start"));
     assert_eq!(
         kinds.last().map(String::as_str),
