@@ -39,6 +39,9 @@ use serde_json::{Map, Number, Value};
 
 use crate::error::{Error, Kind, Result};
 
+mod record;
+use record::{CsvReader, ReadError, Record};
+
 /// A record stream's format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {
@@ -140,8 +143,7 @@ impl Sink {
 /// and a record made of one empty field is written as `""` so that it is not read back as a
 /// blank line. Doing it here rather than through `csv::Writer` lets numbers, which never need
 /// quotes, go straight into the buffer: the csv writer's per-field state machine was the
-/// largest cost of the writing thread. The reading side is the csv crate's, and a test reads
-/// this output back with it.
+/// largest cost of the writing thread. A test reads this output back with the csv crate.
 /// Whether CSV text must be quoted: it holds a separator, a quote or a line break.
 fn needs_quoting(f: &[u8]) -> bool {
     memchr::memchr3(b',', b'"', b'\n', f).is_some() || memchr::memchr(b'\r', f).is_some()
@@ -187,30 +189,40 @@ impl CsvOut {
         self.buf.extend_from_slice(f);
     }
 
-    /// A whole record of more than one field none of which needs quoting: the common case,
-    /// written in one pass with one reservation.
+    /// A whole record of more than one field, read from a plain input line (no field needs
+    /// quoting): the common case. Each run of fields that pass through unchanged is copied
+    /// from the input line in one piece, separators included.
     fn plain_record(
         &mut self,
-        rec: &csv::ByteRecord,
+        rec: &Record,
         slots: &mut [Slot],
         num: &mut zmij::Buffer,
     ) -> io::Result<()> {
-        // Input bytes, a separator and up to 24 bytes of number per field.
+        // The input line, a separator and up to 24 bytes of number per field.
+        let n_in = rec.len();
         self.buf
-            .reserve(rec.as_slice().len() + 25 * slots.len() + 1);
-        let mut input = rec.iter();
-        for (i, slot) in slots.iter_mut().enumerate() {
+            .reserve(rec.plain_span(0, n_in).len() + 25 * slots.len() + 1);
+        let mut i = 0;
+        while i < slots.len() {
             if i > 0 {
                 self.buf.push(b',');
             }
-            let field = input.next();
-            let bytes = match std::mem::replace(slot, Slot::Keep) {
+            if i < n_in && slots[i] == Slot::Keep {
+                let run = slots[i..n_in]
+                    .iter()
+                    .take_while(|s| **s == Slot::Keep)
+                    .count();
+                self.buf.extend_from_slice(rec.plain_span(i, i + run));
+                i += run;
+                continue;
+            }
+            let bytes = match std::mem::replace(&mut slots[i], Slot::Keep) {
                 Slot::Num(v) if v.is_finite() => num.format_finite(v).as_bytes(),
-                Slot::Num(_) => b"",
-                Slot::Keep => field.unwrap_or(b""),
+                Slot::Num(_) | Slot::Keep => b"",
                 Slot::Copy(j) => rec.get(j).unwrap_or(b""),
             };
             self.buf.extend_from_slice(bytes);
+            i += 1;
         }
         // More than one field, so end_record's rule for a lone empty field does not apply.
         self.fields = slots.len();
@@ -379,8 +391,8 @@ type Source = io::Chain<io::Cursor<Vec<u8>>, FlushBeforeRead>;
 
 enum Reader {
     Csv {
-        rdr: csv::Reader<Source>,
-        line_offset: u64,
+        rdr: CsvReader<Source>,
+        header_line: u64,
     },
     Ndjson {
         rdr: BufReader<Source>,
@@ -399,7 +411,7 @@ enum Reader {
 
 /// One processed record on its way to the writer.
 struct RowBuf {
-    csv: csv::ByteRecord,
+    csv: Record,
     json: Option<Map<String, Value>>,
     line: u64,
     slots: Vec<Slot>,
@@ -434,7 +446,7 @@ impl Batcher {
     /// Moves the record and its slots into the batch (swapping in recycled buffers).
     fn push(
         &mut self,
-        rec: &mut csv::ByteRecord,
+        rec: &mut Record,
         json: Option<Map<String, Value>>,
         line: u64,
         slots: &mut Vec<Slot>,
@@ -443,7 +455,7 @@ impl Batcher {
         let b = &mut self.batch;
         if b.len == b.rows.len() {
             b.rows.push(RowBuf {
-                csv: csv::ByteRecord::new(),
+                csv: Record::default(),
                 json: None,
                 line: 0,
                 slots: vec![Slot::Keep; n_cols],
@@ -526,10 +538,8 @@ impl RowWriter {
         let slots = &mut row.slots;
         let res = match (&mut self.sink, row.json.take()) {
             (Sink::Csv(w), None) => {
-                // The hot path: CSV in, CSV out. One look at the whole record decides whether
-                // any input field needs quoting (most records: none), and the input fields are
-                // walked in order rather than looked up one by one.
-                if slots.len() > 1 && !needs_quoting(rec.as_slice()) {
+                // The hot path: CSV in, CSV out, from a plain input line (most records).
+                if slots.len() > 1 && rec.is_plain() {
                     w.plain_record(rec, slots, &mut self.num)
                 } else {
                     let mut input = rec.iter();
@@ -628,7 +638,7 @@ pub struct Row<'a> {
     place: &'a str,
     line: u64,
     columns: &'a [String],
-    csv: Option<&'a csv::ByteRecord>,
+    csv: Option<&'a Record>,
     json: Option<&'a Map<String, Value>>,
     slots: &'a mut [Slot],
 }
@@ -738,6 +748,14 @@ impl Row<'_> {
 fn parse_number(bytes: &[u8]) -> std::result::Result<f64, String> {
     let quoted = || format!("{:?}", String::from_utf8_lossy(bytes));
     let trimmed = bytes.trim_ascii();
+    // Most fields of a recording are integer counts, which an integer parser reads in a
+    // fraction of the float parser's time. The conversion rounds to nearest as the float
+    // parser does; zero goes the long way, which keeps the sign of "-0".
+    if let Ok(i) = lexical_core::parse::<i64>(trimmed)
+        && i != 0
+    {
+        return Ok(i as f64);
+    }
     match lexical_core::parse::<f64>(trimmed) {
         Ok(v) if v.is_finite() => Ok(v),
         Ok(_) => Err(format!("not a finite number: {}", quoted())),
@@ -760,9 +778,9 @@ pub struct Stream {
     flush_each: bool,
     skip_bad: bool,
     slots: Vec<Slot>,
-    rec: csv::ByteRecord,
+    rec: Record,
     /// Records read ahead by [`Stream::look_ahead`], with their lines.
-    held: std::collections::VecDeque<(csv::ByteRecord, Option<Object>, u64)>,
+    held: std::collections::VecDeque<(Record, Option<Object>, u64)>,
     /// Records skipped while looking ahead.
     pre_summary: Summary,
     /// The error that stopped a look-ahead, raised once the records before it are written.
@@ -855,16 +873,15 @@ impl Stream {
 
         let (reader, columns) = match input_format {
             Format::Csv => {
-                let mut rdr = csv::ReaderBuilder::new()
-                    .has_headers(true)
-                    .flexible(false)
-                    .buffer_capacity(64 * 1024)
-                    .from_reader(buf);
-                let header = rdr
-                    .byte_headers()
-                    .map_err(|e| csv_error(&place, blank_lines, e))?
-                    .clone();
-                let at = format!("{place}:{}", blank_lines + 1);
+                let mut rdr = CsvReader::new(buf, blank_lines + 1);
+                let mut header = Record::default();
+                let Some(line) = rdr.header(&mut header).map_err(|e| read_error(&place, e))? else {
+                    return Err(Error::data(
+                        place,
+                        "empty input: expected a CSV header or NDJSON records",
+                    ));
+                };
+                let at = format!("{place}:{line}");
                 let mut columns = Vec::with_capacity(header.len());
                 for (i, h) in header.iter().enumerate() {
                     let name = String::from_utf8(h.to_vec()).map_err(|_| {
@@ -881,7 +898,7 @@ impl Stream {
                 (
                     Reader::Csv {
                         rdr,
-                        line_offset: blank_lines,
+                        header_line: line,
                     },
                     columns,
                 )
@@ -922,7 +939,7 @@ impl Stream {
             flush_each,
             skip_bad: opts.skip_bad,
             slots: Vec::new(),
-            rec: csv::ByteRecord::new(),
+            rec: Record::default(),
             held: std::collections::VecDeque::new(),
             pre_summary: Summary::default(),
             deferred: None,
@@ -953,7 +970,7 @@ impl Stream {
     pub fn input_col(&self, name: &str) -> Result<Col> {
         self.maybe_col(name).ok_or_else(|| {
             let line = match &self.reader {
-                Reader::Csv { line_offset, .. } => line_offset + 1,
+                Reader::Csv { header_line, .. } => *header_line,
                 Reader::Ndjson { line, .. } => *line,
             };
             Error::data(
@@ -1121,13 +1138,10 @@ impl Stream {
             return Err(e);
         }
         match &mut self.reader {
-            Reader::Csv { rdr, line_offset } => match rdr.read_byte_record(&mut self.rec) {
-                Ok(true) => Ok(Some((
-                    None,
-                    self.rec.position().map_or(0, |p| p.line()) + *line_offset,
-                ))),
-                Ok(false) => Ok(None),
-                Err(e) => Err(csv_error(&self.place, *line_offset, e)),
+            Reader::Csv { rdr, .. } => match rdr.read(&mut self.rec) {
+                Ok(Some(line)) => Ok(Some((None, line))),
+                Ok(None) => Ok(None),
+                Err(e) => Err(read_error(&self.place, e)),
             },
             r @ Reader::Ndjson { .. } => {
                 if let Reader::Ndjson { pending, line, .. } = r
@@ -1287,24 +1301,17 @@ fn csv_field_to_json(bytes: &[u8]) -> Value {
     Value::String(s.into_owned())
 }
 
-fn csv_error(place: &str, line_offset: u64, e: csv::Error) -> Error {
-    let line = e.position().map(|p| p.line() + line_offset);
-    let at = match line {
-        Some(l) => format!("{place}:{l}"),
-        None => place.to_string(),
-    };
-    match e.into_kind() {
-        csv::ErrorKind::Io(io) => Error::io(place.to_string(), io),
-        csv::ErrorKind::UnequalLengths {
-            expected_len, len, ..
+fn read_error(place: &str, e: ReadError) -> Error {
+    match e {
+        ReadError::Io(e) => Error::io(place.to_string(), e),
+        ReadError::Width {
+            line,
+            expected,
+            found,
         } => Error::data(
-            at,
-            format!("row has {len} field(s), the header has {expected_len}"),
+            format!("{place}:{line}"),
+            format!("row has {found} field(s), the header has {expected}"),
         ),
-        csv::ErrorKind::Utf8 { err, .. } => {
-            Error::data(at, format!("field {} is not valid UTF-8", err.field() + 1))
-        }
-        other => Error::data(at, format!("{other:?}")),
     }
 }
 

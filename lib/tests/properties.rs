@@ -356,3 +356,123 @@ proptest! {
         }
     }
 }
+
+// ---------------------------------------------------------------- the CSV reader against the csv crate
+
+/// CSV-like text: a header of 1 to 4 columns, then pieces that exercise both ways a line is
+/// read (plain lines, split at commas; and quotes, doubled quotes, line ends inside quotes, CR
+/// alone and CRLF, through csv_core), with blank lines, short rows and long rows.
+fn csv_text() -> impl Strategy<Value = String> {
+    let piece = prop_oneof![
+        6 => "[0-9a. -]{0,5}",
+        3 => Just(",".to_string()),
+        2 => Just("\n".to_string()),
+        1 => Just("\r\n".to_string()),
+        1 => Just("\r".to_string()),
+        1 => Just("\"".to_string()),
+        1 => Just("\"\"".to_string()),
+    ];
+    (
+        1usize..5,
+        any::<bool>(),
+        any::<bool>(),
+        prop::collection::vec(piece, 0..80),
+    )
+        .prop_map(|(cols, bom, crlf, pieces)| {
+            let names: Vec<String> = (0..cols).map(|c| format!("c{c}")).collect();
+            format!(
+                "{}{}{}{}",
+                if bom { "\u{feff}" } else { "" },
+                names.join(","),
+                if crlf { "\r\n" } else { "\n" },
+                pieces.concat()
+            )
+        })
+}
+
+/// The line a record starts on, from the csv crate's byte position of where it began reading
+/// that record: past the line ends it skips first, counting `\n` from line 1.
+fn start_line(text: &[u8], byte: u64) -> u64 {
+    let mut at = byte as usize;
+    while at < text.len() && matches!(text[at], b'\r' | b'\n') {
+        at += 1;
+    }
+    1 + text[..at].iter().filter(|&&b| b == b'\n').count() as u64
+}
+
+proptest! {
+    #![proptest_config(config(10_000))]
+
+    /// The toolkit's CSV reader splits plain lines itself and gives the others to csv_core; on
+    /// any text it must read the same header, the same records and the same field-count error
+    /// as the csv crate (the programs' reader until now, and the benchmark's baseline), and
+    /// name for each record the line it starts on.
+    #[test]
+    fn the_csv_reader_reads_any_text_as_the_csv_crate_does(text in csv_text()) {
+        // The csv crate's reading: the records up to the first error, with their start lines.
+        let mut want = Vec::new();
+        let mut want_err = None;
+        let mut rdr = csv::ReaderBuilder::new().from_reader(text.as_bytes());
+        let header = rdr.byte_headers().unwrap().clone();
+        let mut rec = csv::ByteRecord::new();
+        loop {
+            match rdr.read_byte_record(&mut rec) {
+                Ok(true) => want.push((
+                    start_line(text.as_bytes(), rec.position().unwrap().byte()),
+                    rec.iter().map(<[u8]>::to_vec).collect::<Vec<_>>(),
+                )),
+                Ok(false) => break,
+                Err(e) => {
+                    let pos = e.position().unwrap().byte();
+                    want_err = Some(start_line(text.as_bytes(), pos));
+                    break;
+                }
+            }
+        }
+
+        // The toolkit's: records passed through unchanged, read back with the csv crate.
+        let sink = Shared::default();
+        let mut lines = Vec::new();
+        let mut names = Vec::new();
+        let result = (|| {
+            let mut s = Stream::from_parts(
+                "<t>".into(),
+                Box::new(std::io::Cursor::new(text.clone().into_bytes())),
+                Box::new(sink.clone()),
+                false,
+                &StreamOptions::default(),
+            )?;
+            names = s.input_columns().to_vec();
+            s.for_each(|row| {
+                lines.push(row.line());
+                Ok(())
+            })
+            .map(|_| ())
+        })();
+        if !names.is_empty() {
+            let names: Vec<&[u8]> = names.iter().map(|c| c.as_bytes()).collect();
+            prop_assert_eq!(names, header.iter().collect::<Vec<_>>());
+        }
+        let out = sink.0.lock().unwrap().clone();
+        let mut back = csv::ReaderBuilder::new().flexible(true).from_reader(&out[..]);
+        let got: Vec<Vec<Vec<u8>>> = back
+            .byte_records()
+            .map(|r| r.unwrap().iter().map(<[u8]>::to_vec).collect())
+            .collect();
+        prop_assert_eq!(got.len(), want.len(), "records of {:?}: {:?}", text, result);
+        for (i, ((line, fields), g)) in want.iter().zip(&got).enumerate() {
+            prop_assert_eq!(g, fields, "record {} of {:?}", i, text);
+            prop_assert_eq!(lines[i], *line, "line of record {} of {:?}", i, text);
+        }
+        match (want_err, result) {
+            (Some(line), Err(e)) => {
+                let e = e.to_string();
+                prop_assert!(e.contains(&format!("<t>:{line}: ")) && e.contains("field(s)"), "{} in {:?}", e, text);
+            }
+            (None, Ok(())) => prop_assert!(!want.is_empty()),
+            // A header alone is refused ("no records"), as the contract says.
+            (None, Err(e)) => prop_assert!(want.is_empty(), "{} in {:?}", e, text),
+            (Some(line), Ok(())) => prop_assert!(false, "no error at line {} of {:?}", line, text),
+        }
+    }
+}

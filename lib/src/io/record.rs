@@ -1,0 +1,391 @@
+//! CSV input, record by record.
+//!
+//! Nearly every line of a recording is plain: numbers and separators, no quote, no carriage
+//! return but the one of a CRLF ending. Such a line is split at its commas (memchr) and kept as
+//! it is, so that the writer can pass its untouched fields on as one copy. Any other line (a
+//! quote, a lone carriage return) goes to csv_core, the parser under the csv crate, which
+//! handles quoting, doubled quotes and line ends inside quotes; the two agree on every plain
+//! line, which a property test checks against the csv crate on arbitrary text.
+//!
+//! Line numbers are those of the line a record starts on, counting `\n`, so an error names the
+//! line an editor shows, also after blank lines and in CRLF files.
+
+use std::io::{self, Read};
+
+/// Bytes read from the source at a time; a longer line makes the buffer grow.
+const BUF: usize = 64 * 1024;
+
+/// The bytes [`Record::set_plain`] stops at: the separator, the quote, the carriage return.
+static SPECIAL: [bool; 256] = {
+    let mut t = [false; 256];
+    t[b',' as usize] = true;
+    t[b'"' as usize] = true;
+    t[b'\r' as usize] = true;
+    t
+};
+
+/// One CSV record.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Record {
+    bytes: Vec<u8>,
+    /// Where each field ends in `bytes`.
+    ends: Vec<usize>,
+    /// `bytes` is a plain input line: fields separated by commas, none quoted, none holding a
+    /// quote, comma or line break. Otherwise `bytes` holds the fields' contents back to back.
+    plain: bool,
+}
+
+impl Record {
+    pub(super) fn len(&self) -> usize {
+        self.ends.len()
+    }
+
+    fn start(&self, i: usize) -> usize {
+        if i == 0 {
+            0
+        } else {
+            self.ends[i - 1] + usize::from(self.plain)
+        }
+    }
+
+    /// Field `i`'s contents (unquoted).
+    pub(super) fn get(&self, i: usize) -> Option<&[u8]> {
+        let end = *self.ends.get(i)?;
+        Some(&self.bytes[self.start(i)..end])
+    }
+
+    pub(super) fn iter(&self) -> impl Iterator<Item = &[u8]> {
+        (0..self.len()).map(|i| self.get(i).unwrap_or(b""))
+    }
+
+    /// Whether the record is a plain line (see the field `plain`): none of its fields needs
+    /// quoting in CSV output.
+    pub(super) fn is_plain(&self) -> bool {
+        self.plain
+    }
+
+    /// Fields `a..b` of a plain record as the input wrote them, separators included.
+    pub(super) fn plain_span(&self, a: usize, b: usize) -> &[u8] {
+        debug_assert!(self.plain && a < b && b <= self.len());
+        &self.bytes[self.start(a)..self.ends[b - 1]]
+    }
+
+    /// Takes `line` as a plain record; `false` (and `self` unusable until set again) if it
+    /// holds a quote or a carriage return.
+    fn set_plain(&mut self, line: &[u8]) -> bool {
+        // One pass over the bytes: fields are a few bytes long, too short for a vectorised
+        // search per field to pay off.
+        self.ends.clear();
+        for (i, &b) in line.iter().enumerate() {
+            if SPECIAL[usize::from(b)] {
+                if b != b',' {
+                    return false;
+                }
+                self.ends.push(i);
+            }
+        }
+        self.ends.push(line.len());
+        self.bytes.clear();
+        self.bytes.extend_from_slice(line);
+        self.plain = true;
+        true
+    }
+}
+
+/// What reading a record can fail with.
+#[derive(Debug)]
+pub(super) enum ReadError {
+    Io(io::Error),
+    /// The record (consumed: the next read goes on after it) has another field count than the
+    /// header.
+    Width {
+        line: u64,
+        expected: usize,
+        found: usize,
+    },
+}
+
+/// A CSV reader with the csv crate's defaults: comma, double quote, doubled quotes inside
+/// quotes, CR, LF or CRLF ending a record, blank lines skipped, a UTF-8 byte-order mark at the
+/// start dropped, every record as wide as the first.
+pub(super) struct CsvReader<R> {
+    src: R,
+    buf: Vec<u8>,
+    pos: usize,
+    end: usize,
+    eof: bool,
+    // Boxed: its tables are large, and it is only needed for lines that are not plain.
+    core: Box<csv_core::Reader>,
+    /// The line of the next unread byte.
+    line: u64,
+    /// The header's field count, once read.
+    width: Option<usize>,
+}
+
+impl<R: Read> CsvReader<R> {
+    /// A reader whose first byte is on line `line`.
+    pub(super) fn new(src: R, line: u64) -> Self {
+        CsvReader {
+            src,
+            buf: vec![0; BUF],
+            pos: 0,
+            end: 0,
+            eof: false,
+            core: Box::new(csv_core::Reader::new()),
+            line,
+            width: None,
+        }
+    }
+
+    /// Reads the first record, the header; `None` if there is none.
+    pub(super) fn header(&mut self, rec: &mut Record) -> Result<Option<u64>, ReadError> {
+        while self.end - self.pos < 3 && !self.eof {
+            self.fill().map_err(ReadError::Io)?;
+        }
+        if self.buf[self.pos..self.end].starts_with(b"\xef\xbb\xbf") {
+            self.pos += 3;
+        }
+        let line = self.read(rec)?;
+        if line.is_some() {
+            self.width = Some(rec.len());
+        }
+        Ok(line)
+    }
+
+    /// Reads the next record into `rec`; its line, or `None` at the end of the input.
+    pub(super) fn read(&mut self, rec: &mut Record) -> Result<Option<u64>, ReadError> {
+        loop {
+            let avail = &self.buf[self.pos..self.end];
+            let (len, has_nl) = match memchr::memchr(b'\n', avail) {
+                Some(i) => (i, true),
+                None if self.eof => {
+                    if avail.is_empty() {
+                        return Ok(None);
+                    }
+                    (avail.len(), false)
+                }
+                None => {
+                    self.fill().map_err(ReadError::Io)?;
+                    continue;
+                }
+            };
+            let line = &avail[..len];
+            let body = line.strip_suffix(b"\r").unwrap_or(line);
+            if body.is_empty() {
+                self.pos += len + usize::from(has_nl);
+                self.line += u64::from(has_nl);
+                continue;
+            }
+            if !rec.set_plain(body) {
+                return self.read_with_core(rec);
+            }
+            let at = self.line;
+            self.pos += len + usize::from(has_nl);
+            self.line += u64::from(has_nl);
+            return self.checked(rec, at);
+        }
+    }
+
+    fn checked(&self, rec: &Record, line: u64) -> Result<Option<u64>, ReadError> {
+        match self.width {
+            Some(w) if w != rec.len() => Err(ReadError::Width {
+                line,
+                expected: w,
+                found: rec.len(),
+            }),
+            _ => Ok(Some(line)),
+        }
+    }
+
+    /// A record that is not a plain line, through csv_core, which is always between records
+    /// when called here (each call ends with a whole record).
+    fn read_with_core(&mut self, rec: &mut Record) -> Result<Option<u64>, ReadError> {
+        use csv_core::ReadRecordResult as R;
+        // Line ends before the record, which csv_core would skip: skipped here, so that the
+        // record's line is the one it starts on.
+        loop {
+            if self.pos == self.end {
+                if self.eof {
+                    break;
+                }
+                self.fill().map_err(ReadError::Io)?;
+                continue;
+            }
+            match self.buf[self.pos] {
+                b'\n' => self.line += 1,
+                b'\r' => {}
+                _ => break,
+            }
+            self.pos += 1;
+        }
+        let at = self.line;
+        rec.plain = false;
+        rec.bytes.resize(rec.bytes.capacity().max(256), 0);
+        rec.ends.resize(rec.ends.len().max(16), 0);
+        let (mut nout, mut nends) = (0, 0);
+        loop {
+            if self.pos == self.end && !self.eof {
+                self.fill().map_err(ReadError::Io)?;
+                continue;
+            }
+            // At the end of the input the slice is empty, which csv_core takes as the end.
+            let input = &self.buf[self.pos..self.end];
+            let (res, nin, o, e) =
+                self.core
+                    .read_record(input, &mut rec.bytes[nout..], &mut rec.ends[nends..]);
+            self.line += memchr::memchr_iter(b'\n', &input[..nin]).count() as u64;
+            self.pos += nin;
+            nout += o;
+            nends += e;
+            match res {
+                R::InputEmpty => {}
+                R::OutputFull => rec.bytes.resize(2 * rec.bytes.len(), 0),
+                R::OutputEndsFull => rec.ends.resize(2 * rec.ends.len(), 0),
+                R::Record => {
+                    rec.bytes.truncate(nout);
+                    rec.ends.truncate(nends);
+                    return self.checked(rec, at);
+                }
+                R::End => {
+                    rec.bytes.clear();
+                    rec.ends.clear();
+                    return Ok(None);
+                }
+            }
+        }
+    }
+
+    /// Reads more of the source after what is buffered, moving the unread bytes to the front
+    /// and growing the buffer when they fill it.
+    fn fill(&mut self) -> io::Result<()> {
+        if self.pos > 0 {
+            self.buf.copy_within(self.pos..self.end, 0);
+            self.end -= self.pos;
+            self.pos = 0;
+        }
+        if self.end == self.buf.len() {
+            self.buf.resize(2 * self.buf.len(), 0);
+        }
+        loop {
+            match self.src.read(&mut self.buf[self.end..]) {
+                Ok(0) => {
+                    self.eof = true;
+                    return Ok(());
+                }
+                Ok(n) => {
+                    self.end += n;
+                    return Ok(());
+                }
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(e),
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A record read (its line and fields) or an error (`line:fields` for a width error).
+    type Got = Result<(u64, Vec<Vec<u8>>), String>;
+
+    fn read_all(input: &[u8], piece: usize) -> Vec<Got> {
+        /// Hands out the input `piece` bytes at a time, as a pipe may.
+        struct Pieces<'a>(&'a [u8], usize);
+        impl Read for Pieces<'_> {
+            fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+                let n = self.1.min(buf.len()).min(self.0.len());
+                buf[..n].copy_from_slice(&self.0[..n]);
+                self.0 = &self.0[n..];
+                Ok(n)
+            }
+        }
+        let mut r = CsvReader::new(Pieces(input, piece), 1);
+        let mut rec = Record::default();
+        let mut out = Vec::new();
+        match r.header(&mut rec) {
+            Ok(Some(l)) => out.push(Ok((l, rec.iter().map(<[u8]>::to_vec).collect()))),
+            Ok(None) => return out,
+            Err(e) => return vec![Err(format!("{e:?}"))],
+        }
+        loop {
+            match r.read(&mut rec) {
+                Ok(Some(l)) => out.push(Ok((l, rec.iter().map(<[u8]>::to_vec).collect()))),
+                Ok(None) => return out,
+                Err(ReadError::Width { line, found, .. }) => {
+                    out.push(Err(format!("{line}:{found}")))
+                }
+                Err(e) => return vec![Err(format!("{e:?}"))],
+            }
+        }
+    }
+
+    fn fields(v: &[&str]) -> Vec<Vec<u8>> {
+        v.iter().map(|s| s.as_bytes().to_vec()).collect()
+    }
+
+    #[test]
+    fn lines_are_those_an_editor_shows() {
+        let input = b"\xef\xbb\xbfa,b\r\n1,2\r\n\r\n\n3,\"x\ny\"\n\"\"\"q\"\"\",5\n6,7";
+        for piece in [1, 2, 7, 1000] {
+            let got = read_all(input, piece);
+            let want: Vec<Got> = vec![
+                Ok((1, fields(&["a", "b"]))),
+                Ok((2, fields(&["1", "2"]))),
+                Ok((5, fields(&["3", "x\ny"]))),
+                Ok((7, fields(&["\"q\"", "5"]))),
+                Ok((8, fields(&["6", "7"]))),
+            ];
+            assert_eq!(got, want, "pieces of {piece} bytes");
+        }
+    }
+
+    #[test]
+    fn a_record_of_another_width_is_an_error_and_reading_goes_on() {
+        let got = read_all(b"a,b\n1\n2,3\n4,5,6\n", 3);
+        assert_eq!(
+            got,
+            vec![
+                Ok((1, fields(&["a", "b"]))),
+                Err("2:1".into()),
+                Ok((3, fields(&["2", "3"]))),
+                Err("4:3".into()),
+            ]
+        );
+    }
+
+    #[test]
+    fn a_lone_carriage_return_ends_a_record_as_in_the_csv_crate() {
+        let got = read_all(b"a\r1\r2\n", 1000);
+        let got: Vec<_> = got.into_iter().map(|r| r.unwrap().1).collect();
+        assert_eq!(got, vec![fields(&["a"]), fields(&["1"]), fields(&["2"])]);
+    }
+
+    #[test]
+    fn a_line_longer_than_the_buffer_is_read_whole() {
+        let long = "9".repeat(3 * BUF);
+        let input = format!("a,b\n{long},1\n2,\"{long}\"\n");
+        let got = read_all(input.as_bytes(), BUF / 3);
+        assert_eq!(
+            got,
+            vec![
+                Ok((1, fields(&["a", "b"]))),
+                Ok((2, fields(&[&long, "1"]))),
+                Ok((3, fields(&["2", &long]))),
+            ]
+        );
+    }
+
+    #[test]
+    fn plain_spans_keep_the_separators() {
+        let mut rec = Record::default();
+        assert!(rec.set_plain(b"t,,gx,7"));
+        assert!(!Record::default().set_plain(b"t,\"gx\""));
+        assert_eq!(rec.len(), 4);
+        assert_eq!(rec.get(1), Some(&b""[..]));
+        assert_eq!(rec.plain_span(0, 4), b"t,,gx,7");
+        assert_eq!(rec.plain_span(1, 3), b",gx");
+        assert_eq!(rec.get(4), None);
+    }
+}
