@@ -3,7 +3,8 @@
 //!
 //! The baseline (`csv-passthrough`, in this crate) reads every record with the csv crate and
 //! writes it back unchanged: the least any CSV-to-CSV stage has to do. A stage's ratio is its
-//! rows per second over the baseline's; the target is at least 0.6. Peak memory is the child's
+//! rows per second over the baseline's, each the best of five runs made in alternation with the
+//! other's; the target is at least 0.6. Peak memory is the child's
 //! maximum resident set size as the kernel reports it (wait4), on 1 M and 4 M rows: a stage that
 //! streams in constant memory shows the same figure for both.
 //!
@@ -208,8 +209,8 @@ fn main() {
     let tmp = std::env::temp_dir().join(format!("gyrocal-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).expect("create a temporary folder");
 
+    let baseline = bin_dir.join("csv-passthrough");
     let stages: Vec<(&str, Vec<&str>)> = vec![
-        ("csv-passthrough", vec![]),
         ("gyro-apply", vec!["--cal", cal]),
         ("gyro-kalman", vec!["--r", "0.0004", "--keep-raw"]),
         (
@@ -225,25 +226,44 @@ fn main() {
     for &rows in &sizes {
         let input = tmp.join(format!("bench-{rows}.csv"));
         generate(&input, rows);
-        let mut base_rate = None;
+        // Each stage runs five times, each run right after a run of the baseline, and its ratio
+        // is its best run against the best of those baseline runs: the machine is shared, so
+        // its load drifts, and runs side by side see the same load. The fastest run is the one
+        // least disturbed by others.
+        let mut lines = Vec::new();
+        let mut base_all = Vec::new();
         for (name, args) in &stages {
             let exe = bin_dir.join(name);
             if !exe.exists() {
-                println!("{rows:>9}  {name:<16} (not built, skipped)");
+                lines.push(format!("{rows:>9}  {name:<16} (not built, skipped)"));
                 continue;
             }
-            // Best of three: the machine is shared, and the fastest run is the one least
-            // disturbed by others.
-            let runs: Vec<Measured> = (0..3).map(|_| measure(&exe, args, &input)).collect();
-            let best = runs.iter().map(|m| m.seconds).fold(f64::INFINITY, f64::min);
-            let rss = runs.iter().map(|m| m.max_rss_kib).max().unwrap_or(0);
-            let rate = rows as f64 / best;
-            let base = *base_rate.get_or_insert(rate);
-            println!(
-                "{rows:>9}  {name:<16} {best:>9.3} {rate:>12.0} {:>9.2} {:>10.1}",
-                rate / base,
+            let mut base = Vec::new();
+            let mut runs = Vec::new();
+            for _ in 0..RUNS {
+                base.push(measure(&baseline, &[], &input));
+                runs.push(measure(&exe, args, &input));
+            }
+            let (best, rss) = best_of(&runs);
+            let (base_best, _) = best_of(&base);
+            lines.push(format!(
+                "{rows:>9}  {name:<16} {best:>9.3} {:>12.0} {:>9.2} {:>10.1}",
+                rows as f64 / best,
+                base_best / best,
                 rss as f64 / 1024.0
-            );
+            ));
+            base_all.extend(base);
+        }
+        let (best, rss) = best_of(&base_all);
+        println!(
+            "{rows:>9}  {:<16} {best:>9.3} {:>12.0} {:>9.2} {:>10.1}",
+            "csv-passthrough",
+            rows as f64 / best,
+            1.0,
+            rss as f64 / 1024.0
+        );
+        for l in lines {
+            println!("{l}");
         }
         let _ = std::fs::remove_file(&input);
     }
@@ -300,6 +320,17 @@ fn bench_decode(bin_dir: &Path, tmp: &Path) {
 }
 
 /// The best of three runs: the machine is shared, and the fastest run is the least disturbed.
+/// Runs of each streaming stage (and of the baseline beside it).
+const RUNS: usize = 5;
+
+/// The shortest time of `runs` and the largest peak memory.
+fn best_of(runs: &[Measured]) -> (f64, i64) {
+    (
+        runs.iter().map(|m| m.seconds).fold(f64::INFINITY, f64::min),
+        runs.iter().map(|m| m.max_rss_kib).max().unwrap_or(0),
+    )
+}
+
 fn best(mut f: impl FnMut() -> Measured) -> Measured {
     let runs: Vec<Measured> = (0..3).map(|_| f()).collect();
     let seconds = runs.iter().map(|m| m.seconds).fold(f64::INFINITY, f64::min);

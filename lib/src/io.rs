@@ -138,17 +138,44 @@ impl Sink {
     }
 }
 
+/// Appends a formatted number (at most 24 bytes) with fixed-size moves: for a copy this short,
+/// the call to the C library's memmove that `extend_from_slice` makes costs more than the copy,
+/// and seven of them a record were the writing thread's largest cost after formatting.
+fn push_short(buf: &mut Vec<u8>, s: &str) {
+    let s = s.as_bytes();
+    let n = s.len();
+    let at = buf.len();
+    buf.extend_from_slice(&[0; 24]);
+    let dst = &mut buf[at..at + 24];
+    if n >= 8 {
+        // Up to three 8-byte moves that may overlap; the last one ends where `s` ends.
+        dst[..8].copy_from_slice(&s[..8]);
+        if n > 16 {
+            dst[8..16].copy_from_slice(&s[8..16]);
+        }
+        dst[n - 8..n].copy_from_slice(&s[n - 8..]);
+    } else if n >= 4 {
+        dst[..4].copy_from_slice(&s[..4]);
+        dst[n - 4..n].copy_from_slice(&s[n - 4..]);
+    } else {
+        for (d, b) in dst.iter_mut().zip(s) {
+            *d = *b;
+        }
+    }
+    buf.truncate(at + n);
+}
+
+/// Whether CSV text must be quoted: it holds a separator, a quote or a line break.
+fn needs_quoting(f: &[u8]) -> bool {
+    memchr::memchr3(b',', b'"', b'\n', f).is_some() || memchr::memchr(b'\r', f).is_some()
+}
+
 /// CSV output, written the way the csv crate writes with its default `QuoteStyle::Necessary`:
 /// a field is quoted (inner quotes doubled) only when it holds a comma, a quote or a line end,
 /// and a record made of one empty field is written as `""` so that it is not read back as a
 /// blank line. Doing it here rather than through `csv::Writer` lets numbers, which never need
 /// quotes, go straight into the buffer: the csv writer's per-field state machine was the
 /// largest cost of the writing thread. A test reads this output back with the csv crate.
-/// Whether CSV text must be quoted: it holds a separator, a quote or a line break.
-fn needs_quoting(f: &[u8]) -> bool {
-    memchr::memchr3(b',', b'"', b'\n', f).is_some() || memchr::memchr(b'\r', f).is_some()
-}
-
 struct CsvOut {
     out: Box<dyn Write + Send>,
     buf: Vec<u8>,
@@ -216,12 +243,11 @@ impl CsvOut {
                 i += run;
                 continue;
             }
-            let bytes = match std::mem::replace(&mut slots[i], Slot::Keep) {
-                Slot::Num(v) if v.is_finite() => num.format_finite(v).as_bytes(),
-                Slot::Num(_) | Slot::Keep => b"",
-                Slot::Copy(j) => rec.get(j).unwrap_or(b""),
-            };
-            self.buf.extend_from_slice(bytes);
+            match std::mem::replace(&mut slots[i], Slot::Keep) {
+                Slot::Num(v) if v.is_finite() => push_short(&mut self.buf, num.format_finite(v)),
+                Slot::Num(_) | Slot::Keep => {}
+                Slot::Copy(j) => self.buf.extend_from_slice(rec.get(j).unwrap_or(b"")),
+            }
             i += 1;
         }
         // More than one field, so end_record's rule for a lone empty field does not apply.
@@ -1509,6 +1535,21 @@ mod tests {
                 .unwrap_err()
                 .starts_with("not a number")
         );
+    }
+
+    #[test]
+    fn short_pushes_append_exactly_the_text() {
+        // Every length a formatted f64 can have (1 to 24 bytes), after buffers of any fill.
+        let text = "-1.2345678901234567e-308";
+        for n in 0..=text.len() {
+            for before in [0, 1, 7, 30] {
+                let mut buf = vec![b'x'; before];
+                push_short(&mut buf, &text[..n]);
+                let mut want = vec![b'x'; before];
+                want.extend_from_slice(&text.as_bytes()[..n]);
+                assert_eq!(buf, want, "{n} bytes after {before}");
+            }
+        }
     }
 
     #[test]

@@ -1,11 +1,12 @@
 //! CSV input, record by record.
 //!
 //! Nearly every line of a recording is plain: numbers and separators, no quote, no carriage
-//! return but the one of a CRLF ending. Such a line is split at its commas (memchr) and kept as
-//! it is, so that the writer can pass its untouched fields on as one copy. Any other line (a
-//! quote, a lone carriage return) goes to csv_core, the parser under the csv crate, which
-//! handles quoting, doubled quotes and line ends inside quotes; the two agree on every plain
-//! line, which a property test checks against the csv crate on arbitrary text.
+//! return but the one of a CRLF ending. Such a line (its end found with memchr) is split at its
+//! commas in one pass and kept as it is, so that the writer can pass its untouched fields on as
+//! one copy. Any other line (a quote, a lone carriage return) goes to csv_core, the parser
+//! under the csv crate, which handles quoting, doubled quotes and line ends inside quotes. The
+//! two agree on every plain line, which a property test checks against the csv crate on
+//! arbitrary text.
 //!
 //! Line numbers are those of the line a record starts on, counting `\n`, so an error names the
 //! line an editor shows, also after blank lines and in CRLF files.
