@@ -220,16 +220,16 @@ fn main() {
     ];
 
     println!(
-        "{:>9}  {:<16} {:>9} {:>12} {:>9} {:>10}",
-        "rows", "program", "seconds", "rows/s", "ratio", "peak MiB"
+        "{:>9}  {:<16} {:>9} {:>12} {:>9} {:>10} {:>11}",
+        "rows", "program", "seconds", "rows/s", "ratio", "peak MiB", "baseline s"
     );
     for &rows in &sizes {
         let input = tmp.join(format!("bench-{rows}.csv"));
         generate(&input, rows);
         // Each stage runs five times, each run right after a run of the baseline, and its ratio
-        // is its best run against the best of those baseline runs: the machine is shared, so
-        // its load drifts, and runs side by side see the same load. The fastest run is the one
-        // least disturbed by others.
+        // is its best run against the best of those baseline runs (printed last): the machine
+        // is shared, so its load drifts, and runs side by side see the same load. The fastest
+        // run is the one least disturbed by others. The baseline's own line is its best run.
         let mut lines = Vec::new();
         let mut base_all = Vec::new();
         for (name, args) in &stages {
@@ -247,7 +247,7 @@ fn main() {
             let (best, rss) = best_of(&runs);
             let (base_best, _) = best_of(&base);
             lines.push(format!(
-                "{rows:>9}  {name:<16} {best:>9.3} {:>12.0} {:>9.2} {:>10.1}",
+                "{rows:>9}  {name:<16} {best:>9.3} {:>12.0} {:>9.2} {:>10.1} {base_best:>11.3}",
                 rows as f64 / best,
                 base_best / best,
                 rss as f64 / 1024.0
