@@ -776,8 +776,11 @@ fn parse_number(bytes: &[u8]) -> std::result::Result<f64, String> {
     let trimmed = bytes.trim_ascii();
     // Most fields of a recording are integer counts, which an integer parser reads in a
     // fraction of the float parser's time. The conversion rounds to nearest as the float
-    // parser does; zero goes the long way, which keeps the sign of "-0".
-    if let Ok(i) = lexical_core::parse::<i64>(trimmed)
+    // parser does; zero goes the long way, which keeps the sign of "-0". Longer fields (a
+    // time stamp) are left to the float parser at once: a count of a 16- or 32-bit sensor has
+    // at most 11 characters.
+    if trimmed.len() <= 11
+        && let Ok(i) = lexical_core::parse::<i64>(trimmed)
         && i != 0
     {
         return Ok(i as f64);
@@ -1535,6 +1538,28 @@ mod tests {
                 .unwrap_err()
                 .starts_with("not a number")
         );
+    }
+
+    #[test]
+    fn integers_read_as_the_float_parser_reads_them() {
+        // Short integers take the integer parser, long ones the float parser; both must give
+        // the f64 nearest to the decimal value (2^53 + 1 rounds to even, 2^53), keep -0's sign
+        // and refuse what is not a number.
+        for (text, want) in [
+            ("-403", -403.0_f64),
+            ("+7", 7.0),
+            ("00012", 12.0),
+            ("-2147483648", -2_147_483_648.0),
+            ("123456789012", 123_456_789_012.0),
+            ("9007199254740993", 9_007_199_254_740_992.0),
+            ("-0", -0.0),
+            ("0", 0.0),
+        ] {
+            let got = parse_number(text.as_bytes()).unwrap();
+            assert_eq!(got.to_bits(), want.to_bits(), "{text}");
+        }
+        assert!(parse_number(b"12a").is_err());
+        assert!(parse_number(b"-").is_err());
     }
 
     #[test]
