@@ -333,8 +333,7 @@ fn best_of(runs: &[Measured]) -> (f64, i64) {
 
 fn best(mut f: impl FnMut() -> Measured) -> Measured {
     let runs: Vec<Measured> = (0..3).map(|_| f()).collect();
-    let seconds = runs.iter().map(|m| m.seconds).fold(f64::INFINITY, f64::min);
-    let max_rss_kib = runs.iter().map(|m| m.max_rss_kib).max().unwrap_or(0);
+    let (seconds, max_rss_kib) = best_of(&runs);
     Measured {
         seconds,
         max_rss_kib,

@@ -42,6 +42,9 @@ use crate::error::{Error, Kind, Result};
 mod record;
 use record::{CsvReader, ReadError, Record};
 
+/// What an input with neither a CSV header nor an NDJSON record is told.
+const EMPTY_INPUT: &str = "empty input: expected a CSV header or NDJSON records";
+
 /// A record stream's format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {
@@ -879,10 +882,7 @@ impl Stream {
             }
         };
         let Some(first_at) = first else {
-            return Err(Error::data(
-                place,
-                "empty input: expected a CSV header or NDJSON records",
-            ));
+            return Err(Error::data(place, EMPTY_INPUT));
         };
         let first = prefix[first_at];
         let cut = prefix[..first_at]
@@ -905,10 +905,7 @@ impl Stream {
                 let mut rdr = CsvReader::new(buf, blank_lines + 1);
                 let mut header = Record::default();
                 let Some(line) = rdr.header(&mut header).map_err(|e| read_error(&place, e))? else {
-                    return Err(Error::data(
-                        place,
-                        "empty input: expected a CSV header or NDJSON records",
-                    ));
+                    return Err(Error::data(place, EMPTY_INPUT));
                 };
                 let at = format!("{place}:{line}");
                 let mut columns = Vec::with_capacity(header.len());
@@ -942,10 +939,7 @@ impl Stream {
                 };
                 let first = read_json(&mut reader, &place)?;
                 let Some(map) = first else {
-                    return Err(Error::data(
-                        place,
-                        "empty input: expected a CSV header or NDJSON records",
-                    ));
+                    return Err(Error::data(place, EMPTY_INPUT));
                 };
                 let columns = map.keys().cloned().collect();
                 if let Reader::Ndjson { pending, .. } = &mut reader {

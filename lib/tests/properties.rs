@@ -246,19 +246,24 @@ fn write_table(format: Format, names: &[String], rows: &[Vec<f64>]) -> String {
     sink.text()
 }
 
+/// A stream over `text` (named `<test>` in errors) writing into `sink`.
+fn stream_over(text: &str, sink: &Shared) -> gyrocal::Result<Stream> {
+    Stream::from_parts(
+        "<test>".into(),
+        Box::new(std::io::Cursor::new(text.as_bytes().to_vec())),
+        Box::new(sink.clone()),
+        false,
+        &StreamOptions::default(),
+    )
+}
+
 /// Reads every column of `text` as numbers, passing the records through; the values read, the
 /// result, and what was written out.
 fn read_table(text: &str, names: &[String]) -> (Vec<Vec<f64>>, gyrocal::Result<()>, String) {
     let sink = Shared::default();
     let mut got = Vec::new();
     let result = (|| {
-        let mut s = Stream::from_parts(
-            "<test>".into(),
-            Box::new(std::io::Cursor::new(text.as_bytes().to_vec())),
-            Box::new(sink.clone()),
-            false,
-            &StreamOptions::default(),
-        )?;
+        let mut s = stream_over(text, &sink)?;
         let cols = names
             .iter()
             .map(|n| s.input_col(n))
@@ -435,13 +440,7 @@ proptest! {
         let mut lines = Vec::new();
         let mut names = Vec::new();
         let result = (|| {
-            let mut s = Stream::from_parts(
-                "<t>".into(),
-                Box::new(std::io::Cursor::new(text.clone().into_bytes())),
-                Box::new(sink.clone()),
-                false,
-                &StreamOptions::default(),
-            )?;
+            let mut s = stream_over(&text, &sink)?;
             names = s.input_columns().to_vec();
             s.for_each(|row| {
                 lines.push(row.line());
@@ -467,7 +466,7 @@ proptest! {
         match (want_err, result) {
             (Some(line), Err(e)) => {
                 let e = e.to_string();
-                prop_assert!(e.contains(&format!("<t>:{line}: ")) && e.contains("field(s)"), "{} in {:?}", e, text);
+                prop_assert!(e.contains(&format!("<test>:{line}: ")) && e.contains("field(s)"), "{} in {:?}", e, text);
             }
             (None, Ok(())) => prop_assert!(!want.is_empty()),
             // A header alone is refused ("no records"), as the contract says.
