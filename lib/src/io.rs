@@ -141,6 +141,9 @@ impl Sink {
     }
 }
 
+/// Numbers in a row that [`CsvOut::plain_record`] formats before it copies them.
+const NUM_GROUP: usize = 8;
+
 /// Appends a formatted number (at most 24 bytes) with fixed-size moves: for a copy this short,
 /// the call to the C library's memmove that `extend_from_slice` makes costs more than the copy,
 /// and seven of them a record were the writing thread's largest cost after formatting.
@@ -226,7 +229,7 @@ impl CsvOut {
         &mut self,
         rec: &Record,
         slots: &mut [Slot],
-        num: &mut zmij::Buffer,
+        nums: &mut [zmij::Buffer; NUM_GROUP],
     ) -> io::Result<()> {
         // The input line, a separator and up to 24 bytes of number per field.
         let n_in = rec.len();
@@ -246,10 +249,33 @@ impl CsvOut {
                 i += run;
                 continue;
             }
-            match std::mem::replace(&mut slots[i], Slot::Keep) {
-                Slot::Num(v) if v.is_finite() => push_short(&mut self.buf, num.format_finite(v)),
-                Slot::Num(_) | Slot::Keep => {}
-                Slot::Copy(j) => self.buf.extend_from_slice(rec.get(j).unwrap_or(b"")),
+            if let Slot::Num(_) = slots[i] {
+                // A run of numbers is formatted first and copied after: the formatter writes
+                // each number with stores of several sizes, and reading it back at once
+                // would wait for them to reach the cache (a store-forwarding stall).
+                let mut text = [""; NUM_GROUP];
+                let mut n = 0;
+                for (buf, t) in nums.iter_mut().zip(&mut text) {
+                    let Some(&Slot::Num(v)) = slots.get(i + n) else {
+                        break;
+                    };
+                    slots[i + n] = Slot::Keep;
+                    if v.is_finite() {
+                        *t = buf.format_finite(v);
+                    }
+                    n += 1;
+                }
+                for (k, t) in text[..n].iter().enumerate() {
+                    if k > 0 {
+                        self.buf.push(b',');
+                    }
+                    push_short(&mut self.buf, t);
+                }
+                i += n;
+                continue;
+            }
+            if let Slot::Copy(j) = std::mem::replace(&mut slots[i], Slot::Keep) {
+                self.buf.extend_from_slice(rec.get(j).unwrap_or(b""));
             }
             i += 1;
         }
@@ -436,7 +462,10 @@ enum Reader {
 //
 // Parsing the input and running the program's step happen on the caller's thread; formatting
 // numbers and writing the output happen on a second one. Records travel in batches that go
-// back and forth between the two, so no record is allocated twice.
+// back and forth between the two, so no record is allocated twice. A program's finisher (see
+// `Stream::share_finish`) runs on whichever thread has time. The writer prefetches each
+// record a little ahead: the record was written on the other core, and a first touch that
+// misses the cache stalls it.
 
 /// One processed record on its way to the writer.
 struct RowBuf {
@@ -450,6 +479,17 @@ struct Batch {
     rows: Vec<RowBuf>,
     len: usize,
     flush: bool,
+    /// The reading thread ran the stream's finisher on these rows (see [`Stream::share_finish`]).
+    finished: bool,
+}
+
+/// Runs `finish` on every row of a batch.
+fn finish_rows(finish: &Finisher, rows: &mut [RowBuf]) {
+    for row in rows {
+        finish(&mut Finish {
+            slots: &mut row.slots,
+        });
+    }
 }
 
 const BATCH_ROWS: usize = 512;
@@ -461,6 +501,7 @@ struct Batcher {
     tx: mpsc::SyncSender<Batch>,
     recycled: mpsc::Receiver<Batch>,
     failed: Arc<AtomicBool>,
+    finish: Option<Finisher>,
 }
 
 impl Batcher {
@@ -469,6 +510,7 @@ impl Batcher {
             rows: Vec::with_capacity(BATCH_ROWS),
             len: 0,
             flush: false,
+            finished: false,
         })
     }
 
@@ -510,9 +552,22 @@ impl Batcher {
         let mut next = self.new_batch();
         next.len = 0;
         next.flush = false;
+        next.finished = false;
         let mut full = std::mem::replace(&mut self.batch, next);
         full.flush = flush;
-        if self.tx.send(full).is_err() {
+        let sent = match self.tx.try_send(full) {
+            Ok(()) => Ok(()),
+            Err(mpsc::TrySendError::Full(mut full)) => {
+                // The writer is behind: do its share of this batch rather than wait.
+                if let Some(finish) = &self.finish {
+                    finish_rows(finish, &mut full.rows[..full.len]);
+                    full.finished = true;
+                }
+                self.tx.send(full).map_err(|_| ())
+            }
+            Err(mpsc::TrySendError::Disconnected(_)) => Err(()),
+        };
+        if sent.is_err() {
             self.failed.store(true, Ordering::Relaxed);
         }
     }
@@ -525,6 +580,8 @@ struct RowWriter {
     columns: Vec<String>,
     n_input: usize,
     num: zmij::Buffer,
+    nums: [zmij::Buffer; NUM_GROUP],
+    finish: Option<Finisher>,
 }
 
 impl RowWriter {
@@ -541,8 +598,19 @@ impl RowWriter {
         let mut result = Ok(());
         for mut batch in rx {
             if result.is_ok() {
-                for row in &mut batch.rows[..batch.len] {
-                    if let Err(e) = self.write_row(row) {
+                let rows = &mut batch.rows[..batch.len];
+                let finish = self.finish.clone().filter(|_| !batch.finished);
+                for i in 0..rows.len() {
+                    if let Some(next) = rows.get(i + 2) {
+                        next.csv.prefetch();
+                        record::prefetch_bytes(&next.slots);
+                    }
+                    if let Some(finish) = &finish {
+                        finish(&mut Finish {
+                            slots: &mut rows[i].slots,
+                        });
+                    }
+                    if let Err(e) = self.write_row(&mut rows[i]) {
                         result = Err(e);
                         failed.store(true, Ordering::Relaxed);
                         break;
@@ -569,7 +637,7 @@ impl RowWriter {
             (Sink::Csv(w), None) => {
                 // The hot path: CSV in, CSV out, from a plain input line (most records).
                 if slots.len() > 1 && rec.is_plain() {
-                    w.plain_record(rec, slots, &mut self.num)
+                    w.plain_record(rec, slots, &mut self.nums)
                 } else {
                     let mut input = rec.iter();
                     for slot in slots.iter_mut() {
@@ -670,6 +738,28 @@ pub struct Row<'a> {
     csv: Option<&'a Record>,
     json: Option<&'a Map<String, Value>>,
     slots: &'a mut [Slot],
+}
+
+/// A record's output columns between the program's closure and the writer: see
+/// [`Stream::share_finish`].
+#[derive(Debug)]
+pub struct Finish<'a> {
+    slots: &'a mut [Slot],
+}
+
+impl Finish<'_> {
+    /// The number the program set in `col` for this record, if it set one.
+    pub fn get(&self, col: Col) -> Option<f64> {
+        match self.slots.get(col.0) {
+            Some(Slot::Num(v)) => Some(*v),
+            _ => None,
+        }
+    }
+
+    /// Sets a column's value, as [`Row::set`] does.
+    pub fn set(&mut self, col: Col, value: f64) {
+        self.slots[col.0] = Slot::Num(value);
+    }
 }
 
 /// What the program put in an output column for the current record.
@@ -817,7 +907,12 @@ pub struct Stream {
     pre_summary: Summary,
     /// The error that stopped a look-ahead, raised once the records before it are written.
     deferred: Option<Error>,
+    /// Work that completes each record on either thread (see [`Stream::share_finish`]).
+    finish: Option<Finisher>,
 }
+
+/// See [`Stream::share_finish`].
+type Finisher = Arc<dyn Fn(&mut Finish<'_>) + Send + Sync>;
 
 impl std::fmt::Debug for Stream {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -966,6 +1061,7 @@ impl Stream {
             held: std::collections::VecDeque::new(),
             pre_summary: Summary::default(),
             deferred: None,
+            finish: None,
         })
     }
 
@@ -1024,6 +1120,17 @@ impl Stream {
         Col(self.columns.len() - 1)
     }
 
+    /// Has `finish` complete every record that [`Stream::for_each`]'s closure accepted, before
+    /// the record is written. It sees only the numbers the closure set and cannot fail: it is
+    /// for work that follows from them alone (gyro-attitude derives its Euler angles from the
+    /// quaternion there), which either thread can then do. The writing thread runs it, unless
+    /// it is behind: a batch of records that finds the writer busy is finished by the reading
+    /// thread while it would otherwise wait. So the two threads share the load whichever is
+    /// the slower. `finish` runs once per record, in no fixed order across batches.
+    pub fn share_finish(&mut self, finish: impl Fn(&mut Finish<'_>) + Send + Sync + 'static) {
+        self.finish = Some(Arc::new(finish));
+    }
+
     /// Passes every record through `f`, writing each one `f` accepts. Returns when the input
     /// ends or at the first error, after everything before it has been written out. An input
     /// with no records is an error: a calibration stage that received nothing has nothing to
@@ -1042,6 +1149,8 @@ impl Stream {
             columns: self.columns.clone(),
             n_input: self.n_input,
             num: zmij::Buffer::new(),
+            nums: std::array::from_fn(|_| zmij::Buffer::new()),
+            finish: self.finish.clone(),
         };
         let thread_failed = Arc::clone(&failed);
         let handle = std::thread::Builder::new()
@@ -1052,6 +1161,7 @@ impl Stream {
             rows: Vec::with_capacity(BATCH_ROWS),
             len: 0,
             flush: false,
+            finished: false,
         };
         *self.batcher.borrow_mut() = Some(Batcher {
             batch,
@@ -1059,6 +1169,7 @@ impl Stream {
             tx,
             recycled,
             failed: Arc::clone(&failed),
+            finish: self.finish.take(),
         });
         self.slots = vec![Slot::Keep; n_cols];
 
@@ -1654,5 +1765,70 @@ mod tests {
             String::from_utf8(out.0.lock().unwrap().clone()).unwrap(),
             "t,gx,sum\n0,1,1.0\n1,2,3.0\n2,3,6.0\n3,4,10.0\n"
         );
+    }
+
+    /// A sink that waits at every write: a writing thread that falls behind the reading one.
+    struct Slow(Shared);
+    impl Write for Slow {
+        fn write(&mut self, b: &[u8]) -> io::Result<usize> {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+            self.0.write(b)
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_shared_finisher_completes_every_record_once_on_either_thread() {
+        // 20,000 records, about 40 batches. The first batch finds the channel to the writer
+        // empty, so the writer finishes it. The sink then sleeps at every 64 KiB write, the
+        // channel fills, and the reading thread must finish batches itself.
+        use std::fmt::Write as _;
+        use std::sync::atomic::AtomicUsize;
+        let n = 20_000;
+        let mut input = String::from("a,b\n");
+        let mut expected = String::from("a,b,x,y,none\n");
+        for i in 0..n {
+            writeln!(input, "{i},{}", 3 * i).unwrap();
+            writeln!(expected, "{i},{},{}.0,{}.0,", 3 * i, 4 * i, 8 * i).unwrap();
+        }
+        let out = Shared::default();
+        let mut s = Stream::from_parts(
+            "<stdin>".into(),
+            Box::new(io::Cursor::new(input)),
+            Box::new(Slow(out.clone())),
+            false,
+            &StreamOptions::default(),
+        )
+        .unwrap();
+        let (a, b) = (s.input_col("a").unwrap(), s.input_col("b").unwrap());
+        let (x, y, none) = (s.output_col("x"), s.output_col("y"), s.output_col("none"));
+        let calls = Arc::new(AtomicUsize::new(0));
+        let on_writer = Arc::new(AtomicUsize::new(0));
+        let (c, w) = (Arc::clone(&calls), Arc::clone(&on_writer));
+        s.share_finish(move |f| {
+            assert_eq!(f.get(none), None, "a column the closure did not set");
+            f.set(y, 2.0 * f.get(x).expect("the closure set x"));
+            c.fetch_add(1, Ordering::Relaxed);
+            if std::thread::current().name() == Some("gyrocal-writer") {
+                w.fetch_add(1, Ordering::Relaxed);
+            }
+        });
+        let summary = s
+            .for_each(|row| {
+                let v = row.f64(a)? + row.f64(b)?;
+                row.set(x, v);
+                Ok(())
+            })
+            .unwrap();
+        assert_eq!(summary.records, n);
+        assert_eq!(calls.load(Ordering::Relaxed), n as usize, "once per record");
+        let on_writer = on_writer.load(Ordering::Relaxed);
+        assert!(
+            on_writer >= BATCH_ROWS && on_writer < n as usize,
+            "{on_writer} of {n} records finished on the writing thread: both threads should have"
+        );
+        assert!(String::from_utf8(out.0.lock().unwrap().clone()).unwrap() == expected);
     }
 }

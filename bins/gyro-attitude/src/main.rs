@@ -9,6 +9,7 @@ use gyrocal::attitude::{
 use gyrocal::cli::{self, IoArgs, Triple};
 use gyrocal::io::Stream;
 use gyrocal::{Error, Result};
+use nalgebra::Quaternion;
 
 /// Attitude from gyro rates: quaternion update (eq. 3 to 7) and Euler angles (eq. 8).
 ///
@@ -204,6 +205,21 @@ fn main() -> ExitCode {
             s.output_col("heading"),
         ];
         let compass = args.compass.then(|| s.output_col("compass"));
+        // The Euler angles follow from the quaternion alone, so either of the stream's two
+        // threads can compute them (three arc functions a record, a sixth of the program's
+        // work): whichever has time does.
+        s.share_finish(move |out| {
+            let [Some(w), Some(i), Some(j), Some(k)] = qc.map(|c| out.get(c)) else {
+                return;
+            };
+            let (p, r, h) = euler_deg(Quaternion::new(w, i, j, k));
+            for (c, v) in ec.iter().zip([p, r, h]) {
+                out.set(*c, v);
+            }
+            if let Some(c) = compass {
+                out.set(c, compass_deg(h));
+            }
+        });
         let fixed_dt = args.rate_hz.map(|hz| 1.0 / hz);
         let mut att = Integrator::new(method, q0);
         let mut last_t: Option<f64> = None;
@@ -226,13 +242,6 @@ fn main() -> ExitCode {
             last_t = Some(ti);
             for (c, v) in qc.iter().zip([q.w, q.i, q.j, q.k]) {
                 row.set(*c, v);
-            }
-            let (p, r, h) = euler_deg(q);
-            for (c, v) in ec.iter().zip([p, r, h]) {
-                row.set(*c, v);
-            }
-            if let Some(c) = compass {
-                row.set(c, compass_deg(h));
             }
             Ok(())
         })?;

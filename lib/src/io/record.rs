@@ -65,6 +65,12 @@ impl Record {
         self.plain
     }
 
+    /// Asks the processor to fetch the record's bytes and field ends into its cache.
+    pub(super) fn prefetch(&self) {
+        prefetch_bytes(&self.bytes);
+        prefetch_bytes(&self.ends);
+    }
+
     /// Fields `a..b` of a plain record as the input wrote them, separators included.
     pub(super) fn plain_span(&self, a: usize, b: usize) -> &[u8] {
         debug_assert!(self.plain && a < b && b <= self.len());
@@ -91,6 +97,29 @@ impl Record {
         self.plain = true;
         true
     }
+}
+
+/// Asks the processor to fetch (the first 512 bytes of) `data` into its cache. The writer
+/// thread touches each record first on the other core, which wrote it, and a cache miss
+/// there stalls it: fetching the next records ahead made gyro-attitude's writing thread about
+/// a fifth faster (`make bench`, 4 M rows).
+// The one unsafe call of the library: the intrinsic is `unsafe` because it takes a pointer,
+// though it never reads through it.
+#[allow(unsafe_code)]
+pub(super) fn prefetch_bytes<T>(data: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let p = data.as_ptr().cast::<i8>();
+        let n = std::mem::size_of_val(data).min(512);
+        for off in (0..n).step_by(64) {
+            // SAFETY: a prefetch is a hint that never faults, whatever the address; the
+            // address stays inside `data` anyway.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(off)) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = data;
 }
 
 /// What reading a record can fail with.
