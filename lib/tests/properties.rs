@@ -1,5 +1,6 @@
-//! Property tests of the two parsers every recording passes through: the WitMotion frame
-//! decoder (bytes from a serial line) and the record reader (CSV and NDJSON text).
+//! Property tests of the two parsers every recording passes through, the WitMotion frame
+//! decoder (bytes from a serial line) and the record reader (CSV and NDJSON text), and of the
+//! record stream's writer (what a program sets, copies, keeps or has finished).
 //!
 //! The seed is fixed, so a run is reproducible and CI sees the same cases as a developer; to
 //! explore other cases, set `PROPTEST_RNG_SEED` (or raise `PROPTEST_CASES`). Failures are not
@@ -472,6 +473,138 @@ proptest! {
             // A header alone is refused ("no records"), as the contract says.
             (None, Err(e)) => prop_assert!(want.is_empty(), "{} in {:?}", e, text),
             (Some(line), Ok(())) => prop_assert!(false, "no error at line {} of {:?}", line, text),
+        }
+    }
+}
+
+/// What a program does with one output column of a record.
+#[derive(Debug, Clone, Copy)]
+enum Action {
+    /// Nothing: an input field passes through, an appended column stays empty.
+    Keep,
+    /// A number from the input (input column `c % inputs`, plus `c`).
+    Set,
+    /// A number that is not finite, written as an empty field.
+    SetNan,
+    /// `Set` on even records, `Keep` on odd ones (a slot left from one record must not leak
+    /// into the next).
+    SetEven,
+    /// Input column `j`'s text.
+    Copy(usize),
+    /// A number the shared finisher derives: twice the first `Set` column, or 7.
+    Finish,
+}
+
+fn plan() -> impl Strategy<Value = (usize, Vec<Action>)> {
+    // Up to 5 input and 12 appended columns: runs of numbers longer than the writer's group
+    // of 8, between kept and copied fields.
+    (1usize..6, 0usize..13).prop_flat_map(|(inputs, appended)| {
+        let action = prop_oneof![
+            1 => Just(Action::Keep),
+            3 => Just(Action::Set),
+            1 => Just(Action::SetNan),
+            1 => Just(Action::SetEven),
+            1 => (0..inputs).prop_map(Action::Copy),
+            1 => Just(Action::Finish),
+        ];
+        (
+            Just(inputs),
+            prop::collection::vec(action, inputs + appended),
+        )
+    })
+}
+
+proptest! {
+    #![proptest_config(config(2_000))]
+
+    /// Whatever a program sets, copies, keeps or has finished, each field comes out as it
+    /// should, read back with the csv crate: kept and copied fields as the input's text,
+    /// numbers to the same bits, non-finite numbers empty.
+    #[test]
+    fn set_copied_kept_and_finished_fields_come_out_as_set(
+        (inputs, actions) in plan(),
+        rows in prop::collection::vec(prop::collection::vec(finite(), 5), 1..30),
+        long in prop::bool::weighted(0.125),
+    ) {
+        let names: Vec<String> = (0..inputs).map(|c| format!("c{c}")).collect();
+        // A long table (the rows over and over) spans more than two batches of 512 records, so
+        // that the writer's buffers come back to the reader and are used again.
+        let n = if long { 1100 } else { rows.len() };
+        let rows: Vec<Vec<f64>> = rows.iter().cycle().take(n).map(|r| r[..inputs].to_vec()).collect();
+        let text = write_table(Format::Csv, &names, &rows);
+        let input: Vec<Vec<String>> = csv::Reader::from_reader(text.as_bytes())
+            .records()
+            .map(|r| r.unwrap().iter().map(String::from).collect())
+            .collect();
+        let number = |r: usize, c: usize| rows[r][c % inputs] + c as f64;
+        let first_set = actions.iter().position(|a| matches!(a, Action::Set));
+
+        let sink = Shared::default();
+        let mut s = stream_over(&text, &sink).unwrap();
+        let ins: Vec<_> = names.iter().map(|n| s.input_col(n).unwrap()).collect();
+        let cols: Vec<_> = (0..actions.len())
+            .map(|c| if c < inputs { ins[c] } else { s.output_col(&format!("a{c}")) })
+            .collect();
+        let finished: Vec<_> = actions
+            .iter()
+            .zip(&cols)
+            .filter(|(a, _)| matches!(a, Action::Finish))
+            .map(|(_, c)| *c)
+            .collect();
+        let from = first_set.map(|c| cols[c]);
+        s.share_finish(move |f| {
+            let v = from.and_then(|c| f.get(c)).map_or(7.0, |v| 2.0 * v);
+            for c in &finished {
+                f.set(*c, v);
+            }
+        });
+        let mut r = 0;
+        s.for_each(|row| {
+            let values: Vec<f64> = ins.iter().map(|c| row.f64(*c)).collect::<gyrocal::Result<_>>()?;
+            for (c, a) in actions.iter().enumerate() {
+                match a {
+                    Action::Set => row.set(cols[c], values[c % inputs] + c as f64),
+                    Action::SetNan => row.set(cols[c], f64::NAN),
+                    Action::SetEven if r % 2 == 0 => row.set(cols[c], values[c % inputs] + c as f64),
+                    Action::Copy(j) => row.copy(cols[c], ins[*j]),
+                    Action::Keep | Action::Finish | Action::SetEven => {}
+                }
+            }
+            r += 1;
+            Ok(())
+        })
+        .unwrap();
+        prop_assert_eq!(r, rows.len());
+
+        let out = sink.text();
+        let got: Vec<csv::StringRecord> = csv::Reader::from_reader(out.as_bytes())
+            .records()
+            .map(|r| r.unwrap())
+            .collect();
+        prop_assert_eq!(got.len(), rows.len(), "{}", out);
+        for (r, rec) in got.iter().enumerate() {
+            prop_assert_eq!(rec.len(), actions.len(), "{}", out);
+            for (c, a) in actions.iter().enumerate() {
+                let field = &rec[c];
+                // Twice a number near f64::MAX is not finite: empty, as written.
+                let same_number = |want: f64| match field.parse::<f64>() {
+                    Ok(v) => v.to_bits() == want.to_bits() || (v == 0.0 && want == 0.0),
+                    Err(_) => field.is_empty() && !want.is_finite(),
+                };
+                let a = match a {
+                    Action::SetEven if r % 2 == 0 => &Action::Set,
+                    Action::SetEven => &Action::Keep,
+                    a => a,
+                };
+                let ok = match a {
+                    Action::Keep if c < inputs => field == input[r][c],
+                    Action::Keep | Action::SetNan | Action::SetEven => field.is_empty(),
+                    Action::Copy(j) => field == input[r][*j],
+                    Action::Set => same_number(number(r, c)),
+                    Action::Finish => same_number(first_set.map_or(7.0, |s| 2.0 * number(r, s))),
+                };
+                prop_assert!(ok, "row {}, column {} ({:?}): {:?} in\n{}", r, c, a, field, out);
+            }
         }
     }
 }
