@@ -319,7 +319,6 @@ fn bench_decode(bin_dir: &Path, tmp: &Path) {
     let _ = std::fs::remove_file(path);
 }
 
-/// The best of three runs: the machine is shared, and the fastest run is the least disturbed.
 /// Runs of each streaming stage (and of the baseline beside it).
 const RUNS: usize = 5;
 
@@ -331,6 +330,8 @@ fn best_of(runs: &[Measured]) -> (f64, i64) {
     )
 }
 
+/// The best of three runs (of the one-off benches: decoding, the fit): the machine is shared,
+/// and the fastest run is the least disturbed.
 fn best(mut f: impl FnMut() -> Measured) -> Measured {
     let runs: Vec<Measured> = (0..3).map(|_| f()).collect();
     let (seconds, max_rss_kib) = best_of(&runs);

@@ -110,13 +110,20 @@ pub fn avar(x: &[f64], tau0: f64, m: usize, overlapping: bool) -> (f64, usize) {
     let mut count = 0;
     let mut i = 0;
     while i + 2 * m < n {
-        let d = x[i + 2 * m] - 2.0 * x[i + m] + x[i];
+        let d = second_difference(x[i + 2 * m], x[i + m], x[i]);
         sum += d * d;
         count += 1;
         i += step;
     }
     let tau = m as f64 * tau0;
     (sum / (2.0 * tau * tau * count as f64), count)
+}
+
+/// A term of the Allan variance, `x[i+2m] - 2 x[i+m] + x[i]`: one expression for every sum, so
+/// that [`avar`] and [`avar_overlapping`] round alike.
+#[inline(always)]
+fn second_difference(far: f64, mid: f64, near: f64) -> f64 {
+    far - 2.0 * mid + near
 }
 
 /// Factors that [`avar_overlapping`] takes in one pass.
@@ -149,14 +156,14 @@ pub fn avar_overlapping(x: &[f64], tau0: f64, factors: &[usize]) -> Vec<(f64, us
             for i in 0..common {
                 let xi = base[i];
                 for k in 0..LANES {
-                    let d = far[k][i] - 2.0 * mid[k][i] + xi;
+                    let d = second_difference(far[k][i], mid[k][i], xi);
                     sums[k] += d * d;
                 }
             }
             // Each factor's own remaining terms, in order.
             for (k, &m) in usable.iter().enumerate() {
                 for i in common..n - 2 * m {
-                    let d = x[i + 2 * m] - 2.0 * x[i + m] + x[i];
+                    let d = second_difference(x[i + 2 * m], x[i + m], x[i]);
                     sums[k] += d * d;
                 }
             }

@@ -483,11 +483,21 @@ struct Batch {
     finished: bool,
 }
 
-/// Runs `finish` on every row of a batch.
-fn finish_rows(finish: &Finisher, rows: &mut [RowBuf]) {
-    for row in rows {
+impl Batch {
+    fn new() -> Self {
+        Batch {
+            rows: Vec::with_capacity(BATCH_ROWS),
+            len: 0,
+            flush: false,
+            finished: false,
+        }
+    }
+}
+
+impl RowBuf {
+    fn finish(&mut self, finish: &Finisher) {
         finish(&mut Finish {
-            slots: &mut row.slots,
+            slots: &mut self.slots,
         });
     }
 }
@@ -506,12 +516,7 @@ struct Batcher {
 
 impl Batcher {
     fn new_batch(&self) -> Batch {
-        self.recycled.try_recv().unwrap_or_else(|_| Batch {
-            rows: Vec::with_capacity(BATCH_ROWS),
-            len: 0,
-            flush: false,
-            finished: false,
-        })
+        self.recycled.try_recv().unwrap_or_else(|_| Batch::new())
     }
 
     /// Moves the record and its slots into the batch (swapping in recycled buffers).
@@ -549,6 +554,8 @@ impl Batcher {
         if self.batch.len == 0 && !flush {
             return;
         }
+        // A recycled batch is reset here. Resetting it on the writer's side instead measured
+        // slower (gyro-attitude, 4 M rows: 0.82 s against 0.77 s, best of 9); I did not find why.
         let mut next = self.new_batch();
         next.len = 0;
         next.flush = false;
@@ -560,7 +567,9 @@ impl Batcher {
             Err(mpsc::TrySendError::Full(mut full)) => {
                 // The writer is behind: do its share of this batch rather than wait.
                 if let Some(finish) = &self.finish {
-                    finish_rows(finish, &mut full.rows[..full.len]);
+                    for row in &mut full.rows[..full.len] {
+                        row.finish(finish);
+                    }
                     full.finished = true;
                 }
                 self.tx.send(full).map_err(|_| ())
@@ -579,7 +588,8 @@ struct RowWriter {
     place: String,
     columns: Vec<String>,
     n_input: usize,
-    num: zmij::Buffer,
+    /// Number formatters: a row's run of numbers is formatted into them before it is copied
+    /// (see [`CsvOut::plain_record`]); elsewhere the first one serves.
     nums: [zmij::Buffer; NUM_GROUP],
     finish: Option<Finisher>,
 }
@@ -606,9 +616,7 @@ impl RowWriter {
                         record::prefetch_bytes(&next.slots);
                     }
                     if let Some(finish) = &finish {
-                        finish(&mut Finish {
-                            slots: &mut rows[i].slots,
-                        });
+                        rows[i].finish(finish);
                     }
                     if let Err(e) = self.write_row(&mut rows[i]) {
                         result = Err(e);
@@ -644,7 +652,7 @@ impl RowWriter {
                         let field = input.next();
                         match std::mem::replace(slot, Slot::Keep) {
                             Slot::Num(v) if v.is_finite() => {
-                                w.plain(self.num.format_finite(v).as_bytes())
+                                w.plain(self.nums[0].format_finite(v).as_bytes())
                             }
                             Slot::Num(_) => w.plain(b""),
                             Slot::Keep => w.field(field.unwrap_or(b"")),
@@ -706,7 +714,7 @@ impl RowWriter {
                 for (i, slot) in slots.iter_mut().enumerate() {
                     let from = match std::mem::replace(slot, Slot::Keep) {
                         Slot::Num(v) if v.is_finite() => {
-                            w.plain(self.num.format_finite(v).as_bytes());
+                            w.plain(self.nums[0].format_finite(v).as_bytes());
                             continue;
                         }
                         Slot::Num(_) => {
@@ -1148,7 +1156,6 @@ impl Stream {
             place: self.place.clone(),
             columns: self.columns.clone(),
             n_input: self.n_input,
-            num: zmij::Buffer::new(),
             nums: std::array::from_fn(|_| zmij::Buffer::new()),
             finish: self.finish.clone(),
         };
@@ -1157,14 +1164,8 @@ impl Stream {
             .name("gyrocal-writer".into())
             .spawn(move || writer.run(rx, recycle_tx, thread_failed))
             .map_err(|e| Error::io("<stdout>", e))?;
-        let batch = Batch {
-            rows: Vec::with_capacity(BATCH_ROWS),
-            len: 0,
-            flush: false,
-            finished: false,
-        };
         *self.batcher.borrow_mut() = Some(Batcher {
-            batch,
+            batch: Batch::new(),
             n_cols,
             tx,
             recycled,

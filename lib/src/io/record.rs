@@ -201,18 +201,17 @@ impl<R: Read> CsvReader<R> {
             };
             let line = &avail[..len];
             let body = line.strip_suffix(b"\r").unwrap_or(line);
-            if body.is_empty() {
-                self.pos += len + usize::from(has_nl);
-                self.line += u64::from(has_nl);
-                continue;
-            }
-            if !rec.set_plain(body) {
+            let blank = body.is_empty();
+            if !blank && !rec.set_plain(body) {
                 return self.read_with_core(rec);
             }
+            // A blank line is skipped; a plain one is the record.
             let at = self.line;
             self.pos += len + usize::from(has_nl);
             self.line += u64::from(has_nl);
-            return self.checked(rec, at);
+            if !blank {
+                return self.checked(rec, at);
+            }
         }
     }
 
