@@ -379,18 +379,78 @@ pub struct NoiseParams {
 /// sqrt(2 ln 2 / pi): the flicker floor of the Allan deviation per unit bias instability.
 pub const FLICKER_FLOOR: f64 = 0.664_282_410_7;
 
+/// Checks one axis of samples before an analysis: a constant axis has no noise to analyse,
+/// and values whose squares leave the range of f64 (beyond 1e150, below 1e-150) cannot give an
+/// Allan variance. The message says which, for the caller to name the axis.
+pub fn check_samples(x: &[f64]) -> Result<(), String> {
+    let (Some(&first), true) = (x.first(), x.len() >= 3) else {
+        return Err(format!(
+            "{} samples: too few for an Allan deviation (at least 3 are needed)",
+            x.len()
+        ));
+    };
+    let mut constant = true;
+    let mut largest = 0.0f64;
+    for &v in x {
+        if !v.is_finite() {
+            return Err(format!("holds a value that is not finite ({v})"));
+        }
+        constant &= v == first;
+        largest = largest.max(v.abs());
+    }
+    if constant {
+        return Err(format!(
+            "is constant ({first} in every sample): a dead axis, or one quantised to a single value, has no noise to analyse"
+        ));
+    }
+    if largest > 1e150 {
+        return Err(format!(
+            "holds values up to {largest:e}: too large for an Allan variance (their squares overflow); give them in a larger unit"
+        ));
+    }
+    if largest < 1e-150 {
+        return Err(format!(
+            "holds values no larger than {largest:e}: too small for an Allan variance (their squares underflow); give them in a smaller unit"
+        ));
+    }
+    Ok(())
+}
+
 /// Reads the noise parameters off a curve (see the module documentation). Points with fewer
 /// than 10 degrees of freedom are left out of the fit and of the minimum: their scatter would
-/// dominate.
-pub fn noise_params(points: &[Point]) -> NoiseParams {
-    let usable: Vec<&Point> = points
-        .iter()
-        .filter(|p| p.edf >= 10.0 && p.dev.is_finite() && p.dev > 0.0)
-        .collect();
-    let usable = if usable.is_empty() {
-        points.iter().collect()
+/// dominate. A curve that cannot give them (not finite, or zero at every tau: a constant
+/// axis) is refused with what is wrong.
+pub fn noise_params(points: &[Point]) -> Result<NoiseParams, String> {
+    if points.is_empty() {
+        return Err("no Allan deviation could be computed (too few samples)".into());
+    }
+    if let Some(p) = points.iter().find(|p| !p.dev.is_finite()) {
+        return Err(format!(
+            "the Allan deviation at tau {} s is not finite: the values are too large to integrate",
+            p.tau
+        ));
+    }
+    let positive: Vec<&Point> = points.iter().filter(|p| p.dev > 0.0).collect();
+    if positive.is_empty() {
+        return Err(
+            "the Allan deviation is zero at every tau: the axis is constant (a dead axis, or one quantised to a single value)"
+                .into(),
+        );
+    }
+    let confident: Vec<&Point> = positive.iter().copied().filter(|p| p.edf >= 10.0).collect();
+    let usable = if confident.is_empty() {
+        positive
     } else {
-        usable
+        confident
+    };
+    // Deviations far from 1 (1e-300, 1e150) would under- or overflow when squared into the
+    // weights: the fit then runs on deviations divided by a power of two near the largest (an
+    // exact division), and the coefficients' square roots scale back.
+    let largest = usable.iter().map(|p| p.dev).fold(0.0, f64::max);
+    let scale = if (1e-100..1e100).contains(&largest) {
+        1.0
+    } else {
+        2f64.powi(largest.log2().round() as i32)
     };
     // Weighted least squares in variance: var(sigma^2 estimate) = 2 sigma^4 / edf. The model's
     // basis at tau: [1/tau^2, 1/tau, 1, tau]; coefficients >= 0 (exact NNLS over the 16
@@ -405,18 +465,22 @@ pub fn noise_params(points: &[Point]) -> NoiseParams {
         let rows = usable.len();
         let a = nalgebra::DMatrix::from_fn(rows, idx.len(), |i, j| {
             let p = usable[i];
-            let w = (p.edf / 2.0).sqrt() / (p.dev * p.dev);
+            let d = p.dev / scale;
+            let w = (p.edf / 2.0).sqrt() / (d * d);
             basis(p.tau)[idx[j]] * w
         });
         let b = nalgebra::DVector::from_fn(rows, |i, _| {
             let p = usable[i];
             (p.edf / 2.0).sqrt()
         });
-        let svd = a.clone().svd(true, true);
-        let Ok(x) = svd.solve(&b, 1e-14) else {
+        // A subset the data cannot determine is simply not a candidate.
+        let Ok(svd) = crate::linalg::svd(a.clone()) else {
             continue;
         };
-        if x.iter().any(|v| *v < 0.0 || !v.is_finite()) {
+        let Ok(x) = crate::linalg::lstsq(&svd, &b, 1e-14) else {
+            continue;
+        };
+        if x.iter().any(|v| *v < 0.0) {
             continue;
         }
         let r = (&a * &x - &b).norm_squared();
@@ -429,20 +493,21 @@ pub fn noise_params(points: &[Point]) -> NoiseParams {
         }
     }
     let coef = best.map_or([0.0; 4], |b| b.1);
-    let nonzero = |v: f64| (v > 0.0).then_some(v);
+    let root = |c: f64, f: f64| (c > 0.0).then(|| (f * c).sqrt() * scale);
     let min = usable
         .iter()
         .min_by(|a, b| a.dev.total_cmp(&b.dev))
-        .copied();
-    NoiseParams {
-        n: nonzero(coef[1]).map(f64::sqrt),
-        k: nonzero(coef[3]).map(|c| (3.0 * c).sqrt()),
-        q: nonzero(coef[0]).map(|c| (c / 3.0).sqrt()),
-        b: min.map_or(f64::NAN, |p| p.dev / FLICKER_FLOOR),
-        b_tau: min.map_or(f64::NAN, |p| p.tau),
-        min_dev: min.map_or(f64::NAN, |p| p.dev),
-        sample_dev: points.first().map_or(f64::NAN, |p| p.dev),
-    }
+        .copied()
+        .ok_or("no usable point")?;
+    Ok(NoiseParams {
+        n: root(coef[1], 1.0),
+        k: root(coef[3], 3.0),
+        q: root(coef[0], 1.0 / 3.0),
+        b: min.dev / FLICKER_FLOOR,
+        b_tau: min.tau,
+        min_dev: min.dev,
+        sample_dev: points[0].dev,
+    })
 }
 
 /// The Allan variance of a first-order Gauss-Markov process of variance `sigma^2` and
@@ -737,7 +802,7 @@ mod simulated {
             for (a, ya) in y.iter().enumerate() {
                 let x = phase_from_rates(ya, 1.0 / hz);
                 let pts = curve(&x, 1.0 / hz, &factors(x.len(), Grid::PerDecade(8)), true);
-                let p = noise_params(&pts);
+                let p = noise_params(&pts).unwrap();
                 let (ne, ke) = (p.n.unwrap(), p.k.unwrap());
                 assert!(
                     (ne / n - 1.0).abs() < 0.05,
@@ -753,6 +818,76 @@ mod simulated {
                     p.b
                 );
             }
+        }
+    }
+
+    /// Issue 12: degenerate axes are refused with what is wrong, never a panic; quantised
+    /// and extreme-but-usable ones give finite parameters.
+    #[test]
+    fn degenerate_axes_are_refused_or_analysed() {
+        let n = 20_000;
+        let tau0 = 0.01;
+        let run = |y: &[f64]| -> Result<NoiseParams, String> {
+            check_samples(y)?;
+            let x = phase_from_rates(y, tau0);
+            noise_params(&curve(&x, tau0, &factors(x.len(), Grid::Octave), true))
+        };
+        let refused = |y: Vec<f64>, want: &str| {
+            let e = run(&y).expect_err(want);
+            assert!(e.contains(want), "got {e:?}, want {want:?}");
+        };
+        refused(vec![0.0; n], "is constant (0 in every sample)");
+        refused(vec![-3.5; n], "is constant (-3.5 in every sample)");
+        refused(vec![1.0, 2.0], "2 samples: too few");
+        refused(
+            vec![1e300; n]
+                .iter()
+                .enumerate()
+                .map(|(i, v)| v * (i % 2) as f64)
+                .collect(),
+            "too large",
+        );
+        refused(
+            vec![1e-300; n]
+                .iter()
+                .enumerate()
+                .map(|(i, v)| v * (i % 2) as f64)
+                .collect(),
+            "too small",
+        );
+        // Quantised: a sensor whose noise is below its step shows 0 and, rarely, one count;
+        // with the rest of the curve at zero this is where the fit met a zero deviation.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        use rand::{Rng, SeedableRng};
+        let sparse: Vec<f64> = (0..n).map(|_| f64::from(rng.random_bool(0.001))).collect();
+        let three: Vec<f64> = (0..n)
+            .map(|_| f64::from(rng.random_range(-1i8..=1)))
+            .collect();
+        let big: Vec<f64> = three.iter().map(|v| v * 1e140).collect();
+        let tiny: Vec<f64> = three.iter().map(|v| v * 1e-140).collect();
+        for (name, y) in [
+            ("sparse", &sparse),
+            ("three levels", &three),
+            ("1e140", &big),
+            ("1e-140", &tiny),
+        ] {
+            let p = run(y).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(
+                p.b.is_finite() && p.b > 0.0 && p.sample_dev > 0.0,
+                "{name}: {p:?}"
+            );
+            assert!(p.n.is_none_or(f64::is_finite), "{name}: {p:?}");
+        }
+        // The scaled fit gives the same white-noise N at every scale, to rounding: three
+        // levels of equal probability are white noise of variance 2/3, N = sqrt(2/3 * tau0).
+        let n_of = |y: &Vec<f64>, s: f64| run(y).unwrap().n.unwrap() / s;
+        let n1 = n_of(&three, 1.0);
+        assert!(
+            (n1 / (2.0f64 / 3.0 * tau0).sqrt() - 1.0).abs() < 0.05,
+            "{n1}"
+        );
+        for (y, s) in [(&big, 1e140), (&tiny, 1e-140)] {
+            assert!((n_of(y, s) / n1 - 1.0).abs() < 1e-9, "{s}");
         }
     }
 }

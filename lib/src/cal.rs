@@ -152,8 +152,11 @@ impl Calibration {
 
     /// Parses and validates the JSON text of a calibration file; `place` names it in errors.
     pub fn from_json_str(text: &str, place: &str) -> Result<Self> {
-        let value: Value = serde_json::from_str(text)
-            .map_err(|e| Error::usage(place, format!("not valid JSON: {e}")))?;
+        // Contract section 2: a key given twice is refused.
+        let value = crate::json::parse(text).map_err(|e| match e.classify() {
+            serde_json::error::Category::Data => Error::usage(place, e.to_string()),
+            _ => Error::usage(place, format!("not valid JSON: {e}")),
+        })?;
         let Value::Object(mut obj) = value else {
             return Err(Error::usage(place, "expected a JSON object"));
         };

@@ -29,6 +29,21 @@ pub fn run(program: &'static str, body: impl FnOnce() -> Result<()>) -> ExitCode
     }
 }
 
+/// Parses the command line. `--help` and `--version` print and exit 0, as clap does; a bad
+/// flag is a usage error whose message, like every other, starts with the program's name
+/// (contract section 7) instead of clap's `error:`.
+pub fn parse<T: clap::Parser>() -> Result<T> {
+    T::try_parse().map_err(|e| {
+        if !e.use_stderr() {
+            // Help and version: clap prints them on stdout and exits 0.
+            e.exit();
+        }
+        let text = e.render().to_string();
+        let text = text.strip_prefix("error: ").unwrap_or(&text).trim_end();
+        crate::error::Error::usage_msg(text.to_string())
+    })
+}
+
 /// Prints one line on stderr, prefixed with the program's name.
 pub fn note(msg: impl std::fmt::Display) {
     let program = PROGRAM.get().copied().unwrap_or("gyrocal");
@@ -85,6 +100,77 @@ pub fn report_skipped(summary: &crate::io::Summary) {
             summary.skipped,
             summary.skipped + summary.records
         ));
+    }
+}
+
+/// Value parsers for numeric flags, so that a range check is stated once, beside the flag:
+/// `#[arg(long, value_parser = cli::positive)]`.
+pub fn positive(s: &str) -> std::result::Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("must be a positive number, not {s:?}")),
+    }
+}
+
+/// A finite number >= 0.
+pub fn non_negative(s: &str) -> std::result::Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err(format!("must be a number >= 0, not {s:?}")),
+    }
+}
+
+/// Any finite number.
+pub fn finite(s: &str) -> std::result::Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err(format!("must be a finite number, not {s:?}")),
+    }
+}
+
+/// A finite number other than zero.
+pub fn non_zero(s: &str) -> std::result::Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v != 0.0 => Ok(v),
+        _ => Err(format!("must be a non-zero number, not {s:?}")),
+    }
+}
+
+/// A count of at least one.
+pub fn at_least_one(s: &str) -> std::result::Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(format!("must be a whole number >= 1, not {s:?}")),
+    }
+}
+
+/// Three positive numbers (or one for all three).
+pub fn positive_triple(s: &str) -> std::result::Result<Triple, String> {
+    let t: Triple = s.parse()?;
+    if t.0.iter().all(|v| *v > 0.0) {
+        Ok(t)
+    } else {
+        Err(format!("must be positive, not {s:?}"))
+    }
+}
+
+/// Three numbers >= 0 (or one for all three).
+pub fn non_negative_triple(s: &str) -> std::result::Result<Triple, String> {
+    let t: Triple = s.parse()?;
+    if t.0.iter().all(|v| *v >= 0.0) {
+        Ok(t)
+    } else {
+        Err(format!("must be >= 0, not {s:?}"))
+    }
+}
+
+/// Three non-zero numbers (or one for all three).
+pub fn non_zero_triple(s: &str) -> std::result::Result<Triple, String> {
+    let t: Triple = s.parse()?;
+    if t.0.iter().all(|v| *v != 0.0) {
+        Ok(t)
+    } else {
+        Err(format!("must not be zero, not {s:?}"))
     }
 }
 

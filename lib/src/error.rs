@@ -23,6 +23,9 @@ pub struct Error {
     place: Option<String>,
     what: String,
     io: Option<io::Error>,
+    /// The input cannot be read past this error, so `--skip-bad` cannot pass over it (an
+    /// unterminated quote has swallowed the rest of the input).
+    fatal: bool,
 }
 
 /// The toolkit's result type.
@@ -36,6 +39,7 @@ impl Error {
             place: Some(place.into()),
             what: what.into(),
             io: None,
+            fatal: false,
         }
     }
 
@@ -46,6 +50,7 @@ impl Error {
             place: Some(place.into()),
             what: what.into(),
             io: None,
+            fatal: false,
         }
     }
 
@@ -56,6 +61,7 @@ impl Error {
             place: None,
             what: what.into(),
             io: None,
+            fatal: false,
         }
     }
 
@@ -67,6 +73,7 @@ impl Error {
             place: Some(place.into()),
             what: source.to_string(),
             io: Some(source),
+            fatal: false,
         }
     }
 
@@ -74,6 +81,18 @@ impl Error {
     pub fn into_usage(mut self) -> Self {
         self.kind = Kind::Usage;
         self
+    }
+
+    /// The same error, marked as one that no reader can pass over (see [`Error::is_fatal`]).
+    pub fn fatal(mut self) -> Self {
+        self.fatal = true;
+        self
+    }
+
+    /// Whether reading cannot go on after this error: an I/O failure, or bad data that leaves
+    /// the rest of the input unreadable. Bad values in one record are not fatal.
+    pub fn is_fatal(&self) -> bool {
+        self.fatal || self.io.is_some()
     }
 
     pub fn kind(&self) -> Kind {

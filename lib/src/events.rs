@@ -99,13 +99,26 @@ pub struct Window {
     pub angles_deg: Option<[f64; 2]>,
 }
 
-/// Reads an event log and returns its plateaus in time order. A `settled` without its
-/// `dwell_end` (an aborted run) gives no plateau.
+/// Reads an event log and returns its plateaus in time order. The log must be one a run could
+/// have written: events in time order, one plateau at a time, each `seg` once. A `settled`
+/// without its `dwell_end` gives no plateau when the run was aborted (an `abort` follows it);
+/// without an abort it is an error, since the log was cut short or put together by hand.
 pub fn read_windows(path: &std::path::Path) -> Result<Vec<Window>> {
     let place = path.display().to_string();
-    let f = std::fs::File::open(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
-    type Open = (f64, BodyAxis, f64, Option<u8>, Option<[f64; 2]>);
-    let mut open: std::collections::HashMap<u32, Open> = Default::default();
+    let f = crate::io::open_input_file(path)?;
+    // The plateau open now: its seg, where it began (line, t) and what it is.
+    struct Open {
+        seg: u32,
+        line: usize,
+        t: f64,
+        axis: BodyAxis,
+        rate: f64,
+        table_axis: Option<u8>,
+        angles_deg: Option<[f64; 2]>,
+    }
+    let mut open: Option<Open> = None;
+    let mut seen = std::collections::HashMap::<u32, usize>::new();
+    let mut last_t = f64::NEG_INFINITY;
     let mut out = Vec::new();
     for (i, line) in std::io::BufReader::new(f).lines().enumerate() {
         let at = format!("{place}:{}", i + 1);
@@ -113,11 +126,24 @@ pub fn read_windows(path: &std::path::Path) -> Result<Vec<Window>> {
         if line.trim().is_empty() {
             continue;
         }
-        let ev: Event = serde_json::from_str(&line)
+        // A key twice is refused, as in every JSON the toolkit reads.
+        let value = crate::json::parse(&line)
+            .map_err(|e| Error::data(&at, format!("not an event: {}", crate::json::message(&e))))?;
+        let ev: Event = serde_json::from_value(value)
             .map_err(|e| Error::data(&at, format!("not an event: {e}")))?;
         if !ev.t.is_finite() {
             return Err(Error::data(&at, "t is not finite"));
         }
+        if ev.t < last_t {
+            return Err(Error::data(
+                &at,
+                format!(
+                    "t = {} is before the previous event's {last_t}: the log is not in time order",
+                    ev.t
+                ),
+            ));
+        }
+        last_t = ev.t;
         match ev.event {
             Kind::Settled => {
                 let (Some(seg), Some(axis), Some(rate)) = (ev.seg, ev.axis.as_deref(), ev.rate)
@@ -126,17 +152,42 @@ pub fn read_windows(path: &std::path::Path) -> Result<Vec<Window>> {
                 };
                 let axis = BodyAxis::parse(axis)
                     .ok_or_else(|| Error::data(&at, format!("axis {axis:?} is not x, y or z")))?;
-                open.insert(seg, (ev.t, axis, rate, ev.table_axis, ev.angles_deg));
+                if !rate.is_finite() {
+                    return Err(Error::data(&at, "rate is not finite"));
+                }
+                if let Some(o) = &open {
+                    return Err(Error::data(
+                        &at,
+                        format!(
+                            "seg {seg} settles while seg {} (settled on line {}) has not ended: plateaus must not overlap",
+                            o.seg, o.line
+                        ),
+                    ));
+                }
+                if let Some(first) = seen.insert(seg, i + 1) {
+                    return Err(Error::data(
+                        &at,
+                        format!("seg {seg} settles a second time (first on line {first})"),
+                    ));
+                }
+                open = Some(Open {
+                    seg,
+                    line: i + 1,
+                    t: ev.t,
+                    axis,
+                    rate,
+                    table_axis: ev.table_axis,
+                    angles_deg: ev.angles_deg,
+                });
             }
             Kind::DwellEnd => {
                 let seg = ev
                     .seg
                     .ok_or_else(|| Error::data(&at, "a dwell_end event needs seg"))?;
-                let (start_t, axis, rate_dps, table_axis, angles_deg) =
-                    open.remove(&seg).ok_or_else(|| {
-                        Error::data(&at, format!("dwell_end of seg {seg} without its settled"))
-                    })?;
-                if ev.t <= start_t {
+                let o = open.take().filter(|o| o.seg == seg).ok_or_else(|| {
+                    Error::data(&at, format!("dwell_end of seg {seg} without its settled"))
+                })?;
+                if ev.t <= o.t {
                     return Err(Error::data(
                         &at,
                         format!("dwell_end of seg {seg} is not after its settled"),
@@ -144,39 +195,79 @@ pub fn read_windows(path: &std::path::Path) -> Result<Vec<Window>> {
                 }
                 out.push(Window {
                     seg,
-                    axis,
-                    rate_dps,
-                    start_t,
+                    axis: o.axis,
+                    rate_dps: o.rate,
+                    start_t: o.t,
                     end_t: ev.t,
-                    table_axis,
-                    angles_deg,
+                    table_axis: o.table_axis,
+                    angles_deg: o.angles_deg,
                 });
             }
-            _ => {}
+            // An aborted plateau gives no window: its dwell was not held to the end.
+            Kind::Abort => open = None,
+            Kind::Start | Kind::Command | Kind::Stop => {}
         }
     }
-    out.sort_by(|a, b| a.start_t.total_cmp(&b.start_t));
+    if let Some(o) = open {
+        return Err(Error::data(
+            format!("{place}:{}", o.line),
+            format!(
+                "seg {} settles here and has no dwell_end (and no abort follows): the log is incomplete",
+                o.seg
+            ),
+        ));
+    }
     Ok(out)
 }
 
-/// Finds the plateau of sample times in order, in one pass (times must not go back).
+/// Finds the plateau of sample times in order, in one pass.
 #[derive(Debug, Clone)]
 pub struct Labeller {
     windows: Vec<Window>,
     next: usize,
+    last_t: f64,
+}
+
+/// A sample time before the one labelled last: [`Labeller`] needs records in time order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimeGoesBack {
+    pub last_t: f64,
+    pub t: f64,
+}
+
+impl std::fmt::Display for TimeGoesBack {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "time goes back ({} then {}); plateaus from an event log need records in time order",
+            self.last_t, self.t
+        )
+    }
 }
 
 impl Labeller {
+    /// `windows` in time order, as [`read_windows`] returns them.
     pub fn new(windows: Vec<Window>) -> Self {
-        Labeller { windows, next: 0 }
+        Labeller {
+            windows,
+            next: 0,
+            last_t: f64::NEG_INFINITY,
+        }
     }
 
-    /// The plateau of time `t`, if any.
-    pub fn label(&mut self, t: f64) -> Option<&Window> {
+    /// The plateau of time `t`, if any; an error if `t` is before the last time given.
+    pub fn label(&mut self, t: f64) -> std::result::Result<Option<&Window>, TimeGoesBack> {
+        if t < self.last_t {
+            return Err(TimeGoesBack {
+                last_t: self.last_t,
+                t,
+            });
+        }
+        self.last_t = t;
         while self.next < self.windows.len() && self.windows[self.next].end_t <= t {
             self.next += 1;
         }
-        self.windows.get(self.next).filter(|w| w.start_t <= t)
+        Ok(self.windows.get(self.next).filter(|w| w.start_t <= t))
     }
 }
 
@@ -231,9 +322,77 @@ mod tests {
             }]
         );
         let mut l = Labeller::new(w);
-        assert!(l.label(2.9).is_none());
-        assert_eq!(l.label(3.0).map(|w| w.seg), Some(0));
-        assert!(l.label(13.0).is_none(), "dwell_end itself is outside");
+        assert!(l.label(2.9).unwrap().is_none());
+        assert_eq!(l.label(3.0).unwrap().map(|w| w.seg), Some(0));
+        assert!(
+            l.label(13.0).unwrap().is_none(),
+            "dwell_end itself is outside"
+        );
+        assert_eq!(
+            l.label(12.0).unwrap_err(),
+            TimeGoesBack {
+                last_t: 13.0,
+                t: 12.0
+            }
+        );
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// Issue 12: logs no run could have written are refused, naming the line.
+    #[test]
+    fn logs_no_run_could_write_are_refused() {
+        let dir = std::env::temp_dir().join(format!("gyrocal-events-bad-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let settled = |t: f64, seg: u32| Event::plateau(t, Kind::Settled, seg, BodyAxis::Z, 10.0);
+        let end = |t: f64, seg: u32| Event::plateau(t, Kind::DwellEnd, seg, BodyAxis::Z, 10.0);
+        let cases: Vec<(Vec<String>, &str)> = vec![
+            (
+                vec![
+                    settled(1.0, 0).to_line(),
+                    settled(2.0, 1).to_line(),
+                    end(3.0, 0).to_line(),
+                    end(4.0, 1).to_line(),
+                ],
+                "log.ndjson:2: seg 1 settles while seg 0 (settled on line 1) has not ended: plateaus must not overlap",
+            ),
+            (
+                vec![
+                    settled(1.0, 0).to_line(),
+                    end(3.0, 0).to_line(),
+                    settled(4.0, 1).to_line(),
+                ],
+                "log.ndjson:3: seg 1 settles here and has no dwell_end (and no abort follows)",
+            ),
+            (
+                vec![settled(5.0, 0).to_line(), end(3.0, 0).to_line()],
+                "log.ndjson:2: t = 3 is before the previous event's 5: the log is not in time order",
+            ),
+            (
+                vec![
+                    settled(1.0, 0).to_line(),
+                    end(2.0, 0).to_line(),
+                    settled(3.0, 0).to_line(),
+                    end(4.0, 0).to_line(),
+                ],
+                "log.ndjson:3: seg 0 settles a second time (first on line 1)",
+            ),
+            (
+                vec![
+                    r#"{"t":1,"event":"settled","seg":0,"seg":1,"axis":"z","rate":5}"#.to_string(),
+                ],
+                "log.ndjson:1: not an event: key \"seg\" appears twice",
+            ),
+        ];
+        for (lines, want) in cases {
+            let path = dir.join("log.ndjson");
+            std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+            let e = read_windows(&path).expect_err(want);
+            assert_eq!(e.exit_code(), 1);
+            assert!(
+                e.to_string().ends_with(want) || e.to_string().contains(want),
+                "got {e}\nwant {want}"
+            );
+        }
         let _ = std::fs::remove_dir_all(dir);
     }
 }

@@ -16,6 +16,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 use crate::cal::Calibration;
 use crate::error::{Error, Result};
+use crate::linalg;
 use crate::plan::BodyAxis;
 
 /// Statistics of one plateau, in the sensor's input unit.
@@ -98,6 +99,29 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
             ),
         ));
     }
+    for p in plateaus {
+        let finite = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
+        if !(p.rate_dps.is_finite() && finite(&p.mean) && finite(&p.std) && finite(&p.earth_dps)) {
+            return Err(Error::data(
+                format!("seg {}", p.seg),
+                "the plateau's statistics are not finite numbers",
+            ));
+        }
+    }
+    for (r, name) in SENSOR_AXES.iter().enumerate() {
+        let first = plateaus[0].mean[r];
+        if plateaus
+            .iter()
+            .all(|p| p.mean[r] == first && p.std[r] == 0.0)
+        {
+            return Err(Error::data(
+                "plateaus",
+                format!(
+                    "sensor axis {name} does not respond: constant ({first}) on every plateau (a dead axis, or a cable that lost it)"
+                ),
+            ));
+        }
+    }
     let design = DMatrix::from_fn(n, 4, |i, j| {
         let p = &plateaus[i];
         if j == 3 {
@@ -108,8 +132,8 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
             p.earth_dps[j]
         }
     });
-    let sv = design.clone().svd(false, false).singular_values;
-    if sv.min() <= 1e-9 * sv.max() {
+    let design_svd = linalg::svd(design.clone()).map_err(|e| Error::data("plateaus", e.0))?;
+    if linalg::rcond(&design_svd) <= 1e-9 {
         return Err(Error::data(
             "plateaus",
             "the rates do not separate scale from bias: give at least two different rates about one axis (or a plateau at rest)",
@@ -124,26 +148,26 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
     let mut rms = [0.0; 3];
     let mut chi2_red = [0.0; 3];
     for r in 0..3 {
-        // sigma of a plateau mean; a plateau with no scatter at all (a noiseless simulation,
-        // a quantised constant) would get an infinite weight, so it is floored at a small
-        // fraction of the largest.
+        let refused =
+            |e: linalg::Refused| Error::data("fit", format!("sensor axis {}: {e}", SENSOR_AXES[r]));
+        // sigma of a plateau mean. A plateau with no scatter at all (a noiseless simulation,
+        // a quantised constant) would get an infinite weight, so sigma is floored at a small
+        // fraction of the largest; when no plateau has any scatter, all weigh the same.
         let sigma: Vec<f64> = plateaus
             .iter()
             .map(|p| p.std[r] / (p.count as f64).sqrt())
             .collect();
-        let floor = sigma
-            .iter()
-            .cloned()
-            .fold(0.0, f64::max)
-            .max(f64::MIN_POSITIVE)
-            * 1e-6;
-        let w: Vec<f64> = sigma.iter().map(|s| 1.0 / s.max(floor)).collect();
+        let largest = sigma.iter().cloned().fold(0.0, f64::max);
+        let w: Vec<f64> = if largest > 0.0 {
+            let floor = largest * 1e-6;
+            sigma.iter().map(|s| 1.0 / s.max(floor)).collect()
+        } else {
+            vec![1.0; n]
+        };
         let a = DMatrix::from_fn(n, 4, |i, j| design[(i, j)] * w[i]);
         let b = DVector::from_fn(n, |i, _| plateaus[i].mean[r] * w[i]);
-        let svd = a.svd(true, true);
-        let x = svd
-            .solve(&b, 1e-12)
-            .map_err(|e| Error::data("fit", e.to_string()))?;
+        let svd = linalg::svd(a).map_err(refused)?;
+        let x = linalg::lstsq(&svd, &b, 1e-12).map_err(refused)?;
         let mut ss = 0.0;
         let mut rss = 0.0;
         for (i, p) in plateaus.iter().enumerate() {
@@ -169,6 +193,33 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
         se_bias[r] = cov[(3, 3)].sqrt();
         rms[r] = (ss / n as f64).sqrt();
     }
+    // A sensor axis that moves with nothing (noise about a constant) fits a row of M near
+    // zero, and the correction would divide by it.
+    let row_norm = |r: usize| matrix.row(r).norm();
+    let strongest = (0..3).map(row_norm).fold(0.0, f64::max);
+    for (r, name) in SENSOR_AXES.iter().enumerate() {
+        if !(row_norm(r) > 1e-6 * strongest) {
+            return Err(Error::data(
+                "fit",
+                format!(
+                    "sensor axis {name} does not respond to rate: its row of M has size {:.3e}, against {:.3e} for the strongest axis",
+                    row_norm(r),
+                    strongest
+                ),
+            ));
+        }
+    }
+    let all_finite = matrix.iter().chain(bias.iter()).all(|v| v.is_finite())
+        && se_matrix
+            .iter()
+            .chain(se_bias.iter())
+            .all(|v| v.is_finite());
+    if !all_finite {
+        return Err(Error::data(
+            "fit",
+            "the fit's parameters or their errors are not finite numbers",
+        ));
+    }
     Ok(Fit {
         matrix,
         bias,
@@ -180,10 +231,21 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
     })
 }
 
+/// The sensor axes' names, in row order.
+const SENSOR_AXES: [&str; 3] = ["x", "y", "z"];
+
 impl Fit {
     /// The calibration of this fit.
     pub fn calibration(&self, input_unit: &str) -> Result<Calibration> {
-        Calibration::new(self.matrix, self.bias, input_unit, "fit")
+        Calibration::new(self.matrix, self.bias, input_unit, "fit").map_err(|e| {
+            // A unit is the user's choice (exit 2); a matrix that cannot be inverted is what
+            // the data gave (exit 1).
+            if e.what().starts_with("input_unit") {
+                e
+            } else {
+                Error::data("fit", e.what().to_string())
+            }
+        })
     }
 }
 

@@ -585,9 +585,7 @@ impl Batcher {
 /// The writing side: owns the sink and turns processed records into output bytes.
 struct RowWriter {
     sink: Sink,
-    place: String,
     columns: Vec<String>,
-    n_input: usize,
     /// Number formatters: a row's run of numbers is formatted into them before it is copied
     /// (see [`CsvOut::plain_record`]); elsewhere the first one serves.
     nums: [zmij::Buffer; NUM_GROUP],
@@ -638,7 +636,6 @@ impl RowWriter {
     }
 
     fn write_row(&mut self, row: &mut RowBuf) -> Result<()> {
-        let line = row.line;
         let rec = &row.csv;
         let slots = &mut row.slots;
         let res = match (&mut self.sink, row.json.take()) {
@@ -701,16 +698,7 @@ impl RowWriter {
                     .and_then(|()| w.write_all(b"\n"))
             }
             (Sink::Csv(w), Some(m)) => {
-                if let Some(extra) = m.keys().find(|k| !self.columns.contains(k)) {
-                    slots.iter_mut().for_each(|s| *s = Slot::Keep);
-                    return Err(Error::data(
-                        format!("{}:{line}", self.place),
-                        format!(
-                            "key \"{extra}\" is not among the first record's keys ({}); CSV output needs one header",
-                            self.columns[..self.n_input].join(",")
-                        ),
-                    ));
-                }
+                // Keys beyond the header were refused on the reading side.
                 for (i, slot) in slots.iter_mut().enumerate() {
                     let from = match std::mem::replace(slot, Slot::Keep) {
                         Slot::Num(v) if v.is_finite() => {
@@ -746,6 +734,8 @@ pub struct Row<'a> {
     csv: Option<&'a Record>,
     json: Option<&'a Map<String, Value>>,
     slots: &'a mut [Slot],
+    /// The first column set to a value that is not finite, and the value.
+    not_finite: Option<(usize, f64)>,
 }
 
 /// A record's output columns between the program's closure and the writer: see
@@ -849,8 +839,13 @@ impl Row<'_> {
             .ok_or_else(|| self.col_err(col, "missing value"))
     }
 
-    /// Sets a column's value in the output record (an input column is replaced in place).
+    /// Sets a column's value in the output record (an input column is replaced in place). A
+    /// value that is not finite makes the record an error (its line and the column named)
+    /// once the program's step returns.
     pub fn set(&mut self, col: Col, value: f64) {
+        if !value.is_finite() && self.not_finite.is_none() {
+            self.not_finite = Some((col.0, value));
+        }
         self.slots[col.0] = Slot::Num(value);
     }
 
@@ -938,8 +933,7 @@ impl Stream {
             None => ("<stdin>".into(), Box::new(io::stdin())),
             Some(p) if p == Path::new("-") => ("<stdin>".into(), Box::new(io::stdin())),
             Some(p) => {
-                let f = File::open(p)
-                    .map_err(|e| Error::io(p.display().to_string(), e).into_usage())?;
+                let f = open_input_file(p)?;
                 (p.display().to_string(), Box::new(f))
             }
         };
@@ -964,6 +958,9 @@ impl Stream {
         // Sniff: read until the first non-blank byte. Whole blank lines before it are dropped
         // (and counted, so line numbers stay true); what was read is put back in front of the
         // rest, so the CSV reader reads straight from the source without a second buffer.
+        // A UTF-8 byte-order mark (some Windows tools write one) is dropped first, so that it
+        // neither hides an NDJSON input's `{` nor becomes part of a CSV header.
+        const BOM: &[u8] = b"\xef\xbb\xbf";
         let mut prefix = Vec::new();
         let mut chunk = vec![0u8; 64 * 1024];
         let first = loop {
@@ -972,16 +969,18 @@ impl Stream {
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
                 Err(e) => return Err(Error::io(place.clone(), e)),
             };
+            prefix.extend_from_slice(&chunk[..n]);
+            if n > 0 && prefix.len() < BOM.len() && BOM.starts_with(&prefix) {
+                continue;
+            }
+            if prefix.starts_with(BOM) {
+                prefix.drain(..BOM.len());
+            }
+            if let Some(i) = prefix.iter().position(|b| !b.is_ascii_whitespace()) {
+                break Some(i);
+            }
             if n == 0 {
                 break None;
-            }
-            let start = prefix.len();
-            prefix.extend_from_slice(&chunk[..n]);
-            if let Some(i) = prefix[start..]
-                .iter()
-                .position(|b| !b.is_ascii_whitespace())
-            {
-                break Some(start + i);
             }
         };
         let Some(first_at) = first else {
@@ -1100,13 +1099,21 @@ impl Stream {
                 Reader::Csv { header_line, .. } => *header_line,
                 Reader::Ndjson { line, .. } => *line,
             };
-            Error::data(
-                format!("{}:{line}", self.place),
-                format!(
-                    "column \"{name}\": not in the input (it has: {})",
-                    self.input_columns().join(",")
-                ),
-            )
+            let mut what = format!(
+                "column \"{name}\": not in the input (it has: {})",
+                self.input_columns().join(",")
+            );
+            // The near misses a hand-edited header has: spaces after the commas, capitals.
+            if let Some(near) = self
+                .input_columns()
+                .iter()
+                .find(|c| c.trim().eq_ignore_ascii_case(name))
+            {
+                what.push_str(&format!(
+                    "; the header has {near:?}, and names are matched exactly (spaces and case count)"
+                ));
+            }
+            Error::data(format!("{}:{line}", self.place), what)
         })
     }
 
@@ -1153,9 +1160,7 @@ impl Stream {
         let failed = Arc::new(AtomicBool::new(false));
         let writer = RowWriter {
             sink: Sink::new(self.output_format, output),
-            place: self.place.clone(),
             columns: self.columns.clone(),
-            n_input: self.n_input,
             nums: std::array::from_fn(|_| zmij::Buffer::new()),
             finish: self.finish.clone(),
         };
@@ -1232,6 +1237,25 @@ impl Stream {
                 }
                 Err(e) => return Err(e),
             };
+            if self.output_format == Format::Csv
+                && let Some(m) = &json
+                && let Some(extra) = m.keys().find(|k| !self.columns.contains(k))
+            {
+                // Checked here, before the record is handed on, so that the records before it
+                // are written as for any other bad record.
+                let e = Error::data(
+                    format!("{}:{line}", self.place),
+                    format!(
+                        "key \"{extra}\" is not among the first record's keys ({}); CSV output needs one header",
+                        self.columns[..self.n_input].join(",")
+                    ),
+                );
+                if self.skippable(&e) {
+                    skipped(summary, &e);
+                    continue;
+                }
+                return Err(e);
+            }
             let csv = json.is_none().then_some(&self.rec);
             let mut row = Row {
                 place: &self.place,
@@ -1240,8 +1264,17 @@ impl Stream {
                 csv,
                 json: json.as_ref(),
                 slots: &mut self.slots,
+                not_finite: None,
             };
-            match f(&mut row) {
+            let r = f(&mut row).and_then(|()| match row.not_finite {
+                // A result that overflowed (or a 0/0) is never written as an empty field.
+                Some((c, v)) => Err(row.col_err(
+                    Col(c),
+                    format!("the result is not a finite number ({v}); the input values of this record lead out of range"),
+                )),
+                None => Ok(()),
+            });
+            match r {
                 Ok(()) => {
                     let mut b = self.batcher.borrow_mut();
                     if let Some(b) = b.as_mut() {
@@ -1296,7 +1329,7 @@ impl Stream {
     /// A bad record that `skip_bad` lets the stream pass over: a data error, not a failing
     /// device or file.
     fn skippable(&self, e: &Error) -> bool {
-        self.skip_bad && e.kind() == Kind::Data && !is_io(e)
+        self.skip_bad && e.kind() == Kind::Data && !e.is_fatal()
     }
 
     /// Reads every record without writing anything: for programs whose output is not a record
@@ -1323,6 +1356,7 @@ impl Stream {
                 csv,
                 json: json.as_ref(),
                 slots: &mut scratch,
+                not_finite: None,
             };
             match f(&row) {
                 Ok(()) => summary.records += 1,
@@ -1370,6 +1404,7 @@ impl Stream {
                 csv,
                 json: json.as_ref(),
                 slots: &mut scratch,
+                not_finite: None,
             };
             let more = match f(&row) {
                 Ok(more) => more,
@@ -1403,6 +1438,18 @@ impl Stream {
     /// Takes the deferred error, for a program that cannot go on without the look-ahead.
     pub fn take_deferred_error(&mut self) -> Option<Error> {
         self.deferred.take()
+    }
+}
+
+/// Opens an input file named on the command line: a file that cannot be opened, or a folder,
+/// is a usage error (exit 2). (Linux opens a folder for reading; the first read would fail
+/// with an I/O error, exit 1, as if the data were bad.)
+pub fn open_input_file(p: &Path) -> Result<File> {
+    let place = p.display().to_string();
+    let f = File::open(p).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+    match f.metadata() {
+        Ok(m) if m.is_dir() => Err(Error::usage(place, "is a folder, not a file of records")),
+        _ => Ok(f),
     }
 }
 
@@ -1447,6 +1494,18 @@ fn read_error(place: &str, e: ReadError) -> Error {
             format!("{place}:{line}"),
             format!("row has {found} field(s), the header has {expected}"),
         ),
+        ReadError::AfterQuote { line, rest_lost } => {
+            let e = Error::data(
+                format!("{place}:{line}"),
+                "text after the closing quote of a quoted field (a quote inside a field is written twice, \"\")",
+            );
+            if rest_lost { e.fatal() } else { e }
+        }
+        ReadError::Unterminated { line } => Error::data(
+            format!("{place}:{line}"),
+            "a quoted field starts here and is never closed: the input ends inside it, and every line after this one was read into it",
+        )
+        .fatal(),
     }
 }
 
@@ -1476,28 +1535,25 @@ fn read_json(reader: &mut Reader, place: &str) -> Result<Option<Map<String, Valu
         if text.is_empty() {
             continue;
         }
-        return match serde_json::from_str::<Value>(text) {
+        // Contract section 1: a record that gives a key twice is refused.
+        return match crate::json::parse(text) {
             Ok(Value::Object(m)) => Ok(Some(m)),
             Ok(other) => Err(Error::data(
                 format!("{place}:{line}"),
-                format!("expected a JSON object, found {}", json_kind(&other)),
+                format!(
+                    "expected a JSON object, found {}",
+                    crate::json::kind(&other)
+                ),
+            )),
+            Err(e) if e.classify() == serde_json::error::Category::Data => Err(Error::data(
+                format!("{place}:{line}"),
+                crate::json::message(&e),
             )),
             Err(e) => Err(Error::data(
                 format!("{place}:{line}"),
                 format!("not valid JSON: {e}"),
             )),
         };
-    }
-}
-
-fn json_kind(v: &Value) -> &'static str {
-    match v {
-        Value::Null => "null",
-        Value::Bool(_) => "a boolean",
-        Value::Number(_) => "a number",
-        Value::String(_) => "a string",
-        Value::Array(_) => "an array",
-        Value::Object(_) => "an object",
     }
 }
 

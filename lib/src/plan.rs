@@ -63,6 +63,7 @@ pub struct Position {
 
 /// One step of a plan.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Step {
     pub axis: BodyAxis,
     pub table_axis: u8,
@@ -70,8 +71,10 @@ pub struct Step {
     pub position: Option<Position>,
 }
 
-/// A whole plan. Fields beyond the fixed ones are allowed and ignored here.
+/// A whole plan: the fixed fields of contract section 5 and `stable_timeout_s`. A key it does
+/// not know is refused, naming it (a misspelt `dwel_s` must not leave the default in force).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Plan {
     pub max_rate_dps: f64,
     pub settle_s: f64,
@@ -86,6 +89,17 @@ pub struct Plan {
 fn default_stable_timeout_s() -> f64 {
     30.0
 }
+
+/// The longest settle, dwell and STABLE wait a plan may ask for: a day. A longer one is a typo
+/// (`dwell_s = 1e300`) that would hold the table, and fill the disk with samples, for ever.
+pub const MAX_HOLD_S: f64 = 86_400.0;
+
+/// The most plateaus a plan may have: a full rate test is a few dozen, a fine sweep of every
+/// deg/s from -1000 to 1000 about three axes six thousand.
+pub const MAX_PLATEAUS: usize = 10_000;
+
+/// The most a plan may take in all, settle and dwell summed over its plateaus: a week.
+pub const MAX_PLAN_S: f64 = 7.0 * 86_400.0;
 
 /// One plateau of a plan, in order.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -133,12 +147,30 @@ impl Plan {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(format!("{name} must be a number of seconds >= 0, not {v}"));
             }
+            if v > MAX_HOLD_S {
+                return bad(format!(
+                    "{name} = {v:e} s is longer than a day (the limit is {MAX_HOLD_S} s)"
+                ));
+            }
         }
         if self.dwell_s <= 0.0 {
             return bad("dwell_s must be more than 0".into());
         }
         if self.steps.is_empty() {
             return bad("the plan has no [[step]]".into());
+        }
+        let plateaus: usize = self.steps.iter().map(|s| s.rates_dps.len()).sum();
+        if plateaus > MAX_PLATEAUS {
+            return bad(format!(
+                "{plateaus} plateaus; a plan may have at most {MAX_PLATEAUS}"
+            ));
+        }
+        let total_s = plateaus as f64 * (self.settle_s + self.dwell_s);
+        if total_s > MAX_PLAN_S {
+            return bad(format!(
+                "the plan holds its plateaus for {:.0} s in all (settle_s + dwell_s per plateau); the limit is a week, {MAX_PLAN_S} s",
+                total_s
+            ));
         }
         for (i, s) in self.steps.iter().enumerate() {
             let at = format!("step {}", i + 1);
@@ -263,6 +295,42 @@ mod tests {
             (
                 "max_rate_dps = 200.0\nsettle_s = 1.0\ndwell_s = 1.0\nstep = []\n".to_string(),
                 "the plan has no [[step]]",
+            ),
+            // Issue 12: typos that must not pass.
+            (
+                OK.replace("dwell_s = 10.0", "dwell_s = 10.0\ndwel_s = 20.0"),
+                "unknown field `dwel_s`",
+            ),
+            (
+                OK.replace("table_axis = 1", "table_axis = 1\nrate_dps = [5.0]"),
+                "unknown field `rate_dps`",
+            ),
+            (
+                OK.replace("axis = 1, deg", "axis = 1, degs"),
+                "unknown field `degs`",
+            ),
+            (
+                OK.replace("dwell_s = 10.0", "dwell_s = 1e300"),
+                "dwell_s = 1e300 s is longer than a day (the limit is 86400 s)",
+            ),
+            (
+                OK.replace("settle_s = 2.0", "settle_s = 86401.0"),
+                "settle_s = 8.6401e4 s is longer than a day",
+            ),
+            (
+                // Eight plateaus of 80,002 s each: every hold within a day, the whole over a week.
+                OK.replace("dwell_s = 10.0", "dwell_s = 80000.0").replace(
+                    "rates_dps = [-100.0, 100.0]",
+                    "rates_dps = [-100.0, -50.0, 50.0, 100.0]",
+                ),
+                "the limit is a week, 604800 s",
+            ),
+            (
+                format!(
+                    "max_rate_dps = 200.0\nsettle_s = 0.0\ndwell_s = 1.0\n[[step]]\naxis = \"z\"\ntable_axis = 1\nrates_dps = [{}]\n",
+                    vec!["1.0"; MAX_PLATEAUS + 1].join(",")
+                ),
+                "10001 plateaus; a plan may have at most 10000",
             ),
         ];
         for (text, want) in cases {

@@ -397,13 +397,59 @@ fn csv_text() -> impl Strategy<Value = String> {
 }
 
 /// The line a record starts on, from the csv crate's byte position of where it began reading
-/// that record: past the line ends it skips first, counting `\n` from line 1.
+/// that record: past the line ends it skips first, counting from line 1.
 fn start_line(text: &[u8], byte: u64) -> u64 {
     let mut at = byte as usize;
     while at < text.len() && matches!(text[at], b'\r' | b'\n') {
         at += 1;
     }
-    1 + text[..at].iter().filter(|&&b| b == b'\n').count() as u64
+    line_of(text, at)
+}
+
+/// The line of byte `at`, counting LF, CRLF and a lone CR as one line end each (what an
+/// editor shows, and what the csv crate takes as record ends).
+fn line_of(text: &[u8], at: usize) -> u64 {
+    let lone_cr = (0..at).filter(|&i| text[i] == b'\r' && text.get(i + 1) != Some(&b'\n'));
+    1 + text[..at].iter().filter(|&&b| b == b'\n').count() as u64 + lone_cr.count() as u64
+}
+
+/// The line of the first quoted field that RFC 4180 does not allow: text after its closing
+/// quote, or no closing quote before the end. The csv crate reads both (the first as if the
+/// text were inside the quotes, the second by taking the rest of the input into the field);
+/// the toolkit refuses them. Written apart from the reader's own check, as a field-by-field
+/// parse, to be its oracle.
+fn first_quote_violation(text: &[u8]) -> Option<u64> {
+    let mut i = 0;
+    while i < text.len() {
+        // At the start of a field.
+        if text[i] == b'"' {
+            let start = line_of(text, i);
+            i += 1;
+            loop {
+                match text.get(i) {
+                    None => return Some(start),
+                    Some(b'"') if text.get(i + 1) == Some(&b'"') => i += 2,
+                    Some(b'"') => {
+                        i += 1;
+                        break;
+                    }
+                    Some(_) => i += 1,
+                }
+            }
+            match text.get(i) {
+                None | Some(b',' | b'\r' | b'\n') => {}
+                Some(_) => return Some(start),
+            }
+        } else {
+            while i < text.len() && !matches!(text[i], b',' | b'\r' | b'\n') {
+                i += 1;
+            }
+        }
+        // Past the separator or line end that ended the field (a line end may be followed by
+        // blank lines: each starts a field that is empty).
+        i += 1;
+    }
+    None
 }
 
 proptest! {
@@ -437,6 +483,7 @@ proptest! {
         }
 
         // The toolkit's: records passed through unchanged, read back with the csv crate.
+        let violation = first_quote_violation(text.as_bytes());
         let sink = Shared::default();
         let mut lines = Vec::new();
         let mut names = Vec::new();
@@ -459,6 +506,20 @@ proptest! {
             .byte_records()
             .map(|r| r.unwrap().iter().map(<[u8]>::to_vec).collect())
             .collect();
+        // A width error on an earlier line comes first; one on the same record as the bad
+        // quote may be reported either way (the toolkit names the quote).
+        if let Some(line) = violation {
+            // Refused at the field's line; what came before is what the csv crate reads.
+            let e = result.as_ref().expect_err("a bad quote is an error").to_string();
+            let quote = e.contains(&format!("<test>:{line}: ")) && e.contains("quote");
+            let width = want_err.is_some_and(|w| w <= line && e.contains(&format!("<test>:{w}: ")) && e.contains("field(s)"));
+            prop_assert!(quote || width, "{} in {:?}", e, text);
+            prop_assert!(got.len() <= want.len());
+            for (g, (_, fields)) in got.iter().zip(&want) {
+                prop_assert_eq!(g, fields, "{:?}", text);
+            }
+            return Ok(());
+        }
         prop_assert_eq!(got.len(), want.len(), "records of {:?}: {:?}", text, result);
         for (i, ((line, fields), g)) in want.iter().zip(&got).enumerate() {
             prop_assert_eq!(g, fields, "record {} of {:?}", i, text);
@@ -559,7 +620,7 @@ proptest! {
             }
         });
         let mut r = 0;
-        s.for_each(|row| {
+        let result = s.for_each(|row| {
             let values: Vec<f64> = ins.iter().map(|c| row.f64(*c)).collect::<gyrocal::Result<_>>()?;
             for (c, a) in actions.iter().enumerate() {
                 match a {
@@ -572,8 +633,20 @@ proptest! {
             }
             r += 1;
             Ok(())
-        })
-        .unwrap();
+        });
+        // A value that is not finite is never written as an empty field (issue 12): the
+        // first record that sets one is an error naming its line and the column, and nothing
+        // of it is written.
+        if let Some(c) = actions.iter().position(|a| matches!(a, Action::SetNan)) {
+            let e = result.expect_err("a NaN result is an error").to_string();
+            prop_assert!(
+                e.starts_with(&format!("<test>:2: column \"{}\": the result is not a finite number (NaN)", s.input_columns().get(c).cloned().unwrap_or(format!("a{c}")))),
+                "{}", e
+            );
+            prop_assert_eq!(sink.text().lines().count(), 1, "the header only");
+            return Ok(());
+        }
+        result.unwrap();
         prop_assert_eq!(r, rows.len());
 
         let out = sink.text();
@@ -598,7 +671,8 @@ proptest! {
                 };
                 let ok = match a {
                     Action::Keep if c < inputs => field == input[r][c],
-                    Action::Keep | Action::SetNan | Action::SetEven => field.is_empty(),
+                    Action::Keep | Action::SetEven => field.is_empty(),
+                    Action::SetNan => unreachable!("returned above"),
                     Action::Copy(j) => field == input[r][*j],
                     Action::Set => same_number(number(r, c)),
                     Action::Finish => same_number(first_set.map_or(7.0, |s| 2.0 * number(r, s))),

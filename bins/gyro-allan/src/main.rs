@@ -56,7 +56,7 @@ struct Cli {
     phase: bool,
 
     /// Sampling interval in seconds; by default the median interval of `t`.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = cli::positive)]
     tau0: Option<f64>,
 
     /// The unit of the rates (for the parameters' derived units).
@@ -104,7 +104,7 @@ const AXES: [&str; 3] = ["gx", "gy", "gz"];
 
 fn main() -> ExitCode {
     cli::run("gyro-allan", || {
-        let args = Cli::parse();
+        let args: Cli = cli::parse()?;
         let grid = match (args.per_decade, args.grid) {
             (Some(0), _) => return Err(Error::usage("--per-decade", "must be at least 1")),
             (Some(n), _) => Grid::PerDecade(n),
@@ -116,8 +116,7 @@ fn main() -> ExitCode {
         let data = read::read(args.input.as_deref())?;
         let read_s = started.elapsed().as_secs_f64();
         let tau0 = match args.tau0 {
-            Some(t) if t.is_finite() && t > 0.0 => t,
-            Some(_) => return Err(Error::usage("--tau0", "must be a positive number of seconds")),
+            Some(t) => t,
             None => data.tau0.ok_or_else(|| Error::data(data.source.clone(), "cannot find the sampling interval from t (fewer than two increasing times); give --tau0"))?,
         };
         let n = data.axes[0].len();
@@ -138,13 +137,20 @@ fn main() -> ExitCode {
         // of the recording is made.
         let overlapping = !args.non_overlapping;
         let phase_input = args.phase;
-        let curves: Vec<Vec<Point>> = std::thread::scope(|scope| {
+        let source = data.source.clone();
+        let results: Vec<Result<(Vec<Point>, NoiseParams)>> = std::thread::scope(|scope| {
             let handles: Vec<_> = data
                 .axes
                 .into_iter()
-                .map(|mut x| {
+                .zip(AXES)
+                .map(|(mut x, axis)| {
                     let (factors, bar) = (&factors, &bar);
+                    let source = &source;
+                    let bad = move |what: String| {
+                        Error::data(source.clone(), format!("axis {axis}: {what}"))
+                    };
                     scope.spawn(move || {
+                        allan::check_samples(&x).map_err(bad)?;
                         if !phase_input {
                             allan::phase_in_place(&mut x, tau0);
                         }
@@ -153,19 +159,31 @@ fn main() -> ExitCode {
                                 b.inc(1);
                             }
                         });
-                        allan::annotate(&raw, x.len(), tau0, overlapping)
+                        let points = allan::annotate(&raw, x.len(), tau0, overlapping);
+                        let params = allan::noise_params(&points).map_err(bad)?;
+                        Ok((points, params))
                     })
                 })
                 .collect();
             handles
                 .into_iter()
-                .map(|h| h.join().unwrap_or_default())
+                .map(|h| {
+                    h.join().unwrap_or_else(|_| {
+                        Err(Error::data("gyro-allan", "an analysis thread failed"))
+                    })
+                })
                 .collect()
         });
         if let Some(b) = bar {
             b.finish_and_clear();
         }
-        let params: Vec<NoiseParams> = curves.iter().map(|c| allan::noise_params(c)).collect();
+        let mut curves: Vec<Vec<Point>> = Vec::with_capacity(3);
+        let mut params: Vec<NoiseParams> = Vec::with_capacity(3);
+        for r in results {
+            let (c, p) = r?;
+            curves.push(c);
+            params.push(p);
+        }
         if args.timing {
             let total = started.elapsed().as_secs_f64();
             cli::note(format!(

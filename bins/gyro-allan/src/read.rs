@@ -1,9 +1,12 @@
 //! Reading a static recording into one column per axis.
 //!
 //! A CSV file is read by polars' multi-threaded reader, in pieces, only the four needed
-//! columns; if they do not come out as complete float columns (a missing, empty or malformed
-//! value), the file is read again by the toolkit's record reader, whose error names the line
-//! and the column. For a file of more than one piece whose sampling is irregular, the median
+//! columns. polars is more lenient than the contract (it takes ragged rows, a column named
+//! twice, quotes its own way), so a piece goes to it only when it is plain: no quote, no lone
+//! carriage return, no blank line, every line as wide as a header whose names are all
+//! different. Anything else, and columns that do not come out complete and finite, sends the
+//! file to the toolkit's record reader, which reads it by the one set of rules every program
+//! uses and whose error names the line and the column. For a file of more than one piece whose sampling is irregular, the median
 //! interval is that of the first piece (about 200,000 samples).
 //! Stdin and NDJSON are read record by record.
 
@@ -36,8 +39,7 @@ pub fn read(path: Option<&Path>) -> Result<Data> {
 }
 
 fn is_csv(p: &Path) -> Result<bool> {
-    let mut f =
-        std::fs::File::open(p).map_err(|e| Error::io(p.display().to_string(), e).into_usage())?;
+    let mut f = gyrocal::io::open_input_file(p)?;
     let mut head = [0u8; 256];
     let n = f
         .read(&mut head)
@@ -66,6 +68,7 @@ fn read_polars(p: &Path) -> Option<Data> {
     if !header.ends_with(b"\n") {
         return None;
     }
+    let width = plain_header(&header)?;
     let mut axes: [Vec<f64>; 3] = Default::default();
     let mut times = Times::default();
     let mut carry: Vec<u8> = Vec::new();
@@ -86,6 +89,9 @@ fn read_polars(p: &Path) -> Option<Data> {
             buf.truncate(cut);
         }
         let body = buf.len() - header.len();
+        if !plain_lines(&buf[header.len()..], width) {
+            return None;
+        }
         if body > 0 {
             let cols = parse_piece(buf)?;
             if axes[0].is_empty() {
@@ -110,6 +116,45 @@ fn read_polars(p: &Path) -> Option<Data> {
         axes,
         tau0: times.interval(),
     })
+}
+
+/// The field count of a header line that polars reads as the record reader does: no quote, no
+/// carriage return but a CRLF's, no byte-order mark, every name once.
+fn plain_header(line: &[u8]) -> Option<usize> {
+    let line = line.strip_suffix(b"\n")?;
+    let line = line.strip_suffix(b"\r").unwrap_or(line);
+    if line.starts_with(b"\xef\xbb\xbf") || memchr::memchr2(b'"', b'\r', line).is_some() {
+        return None;
+    }
+    let names: Vec<&[u8]> = line.split(|&b| b == b',').collect();
+    let mut sorted = names.clone();
+    sorted.sort_unstable();
+    sorted.dedup();
+    (sorted.len() == names.len()).then_some(names.len())
+}
+
+/// Whether every line of `body` (whole lines) is a plain record of `width` fields: no quote,
+/// no carriage return but a CRLF's, not blank. One pass, at memory speed.
+fn plain_lines(body: &[u8], width: usize) -> bool {
+    if memchr::memchr(b'"', body).is_some() {
+        return false;
+    }
+    let mut start = 0;
+    for end in memchr::memchr_iter(b'\n', body) {
+        let line = &body[start..end];
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
+        start = end + 1;
+        if line.is_empty() || line.contains(&b'\r') {
+            return false;
+        }
+        if line.iter().filter(|&&b| b == b',').count() + 1 != width {
+            return false;
+        }
+    }
+    // The last line of the file may lack its line end.
+    let last = &body[start..];
+    last.is_empty()
+        || (!last.contains(&b'\r') && last.iter().filter(|&&b| b == b',').count() + 1 == width)
 }
 
 /// t, gx, gy, gz of one piece (the header line and whole records), or `None` if a value is

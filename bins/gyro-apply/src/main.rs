@@ -36,7 +36,7 @@ struct Cli {
 
 fn main() -> ExitCode {
     cli::run("gyro-apply", || {
-        let args = Cli::parse();
+        let args: Cli = cli::parse()?;
         let cal = Calibration::load(&args.cal)?;
         if let Some(unit) = &args.input_unit
             && unit != &cal.input_unit

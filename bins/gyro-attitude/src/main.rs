@@ -55,7 +55,7 @@ struct Cli {
 
     /// Seconds at the start, at rest, whose accelerometer and magnetometer means give the
     /// initial attitude.
-    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 2.0, value_parser = cli::positive)]
     init_s: f64,
 
     /// Initial attitude given outright, `pitch,roll,heading` in degrees (eq. 8's angles).
@@ -67,17 +67,18 @@ struct Cli {
         long,
         value_name = "DEG",
         default_value_t = 0.0,
-        allow_hyphen_values = true
+        allow_hyphen_values = true,
+        value_parser = cli::finite
     )]
     declination_deg: f64,
 
     /// Longest allowed interval between records, in seconds.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = cli::positive)]
     max_gap_s: Option<f64>,
 
     /// Integrate with a fixed interval of 1/HZ seconds (the instrument's sampling rate)
     /// rather than the differences of `t`.
-    #[arg(long, value_name = "HZ")]
+    #[arg(long, value_name = "HZ", value_parser = cli::positive)]
     rate_hz: Option<f64>,
 
     /// Add a `compass` column: heading clockwise from north, in [0, 360).
@@ -108,25 +109,7 @@ const PERIOD_RECORDS: usize = 17;
 
 fn main() -> ExitCode {
     cli::run("gyro-attitude", || {
-        let args = Cli::parse();
-        if args.rate_hz.is_some_and(|hz| !(hz.is_finite() && hz > 0.0)) {
-            return Err(Error::usage(
-                "--rate-hz",
-                "must be a positive number of hertz",
-            ));
-        }
-        if !(args.init_s.is_finite() && args.init_s > 0.0) {
-            return Err(Error::usage(
-                "--init-s",
-                "must be a positive number of seconds",
-            ));
-        }
-        if args.max_gap_s.is_some_and(|g| !(g.is_finite() && g > 0.0)) {
-            return Err(Error::usage(
-                "--max-gap-s",
-                "must be a positive number of seconds",
-            ));
-        }
+        let args: Cli = cli::parse()?;
         let method = match args.method {
             MethodArg::FirstOrder => Method::FirstOrder {
                 normalize: !args.no_normalize,
@@ -162,9 +145,11 @@ fn main() -> ExitCode {
             let m = [s.input_col("mx")?, s.input_col("my")?, s.input_col("mz")?];
             let mut window = InitWindow::default();
             let mut lines = (0, 0);
+            let mut closed = false;
             s.look_ahead(|row| {
                 let ti = row.f64(t)?;
                 if times.first().is_some_and(|&t0| ti - t0 >= args.init_s) {
+                    closed = true;
                     return Ok(false);
                 }
                 times.push(ti);
@@ -177,6 +162,16 @@ fn main() -> ExitCode {
                 Ok(true)
             })?;
             let place = format!("{}:{}-{}", s.place(), lines.0, lines.1);
+            if !closed && s.deferred_error().is_none() {
+                let span = times.last().zip(times.first()).map_or(0.0, |(b, a)| b - a);
+                return Err(Error::data(
+                    place,
+                    format!(
+                        "the recording ends {span} s after its start, within the --init-s window of {} s: there is no rest window to take the attitude from and nothing after it to integrate (a shorter --init-s, or --init)",
+                        args.init_s
+                    ),
+                ));
+            }
             match window.solve(RestLimits::default(), args.declination_deg.to_radians()) {
                 Ok((p, r, h)) => from_euler(p, r, h),
                 // A bad record that cut the window short explains the failure better.

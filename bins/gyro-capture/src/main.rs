@@ -43,7 +43,7 @@ struct Cli {
     #[arg(long, value_enum, default_value_t = Protocol::Wit)]
     protocol: Protocol,
     /// Stop after this many seconds.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = cli::positive)]
     duration: Option<f64>,
     /// Apply the protocol's documented scaling instead of writing raw counts.
     #[arg(long)]
@@ -95,13 +95,7 @@ fn open(args: &Cli) -> Result<Source> {
 
 fn main() -> ExitCode {
     cli::run("gyro-capture", || {
-        let args = Cli::parse();
-        if args.duration.is_some_and(|d| !(d.is_finite() && d > 0.0)) {
-            return Err(Error::usage(
-                "--duration",
-                "must be a positive number of seconds",
-            ));
-        }
+        let args: Cli = cli::parse()?;
         let stop = Arc::new(AtomicBool::new(false));
         for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
             signal_hook::flag::register(sig, Arc::clone(&stop))

@@ -20,7 +20,7 @@ use serde_json::{Value, json};
 /// Input: records with `t gx gy gz` and the plateau columns `seg axis rate` (contract section
 /// 1), or raw records and `--events FILE`, the turntable log, whose `settled`/`dwell_end` pairs
 /// delimit the plateaus. `--trim-s` drops the start of every plateau. Per plateau the mean and
-/// scatter of each sensor axis are found (with polars); the 12 parameters are then fitted at
+/// scatter of each sensor axis are found; the 12 parameters are then fitted at
 /// once by weighted least squares (SVD), each plateau weighted by the inverse variance of its
 /// mean, standard errors scaled by the fit's reduced chi-square.
 ///
@@ -42,11 +42,11 @@ struct Cli {
     events: Option<PathBuf>,
 
     /// Seconds dropped at the start of every plateau.
-    #[arg(long, value_name = "SECONDS", default_value_t = 0.0)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0, value_parser = cli::non_negative)]
     trim_s: f64,
 
     /// Fewest samples a plateau may have (after trimming).
-    #[arg(long, value_name = "N", default_value_t = 20)]
+    #[arg(long, value_name = "N", default_value_t = 20, value_parser = cli::at_least_one)]
     min_samples: usize,
 
     /// Unit of the input's gx gy gz, written into the calibration.
@@ -54,7 +54,7 @@ struct Cli {
     input_unit: String,
 
     /// Nominal (datasheet) scale, input units per deg/s, for the "before" columns: one or three.
-    #[arg(long, value_name = "S", default_value = "1")]
+    #[arg(long, value_name = "S", default_value = "1", allow_hyphen_values = true, value_parser = cli::non_zero_triple)]
     nominal_scale: Triple,
 
     /// Nominal (datasheet) offset, input units, for the "before" columns: one or three.
@@ -84,7 +84,7 @@ struct Cli {
     /// --table-heading. Without it, Earth's rate (up to 15 deg/h) stays in the fitted bias,
     /// unevenly where plateaus are not whole turns. The table's angle is taken to advance at
     /// the plateau's rate on the log's clock (so not for a simulator run faster than real time).
-    #[arg(long, value_name = "DEG", allow_hyphen_values = true, requires_all = ["events", "table_heading"])]
+    #[arg(long, value_name = "DEG", allow_hyphen_values = true, requires_all = ["events", "table_heading"], value_parser = latitude)]
     latitude: Option<f64>,
 
     /// With --latitude: the heading of the table's outer axis 2, degrees clockwise from north
@@ -93,7 +93,8 @@ struct Cli {
         long,
         value_name = "DEG",
         allow_hyphen_values = true,
-        requires = "latitude"
+        requires = "latitude",
+        value_parser = cli::finite
     )]
     table_heading: Option<f64>,
 
@@ -109,7 +110,8 @@ struct Cli {
         value_name = "LIST",
         value_delimiter = ',',
         allow_hyphen_values = true,
-        requires = "auto"
+        requires = "auto",
+        value_parser = cli::finite
     )]
     rates: Vec<f64>,
 
@@ -118,12 +120,12 @@ struct Cli {
     axis_order: Vec<String>,
 
     /// With --auto: the shortest steady run that counts as a plateau, seconds.
-    #[arg(long, value_name = "SECONDS", default_value_t = 1.0, requires = "auto")]
+    #[arg(long, value_name = "SECONDS", default_value_t = 1.0, requires = "auto", value_parser = cli::positive)]
     min_dwell_s: f64,
 
     /// With --auto: how far (input units) a block mean may stray from its run's mean; by
     /// default 6 noise sigmas of a block mean, the noise estimated from the recording.
-    #[arg(long, value_name = "UNITS", requires = "auto")]
+    #[arg(long, value_name = "UNITS", requires = "auto", value_parser = cli::positive)]
     steady_tol: Option<f64>,
 
     /// Known-angle mode for labs without a rate table (Ferraris et al. 1995, as imucal does
@@ -140,17 +142,17 @@ struct Cli {
     sections: Option<PathBuf>,
 
     /// With --ferraris: the sampling rate, which turns the rotations' sums into angles.
-    #[arg(long, value_name = "HZ", requires = "ferraris")]
+    #[arg(long, value_name = "HZ", requires = "ferraris", value_parser = cli::positive)]
     rate_hz: Option<f64>,
 
     /// With --ferraris: gravity in the accelerometer's unit (9.81 for m/s^2, 1 for g, the
     /// counts per g of a raw sensor): the magnitude the static poses measure.
-    #[arg(long, value_name = "G", default_value_t = 9.81, requires = "ferraris")]
+    #[arg(long, value_name = "G", default_value_t = 9.81, requires = "ferraris", value_parser = cli::positive)]
     grav: f64,
 
     /// With --ferraris: the known angle of each rotation, degrees (imucal's default, -360:
     /// one turn clockwise, the gyro reading negative).
-    #[arg(long, value_name = "DEG", default_value_t = -360.0, allow_hyphen_values = true, requires = "ferraris")]
+    #[arg(long, value_name = "DEG", default_value_t = -360.0, allow_hyphen_values = true, requires = "ferraris", value_parser = cli::non_zero)]
     angle_deg: f64,
 
     #[command(flatten)]
@@ -166,13 +168,7 @@ pub enum ReportFormat {
 
 fn main() -> ExitCode {
     cli::run("gyro-fitk", || {
-        let args = Cli::parse();
-        if !(args.trim_s.is_finite() && args.trim_s >= 0.0) {
-            return Err(Error::usage("--trim-s", "must be a number of seconds >= 0"));
-        }
-        if args.nominal_scale.0.contains(&0.0) {
-            return Err(Error::usage("--nominal-scale", "must not be zero"));
-        }
+        let args: Cli = cli::parse()?;
         if args.ferraris {
             return known_angle_main(&args);
         }
@@ -186,14 +182,6 @@ fn main() -> ExitCode {
                     })
                 })
                 .collect::<Result<Vec<_>>>()?;
-            if !(args.min_dwell_s.is_finite() && args.min_dwell_s > 0.0)
-                || args.steady_tol.is_some_and(|v| !(v.is_finite() && v > 0.0))
-            {
-                return Err(Error::usage(
-                    "--min-dwell-s, --steady-tol",
-                    "must be positive numbers",
-                ));
-            }
             let detect = gyrocal::detect::Options {
                 min_dwell_s: args.min_dwell_s,
                 tol: args.steady_tol,
@@ -215,7 +203,7 @@ fn main() -> ExitCode {
                 args.trim_s,
             )?
         };
-        let mut stats = plateaus::statistics(&input)?;
+        let mut stats = input.stats.clone();
         if let (Some(lat), Some(heading), Some(ev)) =
             (args.latitude, args.table_heading, &args.events)
         {
@@ -306,12 +294,6 @@ fn remove_earth_rate(
     table_heading_deg: f64,
     trim_s: f64,
 ) -> Result<()> {
-    if !(latitude_deg.abs() <= 90.0 && table_heading_deg.is_finite()) {
-        return Err(Error::usage(
-            "--latitude, --table-heading",
-            "a latitude within +-90 deg and a finite heading",
-        ));
-    }
     let site = gyrocal::fit::Site {
         latitude_deg,
         table_heading_deg,
@@ -351,18 +333,6 @@ fn known_angle_main(args: &Cli) -> Result<()> {
     let rate_hz = args
         .rate_hz
         .ok_or_else(|| Error::usage_msg("--ferraris needs --rate-hz"))?;
-    for (flag, v) in [
-        ("--rate-hz", rate_hz),
-        ("--grav", args.grav),
-        ("--angle-deg", args.angle_deg),
-    ] {
-        if !(v.is_finite() && v != 0.0) || (flag != "--angle-deg" && v < 0.0) {
-            return Err(Error::usage(
-                flag,
-                "must be a non-zero number (positive for rates and gravity)",
-            ));
-        }
-    }
     let labels = match &args.sections {
         Some(p) => known_angle::Labels::load(p)?,
         None => known_angle::Labels::Column,
@@ -387,6 +357,16 @@ fn known_angle_main(args: &Cli) -> Result<()> {
         counts.iter().sum::<usize>()
     ));
     cal.write_stdout()
+}
+
+/// A latitude in degrees, within +-90.
+fn latitude(s: &str) -> std::result::Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.abs() <= 90.0 => Ok(v),
+        _ => Err(format!(
+            "must be a latitude in degrees within +-90, not {s:?}"
+        )),
+    }
 }
 
 /// For `Result` in the modules.

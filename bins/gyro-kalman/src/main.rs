@@ -33,11 +33,11 @@ use gyrocal::{Error, Result};
 )]
 struct Cli {
     /// Measurement noise variance R in squared input units: one value or `Rx,Ry,Rz`.
-    #[arg(long, value_name = "VARIANCE", conflicts_with = "bias_stability")]
+    #[arg(long, value_name = "VARIANCE", conflicts_with = "bias_stability", value_parser = cli::positive_triple)]
     r: Option<Triple>,
 
     /// Zero-bias stability (standard deviation, input units): R is its square. One value or three.
-    #[arg(long, value_name = "SIGMA", conflicts_with = "noise")]
+    #[arg(long, value_name = "SIGMA", conflicts_with = "noise", value_parser = cli::positive_triple)]
     bias_stability: Option<Triple>,
 
     /// Take R from gyro-allan's `--params` file (its `kalman_r`).
@@ -45,19 +45,19 @@ struct Cli {
     noise: Option<std::path::PathBuf>,
 
     /// Process noise variance Q per sample, in squared input units: one value or `Qx,Qy,Qz`.
-    #[arg(long, value_name = "VARIANCE", default_value_t = Triple([DEFAULT_Q; 3]))]
+    #[arg(long, value_name = "VARIANCE", default_value_t = Triple([DEFAULT_Q; 3]), value_parser = cli::non_negative_triple)]
     q: Triple,
 
     /// Finite initial state variance (squared input units); default: diffuse (infinite).
-    #[arg(long, value_name = "VARIANCE")]
+    #[arg(long, value_name = "VARIANCE", value_parser = cli::positive)]
     p0: Option<f64>,
 
     /// Innovation gate, in predicted standard deviations.
-    #[arg(long, value_name = "SIGMAS", default_value_t = DEFAULT_GATE_SIGMA)]
+    #[arg(long, value_name = "SIGMAS", default_value_t = DEFAULT_GATE_SIGMA, value_parser = cli::positive)]
     gate: f64,
 
     /// Consecutive samples beyond the gate that restart the filter.
-    #[arg(long, value_name = "N", default_value_t = DEFAULT_GATE_COUNT)]
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_GATE_COUNT, value_parser = cli::at_least_one)]
     gate_count: usize,
 
     /// Do not restart when `seg` changes (by default a `seg` column, if present, is used).
@@ -79,7 +79,7 @@ struct Cli {
 
 fn main() -> ExitCode {
     cli::run("gyro-kalman", || {
-        let args = Cli::parse();
+        let args: Cli = cli::parse()?;
         let r = match (args.r, args.bias_stability, &args.noise) {
             (Some(r), _, _) => r.0,
             (None, Some(s), _) => s.0.map(|x| x * x),
@@ -90,16 +90,10 @@ fn main() -> ExitCode {
                 ));
             }
         };
-        if r.iter().any(|&x| x <= 0.0) {
+        if r.iter().any(|&x| !(x.is_finite() && x > 0.0)) {
             return Err(Error::usage(
-                "--r",
-                "the measurement variance must be positive",
-            ));
-        }
-        if args.gate.is_nan() || args.gate <= 0.0 || args.gate_count == 0 {
-            return Err(Error::usage(
-                "--gate",
-                "the gate and its count must be positive",
+                "--noise",
+                "kalman_r: the measurement variance must be positive",
             ));
         }
         let settings = Settings {
@@ -146,7 +140,10 @@ fn main() -> ExitCode {
                     }
                     None => None,
                 },
-                (None, Some(l), Some(tc)) => l.label(row.f64(tc)?).map(|w| i64::from(w.seg)),
+                (None, Some(l), Some(tc)) => l
+                    .label(row.f64(tc)?)
+                    .map_err(|e| row.column_error(tc, e))?
+                    .map(|w| i64::from(w.seg)),
                 _ => None,
             };
             let x = filter.update(z, seg);
@@ -165,10 +162,8 @@ fn main() -> ExitCode {
 
 /// `kalman_r` of a gyro-allan parameters file.
 fn r_from_allan(path: &std::path::Path) -> Result<[f64; 3]> {
-    let place = path.display().to_string();
-    let text =
-        std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
-    let v: serde_json::Value = serde_json::from_str(&text)
+    let (place, text) = gyrocal::error::read_named_file(path)?;
+    let v = gyrocal::json::parse(&text)
         .map_err(|e| Error::usage(&place, format!("not valid JSON: {e}")))?;
     let r = v["kalman_r"]
         .as_array()

@@ -38,8 +38,10 @@ fn a_new_seg_restarts_the_filter() {
 fn per_axis_r_is_accepted_and_checked() {
     run(EXE, &["--r", "1,2,3"], "t,gx,gy,gz\n0,1,2,3\n").success();
     run(EXE, &["--r", "1,2"], "").fails(2, "expected one value or three");
-    run(EXE, &["--r=-1"], "t,gx,gy,gz\n0,1,2,3\n")
-        .fails(2, "--r: the measurement variance must be positive");
+    run(EXE, &["--r=-1"], "t,gx,gy,gz\n0,1,2,3\n").fails(
+        2,
+        "gyro-kalman: invalid value '-1' for '--r <VARIANCE>': must be positive",
+    );
     run(EXE, &[], "").fails(
         2,
         "give --r VARIANCE, --bias-stability SIGMA or --noise FILE",

@@ -41,7 +41,7 @@ struct Cli {
     #[arg(long)]
     relative_x: bool,
     /// Most points per series.
-    #[arg(long, default_value_t = 4000)]
+    #[arg(long, default_value_t = 4000, value_parser = cli::at_least_one)]
     points: usize,
     #[command(flatten)]
     io: IoArgs,
@@ -49,7 +49,7 @@ struct Cli {
 
 fn main() -> ExitCode {
     cli::run("gyro-plot", || {
-        let args = Cli::parse();
+        let args: Cli = cli::parse()?;
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
         let xc = s.input_col(&args.x)?;
         let ycs = args

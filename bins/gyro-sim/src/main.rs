@@ -53,14 +53,14 @@ enum Mode {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
         /// Seconds at rest before the first and after the last plateau.
-        #[arg(long, value_name = "SECONDS", default_value_t = 10.0)]
+        #[arg(long, value_name = "SECONDS", default_value_t = 10.0, value_parser = rest_seconds)]
         rest_s: f64,
     },
     /// Write a recording of the instrument at rest on stdout.
     Static {
         #[arg(long, value_name = "FILE")]
         config: PathBuf,
-        #[arg(long, value_name = "SECONDS")]
+        #[arg(long, value_name = "SECONDS", value_parser = recording_seconds)]
         seconds: f64,
         /// Output format.
         #[arg(long, value_enum, default_value_t = Format::Csv)]
@@ -101,8 +101,33 @@ fn create(path: PathBuf) -> Result<Box<dyn Write + Send>> {
     Ok(Box::new(BufWriter::new(f)))
 }
 
+/// The rest before and after a plan: as long as a plan's hold may be (a day, `plan::MAX_HOLD_S`).
+fn rest_seconds(s: &str) -> std::result::Result<f64, String> {
+    let v = cli::non_negative(s)?;
+    if v > gyrocal::plan::MAX_HOLD_S {
+        return Err(format!(
+            "at most {} s (a day), not {s}",
+            gyrocal::plan::MAX_HOLD_S
+        ));
+    }
+    Ok(v)
+}
+
+/// A static recording's length: positive and at most a plan's whole length (a week,
+/// `plan::MAX_PLAN_S`), so that a typo cannot fill the disk.
+fn recording_seconds(s: &str) -> std::result::Result<f64, String> {
+    let v = cli::positive(s)?;
+    if v > gyrocal::plan::MAX_PLAN_S {
+        return Err(format!(
+            "at most {} s (a week), not {s}",
+            gyrocal::plan::MAX_PLAN_S
+        ));
+    }
+    Ok(v)
+}
+
 fn main() -> ExitCode {
-    cli::run("gyro-sim", || match Cli::parse().mode {
+    cli::run("gyro-sim", || match cli::parse::<Cli>()?.mode {
         Mode::Serve(args) => serve::serve(args),
         Mode::Record {
             config,
@@ -171,9 +196,6 @@ fn main() -> ExitCode {
             output,
             seed,
         } => {
-            if !(seconds.is_finite() && seconds > 0.0) {
-                return Err(Error::usage("--seconds", "must be positive"));
-            }
             let mut cfg = SimConfig::load(&config)?;
             if let Some(s) = seed {
                 cfg.seed = s;

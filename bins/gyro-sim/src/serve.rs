@@ -13,6 +13,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use gyrocal::cli;
 use gyrocal::io::{Cell, Format, RecordWriter};
 use gyrocal::rig::Rig;
 use gyrocal::sim::{Command, SimConfig};
@@ -21,26 +22,34 @@ use gyrocal::{Error, Result};
 use rand::{Rng, SeedableRng};
 use serialport::{SerialPort, TTYPort};
 
+/// A probability, in [0, 1].
+fn probability(s: &str) -> std::result::Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(p) if (0.0..=1.0).contains(&p) => Ok(p),
+        _ => Err(format!("must be a probability in [0, 1], not {s:?}")),
+    }
+}
+
 /// Faults on demand.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct Faults {
     /// Random garbage bytes inserted into the instrument's stream, per second of host time.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = cli::non_negative)]
     pub garbage_per_s: f64,
     /// Probability that a byte of the instrument's stream has one bit flipped.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = probability)]
     pub flip_prob: f64,
     /// Probability that a byte of the instrument's stream is dropped.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = probability)]
     pub drop_prob: f64,
     /// The table stops answering after this many commands (it still logs them).
     #[arg(long)]
     pub silent_after: Option<u64>,
     /// The instrument's port closes after this many host seconds (a pulled cable).
-    #[arg(long)]
+    #[arg(long, value_parser = cli::non_negative)]
     pub close_after_s: Option<f64>,
     /// Axis 1 reports FAULT after this many host seconds.
-    #[arg(long)]
+    #[arg(long, value_parser = cli::non_negative)]
     pub fault_after_s: Option<f64>,
 }
 
@@ -58,10 +67,10 @@ pub struct ServeArgs {
     #[arg(long, value_name = "FILE")]
     pub log: Option<PathBuf>,
     /// Simulated seconds per host second.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = cli::positive)]
     pub speed: f64,
     /// Stop after this many host seconds (else at SIGINT or SIGTERM).
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = cli::positive)]
     pub duration: Option<f64>,
     /// Write the truth of every sample (CSV: host time `t`, simulator time `t_sim`, true body
     /// rate in deg/s, attitude quaternion).
@@ -105,9 +114,6 @@ fn pty(link: Option<&Path>, what: &str) -> Result<(TTYPort, String)> {
 }
 
 pub fn serve(args: ServeArgs) -> Result<()> {
-    if !(args.speed.is_finite() && args.speed > 0.0) {
-        return Err(Error::usage("--speed", "must be positive"));
-    }
     let cfg = SimConfig::load(&args.config)?;
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {

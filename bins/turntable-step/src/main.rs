@@ -51,13 +51,13 @@ struct Cli {
     #[arg(long)]
     dry_run: bool,
     /// Seconds to wait for each answer.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = cli::positive)]
     reply_timeout_s: f64,
     /// Tries of a command that got no answer before the table counts as gone.
     #[arg(long, default_value_t = 3)]
     retries: u32,
     /// During settle and dwell, abort if the table's rate is off by more than this.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, value_parser = cli::positive)]
     rate_tol_dps: f64,
 }
 
@@ -89,7 +89,7 @@ impl Log {
 
 fn main() -> ExitCode {
     cli::run("turntable-step", || {
-        let args = Cli::parse();
+        let args: Cli = cli::parse()?;
         let plan = Plan::load(&args.plan)?;
         let mut log = Log {
             out: std::io::stdout(),

@@ -133,6 +133,35 @@ pub(super) enum ReadError {
         expected: usize,
         found: usize,
     },
+    /// A quoted field (starting on `line`) has text after its closing quote, as in `"25"x`.
+    /// The record is consumed: reading goes on after it, unless a quote opened later in it
+    /// was never closed and took the rest of the input (`rest_lost`).
+    AfterQuote {
+        line: u64,
+        rest_lost: bool,
+    },
+    /// A quoted field starting on `line` is never closed: the input ends inside it, and every
+    /// line after its start was read as part of it. Nothing can be read after this.
+    Unterminated {
+        line: u64,
+    },
+}
+
+/// Where the CSV syntax of a record that is not a plain line stands, byte by byte (RFC 4180):
+/// csv_core is lenient where a recording must not be (text after a closing quote is joined to
+/// the field; a quote that is never closed swallows the rest of the input), so the bytes it
+/// takes are checked again here.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Quote {
+    /// At the start of a field.
+    FieldStart,
+    /// Inside a field that did not start with a quote.
+    Unquoted,
+    /// Inside a quoted field.
+    Quoted,
+    /// Just after a quote inside a quoted field: a second quote is an escaped quote, a
+    /// separator or line end closes the field, anything else is an error.
+    Closing,
 }
 
 /// A CSV reader with the csv crate's defaults: comma, double quote, doubled quotes inside
@@ -150,6 +179,57 @@ pub(super) struct CsvReader<R> {
     line: u64,
     /// The header's field count, once read.
     width: Option<usize>,
+    /// Line ends and quoting of what csv_core reads.
+    syntax: Syntax,
+}
+
+/// What [`CsvReader`] follows of the bytes it hands to csv_core.
+#[derive(Debug, Clone, Copy)]
+struct Syntax {
+    /// The last byte consumed was a carriage return whose line is not counted yet: it ends a
+    /// line alone, or together with a line feed after it (CRLF).
+    cr_pending: bool,
+    /// The state of the record being read, the line its current quoted field starts on, and
+    /// the line of the first field with text after its closing quote.
+    quote: Quote,
+    quote_line: u64,
+    after_quote: Option<u64>,
+}
+
+impl Syntax {
+    /// Counts the lines of bytes consumed outside the plain path, as the csv crate splits
+    /// them: LF, CRLF and a lone CR each end one line, so an error in a file with old Mac line
+    /// ends names the line an editor shows. Also follows the record's quoting (see [`Quote`]).
+    fn consume(&mut self, bytes: &[u8], line: &mut u64) {
+        for &b in bytes {
+            if b == b'\n' {
+                *line += 1;
+                self.cr_pending = false;
+            } else {
+                if self.cr_pending {
+                    *line += 1;
+                }
+                self.cr_pending = b == b'\r';
+            }
+            let end = b == b'\n' || b == b'\r';
+            self.quote = match (self.quote, b) {
+                (Quote::FieldStart, b'"') => {
+                    self.quote_line = *line;
+                    Quote::Quoted
+                }
+                (Quote::Quoted, b'"') => Quote::Closing,
+                (Quote::Quoted, _) => Quote::Quoted,
+                (Quote::Closing, b'"') => Quote::Quoted,
+                (_, b',') => Quote::FieldStart,
+                (_, _) if end => Quote::FieldStart,
+                (Quote::Closing, _) => {
+                    self.after_quote.get_or_insert(self.quote_line);
+                    Quote::Unquoted
+                }
+                (_, _) => Quote::Unquoted,
+            };
+        }
+    }
 }
 
 impl<R: Read> CsvReader<R> {
@@ -164,7 +244,32 @@ impl<R: Read> CsvReader<R> {
             core: Box::new(csv_core::Reader::new()),
             line,
             width: None,
+            syntax: Syntax {
+                cr_pending: false,
+                quote: Quote::FieldStart,
+                quote_line: 0,
+                after_quote: None,
+            },
         }
+    }
+
+    /// A carriage return that ended the last record is counted once the next byte shows
+    /// whether a line feed belongs to it.
+    fn settle_cr(&mut self) -> io::Result<()> {
+        while self.syntax.cr_pending {
+            if self.pos < self.end {
+                self.syntax.cr_pending = false;
+                self.line += 1;
+                if self.buf[self.pos] == b'\n' {
+                    self.pos += 1;
+                }
+            } else if self.eof {
+                self.syntax.cr_pending = false;
+            } else {
+                self.fill()?;
+            }
+        }
+        Ok(())
     }
 
     /// Reads the first record, the header; `None` if there is none.
@@ -184,31 +289,41 @@ impl<R: Read> CsvReader<R> {
 
     /// Reads the next record into `rec`; its line, or `None` at the end of the input.
     pub(super) fn read(&mut self, rec: &mut Record) -> Result<Option<u64>, ReadError> {
+        self.settle_cr().map_err(ReadError::Io)?;
         loop {
             let avail = &self.buf[self.pos..self.end];
-            let (len, has_nl) = match memchr::memchr(b'\n', avail) {
-                Some(i) => (i, true),
+            // The line's length and how many bytes end it (LF or CRLF; 0 at the end of the
+            // input). A lone CR also ends a record, in csv_core, which reads it: searching for
+            // LF alone would wait for the whole of a file with old Mac line ends.
+            let (len, ending) = match memchr::memchr2(b'\n', b'\r', avail) {
+                Some(i) if avail[i] == b'\n' => (i, 1),
+                Some(i) if i + 1 < avail.len() => {
+                    if avail[i + 1] != b'\n' {
+                        return self.read_with_core(rec);
+                    }
+                    (i, 2)
+                }
+                Some(_) if self.eof => return self.read_with_core(rec),
                 None if self.eof => {
                     if avail.is_empty() {
                         return Ok(None);
                     }
-                    (avail.len(), false)
+                    (avail.len(), 0)
                 }
-                None => {
+                _ => {
                     self.fill().map_err(ReadError::Io)?;
                     continue;
                 }
             };
-            let line = &avail[..len];
-            let body = line.strip_suffix(b"\r").unwrap_or(line);
+            let body = &avail[..len];
             let blank = body.is_empty();
             if !blank && !rec.set_plain(body) {
                 return self.read_with_core(rec);
             }
             // A blank line is skipped; a plain one is the record.
             let at = self.line;
-            self.pos += len + usize::from(has_nl);
-            self.line += u64::from(has_nl);
+            self.pos += len + ending;
+            self.line += u64::from(ending > 0);
             if !blank {
                 return self.checked(rec, at);
             }
@@ -240,14 +355,17 @@ impl<R: Read> CsvReader<R> {
                 self.fill().map_err(ReadError::Io)?;
                 continue;
             }
-            match self.buf[self.pos] {
-                b'\n' => self.line += 1,
-                b'\r' => {}
-                _ => break,
+            let b = self.buf[self.pos];
+            if b != b'\n' && b != b'\r' {
+                break;
             }
+            self.syntax.consume(&[b], &mut self.line);
             self.pos += 1;
         }
+        self.settle_cr().map_err(ReadError::Io)?;
         let at = self.line;
+        self.syntax.quote = Quote::FieldStart;
+        self.syntax.after_quote = None;
         rec.plain = false;
         rec.bytes.resize(rec.bytes.capacity().max(256), 0);
         rec.ends.resize(rec.ends.len().max(16), 0);
@@ -258,11 +376,13 @@ impl<R: Read> CsvReader<R> {
                 continue;
             }
             // At the end of the input the slice is empty, which csv_core takes as the end.
-            let input = &self.buf[self.pos..self.end];
-            let (res, nin, o, e) =
-                self.core
-                    .read_record(input, &mut rec.bytes[nout..], &mut rec.ends[nends..]);
-            self.line += memchr::memchr_iter(b'\n', &input[..nin]).count() as u64;
+            let (res, nin, o, e) = self.core.read_record(
+                &self.buf[self.pos..self.end],
+                &mut rec.bytes[nout..],
+                &mut rec.ends[nends..],
+            );
+            self.syntax
+                .consume(&self.buf[self.pos..self.pos + nin], &mut self.line);
             self.pos += nin;
             nout += o;
             nends += e;
@@ -273,6 +393,19 @@ impl<R: Read> CsvReader<R> {
                 R::Record => {
                     rec.bytes.truncate(nout);
                     rec.ends.truncate(nends);
+                    // The first fault in the text is the one named.
+                    let unterminated = self.syntax.quote == Quote::Quoted;
+                    if let Some(line) = self.syntax.after_quote.take() {
+                        return Err(ReadError::AfterQuote {
+                            line,
+                            rest_lost: unterminated,
+                        });
+                    }
+                    if unterminated {
+                        return Err(ReadError::Unterminated {
+                            line: self.syntax.quote_line,
+                        });
+                    }
                     return self.checked(rec, at);
                 }
                 R::End => {

@@ -1,0 +1,116 @@
+//! Checked linear algebra: decompositions that refuse what they cannot do.
+//!
+//! nalgebra's SVD iterates until it converges, which a matrix holding an infinity or a NaN
+//! never does (gyro-fitk once spun for ever on a sensor axis with no scatter), and its
+//! results are not checked for being finite. Every decomposition of data goes through here:
+//! the input must be finite, the iterations are bounded, and the result must be finite.
+
+use nalgebra::{DMatrix, DVector, Dyn, SVD};
+
+/// Iterations allowed to the SVD: LAPACK's bound is 6 sweeps per singular value; a few
+/// hundred is far past anything a finite, well-scaled matrix of this toolkit's size needs.
+const MAX_SVD_ITERATIONS: usize = 10_000;
+
+/// Why a decomposition was refused; `what` names the problem for the caller's message.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Refused(pub String);
+
+impl std::fmt::Display for Refused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// The thin SVD of `a` with U and V, checked as the module says.
+pub fn svd(a: DMatrix<f64>) -> Result<SVD<f64, Dyn, Dyn>, Refused> {
+    if let Some(v) = a.iter().find(|v| !v.is_finite()) {
+        return Err(Refused(format!(
+            "the matrix holds a non-finite value ({v})"
+        )));
+    }
+    let svd = a
+        .try_svd(true, true, f64::EPSILON, MAX_SVD_ITERATIONS)
+        .ok_or_else(|| Refused("the singular value decomposition did not converge".into()))?;
+    if svd.singular_values.iter().any(|s| !s.is_finite()) {
+        return Err(Refused("a singular value is not finite".into()));
+    }
+    Ok(svd)
+}
+
+/// Least squares `a x ~ b` by SVD, singular values below `rcond` times the largest treated as
+/// zero; the solution must be finite.
+pub fn lstsq(
+    svd: &SVD<f64, Dyn, Dyn>,
+    b: &DVector<f64>,
+    rcond: f64,
+) -> Result<DVector<f64>, Refused> {
+    if b.iter().any(|v| !v.is_finite()) {
+        return Err(Refused(
+            "the right-hand side holds a non-finite value".into(),
+        ));
+    }
+    let eps = rcond * svd.singular_values.max();
+    let x = svd.solve(b, eps).map_err(|e| Refused(e.to_string()))?;
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err(Refused("the solution is not finite".into()));
+    }
+    Ok(x)
+}
+
+/// The reciprocal condition number (smallest over largest singular value), 0 for a zero
+/// matrix.
+pub fn rcond(svd: &SVD<f64, Dyn, Dyn>) -> f64 {
+    let max = svd.singular_values.max();
+    if max > 0.0 {
+        svd.singular_values.min() / max
+    } else {
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn non_finite_matrices_are_refused_before_the_iteration() {
+        for bad in [f64::INFINITY, f64::NAN, f64::NEG_INFINITY] {
+            let a = DMatrix::from_row_slice(3, 2, &[1.0, 2.0, bad, 4.0, 5.0, 6.0]);
+            let e = svd(a).unwrap_err();
+            assert!(e.0.contains("non-finite"), "{e}");
+        }
+    }
+
+    #[test]
+    fn degenerate_but_finite_matrices_decompose() {
+        // Zero, rank one, and entries near the ends of the f64 range: each gives finite
+        // singular values (or a refusal), never a hang.
+        let cases = [
+            DMatrix::zeros(4, 3),
+            DMatrix::from_fn(4, 3, |i, j| ((i + 1) * (j + 1)) as f64),
+            DMatrix::from_element(4, 3, 1e300),
+            DMatrix::from_element(4, 3, 1e-300),
+        ];
+        for a in cases {
+            if let Ok(s) = svd(a.clone()) {
+                assert!(rcond(&s) < 1e-12, "{a}: every case is rank-deficient");
+                let b = DVector::from_element(4, 1.0);
+                if let Ok(x) = lstsq(&s, &b, 1e-12) {
+                    assert!(x.iter().all(|v| v.is_finite()));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn least_squares_solves_a_well_posed_problem() {
+        // y = 2 + 3 x at x = 0..4: exact, to rounding.
+        let a = DMatrix::from_fn(5, 2, |i, j| if j == 0 { 1.0 } else { i as f64 });
+        let b = DVector::from_fn(5, |i, _| 2.0 + 3.0 * i as f64);
+        let x = lstsq(&svd(a).unwrap(), &b, 1e-12).unwrap();
+        assert!(
+            (x[0] - 2.0).abs() < 1e-12 && (x[1] - 3.0).abs() < 1e-12,
+            "{x}"
+        );
+    }
+}
