@@ -380,8 +380,8 @@ pub struct NoiseParams {
 pub const FLICKER_FLOOR: f64 = 0.664_282_410_7;
 
 /// Checks one axis of samples before an analysis: a constant axis has no noise to analyse,
-/// and values whose squares leave the range of f64 (beyond 1e150, below 1e-150) cannot give an
-/// Allan variance. The message says which, for the caller to name the axis.
+/// and values whose squares leave the range of f64 (see [`crate::linalg::magnitude_problem`])
+/// cannot give an Allan variance. The message says which, for the caller to name the axis.
 pub fn check_samples(x: &[f64]) -> Result<(), String> {
     let (Some(&first), true) = (x.first(), x.len() >= 3) else {
         return Err(format!(
@@ -403,17 +403,10 @@ pub fn check_samples(x: &[f64]) -> Result<(), String> {
             "is constant ({first} in every sample): a dead axis, or one quantised to a single value, has no noise to analyse"
         ));
     }
-    if largest > 1e150 {
-        return Err(format!(
-            "holds values up to {largest:e}: too large for an Allan variance (their squares overflow); give them in a larger unit"
-        ));
+    match crate::linalg::magnitude_problem(largest) {
+        Some(what) => Err(what),
+        None => Ok(()),
     }
-    if largest < 1e-150 {
-        return Err(format!(
-            "holds values no larger than {largest:e}: too small for an Allan variance (their squares underflow); give them in a smaller unit"
-        ));
-    }
-    Ok(())
 }
 
 /// Reads the noise parameters off a curve (see the module documentation). Points with fewer
@@ -864,12 +857,12 @@ mod simulated {
             .map(|_| f64::from(rng.random_range(-1i8..=1)))
             .collect();
         let big: Vec<f64> = three.iter().map(|v| v * 1e140).collect();
-        let tiny: Vec<f64> = three.iter().map(|v| v * 1e-140).collect();
+        let tiny: Vec<f64> = three.iter().map(|v| v * 1e-90).collect();
         for (name, y) in [
             ("sparse", &sparse),
             ("three levels", &three),
             ("1e140", &big),
-            ("1e-140", &tiny),
+            ("1e-90", &tiny),
         ] {
             let p = run(y).unwrap_or_else(|e| panic!("{name}: {e}"));
             assert!(
@@ -886,7 +879,7 @@ mod simulated {
             (n1 / (2.0f64 / 3.0 * tau0).sqrt() - 1.0).abs() < 0.05,
             "{n1}"
         );
-        for (y, s) in [(&big, 1e140), (&tiny, 1e-140)] {
+        for (y, s) in [(&big, 1e140), (&tiny, 1e-90)] {
             assert!((n_of(y, s) / n1 - 1.0).abs() < 1e-9, "{s}");
         }
     }

@@ -182,6 +182,9 @@ pub enum InitError {
     NearZero(&'static str),
     /// The field is (nearly) parallel to gravity: heading is undefined.
     FieldAlongGravity { angle_deg: f64 },
+    /// A sensor's readings are beyond what a vector norm can square (see
+    /// [`crate::linalg::magnitude_problem`]).
+    OutOfRange { sensor: &'static str, what: String },
     /// A sample points too far from the window's mean: the instrument moved.
     Moving {
         sensor: &'static str,
@@ -199,6 +202,7 @@ impl std::fmt::Display for InitError {
                 f,
                 "the mean {s} vector of the initialisation window is near zero"
             ),
+            InitError::OutOfRange { sensor, what } => write!(f, "the {sensor} {what}"),
             InitError::FieldAlongGravity { angle_deg } => write!(
                 f,
                 "the magnetic field is {angle_deg:.1} deg from gravity: heading is undefined (is the magnetometer connected?)"
@@ -264,6 +268,21 @@ impl InitWindow {
         if self.samples.is_empty() {
             return Err(InitError::Empty);
         }
+        for (sensor, largest) in [
+            (
+                "accelerometer",
+                self.samples.iter().map(|s| s.1.amax()).fold(0.0, f64::max),
+            ),
+            (
+                "magnetometer",
+                self.samples.iter().map(|s| s.2.amax()).fold(0.0, f64::max),
+            ),
+        ] {
+            // Zero is left to the near-zero check below, which says it better.
+            if let Some(what) = crate::linalg::magnitude_problem(largest) {
+                return Err(InitError::OutOfRange { sensor, what });
+            }
+        }
         let n = self.samples.len() as f64;
         let a: Vector3<f64> = self.samples.iter().map(|s| s.1).sum::<Vector3<f64>>() / n;
         let m: Vector3<f64> = self.samples.iter().map(|s| s.2).sum::<Vector3<f64>>() / n;
@@ -304,8 +323,12 @@ impl InitWindow {
 }
 
 fn angle_deg(u: &Vector3<f64>, v: &Vector3<f64>) -> f64 {
+    // Each vector is scaled by its largest component first: the cross product's norm is of
+    // the fourth power of the readings, which would underflow on small ones (1e-90).
+    let scaled = |w: &Vector3<f64>| if w.amax() > 0.0 { w / w.amax() } else { *w };
+    let (u, v) = (scaled(u), scaled(v));
     // atan2 of the cross and dot products is accurate at small angles, where acos is not.
-    u.cross(v).norm().atan2(u.dot(v)).to_degrees()
+    u.cross(&v).norm().atan2(u.dot(&v)).to_degrees()
 }
 
 /// Pitch, roll and heading (radians) from a specific force `a` and a field `m` in body axes.
@@ -672,6 +695,28 @@ mod tests {
         assert_eq!(
             InitWindow::default().solve(RestLimits::default(), 0.0),
             Err(InitError::Empty)
+        );
+        // Issue 12: readings whose norms over- or underflow are named, not turned into a NaN
+        // angle; readings small but within range give the attitude as at any scale.
+        for (a, m, sensor) in [
+            ([0.0, 0.0, 1e300], [0.0, 20.0, -40.0], "accelerometer"),
+            ([0.0, 0.0, 1.0], [0.0, 1e-200, -2e-200], "magnetometer"),
+        ] {
+            let mut w = InitWindow::default();
+            w.push(0.0, a, m);
+            match w.solve(RestLimits::default(), 0.0) {
+                Err(InitError::OutOfRange { sensor: s, .. }) => assert_eq!(s, sensor),
+                other => panic!("{sensor}: {other:?}"),
+            }
+        }
+        let mut small = InitWindow::default();
+        small.push(0.0, [0.0, 0.0, 1e-90], [0.0, 2e-90, -4e-90]);
+        let mut unit = InitWindow::default();
+        unit.push(0.0, [0.0, 0.0, 1.0], [0.0, 2.0, -4.0]);
+        let (p, r, h) = small.solve(RestLimits::default(), 0.0).unwrap();
+        let want = unit.solve(RestLimits::default(), 0.0).unwrap();
+        assert!(
+            (p - want.0).abs() < 1e-12 && (r - want.1).abs() < 1e-12 && (h - want.2).abs() < 1e-12
         );
     }
 

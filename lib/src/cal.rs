@@ -143,6 +143,20 @@ impl Calibration {
         })
     }
 
+    /// A calibration a fit produced: validated as [`Calibration::new`] does, but a matrix that
+    /// cannot be inverted is what the data gave (exit 1), not a bad file (exit 2); only the
+    /// unit, the user's choice, stays a usage error.
+    pub fn fitted(
+        matrix: Matrix3<f64>,
+        bias: Vector3<f64>,
+        input_unit: &str,
+        place: &str,
+    ) -> Result<Self> {
+        check_input_unit(input_unit, place)?;
+        Self::new(matrix, bias, input_unit, place)
+            .map_err(|e| Error::data(place, e.what().to_string()))
+    }
+
     /// Reads and validates a calibration file. Every problem is a usage error (exit 2): the file
     /// was named on the command line.
     pub fn load(path: &std::path::Path) -> Result<Self> {

@@ -86,6 +86,19 @@ pub fn detect(
     if t.len() < 4 * b {
         return Err(Error::data(place, "the recording is too short for --auto"));
     }
+    for (i, axis) in g.iter().enumerate() {
+        let name = ["gx", "gy", "gz"][i];
+        let largest = axis.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        if let Some(what) = crate::linalg::magnitude_problem(largest) {
+            return Err(Error::data(place, format!("sensor axis {name} {what}")));
+        }
+    }
+    if g.iter().all(|axis| axis.iter().all(|&v| v == axis[0])) {
+        return Err(Error::data(
+            place,
+            "every sensor axis is constant over the whole recording: no plateau can be found (a dead instrument, or the wrong columns)",
+        ));
+    }
     let tol = match o.tol {
         Some(v) => [v; 3],
         None => {

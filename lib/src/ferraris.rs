@@ -103,6 +103,16 @@ impl Ferraris {
         let b_a = (u_p + u_a).diagonal() / 2.0;
         let u_d = u_p - u_a;
         let k_a = row_lengths(&u_d) / (2.0 * g);
+        for (r, axis) in ["x", "y", "z"].iter().enumerate() {
+            if !(k_a[(r, r)].is_finite() && k_a[(r, r)] > 0.0) {
+                return Err(Error::data(
+                    "ferraris",
+                    format!(
+                        "accelerometer axis {axis} reads the same in the six poses: it does not respond to gravity"
+                    ),
+                ));
+            }
+        }
         let r_a = inverse_diag(&k_a) * u_d / (2.0 * g);
         // Gyro bias and g-sensitivity from the poses.
         let statics = 0..6;
@@ -123,6 +133,18 @@ impl Ferraris {
         }
         let m = w / o.angle_deg;
         let k_g = row_lengths(&m);
+        // A gyro axis that reads nothing in every rotation has no scale: name it rather than
+        // divide by zero (the accelerometer's axes were checked above in the same way).
+        for (r, axis) in ["x", "y", "z"].iter().enumerate() {
+            if !(k_g[(r, r)].is_finite() && k_g[(r, r)] > 0.0) {
+                return Err(Error::data(
+                    "ferraris",
+                    format!(
+                        "gyro axis {axis} sums to its bias in the three rotations: it does not respond to rate"
+                    ),
+                ));
+            }
+        }
         let r_g = inverse_diag(&k_g) * m;
         let sol = Solution {
             k_a,
@@ -148,12 +170,11 @@ impl Solution {
     /// The contract's calibration file (see the module documentation for the mapping), with
     /// imucal's own parameters kept as an extra key `ferraris`.
     pub fn calibration(&self, input_unit: &str) -> Result<Calibration> {
-        let mut cal = Calibration::new(self.k_g * self.r_g, self.b_g, input_unit, "ferraris")?;
-        cal.accel = Some(AccelModel::new(
-            self.k_a * self.r_a * self.grav,
-            self.b_a,
-            "ferraris",
-        )?);
+        let mut cal = Calibration::fitted(self.k_g * self.r_g, self.b_g, input_unit, "ferraris")?;
+        cal.accel = Some(
+            AccelModel::new(self.k_a * self.r_a * self.grav, self.b_a, "ferraris")
+                .map_err(|e| Error::data("ferraris", format!("accel: {}", e.what())))?,
+        );
         cal.g_sensitivity = Some(self.k_ga * self.grav);
         let (rows, v) = (matrix_json, vector_json);
         cal.extra.insert(
@@ -263,5 +284,56 @@ mod tests {
             })
             .unwrap_err();
         assert!(e.to_string().contains("section x_a has no samples"), "{e}");
+    }
+
+    /// Issue 12: a dead axis of either sensor is named, not divided by.
+    #[test]
+    fn a_dead_axis_is_named() {
+        let g = 9.81;
+        let session = |acc_m: Matrix3<f64>, gyro_m: Matrix3<f64>| {
+            let mut fr = Ferraris::default();
+            let mut push = |s: usize, w: Vector3<f64>, f: Vector3<f64>, n: usize| {
+                let (gy, ac) = (gyro_m * w, acc_m * f);
+                for _ in 0..n {
+                    fr.push(s, [gy.x, gy.y, gy.z], [ac.x, ac.y, ac.z]);
+                }
+            };
+            for s in 0..6 {
+                let mut f = Vector3::zeros();
+                f[s / 2] = if s % 2 == 0 { g } else { -g };
+                push(s, Vector3::zeros(), f, 50);
+            }
+            for k in 0..3 {
+                let (mut w, mut f) = (Vector3::zeros(), Vector3::zeros());
+                w[k] = -180.0;
+                f[k] = g;
+                push(6 + k, w, f, 200);
+            }
+            fr.solve(&Options {
+                rate_hz: 100.0,
+                grav: g,
+                angle_deg: -360.0,
+            })
+        };
+        let dead = |axis: usize| {
+            let mut d = Matrix3::identity();
+            d[(axis, axis)] = 0.0;
+            d
+        };
+        assert!(session(Matrix3::identity(), Matrix3::identity()).is_ok());
+        let e = session(dead(2), Matrix3::identity())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("accelerometer axis z reads the same in the six poses"),
+            "{e}"
+        );
+        let e = session(Matrix3::identity(), dead(1))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("gyro axis y sums to its bias in the three rotations"),
+            "{e}"
+        );
     }
 }

@@ -109,6 +109,13 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
         }
     }
     for (r, name) in SENSOR_AXES.iter().enumerate() {
+        let largest = plateaus.iter().map(|p| p.mean[r].abs()).fold(0.0, f64::max);
+        if let Some(what) = linalg::magnitude_problem(largest) {
+            return Err(Error::data(
+                "plateaus",
+                format!("sensor axis {name}: the plateau means {what}"),
+            ));
+        }
         let first = plateaus[0].mean[r];
         if plateaus
             .iter()
@@ -195,14 +202,15 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
     }
     // A sensor axis that moves with nothing (noise about a constant) fits a row of M near
     // zero, and the correction would divide by it.
-    let row_norm = |r: usize| matrix.row(r).norm();
+    // The largest element, not the Euclidean norm, which underflows on tiny rows.
+    let row_norm = |r: usize| matrix.row(r).amax();
     let strongest = (0..3).map(row_norm).fold(0.0, f64::max);
     for (r, name) in SENSOR_AXES.iter().enumerate() {
         if !(row_norm(r) > 1e-6 * strongest) {
             return Err(Error::data(
                 "fit",
                 format!(
-                    "sensor axis {name} does not respond to rate: its row of M has size {:.3e}, against {:.3e} for the strongest axis",
+                    "sensor axis {name} does not respond to rate: the largest element of its row of M is {:.3e}, against {:.3e} for the strongest axis",
                     row_norm(r),
                     strongest
                 ),
@@ -237,15 +245,7 @@ const SENSOR_AXES: [&str; 3] = ["x", "y", "z"];
 impl Fit {
     /// The calibration of this fit.
     pub fn calibration(&self, input_unit: &str) -> Result<Calibration> {
-        Calibration::new(self.matrix, self.bias, input_unit, "fit").map_err(|e| {
-            // A unit is the user's choice (exit 2); a matrix that cannot be inverted is what
-            // the data gave (exit 1).
-            if e.what().starts_with("input_unit") {
-                e
-            } else {
-                Error::data("fit", e.what().to_string())
-            }
-        })
+        Calibration::fitted(self.matrix, self.bias, input_unit, "fit")
     }
 }
 
@@ -544,6 +544,75 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "seg 3: 5 samples on this plateau, at least 20 are needed (a longer dwell or a smaller --trim-s)"
+        );
+    }
+
+    /// Issue 12: degenerate plateaus (zero, constant, quantised, huge, tiny, rank-deficient)
+    /// end in a message that names the sensor axis and what is wrong, or in a finite fit;
+    /// never a hang in the SVD (the constant axis with no scatter once spun for ever there).
+    #[test]
+    fn degenerate_plateaus_are_refused_or_fitted() {
+        let m = Matrix3::new(17.77, 0.01, -0.2, 0.3, 49.4, 0.05, -0.07, 0.12, 17.82);
+        let b = Vector3::new(-22.67, 100.717, -44.6);
+        let rates = [-100.0, -50.0, 10.0, 100.0];
+        let refused = |p: &[PlateauStats], want: &str| {
+            let e = fit(p, FitOptions::default()).expect_err(want);
+            assert_eq!(e.exit_code(), 1, "{e}");
+            assert!(e.to_string().contains(want), "got {e}, want {want}");
+        };
+        // A dead sensor axis y: zero, or stuck at a constant, with no scatter.
+        for stuck in [0.0, 812.0] {
+            let mut p = plateaus(&m, &b, &rates);
+            for q in &mut p {
+                q.mean[1] = stuck;
+                q.std[1] = 0.0;
+            }
+            refused(
+                &p,
+                &format!("sensor axis y does not respond: constant ({stuck}) on every plateau"),
+            );
+        }
+        // A sensor axis z that is only noise about a constant: its row of M is nothing.
+        let mut p = plateaus(&m, &b, &rates);
+        for (k, q) in p.iter_mut().enumerate() {
+            q.mean[2] = 3.0 + 1e-12 * (k % 3) as f64;
+        }
+        refused(&p, "sensor axis z does not respond to rate");
+        // Every plateau without scatter (a quantised, noiseless instrument): equal weights,
+        // the model back to rounding.
+        let mut p = plateaus(&m, &b, &rates);
+        for q in &mut p {
+            q.std = [0.0; 3];
+        }
+        let f = fit(&p, FitOptions::default()).unwrap();
+        assert!((f.matrix - m).abs().max() < 1e-9, "{}", f.matrix - m);
+        // Readings beyond what their squares allow, either way.
+        let huge = plateaus(&(m * 1e200), &(b * 1e200), &rates);
+        refused(&huge, "sensor axis x: the plateau means holds values up to");
+        let tiny = plateaus(&(m * 1e-200), &(b * 1e-200), &rates);
+        refused(
+            &tiny,
+            "sensor axis x: the plateau means holds values no larger than",
+        );
+        // Large and small but within range: the same fit, scaled.
+        for scale in [1e100, 1e-80] {
+            let p = plateaus(&(m * scale), &(b * scale), &rates);
+            let f = fit(&p, FitOptions::default()).unwrap();
+            assert!(
+                (f.matrix / scale - m).abs().max() < 1e-9,
+                "{scale}: {}",
+                f.matrix / scale - m
+            );
+        }
+        // Non-finite statistics (a library caller's, not the accumulator's).
+        let mut p = plateaus(&m, &b, &rates);
+        p[4].std[0] = f64::INFINITY;
+        refused(&p, "seg 4: the plateau's statistics are not finite numbers");
+        // Rank-deficient: every plateau of one axis at the same rate as the others' (the
+        // design cannot separate scale from bias).
+        refused(
+            &plateaus(&m, &b, &[20.0, 20.0]),
+            "do not separate scale from bias",
         );
     }
 

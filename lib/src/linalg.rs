@@ -7,6 +7,33 @@
 
 use nalgebra::{DMatrix, DVector, Dyn, SVD};
 
+/// The largest magnitude a reading may have: beyond it, squares and products of readings
+/// (variances, normal sums, weights) leave the range of f64. No sensor unit comes near it.
+pub const MAX_READING: f64 = 1e150;
+
+/// The smallest largest-magnitude a set of readings may have: below it their squares
+/// underflow, and scatter and weights are lost.
+pub const MIN_READING: f64 = 1e-100;
+
+/// What is wrong with readings whose largest magnitude is `largest`, if anything: too large or
+/// too small for the squares that every statistic takes (zero, a constant axis, is the
+/// caller's to judge).
+pub fn magnitude_problem(largest: f64) -> Option<String> {
+    if !largest.is_finite() {
+        Some(format!("holds a value that is not finite ({largest})"))
+    } else if largest > MAX_READING {
+        Some(format!(
+            "holds values up to {largest:e}, beyond {MAX_READING:e}: too large for its statistics (their squares overflow); give them in a larger unit"
+        ))
+    } else if largest > 0.0 && largest < MIN_READING {
+        Some(format!(
+            "holds values no larger than {largest:e}, below {MIN_READING:e}: too small for its statistics (their squares underflow); give them in a smaller unit"
+        ))
+    } else {
+        None
+    }
+}
+
 /// Iterations allowed to the SVD: LAPACK's bound is 6 sweeps per singular value; a few
 /// hundred is far past anything a finite, well-scaled matrix of this toolkit's size needs.
 const MAX_SVD_ITERATIONS: usize = 10_000;

@@ -30,8 +30,8 @@ use crate::plan::BodyAxis;
 pub enum AddError {
     /// The sample's plateau had another axis or rate on an earlier sample.
     LabelChanged { seg: i64 },
-    /// Sensor axis `axis` (0, 1, 2) of this sample made the plateau's mean or scatter
-    /// overflow: a value no sensor gives (1e300, say).
+    /// Sensor axis `axis` (0, 1, 2) of this sample is beyond [`crate::linalg::MAX_READING`],
+    /// or made the plateau's mean or scatter overflow: a value no sensor gives (1e300, say).
     Overflow { seg: i64, axis: usize, value: f64 },
 }
 
@@ -43,7 +43,8 @@ impl std::fmt::Display for AddError {
             }
             AddError::Overflow { seg, value, .. } => write!(
                 f,
-                "{value} is too large for the statistics of plateau {seg} (their scatter overflows): not a reading a sensor gives"
+                "{value:e} is too large for the statistics of plateau {seg} (beyond {:e} their squares overflow): not a reading a sensor gives",
+                crate::linalg::MAX_READING
             ),
         }
     }
@@ -102,6 +103,13 @@ impl Accumulator {
         }
         if t - p.start_t < self.trim_s {
             return Ok(());
+        }
+        if let Some(i) = (0..3).find(|&i| !(w[i].abs() <= crate::linalg::MAX_READING)) {
+            return Err(AddError::Overflow {
+                seg,
+                axis: i,
+                value: w[i],
+            });
         }
         let n = (p.count + 1) as f64;
         let mut mean = p.mean;
@@ -234,5 +242,12 @@ mod tests {
             .unwrap();
         }
         assert!(acc.finish()[0].std[0].is_finite());
+        // A wild value that is the plateau's first sample is refused at once too (a running
+        // scatter alone would overflow only at the sample after it).
+        let mut acc = Accumulator::new(0.0);
+        assert!(matches!(
+            acc.add(4, BodyAxis::X, 1.0, 0.0, [0.0, 0.0, -1e200]),
+            Err(AddError::Overflow { axis: 2, .. })
+        ));
     }
 }
