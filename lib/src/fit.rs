@@ -206,7 +206,7 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
     let row_norm = |r: usize| matrix.row(r).amax();
     let strongest = (0..3).map(row_norm).fold(0.0, f64::max);
     for (r, name) in SENSOR_AXES.iter().enumerate() {
-        if !(row_norm(r) > 1e-6 * strongest) {
+        if row_norm(r).is_nan() || row_norm(r) <= 1e-6 * strongest {
             return Err(Error::data(
                 "fit",
                 format!(

@@ -104,7 +104,8 @@ impl Accumulator {
         if t - p.start_t < self.trim_s {
             return Ok(());
         }
-        if let Some(i) = (0..3).find(|&i| !(w[i].abs() <= crate::linalg::MAX_READING)) {
+        if let Some(i) = (0..3).find(|&i| w[i].is_nan() || w[i].abs() > crate::linalg::MAX_READING)
+        {
             return Err(AddError::Overflow {
                 seg,
                 axis: i,

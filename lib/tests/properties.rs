@@ -682,3 +682,105 @@ proptest! {
         }
     }
 }
+
+// ---------------------------------------------------------------- one byte replaced
+
+/// A valid recording as gyro-apply reads it: `t gx gy gz` and a text column that passes
+/// through, `rows` records, in CSV or NDJSON.
+fn valid_recording(rows: usize, ndjson: bool) -> Vec<u8> {
+    let mut s = String::new();
+    if !ndjson {
+        s += "t,gx,gy,gz,note\n";
+    }
+    for k in 0..rows {
+        let (t, g) = (k as f64 * 0.01, [k as f64 * 0.5 - 3.0, 17.25, -(k as f64)]);
+        if ndjson {
+            s += &format!(
+                "{{\"t\":{t},\"gx\":{},\"gy\":{},\"gz\":{},\"note\":\"run-{k}\"}}\n",
+                g[0], g[1], g[2]
+            );
+        } else {
+            s += &format!("{t},{},{},{},run-{k}\n", g[0], g[1], g[2]);
+        }
+    }
+    s.into_bytes()
+}
+
+/// gyro-apply's step (a scale of every rate, the other columns through) over `input`: the
+/// records written, or the error. On a worker thread with a deadline, so that a hang fails
+/// the test instead of stopping it.
+fn apply_like(
+    input: Vec<u8>,
+    output: Option<Format>,
+) -> Result<(usize, gyrocal::Result<()>), String> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let sink = Shared::default();
+        let opts = StreamOptions {
+            output,
+            skip_bad: false,
+        };
+        let result = (|| {
+            let mut s = Stream::from_parts(
+                "<test>".into(),
+                Box::new(std::io::Cursor::new(input)),
+                Box::new(sink.clone()),
+                false,
+                &opts,
+            )?;
+            let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
+            s.input_col("t")?;
+            let format = s.output_format();
+            s.for_each(|row| {
+                for c in g {
+                    let v = row.f64(c)?;
+                    row.set(c, v * 0.0175);
+                }
+                Ok(())
+            })?;
+            Ok(format)
+        })();
+        let out = sink.0.lock().unwrap().clone();
+        let written = match &result {
+            Ok(Format::Ndjson) => out.iter().filter(|&&b| b == b'\n').count(),
+            _ => csv::ReaderBuilder::new()
+                .flexible(true)
+                .from_reader(&out[..])
+                .byte_records()
+                .filter(Result::is_ok)
+                .count(),
+        };
+        let _ = tx.send((written, result.map(|_| ())));
+    });
+    rx.recv_timeout(std::time::Duration::from_secs(10))
+        .map_err(|_| "no answer within 10 s: a hang".to_string())
+}
+
+proptest! {
+    #![proptest_config(config(10_000))]
+
+    /// Issue 12: one byte of a valid CSV or NDJSON recording replaced by any byte (a cable's
+    /// flipped bit, a stray keystroke) is either harmless, and every record comes out, or an
+    /// error; never exit 0 with records lost, never a panic or a hang (each case has 10 s;
+    /// one takes well under a millisecond).
+    #[test]
+    fn one_byte_replaced_never_loses_records_silently(
+        rows in 1usize..40,
+        ndjson in any::<bool>(),
+        to_csv in any::<bool>(),
+        at in any::<prop::sample::Index>(),
+        // Any byte, and half the time one that means something to CSV or JSON (a random
+        // byte is a quote once in 256, too rarely to meet every way a quote can fall).
+        byte in prop_oneof![any::<u8>(), prop::sample::select(b"\",\n\r{}[]:\\ -.e0".to_vec())],
+    ) {
+        let mut input = valid_recording(rows, ndjson);
+        let i = at.index(input.len());
+        input[i] = byte;
+        let output = (ndjson && to_csv).then_some(Format::Csv);
+        let text = String::from_utf8_lossy(&input).into_owned();
+        let (written, result) = apply_like(input, output).map_err(TestCaseError::fail)?;
+        if result.is_ok() {
+            prop_assert_eq!(written, rows, "exit 0 with {} of {} records out of {:?}", written, rows, text);
+        }
+    }
+}

@@ -88,6 +88,61 @@ pub fn run_bytes(exe: &str, args: &[&str], stdin: &[u8]) -> Output {
     }
 }
 
+/// Like [`run_bytes`], but the program is killed if it has not ended within `limit`: `None`
+/// then (a hang), so that a test fails instead of waiting for ever.
+pub fn run_bytes_within(
+    exe: &str,
+    args: &[&str],
+    stdin: &[u8],
+    limit: std::time::Duration,
+) -> Option<Output> {
+    let mut child = Command::new(exe)
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot start {exe}: {e}"));
+    let mut pipe = child.stdin.take().expect("stdin was piped");
+    let input = stdin.to_vec();
+    let writer = std::thread::spawn(move || {
+        let _ = pipe.write_all(&input);
+    });
+    // Read both outputs on threads, so that a full pipe cannot stall the child.
+    let mut out = child.stdout.take().expect("stdout was piped");
+    let mut err = child.stderr.take().expect("stderr was piped");
+    let reader = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        let _ = std::io::Read::read_to_end(&mut out, &mut v);
+        v
+    });
+    let err_reader = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        let _ = std::io::Read::read_to_end(&mut err, &mut v);
+        v
+    });
+    let start = std::time::Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().expect("wait for the child") {
+            break Some(status);
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    };
+    let _ = writer.join();
+    let stdout = reader.join().unwrap_or_default();
+    let stderr = err_reader.join().unwrap_or_default();
+    status.map(|s| Output {
+        code: s.code(),
+        stdout: String::from_utf8_lossy(&stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&stderr).into_owned(),
+    })
+}
+
 /// The repository's root (the workspace folder), from a crate's manifest directory.
 pub fn repo_root() -> PathBuf {
     let mut dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
@@ -201,6 +256,37 @@ pub fn bad_inputs() -> Vec<BadInput> {
             needle: "<stdin>:2: column \"gx\": not a number: \"1.5\"",
             good_records: 1,
         },
+        // Issue 12: the classes a new-user trial found.
+        BadInput {
+            name: "unterminated quote",
+            stdin: "t,gx,gy,gz\n0,1,2,3\n0.01,1,2,3\n0.02,\"1,2,3\n0.03,1,2,3\n0.04,1,2,3\n",
+            needle: "<stdin>:4: a quoted field starts here and is never closed",
+            good_records: 2,
+        },
+        BadInput {
+            name: "text after a closing quote",
+            stdin: "t,gx,gy,gz\n0,1,2,3\n0.01,\"25\"x,2,3\n0.02,1,2,3\n",
+            needle: "<stdin>:3: text after the closing quote of a quoted field",
+            good_records: 1,
+        },
+        BadInput {
+            name: "old Mac line ends",
+            stdin: "t,gx,gy,gz\r0,1,2,3\r0.01,1,2,3\r0.02,1,x,3\r",
+            needle: "<stdin>:4: column \"gy\": not a number: \"x\"",
+            good_records: 2,
+        },
+        BadInput {
+            name: "spaces after the header's commas",
+            stdin: "t, gx, gy, gz\n0,1,2,3\n",
+            needle: "(it has: t, gx, gy, gz); the header has \" gx\", and names are matched exactly (spaces and case count)",
+            good_records: 0,
+        },
+        BadInput {
+            name: "NDJSON key twice",
+            stdin: "{\"t\":0,\"gx\":1,\"gy\":2,\"gz\":3}\n{\"t\":0.01,\"gx\":1,\"gy\":2,\"gz\":3,\"gx\":4}\n",
+            needle: "<stdin>:2: key \"gx\" appears twice",
+            good_records: 1,
+        },
         BadInput {
             name: "NDJSON null",
             stdin: "{\"t\":0,\"gx\":1,\"gy\":2,\"gz\":3}\n{\"t\":0.01,\"gx\":1,\"gy\":2,\"gz\":null}\n",
@@ -245,6 +331,66 @@ pub fn check_bad_inputs(exe: &str, args: &[&str]) {
             out.show()
         );
     }
+}
+
+/// Runs the classes of bad input that need more than stdin through a streaming program `exe
+/// args`: those of [`check_usage_errors`], a byte-order mark before NDJSON (read as NDJSON),
+/// and NDJSON whose keys change at record 3 with `--output csv` (exit 1 after the two good
+/// records, which are written).
+pub fn check_bad_invocations(exe: &str, args: &[&str]) {
+    check_usage_errors(exe, args);
+    let ndjson = "{\"t\":0,\"gx\":1,\"gy\":2,\"gz\":3}\n{\"t\":0.01,\"gx\":1,\"gy\":2,\"gz\":3}\n";
+    let out = run(exe, args, &format!("\u{feff}{ndjson}"));
+    out.success();
+    assert!(
+        out.stdout.starts_with('{') && out.lines().len() == 2,
+        "BOM\n{}",
+        out.show()
+    );
+
+    let mut with = args.to_vec();
+    with.extend(["--output", "csv"]);
+    let changed = format!("{ndjson}{{\"t\":0.02,\"gx\":1,\"gy\":2,\"gz\":3,\"extra\":7}}\n");
+    let out = run(exe, &with, &changed);
+    out.fails(
+        1,
+        "<stdin>:3: key \"extra\" is not among the first record's keys",
+    );
+    assert_eq!(
+        out.lines().len(),
+        3,
+        "header and the two good records\n{}",
+        out.show()
+    );
+}
+
+/// The usage errors every program that reads a file shares: a folder as the input (exit 2)
+/// and an unknown flag (exit 2, the message starting with the program's name).
+pub fn check_usage_errors(exe: &str, args: &[&str]) {
+    let program = Path::new(exe)
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or(exe)
+        .to_string();
+    let dir = scratch("folder-input");
+    let mut with = args.to_vec();
+    let folder = dir.display().to_string();
+    with.push(&folder);
+    run(exe, &with, "").fails(2, "is a folder, not a file of records");
+    let _ = std::fs::remove_dir_all(&dir);
+
+    let mut with = args.to_vec();
+    with.push("--no-such-flag");
+    let out = run(exe, &with, "");
+    out.fails(
+        2,
+        &format!("{program}: unexpected argument '--no-such-flag'"),
+    );
+    assert!(
+        !out.stderr.contains("error:"),
+        "clap's prefix\n{}",
+        out.show()
+    );
 }
 
 /// A program of the workspace, from the target folder the running test was built into.

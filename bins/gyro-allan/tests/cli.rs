@@ -148,3 +148,86 @@ fn a_bad_value_in_a_file_names_its_line_and_column() {
     run(EXE, &[], "t,gx,gy,gz\n0,1,2,3\n").fails(1, "cannot find the sampling interval");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// Issue 12: a dead or degenerate axis is refused with its name, from a file (polars) and
+/// from stdin alike; a file that breaks the CSV rules gets the same error either way.
+#[test]
+fn issue_12_degenerate_axes_and_broken_files_are_refused_alike() {
+    let dir = scratch("allan-degenerate");
+    let samples = |gx: &dyn Fn(usize) -> String| {
+        let mut s = String::from("t,gx,gy,gz\n");
+        for i in 0..2000 {
+            s += &format!(
+                "{},{},{},{}\n",
+                i as f64 * 0.01,
+                gx(i),
+                (i * 7919) % 11,
+                (i * 104729) % 5
+            );
+        }
+        s
+    };
+    let both = |text: &str, code: i32, needle: &str| {
+        let path = dir.join("in.csv");
+        std::fs::write(&path, text).unwrap();
+        let from_file = run(EXE, &[path.to_str().unwrap()], "");
+        let from_stdin = run(EXE, &[], text);
+        let file_stderr = from_file.stderr.replace(path.to_str().unwrap(), "<stdin>");
+        for (out, stderr) in [
+            (&from_file, &file_stderr),
+            (&from_stdin, &from_stdin.stderr),
+        ] {
+            assert_eq!(out.code, Some(code), "{stderr}");
+            assert!(stderr.contains(needle), "{stderr:?} lacks {needle:?}");
+            assert!(!stderr.contains("panicked"), "{stderr}");
+        }
+        // The same message but for the input's name: one set of rules either way.
+        assert_eq!(file_stderr, from_stdin.stderr);
+    };
+    // Dead (all zero), stuck, and quantised to rare single counts (which once met a zero
+    // deviation inside the fit and panicked in the SVD).
+    both(
+        &samples(&|_| "0".into()),
+        1,
+        "axis gx: is constant (0 in every sample)",
+    );
+    both(
+        &samples(&|_| "-17".into()),
+        1,
+        "axis gx: is constant (-17 in every sample)",
+    );
+    both(
+        &samples(&|i| if i % 997 == 3 { "1".into() } else { "0".into() }),
+        0,
+        "",
+    );
+    both(
+        &samples(&|i| format!("{}", 1e300 * (i % 2) as f64)),
+        1,
+        "axis gx: holds values up to 1e300",
+    );
+    // Broken CSV: a column twice, a ragged row, an unterminated quote (which swallowed all
+    // but 5 of 2000 samples without a word).
+    let good = samples(&|i| format!("{}", i % 3));
+    both(
+        &good.replacen("t,gx,gy,gz", "t,gx,gx,gz", 1),
+        1,
+        "<stdin>:1: column \"gx\" appears twice in the header",
+    );
+    let mut ragged: Vec<&str> = good.lines().collect();
+    ragged[700] = "7.0,1,2";
+    both(
+        &(ragged.join("\n") + "\n"),
+        1,
+        "<stdin>:701: row has 3 field(s), the header has 4",
+    );
+    let mut quote: Vec<String> = good.lines().map(String::from).collect();
+    quote[6] = quote[6].replacen(',', ",\"", 1);
+    both(
+        &(quote.join("\n") + "\n"),
+        1,
+        "<stdin>:7: a quoted field starts here and is never closed",
+    );
+    let _ = std::fs::remove_dir_all(dir);
+    gyrotest::check_usage_errors(EXE, &[]);
+}

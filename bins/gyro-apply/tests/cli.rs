@@ -1,6 +1,6 @@
 //! gyro-apply run as a program.
 
-use gyrotest::{check_bad_inputs, run, testdata};
+use gyrotest::{check_bad_inputs, check_bad_invocations, run, testdata};
 
 const EXE: &str = env!("CARGO_BIN_EXE_gyro-apply");
 
@@ -88,6 +88,7 @@ fn output_format_can_be_chosen() {
 #[test]
 fn bad_inputs_stop_with_line_and_column() {
     check_bad_inputs(EXE, &["--cal", &cal("identity.json")]);
+    check_bad_invocations(EXE, &["--cal", &cal("identity.json")]);
 }
 
 #[test]
@@ -243,4 +244,105 @@ fn a_full_disk_on_stdout_is_a_clear_error() {
         err.starts_with("gyro-apply: <stdout>: No space left on device"),
         "{err}"
     );
+}
+
+/// Issue 12: a correction that overflows is an error naming the line and the column (it was
+/// written as an empty field with exit 0), after the good records.
+#[test]
+fn issue_12_a_correction_that_overflows_is_an_error() {
+    // eq. (2)'s matrix divides by about 0.02 to 0.06: 1.7e308 counts have no finite rate.
+    let out = run(
+        EXE,
+        &["--cal", &cal("paper-eq2.json")],
+        "t,gx,gy,gz\n0,1,2,3\n0.01,1.7e308,2,3\n0.02,1,2,3\n",
+    );
+    out.fails(
+        1,
+        "<stdin>:3: column \"gx\": the result is not a finite number (inf)",
+    );
+    assert_eq!(
+        out.lines().len(),
+        2,
+        "the header and the good record\n{}",
+        out.stdout
+    );
+}
+
+/// Issue 12, through the program: 400 recordings (CSV and NDJSON, in turn) each with one byte
+/// replaced (a structural byte every other time) never give exit 0 with fewer records out
+/// than in, never a panic, and never run past 10 s (a hang: a run takes a few milliseconds).
+/// The library's property test covers 10,000 cases of the same in-process.
+#[test]
+fn issue_12_one_byte_replaced_never_loses_records_silently() {
+    let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut next = move || {
+        // xorshift64*: a fixed sequence, so every run sees the same cases.
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        state.wrapping_mul(0x2545_f491_4f6c_dd1d)
+    };
+    let structural = b"\",\n\r{}:- .e0";
+    for case in 0..400 {
+        let ndjson = case % 2 == 1;
+        let rows = 1 + (next() % 20) as usize;
+        let mut text = String::new();
+        if !ndjson {
+            text += "t,gx,gy,gz,note\n";
+        }
+        for k in 0..rows {
+            if ndjson {
+                text += &format!(
+                    "{{\"t\":{k},\"gx\":{},\"gy\":2.5,\"gz\":-3,\"note\":\"n{k}\"}}\n",
+                    k * 7
+                );
+            } else {
+                text += &format!("{k},{},2.5,-3,n{k}\n", k * 7);
+            }
+        }
+        let mut bytes = text.into_bytes();
+        let at = (next() % bytes.len() as u64) as usize;
+        bytes[at] = if next() % 2 == 0 {
+            structural[(next() % structural.len() as u64) as usize]
+        } else {
+            next() as u8
+        };
+        let cal = cal("identity.json");
+        let out = gyrotest::run_bytes_within(
+            EXE,
+            &["--cal", &cal],
+            &bytes,
+            std::time::Duration::from_secs(10),
+        )
+        .unwrap_or_else(|| {
+            panic!(
+                "case {case}: no end within 10 s on {:?}",
+                String::from_utf8_lossy(&bytes)
+            )
+        });
+        assert!(
+            !out.stderr.contains("panicked"),
+            "case {case}: {}",
+            out.stderr
+        );
+        assert!(
+            matches!(out.code, Some(0 | 1)),
+            "case {case}: exit {:?} {}",
+            out.code,
+            out.stderr
+        );
+        if out.code == Some(0) {
+            let records = if ndjson {
+                out.lines().len()
+            } else {
+                out.lines().len() - 1
+            };
+            assert_eq!(
+                records,
+                rows,
+                "case {case}: exit 0 with records lost, from {:?}",
+                String::from_utf8_lossy(&bytes)
+            );
+        }
+    }
 }

@@ -1,6 +1,6 @@
 //! gyro-attitude run as a program.
 
-use gyrotest::{check_bad_inputs, run};
+use gyrotest::{check_bad_inputs, check_bad_invocations, run};
 
 const EXE: &str = env!("CARGO_BIN_EXE_gyro-attitude");
 
@@ -175,4 +175,22 @@ fn ndjson_in_ndjson_out() {
 #[test]
 fn bad_inputs_stop_with_line_and_column() {
     check_bad_inputs(EXE, &["--init", "0,0,0", "--max-gap-s", "10"]);
+    check_bad_invocations(EXE, &["--init", "0,0,0", "--max-gap-s", "10"]);
+}
+
+/// Issue 12: an initialisation window longer than the recording, and readings too large to
+/// take a direction from, are refused with what is wrong.
+#[test]
+fn issue_12_impossible_initial_windows_are_refused() {
+    let mut rest = String::from("t,gx,gy,gz,ax,ay,az,mx,my,mz\n");
+    for k in 0..50 {
+        rest += &format!("{},0,0,0,0,0,1,0,20,-40\n", k as f64 * 0.01);
+    }
+    run(EXE, &["--init-s", "10"], &rest).fails(1, "within the --init-s window of 10 s");
+    let huge = rest.replace(",0,0,1,0,20,-40", ",0,0,1e300,0,20,-40");
+    run(EXE, &["--init-s", "0.2"], &huge).fails(1, "the accelerometer holds values up to 1e300");
+    run(EXE, &["--init-s=-1"], &rest).fails(
+        2,
+        "gyro-attitude: invalid value '-1' for '--init-s <SECONDS>'",
+    );
 }

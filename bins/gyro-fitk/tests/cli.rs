@@ -133,3 +133,82 @@ fn report_formats_and_plot() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// Issue 12: degenerate rate tests and impossible event logs end with exit 1 and a message
+/// that names the axis or the line; usage errors are exit 2 with the program's name.
+#[test]
+fn issue_12_degenerate_rate_tests_and_logs_are_refused() {
+    let good = rate_test(&["x", "y", "z"], &[-100.0, -10.0, 10.0, 100.0], 40);
+    // A dead sensor axis x: every sample 0 (the fit once spun for ever in the SVD here).
+    let dead: String = good
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 0 {
+                return format!("{l}\n");
+            }
+            let mut f: Vec<&str> = l.split(',').collect();
+            f[1] = "0";
+            f.join(",") + "\n"
+        })
+        .collect();
+    run(EXE, &[], &dead).fails(
+        1,
+        "sensor axis x does not respond: constant (0) on every plateau",
+    );
+    // A wild value on a plateau is named at its line and column, with exit 1.
+    let mut lines: Vec<String> = good.lines().map(String::from).collect();
+    let mut f: Vec<String> = lines[30].split(',').map(String::from).collect();
+    f[2] = "1e300".into();
+    lines[30] = f.join(",");
+    let wild = lines.join("\n") + "\n";
+    run(EXE, &[], &wild).fails(1, "<stdin>:31: column \"gy\": 1e300 is too large");
+    // Usage: ranges are checked by the flag's parser, named by clap under our prefix.
+    run(EXE, &["--trim-s=-1"], &good)
+        .fails(2, "gyro-fitk: invalid value '-1' for '--trim-s <SECONDS>'");
+    run(EXE, &["--min-samples", "0"], &good).fails(2, "must be a whole number >= 1");
+    gyrotest::check_usage_errors(EXE, &[]);
+}
+
+#[test]
+fn issue_12_event_logs_no_run_could_write_are_refused() {
+    let dir = gyrotest::scratch("fitk-events");
+    let raw = dir.join("raw.csv");
+    let mut csv = String::from("t,gx,gy,gz\n");
+    for k in 0..400 {
+        csv += &format!("{},{},2,3\n", k as f64 * 0.01, k % 2);
+    }
+    std::fs::write(&raw, csv).unwrap();
+    let settled = |t: f64, seg: u32| {
+        format!("{{\"t\":{t},\"event\":\"settled\",\"seg\":{seg},\"axis\":\"z\",\"rate\":10.0}}")
+    };
+    let end = |t: f64, seg: u32| {
+        format!("{{\"t\":{t},\"event\":\"dwell_end\",\"seg\":{seg},\"axis\":\"z\",\"rate\":10.0}}")
+    };
+    for (log, want) in [
+        (
+            vec![settled(0.0, 0), settled(1.0, 1), end(2.0, 0), end(3.0, 1)],
+            "events.ndjson:2: seg 1 settles while seg 0 (settled on line 1) has not ended",
+        ),
+        (
+            vec![settled(0.0, 0), end(1.0, 0), settled(1.5, 1)],
+            "events.ndjson:3: seg 1 settles here and has no dwell_end",
+        ),
+    ] {
+        let ev = dir.join("events.ndjson");
+        std::fs::write(&ev, log.join("\n") + "\n").unwrap();
+        run(
+            EXE,
+            &["--events", ev.to_str().unwrap(), raw.to_str().unwrap()],
+            "",
+        )
+        .fails(1, want);
+    }
+    // Records that go back in time against an event log.
+    let ev = dir.join("events.ndjson");
+    std::fs::write(&ev, [settled(0.0, 0), end(3.0, 0)].join("\n") + "\n").unwrap();
+    let back = "t,gx,gy,gz\n0,1,2,3\n0.5,1,2,3\n0.25,1,2,3\n";
+    run(EXE, &["--events", ev.to_str().unwrap()], back)
+        .fails(1, "<stdin>:4: column \"t\": time goes back (0.5 then 0.25)");
+    let _ = std::fs::remove_dir_all(dir);
+}

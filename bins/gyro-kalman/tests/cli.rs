@@ -1,6 +1,6 @@
 //! gyro-kalman run as a program.
 
-use gyrotest::{check_bad_inputs, run};
+use gyrotest::{check_bad_inputs, check_bad_invocations, run};
 
 const EXE: &str = env!("CARGO_BIN_EXE_gyro-kalman");
 
@@ -61,6 +61,7 @@ fn a_bad_seg_names_line_and_column() {
 #[test]
 fn bad_inputs_stop_with_line_and_column() {
     check_bad_inputs(EXE, &["--r", "0.01"]);
+    check_bad_invocations(EXE, &["--r", "0.01"]);
 }
 
 #[test]
@@ -106,5 +107,36 @@ fn r_can_come_from_a_gyro_allan_parameters_file() {
     std::fs::write(&noise, "{\"kalman_r\": [1, 2]}").unwrap();
     run(EXE, &["--noise", noise.to_str().unwrap()], "")
         .fails(2, "kalman_r: expected an array of three numbers");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Issue 12: a prior variance that is not one, and records out of time order against an event
+/// log, are refused.
+#[test]
+fn issue_12_bad_priors_and_time_order_are_refused() {
+    run(EXE, &["--r", "1", "--p0=-5"], "t,gx,gy,gz\n0,1,2,3\n").fails(
+        2,
+        "gyro-kalman: invalid value '-5' for '--p0 <VARIANCE>': must be a positive number",
+    );
+    run(
+        EXE,
+        &["--r", "1", "--gate-count", "0"],
+        "t,gx,gy,gz\n0,1,2,3\n",
+    )
+    .fails(2, "must be a whole number >= 1");
+    let dir = gyrotest::scratch("kalman-order");
+    let ev = dir.join("events.ndjson");
+    std::fs::write(
+        &ev,
+        "{\"t\":0,\"event\":\"settled\",\"seg\":0,\"axis\":\"z\",\"rate\":10}\n{\"t\":5,\"event\":\"dwell_end\",\"seg\":0,\"axis\":\"z\",\"rate\":10}\n",
+    )
+    .unwrap();
+    let out = run(
+        EXE,
+        &["--r", "1", "--events", ev.to_str().unwrap()],
+        "t,gx,gy,gz\n0,1,2,3\n1,1,2,3\n0.5,1,2,3\n",
+    );
+    out.fails(1, "<stdin>:4: column \"t\": time goes back (1 then 0.5)");
+    assert_eq!(out.lines().len(), 3, "{}", out.stdout);
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -39,3 +39,21 @@ fn draws_the_named_columns_and_refuses_unknown_ones() {
         .fails(1, "column \"c\": not in the input");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// Issue 12: counts and files that cannot be are usage errors.
+#[test]
+fn issue_12_bad_flags_are_usage_errors() {
+    let dir = scratch("plot-bad");
+    let out = dir.join("p.svg");
+    run(
+        EXE,
+        &["--y", "gx", "--out", out.to_str().unwrap(), "--points", "0"],
+        "t,gx\n0,1\n",
+    )
+    .fails(
+        2,
+        "gyro-plot: invalid value '0' for '--points <POINTS>': must be a whole number >= 1",
+    );
+    gyrotest::check_usage_errors(EXE, &["--y", "gx", "--out", out.to_str().unwrap()]);
+    let _ = std::fs::remove_dir_all(dir);
+}

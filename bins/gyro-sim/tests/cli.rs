@@ -139,3 +139,46 @@ fn unsafe_plans_and_bad_configs_are_refused() {
     );
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// Issue 12: a hold or a recording so long it would fill the disk is refused before a sample
+/// is written.
+#[test]
+fn issue_12_endless_runs_are_refused_before_anything_is_written() {
+    let dir = scratch("sim-endless");
+    let plan = dir.join("plan.toml");
+    std::fs::write(&plan, "max_rate_dps = 200.0\nsettle_s = 1.0\ndwell_s = 1e300\n[[step]]\naxis = \"z\"\ntable_axis = 1\nrates_dps = [100.0]\n").unwrap();
+    let cfg = testdata("sim/paper.toml");
+    let out_dir = dir.join("run");
+    run(
+        EXE,
+        &[
+            "record",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--plan",
+            plan.to_str().unwrap(),
+            "--out",
+            out_dir.to_str().unwrap(),
+        ],
+        "",
+    )
+    .fails(2, "dwell_s = 1e300 s is longer than a day");
+    assert!(!out_dir.exists(), "no run folder");
+    let out = run(
+        EXE,
+        &[
+            "static",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--seconds",
+            "1e300",
+        ],
+        "",
+    );
+    out.fails(
+        2,
+        "gyro-sim: invalid value '1e300' for '--seconds <SECONDS>': at most 604800 s (a week)",
+    );
+    assert!(out.stdout.is_empty());
+    let _ = std::fs::remove_dir_all(dir);
+}

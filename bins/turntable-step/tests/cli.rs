@@ -199,3 +199,38 @@ fn the_manual_backend_asks_the_operator_for_each_move_and_for_stop_at_the_end() 
     assert_eq!(k.iter().filter(|k| *k == "dwell_end").count(), 3);
     assert!(!k.iter().any(|k| k == "abort"), "{k:?}");
 }
+
+/// Issue 12: an operator's typo in a plan is refused, naming it, before anything is logged or
+/// moves; so is a hold no run could mean.
+#[test]
+fn issue_12_plan_typos_and_absurd_holds_are_refused_before_anything_moves() {
+    for (text, want) in [
+        (
+            PLAN.replace("dwell_s = 0.2", "dwel_s = 0.2\ndwell_s = 0.2"),
+            "unknown field `dwel_s`",
+        ),
+        (
+            PLAN.replace("rates_dps = [30.0]", "rate_dps = [30.0]"),
+            "unknown field `rate_dps`",
+        ),
+        (
+            PLAN.replace("dwell_s = 0.2", "dwell_s = 1e300"),
+            "dwell_s = 1e300 s is longer than a day",
+        ),
+    ] {
+        let plan = plan_file("step-typo", &text);
+        let out = run(EXE, &["--plan", &plan, "--dry-run"], "");
+        out.fails(2, want);
+        assert!(out.stdout.is_empty(), "nothing logged\n{}", out.stdout);
+    }
+    let plan = plan_file("step-typo", PLAN);
+    run(
+        EXE,
+        &["--plan", &plan, "--dry-run", "--reply-timeout-s", "0"],
+        "",
+    )
+    .fails(
+        2,
+        "turntable-step: invalid value '0' for '--reply-timeout-s <REPLY_TIMEOUT_S>'",
+    );
+}
