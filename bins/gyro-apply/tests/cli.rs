@@ -122,6 +122,9 @@ fn bad_calibration_files_are_usage_errors() {
         ("bad-json.json", "not valid JSON"),
         ("bad-nonfinite.json", "not valid JSON: number out of range"),
         ("no-such-file.json", "no-such-file.json: No such file"),
+        // Issue 12: serde_json alone would keep the second bias without a word.
+        ("bad-duplicate.json", "key \"bias\" appears twice"),
+        (".", "Is a directory"),
     ];
     for (file, needle) in cases {
         let out = run(EXE, &["--cal", &cal(file)], "t,gx,gy,gz\n0,1,2,3\n");
