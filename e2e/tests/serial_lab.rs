@@ -272,7 +272,7 @@ fn frame_log(path: &str) -> Vec<Sent> {
         .collect()
 }
 
-/// The rate frames the decoder promises to deliver, by its documented rule (`gyrocal::wit::
+/// The rate frames the decoder promises to deliver, by its documented rule (`gyrocal_records::wit::
 /// Decoder`): every intact frame except one that damage follows when it also has damage
 /// before it, or checksum 0x55, or no acceleration or rate frame before it to continue the
 /// temperature of.

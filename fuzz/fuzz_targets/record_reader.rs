@@ -4,7 +4,7 @@
 
 #![no_main]
 
-use gyrocal::io::{Stream, StreamOptions};
+use gyrocal_records::{Stream, StreamOptions};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

@@ -3,7 +3,7 @@
 
 #![no_main]
 
-use gyrocal::wit::{FRAME_LEN, decode_pieces as decode};
+use gyrocal_records::wit::{FRAME_LEN, decode_pieces as decode};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

@@ -7,11 +7,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, ValueEnum};
-use gyrocal::allan::{self, Grid, NoiseParams, Point};
-use gyrocal::cli;
-use gyrocal::io::{Cell, Format, RecordWriter};
+use gyrocal::allan::{self, Grid, NoiseParams, NoiseReport, Point};
 use gyrocal::{Error, Result};
-use serde_json::json;
+use gyrocal_cli as cli;
+use gyrocal_records::{Cell, Format, RecordWriter};
 
 /// Allan deviation of a static gyro recording, and the noise parameters read off it.
 ///
@@ -76,7 +75,7 @@ struct Cli {
     plot: Option<PathBuf>,
 
     /// Output format of the table.
-    #[arg(long, value_enum, default_value_t = Format::Csv)]
+    #[arg(long, value_parser = cli::format_parser(), default_value = "csv")]
     output: Format,
 
     /// Print on stderr how long reading and analysing took (for `make bench`).
@@ -222,19 +221,16 @@ fn main() -> ExitCode {
             r[0], r[1], r[2]
         ));
         if let Some(path) = &args.params {
-            let doc = json!({
-                "source": data.source,
-                "samples": n,
-                "tau0_s": tau0,
-                "unit": unit_name(args.unit),
-                "axes": AXES.iter().zip(&params).map(|(a, p)| (a.to_string(), params_json(p, args.unit))).collect::<serde_json::Map<_, _>>(),
-                "kalman_r": r,
-                "method": "N, K, Q: weighted least squares of the Allan variance model 3Q^2/tau^2 + N^2/tau + c + K^2 tau/3 with non-negative terms, points with edf >= 10; B: minimum of the curve / 0.664 (IEEE Std 952-1997 annex C)",
-            });
-            write(
-                path,
-                &(serde_json::to_string_pretty(&doc).unwrap_or_default() + "\n"),
-            )?;
+            let params: [NoiseParams; 3] = [params[0], params[1], params[2]];
+            let report = NoiseReport::new(
+                &data.source,
+                n,
+                tau0,
+                unit_name(args.unit),
+                to_dps(args.unit),
+                &params,
+            );
+            write(path, &report.to_json_string())?;
         }
         if let Some(path) = &args.imu_yaml {
             write(path, &imu_yaml(&params, args.unit, 1.0 / tau0))?;
@@ -286,32 +282,6 @@ fn summary_line(axis: &str, p: &NoiseParams, unit: Unit) -> String {
         );
     }
     s
-}
-
-fn params_json(p: &NoiseParams, unit: Unit) -> serde_json::Value {
-    let u = unit_name(unit);
-    let mut v = json!({
-        format!("angle_random_walk_{u}_per_rt_hz"): p.n,
-        format!("bias_instability_{u}"): p.b,
-        "bias_instability_tau_s": p.b_tau,
-        format!("rate_random_walk_{u}_per_rt_s"): p.k,
-        format!("quantisation_{u}_s"): p.q,
-        format!("allan_minimum_{u}"): p.min_dev,
-        format!("zero_bias_stability_{u}"): p.sample_dev,
-        "kalman_r": p.sample_dev * p.sample_dev,
-    });
-    if let (Some(f), Some(obj)) = (to_dps(unit), v.as_object_mut()) {
-        obj.insert(
-            "angle_random_walk_deg_per_rt_h".into(),
-            json!(p.n.map(|n| n * f * 60.0)),
-        );
-        obj.insert("bias_instability_deg_per_h".into(), json!(p.b * f * 3600.0));
-        obj.insert(
-            "rate_random_walk_deg_per_h_per_rt_h".into(),
-            json!(p.k.map(|k| k * f * 3600.0 * 60.0)),
-        );
-    }
-    v
 }
 
 fn imu_yaml(params: &[NoiseParams], unit: Unit, rate_hz: f64) -> String {

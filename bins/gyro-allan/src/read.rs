@@ -14,8 +14,8 @@ use std::io::{BufRead, BufReader, Cursor, Read};
 use std::path::Path;
 use std::sync::Arc;
 
-use gyrocal::io::{Stream, StreamOptions};
 use gyrocal::{Error, Result};
+use gyrocal_records::{Stream, StreamOptions};
 use polars::prelude::*;
 
 pub struct Data {
@@ -39,7 +39,7 @@ pub fn read(path: Option<&Path>) -> Result<Data> {
 }
 
 fn is_csv(p: &Path) -> Result<bool> {
-    let mut f = gyrocal::io::open_input_file(p)?;
+    let mut f = gyrocal::error::open_named_file(p)?;
     let mut head = [0u8; 256];
     let n = f
         .read(&mut head)
@@ -134,27 +134,34 @@ fn plain_header(line: &[u8]) -> Option<usize> {
 }
 
 /// Whether every line of `body` (whole lines) is a plain record of `width` fields: no quote,
-/// no carriage return but a CRLF's, not blank. One pass, at memory speed.
+/// no carriage return but a CRLF's, not blank. One pass over the bytes with no per-line
+/// work but a comparison; a line-by-line version (a search and a count per line) took about
+/// as long as polars' parse.
 fn plain_lines(body: &[u8], width: usize) -> bool {
-    if memchr::memchr(b'"', body).is_some() {
-        return false;
-    }
-    let mut start = 0;
-    for end in memchr::memchr_iter(b'\n', body) {
-        let line = &body[start..end];
-        let line = line.strip_suffix(b"\r").unwrap_or(line);
-        start = end + 1;
-        if line.is_empty() || line.contains(&b'\r') {
+    let want = width - 1;
+    let (mut commas, mut len, mut cr) = (0usize, 0usize, false);
+    for &b in body {
+        if cr && b != b'\n' {
             return false;
         }
-        if line.iter().filter(|&&b| b == b',').count() + 1 != width {
-            return false;
+        match b {
+            b'\n' => {
+                if len == 0 || commas != want {
+                    return false;
+                }
+                (commas, len, cr) = (0, 0, false);
+            }
+            b'\r' => cr = true,
+            b'"' => return false,
+            b',' => {
+                commas += 1;
+                len += 1;
+            }
+            _ => len += 1,
         }
     }
     // The last line of the file may lack its line end.
-    let last = &body[start..];
-    last.is_empty()
-        || (!last.contains(&b'\r') && last.iter().filter(|&&b| b == b',').count() + 1 == width)
+    !cr && (len == 0 && commas == 0 || commas == want)
 }
 
 /// t, gx, gy, gz of one piece (the header line and whole records), or `None` if a value is

@@ -118,7 +118,9 @@ fn parameters_and_imu_yaml_are_written() {
     );
     let p: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&params).unwrap()).unwrap();
-    let n = p["axes"]["gx"]["angle_random_walk_deg/s_per_rt_hz"]
+    assert_eq!(p["kind"], "gyrocal.noise.v1");
+    assert_eq!(p["unit"], "deg/s");
+    let n = p["axes"]["gx"]["angle_random_walk_per_rt_hz"]
         .as_f64()
         .unwrap();
     assert!((n / 0.01 - 1.0).abs() < 0.1, "N {n}");

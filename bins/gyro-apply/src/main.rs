@@ -5,9 +5,9 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use gyrocal::cal::Calibration;
-use gyrocal::cli::{self, IoArgs};
-use gyrocal::io::Stream;
 use gyrocal::{Error, Result};
+use gyrocal_cli::{self as cli, IoArgs};
+use gyrocal_records::Stream;
 
 /// Correct gyro rates with a calibration: w_b = M^-1 (w_g - w_0).
 ///

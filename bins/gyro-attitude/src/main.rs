@@ -6,9 +6,9 @@ use clap::{Parser, ValueEnum};
 use gyrocal::attitude::{
     InitWindow, Integrator, Method, RestLimits, compass_deg, euler_deg, from_euler,
 };
-use gyrocal::cli::{self, IoArgs, Triple};
-use gyrocal::io::Stream;
 use gyrocal::{Error, Result};
+use gyrocal_cli::{self as cli, IoArgs, Triple};
+use gyrocal_records::Stream;
 use nalgebra::Quaternion;
 
 /// Attitude from gyro rates: quaternion update (eq. 3 to 7) and Euler angles (eq. 8).

@@ -8,10 +8,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use clap::{Parser, ValueEnum};
-use gyrocal::cli;
-use gyrocal::io::{Cell, Format, RecordWriter};
-use gyrocal::wit::{self, Assembler, Decoder, RawRecord};
 use gyrocal::{Error, Result};
+use gyrocal_cli as cli;
+use gyrocal_records::wit::{self, Assembler, Decoder, RawRecord};
+use gyrocal_records::{Cell, Format, RecordWriter};
 
 /// Record an attitude instrument on a serial port, one record per rate frame.
 ///
@@ -49,7 +49,7 @@ struct Cli {
     #[arg(long)]
     scaled: bool,
     /// Output format.
-    #[arg(long, value_enum, default_value_t = Format::Csv)]
+    #[arg(long, value_parser = cli::format_parser(), default_value = "csv")]
     output: Format,
 }
 

@@ -4,7 +4,7 @@
 //! deg/s, acceleration `w / 32768 * 16` g, temperature in hundredths of a degree), with words
 //! chosen so that the scaled values are exact in binary: the comparisons are exact.
 
-use gyrocal::wit::{ACCEL, MAG, RATE, encode};
+use gyrocal_records::wit::{ACCEL, MAG, RATE, encode};
 use gyrotest::{run, run_bytes, scratch};
 
 const EXE: &str = env!("CARGO_BIN_EXE_gyro-capture");

@@ -4,8 +4,8 @@
 use std::path::Path;
 
 use gyrocal::ferraris::{self, Ferraris, Options};
-use gyrocal::io::{Stream, StreamOptions};
 use gyrocal::{Error, Result};
+use gyrocal_records::{Stream, StreamOptions};
 
 /// Where each sample's section comes from.
 pub enum Labels {

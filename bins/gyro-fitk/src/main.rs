@@ -9,10 +9,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, ValueEnum};
-use gyrocal::cal::{matrix_json, vector_json};
-use gyrocal::cli::{self, IoArgs, Triple};
 use gyrocal::fit::{self, FitOptions};
 use gyrocal::{Error, Result};
+use gyrocal_cli::{self as cli, IoArgs, Triple};
 use serde_json::{Value, json};
 
 /// Fit the gyro model of eq. (1), w_g = M w_b + w_0, to a rate test (Cao & Zhang, section 2.2).
@@ -216,45 +215,32 @@ fn main() -> ExitCode {
             },
         )?;
         let mut cal = fit.calibration(&args.input_unit)?;
-        cal.extra.insert(
-            "stderr".into(),
-            json!({"matrix": matrix_json(&fit.se_matrix), "bias": vector_json(&fit.se_bias)}),
-        );
-        cal.extra.insert(
-            "fit".into(),
-            json!({
-                "method": "weighted least squares by SVD, 12 parameters, weights n/s^2 per plateau, errors scaled by reduced chi-square",
-                "rms": fit.rms,
-                "chi2_red": fit.chi2_red,
-                "trim_s": args.trim_s,
-            }),
-        );
-        cal.extra.insert(
-            "plateaus".into(),
-            Value::Array(
-                stats
-                    .iter()
-                    .zip(&fit.residuals)
-                    .map(|(p, r)| json!({"seg": p.seg, "axis": p.axis.name(), "rate": p.rate_dps, "n": p.count, "mean": p.mean, "std": p.std, "residual": r}))
-                    .collect(),
-            ),
-        );
-        cal.extra.insert("source".into(), json!(input.source));
+        let mut sections = fit::RateTestSections::new(&fit, &stats, args.trim_s, &input.source);
         if let (Some(lat), Some(heading)) = (args.latitude, args.table_heading) {
-            cal.extra.insert(
-                "earth_rate".into(),
-                json!({"removed": true, "latitude_deg": lat, "table_heading_deg": heading, "per_plateau_dps": stats.iter().map(|p| p.earth_dps).collect::<Vec<_>>()}),
-            );
+            sections.earth_rate = Some(fit::EarthRateRemoved {
+                removed: true,
+                latitude_deg: lat,
+                table_heading_deg: heading,
+                per_plateau_dps: stats.iter().map(|p| p.earth_dps).collect(),
+            });
         }
-        if let Some(w) = args.auto.then_some(&input.windows) {
-            cal.extra.insert(
-                "auto".into(),
-                json!({
-                    "method": "steady runs of 0.2 s block means after a rest at the start, named in time order by the listed axes and rates",
-                    "windows": w.iter().map(|w| json!({"seg": w.seg, "axis": w.axis.name(), "rate": w.rate_dps, "start_t": w.start_t, "end_t": w.end_t})).collect::<Vec<_>>(),
-                }),
-            );
+        if args.auto {
+            sections.auto = Some(fit::AutoPlateaus {
+                method: "steady runs of 0.2 s block means after a rest at the start, named in time order by the listed axes and rates".into(),
+                windows: input
+                    .windows
+                    .iter()
+                    .map(|w| fit::AutoWindow {
+                        seg: w.seg,
+                        axis: w.axis,
+                        rate: w.rate_dps,
+                        start_t: w.start_t,
+                        end_t: w.end_t,
+                    })
+                    .collect(),
+            });
         }
+        sections.write_into(&mut cal);
         let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
         let figures = fit::axis_figures(&fit, &stats);
         if let Some(path) = &args.report {

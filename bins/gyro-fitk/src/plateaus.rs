@@ -9,10 +9,10 @@ use std::path::Path;
 
 use gyrocal::events::{self, Labeller};
 use gyrocal::fit::PlateauStats;
-use gyrocal::io::{Row, Stream, StreamOptions};
 use gyrocal::plan::BodyAxis;
 use gyrocal::plateau::{Accumulator, AddError};
 use gyrocal::{Error, Result};
+use gyrocal_records::{Row, Stream, StreamOptions};
 
 /// A rate test reduced to its plateaus.
 #[derive(Debug, Default)]
@@ -30,7 +30,7 @@ pub struct Input {
 fn add(
     acc: &mut Accumulator,
     row: &Row<'_>,
-    g: &[gyrocal::io::Col; 3],
+    g: &[gyrocal_records::Col; 3],
     label: (i64, BodyAxis, f64),
     t: f64,
     w: [f64; 3],
@@ -111,7 +111,7 @@ pub fn read(
         let w = [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?];
         add(&mut acc, row, &g, label, ti, w)
     })?;
-    gyrocal::cli::report_skipped(&summary);
+    gyrocal_cli::report_skipped(&summary);
     let source = s.place().to_string();
     Ok(Input {
         stats: finish(acc, &source)?,
@@ -155,7 +155,7 @@ pub fn read_auto(
         }
         Ok(())
     })?;
-    gyrocal::cli::report_skipped(&summary);
+    gyrocal_cli::report_skipped(&summary);
     let source = s.place().to_string();
     let windows = gyrocal::detect::detect(&times, &cols, axes, rates, detect)?;
     let mut labeller = Labeller::new(windows.clone());

@@ -3,11 +3,11 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use gyrocal::cli::{self, IoArgs, Triple};
 use gyrocal::events::{self, Labeller};
-use gyrocal::io::Stream;
 use gyrocal::kalman::{DEFAULT_GATE_COUNT, DEFAULT_GATE_SIGMA, DEFAULT_Q, RateFilter, Settings};
 use gyrocal::{Error, Result};
+use gyrocal_cli::{self as cli, IoArgs, Triple};
+use gyrocal_records::Stream;
 
 /// Filter raw gyro rates with one scalar Kalman filter per axis (Cao & Zhang, section 2.1).
 ///
@@ -83,19 +83,13 @@ fn main() -> ExitCode {
         let r = match (args.r, args.bias_stability, &args.noise) {
             (Some(r), _, _) => r.0,
             (None, Some(s), _) => s.0.map(|x| x * x),
-            (None, None, Some(path)) => r_from_allan(path)?,
+            (None, None, Some(path)) => gyrocal::allan::NoiseReport::load(path)?.kalman_r,
             (None, None, None) => {
                 return Err(Error::usage_msg(
                     "give --r VARIANCE, --bias-stability SIGMA or --noise FILE (gyro-allan measures it on a static recording)",
                 ));
             }
         };
-        if r.iter().any(|&x| !(x.is_finite() && x > 0.0)) {
-            return Err(Error::usage(
-                "--noise",
-                "kalman_r: the measurement variance must be positive",
-            ));
-        }
         let settings = Settings {
             r,
             q: args.q.0,
@@ -157,25 +151,5 @@ fn main() -> ExitCode {
         })?;
         cli::report_skipped(&summary);
         Ok(())
-    })
-}
-
-/// `kalman_r` of a gyro-allan parameters file.
-fn r_from_allan(path: &std::path::Path) -> Result<[f64; 3]> {
-    let (place, text) = gyrocal::error::read_named_file(path)?;
-    let v = gyrocal::json::parse(&text)
-        .map_err(|e| Error::usage(&place, format!("not valid JSON: {e}")))?;
-    let r = v["kalman_r"]
-        .as_array()
-        .filter(|a| a.len() == 3)
-        .and_then(|a| {
-            let x: Vec<f64> = a.iter().filter_map(serde_json::Value::as_f64).collect();
-            (x.len() == 3).then(|| [x[0], x[1], x[2]])
-        });
-    r.ok_or_else(|| {
-        Error::usage(
-            place,
-            "kalman_r: expected an array of three numbers (a gyro-allan --params file)",
-        )
     })
 }

@@ -96,7 +96,14 @@ fn an_event_log_restarts_the_filter_at_each_plateau() {
 fn r_can_come_from_a_gyro_allan_parameters_file() {
     let dir = gyrotest::scratch("kalman-noise");
     let noise = dir.join("noise.json");
-    std::fs::write(&noise, "{\"kalman_r\": [1e6, 1e6, 1e6]}").unwrap();
+    // A report as gyro-allan writes it (`gyrocal::allan::NoiseReport`), R = 1e6 on each axis.
+    let axis = r#"{"angle_random_walk_per_rt_hz": null, "bias_instability": 1.0, "bias_instability_tau_s": 1.0, "rate_random_walk_per_rt_s": null, "quantisation_s": null, "allan_minimum": 1.0, "zero_bias_stability": 1000.0}"#;
+    let report = |r: &str| {
+        format!(
+            r#"{{"kind": "gyrocal.noise.v1", "source": "static.csv", "samples": 1000, "tau0_s": 0.01, "unit": "counts", "axes": {{"gx": {axis}, "gy": {axis}, "gz": {axis}}}, "kalman_r": {r}, "method": "test"}}"#
+        )
+    };
+    std::fs::write(&noise, report("[1e6, 1e6, 1e6]")).unwrap();
     let out = run(
         EXE,
         &["--noise", noise.to_str().unwrap(), "--q", "0"],
@@ -104,9 +111,19 @@ fn r_can_come_from_a_gyro_allan_parameters_file() {
     );
     out.success()
         .stdout_is("t,gx,gy,gz\n0,1.0,1.0,1.0\n1,2.0,2.0,2.0\n");
-    std::fs::write(&noise, "{\"kalman_r\": [1, 2]}").unwrap();
+    std::fs::write(&noise, report("[1, 2]")).unwrap();
+    run(EXE, &["--noise", noise.to_str().unwrap()], "").fails(
+        2,
+        "not a gyro-allan noise report: invalid length 2, expected an array of length 3",
+    );
+    std::fs::write(&noise, report("[1, 0, 2]")).unwrap();
+    run(EXE, &["--noise", noise.to_str().unwrap()], "").fails(
+        2,
+        "kalman_r: the measurement variances must be positive numbers",
+    );
+    std::fs::write(&noise, "{\"kalman_r\": [1, 1, 1]}").unwrap();
     run(EXE, &["--noise", noise.to_str().unwrap()], "")
-        .fails(2, "kalman_r: expected an array of three numbers");
+        .fails(2, "not a gyro-allan noise report: missing field");
     let _ = std::fs::remove_dir_all(dir);
 }
 

@@ -4,9 +4,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use gyrocal::cli::{self, IoArgs};
-use gyrocal::io::Stream;
 use gyrocal::{Error, Result};
+use gyrocal_cli::{self as cli, IoArgs};
+use gyrocal_records::Stream;
 use plotters::prelude::*;
 
 /// Draw columns of a record stream against another (default `t`) as an SVG line chart.

@@ -8,12 +8,12 @@ use std::process::ExitCode;
 mod serve;
 
 use clap::{Parser, Subcommand};
-use gyrocal::cli;
-use gyrocal::io::{Cell, Format, RecordWriter};
 use gyrocal::plan::Plan;
-use gyrocal::rig::{self, TruthSample};
-use gyrocal::sim::SimConfig;
 use gyrocal::{Error, Result};
+use gyrocal_cli as cli;
+use gyrocal_records::{Cell, Format, RecordWriter};
+use gyrocal_sim::SimConfig;
+use gyrocal_sim::rig::{self, TruthSample};
 
 /// The lab in simulation: a dual-axis turntable carrying an attitude instrument.
 ///
@@ -22,7 +22,7 @@ use gyrocal::{Error, Result};
 /// `raw.csv` (what gyro-capture would record), `events.ndjson` (what turntable-step would log)
 /// and `truth.csv` (the true body rate in deg/s, and the true attitude as a quaternion and as
 /// eq. (8)'s Euler angles). `static` writes a recording at
-/// rest on stdout. The model and its configuration are described in lib/src/sim.rs and
+/// rest on stdout. The model and its configuration are described in lib/sim/src/lib.rs and
 /// testdata/sim/paper.toml.
 #[derive(Debug, Parser)]
 #[command(
@@ -63,7 +63,7 @@ enum Mode {
         #[arg(long, value_name = "SECONDS", value_parser = recording_seconds)]
         seconds: f64,
         /// Output format.
-        #[arg(long, value_enum, default_value_t = Format::Csv)]
+        #[arg(long, value_parser = cli::format_parser(), default_value = "csv")]
         output: Format,
         /// Override the config's seed.
         #[arg(long)]

@@ -13,12 +13,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use gyrocal::cli;
-use gyrocal::io::{Cell, Format, RecordWriter};
-use gyrocal::rig::Rig;
-use gyrocal::sim::{Command, SimConfig};
-use gyrocal::wit;
 use gyrocal::{Error, Result};
+use gyrocal_cli as cli;
+use gyrocal_records::wit;
+use gyrocal_records::{Cell, Format, RecordWriter};
+use gyrocal_sim::rig::Rig;
+use gyrocal_sim::{Command, SimConfig};
 use rand::{Rng, SeedableRng};
 use serialport::{SerialPort, TTYPort};
 
@@ -121,7 +121,7 @@ pub fn serve(args: ServeArgs) -> Result<()> {
     }
     let (mut table_port, table_name) = pty(args.table_link.as_deref(), "table")?;
     let (mut imu_port, imu_name) = pty(args.imu_link.as_deref(), "instrument")?;
-    gyrocal::cli::note(format!("table on {table_name}, instrument on {imu_name}"));
+    gyrocal_cli::note(format!("table on {table_name}, instrument on {imu_name}"));
     let rig = Arc::new(Mutex::new(Rig::new(&cfg)?));
     let log: Option<Arc<Mutex<std::fs::File>>> = match &args.log {
         Some(p) => Some(Arc::new(Mutex::new(

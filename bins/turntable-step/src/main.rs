@@ -10,10 +10,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use clap::{Parser, ValueEnum};
-use gyrocal::cli;
 use gyrocal::events::{Event, Kind};
 use gyrocal::plan::Plan;
 use gyrocal::{Error, Result};
+use gyrocal_cli as cli;
 use table::{Ascii, Manual, State, Table};
 
 /// Drive a rate table through a plan; the event log (contract section 3) on stdout.

@@ -9,8 +9,8 @@
 use std::io::Write;
 use std::sync::{Arc, Mutex};
 
-use gyrocal::io::{Cell, Format, RecordWriter, Stream, StreamOptions};
-use gyrocal::wit::{ACCEL, FRAME_LEN, Frame, RATE, decode_pieces as decode, encode};
+use gyrocal_records::wit::{ACCEL, FRAME_LEN, Frame, RATE, decode_pieces as decode, encode};
+use gyrocal_records::{Cell, Format, RecordWriter, Stream, StreamOptions};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
 
@@ -248,7 +248,7 @@ fn write_table(format: Format, names: &[String], rows: &[Vec<f64>]) -> String {
 }
 
 /// A stream over `text` (named `<test>` in errors) writing into `sink`.
-fn stream_over(text: &str, sink: &Shared) -> gyrocal::Result<Stream> {
+fn stream_over(text: &str, sink: &Shared) -> gyrocal_core::Result<Stream> {
     Stream::from_parts(
         "<test>".into(),
         Box::new(std::io::Cursor::new(text.as_bytes().to_vec())),
@@ -260,7 +260,7 @@ fn stream_over(text: &str, sink: &Shared) -> gyrocal::Result<Stream> {
 
 /// Reads every column of `text` as numbers, passing the records through; the values read, the
 /// result, and what was written out.
-fn read_table(text: &str, names: &[String]) -> (Vec<Vec<f64>>, gyrocal::Result<()>, String) {
+fn read_table(text: &str, names: &[String]) -> (Vec<Vec<f64>>, gyrocal_core::Result<()>, String) {
     let sink = Shared::default();
     let mut got = Vec::new();
     let result = (|| {
@@ -268,12 +268,12 @@ fn read_table(text: &str, names: &[String]) -> (Vec<Vec<f64>>, gyrocal::Result<(
         let cols = names
             .iter()
             .map(|n| s.input_col(n))
-            .collect::<gyrocal::Result<Vec<_>>>()?;
+            .collect::<gyrocal_core::Result<Vec<_>>>()?;
         s.for_each(|row| {
             let v = cols
                 .iter()
                 .map(|c| row.f64(*c))
-                .collect::<gyrocal::Result<Vec<_>>>()?;
+                .collect::<gyrocal_core::Result<Vec<_>>>()?;
             got.push(v);
             Ok(())
         })
@@ -621,7 +621,7 @@ proptest! {
         });
         let mut r = 0;
         let result = s.for_each(|row| {
-            let values: Vec<f64> = ins.iter().map(|c| row.f64(*c)).collect::<gyrocal::Result<_>>()?;
+            let values: Vec<f64> = ins.iter().map(|c| row.f64(*c)).collect::<gyrocal_core::Result<_>>()?;
             for (c, a) in actions.iter().enumerate() {
                 match a {
                     Action::Set => row.set(cols[c], values[c % inputs] + c as f64),
@@ -712,13 +712,13 @@ fn valid_recording(rows: usize, ndjson: bool) -> Vec<u8> {
 fn apply_like(
     input: Vec<u8>,
     output: Option<Format>,
-) -> Result<(usize, gyrocal::Result<()>), String> {
+) -> Result<(usize, gyrocal_core::Result<()>), String> {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         let sink = Shared::default();
         let opts = StreamOptions {
             output,
-            skip_bad: false,
+            ..Default::default()
         };
         let result = (|| {
             let mut s = Stream::from_parts(

@@ -13,6 +13,8 @@
 
 use std::io::{self, Read};
 
+use gyrocal_core::Error;
+
 /// Bytes read from the source at a time; a longer line makes the buffer grow.
 const BUF: usize = 64 * 1024;
 
@@ -442,6 +444,32 @@ impl<R: Read> CsvReader<R> {
                 Err(e) => return Err(e),
             }
         }
+    }
+}
+
+pub(crate) fn read_error(place: &str, e: ReadError) -> Error {
+    match e {
+        ReadError::Io(e) => Error::io(place.to_string(), e),
+        ReadError::Width {
+            line,
+            expected,
+            found,
+        } => Error::data(
+            format!("{place}:{line}"),
+            format!("row has {found} field(s), the header has {expected}"),
+        ),
+        ReadError::AfterQuote { line, rest_lost } => {
+            let e = Error::data(
+                format!("{place}:{line}"),
+                "text after the closing quote of a quoted field (a quote inside a field is written twice, \"\")",
+            );
+            if rest_lost { e.fatal() } else { e }
+        }
+        ReadError::Unterminated { line } => Error::data(
+            format!("{place}:{line}"),
+            "a quoted field starts here and is never closed: the input ends inside it, and every line after this one was read into it",
+        )
+        .fatal(),
     }
 }
 

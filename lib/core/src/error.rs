@@ -2,7 +2,7 @@
 //!
 //! Contract section 7: data and device problems exit 1, usage problems exit 2, and a reader that
 //! closed our stdout early is not an error at all (exit 0). Every message has the form
-//! `WHERE: WHAT`; the program name is put in front by [`crate::cli::run`].
+//! `WHERE: WHAT`; the program name is put in front by `gyrocal_cli::run`.
 
 use std::fmt;
 use std::io;
@@ -66,7 +66,7 @@ impl Error {
     }
 
     /// An I/O failure while reading or writing `place`. Counts as a data/device error (exit 1),
-    /// except a broken pipe on output, which [`crate::cli::run`] turns into a quiet exit 0.
+    /// except a broken pipe on output, which `gyrocal_cli::run` turns into a quiet exit 0.
     pub fn io(place: impl Into<String>, source: io::Error) -> Self {
         Error {
             kind: Kind::Data,
@@ -142,6 +142,18 @@ impl std::error::Error for Error {
         self.io
             .as_ref()
             .map(|e| e as &(dyn std::error::Error + 'static))
+    }
+}
+
+/// Opens a file named on the command line: a file that cannot be opened, or a folder, is a
+/// usage error (exit 2). (Linux opens a folder for reading; the first read would fail with an
+/// I/O error, exit 1, as if the data were bad.)
+pub fn open_named_file(p: &std::path::Path) -> Result<std::fs::File> {
+    let place = p.display().to_string();
+    let f = std::fs::File::open(p).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+    match f.metadata() {
+        Ok(m) if m.is_dir() => Err(Error::usage(place, "is a folder, not a file of records")),
+        _ => Ok(f),
     }
 }
 

@@ -105,7 +105,7 @@ pub struct Window {
 /// without an abort it is an error, since the log was cut short or put together by hand.
 pub fn read_windows(path: &std::path::Path) -> Result<Vec<Window>> {
     let place = path.display().to_string();
-    let f = crate::io::open_input_file(path)?;
+    let f = crate::error::open_named_file(path)?;
     // The plateau open now: its seg, where it began (line, t) and what it is.
     struct Open {
         seg: u32,

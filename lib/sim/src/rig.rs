@@ -1,14 +1,14 @@
 //! A whole rate test in simulation, in-process: the host's procedure (the one turntable-step
-//! follows on a real table) run against [`crate::sim`]'s table and instrument on one simulated
+//! follows on a real table) run against [`crate`]'s table and instrument on one simulated
 //! clock, faster than real time. Tests and `gyro-sim record` draw their data from it; the
 //! samples' times and the events' times are on the same clock, as on a real host.
 
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
-use crate::error::{Error, Result};
-use crate::events::{Event, Kind};
-use crate::plan::Plan;
-use crate::sim::{AxisState, Command, Instrument, Sample, SimConfig, Table};
+use crate::{AxisState, Command, Instrument, Sample, SimConfig, Table};
+use gyrocal::error::{Error, Result};
+use gyrocal::events::{Event, Kind};
+use gyrocal::plan::Plan;
 
 /// One simulated sample with the truth behind it.
 #[derive(Debug, Clone, Copy)]

@@ -20,6 +20,7 @@
 //! instability B is the flat minimum of the measured curve divided by sqrt(2 ln 2 / pi) = 0.664,
 //! with the tau where it occurs.
 
+use serde::{Deserialize, Serialize};
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 /// Which taus to evaluate.
@@ -376,6 +377,149 @@ pub struct NoiseParams {
     pub sample_dev: f64,
 }
 
+/// gyro-allan's `--params` file, which gyro-kalman reads (`--noise`) for its R: the noise
+/// of each axis in the recording's unit, the derived figures in deg and hours when the unit is
+/// an angle rate, and the filter's R per axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseReport {
+    /// [`NoiseReport::KIND`].
+    pub kind: String,
+    /// The recording analysed, as errors name it.
+    pub source: String,
+    pub samples: usize,
+    pub tau0_s: f64,
+    /// The rates' unit: `deg/s`, `rad/s` or `counts`; every figure of [`AxisNoise`] without a
+    /// unit in its name is in it (`/sqrt(Hz)`, `/sqrt(s)`, `s` as the name says).
+    pub unit: String,
+    pub axes: NoiseAxes,
+    /// R of gyro-kalman per axis, squared unit: the zero-bias stability squared.
+    pub kalman_r: [f64; 3],
+    /// How the figures were read off the curves.
+    pub method: String,
+}
+
+/// The three axes of a [`NoiseReport`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseAxes {
+    pub gx: AxisNoise,
+    pub gy: AxisNoise,
+    pub gz: AxisNoise,
+}
+
+/// One axis of a [`NoiseReport`]: [`NoiseParams`] with their units said.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisNoise {
+    /// N, unit/sqrt(Hz); absent when the curve has no -1/2 slope.
+    pub angle_random_walk_per_rt_hz: Option<f64>,
+    /// B (the curve's minimum / 0.664), unit, and the tau of that minimum.
+    pub bias_instability: f64,
+    pub bias_instability_tau_s: f64,
+    /// K, unit/sqrt(s).
+    pub rate_random_walk_per_rt_s: Option<f64>,
+    /// Q, unit s.
+    pub quantisation_s: Option<f64>,
+    pub allan_minimum: f64,
+    /// The deviation at the shortest tau, whose square is the filter's R.
+    pub zero_bias_stability: f64,
+    /// With an angle-rate unit: N in deg/sqrt(h), B in deg/h, K in deg/h/sqrt(h).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angle_random_walk_deg_per_rt_h: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bias_instability_deg_per_h: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_random_walk_deg_per_h_per_rt_h: Option<f64>,
+}
+
+impl AxisNoise {
+    /// The figures of `p`; `to_dps` converts the unit to deg/s when it is an angle rate.
+    pub fn new(p: &NoiseParams, to_dps: Option<f64>) -> Self {
+        AxisNoise {
+            angle_random_walk_per_rt_hz: p.n,
+            bias_instability: p.b,
+            bias_instability_tau_s: p.b_tau,
+            rate_random_walk_per_rt_s: p.k,
+            quantisation_s: p.q,
+            allan_minimum: p.min_dev,
+            zero_bias_stability: p.sample_dev,
+            // deg/s/sqrt(Hz) = deg/sqrt(s) = 60 deg/sqrt(h); deg/s = 3600 deg/h;
+            // deg/s/sqrt(s) = 3600 * 60 deg/h/sqrt(h).
+            angle_random_walk_deg_per_rt_h: to_dps.and_then(|f| p.n.map(|n| n * f * 60.0)),
+            bias_instability_deg_per_h: to_dps.map(|f| p.b * f * 3600.0),
+            rate_random_walk_deg_per_h_per_rt_h: to_dps
+                .and_then(|f| p.k.map(|k| k * f * 3600.0 * 60.0)),
+        }
+    }
+}
+
+impl NoiseReport {
+    pub const KIND: &'static str = "gyrocal.noise.v1";
+
+    /// The method text the report carries.
+    pub const METHOD: &'static str = "N, K, Q: weighted least squares of the Allan variance model 3Q^2/tau^2 + N^2/tau + c + K^2 tau/3 with non-negative terms, points with edf >= 10; B: minimum of the curve / 0.664 (IEEE Std 952-1997 annex C)";
+
+    /// A report of the three axes' parameters.
+    pub fn new(
+        source: &str,
+        samples: usize,
+        tau0_s: f64,
+        unit: &str,
+        to_dps: Option<f64>,
+        params: &[NoiseParams; 3],
+    ) -> Self {
+        let axis = |i: usize| AxisNoise::new(&params[i], to_dps);
+        NoiseReport {
+            kind: Self::KIND.to_string(),
+            source: source.to_string(),
+            samples,
+            tau0_s,
+            unit: unit.to_string(),
+            axes: NoiseAxes {
+                gx: axis(0),
+                gy: axis(1),
+                gz: axis(2),
+            },
+            kalman_r: params.map(|p| p.sample_dev * p.sample_dev),
+            method: Self::METHOD.to_string(),
+        }
+    }
+
+    /// The file's text (pretty JSON, one key a line).
+    pub fn to_json_string(&self) -> String {
+        // Plain data with finite or absent numbers: serialising cannot fail.
+        serde_json::to_string_pretty(self).unwrap_or_default() + "\n"
+    }
+
+    /// Reads a report named on the command line; a file that is not one is a usage error.
+    pub fn load(path: &std::path::Path) -> crate::Result<Self> {
+        let (place, text) = crate::error::read_named_file(path)?;
+        let value = crate::json::parse(&text)
+            .map_err(|e| crate::Error::usage(&place, format!("not valid JSON: {e}")))?;
+        let report: NoiseReport = serde_json::from_value(value).map_err(|e| {
+            crate::Error::usage(&place, format!("not a gyro-allan noise report: {e}"))
+        })?;
+        if report.kind != Self::KIND {
+            return Err(crate::Error::usage(
+                &place,
+                format!(
+                    "kind: {:?}, this version reads {:?}",
+                    report.kind,
+                    Self::KIND
+                ),
+            ));
+        }
+        if report.kalman_r.iter().any(|r| !(r.is_finite() && *r > 0.0)) {
+            return Err(crate::Error::usage(
+                &place,
+                "kalman_r: the measurement variances must be positive numbers",
+            ));
+        }
+        Ok(report)
+    }
+}
+
 /// sqrt(2 ln 2 / pi): the flicker floor of the Allan deviation per unit bias instability.
 pub const FLICKER_FLOOR: f64 = 0.664_282_410_7;
 
@@ -604,7 +748,7 @@ mod tests {
     /// Rows (tau, n, alpha, min, sigma, max) of a Stable32 table in testdata/allan.
     fn stable32(name: &str) -> Vec<(f64, usize, i32, f64, f64, f64)> {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../testdata/allan")
+            .join("../../testdata/allan")
             .join(name);
         let text =
             std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -626,7 +770,7 @@ mod tests {
 
     fn phase_dat() -> Vec<f64> {
         let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../testdata/allan/PHASE.DAT");
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../testdata/allan/PHASE.DAT");
         std::fs::read_to_string(path)
             .unwrap()
             .lines()
@@ -667,7 +811,7 @@ mod tests {
         // end decides the last digit) and the overlapping one to 1.5e-3, three times that
         // disagreement.
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../testdata/allan/ocxo_frequency.txt");
+            .join("../../testdata/allan/ocxo_frequency.txt");
         let y: Vec<f64> = std::fs::read_to_string(path)
             .unwrap()
             .lines()
@@ -738,80 +882,6 @@ mod tests {
             (short / (2.0 * s * s * 0.01 / (3.0 * t)) - 1.0).abs() < 1e-3,
             "{short}"
         );
-    }
-}
-
-#[cfg(test)]
-mod simulated {
-    //! Noise parameters read off simulated static gyros whose N, B and K are known.
-    use super::*;
-    use crate::sim::{Instrument, SimConfig};
-    use nalgebra::{Rotation3, Vector3};
-
-    fn config(seed: u64, hz: f64, n: f64, gm: f64, gm_tau: f64, k: f64) -> SimConfig {
-        SimConfig::from_toml_str(
-            &format!(
-                "seed = {seed}\nrate_hz = {hz}\n[gyro]\nmatrix = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]\nbias_counts = [0.0, 0.0, 0.0]\n\
-                 white_dps_rthz = {n}\ngm_sigma_dps = {gm}\ngm_tau_s = {gm_tau}\nrrw_dps_rts = {k}\nquantise = false\nrange_counts = 1e9\n"
-            ),
-            "sim",
-        )
-        .unwrap()
-    }
-
-    #[test]
-    fn n_b_and_k_are_recovered_from_simulated_static_gyros() {
-        // 24 h at 10 Hz (864,000 samples) of white rate noise N = 0.002 deg/s/sqrt(Hz), a
-        // Gauss-Markov bias (sigma 0.0005 deg/s, 30 s) and a rate random walk K = 1e-3
-        // deg/s/sqrt(s), on three axes and three seeds. The relative standard error of one
-        // Allan point is about 1/sqrt(2 edf), and edf is about 1.5 T/tau for the white and
-        // random-walk parts. N rests on taus under 2 s (edf above 60,000: 0.3 % a point); K on
-        // taus from 10 s, where the random walk dominates, up to T/10 (edf 13,000 down to 15),
-        // whose weighted fit comes to about 1 %; so 5 % is three to five of those errors. B is
-        // the minimum of the curve near tau = 3 s (edf ~ 40,000, 0.4 % a point), biased a little
-        // low by taking a minimum of noisy points; 15 % is the issue's bound and far above it.
-        // B's truth is the same definition applied to the model's own curve: the minimum over
-        // tau of sqrt(N^2/tau + GM(tau) + K^2 tau/3), over 0.664.
-        let (hz, n, gm, gm_tau, k) = (10.0, 0.002, 0.0005, 30.0, 1e-3);
-        let hours = 24.0;
-        let samples = (hours * 3600.0 * hz) as usize;
-        let truth_curve = |tau: f64| {
-            (n * n / tau + gauss_markov_avar(gm, gm_tau, tau) + k * k * tau / 3.0).sqrt()
-        };
-        let b_true = (0..4000)
-            .map(|i| truth_curve(10f64.powf(-1.0 + i as f64 * 0.001)))
-            .fold(f64::INFINITY, f64::min)
-            / FLICKER_FLOOR;
-        for seed in [1, 2, 3] {
-            let cfg = config(seed, hz, n, gm, gm_tau, k);
-            let mut inst = Instrument::new(&cfg).unwrap();
-            let mut y: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(samples));
-            for _ in 0..samples {
-                let s = inst.sample(Vector3::zeros(), &Rotation3::identity(), 1.0 / hz);
-                for (axis, v) in y.iter_mut().zip(s.gyro) {
-                    axis.push(v);
-                }
-            }
-            for (a, ya) in y.iter().enumerate() {
-                let x = phase_from_rates(ya, 1.0 / hz);
-                let pts = curve(&x, 1.0 / hz, &factors(x.len(), Grid::PerDecade(8)), true);
-                let p = noise_params(&pts).unwrap();
-                let (ne, ke) = (p.n.unwrap(), p.k.unwrap());
-                assert!(
-                    (ne / n - 1.0).abs() < 0.05,
-                    "seed {seed} axis {a}: N {ne} vs {n}"
-                );
-                assert!(
-                    (ke / k - 1.0).abs() < 0.05,
-                    "seed {seed} axis {a}: K {ke} vs {k}"
-                );
-                assert!(
-                    (p.b / b_true - 1.0).abs() < 0.15,
-                    "seed {seed} axis {a}: B {} vs {b_true}",
-                    p.b
-                );
-            }
-        }
     }
 
     /// Issue 12: degenerate axes are refused with what is wrong, never a panic; quantised

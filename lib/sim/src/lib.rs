@@ -1,4 +1,6 @@
-//! The simulated lab: a dual-axis turntable carrying an attitude instrument.
+//! gyrocal-sim, the simulated lab: a dual-axis turntable carrying an attitude instrument, and
+//! ([`rig`]) a plan run on them. No algorithm of `gyrocal` imports this crate; tests and the
+//! `gyro-sim` program check the algorithms against the truth it knows.
 //!
 //! Geometry. The outer table axis 2 is horizontal and points east; the inner axis 1 is
 //! perpendicular to it and carries the instrument with body z along axis 1. With both axes at
@@ -24,10 +26,10 @@ use rand_chacha::ChaCha12Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Deserialize;
 
-use crate::error::{Error, Result};
+use gyrocal::error::{Error, Result};
+pub use gyrocal::fit::EARTH_RATE_DPS;
 
-/// Earth's rotation rate, deg/s (sidereal: 7.2921159e-5 rad/s).
-pub const EARTH_RATE_DPS: f64 = 7.292_115_9e-5 * 180.0 / std::f64::consts::PI;
+pub mod rig;
 
 /// The whole simulator configuration (TOML). Units are in the names.
 #[derive(Debug, Clone, Deserialize)]
@@ -206,7 +208,7 @@ pub struct Datasheet {
 
 impl SimConfig {
     pub fn load(path: &std::path::Path) -> Result<Self> {
-        let (place, text) = crate::error::read_named_file(path)?;
+        let (place, text) = gyrocal::error::read_named_file(path)?;
         Self::from_toml_str(&text, &place)
     }
 

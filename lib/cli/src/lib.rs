@@ -1,4 +1,4 @@
-//! The one exit path and the flags every streaming program shares.
+//! gyrocal-cli: the one exit path and the flags every program shares.
 //!
 //! A program's `main` is `cli::run("gyro-apply", || { ... })`: the closure does the work and
 //! returns [`Result`]; `run` prints `program: where: what` on stderr and turns the error into the
@@ -8,10 +8,11 @@
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::OnceLock;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, OnceLock};
 
-use crate::error::Result;
-use crate::io::Format;
+use gyrocal_core::Result;
+use gyrocal_records::{Format, StreamOptions};
 
 static PROGRAM: OnceLock<&'static str> = OnceLock::new();
 
@@ -40,7 +41,7 @@ pub fn parse<T: clap::Parser>() -> Result<T> {
         }
         let text = e.render().to_string();
         let text = text.strip_prefix("error: ").unwrap_or(&text).trim_end();
-        crate::error::Error::usage_msg(text.to_string())
+        gyrocal_core::Error::usage_msg(text.to_string())
     })
 }
 
@@ -76,7 +77,7 @@ pub struct IoArgs {
     pub input: Option<PathBuf>,
 
     /// Output format; by default the format that was read.
-    #[arg(long, value_enum, value_name = "FORMAT")]
+    #[arg(long, value_name = "FORMAT", value_parser = format_parser())]
     pub output: Option<Format>,
 
     /// Skip rows with a missing or malformed value instead of stopping; the count and the first
@@ -85,8 +86,48 @@ pub struct IoArgs {
     pub skip_bad: bool,
 }
 
+impl From<&IoArgs> for StreamOptions {
+    fn from(a: &IoArgs) -> Self {
+        StreamOptions {
+            output: a.output,
+            skip_bad: a.skip_bad,
+            stop: Some(stop_on_signals),
+        }
+    }
+}
+
+/// A record format flag: `csv` or `ndjson` (clap lists them in `--help`).
+pub fn format_parser() -> impl clap::builder::TypedValueParser<Value = Format> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(["csv", "ndjson"]).map(|s| match s.as_str() {
+        "ndjson" => Format::Ndjson,
+        _ => Format::Csv,
+    })
+}
+
+/// Set by SIGINT or SIGTERM once a stream runs (see [`stop_on_signals`]).
+static STOP: std::sync::LazyLock<Arc<AtomicBool>> =
+    std::sync::LazyLock::new(|| Arc::new(AtomicBool::new(false)));
+
+/// Arms SIGINT and SIGTERM for a record stream (the `stop` of [`StreamOptions`], called when
+/// the stream's `for_each` starts): a signal ends the stream at the next record boundary, as
+/// the end of the input would, and the program exits 0. A second signal ends the process at
+/// once (exit 130), for a stage left waiting on an input that sends nothing more.
+pub fn stop_on_signals() -> Arc<AtomicBool> {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            // If this fails the default action stays (the process ends at the signal): worse,
+            // but no reason to refuse to run.
+            let _ = signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&STOP))
+                .and_then(|_| signal_hook::flag::register(sig, Arc::clone(&STOP)));
+        }
+    });
+    Arc::clone(&STOP)
+}
+
 /// Reports skipped rows and a stop by a signal, if any, the way every program does it.
-pub fn report_skipped(summary: &crate::io::Summary) {
+pub fn report_skipped(summary: &gyrocal_records::Summary) {
     if summary.interrupted {
         note(format!(
             "stopped by a signal after {} record(s), all of them written",

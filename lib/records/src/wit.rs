@@ -11,7 +11,7 @@
 //! byte and looks for the next header, and it never yields a frame that failed its checksum.
 //!
 //! ```
-//! use gyrocal::wit::{Decoder, Frame, encode};
+//! use gyrocal_records::wit::{Decoder, Frame, encode};
 //! let bytes = encode(0x52, [100, -200, 300, 2512]);
 //! let mut d = Decoder::default();
 //! let mut frames = Vec::new();

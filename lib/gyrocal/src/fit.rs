@@ -13,11 +13,15 @@
 //! (bias instability, table ripple, Earth's rate), and the residuals between plateaus show it.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::cal::Calibration;
 use crate::error::{Error, Result};
 use crate::linalg;
 use crate::plan::BodyAxis;
+
+/// Earth's rotation rate, deg/s (sidereal: 7.2921159e-5 rad/s).
+pub const EARTH_RATE_DPS: f64 = 7.292_115_9e-5 * 180.0 / std::f64::consts::PI;
 
 /// Statistics of one plateau, in the sensor's input unit.
 #[derive(Debug, Clone, PartialEq)]
@@ -249,6 +253,122 @@ impl Fit {
     }
 }
 
+/// What gyro-fitk writes of a rate-test fit into the calibration file beside `matrix` and
+/// `bias` (extra keys, contract section 2): one type, so that no program assembles the file's
+/// sections by hand and a reader can take them back.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RateTestSections {
+    /// Standard errors of `matrix` and `bias`.
+    pub stderr: StdErrors,
+    pub fit: FitSummary,
+    pub plateaus: Vec<PlateauRecord>,
+    /// The recording fitted, as errors name it.
+    pub source: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub earth_rate: Option<EarthRateRemoved>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub auto: Option<AutoPlateaus>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StdErrors {
+    pub matrix: [[f64; 3]; 3],
+    pub bias: [f64; 3],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitSummary {
+    pub method: String,
+    /// Per sensor axis, input units.
+    pub rms: [f64; 3],
+    pub chi2_red: [f64; 3],
+    pub trim_s: f64,
+}
+
+/// One plateau's statistics and residual (input units), as the file lists them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlateauRecord {
+    pub seg: i64,
+    pub axis: BodyAxis,
+    pub rate: f64,
+    pub n: usize,
+    pub mean: [f64; 3],
+    pub std: [f64; 3],
+    pub residual: [f64; 3],
+}
+
+/// Earth's rate as it was removed (gyro-fitk `--latitude`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EarthRateRemoved {
+    pub removed: bool,
+    pub latitude_deg: f64,
+    pub table_heading_deg: f64,
+    /// Per plateau, body frame, deg/s.
+    pub per_plateau_dps: Vec<[f64; 3]>,
+}
+
+/// The plateaus `--auto` found.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AutoPlateaus {
+    pub method: String,
+    pub windows: Vec<AutoWindow>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AutoWindow {
+    pub seg: u32,
+    pub axis: BodyAxis,
+    pub rate: f64,
+    pub start_t: f64,
+    pub end_t: f64,
+}
+
+/// The method a [`FitSummary`] names.
+pub const FIT_METHOD: &str = "weighted least squares by SVD, 12 parameters, weights n/s^2 per plateau, errors scaled by reduced chi-square";
+
+impl RateTestSections {
+    /// The sections of `fit` on `plateaus` (in the order the fit took them).
+    pub fn new(fit: &Fit, plateaus: &[PlateauStats], trim_s: f64, source: &str) -> Self {
+        let rows = |m: &Matrix3<f64>| std::array::from_fn(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)]]);
+        RateTestSections {
+            stderr: StdErrors {
+                matrix: rows(&fit.se_matrix),
+                bias: [fit.se_bias.x, fit.se_bias.y, fit.se_bias.z],
+            },
+            fit: FitSummary {
+                method: FIT_METHOD.to_string(),
+                rms: fit.rms,
+                chi2_red: fit.chi2_red,
+                trim_s,
+            },
+            plateaus: plateaus
+                .iter()
+                .zip(&fit.residuals)
+                .map(|(p, r)| PlateauRecord {
+                    seg: p.seg,
+                    axis: p.axis,
+                    rate: p.rate_dps,
+                    n: p.count,
+                    mean: p.mean,
+                    std: p.std,
+                    residual: *r,
+                })
+                .collect(),
+            source: source.to_string(),
+            earth_rate: None,
+            auto: None,
+        }
+    }
+
+    /// Writes the sections into `cal`'s extra keys, in the order of this type's fields.
+    pub fn write_into(&self, cal: &mut Calibration) {
+        // Plain data with finite numbers: it serialises to an object.
+        if let Ok(serde_json::Value::Object(m)) = serde_json::to_value(self) {
+            cal.extra.extend(m);
+        }
+    }
+}
+
 /// The figures a gyro test report gives per axis (IEEE Std 952-style), from a fit and its
 /// plateaus.
 #[derive(Debug, Clone, PartialEq)]
@@ -374,7 +494,7 @@ pub fn table1(
 /// Where a dual-axis table stands, for Earth-rate removal: its site's latitude and the heading
 /// (azimuth, clockwise from north) of its outer axis 2. The table's frame has axis 2 along x,
 /// the inner axis 1 along z (up when axis 2 is at 0 deg), and y = z x x; the body frame is the
-/// table's rotated as `Rx(angle2) Rz(angle1)` (the mounting of `lib/src/sim.rs`).
+/// table's rotated as `Rx(angle2) Rz(angle1)` (the mounting of `lib/sim/src/lib.rs`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Site {
     pub latitude_deg: f64,
@@ -398,7 +518,7 @@ pub fn plateau_earth_rate(
         site.latitude_deg.to_radians(),
         site.table_heading_deg.to_radians(),
     );
-    let earth_enu = Vector3::new(0.0, lat.cos(), lat.sin()) * crate::sim::EARTH_RATE_DPS;
+    let earth_enu = Vector3::new(0.0, lat.cos(), lat.sin()) * EARTH_RATE_DPS;
     // Table frame in ENU: x = axis 2 at azimuth psi, z = up.
     let h = Matrix3::from_columns(&[
         Vector3::new(psi.sin(), psi.cos(), 0.0),
@@ -451,7 +571,7 @@ mod tests {
             latitude_deg: 45.0,
             table_heading_deg: 90.0,
         };
-        let we = crate::sim::EARTH_RATE_DPS;
+        let we = EARTH_RATE_DPS;
         let s45 = std::f64::consts::FRAC_1_SQRT_2;
         let z = plateau_earth_rate(site, 1, [0.0, 0.0], 36.0, 0.0, 20.0);
         assert!((z[0]).abs() < 1e-9 * we && z[1].abs() < 1e-9 * we, "{z:?}");
@@ -635,145 +755,5 @@ mod tests {
         assert_eq!(figs[0].misalignment_mrad[0].0, BodyAxis::Y);
         assert!(figs[0].nonlinearity_ppm < 1e-6 && figs[0].asymmetry_ppm.unwrap().abs() < 1e-6);
         assert!((figs[0].bias_dps - 0.25).abs() < 1e-12);
-    }
-}
-
-#[cfg(test)]
-mod monte_carlo {
-    //! The fit on whole simulated rate tests (table dynamics, quantised counts, white noise),
-    //! with a different random instrument each run.
-    use super::*;
-    use crate::plan::Plan;
-    use crate::rig;
-    use crate::sim::SimConfig;
-    use rand::{Rng, SeedableRng};
-
-    const PLAN: &str = r#"
-        max_rate_dps = 200.0
-        settle_s = 0.5
-        dwell_s = 2.0
-        [[step]]
-        axis = "z"
-        table_axis = 1
-        rates_dps = [-100.0, -50.0, -10.0, 10.0, 50.0, 100.0]
-        [[step]]
-        axis = "x"
-        table_axis = 2
-        position = { axis = 1, deg = 0.0 }
-        rates_dps = [-100.0, -50.0, -10.0, 10.0, 50.0, 100.0]
-        [[step]]
-        axis = "y"
-        table_axis = 2
-        position = { axis = 1, deg = -90.0 }
-        rates_dps = [-100.0, -50.0, -10.0, 10.0, 50.0, 100.0]
-    "#;
-
-    /// Runs the plan on an instrument and returns the plateau statistics, from the event log
-    /// as gyro-fitk would find them.
-    fn rate_test(cfg: &SimConfig, plan: &Plan) -> Vec<PlateauStats> {
-        let mut samples = Vec::new();
-        let mut events = Vec::new();
-        rig::run_plan(
-            cfg,
-            plan,
-            0.5,
-            &mut |s| samples.push((s.t, s.sample.gyro)),
-            &mut |e| events.push(e.clone()),
-        )
-        .unwrap();
-        let mut out = Vec::new();
-        for e in events
-            .iter()
-            .filter(|e| e.event == crate::events::Kind::Settled)
-        {
-            let end = events
-                .iter()
-                .find(|d| d.event == crate::events::Kind::DwellEnd && d.seg == e.seg)
-                .unwrap()
-                .t;
-            let vals: Vec<[f64; 3]> = samples
-                .iter()
-                .filter(|(t, _)| *t >= e.t && *t < end)
-                .map(|(_, g)| *g)
-                .collect();
-            let n = vals.len() as f64;
-            let mean: [f64; 3] =
-                std::array::from_fn(|r| vals.iter().map(|v| v[r]).sum::<f64>() / n);
-            let std: [f64; 3] = std::array::from_fn(|r| {
-                (vals.iter().map(|v| (v[r] - mean[r]).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-            });
-            out.push(PlateauStats {
-                seg: i64::from(e.seg.unwrap()),
-                axis: BodyAxis::parse(e.axis.as_deref().unwrap()).unwrap(),
-                rate_dps: e.rate.unwrap(),
-                count: vals.len(),
-                mean,
-                std,
-                earth_dps: [0.0; 3],
-            });
-        }
-        out
-    }
-
-    #[test]
-    fn estimates_are_unbiased_and_their_standard_errors_are_right() {
-        // 200 runs, each a random instrument: scales 10 to 60 counts per deg/s, misalignments up
-        // to 1 %, biases up to 100 counts, white noise 0.02 to 0.05 deg/s/sqrt(Hz) at 100 Hz,
-        // output rounded to counts. Per parameter the normalised error z = (estimate - truth) /
-        // reported standard error must have mean 0 within 3 standard errors of a mean
-        // (3/sqrt(200) = 0.21) and spread 1 within 20 %. With 18 plateaus the Birge-scaled error
-        // has 14 degrees of freedom, so z follows Student's t: spread sqrt(14/12) = 1.08; the
-        // spread of a 200-sample standard deviation is about 5 %.
-        let plan = Plan::from_toml_str(PLAN, "plan").unwrap();
-        let mut rng = rand_chacha::ChaCha12Rng::seed_from_u64(20181213);
-        let runs = 200;
-        let mut z: Vec<[f64; 12]> = Vec::with_capacity(runs);
-        for run in 0..runs {
-            let scale = [
-                rng.random_range(10.0..60.0),
-                rng.random_range(10.0..60.0),
-                rng.random_range(10.0..60.0),
-            ];
-            let m = Matrix3::from_fn(|r, c| {
-                if r == c {
-                    scale[r]
-                } else {
-                    scale[r] * rng.random_range(-0.01..0.01)
-                }
-            });
-            let b = Vector3::from_fn(|_, _| rng.random_range(-100.0..100.0));
-            let toml = format!(
-                "seed = {run}\nrate_hz = 100.0\n[gyro]\nmatrix = {:?}\nbias_counts = {:?}\nwhite_dps_rthz = {}\nquantise = true\n",
-                [
-                    [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
-                    [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
-                    [m[(2, 0)], m[(2, 1)], m[(2, 2)]]
-                ],
-                [b.x, b.y, b.z],
-                rng.random_range(0.02..0.05),
-            );
-            let cfg = SimConfig::from_toml_str(&toml, "mc").unwrap();
-            let stats = rate_test(&cfg, &plan);
-            assert_eq!(stats.len(), 18);
-            let f = fit(&stats, FitOptions::default()).unwrap();
-            let mut zr = [0.0; 12];
-            for r in 0..3 {
-                for c in 0..3 {
-                    zr[r * 4 + c] = (f.matrix[(r, c)] - m[(r, c)]) / f.se_matrix[(r, c)];
-                }
-                zr[r * 4 + 3] = (f.bias[r] - b[r]) / f.se_bias[r];
-            }
-            z.push(zr);
-        }
-        for k in 0..12 {
-            let mean = z.iter().map(|v| v[k]).sum::<f64>() / runs as f64;
-            let sd =
-                (z.iter().map(|v| (v[k] - mean).powi(2)).sum::<f64>() / (runs as f64 - 1.0)).sqrt();
-            assert!(
-                mean.abs() < 3.0 * sd / (runs as f64).sqrt(),
-                "parameter {k}: mean z {mean} (sd {sd})"
-            );
-            assert!((sd - 1.0).abs() < 0.2, "parameter {k}: spread of z {sd}");
-        }
     }
 }

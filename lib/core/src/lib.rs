@@ -1,0 +1,15 @@
+//! gyrocal-core: what every crate of the toolkit shares.
+//!
+//! - [`Error`] and [`Result`]: the one error type, a place (`<stdin>:12`, `cal.json`, `seg 3`)
+//!   and a message, and the exit code each kind maps to (contract section 7).
+//! - [`json`]: JSON read strictly (a key given twice is refused), for records and for files.
+//! - [`error::read_named_file`] and [`error::open_named_file`]: files named on the command line,
+//!   whose faults are usage errors.
+
+// Library code never unwraps user data; tests may (clippy.toml allows it there).
+#![warn(clippy::unwrap_used)]
+
+pub mod error;
+pub mod json;
+
+pub use error::{Error, Kind, Result};

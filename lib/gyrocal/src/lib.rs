@@ -1,0 +1,46 @@
+//! gyrocal: calibration of three-axis MEMS gyroscopes, after Cao & Zhang, "A New On-line
+//! Calibration Method Based on Three-axis MEMS Gyroscope". The algorithms alone: each is a
+//! settings struct and an update or fit function, with no command line, no record format and
+//! no threads; the files they define (calibration, plan, event log, noise report) are serde
+//! types read and written here.
+//!
+//! The flow of a calibration, stage by stage, with what each takes and gives:
+//!
+//! ```text
+//! records (t gx gy gz, seg axis rate)          gyrocal-records: CSV / NDJSON streams
+//!   -> kalman::RateFilter      gx gy gz -> gx gy gz filtered, restarting at plateaus
+//!   -> plateau::Accumulator    samples with their plateau (events::Labeller, the seg
+//!                              columns, or detect::detect) -> fit::PlateauStats
+//!   -> fit::fit                PlateauStats -> fit::Fit (M, w_0, standard errors)
+//!   -> cal::Calibration        the file of contract section 2 (gyrocal.gyro.v1)
+//!   -> Calibration::correct_gyro   gx gy gz (input unit) -> gx gy gz (deg/s)
+//!   -> attitude::Integrator    gx gy gz (deg/s), t -> q0..q3, pitch roll heading
+//! ```
+//!
+//! Beside the flow: [`allan`] (noise of a static recording, and the filter's R, written as
+//! [`allan::NoiseReport`]), [`ferraris`] (known-angle calibration without a rate table),
+//! [`plan`] and [`events`] (the turntable's plan and log), [`linalg`] (decompositions that
+//! refuse what they cannot do).
+//!
+//! Where new work goes: a new calibration kind is a module here with its settings and fit, and
+//! a part of [`cal::Calibration`] if gyro-apply must apply it (the magnetometer's hard and soft
+//! iron, the bias against temperature); a new input format is a reader in `gyrocal-records`
+//! (a ROS bag, like the WitMotion frames, becomes records); a new output column is set by the
+//! program that computes it, through `gyrocal_records::Stream::output_col`.
+
+// Library code never unwraps user data; tests may (clippy.toml allows it there).
+#![warn(clippy::unwrap_used)]
+
+pub mod allan;
+pub mod attitude;
+pub mod cal;
+pub mod detect;
+pub mod events;
+pub mod ferraris;
+pub mod fit;
+pub mod kalman;
+pub mod linalg;
+pub mod plan;
+pub mod plateau;
+
+pub use gyrocal_core::{Error, Result, error, json};

@@ -1,0 +1,288 @@
+//! CSV output: the writer of the record stream's output thread, and [`RecordWriter`] for
+//! programs whose output is a table of their own (gyro-allan, the simulator).
+
+use std::io::{self, IsTerminal, Write};
+
+use gyrocal_core::{Error, Result};
+use serde_json::{Map, Number, Value};
+
+use crate::Format;
+use crate::csv_read::Record;
+use crate::row::Slot;
+use crate::writer::{BLOCK, Sink};
+
+/// Numbers in a row that [`CsvOut::plain_record`] formats before it copies them.
+pub(crate) const NUM_GROUP: usize = 8;
+
+/// Appends a formatted number (at most 24 bytes) with fixed-size moves: for a copy this short,
+/// the call to the C library's memmove that `extend_from_slice` makes costs more than the copy,
+/// and seven of them a record were the writing thread's largest cost after formatting.
+pub(crate) fn push_short(buf: &mut Vec<u8>, s: &str) {
+    let s = s.as_bytes();
+    let n = s.len();
+    let at = buf.len();
+    buf.extend_from_slice(&[0; 24]);
+    let dst = &mut buf[at..at + 24];
+    if n >= 8 {
+        // Up to three 8-byte moves that may overlap; the last one ends where `s` ends.
+        dst[..8].copy_from_slice(&s[..8]);
+        if n > 16 {
+            dst[8..16].copy_from_slice(&s[8..16]);
+        }
+        dst[n - 8..n].copy_from_slice(&s[n - 8..]);
+    } else if n >= 4 {
+        dst[..4].copy_from_slice(&s[..4]);
+        dst[n - 4..n].copy_from_slice(&s[n - 4..]);
+    } else {
+        for (d, b) in dst.iter_mut().zip(s) {
+            *d = *b;
+        }
+    }
+    buf.truncate(at + n);
+}
+
+/// Whether CSV text must be quoted: it holds a separator, a quote or a line break.
+pub(crate) fn needs_quoting(f: &[u8]) -> bool {
+    memchr::memchr3(b',', b'"', b'\n', f).is_some() || memchr::memchr(b'\r', f).is_some()
+}
+
+/// CSV output, written the way the csv crate writes with its default `QuoteStyle::Necessary`:
+/// a field is quoted (inner quotes doubled) only when it holds a comma, a quote or a line end,
+/// and a record made of one empty field is written as `""` so that it is not read back as a
+/// blank line. Doing it here rather than through `csv::Writer` lets numbers, which never need
+/// quotes, go straight into the buffer: the csv writer's per-field state machine was the
+/// largest cost of the writing thread. A test reads this output back with the csv crate.
+pub(crate) struct CsvOut {
+    pub(crate) out: Box<dyn Write + Send>,
+    pub(crate) buf: Vec<u8>,
+    pub(crate) fields: usize,
+    pub(crate) last_empty: bool,
+}
+
+impl CsvOut {
+    pub(crate) fn sep(&mut self) {
+        if self.fields > 0 {
+            self.buf.push(b',');
+        }
+        self.fields += 1;
+    }
+
+    /// A field that may need quoting.
+    pub(crate) fn field(&mut self, f: &[u8]) {
+        self.sep();
+        self.last_empty = f.is_empty();
+        if needs_quoting(f) {
+            self.buf.push(b'"');
+            for &b in f {
+                if b == b'"' {
+                    self.buf.push(b'"');
+                }
+                self.buf.push(b);
+            }
+            self.buf.push(b'"');
+        } else {
+            self.buf.extend_from_slice(f);
+        }
+    }
+
+    /// A field known to need no quoting (a formatted number).
+    pub(crate) fn plain(&mut self, f: &[u8]) {
+        self.sep();
+        self.last_empty = f.is_empty();
+        self.buf.extend_from_slice(f);
+    }
+
+    /// A whole record of more than one field, read from a plain input line (no field needs
+    /// quoting): the common case. Each run of fields that pass through unchanged is copied
+    /// from the input line in one piece, separators included.
+    pub(crate) fn plain_record(
+        &mut self,
+        rec: &Record,
+        slots: &mut [Slot],
+        nums: &mut [zmij::Buffer; NUM_GROUP],
+    ) -> io::Result<()> {
+        // The input line, a separator and up to 24 bytes of number per field.
+        let n_in = rec.len();
+        self.buf
+            .reserve(rec.plain_span(0, n_in).len() + 25 * slots.len() + 1);
+        let mut i = 0;
+        while i < slots.len() {
+            if i > 0 {
+                self.buf.push(b',');
+            }
+            if i < n_in && slots[i] == Slot::Keep {
+                let run = slots[i..n_in]
+                    .iter()
+                    .take_while(|s| **s == Slot::Keep)
+                    .count();
+                self.buf.extend_from_slice(rec.plain_span(i, i + run));
+                i += run;
+                continue;
+            }
+            if let Slot::Num(_) = slots[i] {
+                // A run of numbers is formatted first and copied after: the formatter writes
+                // each number with stores of several sizes, and reading it back at once
+                // would wait for them to reach the cache (a store-forwarding stall).
+                let mut text = [""; NUM_GROUP];
+                let mut n = 0;
+                for (buf, t) in nums.iter_mut().zip(&mut text) {
+                    let Some(&Slot::Num(v)) = slots.get(i + n) else {
+                        break;
+                    };
+                    slots[i + n] = Slot::Keep;
+                    if v.is_finite() {
+                        *t = buf.format_finite(v);
+                    }
+                    n += 1;
+                }
+                for (k, t) in text[..n].iter().enumerate() {
+                    if k > 0 {
+                        self.buf.push(b',');
+                    }
+                    push_short(&mut self.buf, t);
+                }
+                i += n;
+                continue;
+            }
+            if let Slot::Copy(j) = std::mem::replace(&mut slots[i], Slot::Keep) {
+                self.buf.extend_from_slice(rec.get(j).unwrap_or(b""));
+            }
+            i += 1;
+        }
+        // More than one field, so end_record's rule for a lone empty field does not apply.
+        self.fields = slots.len();
+        self.end_record()
+    }
+
+    pub(crate) fn end_record(&mut self) -> io::Result<()> {
+        if self.fields == 1 && self.last_empty {
+            self.buf.extend_from_slice(b"\"\"");
+        }
+        self.buf.push(b'\n');
+        self.fields = 0;
+        if self.buf.len() >= BLOCK {
+            self.out.write_all(&self.buf)?;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+
+    pub(crate) fn flush(&mut self) -> io::Result<()> {
+        if !self.buf.is_empty() {
+            self.out.write_all(&self.buf)?;
+            self.buf.clear();
+        }
+        self.out.flush()
+    }
+
+    pub(crate) fn record<'a>(
+        &mut self,
+        fields: impl IntoIterator<Item = &'a [u8]>,
+    ) -> io::Result<()> {
+        for f in fields {
+            self.field(f);
+        }
+        self.end_record()
+    }
+}
+
+/// Writes records that a program makes itself (capture, simulator), with a fixed list of columns.
+pub struct RecordWriter {
+    pub(crate) sink: Sink,
+    pub(crate) columns: Vec<String>,
+    pub(crate) flush_each: bool,
+    pub(crate) num: zmij::Buffer,
+    pub(crate) json: Map<String, Value>,
+}
+
+impl std::fmt::Debug for RecordWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecordWriter")
+            .field("columns", &self.columns)
+            .finish()
+    }
+}
+
+/// One value of a record made by a [`RecordWriter`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Cell<'a> {
+    Num(f64),
+    Int(i64),
+    Text(&'a str),
+    Missing,
+}
+
+impl RecordWriter {
+    /// A writer on stdout. Flushes every record when stdout is a terminal or `live` is set (a
+    /// capture from a device), else writes blocks.
+    pub fn stdout(format: Format, columns: &[&str], live: bool) -> Result<Self> {
+        let flush_each = live || io::stdout().is_terminal();
+        Self::new(format, columns, Box::new(io::stdout()), flush_each)
+    }
+
+    /// A writer on any byte sink.
+    pub fn new(
+        format: Format,
+        columns: &[&str],
+        out: Box<dyn Write + Send>,
+        flush_each: bool,
+    ) -> Result<Self> {
+        let mut w = RecordWriter {
+            sink: Sink::new(format, out),
+            columns: columns.iter().map(|s| s.to_string()).collect(),
+            flush_each,
+            num: zmij::Buffer::new(),
+            json: Map::new(),
+        };
+        if let Sink::Csv(c) = &mut w.sink {
+            c.record(columns.iter().map(|c| c.as_bytes()))
+                .map_err(|e| Error::io("<stdout>", e))?;
+        }
+        Ok(w)
+    }
+
+    /// Writes one record; `cells` are in the order of the columns.
+    pub fn write(&mut self, cells: &[Cell<'_>]) -> Result<()> {
+        debug_assert_eq!(cells.len(), self.columns.len());
+        let r = match &mut self.sink {
+            Sink::Csv(c) => {
+                for cell in cells {
+                    match *cell {
+                        Cell::Num(v) if v.is_finite() => {
+                            c.plain(self.num.format_finite(v).as_bytes())
+                        }
+                        Cell::Int(i) => c.plain(i.to_string().as_bytes()),
+                        Cell::Text(s) => c.field(s.as_bytes()),
+                        Cell::Num(_) | Cell::Missing => c.plain(b""),
+                    }
+                }
+                c.end_record()
+            }
+            Sink::Ndjson(w) => {
+                self.json.clear();
+                for (name, cell) in self.columns.iter().zip(cells) {
+                    let v = match *cell {
+                        Cell::Num(v) => Number::from_f64(v).map_or(Value::Null, Value::Number),
+                        Cell::Int(i) => Value::Number(i.into()),
+                        Cell::Text(s) => Value::String(s.to_string()),
+                        Cell::Missing => continue,
+                    };
+                    self.json.insert(name.clone(), v);
+                }
+                serde_json::to_writer(&mut *w, &self.json)
+                    .map_err(io::Error::from)
+                    .and_then(|()| w.write_all(b"\n"))
+            }
+        };
+        r.map_err(|e| Error::io("<stdout>", e))?;
+        if self.flush_each {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Writes out everything buffered.
+    pub fn flush(&mut self) -> Result<()> {
+        self.sink.flush().map_err(|e| Error::io("<stdout>", e))
+    }
+}

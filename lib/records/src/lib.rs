@@ -1,0 +1,93 @@
+//! Record streams of contract section 1: CSV or NDJSON in, the same (or the other) out.
+//!
+//! [`Stream`] is the one reader/writer every streaming program uses. It sniffs the format from
+//! the first non-blank byte (`{` is NDJSON), addresses columns by name ([`Stream::input_col`],
+//! [`Stream::output_col`]), and hands each record to a closure as a [`Row`] whose numbers can be
+//! read and replaced. Columns the program does not touch pass through unchanged and in order: in
+//! CSV the field's bytes, in NDJSON the JSON value. Columns a program adds go after the others.
+//!
+//! ```no_run
+//! # fn main() -> gyrocal_core::Result<()> {
+//! use gyrocal_records::{Stream, StreamOptions};
+//! let mut s = Stream::open(None, &StreamOptions::default())?;
+//! let gz = s.input_col("gz")?;
+//! let gz_dps = s.output_col("gz_dps");
+//! let summary = s.for_each(|row| {
+//!     let counts = row.f64(gz)?;
+//!     row.set(gz_dps, counts * 0.0175);
+//!     Ok(())
+//! })?;
+//! # Ok(()) }
+//! ```
+//!
+//! Output is written as records are processed and flushed whenever the reader is about to wait
+//! for more input, so a live stream (a capture feeding the pipe) is passed on at once while a file
+//! is written in large blocks; to a terminal every record is flushed. A bad value stops the
+//! stream with an error that names the line and the column; everything before it has been
+//! written. With `skip_bad` such rows are counted and dropped instead.
+//!
+//! One file per concern: `stream` (opening, sniffing the format, the one record loop),
+//! `csv_read` and `ndjson` (the two input formats), `row` (a record as the program sees it),
+//! `writer` (the output thread) and `csv_write` (CSV output, also for programs that write a
+//! table of their own through [`RecordWriter`]). [`wit`] is the instrument's serial frames,
+//! which `gyro-capture` turns into records.
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+mod csv_read;
+pub mod wit;
+
+/// What an input with neither a CSV header nor an NDJSON record is told.
+pub(crate) const EMPTY_INPUT: &str = "empty input: expected a CSV header or NDJSON records";
+
+/// A record stream's format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Csv,
+    Ndjson,
+}
+
+/// How a [`Stream`] is opened; built from `gyrocal_cli::IoArgs` by the programs.
+#[derive(Debug, Clone, Default)]
+pub struct StreamOptions {
+    /// Output format; `None` writes the format that was read.
+    pub output: Option<Format>,
+    /// Drop rows with bad values (counted in the [`Summary`]) instead of stopping.
+    pub skip_bad: bool,
+    /// Called once when [`Stream::for_each`] starts: a flag that, once set, ends the stream
+    /// at the next record boundary as the end of its input would (everything read so far is
+    /// processed and written). `gyrocal_cli` sets it from SIGINT and SIGTERM. It is armed only
+    /// by `for_each`: whole-recording analyses ([`Stream::read_each`]), which write only at the
+    /// end, keep whatever a signal does by default.
+    pub stop: Option<fn() -> Arc<AtomicBool>>,
+}
+
+/// What a finished stream did.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Summary {
+    /// Records read and written.
+    pub records: u64,
+    /// Records dropped because of a bad value (only with `skip_bad`).
+    pub skipped: u64,
+    /// The message of the first dropped record.
+    pub first_skipped: Option<String>,
+    /// A signal (SIGINT, SIGTERM) ended the stream before its input did.
+    pub interrupted: bool,
+}
+
+/// A column handle, from [`Stream::input_col`] or [`Stream::output_col`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Col(pub(crate) usize);
+
+mod csv_write;
+mod ndjson;
+mod row;
+mod stream;
+#[cfg(test)]
+mod tests;
+mod writer;
+
+pub use csv_write::{Cell, RecordWriter};
+pub use row::{Finish, Row};
+pub use stream::Stream;

@@ -1,0 +1,173 @@
+//! One record as a program sees it ([`Row`]), and the numbers it sets.
+
+use std::borrow::Cow;
+
+use gyrocal_core::Error;
+use gyrocal_core::Result;
+use serde_json::{Map, Value};
+
+use crate::Col;
+use crate::csv_read::Record;
+
+/// One record handed to the closure of [`Stream::for_each`].
+#[derive(Debug)]
+pub struct Row<'a> {
+    pub(crate) place: &'a str,
+    pub(crate) line: u64,
+    pub(crate) columns: &'a [String],
+    pub(crate) csv: Option<&'a Record>,
+    pub(crate) json: Option<&'a Map<String, Value>>,
+    pub(crate) slots: &'a mut [Slot],
+    /// The first column set to a value that is not finite, and the value.
+    pub(crate) not_finite: Option<(usize, f64)>,
+}
+
+/// A record's output columns between the program's closure and the writer: see
+/// [`Stream::share_finish`].
+#[derive(Debug)]
+pub struct Finish<'a> {
+    pub(crate) slots: &'a mut [Slot],
+}
+
+impl Finish<'_> {
+    /// The number the program set in `col` for this record, if it set one.
+    pub fn get(&self, col: Col) -> Option<f64> {
+        match self.slots.get(col.0) {
+            Some(Slot::Num(v)) => Some(*v),
+            _ => None,
+        }
+    }
+
+    /// Sets a column's value, as [`Row::set`] does.
+    pub fn set(&mut self, col: Col, value: f64) {
+        self.slots[col.0] = Slot::Num(value);
+    }
+}
+
+/// What the program put in an output column for the current record.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Slot {
+    /// Nothing: the input's value passes through (or an appended column stays empty).
+    Keep,
+    Num(f64),
+    /// The value of another input column, copied as it is (bytes in CSV, the value in NDJSON).
+    Copy(usize),
+}
+
+impl Row<'_> {
+    /// The line of the input this record starts on (1 is the CSV header).
+    pub fn line(&self) -> u64 {
+        self.line
+    }
+
+    /// `INPUT:LINE`, the place an error about this record names.
+    pub fn place(&self) -> String {
+        format!("{}:{}", self.place, self.line)
+    }
+
+    pub(crate) fn col_err(&self, col: Col, what: impl std::fmt::Display) -> Error {
+        Error::data(
+            self.place(),
+            format!("column \"{}\": {what}", self.columns[col.0]),
+        )
+    }
+
+    /// The raw text of a column, `None` when missing (empty field, null or absent key).
+    pub fn text(&self, col: Col) -> Result<Option<Cow<'_, str>>> {
+        if let Some(rec) = self.csv {
+            let Some(bytes) = rec.get(col.0) else {
+                return Ok(None);
+            };
+            if bytes.is_empty() {
+                return Ok(None);
+            }
+            return match std::str::from_utf8(bytes) {
+                Ok(s) => Ok(Some(Cow::Borrowed(s))),
+                Err(_) => Err(self.col_err(col, "not valid UTF-8")),
+            };
+        }
+        let v = self.json.and_then(|m| m.get(&self.columns[col.0]));
+        Ok(match v {
+            None | Some(Value::Null) => None,
+            Some(Value::String(s)) => Some(Cow::Borrowed(s.as_str())),
+            Some(other) => Some(Cow::Owned(other.to_string())),
+        })
+    }
+
+    /// A number that may be missing: `None` for an empty field, null or an absent key; an error
+    /// for anything that is present but not a finite number.
+    pub fn opt_f64(&self, col: Col) -> Result<Option<f64>> {
+        if let Some(rec) = self.csv {
+            let bytes = rec.get(col.0).unwrap_or(b"");
+            if bytes.is_empty() {
+                return Ok(None);
+            }
+            return parse_number(bytes)
+                .map(Some)
+                .map_err(|what| self.col_err(col, what));
+        }
+        match self.json.and_then(|m| m.get(&self.columns[col.0])) {
+            None | Some(Value::Null) => Ok(None),
+            Some(Value::Number(n)) => match n.as_f64() {
+                Some(v) if v.is_finite() => Ok(Some(v)),
+                _ => Err(self.col_err(col, format!("not a finite number: {n}"))),
+            },
+            Some(Value::String(s)) => Err(self.col_err(col, format!("not a number: {:?}", s))),
+            Some(other) => Err(self.col_err(col, format!("not a number: {other}"))),
+        }
+    }
+
+    /// A number that must be there.
+    pub fn f64(&self, col: Col) -> Result<f64> {
+        self.opt_f64(col)?
+            .ok_or_else(|| self.col_err(col, "missing value"))
+    }
+
+    /// Sets a column's value in the output record (an input column is replaced in place). A
+    /// value that is not finite makes the record an error (its line and the column named)
+    /// once the program's step returns.
+    pub fn set(&mut self, col: Col, value: f64) {
+        if !value.is_finite() && self.not_finite.is_none() {
+            self.not_finite = Some((col.0, value));
+        }
+        self.slots[col.0] = Slot::Num(value);
+    }
+
+    /// Sets a column to the value of input column `from`, unchanged (no number round trip).
+    pub fn copy(&mut self, to: Col, from: Col) {
+        self.slots[to.0] = Slot::Copy(from.0);
+    }
+
+    /// An error about this record that names no column.
+    pub fn error(&self, what: impl Into<String>) -> Error {
+        Error::data(self.place(), what)
+    }
+
+    /// An error about one column of this record.
+    pub fn column_error(&self, col: Col, what: impl std::fmt::Display) -> Error {
+        self.col_err(col, what)
+    }
+}
+
+/// Parses a CSV field as a finite f64, with the contract's distinction between "not a number"
+/// and "not finite" (NaN, inf). Surrounding ASCII spaces are allowed.
+pub(crate) fn parse_number(bytes: &[u8]) -> std::result::Result<f64, String> {
+    let quoted = || format!("{:?}", String::from_utf8_lossy(bytes));
+    let trimmed = bytes.trim_ascii();
+    // Most fields of a recording are integer counts, which an integer parser reads in a
+    // fraction of the float parser's time. The conversion rounds to nearest as the float
+    // parser does; zero goes the long way, which keeps the sign of "-0". Longer fields (a
+    // time stamp) are left to the float parser at once: a count of a 16- or 32-bit sensor has
+    // at most 11 characters.
+    if trimmed.len() <= 11
+        && let Ok(i) = lexical_core::parse::<i64>(trimmed)
+        && i != 0
+    {
+        return Ok(i as f64);
+    }
+    match lexical_core::parse::<f64>(trimmed) {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(_) => Err(format!("not a finite number: {}", quoted())),
+        Err(_) => Err(format!("not a number: {}", quoted())),
+    }
+}

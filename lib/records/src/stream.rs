@@ -1,0 +1,625 @@
+//! [`Stream`]: a record stream from an input to an output, the one every program uses.
+
+use std::cell::RefCell;
+use std::io::{self, BufReader, IsTerminal, Read, Write};
+use std::path::Path;
+use std::rc::Rc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, mpsc};
+
+use gyrocal_core::{Error, Kind, Result};
+use serde_json::{Map, Value};
+
+use crate::csv_read::{CsvReader, Record, read_error};
+use crate::ndjson::read_json;
+use crate::row::{Finish, Row, Slot};
+use crate::writer::{Batch, Batcher, RowWriter, Sink};
+use crate::{Col, EMPTY_INPUT, Format, StreamOptions, Summary};
+
+// ---------------------------------------------------------------------------------------------
+// Input side
+
+/// Reads from the input, but first hands the records processed so far to the writer thread,
+/// with the order to flush them, whenever the reader has consumed what it had and is about to
+/// ask for more: that read may wait on a live producer, and those records must not wait with
+/// it. Reading a file, this happens once per 64 KiB block; reading a live capture, at every
+/// record.
+pub(crate) struct FlushBeforeRead {
+    pub(crate) inner: Box<dyn Read>,
+    pub(crate) batcher: Rc<RefCell<Option<Batcher>>>,
+}
+
+impl Read for FlushBeforeRead {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        if let Ok(mut b) = self.batcher.try_borrow_mut()
+            && let Some(b) = b.as_mut()
+        {
+            b.send(true);
+        }
+        self.inner.read(buf)
+    }
+}
+
+/// An NDJSON record.
+pub(crate) type Object = Map<String, Value>;
+
+/// The input after sniffing: the bytes read to sniff, then the rest of the source.
+pub(crate) type Source = io::Chain<io::Cursor<Vec<u8>>, FlushBeforeRead>;
+
+pub(crate) enum Reader {
+    Csv {
+        rdr: CsvReader<Source>,
+        header_line: u64,
+    },
+    Ndjson {
+        rdr: BufReader<Source>,
+        buf: String,
+        line: u64,
+        pending: Option<Map<String, Value>>,
+    },
+}
+
+/// A record stream from an input to stdout. See the module documentation.
+pub struct Stream {
+    pub(crate) place: String,
+    pub(crate) reader: Reader,
+    pub(crate) input_format: Format,
+    pub(crate) output_format: Format,
+    /// Input columns, then the ones the program appends.
+    pub(crate) columns: Vec<String>,
+    pub(crate) n_input: usize,
+    /// The output until [`Stream::for_each`] hands it to the writer thread.
+    pub(crate) output: Option<Box<dyn Write + Send>>,
+    pub(crate) batcher: Rc<RefCell<Option<Batcher>>>,
+    pub(crate) flush_each: bool,
+    pub(crate) skip_bad: bool,
+    pub(crate) stop: Option<fn() -> Arc<AtomicBool>>,
+    pub(crate) slots: Vec<Slot>,
+    pub(crate) rec: Record,
+    /// Records read ahead by [`Stream::look_ahead`], with their lines.
+    pub(crate) held: std::collections::VecDeque<(Record, Option<Object>, u64)>,
+    /// Records skipped while looking ahead.
+    pub(crate) pre_summary: Summary,
+    /// The error that stopped a look-ahead, raised once the records before it are written.
+    pub(crate) deferred: Option<Error>,
+    /// Work that completes each record on either thread (see [`Stream::share_finish`]).
+    pub(crate) finish: Option<Finisher>,
+}
+
+/// See [`Stream::share_finish`].
+pub(crate) type Finisher = Arc<dyn Fn(&mut Finish<'_>) + Send + Sync>;
+
+impl std::fmt::Debug for Stream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Stream")
+            .field("place", &self.place)
+            .field("columns", &self.columns)
+            .finish()
+    }
+}
+
+impl Stream {
+    /// Opens `path` (`None` or `-` is stdin) and writes to stdout.
+    pub fn open(path: Option<&Path>, opts: &StreamOptions) -> Result<Self> {
+        let (place, input): (String, Box<dyn Read>) = match path {
+            None => ("<stdin>".into(), Box::new(io::stdin())),
+            Some(p) if p == Path::new("-") => ("<stdin>".into(), Box::new(io::stdin())),
+            Some(p) => {
+                let f = gyrocal_core::error::open_named_file(p)?;
+                (p.display().to_string(), Box::new(f))
+            }
+        };
+        let flush_each = io::stdout().is_terminal();
+        Self::from_parts(place, input, Box::new(io::stdout()), flush_each, opts)
+    }
+
+    /// A stream over any reader and writer (tests, in-process pipelines).
+    pub fn from_parts(
+        place: String,
+        input: Box<dyn Read>,
+        output: Box<dyn Write + Send>,
+        flush_each: bool,
+        opts: &StreamOptions,
+    ) -> Result<Self> {
+        let batcher = Rc::new(RefCell::new(None));
+        let mut src = FlushBeforeRead {
+            inner: input,
+            batcher: Rc::clone(&batcher),
+        };
+
+        // Sniff: read until the first non-blank byte. Whole blank lines before it are dropped
+        // (and counted, so line numbers stay true); what was read is put back in front of the
+        // rest, so the CSV reader reads straight from the source without a second buffer.
+        // A UTF-8 byte-order mark (some Windows tools write one) is dropped first, so that it
+        // neither hides an NDJSON input's `{` nor becomes part of a CSV header.
+        const BOM: &[u8] = b"\xef\xbb\xbf";
+        let mut prefix = Vec::new();
+        let mut chunk = vec![0u8; 64 * 1024];
+        let first = loop {
+            let n = match src.read(&mut chunk) {
+                Ok(n) => n,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(Error::io(place.clone(), e)),
+            };
+            prefix.extend_from_slice(&chunk[..n]);
+            if n > 0 && prefix.len() < BOM.len() && BOM.starts_with(&prefix) {
+                continue;
+            }
+            if prefix.starts_with(BOM) {
+                prefix.drain(..BOM.len());
+            }
+            if let Some(i) = prefix.iter().position(|b| !b.is_ascii_whitespace()) {
+                break Some(i);
+            }
+            if n == 0 {
+                break None;
+            }
+        };
+        let Some(first_at) = first else {
+            return Err(Error::data(place, EMPTY_INPUT));
+        };
+        let first = prefix[first_at];
+        let cut = prefix[..first_at]
+            .iter()
+            .rposition(|&b| b == b'\n')
+            .map_or(0, |p| p + 1);
+        let blank_lines = prefix[..cut].iter().filter(|&&b| b == b'\n').count() as u64;
+        prefix.drain(..cut);
+        let buf = io::Cursor::new(prefix).chain(src);
+
+        let input_format = if first == b'{' {
+            Format::Ndjson
+        } else {
+            Format::Csv
+        };
+        let output_format = opts.output.unwrap_or(input_format);
+
+        let (reader, columns) = match input_format {
+            Format::Csv => {
+                let mut rdr = CsvReader::new(buf, blank_lines + 1);
+                let mut header = Record::default();
+                let Some(line) = rdr.header(&mut header).map_err(|e| read_error(&place, e))? else {
+                    return Err(Error::data(place, EMPTY_INPUT));
+                };
+                let at = format!("{place}:{line}");
+                let mut columns = Vec::with_capacity(header.len());
+                for (i, h) in header.iter().enumerate() {
+                    let name = String::from_utf8(h.to_vec()).map_err(|_| {
+                        Error::data(&at, format!("header field {} is not valid UTF-8", i + 1))
+                    })?;
+                    if columns.contains(&name) {
+                        return Err(Error::data(
+                            &at,
+                            format!("column \"{name}\" appears twice in the header"),
+                        ));
+                    }
+                    columns.push(name);
+                }
+                (
+                    Reader::Csv {
+                        rdr,
+                        header_line: line,
+                    },
+                    columns,
+                )
+            }
+            Format::Ndjson => {
+                let rdr = BufReader::with_capacity(64 * 1024, buf);
+                let mut reader = Reader::Ndjson {
+                    rdr,
+                    buf: String::new(),
+                    line: blank_lines,
+                    pending: None,
+                };
+                let first = read_json(&mut reader, &place)?;
+                let Some(map) = first else {
+                    return Err(Error::data(place, EMPTY_INPUT));
+                };
+                let columns = map.keys().cloned().collect();
+                if let Reader::Ndjson { pending, .. } = &mut reader {
+                    *pending = Some(map);
+                }
+                (reader, columns)
+            }
+        };
+
+        let n_input = columns.len();
+        Ok(Stream {
+            place,
+            reader,
+            input_format,
+            output_format,
+            columns,
+            n_input,
+            output: Some(output),
+            batcher,
+            flush_each,
+            skip_bad: opts.skip_bad,
+            stop: opts.stop,
+            slots: Vec::new(),
+            rec: Record::default(),
+            held: std::collections::VecDeque::new(),
+            pre_summary: Summary::default(),
+            deferred: None,
+            finish: None,
+        })
+    }
+
+    /// The input's name as errors show it (`<stdin>` or the path).
+    pub fn place(&self) -> &str {
+        &self.place
+    }
+
+    /// The format that was read.
+    pub fn input_format(&self) -> Format {
+        self.input_format
+    }
+
+    /// The output format in use.
+    pub fn output_format(&self) -> Format {
+        self.output_format
+    }
+
+    /// The input's columns, in order.
+    pub fn input_columns(&self) -> &[String] {
+        &self.columns[..self.n_input]
+    }
+
+    /// A column the input must have.
+    pub fn input_col(&self, name: &str) -> Result<Col> {
+        self.maybe_col(name).ok_or_else(|| {
+            let line = match &self.reader {
+                Reader::Csv { header_line, .. } => *header_line,
+                Reader::Ndjson { line, .. } => *line,
+            };
+            let mut what = format!(
+                "column \"{name}\": not in the input (it has: {})",
+                self.input_columns().join(",")
+            );
+            // The near misses a hand-edited header has: spaces after the commas, capitals.
+            if let Some(near) = self
+                .input_columns()
+                .iter()
+                .find(|c| c.trim().eq_ignore_ascii_case(name))
+            {
+                what.push_str(&format!(
+                    "; the header has {near:?}, and names are matched exactly (spaces and case count)"
+                ));
+            }
+            Error::data(format!("{}:{line}", self.place), what)
+        })
+    }
+
+    /// A column the input may have.
+    pub fn maybe_col(&self, name: &str) -> Option<Col> {
+        self.columns[..self.n_input]
+            .iter()
+            .position(|c| c == name)
+            .map(Col)
+    }
+
+    /// A column the program writes: an input column of that name is replaced in place, else the
+    /// column is appended after all others. Call before [`Stream::for_each`].
+    pub fn output_col(&mut self, name: &str) -> Col {
+        if let Some(i) = self.columns.iter().position(|c| c == name) {
+            return Col(i);
+        }
+        self.columns.push(name.to_string());
+        Col(self.columns.len() - 1)
+    }
+
+    /// Has `finish` complete every record that [`Stream::for_each`]'s closure accepted, before
+    /// the record is written. It sees only the numbers the closure set and cannot fail: it is
+    /// for work that follows from them alone (gyro-attitude derives its Euler angles from the
+    /// quaternion there), which either thread can then do. The writing thread runs it, unless
+    /// it is behind: a batch of records that finds the writer busy is finished by the reading
+    /// thread while it would otherwise wait. So the two threads share the load whichever is
+    /// the slower. `finish` runs once per record, in no fixed order across batches.
+    pub fn share_finish(&mut self, finish: impl Fn(&mut Finish<'_>) + Send + Sync + 'static) {
+        self.finish = Some(Arc::new(finish));
+    }
+
+    /// Passes every record through `f`, writing each one `f` accepts. Returns when the input
+    /// ends or at the first error, after everything before it has been written out. An input
+    /// with no records is an error: a calibration stage that received nothing has nothing to
+    /// say. Call once.
+    pub fn for_each(&mut self, mut f: impl FnMut(&mut Row<'_>) -> Result<()>) -> Result<Summary> {
+        let Some(output) = self.output.take() else {
+            return Err(Error::usage_msg("a stream is read once"));
+        };
+        let n_cols = self.columns.len();
+        let (tx, rx) = mpsc::sync_channel::<Batch>(2);
+        let (recycle_tx, recycled) = mpsc::sync_channel::<Batch>(4);
+        let failed = Arc::new(AtomicBool::new(false));
+        let writer = RowWriter {
+            sink: Sink::new(self.output_format, output),
+            columns: self.columns.clone(),
+            nums: std::array::from_fn(|_| zmij::Buffer::new()),
+            finish: self.finish.clone(),
+        };
+        let thread_failed = Arc::clone(&failed);
+        let handle = std::thread::Builder::new()
+            .name("gyrocal-writer".into())
+            .spawn(move || writer.run(rx, recycle_tx, thread_failed))
+            .map_err(|e| Error::io("<stdout>", e))?;
+        *self.batcher.borrow_mut() = Some(Batcher {
+            batch: Batch::new(),
+            n_cols,
+            tx,
+            recycled,
+            failed: Arc::clone(&failed),
+            finish: self.finish.take(),
+        });
+        self.slots = vec![Slot::Keep; n_cols];
+
+        let mut summary = std::mem::take(&mut self.pre_summary);
+        let stop = self.stop.map(|arm| arm());
+        let r = self.run(&mut f, &mut summary, &failed, stop.as_deref());
+        // Hand over the last records, close the channel, and wait until all is written.
+        if let Some(mut b) = self.batcher.borrow_mut().take() {
+            b.send(true);
+        }
+        let written = handle
+            .join()
+            .unwrap_or_else(|_| Err(Error::data("<stdout>", "the output thread failed")));
+        // An output failure explains any reading that stopped early: report it first.
+        written?;
+        r?;
+        if summary.interrupted {
+            return Ok(summary);
+        }
+        if summary.records == 0 && summary.skipped == 0 {
+            return Err(Error::data(self.place.clone(), "no records in the input"));
+        }
+        if summary.records == 0 {
+            return Err(Error::data(
+                self.place.clone(),
+                format!(
+                    "every one of the {} record(s) was bad (first: {})",
+                    summary.skipped,
+                    summary.first_skipped.as_deref().unwrap_or("")
+                ),
+            ));
+        }
+        Ok(summary)
+    }
+
+    pub(crate) fn run(
+        &mut self,
+        f: &mut impl FnMut(&mut Row<'_>) -> Result<()>,
+        summary: &mut Summary,
+        failed: &AtomicBool,
+        stop: Option<&AtomicBool>,
+    ) -> Result<()> {
+        loop {
+            if failed.load(Ordering::Relaxed) {
+                // The writer stopped; its error is the one to report.
+                return Ok(());
+            }
+            if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                summary.interrupted = true;
+                return Ok(());
+            }
+            let (json, line) = match self.next_record() {
+                Ok(Some(r)) => r,
+                Ok(None) => return Ok(()),
+                Err(e) if self.skippable(&e) => {
+                    skipped(summary, &e);
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
+            if self.output_format == Format::Csv
+                && let Some(m) = &json
+                && let Some(extra) = m.keys().find(|k| !self.columns.contains(k))
+            {
+                // Checked here, before the record is handed on, so that the records before it
+                // are written as for any other bad record.
+                let e = Error::data(
+                    format!("{}:{line}", self.place),
+                    format!(
+                        "key \"{extra}\" is not among the first record's keys ({}); CSV output needs one header",
+                        self.columns[..self.n_input].join(",")
+                    ),
+                );
+                if self.skippable(&e) {
+                    skipped(summary, &e);
+                    continue;
+                }
+                return Err(e);
+            }
+            let csv = json.is_none().then_some(&self.rec);
+            let mut row = Row {
+                place: &self.place,
+                line,
+                columns: &self.columns,
+                csv,
+                json: json.as_ref(),
+                slots: &mut self.slots,
+                not_finite: None,
+            };
+            let r = f(&mut row).and_then(|()| match row.not_finite {
+                // A result that overflowed (or a 0/0) is never written as an empty field.
+                Some((c, v)) => Err(row.col_err(
+                    Col(c),
+                    format!("the result is not a finite number ({v}); the input values of this record lead out of range"),
+                )),
+                None => Ok(()),
+            });
+            match r {
+                Ok(()) => {
+                    let mut b = self.batcher.borrow_mut();
+                    if let Some(b) = b.as_mut() {
+                        b.push(&mut self.rec, json, line, &mut self.slots);
+                        if self.flush_each {
+                            b.send(true);
+                        }
+                    }
+                    summary.records += 1;
+                }
+                Err(e) if self.skippable(&e) => {
+                    self.slots.iter_mut().for_each(|s| *s = Slot::Keep);
+                    skipped(summary, &e);
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// The next record with its line: a held one (see [`Stream::look_ahead`]) or a new one,
+    /// in `self.rec` for CSV (returning `None` for the object) or as an object for NDJSON.
+    /// `Ok(None)` at the end.
+    pub(crate) fn next_record(&mut self) -> Result<Option<(Option<Object>, u64)>> {
+        if let Some((mut rec, json, line)) = self.held.pop_front() {
+            std::mem::swap(&mut self.rec, &mut rec);
+            return Ok(Some((json, line)));
+        }
+        if let Some(e) = self.deferred.take() {
+            return Err(e);
+        }
+        match &mut self.reader {
+            Reader::Csv { rdr, .. } => match rdr.read(&mut self.rec) {
+                Ok(Some(line)) => Ok(Some((None, line))),
+                Ok(None) => Ok(None),
+                Err(e) => Err(read_error(&self.place, e)),
+            },
+            r @ Reader::Ndjson { .. } => {
+                if let Reader::Ndjson { pending, line, .. } = r
+                    && let Some(m) = pending.take()
+                {
+                    return Ok(Some((Some(m), *line)));
+                }
+                let m = read_json(r, &self.place)?;
+                let Reader::Ndjson { line, .. } = r else {
+                    unreachable!("matched above")
+                };
+                Ok(m.map(|m| (Some(m), *line)))
+            }
+        }
+    }
+
+    /// A bad record that `skip_bad` lets the stream pass over: a data error, not a failing
+    /// device or file.
+    pub(crate) fn skippable(&self, e: &Error) -> bool {
+        self.skip_bad && e.kind() == Kind::Data && !e.is_fatal()
+    }
+
+    /// Reads every record without writing anything: for programs whose output is not a record
+    /// stream (a calibration file, a table). Bad records stop the reading or, with `skip_bad`,
+    /// are counted and left out, as in [`Stream::for_each`].
+    pub fn read_each(&mut self, mut f: impl FnMut(&Row<'_>) -> Result<()>) -> Result<Summary> {
+        let mut summary = std::mem::take(&mut self.pre_summary);
+        let mut scratch = vec![Slot::Keep; self.columns.len()];
+        loop {
+            let (json, line) = match self.next_record() {
+                Ok(Some(r)) => r,
+                Ok(None) => break,
+                Err(e) if self.skippable(&e) => {
+                    skipped(&mut summary, &e);
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
+            let csv = json.is_none().then_some(&self.rec);
+            let row = Row {
+                place: &self.place,
+                line,
+                columns: &self.columns,
+                csv,
+                json: json.as_ref(),
+                slots: &mut scratch,
+                not_finite: None,
+            };
+            match f(&row) {
+                Ok(()) => summary.records += 1,
+                Err(e) if self.skippable(&e) => skipped(&mut summary, &e),
+                Err(e) => return Err(e),
+            }
+        }
+        if summary.records == 0 {
+            return Err(Error::data(self.place.clone(), "no records in the input"));
+        }
+        Ok(summary)
+    }
+
+    /// Reads records ahead without writing them, for as long as `f` returns true; they are
+    /// handed to [`Stream::for_each`] first, in order, as if just read. The record for which
+    /// `f` returned false is kept too. For programs that need a stretch of input before their
+    /// first output (an initial attitude from the first seconds at rest); what is held is that
+    /// stretch, so memory stays bounded by it.
+    ///
+    /// A bad record is skipped with `skip_bad`; otherwise looking ahead stops there and the
+    /// error is kept ([`Stream::deferred_error`]): `for_each` first writes the good records
+    /// before it and then returns it, so that nothing good is lost.
+    pub fn look_ahead(&mut self, mut f: impl FnMut(&Row<'_>) -> Result<bool>) -> Result<()> {
+        let mut scratch = vec![Slot::Keep; self.columns.len()];
+        let mut held = std::collections::VecDeque::new();
+        while self.deferred.is_none() {
+            let (json, line) = match self.next_record() {
+                Ok(Some(r)) => r,
+                Ok(None) => break,
+                Err(e) if self.skippable(&e) => {
+                    skipped(&mut self.pre_summary, &e);
+                    continue;
+                }
+                Err(e) if e.kind() == Kind::Data && !is_io(&e) => {
+                    self.deferred = Some(e);
+                    break;
+                }
+                Err(e) => return Err(e),
+            };
+            let csv = json.is_none().then_some(&self.rec);
+            let row = Row {
+                place: &self.place,
+                line,
+                columns: &self.columns,
+                csv,
+                json: json.as_ref(),
+                slots: &mut scratch,
+                not_finite: None,
+            };
+            let more = match f(&row) {
+                Ok(more) => more,
+                Err(e) if self.skippable(&e) => {
+                    skipped(&mut self.pre_summary, &e);
+                    continue;
+                }
+                Err(e) if e.kind() == Kind::Data => {
+                    self.deferred = Some(e);
+                    break;
+                }
+                Err(e) => return Err(e),
+            };
+            held.push_back((std::mem::take(&mut self.rec), json, line));
+            if !more {
+                break;
+            }
+        }
+        // A second look-ahead re-reads what the first one held (next_record takes held records
+        // first), so `held` is the whole queue, in order.
+        self.held = held;
+        Ok(())
+    }
+
+    /// The data error that stopped [`Stream::look_ahead`], if any; `for_each` returns it after
+    /// writing the records before it.
+    pub fn deferred_error(&self) -> Option<&Error> {
+        self.deferred.as_ref()
+    }
+
+    /// Takes the deferred error, for a program that cannot go on without the look-ahead.
+    pub fn take_deferred_error(&mut self) -> Option<Error> {
+        self.deferred.take()
+    }
+}
+
+pub(crate) fn skipped(summary: &mut Summary, e: &Error) {
+    summary.skipped += 1;
+    if summary.first_skipped.is_none() {
+        summary.first_skipped = Some(e.to_string());
+    }
+}
+
+pub(crate) fn is_io(e: &Error) -> bool {
+    std::error::Error::source(e).is_some()
+}

@@ -1,0 +1,338 @@
+//! Tests of the record stream across its modules.
+
+use std::io::{self, Write};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+
+use gyrocal_core::Result;
+
+use crate::csv_write::*;
+use crate::row::*;
+use crate::writer::BATCH_ROWS;
+use crate::*;
+
+/// A `Write` that tests can read back after the stream is done with it.
+#[derive(Clone, Default)]
+struct Shared(Arc<std::sync::Mutex<Vec<u8>>>);
+impl Write for Shared {
+    fn write(&mut self, b: &[u8]) -> io::Result<usize> {
+        self.0.lock().unwrap().extend_from_slice(b);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+/// Doubles `gx` and appends `n`, the line number; returns (stdout, result).
+fn double_gx(input: &str, opts: StreamOptions) -> (String, Result<Summary>) {
+    let out = Shared::default();
+    let r = Stream::from_parts(
+        "<stdin>".into(),
+        Box::new(io::Cursor::new(input.to_string())),
+        Box::new(out.clone()),
+        false,
+        &opts,
+    )
+    .and_then(|mut s| {
+        let gx = s.input_col("gx")?;
+        let n = s.output_col("n");
+        s.for_each(|row| {
+            let v = row.f64(gx)?;
+            row.set(gx, v * 2.0);
+            row.set(n, row.line() as f64);
+            Ok(())
+        })
+    });
+    let text = String::from_utf8(out.0.lock().unwrap().clone()).expect("the writer writes UTF-8");
+    (text, r)
+}
+
+#[test]
+fn csv_passes_other_columns_through_byte_for_byte() {
+    let (out, r) = double_gx(
+        "t,gx,note\n0.10,1.5,\"a,b\"\n0.20,-2,x\n",
+        StreamOptions::default(),
+    );
+    assert_eq!(r.expect("valid input").records, 2);
+    assert_eq!(out, "t,gx,note,n\n0.10,3.0,\"a,b\",2.0\n0.20,-4.0,x,3.0\n");
+}
+
+#[test]
+fn ndjson_keeps_key_order_and_values() {
+    let (out, r) = double_gx(
+        "{\"t\":0.1,\"gx\":1.5,\"s\":\"q\"}\n\n{\"gx\":2,\"t\":0.2}\n",
+        StreamOptions::default(),
+    );
+    assert!(r.is_ok());
+    assert_eq!(
+        out,
+        "{\"t\":0.1,\"gx\":3.0,\"s\":\"q\",\"n\":1.0}\n{\"gx\":4.0,\"t\":0.2,\"n\":3.0}\n"
+    );
+}
+
+#[test]
+fn csv_to_ndjson_and_back() {
+    let opts = StreamOptions {
+        output: Some(Format::Ndjson),
+        ..Default::default()
+    };
+    let (out, r) = double_gx("t,gx,seg,axis\n0.5,1,3,z\n1.5,2,,z\n", opts);
+    assert!(r.is_ok());
+    assert_eq!(
+        out,
+        "{\"t\":0.5,\"gx\":2.0,\"seg\":3,\"axis\":\"z\",\"n\":2.0}\n{\"t\":1.5,\"gx\":4.0,\"seg\":null,\"axis\":\"z\",\"n\":3.0}\n"
+    );
+    let opts = StreamOptions {
+        output: Some(Format::Csv),
+        ..Default::default()
+    };
+    let (out, r) = double_gx(
+        "{\"t\":0.5,\"gx\":1,\"axis\":\"z\"}\n{\"t\":1,\"gx\":2,\"axis\":null}\n",
+        opts,
+    );
+    assert!(r.is_ok());
+    assert_eq!(out, "t,gx,axis,n\n0.5,2.0,z,1.0\n1,4.0,,2.0\n");
+}
+
+#[test]
+fn error_names_line_and_column_after_writing_good_rows() {
+    let (out, r) = double_gx("t,gx\n0,1\n1,1.2.3\n2,3\n", StreamOptions::default());
+    let e = r.expect_err("1.2.3 is not a number");
+    assert_eq!(
+        e.to_string(),
+        "<stdin>:3: column \"gx\": not a number: \"1.2.3\""
+    );
+    assert_eq!(out, "t,gx,n\n0,2.0,2.0\n");
+}
+
+#[test]
+fn blank_lines_before_the_header_keep_line_numbers_true() {
+    let (_, r) = double_gx("\n\nt,gx\n0,x\n", StreamOptions::default());
+    assert_eq!(
+        r.expect_err("x").to_string(),
+        "<stdin>:4: column \"gx\": not a number: \"x\""
+    );
+}
+
+#[test]
+fn skip_bad_counts_and_keeps_going() {
+    let opts = StreamOptions {
+        skip_bad: true,
+        ..Default::default()
+    };
+    let (out, r) = double_gx("t,gx\n0,1\n1,nan\n2,3,4\n3,\n4,5\n", opts);
+    let s = r.expect("skip_bad keeps going");
+    assert_eq!((s.records, s.skipped), (2, 3));
+    assert_eq!(
+        s.first_skipped.as_deref(),
+        Some("<stdin>:3: column \"gx\": not a finite number: \"nan\"")
+    );
+    assert_eq!(out, "t,gx,n\n0,2.0,2.0\n4,10.0,6.0\n");
+}
+
+#[test]
+fn number_parsing_distinguishes_the_failures() {
+    assert_eq!(parse_number(b" 1.5 "), Ok(1.5));
+    assert!(
+        parse_number(b"inf")
+            .unwrap_err()
+            .starts_with("not a finite number")
+    );
+    assert!(
+        parse_number(b"NaN")
+            .unwrap_err()
+            .starts_with("not a finite number")
+    );
+    assert!(
+        parse_number(b"1,5")
+            .unwrap_err()
+            .starts_with("not a number")
+    );
+}
+
+#[test]
+fn integers_read_as_the_float_parser_reads_them() {
+    // Short integers take the integer parser, long ones the float parser; both must give
+    // the f64 nearest to the decimal value (2^53 + 1 rounds to even, 2^53), keep -0's sign
+    // and refuse what is not a number.
+    for (text, want) in [
+        ("-403", -403.0_f64),
+        ("+7", 7.0),
+        ("00012", 12.0),
+        ("-2147483648", -2_147_483_648.0),
+        ("123456789012", 123_456_789_012.0),
+        ("9007199254740993", 9_007_199_254_740_992.0),
+        ("-0", -0.0),
+        ("0", 0.0),
+    ] {
+        let got = parse_number(text.as_bytes()).unwrap();
+        assert_eq!(got.to_bits(), want.to_bits(), "{text}");
+    }
+    assert!(parse_number(b"12a").is_err());
+    assert!(parse_number(b"-").is_err());
+}
+
+#[test]
+fn short_pushes_append_exactly_the_text() {
+    // Every length a formatted f64 can have (1 to 24 bytes), after buffers of any fill.
+    let text = "-1.2345678901234567e-308";
+    for n in 0..=text.len() {
+        for before in [0, 1, 7, 30] {
+            let mut buf = vec![b'x'; before];
+            push_short(&mut buf, &text[..n]);
+            let mut want = vec![b'x'; before];
+            want.extend_from_slice(&text.as_bytes()[..n]);
+            assert_eq!(buf, want, "{n} bytes after {before}");
+        }
+    }
+}
+
+#[test]
+fn csv_output_reads_back_with_the_csv_crate() {
+    // The quoting rule is ours; the csv crate's reader is the judge of it.
+    let tricky = [
+        "plain",
+        "a,b",
+        "say \"hi\"",
+        "two\nlines",
+        "cr\rhere",
+        "",
+        " padded ",
+    ];
+    let out = Shared::default();
+    let mut w = RecordWriter::new(Format::Csv, &["a", "b"], Box::new(out.clone()), false).unwrap();
+    for t in tricky {
+        w.write(&[Cell::Text(t), Cell::Num(0.1)]).unwrap();
+    }
+    w.flush().unwrap();
+    let mut single =
+        RecordWriter::new(Format::Csv, &["only"], Box::new(out.clone()), false).unwrap();
+    single.write(&[Cell::Missing]).unwrap();
+    single.flush().unwrap();
+    let bytes = out.0.lock().unwrap().clone();
+    let text = String::from_utf8(bytes).unwrap();
+    let (first, second) = text.split_at(text.find("only\n").unwrap());
+    let mut rdr = csv::Reader::from_reader(first.as_bytes());
+    let got: Vec<(String, String)> = rdr
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            (r[0].to_string(), r[1].to_string())
+        })
+        .collect();
+    assert_eq!(got.len(), tricky.len());
+    for (g, t) in got.iter().zip(tricky) {
+        assert_eq!((g.0.as_str(), g.1.as_str()), (t, "0.1"));
+    }
+    let mut rdr = csv::Reader::from_reader(second.as_bytes());
+    let rows: Vec<_> = rdr.records().map(|r| r.unwrap()).collect();
+    assert_eq!(
+        rows.len(),
+        1,
+        "a record of one empty field is not a blank line: {second:?}"
+    );
+    assert_eq!(&rows[0][0], "");
+}
+
+#[test]
+fn look_ahead_holds_records_for_for_each_in_order() {
+    let out = Shared::default();
+    let input = "t,gx\n0,1\n1,2\n2,3\n3,4\n";
+    let mut s = Stream::from_parts(
+        "<stdin>".into(),
+        Box::new(io::Cursor::new(input)),
+        Box::new(out.clone()),
+        false,
+        &StreamOptions::default(),
+    )
+    .unwrap();
+    let gx = s.input_col("gx").unwrap();
+    let mut seen = Vec::new();
+    s.look_ahead(|row| {
+        seen.push((row.line(), row.f64(gx)?));
+        Ok(seen.len() < 2)
+    })
+    .unwrap();
+    assert_eq!(seen, [(2, 1.0), (3, 2.0)]);
+    let sum = s.output_col("sum");
+    let mut total = 0.0;
+    let mut lines = Vec::new();
+    s.for_each(|row| {
+        total += row.f64(gx)?;
+        lines.push(row.line());
+        row.set(sum, total);
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(lines, [2, 3, 4, 5]);
+    assert_eq!(
+        String::from_utf8(out.0.lock().unwrap().clone()).unwrap(),
+        "t,gx,sum\n0,1,1.0\n1,2,3.0\n2,3,6.0\n3,4,10.0\n"
+    );
+}
+
+/// A sink that waits at every write: a writing thread that falls behind the reading one.
+struct Slow(Shared);
+impl Write for Slow {
+    fn write(&mut self, b: &[u8]) -> io::Result<usize> {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        self.0.write(b)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+#[test]
+fn a_shared_finisher_completes_every_record_once_on_either_thread() {
+    // 20,000 records, about 40 batches. The first batch finds the channel to the writer
+    // empty, so the writer finishes it. The sink then sleeps at every 64 KiB write, the
+    // channel fills, and the reading thread must finish batches itself.
+    use std::fmt::Write as _;
+    use std::sync::atomic::AtomicUsize;
+    let n = 20_000;
+    let mut input = String::from("a,b\n");
+    let mut expected = String::from("a,b,x,y,none\n");
+    for i in 0..n {
+        writeln!(input, "{i},{}", 3 * i).unwrap();
+        writeln!(expected, "{i},{},{}.0,{}.0,", 3 * i, 4 * i, 8 * i).unwrap();
+    }
+    let out = Shared::default();
+    let mut s = Stream::from_parts(
+        "<stdin>".into(),
+        Box::new(io::Cursor::new(input)),
+        Box::new(Slow(out.clone())),
+        false,
+        &StreamOptions::default(),
+    )
+    .unwrap();
+    let (a, b) = (s.input_col("a").unwrap(), s.input_col("b").unwrap());
+    let (x, y, none) = (s.output_col("x"), s.output_col("y"), s.output_col("none"));
+    let calls = Arc::new(AtomicUsize::new(0));
+    let on_writer = Arc::new(AtomicUsize::new(0));
+    let (c, w) = (Arc::clone(&calls), Arc::clone(&on_writer));
+    s.share_finish(move |f| {
+        assert_eq!(f.get(none), None, "a column the closure did not set");
+        f.set(y, 2.0 * f.get(x).expect("the closure set x"));
+        c.fetch_add(1, Ordering::Relaxed);
+        if std::thread::current().name() == Some("gyrocal-writer") {
+            w.fetch_add(1, Ordering::Relaxed);
+        }
+    });
+    let summary = s
+        .for_each(|row| {
+            let v = row.f64(a)? + row.f64(b)?;
+            row.set(x, v);
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(summary.records, n);
+    assert_eq!(calls.load(Ordering::Relaxed), n as usize, "once per record");
+    let on_writer = on_writer.load(Ordering::Relaxed);
+    assert!(
+        on_writer >= BATCH_ROWS && on_writer < n as usize,
+        "{on_writer} of {n} records finished on the writing thread: both threads should have"
+    );
+    assert!(String::from_utf8(out.0.lock().unwrap().clone()).unwrap() == expected);
+}

@@ -1,0 +1,312 @@
+//! The output thread of a [`crate::Stream`]: where processed records are formatted and written.
+
+use std::io::{self, BufWriter, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, mpsc};
+
+use gyrocal_core::{Error, Result};
+use serde_json::{Map, Number, Value};
+
+use crate::Format;
+use crate::csv_read::{self, Record};
+use crate::csv_write::{CsvOut, NUM_GROUP};
+use crate::ndjson::csv_field_to_json;
+use crate::row::{Finish, Slot};
+use crate::stream::Finisher;
+
+/// Where records go.
+pub(crate) enum Sink {
+    Csv(CsvOut),
+    Ndjson(BufWriter<Box<dyn Write + Send>>),
+}
+
+pub(crate) const BLOCK: usize = 64 * 1024;
+
+impl Sink {
+    pub(crate) fn new(format: Format, out: Box<dyn Write + Send>) -> Self {
+        match format {
+            Format::Csv => Sink::Csv(CsvOut {
+                out,
+                buf: Vec::with_capacity(2 * BLOCK),
+                fields: 0,
+                last_empty: false,
+            }),
+            Format::Ndjson => Sink::Ndjson(BufWriter::with_capacity(BLOCK, out)),
+        }
+    }
+
+    pub(crate) fn flush(&mut self) -> io::Result<()> {
+        match self {
+            Sink::Csv(w) => w.flush(),
+            Sink::Ndjson(w) => w.flush(),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The writer thread
+//
+// Parsing the input and running the program's step happen on the caller's thread; formatting
+// numbers and writing the output happen on a second one. Records travel in batches that go
+// back and forth between the two, so no record is allocated twice. A program's finisher (see
+// `Stream::share_finish`) runs on whichever thread has time. The writer prefetches each
+// record a little ahead: the record was written on the other core, and a first touch that
+// misses the cache stalls it.
+
+/// One processed record on its way to the writer.
+pub(crate) struct RowBuf {
+    pub(crate) csv: Record,
+    pub(crate) json: Option<Map<String, Value>>,
+    pub(crate) line: u64,
+    pub(crate) slots: Vec<Slot>,
+}
+
+pub(crate) struct Batch {
+    pub(crate) rows: Vec<RowBuf>,
+    pub(crate) len: usize,
+    pub(crate) flush: bool,
+    /// The reading thread ran the stream's finisher on these rows (see [`Stream::share_finish`]).
+    pub(crate) finished: bool,
+}
+
+impl Batch {
+    pub(crate) fn new() -> Self {
+        Batch {
+            rows: Vec::with_capacity(BATCH_ROWS),
+            len: 0,
+            flush: false,
+            finished: false,
+        }
+    }
+}
+
+impl RowBuf {
+    pub(crate) fn finish(&mut self, finish: &Finisher) {
+        finish(&mut Finish {
+            slots: &mut self.slots,
+        });
+    }
+}
+
+pub(crate) const BATCH_ROWS: usize = 512;
+
+/// The reading side's end of the pipe to the writer thread.
+pub(crate) struct Batcher {
+    pub(crate) batch: Batch,
+    pub(crate) n_cols: usize,
+    pub(crate) tx: mpsc::SyncSender<Batch>,
+    pub(crate) recycled: mpsc::Receiver<Batch>,
+    pub(crate) failed: Arc<AtomicBool>,
+    pub(crate) finish: Option<Finisher>,
+}
+
+impl Batcher {
+    pub(crate) fn new_batch(&self) -> Batch {
+        self.recycled.try_recv().unwrap_or_else(|_| Batch::new())
+    }
+
+    /// Moves the record and its slots into the batch (swapping in recycled buffers).
+    pub(crate) fn push(
+        &mut self,
+        rec: &mut Record,
+        json: Option<Map<String, Value>>,
+        line: u64,
+        slots: &mut Vec<Slot>,
+    ) {
+        let n_cols = self.n_cols;
+        let b = &mut self.batch;
+        if b.len == b.rows.len() {
+            b.rows.push(RowBuf {
+                csv: Record::default(),
+                json: None,
+                line: 0,
+                slots: vec![Slot::Keep; n_cols],
+            });
+        }
+        let r = &mut b.rows[b.len];
+        std::mem::swap(&mut r.csv, rec);
+        std::mem::swap(&mut r.slots, slots);
+        r.json = json;
+        r.line = line;
+        b.len += 1;
+        if b.len == BATCH_ROWS {
+            self.send(false);
+        }
+    }
+
+    /// Sends the pending records (and, with `flush`, the order to flush). A writer that has
+    /// stopped is noticed through `failed`.
+    pub(crate) fn send(&mut self, flush: bool) {
+        if self.batch.len == 0 && !flush {
+            return;
+        }
+        // A recycled batch is reset here. Resetting it on the writer's side instead measured
+        // slower (gyro-attitude, 4 M rows: 0.82 s against 0.77 s, best of 9); I did not find why.
+        let mut next = self.new_batch();
+        next.len = 0;
+        next.flush = false;
+        next.finished = false;
+        let mut full = std::mem::replace(&mut self.batch, next);
+        full.flush = flush;
+        let sent = match self.tx.try_send(full) {
+            Ok(()) => Ok(()),
+            Err(mpsc::TrySendError::Full(mut full)) => {
+                // The writer is behind: do its share of this batch rather than wait.
+                if let Some(finish) = &self.finish {
+                    for row in &mut full.rows[..full.len] {
+                        row.finish(finish);
+                    }
+                    full.finished = true;
+                }
+                self.tx.send(full).map_err(|_| ())
+            }
+            Err(mpsc::TrySendError::Disconnected(_)) => Err(()),
+        };
+        if sent.is_err() {
+            self.failed.store(true, Ordering::Relaxed);
+        }
+    }
+}
+
+/// The writing side: owns the sink and turns processed records into output bytes.
+pub(crate) struct RowWriter {
+    pub(crate) sink: Sink,
+    pub(crate) columns: Vec<String>,
+    /// Number formatters: a row's run of numbers is formatted into them before it is copied
+    /// (see [`CsvOut::plain_record`]); elsewhere the first one serves.
+    pub(crate) nums: [zmij::Buffer; NUM_GROUP],
+    pub(crate) finish: Option<Finisher>,
+}
+
+impl RowWriter {
+    pub(crate) fn run(
+        mut self,
+        rx: mpsc::Receiver<Batch>,
+        recycle: mpsc::SyncSender<Batch>,
+        failed: Arc<AtomicBool>,
+    ) -> Result<()> {
+        if let Sink::Csv(w) = &mut self.sink {
+            w.record(self.columns.iter().map(|c| c.as_bytes()))
+                .map_err(|e| Error::io("<stdout>", e))?;
+        }
+        let mut result = Ok(());
+        for mut batch in rx {
+            if result.is_ok() {
+                let rows = &mut batch.rows[..batch.len];
+                let finish = self.finish.clone().filter(|_| !batch.finished);
+                for i in 0..rows.len() {
+                    if let Some(next) = rows.get(i + 2) {
+                        next.csv.prefetch();
+                        csv_read::prefetch_bytes(&next.slots);
+                    }
+                    if let Some(finish) = &finish {
+                        rows[i].finish(finish);
+                    }
+                    if let Err(e) = self.write_row(&mut rows[i]) {
+                        result = Err(e);
+                        failed.store(true, Ordering::Relaxed);
+                        break;
+                    }
+                }
+                if result.is_ok() && batch.flush {
+                    result = self.sink.flush().map_err(|e| Error::io("<stdout>", e));
+                }
+            }
+            // After a failure the batches are still taken (and dropped), so the reading side
+            // never waits on a full channel.
+            batch.len = 0;
+            let _ = recycle.try_send(batch);
+        }
+        result?;
+        self.sink.flush().map_err(|e| Error::io("<stdout>", e))
+    }
+
+    pub(crate) fn write_row(&mut self, row: &mut RowBuf) -> Result<()> {
+        let rec = &row.csv;
+        let slots = &mut row.slots;
+        let res = match (&mut self.sink, row.json.take()) {
+            (Sink::Csv(w), None) => {
+                // The hot path: CSV in, CSV out, from a plain input line (most records).
+                if slots.len() > 1 && rec.is_plain() {
+                    w.plain_record(rec, slots, &mut self.nums)
+                } else {
+                    let mut input = rec.iter();
+                    for slot in slots.iter_mut() {
+                        let field = input.next();
+                        match std::mem::replace(slot, Slot::Keep) {
+                            Slot::Num(v) if v.is_finite() => {
+                                w.plain(self.nums[0].format_finite(v).as_bytes())
+                            }
+                            Slot::Num(_) => w.plain(b""),
+                            Slot::Keep => w.field(field.unwrap_or(b"")),
+                            Slot::Copy(j) => w.field(rec.get(j).unwrap_or(b"")),
+                        }
+                    }
+                    w.end_record()
+                }
+            }
+            (Sink::Ndjson(w), Some(mut m)) => {
+                // Value for value: the parsed object, with the program's columns replaced or
+                // appended (insertion keeps the place of an existing key). Copies read the
+                // input's values, so all are taken before anything is replaced.
+                let updates: Vec<(usize, Value)> = slots
+                    .iter_mut()
+                    .enumerate()
+                    .filter_map(|(i, slot)| match std::mem::replace(slot, Slot::Keep) {
+                        Slot::Keep => None,
+                        Slot::Num(v) => {
+                            Some((i, Number::from_f64(v).map_or(Value::Null, Value::Number)))
+                        }
+                        Slot::Copy(j) => {
+                            Some((i, m.get(&self.columns[j]).cloned().unwrap_or(Value::Null)))
+                        }
+                    })
+                    .collect();
+                for (i, v) in updates {
+                    m.insert(self.columns[i].clone(), v);
+                }
+                serde_json::to_writer(&mut *w, &m)
+                    .map_err(io::Error::from)
+                    .and_then(|()| w.write_all(b"\n"))
+            }
+            (Sink::Ndjson(w), None) => {
+                let mut m = Map::new();
+                for (i, slot) in slots.iter_mut().enumerate() {
+                    let v = match std::mem::replace(slot, Slot::Keep) {
+                        Slot::Num(v) => Number::from_f64(v).map_or(Value::Null, Value::Number),
+                        Slot::Keep => csv_field_to_json(rec.get(i).unwrap_or(b"")),
+                        Slot::Copy(j) => csv_field_to_json(rec.get(j).unwrap_or(b"")),
+                    };
+                    m.insert(self.columns[i].clone(), v);
+                }
+                serde_json::to_writer(&mut *w, &m)
+                    .map_err(io::Error::from)
+                    .and_then(|()| w.write_all(b"\n"))
+            }
+            (Sink::Csv(w), Some(m)) => {
+                // Keys beyond the header were refused on the reading side.
+                for (i, slot) in slots.iter_mut().enumerate() {
+                    let from = match std::mem::replace(slot, Slot::Keep) {
+                        Slot::Num(v) if v.is_finite() => {
+                            w.plain(self.nums[0].format_finite(v).as_bytes());
+                            continue;
+                        }
+                        Slot::Num(_) => {
+                            w.plain(b"");
+                            continue;
+                        }
+                        Slot::Keep => i,
+                        Slot::Copy(j) => j,
+                    };
+                    match m.get(&self.columns[from]) {
+                        None | Some(Value::Null) => w.plain(b""),
+                        Some(Value::String(s)) => w.field(s.as_bytes()),
+                        Some(other) => w.field(other.to_string().as_bytes()),
+                    }
+                }
+                w.end_record()
+            }
+        };
+        res.map_err(|e| Error::io("<stdout>", e))
+    }
+}
