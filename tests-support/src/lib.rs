@@ -63,29 +63,11 @@ pub fn run(exe: &str, args: &[&str], stdin: &str) -> Output {
     run_bytes(exe, args, stdin.as_bytes())
 }
 
-/// Like [`run`], with raw bytes on stdin.
+/// Like [`run`], with raw bytes on stdin. A program still running after five minutes (none
+/// of the tests' runs takes a second) is killed and the test fails: a hang never stalls CI.
 pub fn run_bytes(exe: &str, args: &[&str], stdin: &[u8]) -> Output {
-    let mut child = Command::new(exe)
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("cannot start {exe}: {e}"));
-    let mut pipe = child.stdin.take().expect("stdin was piped");
-    let input = stdin.to_vec();
-    // Write from a thread: a program that fails early stops reading, and a large input would
-    // otherwise fill the pipe and hang the test.
-    let writer = std::thread::spawn(move || {
-        let _ = pipe.write_all(&input);
-    });
-    let out = child.wait_with_output().expect("wait for the child");
-    let _ = writer.join();
-    Output {
-        code: out.status.code(),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
+    run_bytes_within(exe, args, stdin, std::time::Duration::from_secs(300))
+        .unwrap_or_else(|| panic!("{exe} {args:?} did not end within 300 s"))
 }
 
 /// Like [`run_bytes`], but the program is killed if it has not ended within `limit`: `None`
@@ -105,6 +87,8 @@ pub fn run_bytes_within(
         .unwrap_or_else(|e| panic!("cannot start {exe}: {e}"));
     let mut pipe = child.stdin.take().expect("stdin was piped");
     let input = stdin.to_vec();
+    // Write from a thread: a program that fails early stops reading, and a large input would
+    // otherwise fill the pipe and hang the test.
     let writer = std::thread::spawn(move || {
         let _ = pipe.write_all(&input);
     });

@@ -354,7 +354,21 @@ impl Stream {
 
         let mut summary = std::mem::take(&mut self.pre_summary);
         let stop = self.stop.map(|arm| arm());
-        let r = self.run(&mut f, &mut summary, &failed, stop.as_deref());
+        let stop = stop.as_deref();
+        let go_on = |summary: &mut Summary| {
+            // A writer that stopped has the error to report.
+            if failed.load(Ordering::Relaxed) {
+                return false;
+            }
+            if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                summary.interrupted = true;
+                return false;
+            }
+            true
+        };
+        let r = self.records(&mut summary, false, go_on, |s, json, line, summary| {
+            s.write_record(&mut f, json, line, summary).map(|()| true)
+        });
         // Hand over the last records, close the channel, and wait until all is written.
         if let Some(mut b) = self.batcher.borrow_mut().take() {
             b.send(true);
@@ -384,86 +398,92 @@ impl Stream {
         Ok(summary)
     }
 
-    pub(crate) fn run(
+    /// [`Stream::for_each`]'s step for one record: the program's closure, then the record
+    /// handed to the writer thread.
+    fn write_record(
         &mut self,
         f: &mut impl FnMut(&mut Row<'_>) -> Result<()>,
+        json: Option<Object>,
+        line: u64,
         summary: &mut Summary,
-        failed: &AtomicBool,
-        stop: Option<&AtomicBool>,
     ) -> Result<()> {
-        loop {
-            if failed.load(Ordering::Relaxed) {
-                // The writer stopped; its error is the one to report.
-                return Ok(());
+        if self.output_format == Format::Csv
+            && let Some(m) = &json
+            && let Some(extra) = m.keys().find(|k| !self.columns.contains(k))
+        {
+            // Checked here, before the record is handed on, so that the records before it
+            // are written as for any other bad record.
+            return Err(Error::data(
+                format!("{}:{line}", self.place),
+                format!(
+                    "key \"{extra}\" is not among the first record's keys ({}); CSV output needs one header",
+                    self.columns[..self.n_input].join(",")
+                ),
+            ));
+        }
+        let csv = json.is_none().then_some(&self.rec);
+        let mut row = Row {
+            place: &self.place,
+            line,
+            columns: &self.columns,
+            csv,
+            json: json.as_ref(),
+            slots: &mut self.slots,
+            not_finite: None,
+        };
+        let r = f(&mut row).and_then(|()| match row.not_finite {
+            // A result that overflowed (or a 0/0) is never written as an empty field.
+            Some((c, v)) => Err(row.col_err(
+                Col(c),
+                format!("the result is not a finite number ({v}); the input values of this record lead out of range"),
+            )),
+            None => Ok(()),
+        });
+        if r.is_err() {
+            // Whatever the closure set goes with the record.
+            self.slots.iter_mut().for_each(|s| *s = Slot::Keep);
+            return r;
+        }
+        if let Some(b) = self.batcher.borrow_mut().as_mut() {
+            b.push(&mut self.rec, json, line, &mut self.slots);
+            if self.flush_each {
+                b.send(true);
             }
-            if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
-                summary.interrupted = true;
-                return Ok(());
-            }
-            let (json, line) = match self.next_record() {
-                Ok(Some(r)) => r,
+        }
+        summary.records += 1;
+        Ok(())
+    }
+
+    /// The one record loop of the stream. Before each record `go_on` may end the loop; each
+    /// record read is given to `visit`, which returns whether to go on. A bad record, whether
+    /// the reader or `visit` found it, is counted and passed over when `skip_bad` allows;
+    /// otherwise it ends the loop, returned, or kept for later with `defer` (see
+    /// [`Stream::look_ahead`]).
+    fn records(
+        &mut self,
+        summary: &mut Summary,
+        defer: bool,
+        mut go_on: impl FnMut(&mut Summary) -> bool,
+        mut visit: impl FnMut(&mut Self, Option<Object>, u64, &mut Summary) -> Result<bool>,
+    ) -> Result<()> {
+        while go_on(summary) {
+            let r = match self.next_record() {
+                Ok(Some((json, line))) => visit(self, json, line, summary),
                 Ok(None) => return Ok(()),
-                Err(e) if self.skippable(&e) => {
-                    skipped(summary, &e);
-                    continue;
-                }
-                Err(e) => return Err(e),
+                Err(e) => Err(e),
             };
-            if self.output_format == Format::Csv
-                && let Some(m) = &json
-                && let Some(extra) = m.keys().find(|k| !self.columns.contains(k))
-            {
-                // Checked here, before the record is handed on, so that the records before it
-                // are written as for any other bad record.
-                let e = Error::data(
-                    format!("{}:{line}", self.place),
-                    format!(
-                        "key \"{extra}\" is not among the first record's keys ({}); CSV output needs one header",
-                        self.columns[..self.n_input].join(",")
-                    ),
-                );
-                if self.skippable(&e) {
-                    skipped(summary, &e);
-                    continue;
-                }
-                return Err(e);
-            }
-            let csv = json.is_none().then_some(&self.rec);
-            let mut row = Row {
-                place: &self.place,
-                line,
-                columns: &self.columns,
-                csv,
-                json: json.as_ref(),
-                slots: &mut self.slots,
-                not_finite: None,
-            };
-            let r = f(&mut row).and_then(|()| match row.not_finite {
-                // A result that overflowed (or a 0/0) is never written as an empty field.
-                Some((c, v)) => Err(row.col_err(
-                    Col(c),
-                    format!("the result is not a finite number ({v}); the input values of this record lead out of range"),
-                )),
-                None => Ok(()),
-            });
             match r {
-                Ok(()) => {
-                    let mut b = self.batcher.borrow_mut();
-                    if let Some(b) = b.as_mut() {
-                        b.push(&mut self.rec, json, line, &mut self.slots);
-                        if self.flush_each {
-                            b.send(true);
-                        }
-                    }
-                    summary.records += 1;
-                }
-                Err(e) if self.skippable(&e) => {
-                    self.slots.iter_mut().for_each(|s| *s = Slot::Keep);
-                    skipped(summary, &e);
+                Ok(true) => {}
+                Ok(false) => return Ok(()),
+                Err(e) if self.skippable(&e) => skipped(summary, &e),
+                Err(e) if defer && e.kind() == Kind::Data && !is_io(&e) => {
+                    self.deferred = Some(e);
+                    return Ok(());
                 }
                 Err(e) => return Err(e),
             }
         }
+        Ok(())
     }
 
     /// The next record with its line: a held one (see [`Stream::look_ahead`]) or a new one,
@@ -510,36 +530,33 @@ impl Stream {
     pub fn read_each(&mut self, mut f: impl FnMut(&Row<'_>) -> Result<()>) -> Result<Summary> {
         let mut summary = std::mem::take(&mut self.pre_summary);
         let mut scratch = vec![Slot::Keep; self.columns.len()];
-        loop {
-            let (json, line) = match self.next_record() {
-                Ok(Some(r)) => r,
-                Ok(None) => break,
-                Err(e) if self.skippable(&e) => {
-                    skipped(&mut summary, &e);
-                    continue;
-                }
-                Err(e) => return Err(e),
-            };
-            let csv = json.is_none().then_some(&self.rec);
-            let row = Row {
-                place: &self.place,
-                line,
-                columns: &self.columns,
-                csv,
-                json: json.as_ref(),
-                slots: &mut scratch,
-                not_finite: None,
-            };
-            match f(&row) {
-                Ok(()) => summary.records += 1,
-                Err(e) if self.skippable(&e) => skipped(&mut summary, &e),
-                Err(e) => return Err(e),
-            }
-        }
+        self.records(
+            &mut summary,
+            false,
+            |_| true,
+            |s, json, line, summary| {
+                f(&s.row(json.as_ref(), line, &mut scratch))?;
+                summary.records += 1;
+                Ok(true)
+            },
+        )?;
         if summary.records == 0 {
             return Err(Error::data(self.place.clone(), "no records in the input"));
         }
         Ok(summary)
+    }
+
+    /// The current record as a [`Row`] that sets nothing the stream writes.
+    fn row<'a>(&'a self, json: Option<&'a Object>, line: u64, scratch: &'a mut [Slot]) -> Row<'a> {
+        Row {
+            place: &self.place,
+            line,
+            columns: &self.columns,
+            csv: json.is_none().then_some(&self.rec),
+            json,
+            slots: scratch,
+            not_finite: None,
+        }
     }
 
     /// Reads records ahead without writing them, for as long as `f` returns true; they are
@@ -554,51 +571,22 @@ impl Stream {
     pub fn look_ahead(&mut self, mut f: impl FnMut(&Row<'_>) -> Result<bool>) -> Result<()> {
         let mut scratch = vec![Slot::Keep; self.columns.len()];
         let mut held = std::collections::VecDeque::new();
-        while self.deferred.is_none() {
-            let (json, line) = match self.next_record() {
-                Ok(Some(r)) => r,
-                Ok(None) => break,
-                Err(e) if self.skippable(&e) => {
-                    skipped(&mut self.pre_summary, &e);
-                    continue;
-                }
-                Err(e) if e.kind() == Kind::Data && !is_io(&e) => {
-                    self.deferred = Some(e);
-                    break;
-                }
-                Err(e) => return Err(e),
-            };
-            let csv = json.is_none().then_some(&self.rec);
-            let row = Row {
-                place: &self.place,
-                line,
-                columns: &self.columns,
-                csv,
-                json: json.as_ref(),
-                slots: &mut scratch,
-                not_finite: None,
-            };
-            let more = match f(&row) {
-                Ok(more) => more,
-                Err(e) if self.skippable(&e) => {
-                    skipped(&mut self.pre_summary, &e);
-                    continue;
-                }
-                Err(e) if e.kind() == Kind::Data => {
-                    self.deferred = Some(e);
-                    break;
-                }
-                Err(e) => return Err(e),
-            };
-            held.push_back((std::mem::take(&mut self.rec), json, line));
-            if !more {
-                break;
-            }
-        }
+        let mut summary = std::mem::take(&mut self.pre_summary);
+        let r = self.records(
+            &mut summary,
+            true,
+            |_| true,
+            |s, json, line, _| {
+                let more = f(&s.row(json.as_ref(), line, &mut scratch))?;
+                held.push_back((std::mem::take(&mut s.rec), json, line));
+                Ok(more)
+            },
+        );
+        self.pre_summary = summary;
         // A second look-ahead re-reads what the first one held (next_record takes held records
         // first), so `held` is the whole queue, in order.
         self.held = held;
-        Ok(())
+        r
     }
 
     /// The data error that stopped [`Stream::look_ahead`], if any; `for_each` returns it after
