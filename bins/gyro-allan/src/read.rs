@@ -134,10 +134,34 @@ fn plain_header(line: &[u8]) -> Option<usize> {
 }
 
 /// Whether every line of `body` (whole lines) is a plain record of `width` fields: no quote,
-/// no carriage return but a CRLF's, not blank. One pass over the bytes with no per-line
-/// work but a comparison; a line-by-line version (a search and a count per line) took about
-/// as long as polars' parse.
+/// no carriage return but a CRLF's, not blank. The separators, line ends and quotes are found
+/// with memchr's vectorised search, a few steps a line: a byte-by-byte loop cost as much as
+/// polars' parse of the piece.
 fn plain_lines(body: &[u8], width: usize) -> bool {
+    if memchr::memchr(b'\r', body).is_some() {
+        // CRLF files (and anything with a lone CR) take the byte-by-byte way.
+        return plain_lines_bytewise(body, width);
+    }
+    let want = width - 1;
+    let (mut commas, mut line_start) = (0usize, 0usize);
+    for i in memchr::memchr3_iter(b',', b'\n', b'"', body) {
+        match body[i] {
+            b',' => commas += 1,
+            b'\n' => {
+                if i == line_start || commas != want {
+                    return false;
+                }
+                (commas, line_start) = (0, i + 1);
+            }
+            _ => return false,
+        }
+    }
+    // The last line of the file may lack its line end.
+    line_start == body.len() || commas == want
+}
+
+/// [`plain_lines`] one byte at a time, for bodies with carriage returns.
+fn plain_lines_bytewise(body: &[u8], width: usize) -> bool {
     let want = width - 1;
     let (mut commas, mut len, mut cr) = (0usize, 0usize, false);
     for &b in body {
@@ -160,7 +184,6 @@ fn plain_lines(body: &[u8], width: usize) -> bool {
             _ => len += 1,
         }
     }
-    // The last line of the file may lack its line end.
     !cr && (len == 0 && commas == 0 || commas == want)
 }
 
@@ -263,4 +286,29 @@ fn read_records(path: Option<&Path>) -> Result<Data> {
         tau0: times.interval(),
         axes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plain_pieces_are_told_from_the_others_with_and_without_carriage_returns() {
+        for (body, want) in [
+            ("1,2,3,4\n5,6,7,8\n", true),
+            ("1,2,3,4\n5,6,7,8", true),
+            ("", true),
+            ("1,2,3,4\n\n5,6,7,8\n", false),
+            ("1,2,3\n5,6,7,8\n", false),
+            ("1,2,3,4,5\n", false),
+            ("1,\"2\",3,4\n", false),
+            ("1,2,3,4\n5,6,7", false),
+        ] {
+            assert_eq!(plain_lines(body.as_bytes(), 4), want, "{body:?}");
+            let crlf = body.replace('\n', "\r\n");
+            assert_eq!(plain_lines(crlf.as_bytes(), 4), want, "{crlf:?}");
+        }
+        assert!(!plain_lines(b"1,2,3,4\r5,6,7,8\n", 4), "a lone CR");
+        assert!(!plain_lines(b"1,2,3,4\r", 4), "a CR at the end");
+    }
 }

@@ -157,7 +157,23 @@ pub fn read_auto(
     })?;
     gyrocal_cli::report_skipped(&summary);
     let source = s.place().to_string();
-    let windows = gyrocal::detect::detect(&times, &cols, axes, rates, detect)?;
+    let windows = gyrocal::detect::detect(&times, &cols, axes, rates, detect).map_err(|e| {
+        // The library names its settings in words; here they are flags.
+        let what = e
+            .what()
+            .replace("the shortest dwell", "--min-dwell-s")
+            .replace("the steadiness tolerance", "--steady-tol")
+            .replace("the axis order", "--axis-order")
+            .replace("the rates", "--rates");
+        let place = match e.place() {
+            Some("axis order") => "--axis-order",
+            _ => "--auto",
+        };
+        match e.kind() {
+            gyrocal::error::Kind::Usage => Error::usage(place, what),
+            gyrocal::error::Kind::Data => Error::data(place, what),
+        }
+    })?;
     let mut labeller = Labeller::new(windows.clone());
     let mut acc = Accumulator::new(trim_s);
     for (k, &ti) in times.iter().enumerate() {

@@ -4,6 +4,12 @@
 //! returns [`Result`]; `run` prints `program: where: what` on stderr and turns the error into the
 //! exit code of contract section 7 (broken pipe 0, data 1, usage 2). Nothing else in the library
 //! prints; [`note`] is for the few lines a program owes its user on stderr (skipped rows, summaries).
+//!
+//! Beside the exit path: [`parse`] (clap, its errors under the program's name), [`IoArgs`]
+//! (the input and output flags of a record stream, turned into `StreamOptions` with SIGINT and
+//! SIGTERM armed by [`stop_on_signals`]), the value parsers that state a flag's range once
+//! ([`positive`], [`non_negative`], [`at_least_one`], [`format_parser`], ...), [`Triple`] for
+//! per-axis values, and [`progress_bar`] (on stderr, only on a terminal).
 
 use std::io::IsTerminal;
 use std::path::PathBuf;

@@ -134,7 +134,7 @@ const LANES: usize = 4;
 /// One sum alone waits on each of its additions; four factors side by side are four sums the
 /// processor runs at once, and they share the loads of `x[i]`. Each sum still adds the same
 /// terms in the same order as [`avar`], so every result is the same to the bit (a test checks
-/// it). gyro-allan's analysis of 10 M samples x 3 axes (octave grid) went from 1.03 to 0.38 s.
+/// it).
 pub fn avar_overlapping(x: &[f64], tau0: f64, factors: &[usize]) -> Vec<(f64, usize)> {
     let n = x.len();
     let mut out = Vec::with_capacity(factors.len());

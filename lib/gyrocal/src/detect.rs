@@ -1,4 +1,6 @@
-//! Plateaus found in a rate test recorded without an event log (gyro-fitk `--auto`).
+//! Plateaus found in a rate test recorded without an event log. The settings are
+//! [`Options`], the axis order and the rates; the messages name them in words, and the program
+//! that offers them says which of its flags set them.
 //!
 //! How it decides:
 //! 1. The gyro samples are averaged in blocks of `block_s`. The noise of a block mean is
@@ -66,19 +68,19 @@ pub fn detect(
     rates: &[f64],
     o: &Options,
 ) -> Result<Vec<Window>> {
-    let place = "--auto";
+    let place = "plateau detection";
     if let Some((_, a)) = axes
         .iter()
         .enumerate()
         .find(|(i, a)| axes[..*i].contains(a))
     {
         return Err(Error::usage(
-            "--axis-order",
+            "axis order",
             format!("names axis {} twice", a.name()),
         ));
     }
     if rates.is_empty() || axes.is_empty() {
-        return Err(Error::usage("--auto", "needs --rates and --axis-order"));
+        return Err(Error::usage(place, "needs the rates and the axis order"));
     }
     let dt = crate::events::median_interval(t)
         .ok_or_else(|| Error::data(place, "too few samples to find a sampling interval"))?;
@@ -138,7 +140,7 @@ pub fn detect(
     let Some(rest) = runs.first().map(Run::mean) else {
         return Err(Error::data(
             place,
-            "no steady run at all (see --min-dwell-s and --steady-tol)",
+            "no steady run at all (see the shortest dwell and the steadiness tolerance)",
         ));
     };
     let plateaus: Vec<&Run> = runs
@@ -157,7 +159,7 @@ pub fn detect(
         return Err(Error::data(
             place,
             format!(
-                "found {} steady runs away from rest (seconds from the start: {}), but {} axes x {} rates make {want}; adjust --min-dwell-s or --steady-tol, or give an event log",
+                "found {} steady runs away from rest (seconds from the start: {}), but {} axes x {} rates make {want}; adjust the shortest dwell or the steadiness tolerance, or give an event log",
                 plateaus.len(),
                 when(&plateaus),
                 axes.len(),
@@ -185,7 +187,7 @@ pub fn detect(
             return Err(Error::data(
                 place,
                 format!(
-                    "the runs given to axis {} (seconds {}) do not all move one sensor axis most: check --axis-order",
+                    "the runs given to axis {} (seconds {}) do not all move one sensor axis most: check the axis order",
                     axis.name(),
                     when(runs)
                 ),
@@ -195,7 +197,7 @@ pub fn detect(
             return Err(Error::data(
                 place,
                 format!(
-                    "the runs given to axis {} (seconds {}) move sensor axis {} most: check --axis-order (the instrument's axes are taken to be near the body's)",
+                    "the runs given to axis {} (seconds {}) move sensor axis {} most: check the axis order (the instrument's axes are taken to be near the body's)",
                     axis.name(),
                     when(runs),
                     ["x", "y", "z"][s]
@@ -397,6 +399,34 @@ mod tests {
                 &Options::default()
             )
             .is_ok()
+        );
+    }
+
+    /// Issue 12: a dead instrument and readings out of range are refused with what is wrong,
+    /// not reported as "0 steady runs".
+    #[test]
+    fn degenerate_recordings_are_refused_with_what_is_wrong() {
+        let t: Vec<f64> = (0..2000).map(|k| k as f64 * 0.01).collect();
+        let run = |g: [Vec<f64>; 3]| {
+            detect(&t, &g, &[BodyAxis::Z], &[10.0, 20.0], &Options::default())
+                .unwrap_err()
+                .to_string()
+        };
+        let e = run([vec![0.0; 2000], vec![0.0; 2000], vec![0.0; 2000]]);
+        assert!(
+            e.contains("every sensor axis is constant over the whole recording"),
+            "{e}"
+        );
+        let e = run([vec![0.0; 2000], vec![1e300; 2000], vec![0.0; 2000]]);
+        assert!(e.contains("sensor axis gy holds values up to 1e300"), "{e}");
+        let e = run([
+            vec![0.0; 2000],
+            vec![0.0; 2000],
+            (0..2000).map(|k| 1e-200 * (k % 2) as f64).collect(),
+        ]);
+        assert!(
+            e.contains("sensor axis gz holds values no larger than 1e-200"),
+            "{e}"
         );
     }
 }

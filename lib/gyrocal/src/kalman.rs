@@ -309,4 +309,32 @@ mod tests {
         assert_eq!(out, [7.0; 3]);
         assert_eq!(f.restarts(), 1);
     }
+
+    /// Issue 12: degenerate rates (zero, constant, the ends of the f64 range, swings between
+    /// them) never give a result that is not finite; the filter follows them or restarts.
+    #[test]
+    fn degenerate_rates_give_finite_estimates() {
+        let settings = Settings::new([1.0; 3]);
+        type Rates = fn(usize) -> f64;
+        let cases: [(&str, Rates); 5] = [
+            ("zero", |_| 0.0),
+            ("constant", |_| -812.0),
+            (
+                "huge swings",
+                |k| if k % 2 == 0 { 1.7e308 } else { -1.7e308 },
+            ),
+            ("tiny", |k| 1e-300 * (k % 3) as f64),
+            ("a step of 1e300", |k| if k < 50 { 0.0 } else { 1e300 }),
+        ];
+        for (name, z) in cases {
+            let mut f = RateFilter::new(settings.clone());
+            for k in 0..100 {
+                let x = f.update([z(k); 3], None);
+                assert!(
+                    x.iter().all(|v| v.is_finite()),
+                    "{name}: sample {k} gives {x:?}"
+                );
+            }
+        }
+    }
 }

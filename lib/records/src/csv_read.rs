@@ -103,8 +103,7 @@ impl Record {
 
 /// Asks the processor to fetch (the first 512 bytes of) `data` into its cache. The writer
 /// thread touches each record first on the other core, which wrote it, and a cache miss
-/// there stalls it. Fetching records two ahead took gyro-attitude from 0.96 to 0.77 s on 4 M
-/// rows (best of nine runs each, in alternation).
+/// there stalls it; records are fetched two ahead (the CHANGELOG has the measurements).
 // The one unsafe call of the library: the intrinsic is `unsafe` because it takes a pointer,
 // though it never reads through it.
 #[allow(unsafe_code)]

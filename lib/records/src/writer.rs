@@ -140,8 +140,8 @@ impl Batcher {
         if self.batch.len == 0 && !flush {
             return;
         }
-        // A recycled batch is reset here. Resetting it on the writer's side instead measured
-        // slower (gyro-attitude, 4 M rows: 0.82 s against 0.77 s, best of 9); I did not find why.
+        // A recycled batch is reset here, on the reading side: on the writer's side it
+        // measured slower (the CHANGELOG has the figures).
         let mut next = self.new_batch();
         next.len = 0;
         next.flush = false;
