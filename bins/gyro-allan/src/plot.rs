@@ -82,22 +82,17 @@ pub fn curves(
             .map_err(|e| fail(e.to_string()))?;
         // The fitted lines: N / sqrt(tau) and K sqrt(tau / 3), dashed as light strokes.
         let light = col.mix(0.45);
-        if let Some(n) = p.n {
+        // The fitted -1/2 (N) and +1/2 (K) lines, drawn where they stay inside the plot.
+        type Slope = fn(f64, f64) -> f64;
+        let lines: [(Option<f64>, Slope); 2] = [
+            (p.n, |n, t| n / t.sqrt()),
+            (p.k, |k, t| k * (t / 3.0).sqrt()),
+        ];
+        for (c, f) in lines {
+            let Some(c) = c else { continue };
             let line: Vec<(f64, f64)> = [tmin, tmax]
                 .iter()
-                .map(|&t| (t, n / t.sqrt()))
-                .filter(|(_, v)| *v > lo * 0.8 && *v < hi * 1.25)
-                .collect();
-            if line.len() == 2 {
-                chart
-                    .draw_series(LineSeries::new(line, light.stroke_width(1)))
-                    .map_err(|e| fail(e.to_string()))?;
-            }
-        }
-        if let Some(k) = p.k {
-            let line: Vec<(f64, f64)> = [tmin, tmax]
-                .iter()
-                .map(|&t| (t, k * (t / 3.0).sqrt()))
+                .map(|&t| (t, f(c, t)))
                 .filter(|(_, v)| *v > lo * 0.8 && *v < hi * 1.25)
                 .collect();
             if line.len() == 2 {
