@@ -12,7 +12,6 @@ use clap::{Parser, ValueEnum};
 use gyrocal::fit::{self, FitOptions};
 use gyrocal::{Error, Result};
 use gyrocal_cli::{self as cli, IoArgs, Triple};
-use serde_json::{Value, json};
 
 /// Fit the gyro model of eq. (1), w_g = M w_b + w_0, to a rate test (Cao & Zhang, section 2.2).
 ///
@@ -331,13 +330,7 @@ fn known_angle_main(args: &Cli) -> Result<()> {
     let (sol, source, counts) =
         known_angle::run(args.io.input.as_deref(), &(&args.io).into(), &labels, &opts)?;
     let mut cal = sol.calibration(&args.input_unit)?;
-    let per: serde_json::Map<String, Value> = gyrocal::ferraris::SECTIONS
-        .iter()
-        .zip(counts)
-        .map(|(s, n)| (s.to_string(), json!(n)))
-        .collect();
-    cal.extra.insert("samples".into(), Value::Object(per));
-    cal.extra.insert("source".into(), json!(source));
+    gyrocal::ferraris::KnownAngleSections::new(counts, &source).write_into(&mut cal);
     cli::note(format!(
         "known-angle calibration from {} samples in nine sections",
         counts.iter().sum::<usize>()

@@ -61,6 +61,57 @@ pub struct Solution {
     pub grav: f64,
 }
 
+/// What gyro-fitk `--ferraris` writes beside the calibration (extra keys of contract
+/// section 2): the samples of each section, in [`SECTIONS`] order, and the recording.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct KnownAngleSections {
+    pub samples: SectionCounts,
+    pub source: String,
+}
+
+/// Samples per section.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SectionCounts {
+    pub x_p: usize,
+    pub x_a: usize,
+    pub y_p: usize,
+    pub y_a: usize,
+    pub z_p: usize,
+    pub z_a: usize,
+    pub x_rot: usize,
+    pub y_rot: usize,
+    pub z_rot: usize,
+}
+
+impl KnownAngleSections {
+    /// `counts` in [`SECTIONS`] order.
+    pub fn new(counts: [usize; 9], source: &str) -> Self {
+        let [x_p, x_a, y_p, y_a, z_p, z_a, x_rot, y_rot, z_rot] = counts;
+        KnownAngleSections {
+            samples: SectionCounts {
+                x_p,
+                x_a,
+                y_p,
+                y_a,
+                z_p,
+                z_a,
+                x_rot,
+                y_rot,
+                z_rot,
+            },
+            source: source.to_string(),
+        }
+    }
+
+    /// Writes the sections into `cal`'s extra keys.
+    pub fn write_into(&self, cal: &mut Calibration) {
+        // Plain data: it serialises to an object.
+        if let Ok(serde_json::Value::Object(m)) = serde_json::to_value(self) {
+            cal.extra.extend(m);
+        }
+    }
+}
+
 /// A section's index in [`SECTIONS`].
 pub fn section(name: &str) -> Option<usize> {
     SECTIONS.iter().position(|s| *s == name)
