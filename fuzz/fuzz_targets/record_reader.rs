@@ -11,6 +11,7 @@ fuzz_target!(|data: &[u8]| {
     let opts = StreamOptions {
         output: None,
         skip_bad: data.first().is_some_and(|b| b & 1 == 1),
+        stop: None,
     };
     let Ok(mut s) = Stream::from_parts(
         "<fuzz>".into(),
