@@ -9,7 +9,7 @@ use serde_json::{Map, Value};
 use crate::Col;
 use crate::csv_read::Record;
 
-/// One record handed to the closure of [`Stream::for_each`].
+/// One record handed to the closure of [`crate::Stream::for_each`].
 #[derive(Debug)]
 pub struct Row<'a> {
     pub(crate) place: &'a str,
@@ -23,7 +23,7 @@ pub struct Row<'a> {
 }
 
 /// A record's output columns between the program's closure and the writer: see
-/// [`Stream::share_finish`].
+/// [`crate::Stream::share_finish`].
 #[derive(Debug)]
 pub struct Finish<'a> {
     pub(crate) slots: &'a mut [Slot],

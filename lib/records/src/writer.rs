@@ -65,7 +65,7 @@ pub(crate) struct Batch {
     pub(crate) rows: Vec<RowBuf>,
     pub(crate) len: usize,
     pub(crate) flush: bool,
-    /// The reading thread ran the stream's finisher on these rows (see [`Stream::share_finish`]).
+    /// The reading thread ran the stream's finisher on these rows (see [`crate::Stream::share_finish`]).
     pub(crate) finished: bool,
 }
 
