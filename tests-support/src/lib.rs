@@ -317,6 +317,35 @@ pub fn check_bad_inputs(exe: &str, args: &[&str]) {
     }
 }
 
+/// Runs every [`bad_inputs`] case through a program that analyses a whole recording and writes
+/// no records (gyro-allan): exit 1, the named place on stderr, nothing on stdout (it writes
+/// only once the whole input has been read).
+pub fn check_bad_inputs_whole(exe: &str, args: &[&str]) {
+    for case in bad_inputs() {
+        let out = run(exe, args, case.stdin);
+        assert_eq!(
+            out.code,
+            Some(1),
+            "{}: expected exit 1\n{}",
+            case.name,
+            out.show()
+        );
+        assert!(
+            out.stderr.contains(case.needle) && !out.stderr.contains("panicked"),
+            "{}: stderr lacks {:?}\n{}",
+            case.name,
+            case.needle,
+            out.show()
+        );
+        assert!(
+            out.stdout.is_empty(),
+            "{}: stdout\n{}",
+            case.name,
+            out.show()
+        );
+    }
+}
+
 /// Runs the classes of bad input that need more than stdin through a streaming program `exe
 /// args`: those of [`check_usage_errors`], a byte-order mark before NDJSON (read as NDJSON),
 /// and NDJSON whose keys change at record 3 with `--output csv` (exit 1 after the two good

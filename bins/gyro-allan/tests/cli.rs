@@ -232,4 +232,5 @@ fn issue_12_degenerate_axes_and_broken_files_are_refused_alike() {
     );
     let _ = std::fs::remove_dir_all(dir);
     gyrotest::check_usage_errors(EXE, &[]);
+    gyrotest::check_bad_inputs_whole(EXE, &["--tau0", "0.01"]);
 }
