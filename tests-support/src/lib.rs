@@ -283,6 +283,35 @@ pub fn bad_inputs() -> Vec<BadInput> {
 /// Runs every [`bad_inputs`] case through `exe args`: exit 1, the named place on stderr, and
 /// exactly the good records before the fault on stdout (a CSV output also has its header).
 pub fn check_bad_inputs(exe: &str, args: &[&str]) {
+    check_cases(exe, args, |case, out| {
+        let csv = !case.stdin.trim_start().starts_with('{');
+        let header = usize::from(csv && !out.stdout.is_empty());
+        assert_eq!(
+            out.lines().len(),
+            case.good_records + header,
+            "{}: good records before the fault\n{}",
+            case.name,
+            out.show()
+        );
+    });
+}
+
+/// Runs every [`bad_inputs`] case through a program that analyses a whole recording and writes
+/// no records (gyro-allan): exit 1, the named place on stderr, nothing on stdout (it writes
+/// only once the whole input has been read).
+pub fn check_bad_inputs_whole(exe: &str, args: &[&str]) {
+    check_cases(exe, args, |case, out| {
+        assert!(
+            out.stdout.is_empty(),
+            "{}: stdout\n{}",
+            case.name,
+            out.show()
+        );
+    });
+}
+
+/// Every [`bad_inputs`] case: exit 1, the named place on stderr, no panic; then `stdout_rule`.
+fn check_cases(exe: &str, args: &[&str], stdout_rule: impl Fn(&BadInput, &Output)) {
     for case in bad_inputs() {
         let out = run(exe, args, case.stdin);
         assert_eq!(
@@ -305,44 +334,7 @@ pub fn check_bad_inputs(exe: &str, args: &[&str]) {
             case.name,
             out.show()
         );
-        let csv = !case.stdin.trim_start().starts_with('{');
-        let header = usize::from(csv && !out.stdout.is_empty());
-        assert_eq!(
-            out.lines().len(),
-            case.good_records + header,
-            "{}: good records before the fault\n{}",
-            case.name,
-            out.show()
-        );
-    }
-}
-
-/// Runs every [`bad_inputs`] case through a program that analyses a whole recording and writes
-/// no records (gyro-allan): exit 1, the named place on stderr, nothing on stdout (it writes
-/// only once the whole input has been read).
-pub fn check_bad_inputs_whole(exe: &str, args: &[&str]) {
-    for case in bad_inputs() {
-        let out = run(exe, args, case.stdin);
-        assert_eq!(
-            out.code,
-            Some(1),
-            "{}: expected exit 1\n{}",
-            case.name,
-            out.show()
-        );
-        assert!(
-            out.stderr.contains(case.needle) && !out.stderr.contains("panicked"),
-            "{}: stderr lacks {:?}\n{}",
-            case.name,
-            case.needle,
-            out.show()
-        );
-        assert!(
-            out.stdout.is_empty(),
-            "{}: stdout\n{}",
-            case.name,
-            out.show()
-        );
+        stdout_rule(&case, &out);
     }
 }
 

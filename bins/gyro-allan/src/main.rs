@@ -120,13 +120,8 @@ fn main() -> ExitCode {
         };
         let n = data.axes[0].len();
         let n_phase = if args.phase { n } else { n + 1 };
+        // Too few samples for any tau is refused per axis, by allan::check_samples.
         let factors = allan::factors(n_phase, grid);
-        if factors.is_empty() {
-            return Err(Error::data(
-                data.source.clone(),
-                format!("{n} samples: too few for an Allan deviation (at least 3 are needed)"),
-            ));
-        }
         let bar = cli::progress_bar(
             3 * factors.len() as u64,
             "gyro-allan {bar:40} {pos}/{len} taus",

@@ -12,7 +12,7 @@ use gyrocal::fit::PlateauStats;
 use gyrocal::plan::BodyAxis;
 use gyrocal::plateau::{Accumulator, AddError};
 use gyrocal::{Error, Result};
-use gyrocal_records::{Row, Stream, StreamOptions};
+use gyrocal_records::{Stream, StreamOptions};
 
 /// A rate test reduced to its plateaus.
 #[derive(Debug, Default)]
@@ -25,21 +25,15 @@ pub struct Input {
     pub windows: Vec<events::Window>,
 }
 
-/// Adds a sample to the accumulator; a refusal names the record's line (and the column of a
-/// wild value).
-fn add(
-    acc: &mut Accumulator,
-    row: &Row<'_>,
-    g: &[gyrocal_records::Col; 3],
-    label: (i64, BodyAxis, f64),
-    t: f64,
-    w: [f64; 3],
-) -> Result<()> {
-    let (seg, axis, rate) = label;
-    acc.add(seg, axis, rate, t, w).map_err(|e| match e {
-        AddError::Overflow { axis, .. } => row.column_error(g[axis], e),
-        AddError::LabelChanged { .. } => row.error(e.to_string()),
-    })
+/// A sample the accumulator refused, as an error at `at` (the record's `INPUT:LINE`), naming
+/// the column of a wild value.
+fn refusal(e: AddError, at: String) -> Error {
+    match e {
+        AddError::Overflow { axis, .. } => {
+            Error::data(at, format!("column \"{}\": {e}", ["gx", "gy", "gz"][axis]))
+        }
+        AddError::LabelChanged { .. } => Error::data(at, e.to_string()),
+    }
 }
 
 /// The statistics, or the error that says why there are none.
@@ -107,9 +101,12 @@ pub fn read(
             },
             (None, None) => unreachable!("either events or columns"),
         };
-        let Some(label) = label else { return Ok(()) };
+        let Some((seg, axis, rate)) = label else {
+            return Ok(());
+        };
         let w = [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?];
-        add(&mut acc, row, &g, label, ti, w)
+        acc.add(seg, axis, rate, ti, w)
+            .map_err(|e| refusal(e, row.place()))
     })?;
     gyrocal_cli::report_skipped(&summary);
     let source = s.place().to_string();
@@ -158,17 +155,15 @@ pub fn read_auto(
     gyrocal_cli::report_skipped(&summary);
     let source = s.place().to_string();
     let windows = gyrocal::detect::detect(&times, &cols, axes, rates, detect).map_err(|e| {
-        // The library names its settings in words; here they are flags.
-        let what = e
-            .what()
-            .replace("the shortest dwell", "--min-dwell-s")
-            .replace("the steadiness tolerance", "--steady-tol")
-            .replace("the axis order", "--axis-order")
-            .replace("the rates", "--rates");
+        // The library names its settings in words; say which flags set them.
         let place = match e.place() {
             Some("axis order") => "--axis-order",
             _ => "--auto",
         };
+        let what = format!(
+            "{} (the axis order, the rates, the shortest dwell and the steadiness tolerance are --axis-order, --rates, --min-dwell-s and --steady-tol)",
+            e.what()
+        );
         match e.kind() {
             gyrocal::error::Kind::Usage => Error::usage(place, what),
             gyrocal::error::Kind::Data => Error::data(place, what),
@@ -183,15 +178,7 @@ pub fn read_auto(
         };
         let sample = [cols[0][k], cols[1][k], cols[2][k]];
         acc.add(i64::from(w.seg), w.axis, w.rate_dps, ti, sample)
-            .map_err(|e| match e {
-                AddError::Overflow { axis, .. } => Error::data(
-                    format!("{source}:{}", lines[k]),
-                    format!("column \"{}\": {e}", ["gx", "gy", "gz"][axis]),
-                ),
-                AddError::LabelChanged { .. } => {
-                    Error::data(format!("{source}:{}", lines[k]), e.to_string())
-                }
-            })?;
+            .map_err(|e| refusal(e, format!("{source}:{}", lines[k])))?;
     }
     Ok(Input {
         stats: finish(acc, &source)?,

@@ -103,25 +103,19 @@ fn create(path: PathBuf) -> Result<Box<dyn Write + Send>> {
 
 /// The rest before and after a plan: as long as a plan's hold may be (a day, `plan::MAX_HOLD_S`).
 fn rest_seconds(s: &str) -> std::result::Result<f64, String> {
-    let v = cli::non_negative(s)?;
-    if v > gyrocal::plan::MAX_HOLD_S {
-        return Err(format!(
-            "at most {} s (a day), not {s}",
-            gyrocal::plan::MAX_HOLD_S
-        ));
-    }
-    Ok(v)
+    at_most(cli::non_negative(s)?, gyrocal::plan::MAX_HOLD_S, "a day", s)
 }
 
 /// A static recording's length: positive and at most a plan's whole length (a week,
 /// `plan::MAX_PLAN_S`), so that a typo cannot fill the disk.
 fn recording_seconds(s: &str) -> std::result::Result<f64, String> {
-    let v = cli::positive(s)?;
-    if v > gyrocal::plan::MAX_PLAN_S {
-        return Err(format!(
-            "at most {} s (a week), not {s}",
-            gyrocal::plan::MAX_PLAN_S
-        ));
+    at_most(cli::positive(s)?, gyrocal::plan::MAX_PLAN_S, "a week", s)
+}
+
+/// `v` (read from `text`) if it is at most `limit` seconds, named `what` in the refusal.
+fn at_most(v: f64, limit: f64, what: &str, text: &str) -> std::result::Result<f64, String> {
+    if v > limit {
+        return Err(format!("at most {limit} s ({what}), not {text}"));
     }
     Ok(v)
 }

@@ -96,12 +96,12 @@ fn the_same_seed_gives_the_same_bytes() {
     assert_eq!(a.lines().len(), 401);
 }
 
-#[test]
-fn unsafe_plans_and_bad_configs_are_refused() {
-    let dir = scratch("sim-bad");
-    let plan = dir.join("plan.toml");
-    std::fs::write(&plan, "max_rate_dps = 50.0\nsettle_s = 1.0\ndwell_s = 1.0\n[[step]]\naxis = \"z\"\ntable_axis = 1\nrates_dps = [100.0]\n").unwrap();
-    let cfg = testdata("sim/paper.toml");
+/// `gyro-sim record` with a config, a plan and a run folder.
+fn record(
+    cfg: &std::path::Path,
+    plan: &std::path::Path,
+    out: &std::path::Path,
+) -> gyrotest::Output {
     run(
         EXE,
         &[
@@ -111,11 +111,19 @@ fn unsafe_plans_and_bad_configs_are_refused() {
             "--plan",
             plan.to_str().unwrap(),
             "--out",
-            dir.to_str().unwrap(),
+            out.to_str().unwrap(),
         ],
         "",
     )
-    .fails(2, "rate 100 deg/s exceeds max_rate_dps = 50");
+}
+
+#[test]
+fn unsafe_plans_and_bad_configs_are_refused() {
+    let dir = scratch("sim-bad");
+    let plan = dir.join("plan.toml");
+    std::fs::write(&plan, "max_rate_dps = 50.0\nsettle_s = 1.0\ndwell_s = 1.0\n[[step]]\naxis = \"z\"\ntable_axis = 1\nrates_dps = [100.0]\n").unwrap();
+    let cfg = testdata("sim/paper.toml");
+    record(&cfg, &plan, &dir).fails(2, "rate 100 deg/s exceeds max_rate_dps = 50");
     let bad = dir.join("bad.toml");
     std::fs::write(
         &bad,
@@ -149,20 +157,7 @@ fn issue_12_endless_runs_are_refused_before_anything_is_written() {
     std::fs::write(&plan, "max_rate_dps = 200.0\nsettle_s = 1.0\ndwell_s = 1e300\n[[step]]\naxis = \"z\"\ntable_axis = 1\nrates_dps = [100.0]\n").unwrap();
     let cfg = testdata("sim/paper.toml");
     let out_dir = dir.join("run");
-    run(
-        EXE,
-        &[
-            "record",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--plan",
-            plan.to_str().unwrap(),
-            "--out",
-            out_dir.to_str().unwrap(),
-        ],
-        "",
-    )
-    .fails(2, "dwell_s = 1e300 s is longer than a day");
+    record(&cfg, &plan, &out_dir).fails(2, "dwell_s = 1e300 s is longer than a day");
     assert!(!out_dir.exists(), "no run folder");
     let out = run(
         EXE,

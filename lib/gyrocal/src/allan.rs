@@ -943,6 +943,9 @@ mod tests {
         }
         // The scaled fit gives the same white-noise N at every scale, to rounding: three
         // levels of equal probability are white noise of variance 2/3, N = sqrt(2/3 * tau0).
+        // 20,000 samples estimate N to about 1 % (1/sqrt(n) of the short-tau points that
+        // dominate the fit): 5 % is five of those. Across scales only the rounding of the
+        // scaled samples (1e-16 relative each) differs: 1e-9 is far above it.
         let n_of = |y: &Vec<f64>, s: f64| run(y).unwrap().n.unwrap() / s;
         let n1 = n_of(&three, 1.0);
         assert!(

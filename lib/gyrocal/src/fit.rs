@@ -699,7 +699,8 @@ mod tests {
         }
         refused(&p, "sensor axis z does not respond to rate");
         // Every plateau without scatter (a quantised, noiseless instrument): equal weights,
-        // the model back to rounding.
+        // the model back to rounding (means up to 5,000 counts: rounding is about 1e-12 of
+        // them, and 1e-9 leaves a wide margin, as in `exact_plateaus_give_the_model_back`).
         let mut p = plateaus(&m, &b, &rates);
         for q in &mut p {
             q.std = [0.0; 3];
@@ -714,7 +715,8 @@ mod tests {
             &tiny,
             "sensor axis x: the plateau means holds values no larger than",
         );
-        // Large and small but within range: the same fit, scaled.
+        // Large and small but within range: the same fit, scaled (exact means again, so the
+        // same rounding margin).
         for scale in [1e100, 1e-80] {
             let p = plateaus(&(m * scale), &(b * scale), &rates);
             let f = fit(&p, FitOptions::default()).unwrap();

@@ -8,8 +8,10 @@
 //! two agree on every plain line, which a property test checks against the csv crate on
 //! arbitrary text.
 //!
-//! Line numbers are those of the line a record starts on, counting `\n`, so an error names the
-//! line an editor shows, also after blank lines and in CRLF files.
+//! Line numbers are those of the line a record starts on, counting LF, CRLF and a lone CR as
+//! one line end each, so an error names the line an editor shows, also after blank lines and
+//! in CRLF or CR-only files. A quoted field that the plain path cannot take is checked against
+//! RFC 4180 as csv_core reads it ([`Quote`]).
 
 use std::io::{self, Read};
 
