@@ -9,6 +9,9 @@
 #    with our Table 1 beside the paper's, the errors figure.
 # 4. A manoeuvre, corrected with cal.json by gyro-apply and integrated by gyro-attitude from an
 #    initial attitude found at rest; its end compared with the simulator's truth.
+# 5. The same corrected manoeuvre through the Fusion AHRS (gyro-attitude --fusion), which holds
+#    pitch and roll from gravity and heading from the field; both attitudes' errors against the
+#    truth, sample by sample.
 #
 # Needs: bash, awk, sed and the built programs in BIN_DIR. Writes everything into RUN_DIR
 # (default runs/demo-DATE). The simulator runs faster than real time on its own clock.
@@ -58,6 +61,22 @@ ends='NR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; next }
       END { printf "   %-9s start: pitch %8.3f roll %8.3f heading %8.3f   end: pitch %8.3f roll %8.3f heading %8.3f deg\n", who, p0, r0, h0, p, r, h }'
 awk -F, -v who=estimate "$ends" "$run/manoeuvre/attitude.csv"
 awk -F, -v who=truth "$ends" "$run/manoeuvre/truth.csv"
+
+
+echo "== 5. the same manoeuvre fused (gyro-attitude --fusion) and both against the truth"
+gyro-apply --cal "$run/cal.json" "$run/manoeuvre/raw.csv" \
+    | gyro-attitude --fusion --declination-deg=-2.7 > "$run/manoeuvre/fused.csv"
+# The angle between estimate and truth, 2 acos |q_est . q_true|, on rows after the first 4 s
+# (the integrated attitude's rest window, Fusion's start-up): RMS and largest.
+err='FNR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; next }
+     NR == FNR { t[FNR] = $c["t"]; for (k = 0; k < 4; k++) q[FNR, k] = $c["q" k]; next }
+     t[FNR] - t[2] >= 4 {
+         d = 0; for (k = 0; k < 4; k++) d += q[FNR, k] * $c["q" k]
+         d = d < 0 ? -d : d; d = d > 1 ? 1 : d
+         a = 2 * atan2(sqrt(1 - d * d), d) * 45 / atan2(1, 1); s += a * a; n++; if (a > m) m = a }
+     END { printf "   %-10s attitude error against the truth: RMS %.4f deg, largest %.4f deg over %d samples\n", who, sqrt(s / n), m, n }'
+awk -F, -v who=integrated "$err" "$run/manoeuvre/attitude.csv" "$run/manoeuvre/truth.csv"
+awk -F, -v who=fused "$err" "$run/manoeuvre/fused.csv" "$run/manoeuvre/truth.csv"
 
 end=$(date +%s.%N)
 echo "== done in $(awk -v a="$start" -v b="$end" 'BEGIN { printf "%.1f", b - a }') s; figures: $run/{fig2,allan,table1,attitude}.svg"

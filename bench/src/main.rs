@@ -4,7 +4,7 @@
 //! The baseline (`csv-passthrough`, in this crate) reads every record with the csv crate and
 //! writes it back unchanged: the least any CSV-to-CSV stage has to do. A stage's ratio is its
 //! rows per second over the baseline's, each the best of five runs made in alternation with the
-//! other's; the target is at least 0.6. Peak memory is the child's
+//! other's; the target is at least 0.6 (0.5 for gyro-attitude --fusion, issue #18). Peak memory is the child's
 //! maximum resident set size as the kernel reports it (wait4), on 1 M and 4 M rows: a stage that
 //! streams in constant memory shows the same figure for both.
 //!
@@ -210,12 +210,24 @@ fn main() {
     std::fs::create_dir_all(&tmp).expect("create a temporary folder");
 
     let baseline = bin_dir.join("csv-passthrough");
-    let stages: Vec<(&str, Vec<&str>)> = vec![
-        ("gyro-apply", vec!["--cal", cal]),
-        ("gyro-kalman", vec!["--r", "0.0004", "--keep-raw"]),
+    // (label, program, arguments). The fusion stage's range is raised because the synthetic
+    // rates are raw counts up to 5,200, which would restart the filter on every record.
+    let stages: Vec<(&str, &str, Vec<&str>)> = vec![
+        ("gyro-apply", "gyro-apply", vec!["--cal", cal]),
+        (
+            "gyro-kalman",
+            "gyro-kalman",
+            vec!["--r", "0.0004", "--keep-raw"],
+        ),
         (
             "gyro-attitude",
+            "gyro-attitude",
             vec!["--init", "0,0,0", "--method", "exact"],
+        ),
+        (
+            "  --fusion",
+            "gyro-attitude",
+            vec!["--fusion", "--gyro-range-dps", "10000"],
         ),
     ];
 
@@ -232,8 +244,8 @@ fn main() {
         // run is the one least disturbed by others. The baseline's own line is its best run.
         let mut lines = Vec::new();
         let mut base_all = Vec::new();
-        for (name, args) in &stages {
-            let exe = bin_dir.join(name);
+        for (name, program, args) in &stages {
+            let exe = bin_dir.join(program);
             if !exe.exists() {
                 lines.push(format!("{rows:>9}  {name:<16} (not built, skipped)"));
                 continue;

@@ -6,10 +6,11 @@ use clap::{Parser, ValueEnum};
 use gyrocal::attitude::{
     InitWindow, Integrator, Method, RestLimits, compass_deg, euler_deg, from_euler,
 };
+use gyrocal::fusion::{self, Ahrs, Sensor};
 use gyrocal::{Error, Result};
 use gyrocal_cli::{self as cli, IoArgs, Triple};
-use gyrocal_records::Stream;
-use nalgebra::Quaternion;
+use gyrocal_records::{Col, Stream};
+use nalgebra::{Quaternion, Vector3};
 
 /// Attitude from gyro rates: quaternion update (eq. 3 to 7) and Euler angles (eq. 8).
 ///
@@ -27,6 +28,15 @@ use nalgebra::Quaternion;
 /// `--rate-hz` integrates with the instrument's fixed interval instead (`t` may then repeat
 /// but not go back, and the gap check, by default 10 intervals, still reads it).
 ///
+/// `--fusion` runs x-io's Fusion AHRS instead (the revised Madgwick filter with
+/// acceleration and magnetic rejection, contract section 8.5): the gyro integrated with a
+/// feedback towards gravity (`ax ay az`, g) and the field (`mx my mz`, any unit; left out when
+/// the columns are absent or with `--no-mag`), so that pitch and roll hold for hours. Unless
+/// `--init` or `--init-s` is given it starts as Fusion does, from the identity with its gain
+/// falling from 10 to `--gain` over 3 s. Fusion counts its start-up and rejection timeout in
+/// updates at the nominal sampling rate: `--nominal-rate-hz`, `--rate-hz`, or the median
+/// interval of the first records.
+///
 /// Appends `q0 q1 q2 q3` (body to ENU, scalar first) and `pitch roll heading` in degrees:
 /// pitch about x in [-90, 90], roll about y and heading about z in (-180, 180]. As eq. (8)
 /// defines it, heading grows counter-clockwise about Up (towards west); `--compass` adds a
@@ -37,7 +47,7 @@ use nalgebra::Quaternion;
     version,
     about,
     long_about,
-    after_help = "Example:\n  gyro-capture --port /dev/ttyUSB0 | gyro-apply --cal cal.json | gyro-attitude --method coning --compass"
+    after_help = "Examples:\n  gyro-capture --port /dev/ttyUSB0 | gyro-apply --cal cal.json | gyro-attitude --method coning --compass\n  gyro-apply --cal cal.json --cal mag.json run.csv | gyro-attitude --fusion --flags"
 )]
 struct Cli {
     /// Update method: `first-order` is eq. (6), `exact` eq. (5), `coning` the two-sample
@@ -54,9 +64,9 @@ struct Cli {
     gyro_unit: GyroUnit,
 
     /// Seconds at the start, at rest, whose accelerometer and magnetometer means give the
-    /// initial attitude.
-    #[arg(long, value_name = "SECONDS", default_value_t = 2.0, value_parser = cli::positive)]
-    init_s: f64,
+    /// initial attitude [default: 2; with --fusion, none: Fusion's start-up]
+    #[arg(long, value_name = "SECONDS", value_parser = cli::positive)]
+    init_s: Option<f64>,
 
     /// Initial attitude given outright, `pitch,roll,heading` in degrees (eq. 8's angles).
     #[arg(long, value_name = "P,R,H", allow_hyphen_values = true)]
@@ -85,9 +95,62 @@ struct Cli {
     #[arg(long)]
     compass: bool,
 
+    /// Run x-io's Fusion AHRS (gyro with accelerometer and magnetometer feedback) instead of
+    /// integrating the gyro alone.
+    #[arg(long, conflicts_with_all = ["method", "no_normalize"])]
+    fusion: bool,
+
+    /// Fusion: feedback gain (1/s), the corner of the complementary filter; 0 is gyro only.
+    #[arg(long, requires = "fusion", default_value_t = 0.5, value_parser = cli::non_negative)]
+    gain: f64,
+
+    /// Fusion: the gyro's range in deg/s; rates above 98 % of it restart the filter. 0 turns
+    /// the check off.
+    #[arg(long, value_name = "DPS", requires = "fusion", default_value_t = 2000.0, value_parser = cli::non_negative)]
+    gyro_range_dps: f64,
+
+    /// Fusion: the accelerometer is left out of an update whose inclination differs from the
+    /// estimate's by more than this (degrees, up to 90; 0 turns rejection off).
+    #[arg(long, value_name = "DEG", requires = "fusion", default_value_t = 10.0, value_parser = cli::non_negative)]
+    accel_rejection_deg: f64,
+
+    /// Fusion: likewise the magnetometer, on heading.
+    #[arg(long, value_name = "DEG", requires = "fusion", default_value_t = 10.0, value_parser = cli::non_negative)]
+    mag_rejection_deg: f64,
+
+    /// Fusion: after this long rejected (most updates), a sensor is used again whatever its
+    /// error. 0 turns both rejections off.
+    #[arg(long, value_name = "SECONDS", requires = "fusion", default_value_t = 5.0, value_parser = cli::non_negative)]
+    rejection_timeout_s: f64,
+
+    /// Fusion: integral gain (1/s^2) of a gyro bias estimate carried in the filter, learned
+    /// in motion as at rest (Fusion has none: 0). The estimate converges with a time constant
+    /// of about gain / bias-gain.
+    #[arg(long, requires = "fusion", default_value_t = 0.0, value_parser = cli::non_negative)]
+    bias_gain: f64,
+
+    /// Fusion: the nominal sampling rate, which counts the start-up ramp and the rejection
+    /// timeout in updates as Fusion's `sampleRate` setting does [default: --rate-hz, or the
+    /// median interval of the first records]
+    #[arg(long, value_name = "HZ", requires = "fusion", value_parser = cli::positive)]
+    nominal_rate_hz: Option<f64>,
+
+    /// Fusion: leave the magnetometer out (heading then follows the gyro alone, from 0 or
+    /// --init).
+    #[arg(long, requires = "fusion")]
+    no_mag: bool,
+
+    /// Fusion: add `accel_rejected mag_rejected` columns, 1 where the update left the sensor
+    /// out.
+    #[arg(long, requires = "fusion")]
+    flags: bool,
+
     #[command(flatten)]
     io: IoArgs,
 }
+
+/// The initial attitude's default window for the gyro-only methods, seconds.
+const DEFAULT_INIT_S: f64 = 2.0;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum MethodArg {
@@ -107,6 +170,33 @@ enum GyroUnit {
 /// Records looked at to find the nominal sampling interval when no --init-s window is used.
 const PERIOD_RECORDS: usize = 17;
 
+/// The filter that turns each record into an attitude.
+enum Propagator {
+    Gyro(Integrator),
+    Fusion {
+        ahrs: Box<Ahrs>,
+        accel: [Col; 3],
+        mag: Option<[Col; 3]>,
+        /// Output columns of the rejection flags.
+        flags: Option<[Col; 2]>,
+        /// The filter runs in magnetic ENU; this turns its attitude into true ENU.
+        to_true: Quaternion<f64>,
+    },
+}
+
+/// A rotation about Up by `angle` radians (counter-clockwise seen from above).
+fn about_up(angle: f64) -> Quaternion<f64> {
+    Quaternion::new((angle / 2.0).cos(), 0.0, 0.0, (angle / 2.0).sin())
+}
+
+fn three(s: &Stream, names: [&str; 3]) -> Result<[Col; 3]> {
+    Ok([
+        s.input_col(names[0])?,
+        s.input_col(names[1])?,
+        s.input_col(names[2])?,
+    ])
+}
+
 fn main() -> ExitCode {
     cli::run("gyro-attitude", || {
         let args: Cli = cli::parse()?;
@@ -124,31 +214,47 @@ fn main() -> ExitCode {
 
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
         let t = s.input_col("t")?;
-        let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
+        let g = three(&s, ["gx", "gy", "gz"])?;
+        // Fusion's aiding sensors: the accelerometer always, the magnetometer where its
+        // columns are (all three: a partial set is an error naming what is missing).
+        let fusion_cols = if args.fusion {
+            let accel = three(&s, ["ax", "ay", "az"])?;
+            let names = ["mx", "my", "mz"];
+            let mag = if args.no_mag || names.iter().all(|n| s.maybe_col(n).is_none()) {
+                None
+            } else {
+                Some(three(&s, names)?)
+            };
+            if mag.is_none() && args.init_s.is_some() {
+                return Err(Error::usage(
+                    "--init-s",
+                    "takes the initial heading from mx my mz, which this run does not use: leave it out (Fusion's start-up, heading 0) or give --init",
+                ));
+            }
+            Some((accel, mag))
+        } else {
+            None
+        };
+        let init_s = match (args.init_s, args.fusion) {
+            (Some(w), _) => Some(w),
+            (None, false) => Some(DEFAULT_INIT_S),
+            (None, true) => None,
+        };
 
         // Look ahead: the rest window (for the initial attitude) or a few records (for the
         // sampling interval). Both are bounded, so memory stays constant.
         let mut times = Vec::new();
         let q0 = if let Some(Triple([p, r, h])) = args.init {
-            // The sampling interval is needed only for the default --max-gap-s; given one
-            // (or --rate-hz), nothing is held back and a live stream's first record goes out
-            // at once.
-            if args.max_gap_s.is_none() && args.rate_hz.is_none() {
-                s.look_ahead(|row| {
-                    times.push(row.f64(t)?);
-                    Ok(times.len() < PERIOD_RECORDS)
-                })?;
-            }
-            from_euler(p.to_radians(), r.to_radians(), h.to_radians())
-        } else {
-            let a = [s.input_col("ax")?, s.input_col("ay")?, s.input_col("az")?];
-            let m = [s.input_col("mx")?, s.input_col("my")?, s.input_col("mz")?];
+            Some(from_euler(p.to_radians(), r.to_radians(), h.to_radians()))
+        } else if let Some(init_s) = init_s {
+            let a = three(&s, ["ax", "ay", "az"])?;
+            let m = three(&s, ["mx", "my", "mz"])?;
             let mut window = InitWindow::default();
             let mut lines = (0, 0);
             let mut closed = false;
             s.look_ahead(|row| {
                 let ti = row.f64(t)?;
-                if times.first().is_some_and(|&t0| ti - t0 >= args.init_s) {
+                if times.first().is_some_and(|&t0| ti - t0 >= init_s) {
                     closed = true;
                     return Ok(false);
                 }
@@ -167,13 +273,12 @@ fn main() -> ExitCode {
                 return Err(Error::data(
                     place,
                     format!(
-                        "the recording ends {span} s after its start, within the --init-s window of {} s: there is no rest window to take the attitude from and nothing after it to integrate (a shorter --init-s, or --init)",
-                        args.init_s
+                        "the recording ends {span} s after its start, within the --init-s window of {init_s} s: there is no rest window to take the attitude from and nothing after it to integrate (a shorter --init-s, or --init)"
                     ),
                 ));
             }
             match window.solve(RestLimits::default(), args.declination_deg.to_radians()) {
-                Ok((p, r, h)) => from_euler(p, r, h),
+                Ok((p, r, h)) => Some(from_euler(p, r, h)),
                 // A bad record that cut the window short explains the failure better.
                 Err(e) => {
                     return Err(s
@@ -181,11 +286,25 @@ fn main() -> ExitCode {
                         .unwrap_or_else(|| Error::data(place, e.to_string())));
                 }
             }
+        } else {
+            None
         };
+        // The sampling interval is needed for the default --max-gap-s and for Fusion's
+        // nominal rate; with both given (or a window read), nothing more is held back and a
+        // live stream's first record goes out at once.
+        let need_period = args.max_gap_s.is_none()
+            || (args.fusion && args.rate_hz.is_none() && args.nominal_rate_hz.is_none());
+        if times.is_empty() && need_period && args.rate_hz.is_none() {
+            s.look_ahead(|row| {
+                times.push(row.f64(t)?);
+                Ok(times.len() < PERIOD_RECORDS)
+            })?;
+        }
+        let median = gyrocal::events::median_interval(&times);
         let max_gap_s = match (args.max_gap_s, args.rate_hz) {
             (Some(g), _) => g,
             (None, Some(hz)) => 10.0 / hz,
-            (None, None) => 10.0 * gyrocal::events::median_interval(&times).unwrap_or(0.1),
+            (None, None) => 10.0 * median.unwrap_or(0.1),
         };
 
         let qc = [
@@ -200,6 +319,47 @@ fn main() -> ExitCode {
             s.output_col("heading"),
         ];
         let compass = args.compass.then(|| s.output_col("compass"));
+        let mut prop = match fusion_cols {
+            None => Propagator::Gyro(Integrator::new(
+                method,
+                q0.unwrap_or_else(Quaternion::identity),
+            )),
+            Some((accel, mag)) => {
+                let settings = fusion::Settings {
+                    gain: args.gain,
+                    gyro_range_dps: args.gyro_range_dps,
+                    accel_rejection_deg: args.accel_rejection_deg,
+                    mag_rejection_deg: args.mag_rejection_deg,
+                    rejection_timeout_s: args.rejection_timeout_s,
+                    // One record alone has no interval: any rate serves, nothing integrates.
+                    sample_rate_hz: args
+                        .nominal_rate_hz
+                        .or(args.rate_hz)
+                        .or(median.filter(|&m| m > 0.0).map(|m| 1.0 / m))
+                        .unwrap_or(100.0),
+                    bias_gain: args.bias_gain,
+                    ..fusion::Settings::default()
+                };
+                if let Some(problem) = settings.problem() {
+                    return Err(Error::usage_msg(format!("--fusion: {problem}")));
+                }
+                let mut ahrs = Box::new(Ahrs::new(settings));
+                let decl = args.declination_deg.to_radians();
+                if let Some(q) = q0 {
+                    ahrs.start_from(about_up(decl) * q);
+                }
+                let flags = args
+                    .flags
+                    .then(|| [s.output_col("accel_rejected"), s.output_col("mag_rejected")]);
+                Propagator::Fusion {
+                    ahrs,
+                    accel,
+                    mag,
+                    flags,
+                    to_true: about_up(-decl),
+                }
+            }
+        };
         // The Euler angles follow from the quaternion alone, so either of the stream's two
         // threads can compute them (three arc functions a record, a sixth of the program's
         // work): whichever has time does.
@@ -216,13 +376,14 @@ fn main() -> ExitCode {
             }
         });
         let fixed_dt = args.rate_hz.map(|hz| 1.0 / hz);
-        let mut att = Integrator::new(method, q0);
         let mut last_t: Option<f64> = None;
         let summary = s.for_each(|row| -> Result<()> {
             let ti = row.f64(t)?;
             let w = [row.f64(g[0])? * to_rad, row.f64(g[1])? * to_rad, row.f64(g[2])? * to_rad];
-            let q = match last_t {
-                None => att.quaternion(),
+            // The first record has no interval: it is the start (gyro only) or an update of
+            // zero length (Fusion, whose start-up ramp counts it as Fusion's example does).
+            let dt = match last_t {
+                None => None,
                 Some(prev) => {
                     let dt = ti - prev;
                     if dt < 0.0 || (dt == 0.0 && fixed_dt.is_none()) {
@@ -231,7 +392,36 @@ fn main() -> ExitCode {
                     if dt > max_gap_s {
                         return Err(row.column_error(t, format!("gap of {dt} s after t = {prev} (longest allowed {max_gap_s} s; see --max-gap-s)")));
                     }
-                    att.step(w, fixed_dt.unwrap_or(dt))
+                    Some(fixed_dt.unwrap_or(dt))
+                }
+            };
+            let q = match &mut prop {
+                Propagator::Gyro(att) => match dt {
+                    None => att.quaternion(),
+                    Some(dt) => att.step(w, dt),
+                },
+                Propagator::Fusion { ahrs, accel, mag, flags, to_true } => {
+                    let read = |c: &[Col; 3]| -> Result<Vector3<f64>> {
+                        Ok(Vector3::new(row.f64(c[0])?, row.f64(c[1])?, row.f64(c[2])?))
+                    };
+                    let a = read(accel)?;
+                    let m = mag.as_ref().map(read).transpose()?;
+                    let gyro_dps = Vector3::from(w).map(f64::to_degrees);
+                    let q = ahrs.update(gyro_dps, a, m, dt.unwrap_or(0.0)).map_err(|e| {
+                        let col = match e.sensor {
+                            Sensor::Gyro => g[0],
+                            Sensor::Accel => accel[0],
+                            Sensor::Mag => mag.map_or(accel[0], |m| m[0]),
+                            Sensor::Interval => t,
+                        };
+                        row.column_error(col, e.to_string())
+                    })?;
+                    if let Some([ca, cm]) = flags {
+                        let f = ahrs.flags();
+                        row.set(*ca, f64::from(u8::from(f.accel_ignored)));
+                        row.set(*cm, f64::from(u8::from(f.mag_ignored)));
+                    }
+                    *to_true * q
                 }
             };
             last_t = Some(ti);

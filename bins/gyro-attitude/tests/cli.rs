@@ -194,3 +194,136 @@ fn issue_12_impossible_initial_windows_are_refused() {
         "gyro-attitude: invalid value '-1' for '--init-s <SECONDS>'",
     );
 }
+
+/// `n` records 10 ms apart of an instrument at rest, level, in a field of 20 uT horizontal and
+/// 40 uT down whose horizontal part lies along body `(hx, hy)`.
+fn level_at_rest(n: usize, hx: f64, hy: f64) -> String {
+    let mut input = String::from("t,gx,gy,gz,ax,ay,az,mx,my,mz\n");
+    for k in 0..n {
+        input += &format!(
+            "{},0,0,0,0,0,1,{},{},-40\n",
+            k as f64 * 0.01,
+            20.0 * hx,
+            20.0 * hy
+        );
+    }
+    input
+}
+
+#[test]
+fn fusion_converges_to_the_attitude_the_vectors_give() {
+    // Level, the field's horizontal part along body +x: north is body x, so body y (eq. 8's
+    // forward axis) points west, heading +90 deg. Fusion starts at the identity (heading 0)
+    // and its start-up gain (10 falling to 0.5 over 3 s) closes the 90 deg within the 5 s
+    // run to far below 1e-3 deg (the error decays as exp(-integral of the gain), e^-16).
+    let out = run(EXE, &["--fusion", "--flags"], &level_at_rest(500, 1.0, 0.0));
+    out.success();
+    let lines = out.lines();
+    assert_eq!(
+        lines[0],
+        "t,gx,gy,gz,ax,ay,az,mx,my,mz,q0,q1,q2,q3,pitch,roll,heading,accel_rejected,mag_rejected"
+    );
+    let first = lines[1];
+    assert!(
+        field(first, lines[0], "heading").abs() < 1e-9,
+        "starts at the identity"
+    );
+    let last = lines.last().unwrap();
+    assert!(
+        (field(last, lines[0], "heading") - 90.0).abs() < 1e-3,
+        "{last}"
+    );
+    assert!(
+        field(last, lines[0], "pitch").abs() < 1e-9 && field(last, lines[0], "roll").abs() < 1e-9
+    );
+    assert_eq!(field(last, lines[0], "accel_rejected"), 0.0);
+    assert_eq!(field(last, lines[0], "mag_rejected"), 0.0);
+}
+
+#[test]
+fn fusion_takes_a_declination_and_a_given_start() {
+    // The field along body y: magnetic heading 0. With the declination 10 deg east, true
+    // north lies 10 deg west of magnetic north, so body y points 10 deg east of true north:
+    // heading -10 (counter-clockwise positive). Given --init, there is no start-up: the first
+    // record already holds it.
+    let input = level_at_rest(400, 0.0, 1.0);
+    let out = run(EXE, &["--fusion", "--declination-deg", "10"], &input);
+    out.success();
+    let lines = out.lines();
+    let h = field(lines.last().unwrap(), lines[0], "heading");
+    assert!((h + 10.0).abs() < 1e-3, "heading {h}");
+    let out = run(
+        EXE,
+        &["--fusion", "--declination-deg", "10", "--init", "0,0,-10"],
+        &input,
+    );
+    out.success();
+    let lines = out.lines();
+    for line in [lines[1], lines[200], *lines.last().unwrap()] {
+        let h = field(line, lines[0], "heading");
+        assert!((h + 10.0).abs() < 1e-9, "heading {h} in {line}");
+    }
+}
+
+#[test]
+fn fusion_without_a_magnetometer_holds_heading_from_the_gyro() {
+    // No mx my mz columns: heading stays 0 through the start-up, then follows the gyro alone
+    // (nothing turns it). The same with --no-mag on a recording that has them.
+    let mut input = String::from("t,gx,gy,gz,ax,ay,az\n");
+    for k in 0..400 {
+        input += &format!("{},0,0,0,0,0,1\n", k as f64 * 0.01);
+    }
+    let out = run(EXE, &["--fusion", "--flags"], &input);
+    out.success();
+    let lines = out.lines();
+    let last = lines.last().unwrap();
+    assert!(field(last, lines[0], "heading").abs() < 1e-9);
+    assert_eq!(
+        field(last, lines[0], "mag_rejected"),
+        1.0,
+        "no field: left out"
+    );
+    let out = run(
+        EXE,
+        &["--fusion", "--no-mag"],
+        &level_at_rest(400, 1.0, 0.0),
+    );
+    out.success();
+    let lines = out.lines();
+    assert!(field(lines.last().unwrap(), lines[0], "heading").abs() < 1e-9);
+}
+
+#[test]
+fn fusion_refusals() {
+    let rest = level_at_rest(50, 0.0, 1.0);
+    // Fusion's flags without --fusion, or gyro-only flags with it.
+    run(EXE, &["--gain", "1"], &rest).fails(2, "--fusion");
+    run(EXE, &["--fusion", "--method", "coning"], &rest).fails(2, "cannot be used with");
+    run(EXE, &["--fusion", "--accel-rejection-deg", "120"], &rest).fails(
+        2,
+        "the acceleration rejection is 120 deg: above 90 deg nothing is ever rejected",
+    );
+    run(EXE, &["--fusion", "--no-mag", "--init-s", "0.2"], &rest)
+        .fails(2, "--init-s: takes the initial heading from mx my mz");
+    // Columns: the accelerometer is needed; a partial field is named, not passed over.
+    run(EXE, &["--fusion"], "t,gx,gy,gz\n0,0,0,0\n").fails(1, "column \"ax\": not in the input");
+    run(
+        EXE,
+        &["--fusion"],
+        "t,gx,gy,gz,ax,ay,az,mx\n0,0,0,0,0,0,1,5\n",
+    )
+    .fails(1, "column \"my\": not in the input");
+    // A rate no attitude can follow: exit 1 at its line and column, the records before it
+    // written.
+    let huge = rest.replacen("\n0.2,0,0,0,", "\n0.2,1e300,0,0,", 1);
+    let out = run(EXE, &["--fusion"], &huge);
+    out.fails(
+        1,
+        "<stdin>:22: column \"gx\": the gyro rate reaches 1e300 deg/s",
+    );
+    assert_eq!(
+        out.lines().len(),
+        21,
+        "the header and the 20 records before the fault"
+    );
+}

@@ -15,6 +15,7 @@
 //!   -> cal::Calibration        the file of contract section 2 (gyrocal.gyro.v1)
 //!   -> Calibration::correct_gyro   gx gy gz (input unit) -> gx gy gz (deg/s)
 //!   -> attitude::Integrator    gx gy gz (deg/s), t -> q0..q3, pitch roll heading
+//!      or fusion::Ahrs         gx gy gz (deg/s), ax ay az, mx my mz, t -> the same
 //! ```
 //!
 //! Beside the flow: [`allan`] (noise of a static recording, and the filter's R, written as
@@ -38,6 +39,7 @@ pub mod detect;
 pub mod events;
 pub mod ferraris;
 pub mod fit;
+pub mod fusion;
 pub mod kalman;
 pub mod linalg;
 pub mod plan;
