@@ -33,7 +33,7 @@ use nalgebra::{Quaternion, Vector3};
 /// feedback towards gravity (`ax ay az`, g) and the field (`mx my mz`, any unit; left out when
 /// the columns are absent or with `--no-mag`), so that pitch and roll hold for hours. Unless
 /// `--init` or `--init-s` is given it starts as Fusion does, from the identity with its gain
-/// falling from 10 to `--gain` over 3 s. Fusion counts its start-up and rejection timeout in
+/// falling from 10 to `--fusion-gain` over 3 s. Fusion counts its start-up and rejection timeout in
 /// updates at the nominal sampling rate: `--nominal-rate-hz`, `--rate-hz`, or the median
 /// interval of the first records.
 ///
@@ -102,7 +102,7 @@ struct Cli {
 
     /// Fusion: feedback gain (1/s), the corner of the complementary filter; 0 is gyro only.
     #[arg(long, requires = "fusion", default_value_t = 0.5, value_parser = cli::non_negative)]
-    gain: f64,
+    fusion_gain: f64,
 
     /// Fusion: the gyro's range in deg/s; rates above 98 % of it restart the filter. 0 turns
     /// the check off.
@@ -125,7 +125,7 @@ struct Cli {
 
     /// Fusion: integral gain (1/s^2) of a gyro bias estimate carried in the filter, learned
     /// in motion as at rest (Fusion has none: 0). The estimate converges with a time constant
-    /// of about gain / bias-gain.
+    /// of about fusion-gain / bias-gain.
     #[arg(long, requires = "fusion", default_value_t = 0.0, value_parser = cli::non_negative)]
     bias_gain: f64,
 
@@ -326,7 +326,7 @@ fn main() -> ExitCode {
             )),
             Some((accel, mag)) => {
                 let settings = fusion::Settings {
-                    gain: args.gain,
+                    gain: args.fusion_gain,
                     gyro_range_dps: args.gyro_range_dps,
                     accel_rejection_deg: args.accel_rejection_deg,
                     mag_rejection_deg: args.mag_rejection_deg,

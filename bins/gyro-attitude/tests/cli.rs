@@ -297,7 +297,7 @@ fn fusion_without_a_magnetometer_holds_heading_from_the_gyro() {
 fn fusion_refusals() {
     let rest = level_at_rest(50, 0.0, 1.0);
     // Fusion's flags without --fusion, or gyro-only flags with it.
-    run(EXE, &["--gain", "1"], &rest).fails(2, "--fusion");
+    run(EXE, &["--fusion-gain", "1"], &rest).fails(2, "--fusion");
     run(EXE, &["--fusion", "--method", "coning"], &rest).fails(2, "cannot be used with");
     run(EXE, &["--fusion", "--accel-rejection-deg", "120"], &rest).fails(
         2,
