@@ -156,17 +156,17 @@ pub fn scratch(name: &str) -> PathBuf {
 
 /// One malformed input for a program that reads `t gx gy gz`.
 #[derive(Debug, Clone, Copy)]
-pub struct BadInput {
+pub struct BadInput<'a> {
     pub name: &'static str,
-    pub stdin: &'static str,
+    pub stdin: &'a str,
     /// Text stderr must contain: the line and the column, or what is wrong.
-    pub needle: &'static str,
+    pub needle: &'a str,
     /// Records that come before the fault and must have been written.
     pub good_records: usize,
 }
 
 /// The bad-input classes of the foundation issue (#2), shared by every streaming program's tests.
-pub fn bad_inputs() -> Vec<BadInput> {
+pub fn bad_inputs() -> Vec<BadInput<'static>> {
     vec![
         BadInput {
             name: "empty",
@@ -310,9 +310,43 @@ pub fn check_bad_inputs_whole(exe: &str, args: &[&str]) {
     });
 }
 
+/// [`check_bad_inputs_whole`] for a program that reads another vector than the gyro's: every
+/// case's `gx gy gz` (in its input and in the message expected) become `names`.
+pub fn check_bad_inputs_whole_as(exe: &str, args: &[&str], names: [&str; 3]) {
+    let rename = |text: &str| {
+        ["gx", "gy", "gz"]
+            .iter()
+            .zip(names)
+            .fold(text.to_string(), |t, (from, to)| t.replace(from, to))
+    };
+    check_cases_renamed(exe, args, &rename, |case, out| {
+        assert!(
+            out.stdout.is_empty(),
+            "{}: stdout\n{}",
+            case.name,
+            out.show()
+        );
+    });
+}
+
 /// Every [`bad_inputs`] case: exit 1, the named place on stderr, no panic; then `stdout_rule`.
 fn check_cases(exe: &str, args: &[&str], stdout_rule: impl Fn(&BadInput, &Output)) {
+    check_cases_renamed(exe, args, &|t: &str| t.to_string(), stdout_rule);
+}
+
+fn check_cases_renamed(
+    exe: &str,
+    args: &[&str],
+    rename: &dyn Fn(&str) -> String,
+    stdout_rule: impl Fn(&BadInput, &Output),
+) {
     for case in bad_inputs() {
+        let (stdin, needle) = (rename(case.stdin), rename(case.needle));
+        let case = BadInput {
+            stdin: &stdin,
+            needle: &needle,
+            ..case
+        };
         let out = run(exe, args, case.stdin);
         assert_eq!(
             out.code,

@@ -4,27 +4,32 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use gyrocal::cal::Calibration;
+use gyrocal::cal::{CalFile, Calibration, MagModel};
 use gyrocal::{Error, Result};
 use gyrocal_cli::{self as cli, IoArgs};
-use gyrocal_records::Stream;
+use gyrocal_records::{Col, Stream};
 
 /// Correct gyro rates with a calibration: w_b = M^-1 (w_g - w_0).
 ///
 /// Reads records with `gx gy gz` in the calibration's input unit and writes them back with
 /// `gx gy gz` replaced by the body rates in deg/s; every other column passes through. When the
 /// file has an accelerometer part, `ax ay az` are corrected too (a = A^-1 (a_raw - a_0)); when it
-/// has a g-sensitivity, `ax ay az` are required and w_b = M^-1 (w_g - w_0 - G a).
+/// has a g-sensitivity, `ax ay az` are required and w_b = M^-1 (w_g - w_0 - G a). A
+/// magnetometer part (from gyro-magfit) corrects `mx my mz`: m = S^-1 (m_raw - b_m).
+///
+/// `--cal` may be given more than once (a gyro file and a magnetometer file, say): every part
+/// of every file is applied, in one pass. The same part in two files is refused.
 #[derive(Debug, Parser)]
 #[command(
     version,
     about,
-    after_help = "Example:\n  gyro-capture --port /dev/ttyUSB0 | gyro-apply --cal cal.json | gyro-attitude"
+    after_help = "Examples:\n  gyro-capture --port /dev/ttyUSB0 | gyro-apply --cal cal.json | gyro-attitude\n  gyro-apply --cal cal.json --cal mag.json run.csv | gyro-attitude --fusion"
 )]
 struct Cli {
-    /// Calibration file (JSON, contract section 2), as written by gyro-fitk.
-    #[arg(long, value_name = "FILE")]
-    cal: PathBuf,
+    /// Calibration file (JSON, contract section 2), as written by gyro-fitk or gyro-magfit;
+    /// more than one may be given.
+    #[arg(long, value_name = "FILE", required = true)]
+    cal: Vec<PathBuf>,
 
     /// The unit the input's rates are in; refused if the calibration expects another.
     #[arg(long, value_name = "UNIT")]
@@ -34,30 +39,87 @@ struct Cli {
     io: IoArgs,
 }
 
+/// The parts of all the files, each from at most one of them.
+struct Parts {
+    gyro: Option<(Calibration, String)>,
+    mag: Option<(MagModel, String)>,
+}
+
+fn load(paths: &[PathBuf]) -> Result<Parts> {
+    let mut parts = Parts {
+        gyro: None,
+        mag: None,
+    };
+    for path in paths {
+        let name = path.display().to_string();
+        let file = CalFile::load(path)?;
+        let twice = |part: &str, first: &str| {
+            Error::usage(
+                &name,
+                format!("holds the {part} part, which {first} holds too: give each part once"),
+            )
+        };
+        if let Some(m) = file.mag().cloned() {
+            if let Some((_, first)) = &parts.mag {
+                return Err(twice("magnetometer", first));
+            }
+            parts.mag = Some((m, name.clone()));
+        }
+        if let CalFile::Gyro(cal) = file {
+            if let Some((_, first)) = &parts.gyro {
+                return Err(twice("gyro", first));
+            }
+            parts.gyro = Some((*cal, name));
+        }
+    }
+    Ok(parts)
+}
+
 fn main() -> ExitCode {
     cli::run("gyro-apply", || {
         let args: Cli = cli::parse()?;
-        let cal = Calibration::load(&args.cal)?;
-        if let Some(unit) = &args.input_unit
+        let parts = load(&args.cal)?;
+        if let (Some(unit), Some((cal, name))) = (&args.input_unit, &parts.gyro)
             && unit != &cal.input_unit
         {
             return Err(Error::usage(
-                args.cal.display().to_string(),
+                name,
                 format!(
                     "input_unit: the file expects {:?}, the input is in {unit:?}",
                     cal.input_unit
                 ),
             ));
         }
+        let cal = parts.gyro.map(|(c, _)| c);
+        let mag = parts.mag.map(|(m, _)| m);
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
-        let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
-        let needs_accel = cal.accel.is_some() || cal.g_sensitivity.is_some();
-        let a = if needs_accel {
-            Some([s.input_col("ax")?, s.input_col("ay")?, s.input_col("az")?])
-        } else {
-            None
+        let three = |s: &Stream, n: [&str; 3]| -> Result<[Col; 3]> {
+            Ok([s.input_col(n[0])?, s.input_col(n[1])?, s.input_col(n[2])?])
         };
+        let g = cal
+            .as_ref()
+            .map(|_| three(&s, ["gx", "gy", "gz"]))
+            .transpose()?;
+        let needs_accel = cal
+            .as_ref()
+            .is_some_and(|c| c.accel.is_some() || c.g_sensitivity.is_some());
+        let a = needs_accel
+            .then(|| three(&s, ["ax", "ay", "az"]))
+            .transpose()?;
+        let m = mag
+            .as_ref()
+            .map(|_| three(&s, ["mx", "my", "mz"]))
+            .transpose()?;
         let summary = s.for_each(|row| -> Result<()> {
+            if let (Some(model), Some(m)) = (&mag, m) {
+                let v = model.correct([row.f64(m[0])?, row.f64(m[1])?, row.f64(m[2])?]);
+                for (c, x) in m.iter().zip(v) {
+                    row.set(*c, x);
+                }
+            }
+            let (Some(cal), Some(g)) = (&cal, g) else {
+                return Ok(());
+            };
             let w_g = [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?];
             let mut accel = None;
             if let Some(a) = a {

@@ -349,3 +349,72 @@ fn issue_12_one_byte_replaced_never_loses_records_silently() {
         }
     }
 }
+
+/// A magnetometer file (kind gyrocal.mag.v1) in a scratch folder: S = diag(2, 0.5, 1) with
+/// a rotation-free off-diagonal term, b_m = (10, -5, 3), field 45.
+fn mag_file(dir: &std::path::Path) -> String {
+    let path = dir.join("mag.json");
+    std::fs::write(
+        &path,
+        r#"{"kind":"gyrocal.mag.v1","mag":{"matrix":[[2,0.1,0],[0.1,0.5,0],[0,0,1]],"bias":[10,-5,3],"field":45}}"#,
+    )
+    .unwrap();
+    path.display().to_string()
+}
+
+#[test]
+fn several_files_apply_every_part_in_one_pass() {
+    // Section 8.4. The magnetometer's forward model m_raw = S m + b_m worked out by hand for
+    // m = (1, 2, 3): S m = (2 + 0.2, 0.1 + 1, 3) = (2.2, 1.1, 3), plus b_m = (12.2, -3.9, 6).
+    // The gyro part is eq. (2): its rates come back as in the first test.
+    let dir = gyrotest::scratch("apply-several");
+    let mag = mag_file(&dir);
+    let wb = [0.0, 0.0, 1782.3];
+    let wg: Vec<f64> = (0..3)
+        .map(|r| P[r][0] * wb[0] + P[r][1] * wb[1] + P[r][2] * wb[2] + W0[r])
+        .collect();
+    let input = format!(
+        "t,gx,gy,gz,mx,my,mz\n0,{},{},{},12.2,-3.9,6\n",
+        wg[0], wg[1], wg[2]
+    );
+    let out = run(
+        EXE,
+        &["--cal", &cal("paper-eq2.json"), "--cal", &mag],
+        &input,
+    );
+    out.success();
+    let row: Vec<f64> = out.lines()[1]
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    for (got, want) in row[1..4].iter().zip(wb) {
+        assert!(
+            (got - want).abs() < 1e-9 * 1782.3,
+            "rate {got} against {want}"
+        );
+    }
+    for (got, want) in row[4..7].iter().zip([1.0, 2.0, 3.0]) {
+        // S's condition number is about 4: 1e-12 is rounding with room.
+        assert!((got - want).abs() < 1e-12, "field {got} against {want}");
+    }
+    // The magnetometer file alone: the rates pass through untouched (and need not be there).
+    let out = run(EXE, &["--cal", &mag], "t,mx,my,mz,gx\n0,12.2,-3.9,6,7.25\n");
+    out.success();
+    assert!(out.lines()[1].ends_with(",7.25"), "{}", out.lines()[1]);
+    // The same part twice, and a field part without its columns.
+    run(EXE, &["--cal", &mag, "--cal", &mag], &input)
+        .fails(2, "holds the magnetometer part, which");
+    run(
+        EXE,
+        &[
+            "--cal",
+            &cal("paper-eq2.json"),
+            "--cal",
+            &cal("identity.json"),
+        ],
+        &input,
+    )
+    .fails(2, "holds the gyro part, which");
+    run(EXE, &["--cal", &mag], "t,gx,gy,gz\n0,1,2,3\n").fails(1, "column \"mx\": not in the input");
+    let _ = std::fs::remove_dir_all(dir);
+}

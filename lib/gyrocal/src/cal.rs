@@ -3,8 +3,10 @@
 //! The gyro measures `w_g = M w_b + w_0` (M: row = sensor axis, column = body input axis; w_0 the
 //! zero bias in the input unit). [`Calibration::correct_gyro`] inverts it, `w_b = M^-1 (w_g - w_0)`,
 //! with an LU factorisation made once when the file is loaded, so every record costs one
-//! triangular solve. Optional parts: an accelerometer model `a = A^-1 (a_raw - a_0)` and a gyro
-//! g-sensitivity G with `w_b = M^-1 (w_g - w_0 - G a)`.
+//! triangular solve. Optional parts: an accelerometer model `a = A^-1 (a_raw - a_0)`, a gyro
+//! g-sensitivity G with `w_b = M^-1 (w_g - w_0 - G a)`, and a magnetometer model
+//! `m = S^-1 (m_raw - b_m)` (contract section 8.2), which is also a file of its own
+//! ([`MagFile`], kind `gyrocal.mag.v1`). [`CalFile::load`] reads either kind.
 //!
 //! ```
 //! use gyrocal::cal::Calibration;
@@ -22,6 +24,9 @@ use crate::error::{Error, Result};
 
 /// The `kind` this version reads and writes.
 pub const KIND: &str = "gyrocal.gyro.v1";
+
+/// The `kind` of a file that holds only the magnetometer part.
+pub const MAG_KIND: &str = "gyrocal.mag.v1";
 
 /// The only unit gyro-apply produces (contract section 1: deg/s after gyro-apply).
 pub const OUTPUT_UNIT: &str = "deg/s";
@@ -56,6 +61,7 @@ pub struct Calibration {
     pub output_unit: String,
     pub accel: Option<AccelModel>,
     pub g_sensitivity: Option<Matrix3<f64>>,
+    pub mag: Option<MagModel>,
     /// Keys this version does not interpret (uncertainties, fit report, provenance), kept in
     /// order so that a rewritten file still carries them.
     pub extra: Map<String, Value>,
@@ -84,6 +90,144 @@ impl AccelModel {
     pub fn correct(&self, a_raw: [f64; 3]) -> [f64; 3] {
         solve(&self.lu, &(Vector3::from(a_raw) - self.bias))
     }
+}
+
+/// The magnetometer part: `m_raw = S m + b_m`, corrected `m = S^-1 (m_raw - b_m)`, whose
+/// strength is `field` (all in the input's unit).
+#[derive(Debug, Clone)]
+pub struct MagModel {
+    pub matrix: Matrix3<f64>,
+    pub bias: Vector3<f64>,
+    pub field: f64,
+    lu: LU<f64, U3, U3>,
+}
+
+impl MagModel {
+    pub fn new(matrix: Matrix3<f64>, bias: Vector3<f64>, field: f64, place: &str) -> Result<Self> {
+        check_matrix(&matrix, place, "mag.matrix")?;
+        if bias.iter().any(|v| !v.is_finite()) {
+            return Err(Error::usage(place, "mag.bias: has a non-finite element"));
+        }
+        if !(field.is_finite() && field > 0.0) {
+            return Err(Error::usage(
+                place,
+                format!("mag.field: {field}, but a field strength is finite and above zero"),
+            ));
+        }
+        Ok(MagModel {
+            lu: matrix.lu(),
+            matrix,
+            bias,
+            field,
+        })
+    }
+
+    /// The corrected field.
+    pub fn correct(&self, m_raw: [f64; 3]) -> [f64; 3] {
+        solve(&self.lu, &(Vector3::from(m_raw) - self.bias))
+    }
+
+    pub fn to_json(&self) -> Value {
+        json!({"matrix": matrix_json(&self.matrix), "bias": vector_json(&self.bias), "field": self.field})
+    }
+
+    fn from_json(v: Value, place: &str) -> Result<Self> {
+        let Value::Object(mut m) = v else {
+            return Err(Error::usage(
+                place,
+                "mag: expected an object with \"matrix\", \"bias\" and \"field\"",
+            ));
+        };
+        let matrix = take_matrix(&mut m, "matrix", place).map_err(|e| prefix(e, "mag."))?;
+        let bias = take_vector(&mut m, "bias", place).map_err(|e| prefix(e, "mag."))?;
+        let field = match m.shift_remove("field") {
+            Some(f) => number(&f, "mag.field", place)?,
+            None => return Err(Error::usage(place, "mag.field: missing")),
+        };
+        MagModel::new(matrix, bias, field, place)
+    }
+}
+
+/// A file that holds only the magnetometer part (kind `gyrocal.mag.v1`).
+#[derive(Debug, Clone)]
+pub struct MagFile {
+    pub mag: MagModel,
+    /// Keys this version does not interpret, kept in order.
+    pub extra: Map<String, Value>,
+}
+
+impl MagFile {
+    pub fn to_json(&self) -> Value {
+        let mut obj = Map::new();
+        obj.insert("kind".into(), json!(MAG_KIND));
+        obj.insert("mag".into(), self.mag.to_json());
+        for (k, v) in &self.extra {
+            obj.insert(k.clone(), v.clone());
+        }
+        Value::Object(obj)
+    }
+}
+
+/// A calibration file of either kind.
+#[derive(Debug, Clone)]
+pub enum CalFile {
+    Gyro(Box<Calibration>),
+    Mag(MagFile),
+}
+
+impl CalFile {
+    /// Reads and validates a file of either kind; every problem is a usage error (exit 2).
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        let (place, text) = crate::error::read_named_file(path)?;
+        Self::from_json_str(&text, &place)
+    }
+
+    pub fn from_json_str(text: &str, place: &str) -> Result<Self> {
+        let mut obj = parse_object(text, place)?;
+        match obj.get("kind").and_then(Value::as_str) {
+            Some(MAG_KIND) => {
+                obj.shift_remove("kind");
+                let v = obj
+                    .shift_remove("mag")
+                    .ok_or_else(|| Error::usage(place, "mag: missing"))?;
+                Ok(CalFile::Mag(MagFile {
+                    mag: MagModel::from_json(v, place)?,
+                    extra: obj,
+                }))
+            }
+            _ => Ok(CalFile::Gyro(Box::new(Calibration::from_object(
+                obj, place,
+            )?))),
+        }
+    }
+
+    /// The magnetometer part, of either kind.
+    pub fn mag(&self) -> Option<&MagModel> {
+        match self {
+            CalFile::Gyro(c) => c.mag.as_ref(),
+            CalFile::Mag(m) => Some(&m.mag),
+        }
+    }
+
+    /// The file's text, laid out as [`Calibration::to_json_string`] lays it out.
+    pub fn to_json_string(&self) -> String {
+        match self {
+            CalFile::Gyro(c) => c.to_json_string(),
+            CalFile::Mag(m) => layout(&m.to_json()),
+        }
+    }
+}
+
+/// Parses a file's JSON object; a key given twice is refused (contract section 2).
+fn parse_object(text: &str, place: &str) -> Result<Map<String, Value>> {
+    let value = crate::json::parse(text).map_err(|e| match e.classify() {
+        serde_json::error::Category::Data => Error::usage(place, e.to_string()),
+        _ => Error::usage(place, format!("not valid JSON: {e}")),
+    })?;
+    let Value::Object(obj) = value else {
+        return Err(Error::usage(place, "expected a JSON object"));
+    };
+    Ok(obj)
 }
 
 fn solve(lu: &LU<f64, U3, U3>, b: &Vector3<f64>) -> [f64; 3] {
@@ -139,6 +283,7 @@ impl Calibration {
             output_unit: OUTPUT_UNIT.to_string(),
             accel: None,
             g_sensitivity: None,
+            mag: None,
             extra: Map::new(),
         })
     }
@@ -166,19 +311,25 @@ impl Calibration {
 
     /// Parses and validates the JSON text of a calibration file; `place` names it in errors.
     pub fn from_json_str(text: &str, place: &str) -> Result<Self> {
-        // Contract section 2: a key given twice is refused.
-        let value = crate::json::parse(text).map_err(|e| match e.classify() {
-            serde_json::error::Category::Data => Error::usage(place, e.to_string()),
-            _ => Error::usage(place, format!("not valid JSON: {e}")),
-        })?;
-        let Value::Object(mut obj) = value else {
-            return Err(Error::usage(place, "expected a JSON object"));
-        };
+        Self::from_object(parse_object(text, place)?, place)
+    }
+
+    fn from_object(mut obj: Map<String, Value>, place: &str) -> Result<Self> {
         let kind = take_str(&mut obj, "kind", place)?;
+        if kind == MAG_KIND {
+            return Err(Error::usage(
+                place,
+                format!(
+                    "kind: {MAG_KIND:?} holds only the magnetometer part; a gyro calibration ({KIND:?}) is needed here"
+                ),
+            ));
+        }
         if kind != KIND {
             return Err(Error::usage(
                 place,
-                format!("kind: unknown calibration kind {kind:?} (this version reads {KIND:?})"),
+                format!(
+                    "kind: unknown calibration kind {kind:?} (this version reads {KIND:?} and {MAG_KIND:?})"
+                ),
             ));
         }
         let matrix = take_matrix(&mut obj, "matrix", place)?;
@@ -223,6 +374,9 @@ impl Calibration {
             }
             cal.g_sensitivity = Some(g);
         }
+        if let Some(v) = obj.shift_remove("mag") {
+            cal.mag = Some(MagModel::from_json(v, place)?);
+        }
         cal.extra = obj;
         Ok(cal)
     }
@@ -258,6 +412,9 @@ impl Calibration {
         if let Some(g) = &self.g_sensitivity {
             obj.insert("g_sensitivity".into(), rows(g));
         }
+        if let Some(m) = &self.mag {
+            obj.insert("mag".into(), m.to_json());
+        }
         for (k, v) in &self.extra {
             obj.insert(k.clone(), v.clone());
         }
@@ -277,33 +434,40 @@ impl Calibration {
     /// The file's text: one key per line, each value on that line (so a matrix reads as its
     /// rows), except arrays of objects (the fit's plateaus), one element per line.
     pub fn to_json_string(&self) -> String {
-        // Serialising a Value made of maps, arrays, strings and finite numbers cannot fail.
-        let compact = |v: &Value| serde_json::to_string(v).unwrap_or_default();
-        let Value::Object(obj) = self.to_json() else {
-            return String::new();
-        };
-        let mut s = String::from("{\n");
-        for (i, (k, v)) in obj.iter().enumerate() {
-            s += &format!("  {}: ", compact(&Value::String(k.clone())));
-            match v {
-                Value::Array(items) if !items.is_empty() && items.iter().all(Value::is_object) => {
-                    s += "[\n";
-                    for (j, item) in items.iter().enumerate() {
-                        s += &format!(
-                            "    {}{}\n",
-                            compact(item),
-                            if j + 1 < items.len() { "," } else { "" }
-                        );
-                    }
-                    s += "  ]";
-                }
-                _ => s += &compact(v),
-            }
-            s += if i + 1 < obj.len() { ",\n" } else { "\n" };
-        }
-        s += "}\n";
-        s
+        layout(&self.to_json())
     }
+}
+
+/// The text of a calibration file's object: one key per line, each value on that line (so a
+/// matrix reads as its rows), except arrays of objects (the fit's plateaus), one element per
+/// line.
+fn layout(value: &Value) -> String {
+    // Serialising a Value made of maps, arrays, strings and finite numbers cannot fail.
+    let compact = |v: &Value| serde_json::to_string(v).unwrap_or_default();
+    let Value::Object(obj) = value else {
+        return String::new();
+    };
+    let mut s = String::from("{\n");
+    for (i, (k, v)) in obj.iter().enumerate() {
+        s += &format!("  {}: ", compact(&Value::String(k.clone())));
+        match v {
+            Value::Array(items) if !items.is_empty() && items.iter().all(Value::is_object) => {
+                s += "[\n";
+                for (j, item) in items.iter().enumerate() {
+                    s += &format!(
+                        "    {}{}\n",
+                        compact(item),
+                        if j + 1 < items.len() { "," } else { "" }
+                    );
+                }
+                s += "  ]";
+            }
+            _ => s += &compact(v),
+        }
+        s += if i + 1 < obj.len() { ",\n" } else { "\n" };
+    }
+    s += "}\n";
+    s
 }
 
 fn check_input_unit(unit: &str, place: &str) -> Result<()> {

@@ -42,6 +42,7 @@ pub mod fit;
 pub mod fusion;
 pub mod kalman;
 pub mod linalg;
+pub mod magfit;
 pub mod plan;
 pub mod plateau;
 

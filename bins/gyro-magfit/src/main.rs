@@ -1,0 +1,135 @@
+//! gyro-magfit: hard- and soft-iron calibration of the magnetometer (contract section 8.2).
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, ValueEnum};
+use gyrocal::cal::{CalFile, MagFile, MagModel, matrix_json, vector_json};
+use gyrocal::magfit::{self, FitKind, MagFit};
+use gyrocal::{Error, Result};
+use gyrocal_cli::{self as cli, IoArgs};
+use gyrocal_records::Stream;
+use nalgebra::Vector3;
+use serde_json::{Map, Value, json};
+
+/// Fit the magnetometer's hard iron (an offset) and soft iron (a matrix) from records with
+/// `mx my mz` taken while the instrument turns through many attitudes.
+///
+/// The model is `m_raw = S m + b_m`: the samples lie on an ellipsoid, and the correction
+/// `m = S^-1 (m_raw - b_m)` turns it into a sphere of radius `field`. As in MATLAB's magcal,
+/// `--fit eye` fits a sphere (hard iron only), `diag` an ellipsoid along the body axes, `sym`
+/// any ellipsoid, and `auto` the best of them by residual, a richer fit counting only if it
+/// lowers the residual by more than 1 %. S^-1 is symmetric with determinant 1 (a fit of
+/// magnitudes cannot tell a rotation of it, nor its scale from the field's).
+///
+/// Writes a calibration file on stdout: the `mag` part alone (kind gyrocal.mag.v1), or, with
+/// `--cal FILE`, FILE with its `mag` part replaced and every other part kept. The fit's
+/// figures go under `mag_fit`: the fit and why it was chosen, the residual, the coverage of
+/// directions and the standard errors.
+#[derive(Debug, Parser)]
+#[command(
+    version,
+    about,
+    long_about,
+    after_help = "Example:\n  gyro-magfit turnaround.csv > mag.json\n  gyro-apply --cal cal.json --cal mag.json run.csv | gyro-attitude --init-s 2"
+)]
+struct Cli {
+    /// Which matrix the fit may use.
+    #[arg(long, value_enum, default_value_t = FitArg::Auto)]
+    fit: FitArg,
+
+    /// Start from this calibration file: its other parts are kept, its `mag` part replaced.
+    #[arg(long, value_name = "FILE")]
+    cal: Option<PathBuf>,
+
+    #[command(flatten)]
+    io: IoArgs,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum FitArg {
+    Eye,
+    Diag,
+    Sym,
+    Auto,
+}
+
+fn main() -> ExitCode {
+    cli::run("gyro-magfit", || {
+        let args: Cli = cli::parse()?;
+        // The file is read first: a bad --cal is a usage error before any data is read.
+        let base = args.cal.as_deref().map(CalFile::load).transpose()?;
+        let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
+        let m = [s.input_col("mx")?, s.input_col("my")?, s.input_col("mz")?];
+        let mut samples = Vec::new();
+        let summary = s.read_each(|row| {
+            samples.push(Vector3::new(row.f64(m[0])?, row.f64(m[1])?, row.f64(m[2])?));
+            Ok(())
+        })?;
+        cli::report_skipped(&summary);
+        let place = s.place().to_string();
+        let (fit, why) = match args.fit {
+            FitArg::Auto => magfit::fit_auto(&samples),
+            FitArg::Eye => {
+                magfit::fit(FitKind::Eye, &samples).map(|f| (f, "asked for (--fit eye)".into()))
+            }
+            FitArg::Diag => {
+                magfit::fit(FitKind::Diag, &samples).map(|f| (f, "asked for (--fit diag)".into()))
+            }
+            FitArg::Sym => {
+                magfit::fit(FitKind::Sym, &samples).map(|f| (f, "asked for (--fit sym)".into()))
+            }
+        }
+        .map_err(|e| Error::data(&place, e.to_string()))?;
+        let model = model_of(&fit, &place)?;
+        let report = report(&fit, &why, &samples, &place);
+        let file = match base {
+            None => CalFile::Mag(MagFile {
+                mag: model,
+                extra: Map::from_iter([("mag_fit".to_string(), report)]),
+            }),
+            Some(CalFile::Mag(mut f)) => {
+                f.mag = model;
+                f.extra.insert("mag_fit".into(), report);
+                CalFile::Mag(f)
+            }
+            Some(CalFile::Gyro(mut c)) => {
+                c.mag = Some(model);
+                c.extra.insert("mag_fit".into(), report);
+                CalFile::Gyro(c)
+            }
+        };
+        let mut out = std::io::stdout().lock();
+        out.write_all(file.to_json_string().as_bytes())
+            .and_then(|()| out.flush())
+            .map_err(|e| Error::io("<stdout>", e))
+    })
+}
+
+/// The file's part: S is the inverse of the fitted correction.
+fn model_of(fit: &MagFit, place: &str) -> Result<MagModel> {
+    // (Adding 0 turns the -0 an inverse can give into 0.)
+    let s = fit
+        .correction
+        .try_inverse()
+        .map(|s| s.map(|v| v + 0.0))
+        .ok_or_else(|| Error::data(place, "the fitted correction cannot be inverted"))?;
+    MagModel::new(s, fit.offset, fit.field, place)
+        .map_err(|e| Error::data(place, e.what().to_string()))
+}
+
+fn report(fit: &MagFit, why: &str, samples: &[Vector3<f64>], input: &str) -> Value {
+    json!({
+        "fit": fit.kind.name(),
+        "why": why,
+        "samples": samples.len(),
+        "input": input,
+        "residual": fit.residual,
+        "coverage": magfit::coverage(samples, &fit.offset),
+        "correction": matrix_json(&fit.correction),
+        "offset_std_err": vector_json(&fit.offset_std_err),
+        "correction_std_err": matrix_json(&fit.correction_std_err),
+        "field_std_err": fit.field_std_err,
+    })
+}
