@@ -475,8 +475,8 @@ pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
     Ok(result)
 }
 
-/// A richer fit is chosen over a simpler one only when it lowers the residual by more than
-/// this fraction: nested fits always lower it a little, by fitting noise.
+/// A richer fit is chosen over a simpler one only when it lowers the residual (relative to its
+/// field) by more than this fraction: nested fits always lower it a little, by fitting noise.
 pub const AUTO_MIN_GAIN: f64 = 0.01;
 
 /// `auto`: the fits in order eye, diag, sym; each that succeeds replaces the choice when its
@@ -489,10 +489,18 @@ pub fn fit_auto(samples: &[Vector3<f64>]) -> Result<(MagFit, String), Refusal> {
     for kind in [FitKind::Eye, FitKind::Diag, FitKind::Sym] {
         match fit(kind, samples) {
             Ok(f) => {
-                notes.push(format!("{} residual {:.6}", kind.name(), f.residual));
+                notes.push(format!(
+                    "{} residual {:.6} ({:.5} of its field)",
+                    kind.name(),
+                    f.residual,
+                    f.residual / f.field
+                ));
+                // Compared relative to each fit's field: that is what the fits minimise, so a
+                // richer fit's is never above a simpler one's.
+                let rel = |m: &MagFit| m.residual / m.field;
                 let better = best
                     .as_ref()
-                    .is_none_or(|b| f.residual < (1.0 - AUTO_MIN_GAIN) * b.residual);
+                    .is_none_or(|b| rel(&f) < (1.0 - AUTO_MIN_GAIN) * rel(b));
                 if better {
                     best = Some(f);
                 }
