@@ -7,8 +7,11 @@
 # 3. The rate test: the Table 1 rates about every body axis, the instrument mounted once
 #    (testdata/sim/table1-plan.toml), filtered, then fitted by gyro-fitk: cal.json, the report
 #    with our Table 1 beside the paper's, the errors figure.
-# 4. A manoeuvre, corrected with cal.json by gyro-apply and integrated by gyro-attitude from an
-#    initial attitude found at rest; its end compared with the simulator's truth.
+# 4. The magnetometer: the instrument on a board whose iron distorts the field (soft and hard
+#    iron), turned around on the table and fitted by gyro-magfit; the initial heading of the
+#    manoeuvre that follows, without and with that correction, against the truth.
+#    Then the manoeuvre, corrected with cal.json and mag.json by gyro-apply and integrated by
+#    gyro-attitude from an initial attitude found at rest; its end compared with the truth.
 # 5. The same corrected manoeuvre through the Fusion AHRS (gyro-attitude --fusion), which holds
 #    pitch and roll from gravity and heading from the field; both attitudes' errors against the
 #    truth, sample by sample.
@@ -47,10 +50,24 @@ sed -n '/^## Table 1, z axis/,/^Largest error on z/p' "$run/report.md"
 echo
 grep '^Largest error' "$run/report.md" | sed 's/^/   /'
 
-echo "== 4. a manoeuvre, corrected and integrated"
-gyro-sim record --config "$cfg" --plan "$root/testdata/sim/manoeuvre-plan.toml" --rest-s 5 --out "$run/manoeuvre"
-gyro-apply --cal "$run/cal.json" "$run/manoeuvre/raw.csv" \
+echo "== 4. the magnetometer on a distorting board, then a manoeuvre, corrected and integrated"
+# The same instrument, its magnetometer behind the board's iron: a soft-iron matrix and a
+# hard-iron offset of a third of the horizontal field.
+board=$run/board.toml
+sed 's/^hard_iron_ut = .*/hard_iron_ut = [9.0, -14.0, 5.0]\nsoft_iron = [[1.12, 0.06, -0.03], [0.06, 0.91, 0.04], [-0.03, 0.04, 1.02]]/' \
+    "$cfg" > "$board"
+grep -q '^soft_iron' "$board" || { echo "demo.sh: $cfg has no hard_iron_ut line to distort" >&2; exit 1; }
+gyro-sim record --config "$board" --plan "$root/testdata/sim/turnaround-plan.toml" --rest-s 1 --out "$run/turnaround"
+gyro-magfit "$run/turnaround/raw.csv" > "$run/mag.json"
+awk -F'"fit": *"' 'NF > 1 { split($2, a, "\""); fit = a[1] } END { printf "   gyro-magfit: %s fit\n", fit }' "$run/mag.json"
+gyro-sim record --config "$board" --plan "$root/testdata/sim/manoeuvre-plan.toml" --rest-s 5 --out "$run/manoeuvre"
+# The initial heading (truth: 0) from the rest window, field raw and corrected.
+first='NR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; next } NR == 2 { printf "   initial heading, %-21s %8.3f deg (truth 0)\n", who, $c["heading"]; exit }'
+gyro-apply --cal "$run/cal.json" "$run/manoeuvre/raw.csv" | gyro-attitude --init-s 4 --declination-deg=-2.7 \
+    | awk -F, -v who="field uncorrected:" "$first"
+gyro-apply --cal "$run/cal.json" --cal "$run/mag.json" "$run/manoeuvre/raw.csv" \
     | gyro-attitude --init-s 4 --method exact --declination-deg=-2.7 > "$run/manoeuvre/attitude.csv"
+awk -F, -v who="corrected (mag.json):" "$first" "$run/manoeuvre/attitude.csv"
 gyro-plot --y heading,pitch,roll --relative-x --title "Attitude during the manoeuvre" --y-label deg \
     --out "$run/attitude.svg" "$run/manoeuvre/attitude.csv"
 # First and last attitude of the estimate and of the truth: the difference at the start is the
@@ -64,7 +81,7 @@ awk -F, -v who=truth "$ends" "$run/manoeuvre/truth.csv"
 
 
 echo "== 5. the same manoeuvre fused (gyro-attitude --fusion) and both against the truth"
-gyro-apply --cal "$run/cal.json" "$run/manoeuvre/raw.csv" \
+gyro-apply --cal "$run/cal.json" --cal "$run/mag.json" "$run/manoeuvre/raw.csv" \
     | gyro-attitude --fusion --declination-deg=-2.7 > "$run/manoeuvre/fused.csv"
 # The angle between estimate and truth, 2 acos |q_est . q_true|, on rows after the first 4 s
 # (the integrated attitude's rest window, Fusion's start-up): RMS and largest.

@@ -102,6 +102,44 @@ fn bench_fitk(bin_dir: &Path, root: &Path, tmp: &Path) {
     );
 }
 
+/// gyro-magfit on 1,000,000 samples of a distorted field over the whole sphere (issue #15's
+/// target: under 1 s), against reading the same file.
+fn bench_magfit(bin_dir: &Path, tmp: &Path) {
+    let rows = 1_000_000usize;
+    let path = tmp.join("turn.csv");
+    let mut w = BufWriter::with_capacity(1 << 20, File::create(&path).expect("create the input"));
+    writeln!(w, "t,mx,my,mz").unwrap();
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    for k in 0..rows {
+        // A Fibonacci lattice of directions, soft iron, hard iron and a little dither.
+        let z = 1.0 - 2.0 * (k as f64 + 0.5) / rows as f64;
+        let r = (1.0 - z * z).sqrt();
+        let (x, y) = (r * (golden * k as f64).cos(), r * (golden * k as f64).sin());
+        let d = 0.2 * ((k as f64 * 12.9898).sin() * 43_758.545).fract();
+        writeln!(
+            w,
+            "{:.3},{:.3},{:.3},{:.3}",
+            k as f64 * 0.01,
+            45.0 * (1.2 * x + 0.1 * y) + 18.0 + d,
+            45.0 * (0.1 * x + 0.9 * y + 0.05 * z) - 27.0 - d,
+            45.0 * (0.05 * y + 1.05 * z) + 9.0 + d
+        )
+        .unwrap();
+    }
+    w.flush().unwrap();
+    drop(w);
+    let read = best(|| measure(&bin_dir.join("csv-passthrough"), &[], &path));
+    let fit = best(|| measure(&bin_dir.join("gyro-magfit"), &[], &path));
+    println!("\ngyro-magfit: {rows} samples, --fit auto (three fits)");
+    println!(
+        "  read the file (csv passthrough) {:.3} s; fit {:.3} s (target: under 1 s); peak {:.0} MiB",
+        read.seconds,
+        fit.seconds,
+        fit.max_rss_kib as f64 / 1024.0
+    );
+    let _ = std::fs::remove_file(&path);
+}
+
 /// gyro-allan on 10,000,000 samples x 3 axes, octave grid: its own split of reading and
 /// analysis, and peak memory per sample.
 fn bench_allan(bin_dir: &Path, tmp: &Path, samples: usize) {
@@ -209,11 +247,24 @@ fn main() {
     let tmp = std::env::temp_dir().join(format!("gyrocal-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).expect("create a temporary folder");
 
+    // A magnetometer file for gyro-apply's two-file stage (issue #15: within 10 % of one).
+    let mag = tmp.join("mag.json");
+    std::fs::write(
+        &mag,
+        r#"{"kind":"gyrocal.mag.v1","mag":{"matrix":[[1.1,0.02,0],[0.02,0.95,0.01],[0,0.01,1.03]],"bias":[12,-30,5],"field":400}}"#,
+    )
+    .expect("write the magnetometer file");
+    let mag = mag.to_str().expect("a UTF-8 path");
     let baseline = bin_dir.join("csv-passthrough");
     // (label, program, arguments). The fusion stage's range is raised because the synthetic
     // rates are raw counts up to 5,200, which would restart the filter on every record.
     let stages: Vec<(&str, &str, Vec<&str>)> = vec![
         ("gyro-apply", "gyro-apply", vec!["--cal", cal]),
+        (
+            "  + mag file",
+            "gyro-apply",
+            vec!["--cal", cal, "--cal", mag],
+        ),
         (
             "gyro-kalman",
             "gyro-kalman",
@@ -281,6 +332,7 @@ fn main() {
     }
     bench_decode(&bin_dir, &tmp);
     bench_fitk(&bin_dir, root, &tmp);
+    bench_magfit(&bin_dir, &tmp);
     bench_allan(&bin_dir, &tmp, 10_000_000);
     let _ = std::fs::remove_dir_all(&tmp);
 }

@@ -13,8 +13,8 @@
 //! `w_g = M (w_b + n_white + b_gm + b_rrw) + w_0`, rounded to whole counts and saturated, with
 //! `n_white` white (angle random walk), `b_gm` a first-order Gauss-Markov bias (bias
 //! instability) and `b_rrw` a random walk (rate random walk). Accelerometer: `C^T (0, 0, 1)` g
-//! plus bias and noise; magnetometer: `C^T m_n` plus a hard-iron offset and noise; temperature
-//! constant plus noise. The same seed gives the same samples (ChaCha12).
+//! plus bias and noise; magnetometer: `S C^T m_n` (S the soft iron) plus a hard-iron offset
+//! and noise; temperature constant plus noise. The same seed gives the same samples (ChaCha12).
 //!
 //! Table axes follow their rate command as a damped second-order loop with an acceleration
 //! limit (so a step overshoots and settles), carry a small rate ripple, and report STABLE once
@@ -123,14 +123,23 @@ impl Default for AccelConfig {
 pub struct MagConfig {
     /// Earth's field in ENU, uT (e.g. Chongqing: east ~ -0.3, north ~ 35, up ~ -38).
     pub field_enu_ut: [f64; 3],
+    /// Soft iron S (rows: magnetometer axes), `m_raw = S m + hard iron`; the identity by
+    /// default.
+    #[serde(default = "identity3")]
+    pub soft_iron: [[f64; 3]; 3],
     pub hard_iron_ut: [f64; 3],
     pub noise_ut: f64,
+}
+
+fn identity3() -> [[f64; 3]; 3] {
+    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
 }
 
 impl Default for MagConfig {
     fn default() -> Self {
         MagConfig {
             field_enu_ut: [0.0, 35.0, -38.0],
+            soft_iron: identity3(),
             hard_iron_ut: [0.0; 3],
             noise_ut: 0.1,
         }
@@ -327,7 +336,8 @@ impl Instrument {
         let up_b = c_bn.transpose() * Vector3::z();
         let a =
             up_b + Vector3::from(self.cfg.accel.bias_g) + self.normal3() * self.cfg.accel.noise_g;
-        let m_b = c_bn.transpose() * Vector3::from(self.cfg.mag.field_enu_ut)
+        let soft = Matrix3::from_fn(|r, c| self.cfg.mag.soft_iron[r][c]);
+        let m_b = soft * (c_bn.transpose() * Vector3::from(self.cfg.mag.field_enu_ut))
             + Vector3::from(self.cfg.mag.hard_iron_ut)
             + self.normal3() * self.cfg.mag.noise_ut;
         let temp_c = temp + self.cfg.temperature.noise_c * self.normal();
