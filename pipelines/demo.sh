@@ -58,7 +58,7 @@ sed 's/^hard_iron_ut = .*/hard_iron_ut = [9.0, -14.0, 5.0]\nsoft_iron = [[1.12, 
     "$cfg" > "$board"
 grep -q '^soft_iron' "$board" || { echo "demo.sh: $cfg has no hard_iron_ut line to distort" >&2; exit 1; }
 gyro-sim record --config "$board" --plan "$root/testdata/sim/turnaround-plan.toml" --rest-s 1 --out "$run/turnaround"
-gyro-magfit "$run/turnaround/raw.csv" > "$run/mag.json"
+gyro-magfit --plot "$run/mag.svg" "$run/turnaround/raw.csv" > "$run/mag.json"
 awk -F'"fit": *"' 'NF > 1 { split($2, a, "\""); fit = a[1] } END { printf "   gyro-magfit: %s fit\n", fit }' "$run/mag.json"
 gyro-sim record --config "$board" --plan "$root/testdata/sim/manoeuvre-plan.toml" --rest-s 5 --out "$run/manoeuvre"
 # The initial heading (truth: 0) from the rest window, field raw and corrected.
@@ -96,4 +96,4 @@ awk -F, -v who=integrated "$err" "$run/manoeuvre/attitude.csv" "$run/manoeuvre/t
 awk -F, -v who=fused "$err" "$run/manoeuvre/fused.csv" "$run/manoeuvre/truth.csv"
 
 end=$(date +%s.%N)
-echo "== done in $(awk -v a="$start" -v b="$end" 'BEGIN { printf "%.1f", b - a }') s; figures: $run/{fig2,allan,table1,attitude}.svg"
+echo "== done in $(awk -v a="$start" -v b="$end" 'BEGIN { printf "%.1f", b - a }') s; figures: $run/{fig2,allan,table1,mag,attitude}.svg"

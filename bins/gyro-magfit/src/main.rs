@@ -4,6 +4,8 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+mod plot;
+
 use clap::{Parser, ValueEnum};
 use gyrocal::cal::{CalFile, MagFile, MagModel, matrix_json, vector_json};
 use gyrocal::magfit::{self, FitKind, MagFit};
@@ -42,6 +44,11 @@ struct Cli {
     /// Start from this calibration file: its other parts are kept, its `mag` part replaced.
     #[arg(long, value_name = "FILE")]
     cal: Option<PathBuf>,
+
+    /// Draw the samples before and after the correction in three projections, with the
+    /// fitted ellipse and the circle of the field, as SVG.
+    #[arg(long, value_name = "FILE.svg")]
+    plot: Option<PathBuf>,
 
     #[command(flatten)]
     io: IoArgs,
@@ -83,6 +90,9 @@ fn main() -> ExitCode {
         }
         .map_err(|e| Error::data(&place, e.to_string()))?;
         let model = model_of(&fit, &place)?;
+        if let Some(path) = &args.plot {
+            plot::draw(path, &samples, &fit)?;
+        }
         let report = report(&fit, &why, &samples, &place);
         let file = match base {
             None => CalFile::Mag(MagFile {

@@ -145,3 +145,31 @@ fn bad_inputs_stop_with_line_and_column() {
     check_bad_inputs_whole_as(EXE, &[], ["mx", "my", "mz"]);
     check_usage_errors(EXE, &[]);
 }
+
+#[test]
+fn plot_draws_six_panels_and_leaves_the_file_unchanged() {
+    let input = matlab_ellipsoid([-50.0, 20.0, 100.0], [30.0, 20.0, 50.0], 20);
+    let dir = gyrotest::scratch("magfit-plot");
+    let svg = dir.join("mag.svg");
+    let with = run(EXE, &["--plot", svg.to_str().unwrap()], &input);
+    with.success();
+    let without = run(EXE, &[], &input);
+    assert_eq!(
+        with.stdout, without.stdout,
+        "the plot changes nothing on stdout"
+    );
+    let text = std::fs::read_to_string(&svg).expect("the figure");
+    assert!(text.starts_with("<svg"), "an SVG");
+    // Three projections before (the fitted ellipse) and after (the field's circle).
+    assert_eq!(text.matches("raw, with the fitted ellipse").count(), 3);
+    assert_eq!(
+        text.matches("corrected, with the circle of the field")
+            .count(),
+        3
+    );
+    assert!(
+        text.matches("<polyline").count() >= 6,
+        "an outline in every panel"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
