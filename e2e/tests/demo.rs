@@ -26,6 +26,10 @@ fn the_demo_runs_end_to_end_and_meets_table1() {
         "ratetest/raw.csv",
         "ratetest/events.ndjson",
         "manoeuvre/attitude.csv",
+        "manoeuvre/fused.csv",
+        "turnaround/raw.csv",
+        "mag.json",
+        "mag.svg",
     ] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
@@ -46,5 +50,31 @@ fn the_demo_runs_end_to_end_and_meets_table1() {
         .collect();
     assert_eq!(worst.len(), 3);
     assert!(worst.iter().all(|w| *w < 0.01), "{worst:?}");
+    // Issue #15: the board's iron turns the initial heading by tens of degrees; after
+    // gyro-magfit's correction it is within 0.5 deg of the truth (0).
+    let heading = |who: &str| -> f64 {
+        let line = out
+            .stdout
+            .lines()
+            .find(|l| l.contains("initial heading") && l.contains(who))
+            .unwrap_or_else(|| panic!("no initial heading line for {who}\n{}", out.stdout));
+        line.split_whitespace()
+            .rev()
+            .nth(3)
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let (raw, corrected) = (heading("uncorrected"), heading("corrected (mag.json)"));
+    assert!(
+        raw.abs() > 10.0 && corrected.abs() < 0.5,
+        "heading {raw} raw, {corrected} corrected"
+    );
+    // Issue #18: the manoeuvre fused as well as integrated, both against the truth.
+    let fused = out
+        .stdout
+        .lines()
+        .filter(|l| l.contains("attitude error against the truth"));
+    assert_eq!(fused.count(), 2, "{}", out.stdout);
     let _ = std::fs::remove_dir_all(dir);
 }
