@@ -95,10 +95,10 @@ fn main() -> ExitCode {
         }
         let report = report(&fit, &why, &samples, &place);
         let file = match base {
-            None => CalFile::Mag(MagFile {
+            None => CalFile::Mag(Box::new(MagFile {
                 mag: model,
                 extra: Map::from_iter([("mag_fit".to_string(), report)]),
-            }),
+            })),
             Some(CalFile::Mag(mut f)) => {
                 f.mag = model;
                 f.extra.insert("mag_fit".into(), report);

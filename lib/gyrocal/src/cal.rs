@@ -172,7 +172,7 @@ impl MagFile {
 #[derive(Debug, Clone)]
 pub enum CalFile {
     Gyro(Box<Calibration>),
-    Mag(MagFile),
+    Mag(Box<MagFile>),
 }
 
 impl CalFile {
@@ -190,10 +190,10 @@ impl CalFile {
                 let v = obj
                     .shift_remove("mag")
                     .ok_or_else(|| Error::usage(place, "mag: missing"))?;
-                Ok(CalFile::Mag(MagFile {
+                Ok(CalFile::Mag(Box::new(MagFile {
                     mag: MagModel::from_json(v, place)?,
                     extra: obj,
-                }))
+                })))
             }
             _ => Ok(CalFile::Gyro(Box::new(Calibration::from_object(
                 obj, place,

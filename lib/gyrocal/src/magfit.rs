@@ -223,7 +223,8 @@ fn algebraic(kind: FitKind, us: &[Vector3<f64>]) -> Result<(Vector3<f64>, Matrix
     let sv = |i: usize| eig.eigenvalues[order[i]].max(0.0).sqrt();
     // Two quadrics (or more) through the samples: the second smallest singular value is zero
     // to rounding. (With noise the check after the refinement, on standard errors, decides.)
-    if !(sv(1) > 1e-7 * sv(p - 1)) {
+    let second = sv(1);
+    if second.is_nan() || second <= 1e-7 * sv(p - 1) {
         return Err(undetermined(kind));
     }
     // The quadric minimising the algebraic residual with the trace of A held fixed (a plane,
@@ -288,7 +289,7 @@ fn sqrt_pd(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
         return None;
     }
     let e = SymmetricEigen::new(*m);
-    if e.eigenvalues.iter().any(|&l| !(l > 0.0)) {
+    if e.eigenvalues.iter().any(|&l| l.is_nan() || l <= 0.0) {
         return None;
     }
     let d = Matrix3::from_diagonal(&e.eigenvalues.map(f64::sqrt));
@@ -416,7 +417,10 @@ pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
         .ok_or_else(|| undetermined(kind))?;
     let n = us.len() as f64;
     let scale_w = w.norm() / 3f64.sqrt();
-    let diluted = |k: usize, unit: f64| !((n * unit_cov[(k, k)]).sqrt() <= MAX_DILUTION * unit);
+    let diluted = |k: usize, unit: f64| {
+        let d = (n * unit_cov[(k, k)]).sqrt();
+        d.is_nan() || d > MAX_DILUTION * unit
+    };
     if (0..3).any(|k| diluted(k, 1.0)) || (3..np).any(|k| diluted(k, scale_w)) {
         return Err(undetermined(kind));
     }
