@@ -173,3 +173,35 @@ fn plot_draws_six_panels_and_leaves_the_file_unchanged() {
     );
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn a_real_recording_that_turns_little_about_two_axes_gets_a_sphere() {
+    // x-io's hand-held recording (testdata/fusion/) turns mostly about its z axis: its field
+    // covers 35 % of the sphere's cells. A symmetric fit is not an ellipsoid there, a diagonal
+    // one is not determined (its z offset would be known to tens of uT), so `auto` falls back
+    // on the sphere, and says why.
+    let file = testdata("fusion/sensor_data.csv").display().to_string();
+    let out = run(EXE, &["--fit", "sym", &file], "");
+    out.fails(
+        1,
+        "the sym fit is not an ellipsoid (its matrix is not positive definite)",
+    );
+    assert!(
+        out.stderr
+            .contains("or ask for a simpler fit (--fit diag or eye)")
+    );
+    assert!(out.stdout.is_empty());
+    run(EXE, &["--fit", "diag", &file], "")
+        .fails(1, "the samples do not determine a diag fit")
+        .fails(1, "or ask for a simpler fit (--fit eye)");
+    let out = run(EXE, &[&file], "");
+    out.success();
+    let v = json(&out.stdout);
+    assert_eq!(v["mag_fit"]["fit"], "eye");
+    let why = v["mag_fit"]["why"].as_str().unwrap();
+    assert!(
+        why.contains("diag refused") && why.contains("sym refused"),
+        "{why}"
+    );
+    assert_eq!(num(&v["mag_fit"]["coverage"]), 0.35);
+}

@@ -202,9 +202,19 @@ fn design_row(kind: FitKind, u: &Vector3<f64>, row: &mut [f64]) -> usize {
 
 fn undetermined(kind: FitKind) -> Refusal {
     Refusal(format!(
-        "the samples do not determine a {} fit: they leave out directions it needs; turn the instrument through more attitudes, about all three axes, or ask for a simpler fit (--fit diag or eye)",
-        kind.name()
+        "the samples do not determine a {} fit: they leave out directions it needs; turn the instrument through more attitudes, about all three axes{}",
+        kind.name(),
+        simpler(kind)
     ))
+}
+
+/// The advice to ask for a simpler fit, where there is one.
+fn simpler(kind: FitKind) -> &'static str {
+    match kind {
+        FitKind::Eye => "",
+        FitKind::Diag => ", or ask for a simpler fit (--fit eye)",
+        FitKind::Sym => ", or ask for a simpler fit (--fit diag or eye)",
+    }
 }
 
 /// The algebraic fit in normalised units: (offset, W with |W (u - b)| = 1).
@@ -270,8 +280,9 @@ fn algebraic(kind: FitKind, us: &[Vector3<f64>]) -> Result<(Vector3<f64>, Matrix
     };
     let not_ellipsoid = || {
         Refusal(format!(
-            "the {} fit is not an ellipsoid (its matrix is not positive definite): the samples cover too little of the sphere for it, or the field was not steady (a magnet or iron moving with the instrument); turn it through more attitudes, about all three axes, or ask for a simpler fit",
-            kind.name()
+            "the {} fit is not an ellipsoid (its matrix is not positive definite): the samples cover too little of the sphere for it, or the field was not steady (a magnet or iron moving with the instrument); turn it through more attitudes, about all three axes{}",
+            kind.name(),
+            simpler(kind)
         ))
     };
     let Some(inv) = a.try_inverse() else {
@@ -400,8 +411,9 @@ pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
     let b = Vector3::new(problem.p[0], problem.p[1], problem.p[2]);
     if sqrt_pd(&w).is_none() {
         return Err(Refusal(format!(
-            "the {} fit is not an ellipsoid (its matrix is not positive definite): the samples cover too little of the sphere for it; turn the instrument through more attitudes, or ask for a simpler fit",
-            kind.name()
+            "the {} fit is not an ellipsoid (its matrix is not positive definite): the samples cover too little of the sphere for it; turn the instrument through more attitudes{}",
+            kind.name(),
+            simpler(kind)
         )));
     }
     let r = problem
