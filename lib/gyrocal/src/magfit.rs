@@ -222,11 +222,12 @@ fn algebraic(kind: FitKind, us: &[Vector3<f64>]) -> Result<(Vector3<f64>, Matrix
     let mut row = [0.0; 10];
     let p = design_row(kind, &Vector3::zeros(), &mut row);
     let mut normal = DMatrix::<f64>::zeros(p, p);
+    let mut gram = Gram::new(p);
     for u in us {
         design_row(kind, u, &mut row);
-        let r = DVector::from_column_slice(&row[..p]);
-        normal += &r * r.transpose();
+        gram.add(&row[..p], 0.0);
     }
+    normal.copy_from(&gram.matrix());
     let eig = SymmetricEigen::new(normal);
     let mut order: Vec<usize> = (0..p).collect();
     order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
@@ -347,30 +348,114 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Geometric<'_> {
     fn jacobian(&self) -> Option<DMatrix<f64>> {
         let (w, b) = (self.w(), Vector3::new(self.p[0], self.p[1], self.p[2]));
         let np = 3 + self.kind.matrix_params();
-        let bases: Vec<Matrix3<f64>> = (0..self.kind.matrix_params())
-            .map(|k| self.kind.basis(k))
-            .collect();
         let mut j = DMatrix::zeros(self.us.len(), np);
+        let mut row = [0.0; 9];
         for (i, u) in self.us.iter().enumerate() {
-            let v = u - b;
-            let y = w * v;
-            let norm = y.norm();
-            if norm == 0.0 {
-                return None;
-            }
-            let n = y / norm;
-            // d|W v| / db = -n' W; d|W v| / dW_k = n' E_k v.
-            let db = -(w.transpose() * n);
-            for c in 0..3 {
-                j[(i, c)] = db[c];
-            }
-            for (k, e) in bases.iter().enumerate() {
-                j[(i, 3 + k)] = n.dot(&(e * v));
+            jacobian_row(self.kind, &w, &b, u, &mut row[..np])?;
+            for (c, v) in row[..np].iter().enumerate() {
+                j[(i, c)] = *v;
             }
         }
         Some(j)
     }
 }
+
+impl Geometric<'_> {
+    /// `J'J` and `J'r` and `r'r` over every sample, without the n x p Jacobian: what the
+    /// normal equations of a Gauss-Newton step and the standard errors need.
+    fn normal_equations(&self) -> Option<(DMatrix<f64>, DVector<f64>, f64)> {
+        let (w, b) = (self.w(), Vector3::new(self.p[0], self.p[1], self.p[2]));
+        let np = 3 + self.kind.matrix_params();
+        let mut gram = Gram::new(np);
+        let mut row = [0.0; 9];
+        for u in self.us {
+            let r = jacobian_row(self.kind, &w, &b, u, &mut row[..np])?;
+            gram.add(&row[..np], r);
+        }
+        Some((gram.matrix(), gram.rhs(), gram.rr))
+    }
+}
+
+/// Sums of outer products of rows of up to 10 elements (the upper triangle, in plain arrays:
+/// a million rows a pass), with the right-hand side and the sum of squares of a residual.
+struct Gram {
+    p: usize,
+    m: [[f64; 10]; 10],
+    rhs: [f64; 10],
+    rr: f64,
+}
+
+impl Gram {
+    fn new(p: usize) -> Self {
+        Gram {
+            p,
+            m: [[0.0; 10]; 10],
+            rhs: [0.0; 10],
+            rr: 0.0,
+        }
+    }
+
+    fn add(&mut self, row: &[f64], r: f64) {
+        for i in 0..self.p {
+            let ri = row[i];
+            for j in i..self.p {
+                self.m[i][j] += ri * row[j];
+            }
+            self.rhs[i] += ri * r;
+        }
+        self.rr += r * r;
+    }
+
+    fn matrix(&self) -> DMatrix<f64> {
+        DMatrix::from_fn(self.p, self.p, |i, j| self.m[i.min(j)][i.max(j)])
+    }
+
+    fn rhs(&self) -> DVector<f64> {
+        DVector::from_fn(self.p, |i, _| self.rhs[i])
+    }
+}
+
+/// The residual `|W (u - b)| - 1` of one sample and its derivatives by the parameters (into
+/// `row`): `d|W v| / db = -n' W`, `d|W v| / dW_k = n' E_k v` with `n` the unit vector along
+/// `W v` and `E_k` the parameter's basis matrix (written out: `n.v` for Eye, `n_k v_k` on
+/// the diagonal, `n_i v_j + n_j v_i` off it). None for a sample at the centre, where the
+/// direction is not defined.
+fn jacobian_row(
+    kind: FitKind,
+    w: &Matrix3<f64>,
+    b: &Vector3<f64>,
+    u: &Vector3<f64>,
+    row: &mut [f64],
+) -> Option<f64> {
+    let v = u - b;
+    let y = w * v;
+    let norm = y.norm();
+    if norm == 0.0 {
+        return None;
+    }
+    let n = y / norm;
+    let db = -(w.transpose() * n);
+    row[..3].copy_from_slice(db.as_slice());
+    match kind {
+        FitKind::Eye => row[3] = n.dot(&v),
+        FitKind::Diag | FitKind::Sym => {
+            for k in 0..3 {
+                row[3 + k] = n[k] * v[k];
+            }
+            if kind == FitKind::Sym {
+                row[6] = n[0] * v[1] + n[1] * v[0];
+                row[7] = n[0] * v[2] + n[2] * v[0];
+                row[8] = n[1] * v[2] + n[2] * v[1];
+            }
+        }
+    }
+    Some(norm - 1.0)
+}
+
+/// The most samples Levenberg-Marquardt works on (every k-th of a larger set): its QR of the
+/// n x p Jacobian is the cost of a fit. The Gauss-Newton steps that follow, and the standard
+/// errors, use every sample through the p x p normal equations.
+pub const LM_SAMPLES: usize = 20_000;
 
 /// Fits one kind. `samples` are raw field vectors in any unit.
 pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
@@ -394,9 +479,11 @@ pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
             (p0[6], p0[7], p0[8]) = (w0[(0, 1)], w0[(0, 2)], w0[(1, 2)]);
         }
     }
+    let step = us.len().div_ceil(LM_SAMPLES).max(1);
+    let sub: Vec<Vector3<f64>> = us.iter().step_by(step).copied().collect();
     let problem = Geometric {
         kind,
-        us: &us,
+        us: &sub,
         p: p0,
     };
     let (problem, report) = LevenbergMarquardt::new().minimize(problem);
@@ -407,6 +494,38 @@ pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
             report.termination
         )));
     }
+    let mut problem = Geometric {
+        kind,
+        us: &us,
+        p: problem.p,
+    };
+    let at_centre = || Refusal("a sample sits at the fitted centre".into());
+    let (mut jtj, mut jtr, mut rr) = problem.normal_equations().ok_or_else(at_centre)?;
+    if step > 1 {
+        // From the subsample's optimum to all samples' (a small step, where Gauss-Newton
+        // converges fast): taken while it lowers the residual, at most five times.
+        for _ in 0..5 {
+            let Some(delta) = jtj.clone().cholesky().map(|c| c.solve(&jtr)) else {
+                break;
+            };
+            let before = problem.p.clone();
+            problem.p -= &delta;
+            match problem.normal_equations() {
+                Some(next) if next.2 < rr => {
+                    // Converged when a step no longer moves the residual's tenth digit.
+                    let done = rr - next.2 < 1e-10 * rr;
+                    (jtj, jtr, rr) = next;
+                    if done {
+                        break;
+                    }
+                }
+                _ => {
+                    problem.p = before;
+                    break;
+                }
+            }
+        }
+    }
     let w = problem.w();
     let b = Vector3::new(problem.p[0], problem.p[1], problem.p[2]);
     if sqrt_pd(&w).is_none() {
@@ -416,17 +535,9 @@ pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
             simpler(kind)
         )));
     }
-    let r = problem
-        .residuals()
-        .ok_or_else(|| Refusal("a sample sits at the fitted centre".into()))?;
-    let jac = problem
-        .jacobian()
-        .ok_or_else(|| Refusal("a sample sits at the fitted centre".into()))?;
     let dof = (us.len() - np) as f64;
-    let s2 = r.norm_squared() / dof;
-    let unit_cov = (jac.transpose() * &jac)
-        .try_inverse()
-        .ok_or_else(|| undetermined(kind))?;
+    let s2 = rr / dof;
+    let unit_cov = jtj.try_inverse().ok_or_else(|| undetermined(kind))?;
     let n = us.len() as f64;
     let scale_w = w.norm() / 3f64.sqrt();
     let diluted = |k: usize, unit: f64| {
@@ -470,7 +581,7 @@ pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
         offset: mean + b * scale,
         correction,
         field,
-        residual: field * (r.norm_squared() / us.len() as f64).sqrt(),
+        residual: field * (rr / us.len() as f64).sqrt(),
         offset_std_err,
         correction_std_err,
         field_std_err,
