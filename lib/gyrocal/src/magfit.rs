@@ -133,13 +133,16 @@ pub fn coverage(samples: &[Vector3<f64>], center: &Vector3<f64>) -> f64 {
             cells.push(Vector3::new(b, 0.0, a));
         }
     }
+    for c in cells.iter_mut() {
+        *c = c.normalize();
+    }
     let mut hit = [false; 20];
     for m in samples {
         let d = m - center;
         let best = cells
             .iter()
             .enumerate()
-            .map(|(i, c)| (i, c.dot(&d) / c.norm()))
+            .map(|(i, c)| (i, c.dot(&d)))
             .max_by(|a, b| a.1.total_cmp(&b.1));
         if let Some((i, _)) = best {
             hit[i] = true;
@@ -500,29 +503,18 @@ pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
         p: problem.p,
     };
     let at_centre = || Refusal("a sample sits at the fitted centre".into());
-    let (mut jtj, mut jtr, mut rr) = problem.normal_equations().ok_or_else(at_centre)?;
+    let (mut jtj, jtr, mut rr) = problem.normal_equations().ok_or_else(at_centre)?;
     if step > 1 {
-        // From the subsample's optimum to all samples' (a small step, where Gauss-Newton
-        // converges fast): taken while it lowers the residual, at most five times.
-        for _ in 0..5 {
-            let Some(delta) = jtj.clone().cholesky().map(|c| c.solve(&jtr)) else {
-                break;
-            };
+        // From the subsample's optimum to all samples': the two differ by the subsample's
+        // statistical error, a small step in which Gauss-Newton converges quadratically, so
+        // one step leaves nothing of it to the digits that matter. Kept only if it lowers the
+        // residual. (Each pass over a million samples is a tenth of a second.)
+        if let Some(delta) = jtj.clone().cholesky().map(|c| c.solve(&jtr)) {
             let before = problem.p.clone();
             problem.p -= &delta;
             match problem.normal_equations() {
-                Some(next) if next.2 < rr => {
-                    // Converged when a step no longer moves the residual's tenth digit.
-                    let done = rr - next.2 < 1e-10 * rr;
-                    (jtj, jtr, rr) = next;
-                    if done {
-                        break;
-                    }
-                }
-                _ => {
-                    problem.p = before;
-                    break;
-                }
+                Some(next) if next.2 < rr => (jtj, _, rr) = next,
+                _ => problem.p = before,
             }
         }
     }
