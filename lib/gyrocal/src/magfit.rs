@@ -399,10 +399,10 @@ impl Gram {
     }
 
     fn add(&mut self, row: &[f64], r: f64) {
-        for i in 0..self.p {
-            let ri = row[i];
-            for j in i..self.p {
-                self.m[i][j] += ri * row[j];
+        let row = &row[..self.p];
+        for (i, &ri) in row.iter().enumerate() {
+            for (m, &rj) in self.m[i][i..self.p].iter_mut().zip(&row[i..]) {
+                *m += ri * rj;
             }
             self.rhs[i] += ri * r;
         }
