@@ -83,11 +83,10 @@ fn compare(extra: &str, reference: &str, every: usize) -> (f64, f64, usize, usiz
 // the nominal rate at the median interval (99.2 Hz) instead of 100 Hz the angle reaches
 // 2.3 deg after a rejection decided differently.
 
-#[test]
-fn fusion_equals_imufusion_with_the_magnetometer() {
-    let (p99, max, mismatches, n) = compare("", "fusion/reference_ahrs_enu.csv", 1);
+fn check(extra: &str, reference: &str, every: usize) {
+    let (p99, max, mismatches, n) = compare(extra, reference, every);
     eprintln!(
-        "{n} records after start-up: 99th percentile {p99:.4} deg, largest {max:.4}, {mismatches} flag mismatches"
+        "{reference}: {n} records after start-up: 99th percentile {p99:.4} deg, largest {max:.4}, {mismatches} flag mismatches"
     );
     assert!(
         p99 < 0.05 && max < 0.005,
@@ -97,14 +96,11 @@ fn fusion_equals_imufusion_with_the_magnetometer() {
 }
 
 #[test]
+fn fusion_equals_imufusion_with_the_magnetometer() {
+    check("", "fusion/reference_ahrs_enu.csv", 1);
+}
+
+#[test]
 fn fusion_equals_imufusion_without_the_magnetometer() {
-    let (p99, max, mismatches, n) = compare("--no-mag", "fusion/reference_ahrs_enu_no_mag.csv", 10);
-    eprintln!(
-        "{n} records after start-up: 99th percentile {p99:.4} deg, largest {max:.4}, {mismatches} flag mismatches"
-    );
-    assert!(
-        p99 < 0.05 && max < 0.005,
-        "99th percentile {p99} deg, largest {max}"
-    );
-    assert_eq!(mismatches, 0, "updates where the rejection flags differ");
+    check("--no-mag", "fusion/reference_ahrs_enu_no_mag.csv", 10);
 }
