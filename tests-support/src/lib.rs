@@ -300,14 +300,7 @@ pub fn check_bad_inputs(exe: &str, args: &[&str]) {
 /// no records (gyro-allan): exit 1, the named place on stderr, nothing on stdout (it writes
 /// only once the whole input has been read).
 pub fn check_bad_inputs_whole(exe: &str, args: &[&str]) {
-    check_cases(exe, args, |case, out| {
-        assert!(
-            out.stdout.is_empty(),
-            "{}: stdout\n{}",
-            case.name,
-            out.show()
-        );
-    });
+    check_bad_inputs_whole_as(exe, args, ["gx", "gy", "gz"]);
 }
 
 /// [`check_bad_inputs_whole`] for a program that reads another vector than the gyro's: every

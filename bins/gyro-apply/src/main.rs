@@ -7,7 +7,7 @@ use clap::Parser;
 use gyrocal::cal::{CalFile, Calibration, MagModel};
 use gyrocal::{Error, Result};
 use gyrocal_cli::{self as cli, IoArgs};
-use gyrocal_records::{Col, Stream};
+use gyrocal_records::Stream;
 
 /// Correct gyro rates with a calibration: w_b = M^-1 (w_g - w_0).
 ///
@@ -93,22 +93,19 @@ fn main() -> ExitCode {
         let cal = parts.gyro.map(|(c, _)| c);
         let mag = parts.mag.map(|(m, _)| m);
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
-        let three = |s: &Stream, n: [&str; 3]| -> Result<[Col; 3]> {
-            Ok([s.input_col(n[0])?, s.input_col(n[1])?, s.input_col(n[2])?])
-        };
         let g = cal
             .as_ref()
-            .map(|_| three(&s, ["gx", "gy", "gz"]))
+            .map(|_| s.input_cols(["gx", "gy", "gz"]))
             .transpose()?;
         let needs_accel = cal
             .as_ref()
             .is_some_and(|c| c.accel.is_some() || c.g_sensitivity.is_some());
         let a = needs_accel
-            .then(|| three(&s, ["ax", "ay", "az"]))
+            .then(|| s.input_cols(["ax", "ay", "az"]))
             .transpose()?;
         let m = mag
             .as_ref()
-            .map(|_| three(&s, ["mx", "my", "mz"]))
+            .map(|_| s.input_cols(["mx", "my", "mz"]))
             .transpose()?;
         let summary = s.for_each(|row| -> Result<()> {
             if let (Some(model), Some(m)) = (&mag, m) {

@@ -189,14 +189,6 @@ fn about_up(angle: f64) -> Quaternion<f64> {
     Quaternion::new((angle / 2.0).cos(), 0.0, 0.0, (angle / 2.0).sin())
 }
 
-fn three(s: &Stream, names: [&str; 3]) -> Result<[Col; 3]> {
-    Ok([
-        s.input_col(names[0])?,
-        s.input_col(names[1])?,
-        s.input_col(names[2])?,
-    ])
-}
-
 fn main() -> ExitCode {
     cli::run("gyro-attitude", || {
         let args: Cli = cli::parse()?;
@@ -214,16 +206,16 @@ fn main() -> ExitCode {
 
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
         let t = s.input_col("t")?;
-        let g = three(&s, ["gx", "gy", "gz"])?;
+        let g = s.input_cols(["gx", "gy", "gz"])?;
         // Fusion's aiding sensors: the accelerometer always, the magnetometer where its
         // columns are (all three: a partial set is an error naming what is missing).
         let fusion_cols = if args.fusion {
-            let accel = three(&s, ["ax", "ay", "az"])?;
+            let accel = s.input_cols(["ax", "ay", "az"])?;
             let names = ["mx", "my", "mz"];
             let mag = if args.no_mag || names.iter().all(|n| s.maybe_col(n).is_none()) {
                 None
             } else {
-                Some(three(&s, names)?)
+                Some(s.input_cols(names)?)
             };
             if mag.is_none() && args.init_s.is_some() {
                 return Err(Error::usage(
@@ -247,8 +239,8 @@ fn main() -> ExitCode {
         let q0 = if let Some(Triple([p, r, h])) = args.init {
             Some(from_euler(p.to_radians(), r.to_radians(), h.to_radians()))
         } else if let Some(init_s) = init_s {
-            let a = three(&s, ["ax", "ay", "az"])?;
-            let m = three(&s, ["mx", "my", "mz"])?;
+            let a = s.input_cols(["ax", "ay", "az"])?;
+            let m = s.input_cols(["mx", "my", "mz"])?;
             let mut window = InitWindow::default();
             let mut lines = (0, 0);
             let mut closed = false;

@@ -246,6 +246,9 @@ fn fusion_takes_a_declination_and_a_given_start() {
     // north lies 10 deg west of magnetic north, so body y points 10 deg east of true north:
     // heading -10 (counter-clockwise positive). Given --init, there is no start-up: the first
     // record already holds it.
+    // Tolerances: after 4 s the start-up has closed the heading to e^-16 of its start (1e-3
+    // deg is far above that); from --init nothing turns the attitude (exact readings, zero
+    // rates), so only rounding moves it (1e-9).
     let input = level_at_rest(400, 0.0, 1.0);
     let out = run(EXE, &["--fusion", "--declination-deg", "10"], &input);
     out.success();
@@ -268,7 +271,8 @@ fn fusion_takes_a_declination_and_a_given_start() {
 #[test]
 fn fusion_without_a_magnetometer_holds_heading_from_the_gyro() {
     // No mx my mz columns: heading stays 0 through the start-up, then follows the gyro alone
-    // (nothing turns it). The same with --no-mag on a recording that has them.
+    // (nothing turns it). The same with --no-mag on a recording that has them. Heading is set
+    // to zero during start-up and no rate or feedback turns it after: 1e-9 is rounding.
     let mut input = String::from("t,gx,gy,gz,ax,ay,az\n");
     for k in 0..400 {
         input += &format!("{},0,0,0,0,0,1\n", k as f64 * 0.01);

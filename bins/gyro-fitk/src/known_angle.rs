@@ -60,8 +60,8 @@ pub fn run(
     o: &Options,
 ) -> Result<(ferraris::Solution, String, [usize; 9])> {
     let mut s = Stream::open(input, opts)?;
-    let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
-    let a = [s.input_col("ax")?, s.input_col("ay")?, s.input_col("az")?];
+    let g = s.input_cols(["gx", "gy", "gz"])?;
+    let a = s.input_cols(["ax", "ay", "az"])?;
     let part = match labels {
         Labels::Column => Some(s.input_col("part")?),
         Labels::Ranges(_) => None,

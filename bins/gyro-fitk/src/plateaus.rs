@@ -56,7 +56,7 @@ pub fn read(
 ) -> Result<Input> {
     let mut s = Stream::open(path, opts)?;
     let t = s.input_col("t")?;
-    let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
+    let g = s.input_cols(["gx", "gy", "gz"])?;
     let windows = match events {
         Some(p) => events::read_windows(p)?,
         None => Vec::new(),
@@ -130,7 +130,7 @@ pub fn read_auto(
 ) -> Result<Input> {
     let mut s = Stream::open(path, opts)?;
     let t = s.input_col("t")?;
-    let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
+    let g = s.input_cols(["gx", "gy", "gz"])?;
     let mut times = Vec::new();
     let mut cols: [Vec<f64>; 3] = Default::default();
     let mut lines = Vec::new();

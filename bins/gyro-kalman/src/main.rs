@@ -99,7 +99,7 @@ fn main() -> ExitCode {
         };
 
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
-        let g = [s.input_col("gx")?, s.input_col("gy")?, s.input_col("gz")?];
+        let g = s.input_cols(["gx", "gy", "gz"])?;
         let seg = if args.ignore_seg || args.events.is_some() {
             None
         } else {

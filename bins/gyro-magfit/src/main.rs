@@ -1,6 +1,5 @@
 //! gyro-magfit: hard- and soft-iron calibration of the magnetometer (contract section 8.2).
 
-use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -21,8 +20,8 @@ use serde_json::{Map, Value, json};
 /// The model is `m_raw = S m + b_m`: the samples lie on an ellipsoid, and the correction
 /// `m = S^-1 (m_raw - b_m)` turns it into a sphere of radius `field`. As in MATLAB's magcal,
 /// `--fit eye` fits a sphere (hard iron only), `diag` an ellipsoid along the body axes, `sym`
-/// any ellipsoid, and `auto` the best of them by residual, a richer fit counting only if it
-/// lowers the residual by more than 1 %. S^-1 is symmetric with determinant 1 (a fit of
+/// any ellipsoid, and `auto` the best of them by residual (relative to each fit's field), a
+/// richer fit counting only if it lowers it by more than 1 %. S^-1 is symmetric with determinant 1 (a fit of
 /// magnitudes cannot tell a rotation of it, nor its scale from the field's).
 ///
 /// Writes a calibration file on stdout: the `mag` part alone (kind gyrocal.mag.v1), or, with
@@ -68,7 +67,7 @@ fn main() -> ExitCode {
         // The file is read first: a bad --cal is a usage error before any data is read.
         let base = args.cal.as_deref().map(CalFile::load).transpose()?;
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
-        let m = [s.input_col("mx")?, s.input_col("my")?, s.input_col("mz")?];
+        let m = s.input_cols(["mx", "my", "mz"])?;
         let mut samples = Vec::new();
         let summary = s.read_each(|row| {
             samples.push(Vector3::new(row.f64(m[0])?, row.f64(m[1])?, row.f64(m[2])?));
@@ -78,15 +77,9 @@ fn main() -> ExitCode {
         let place = s.place().to_string();
         let (fit, why) = match args.fit {
             FitArg::Auto => magfit::fit_auto(&samples),
-            FitArg::Eye => {
-                magfit::fit(FitKind::Eye, &samples).map(|f| (f, "asked for (--fit eye)".into()))
-            }
-            FitArg::Diag => {
-                magfit::fit(FitKind::Diag, &samples).map(|f| (f, "asked for (--fit diag)".into()))
-            }
-            FitArg::Sym => {
-                magfit::fit(FitKind::Sym, &samples).map(|f| (f, "asked for (--fit sym)".into()))
-            }
+            FitArg::Eye => asked(FitKind::Eye, &samples),
+            FitArg::Diag => asked(FitKind::Diag, &samples),
+            FitArg::Sym => asked(FitKind::Sym, &samples),
         }
         .map_err(|e| Error::data(&place, e.to_string()))?;
         let model = model_of(&fit, &place)?;
@@ -110,11 +103,16 @@ fn main() -> ExitCode {
                 CalFile::Gyro(c)
             }
         };
-        let mut out = std::io::stdout().lock();
-        out.write_all(file.to_json_string().as_bytes())
-            .and_then(|()| out.flush())
-            .map_err(|e| Error::io("<stdout>", e))
+        file.write_stdout()
     })
+}
+
+/// One kind, as asked on the command line.
+fn asked(
+    kind: FitKind,
+    samples: &[Vector3<f64>],
+) -> std::result::Result<(MagFit, String), magfit::Refusal> {
+    magfit::fit(kind, samples).map(|f| (f, format!("asked for (--fit {})", kind.name())))
 }
 
 /// The file's part: S is the inverse of the fitted correction.

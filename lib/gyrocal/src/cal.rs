@@ -105,9 +105,7 @@ pub struct MagModel {
 impl MagModel {
     pub fn new(matrix: Matrix3<f64>, bias: Vector3<f64>, field: f64, place: &str) -> Result<Self> {
         check_matrix(&matrix, place, "mag.matrix")?;
-        if bias.iter().any(|v| !v.is_finite()) {
-            return Err(Error::usage(place, "mag.bias: has a non-finite element"));
-        }
+        check_vector(&bias, place, "mag.bias")?;
         if !(field.is_finite() && field > 0.0) {
             return Err(Error::usage(
                 place,
@@ -209,6 +207,11 @@ impl CalFile {
         }
     }
 
+    /// Writes the file's text to stdout.
+    pub fn write_stdout(&self) -> Result<()> {
+        write_stdout(&self.to_json_string())
+    }
+
     /// The file's text, laid out as [`Calibration::to_json_string`] lays it out.
     pub fn to_json_string(&self) -> String {
         match self {
@@ -216,6 +219,14 @@ impl CalFile {
             CalFile::Mag(m) => layout(&m.to_json()),
         }
     }
+}
+
+fn write_stdout(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .map_err(|e| Error::io("<stdout>", e))
 }
 
 /// Parses a file's JSON object; a key given twice is refused (contract section 2).
@@ -238,6 +249,17 @@ fn solve(lu: &LU<f64, U3, U3>, b: &Vector3<f64>) -> [f64; 3] {
         [x.x, x.y, x.z]
     } else {
         [f64::NAN; 3]
+    }
+}
+
+fn check_vector(v: &Vector3<f64>, place: &str, key: &str) -> Result<()> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(Error::usage(
+            place,
+            format!("{key}: has a non-finite element"),
+        ))
     }
 }
 
@@ -271,9 +293,7 @@ impl Calibration {
         place: &str,
     ) -> Result<Self> {
         check_matrix(&matrix, place, "matrix")?;
-        if bias.iter().any(|v| !v.is_finite()) {
-            return Err(Error::usage(place, "bias: has a non-finite element"));
-        }
+        check_vector(&bias, place, "bias")?;
         check_input_unit(input_unit, place)?;
         Ok(Calibration {
             lu: matrix.lu(),
@@ -423,12 +443,7 @@ impl Calibration {
 
     /// Writes the file's text to stdout, as gyro-fitk's modes end.
     pub fn write_stdout(&self) -> Result<()> {
-        use std::io::Write;
-        let text = self.to_json_string();
-        let mut out = std::io::stdout().lock();
-        out.write_all(text.as_bytes())
-            .and_then(|()| out.flush())
-            .map_err(|e| Error::io("<stdout>", e))
+        write_stdout(&self.to_json_string())
     }
 
     /// The file's text: one key per line, each value on that line (so a matrix reads as its

@@ -134,7 +134,6 @@ struct Rejection {
     /// (so that recovery lasts until the trigger is back at zero).
     level: i64,
     ignored: bool,
-    half_residual: Vector3<f64>,
 }
 
 impl Rejection {
@@ -144,13 +143,11 @@ impl Rejection {
             trigger: 0,
             level: timeout,
             ignored: false,
-            half_residual: Vector3::zeros(),
         }
     }
 
     /// Judges this update's half residual and returns the feedback to use (zero if rejected).
     fn judge(&mut self, half_residual: Vector3<f64>, startup: bool, timeout: i64) -> Vector3<f64> {
-        self.half_residual = half_residual;
         let within = startup || half_residual.norm_squared() <= self.limit;
         self.ignored = !within;
         self.trigger += if within { -9 } else { 1 };
@@ -293,7 +290,7 @@ impl Ahrs {
     /// One update: gyro in deg/s, specific force in g (any scale: only its direction counts),
     /// the field in any unit or None, and the interval in seconds since the last update.
     /// Returns the new attitude, or what is wrong with the inputs (the filter is then left as
-    /// it was).
+    /// it was; for a rate and interval whose step overflows, its attitude is).
     pub fn update(
         &mut self,
         gyro_dps: Vector3<f64>,
@@ -333,7 +330,19 @@ impl Ahrs {
         }
         let half_rate = 0.5 * gyro + half_feedback * gain;
         let dq = self.q * Quaternion::from_imag(half_rate * dt_s);
-        self.q = (self.q + dq).normalize();
+        let q = self.q + dq;
+        let norm = q.norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            // A rate times an interval too large for one update: the square overflows. The
+            // attitude is kept (the ramp and the rejection counters have moved on).
+            return Err(InputError {
+                sensor: Sensor::Gyro,
+                what: format!(
+                    "over {dt_s} s turns the attitude by more than one update can represent"
+                ),
+            });
+        }
+        self.q = q / norm;
         if mag.is_none() && self.startup {
             // Without a field, heading is held at zero until start-up ends (Fusion's choice:
             // the ramp's gain would otherwise turn an arbitrary heading).
@@ -368,15 +377,6 @@ impl Ahrs {
             accel_recovery: self.accel.recovering(),
             mag_recovery: self.mag.recovering(),
         }
-    }
-
-    /// The angle in degrees between what the accelerometer indicated on the last update and
-    /// the estimate's inclination.
-    pub fn accel_error_deg(&self) -> f64 {
-        (2.0 * self.accel.half_residual.norm())
-            .min(1.0)
-            .asin()
-            .to_degrees()
     }
 }
 
@@ -648,6 +648,16 @@ mod tests {
             Quaternion::identity(),
             "the filter is left as it was"
         );
+        // Finite inputs whose step overflows: 1e150 deg/s over 1e10 s. The attitude is kept.
+        let e = ahrs
+            .update(Vector3::new(1e150, 0.0, 0.0), z, None, 1e10)
+            .expect_err("overflows");
+        assert_eq!(e.sensor, Sensor::Gyro, "{e}");
+        assert!(
+            e.to_string().contains("more than one update can represent"),
+            "{e}"
+        );
+        assert_eq!(ahrs.quaternion(), Quaternion::identity());
         // Readings of any finite size are only directions: 1e300 g and 1e-300 g give the
         // same attitude as 1 g.
         let tilt = Vector3::new(0.3, -0.2, 0.9);

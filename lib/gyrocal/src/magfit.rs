@@ -462,8 +462,27 @@ pub const LM_SAMPLES: usize = 20_000;
 
 /// Fits one kind. `samples` are raw field vectors in any unit.
 pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
-    let (mean, scale) = check_samples(samples)?;
-    let us: Vec<Vector3<f64>> = samples.iter().map(|m| (m - mean) / scale).collect();
+    fit_normalised(kind, &Normalised::new(samples)?)
+}
+
+/// Checked samples moved to their mean and scaled by their RMS distance from it, so that the
+/// fits' sums are of numbers near 1; made once for all the fits `auto` tries.
+struct Normalised {
+    mean: Vector3<f64>,
+    scale: f64,
+    us: Vec<Vector3<f64>>,
+}
+
+impl Normalised {
+    fn new(samples: &[Vector3<f64>]) -> Result<Self, Refusal> {
+        let (mean, scale) = check_samples(samples)?;
+        let us = samples.iter().map(|m| (m - mean) / scale).collect();
+        Ok(Normalised { mean, scale, us })
+    }
+}
+
+fn fit_normalised(kind: FitKind, norm: &Normalised) -> Result<MagFit, Refusal> {
+    let (mean, scale, us) = (norm.mean, norm.scale, &norm.us);
     let (b0, w0) = algebraic(kind, &us)?;
     let np = 3 + kind.matrix_params();
     let mut p0 = DVector::zeros(np);
@@ -490,7 +509,10 @@ pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
         p: p0,
     };
     let (problem, report) = LevenbergMarquardt::new().minimize(problem);
-    if !report.termination.was_successful() && !problem.p.iter().all(|v| v.is_finite()) {
+    // A stop short of convergence (patience, no improvement possible) is polished by the
+    // Gauss-Newton step and judged by the checks below; parameters that are not finite, or a
+    // problem the solver could not take, are refused here.
+    if report.termination.was_usage_issue() || !problem.p.iter().all(|v| v.is_finite()) {
         return Err(Refusal(format!(
             "the {} fit did not converge ({:?})",
             kind.name(),
@@ -601,12 +623,12 @@ pub const AUTO_MIN_GAIN: f64 = 0.01;
 /// `auto`: the fits in order eye, diag, sym; each that succeeds replaces the choice when its
 /// residual is lower by more than [`AUTO_MIN_GAIN`]. Returns the choice and why.
 pub fn fit_auto(samples: &[Vector3<f64>]) -> Result<(MagFit, String), Refusal> {
-    check_samples(samples)?;
+    let norm = Normalised::new(samples)?;
     let mut best: Option<MagFit> = None;
     let mut notes = Vec::new();
     let mut last_refusal = None;
     for kind in [FitKind::Eye, FitKind::Diag, FitKind::Sym] {
-        match fit(kind, samples) {
+        match fit_normalised(kind, &norm) {
             Ok(f) => {
                 notes.push(format!(
                     "{} residual {:.6} ({:.5} of its field)",

@@ -290,6 +290,15 @@ impl Stream {
         })
     }
 
+    /// Three columns the input must have (a vector: `gx gy gz`, `ax ay az`, `mx my mz`).
+    pub fn input_cols(&self, names: [&str; 3]) -> Result<[Col; 3]> {
+        Ok([
+            self.input_col(names[0])?,
+            self.input_col(names[1])?,
+            self.input_col(names[2])?,
+        ])
+    }
+
     /// A column the input may have.
     pub fn maybe_col(&self, name: &str) -> Option<Col> {
         self.columns[..self.n_input]
