@@ -483,7 +483,7 @@ impl Normalised {
 
 fn fit_normalised(kind: FitKind, norm: &Normalised) -> Result<MagFit, Refusal> {
     let (mean, scale, us) = (norm.mean, norm.scale, &norm.us);
-    let (b0, w0) = algebraic(kind, &us)?;
+    let (b0, w0) = algebraic(kind, us)?;
     let np = 3 + kind.matrix_params();
     let mut p0 = DVector::zeros(np);
     p0.rows_mut(0, 3).copy_from(&b0);
@@ -521,7 +521,7 @@ fn fit_normalised(kind: FitKind, norm: &Normalised) -> Result<MagFit, Refusal> {
     }
     let mut problem = Geometric {
         kind,
-        us: &us,
+        us,
         p: problem.p,
     };
     let at_centre = || Refusal("a sample sits at the fitted centre".into());
