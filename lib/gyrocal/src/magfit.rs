@@ -133,20 +133,29 @@ pub fn coverage(samples: &[Vector3<f64>], center: &Vector3<f64>) -> f64 {
             cells.push(Vector3::new(b, 0.0, a));
         }
     }
-    for c in cells.iter_mut() {
-        *c = c.normalize();
-    }
+    let cells: Vec<[f64; 3]> = cells
+        .iter()
+        .map(|c| {
+            let c = c.normalize();
+            [c.x, c.y, c.z]
+        })
+        .collect();
     let mut hit = [false; 20];
     for m in samples {
         let d = m - center;
-        let best = cells
-            .iter()
-            .enumerate()
-            .map(|(i, c)| (i, c.dot(&d)))
-            .max_by(|a, b| a.1.total_cmp(&b.1));
-        if let Some((i, _)) = best {
-            hit[i] = true;
+        if !d.iter().all(|v| v.is_finite()) {
+            continue;
         }
+        // The nearest face centre is the one of largest dot product (a plain loop: this
+        // runs a million times for a large recording).
+        let (mut best, mut best_dot) = (0, f64::NEG_INFINITY);
+        for (i, c) in cells.iter().enumerate() {
+            let dot = c[0] * d.x + c[1] * d.y + c[2] * d.z;
+            if dot > best_dot {
+                (best, best_dot) = (i, dot);
+            }
+        }
+        hit[best] = true;
     }
     hit.iter().filter(|&&h| h).count() as f64 / 20.0
 }
@@ -220,17 +229,30 @@ fn simpler(kind: FitKind) -> &'static str {
     }
 }
 
-/// The algebraic fit in normalised units: (offset, W with |W (u - b)| = 1).
-fn algebraic(kind: FitKind, us: &[Vector3<f64>]) -> Result<(Vector3<f64>, Matrix3<f64>), Refusal> {
+/// The sums of products of the algebraic fit's design rows (of `P` elements, which the
+/// compiler then unrolls: a million rows a pass).
+fn gram<const P: usize>(kind: FitKind, us: &[Vector3<f64>]) -> DMatrix<f64> {
+    let mut m = [[0.0; P]; P];
     let mut row = [0.0; 10];
-    let p = design_row(kind, &Vector3::zeros(), &mut row);
-    let mut normal = DMatrix::<f64>::zeros(p, p);
-    let mut gram = Gram::new(p);
     for u in us {
         design_row(kind, u, &mut row);
-        gram.add(&row[..p], 0.0);
+        for i in 0..P {
+            for j in i..P {
+                m[i][j] += row[i] * row[j];
+            }
+        }
     }
-    normal.copy_from(&gram.matrix());
+    DMatrix::from_fn(P, P, |i, j| m[i.min(j)][i.max(j)])
+}
+
+/// The algebraic fit in normalised units: (offset, W with |W (u - b)| = 1).
+fn algebraic(kind: FitKind, us: &[Vector3<f64>]) -> Result<(Vector3<f64>, Matrix3<f64>), Refusal> {
+    let p = design_row(kind, &Vector3::zeros(), &mut [0.0; 10]);
+    let normal = match p {
+        5 => gram::<5>(kind, us),
+        7 => gram::<7>(kind, us),
+        _ => gram::<10>(kind, us),
+    };
     let eig = SymmetricEigen::new(normal);
     let mut order: Vec<usize> = (0..p).collect();
     order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
@@ -367,54 +389,37 @@ impl Geometric<'_> {
     /// `J'J` and `J'r` and `r'r` over every sample, without the n x p Jacobian: what the
     /// normal equations of a Gauss-Newton step and the standard errors need.
     fn normal_equations(&self) -> Option<(DMatrix<f64>, DVector<f64>, f64)> {
+        match self.kind {
+            FitKind::Eye => self.normal_equations_of::<4>(),
+            FitKind::Diag => self.normal_equations_of::<6>(),
+            FitKind::Sym => self.normal_equations_of::<9>(),
+        }
+    }
+
+    /// [`Geometric::normal_equations`] with the parameter count `P` known to the compiler,
+    /// which then unrolls the sums of products (a million rows a pass).
+    fn normal_equations_of<const P: usize>(&self) -> Option<(DMatrix<f64>, DVector<f64>, f64)> {
+        debug_assert_eq!(P, 3 + self.kind.matrix_params());
         let (w, b) = (self.w(), Vector3::new(self.p[0], self.p[1], self.p[2]));
-        let np = 3 + self.kind.matrix_params();
-        let mut gram = Gram::new(np);
-        let mut row = [0.0; 9];
+        let mut m = [[0.0; P]; P];
+        let mut rhs = [0.0; P];
+        let mut rr = 0.0;
+        let mut row = [0.0; P];
         for u in self.us {
-            let r = jacobian_row(self.kind, &w, &b, u, &mut row[..np])?;
-            gram.add(&row[..np], r);
-        }
-        Some((gram.matrix(), gram.rhs(), gram.rr))
-    }
-}
-
-/// Sums of outer products of rows of up to 10 elements (the upper triangle, in plain arrays:
-/// a million rows a pass), with the right-hand side and the sum of squares of a residual.
-struct Gram {
-    p: usize,
-    m: [[f64; 10]; 10],
-    rhs: [f64; 10],
-    rr: f64,
-}
-
-impl Gram {
-    fn new(p: usize) -> Self {
-        Gram {
-            p,
-            m: [[0.0; 10]; 10],
-            rhs: [0.0; 10],
-            rr: 0.0,
-        }
-    }
-
-    fn add(&mut self, row: &[f64], r: f64) {
-        let row = &row[..self.p];
-        for (i, &ri) in row.iter().enumerate() {
-            for (m, &rj) in self.m[i][i..self.p].iter_mut().zip(&row[i..]) {
-                *m += ri * rj;
+            let r = jacobian_row(self.kind, &w, &b, u, &mut row)?;
+            for i in 0..P {
+                for j in i..P {
+                    m[i][j] += row[i] * row[j];
+                }
+                rhs[i] += row[i] * r;
             }
-            self.rhs[i] += ri * r;
+            rr += r * r;
         }
-        self.rr += r * r;
-    }
-
-    fn matrix(&self) -> DMatrix<f64> {
-        DMatrix::from_fn(self.p, self.p, |i, j| self.m[i.min(j)][i.max(j)])
-    }
-
-    fn rhs(&self) -> DVector<f64> {
-        DVector::from_fn(self.p, |i, _| self.rhs[i])
+        Some((
+            DMatrix::from_fn(P, P, |i, j| m[i.min(j)][i.max(j)]),
+            DVector::from_fn(P, |i, _| rhs[i]),
+            rr,
+        ))
     }
 }
 
@@ -627,8 +632,27 @@ pub fn fit_auto(samples: &[Vector3<f64>]) -> Result<(MagFit, String), Refusal> {
     let mut best: Option<MagFit> = None;
     let mut notes = Vec::new();
     let mut last_refusal = None;
-    for kind in [FitKind::Eye, FitKind::Diag, FitKind::Sym] {
-        match fit_normalised(kind, &norm) {
+    // The three fits are independent passes over the same samples: the two richer ones run
+    // on threads of their own while this one does the simplest, and the choice is made in
+    // order afterwards, so the result is the same as one fit after another.
+    let fits = std::thread::scope(|scope| {
+        let norm = &norm;
+        let diag = scope.spawn(move || fit_normalised(FitKind::Diag, norm));
+        let sym = scope.spawn(move || fit_normalised(FitKind::Sym, norm));
+        let eye = fit_normalised(FitKind::Eye, norm);
+        let joined = |h: std::thread::ScopedJoinHandle<'_, Result<MagFit, Refusal>>, kind: FitKind| {
+            h.join().unwrap_or_else(|_| {
+                Err(Refusal(format!("the {} fit failed unexpectedly", kind.name())))
+            })
+        };
+        [
+            (FitKind::Eye, eye),
+            (FitKind::Diag, joined(diag, FitKind::Diag)),
+            (FitKind::Sym, joined(sym, FitKind::Sym)),
+        ]
+    });
+    for (kind, fitted) in fits {
+        match fitted {
             Ok(f) => {
                 notes.push(format!(
                     "{} residual {:.6} ({:.5} of its field)",
