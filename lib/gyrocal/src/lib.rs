@@ -44,6 +44,7 @@ pub mod kalman;
 pub mod linalg;
 pub mod magfit;
 pub mod plan;
+pub mod multipos;
 pub mod plateau;
 
 pub use gyrocal_core::{Error, Result, error, json};
