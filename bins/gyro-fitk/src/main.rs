@@ -1,6 +1,7 @@
 //! gyro-fitk: the installation-error matrix and zero bias from a rate test.
 
 mod known_angle;
+mod multi_position;
 mod plateaus;
 mod plot;
 mod report;
@@ -153,6 +154,38 @@ struct Cli {
     #[arg(long, value_name = "DEG", default_value_t = -360.0, allow_hyphen_values = true, requires = "ferraris", value_parser = cli::non_zero)]
     angle_deg: f64,
 
+    /// Calibration by hand-held rests, without a rate table (Tedaldi, Pretto and Menegatti
+    /// 2014, the imu_tk method; contract section 8.1): hold the instrument still for
+    /// --init-rest-s, then in many orientations (a few seconds each), turning it by hand in
+    /// between. Input `t gx gy gz ax ay az` in any raw unit; output the gyro part (deg/s) and
+    /// the accelerometer part (g). --report writes the detector's thresholds, the parameters
+    /// with standard errors and the residuals per rest; --plot draws them (SVG).
+    #[arg(long, conflicts_with_all = ["events", "auto", "ferraris", "latitude"])]
+    multi_position: bool,
+
+    /// With --multi-position: the first rest's length, seconds (the gyro bias and the noise
+    /// level the rest detector compares with).
+    #[arg(long, value_name = "SECONDS", default_value_t = 30.0, requires = "multi_position", value_parser = cli::positive)]
+    init_rest_s: f64,
+
+    /// With --multi-position: the rest detector's window, seconds.
+    #[arg(long, value_name = "SECONDS", default_value_t = 1.0, requires = "multi_position", value_parser = cli::positive)]
+    rest_window_s: f64,
+
+    /// With --multi-position: the fewest rests accepted (at least 10).
+    #[arg(long, value_name = "N", default_value_t = 12, requires = "multi_position", value_parser = cli::at_least_one)]
+    min_rests: usize,
+
+    /// With --multi-position: the gyro's nominal scale, input units per deg/s (found from the
+    /// data when not given).
+    #[arg(long, value_name = "UNITS", requires = "multi_position", allow_hyphen_values = true, value_parser = cli::non_zero)]
+    gyro_scale: Option<f64>,
+
+    /// With --multi-position: refine the gyro bias with the matrix (else the first rest's
+    /// mean is kept).
+    #[arg(long, requires = "multi_position")]
+    refine_gyro_bias: bool,
+
     #[command(flatten)]
     io: IoArgs,
 }
@@ -169,6 +202,9 @@ fn main() -> ExitCode {
         let args: Cli = cli::parse()?;
         if args.ferraris {
             return known_angle_main(&args);
+        }
+        if args.multi_position {
+            return multi_position_main(&args);
         }
         let input = if args.auto {
             let axes = args
@@ -334,6 +370,42 @@ fn known_angle_main(args: &Cli) -> Result<()> {
     cli::note(format!(
         "known-angle calibration from {} samples in nine sections",
         counts.iter().sum::<usize>()
+    ));
+    cal.write_stdout()
+}
+
+fn multi_position_main(args: &Cli) -> Result<()> {
+    let opts = gyrocal::multipos::Options {
+        init_rest_s: args.init_rest_s,
+        window_s: args.rest_window_s,
+        min_rests: args.min_rests,
+        gyro_scale: args.gyro_scale,
+        refine_gyro_bias: args.refine_gyro_bias,
+        ..Default::default()
+    };
+    if opts.min_rests < 10 {
+        return Err(Error::usage(
+            "--min-rests",
+            "at least 10: the accelerometer has 9 parameters and the fit must judge them",
+        ));
+    }
+    let (sol, source) = multi_position::run(args.io.input.as_deref(), &(&args.io).into(), &opts)?;
+    let cal = multi_position::calibration(&sol, &args.input_unit, &source)?;
+    if let Some(path) = &args.report {
+        std::fs::write(path, multi_position::report(&sol, &source))
+            .map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
+    }
+    if let Some(path) = &args.plot {
+        multi_position::plot(path, &sol)?;
+    }
+    cli::note(format!(
+        "multi-position calibration from {} rests (threshold x{}): accelerometer RMS {:.5} g, turns RMS {:.4} deg",
+        sol.rests.len(),
+        sol.multiple,
+        (sol.accel.residual_after.iter().map(|x| x * x).sum::<f64>() / sol.rests.len() as f64).sqrt(),
+        (sol.gyro.residual_after_deg.iter().map(|x| x * x).sum::<f64>()
+            / sol.gyro.residual_after_deg.len().max(1) as f64)
+            .sqrt()
     ));
     cal.write_stdout()
 }

@@ -1,0 +1,320 @@
+//! `--multi-position`: calibration by hand-held rests (lib `multipos`), its calibration file,
+//! report and figure.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use gyrocal::cal::{AccelModel, Calibration, matrix_json, vector_json};
+use gyrocal::multipos::{self, Options, Recording, Solution};
+use gyrocal::{Error, Result};
+use gyrocal_records::{Stream, StreamOptions};
+use nalgebra::Matrix3;
+use plotters::prelude::*;
+use serde_json::json;
+
+/// Reads the records (`t gx gy gz ax ay az`) and calibrates.
+pub fn run(input: Option<&Path>, io: &StreamOptions, opts: &Options) -> Result<(Solution, String)> {
+    let mut s = Stream::open(input, io)?;
+    let t = s.input_col("t")?;
+    let g = s.input_cols(["gx", "gy", "gz"])?;
+    let a = s.input_cols(["ax", "ay", "az"])?;
+    let mut rec = Recording::default();
+    let mut last: Option<f64> = None;
+    s.read_each(|row| {
+        let ti = row.f64(t)?;
+        if let Some(prev) = last
+            && ti <= prev
+        {
+            return Err(row.column_error(t, format!("time does not increase ({prev} then {ti})")));
+        }
+        last = Some(ti);
+        rec.push(
+            ti,
+            [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?],
+            [row.f64(a[0])?, row.f64(a[1])?, row.f64(a[2])?],
+        );
+        Ok(())
+    })?;
+    let place = s.place().to_string();
+    let sol = multipos::calibrate(&rec, opts).map_err(|e| Error::data(&place, e.0))?;
+    Ok((sol, place))
+}
+
+/// The contract's calibration file: `matrix = G^-1`, `bias`, `accel` = `C^-1` and its bias,
+/// and the fit's figures under `multi_position`.
+pub fn calibration(sol: &Solution, input_unit: &str, source: &str) -> Result<Calibration> {
+    let place = "multi-position fit";
+    let inverse = |m: &Matrix3<f64>, what: &str| {
+        m.try_inverse()
+            .ok_or_else(|| Error::data(place, format!("the {what} correction is singular")))
+    };
+    let mut cal = Calibration::fitted(
+        inverse(&sol.gyro.correction, "gyro")?,
+        sol.gyro.bias,
+        input_unit,
+        place,
+    )?;
+    let mut a_model = inverse(&sol.accel.correction, "accelerometer")?;
+    // The inverse of an upper triangular matrix is upper triangular: zero what rounding left.
+    for (r, c) in [(1, 0), (2, 0), (2, 1)] {
+        a_model[(r, c)] = 0.0;
+    }
+    cal.accel = Some(AccelModel::new(a_model, sol.accel.bias, place)?);
+    let (k, angles) = sol.accel.scales_and_angles();
+    let c_se = sol.accel.correction_std_err;
+    cal.extra.insert(
+        "multi_position".into(),
+        json!({
+            "method": "Tedaldi, Pretto and Menegatti (ICRA 2014), as imu_tk: accel a = C (a_raw - b_a), C upper triangular; gyro w = G (w_raw - b_g) in deg/s, integrated between rests",
+            "source": source,
+            "sample_interval_s": sol.sample_interval_s,
+            "threshold_multiple": sol.multiple,
+            "init_variance_norm": sol.init_variance_norm,
+            "thresholds": sol.thresholds.iter().map(|t| json!({
+                "multiple": t.multiple,
+                "threshold": t.threshold,
+                "rests": t.rests,
+                "accel_rms_g": t.accel_residual.as_ref().ok(),
+                "refused": t.accel_residual.as_ref().err(),
+            })).collect::<Vec<_>>(),
+            "rests": sol.rests.iter().zip(&sol.accel.residual_after).map(|(r, res)| json!({
+                "start_t": r.start_t,
+                "end_t": r.end_t,
+                "samples": r.end - r.start,
+                "accel_residual_g": res,
+            })).collect::<Vec<_>>(),
+            "turns_residual_deg": sol.gyro.residual_after_deg,
+            "accel": {
+                "correction": matrix_json(&sol.accel.correction),
+                "correction_std_err": [[c_se[0], c_se[1], c_se[2]], [0.0, c_se[3], c_se[4]], [0.0, 0.0, c_se[5]]],
+                "bias_std_err": vector_json(&sol.accel.bias_std_err),
+                "scale_g_per_unit": vector_json(&k),
+                "misalignment_rad": {"yz": angles[0], "zy": angles[1], "zx": angles[2]},
+                "rms_g": rms(&sol.accel.residual_after),
+            },
+            "gyro": {
+                "correction": matrix_json(&sol.gyro.correction),
+                "correction_std_err": matrix_json(&sol.gyro.correction_std_err),
+                "bias_std_err": vector_json(if sol.gyro.bias_std_err.norm() > 0.0 {
+                    &sol.gyro.bias_std_err
+                } else {
+                    &sol.gyro.bias_rest_std_err
+                }),
+                "bias_refined": sol.gyro.bias_std_err.norm() > 0.0,
+                "nominal_scale": sol.gyro.nominal_scale,
+                "nominal_scale_from_data": sol.gyro.nominal_from_data,
+                "rms_deg": rms(&sol.gyro.residual_after_deg),
+            },
+        }),
+    );
+    Ok(cal)
+}
+
+fn rms(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
+/// The report (Markdown): the detector at each threshold, the parameters with their standard
+/// errors, and the residuals per rest and per turn before and after.
+pub fn report(sol: &Solution, source: &str) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# Multi-position calibration of {source}\n");
+    let _ = writeln!(
+        s,
+        "{} rests used (threshold {} x the first rest's variance norm), {} turns between them; samples every {:.4} s.\n",
+        sol.rests.len(),
+        sol.multiple,
+        sol.rests.len().saturating_sub(1),
+        sol.sample_interval_s
+    );
+    let _ = writeln!(s, "## Rest detector\n\n| multiple | threshold | rests | accel RMS (g) |\n|---|---|---|---|");
+    for t in &sol.thresholds {
+        let res = match &t.accel_residual {
+            Ok(r) => format!("{r:.6}"),
+            Err(e) => format!("refused: {e}"),
+        };
+        let mark = if t.multiple == sol.multiple { " (used)" } else { "" };
+        let _ = writeln!(s, "| {}{mark} | {:.4e} | {} | {res} |", t.multiple, t.threshold, t.rests);
+    }
+    let (k, ang) = sol.accel.scales_and_angles();
+    let c_se = sol.accel.correction_std_err;
+    let _ = writeln!(s, "\n## Accelerometer: a = C (a_raw - b)\n");
+    let _ = writeln!(s, "| | x | y | z |\n|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| scale (g per unit) | {:.6e} +- {:.1e} | {:.6e} +- {:.1e} | {:.6e} +- {:.1e} |",
+        k.x, c_se[0], k.y, c_se[3], k.z, c_se[5]
+    );
+    let b = &sol.accel.bias;
+    let bs = &sol.accel.bias_std_err;
+    let _ = writeln!(
+        s,
+        "| bias (input units) | {:.3} +- {:.3} | {:.3} +- {:.3} | {:.3} +- {:.3} |",
+        b.x, bs.x, b.y, bs.y, b.z, bs.z
+    );
+    let _ = writeln!(
+        s,
+        "\nMisalignment (rad): yz {:.5}, zy {:.5}, zx {:.5}.",
+        ang[0], ang[1], ang[2]
+    );
+    let _ = writeln!(s, "\n## Gyro: w = G (w_raw - b), deg/s\n\n| row | G (deg/s per unit) +- standard error |\n|---|---|");
+    for r in 0..3 {
+        let cells: Vec<String> = (0..3)
+            .map(|c| {
+                format!(
+                    "{:.6e} +- {:.1e}",
+                    sol.gyro.correction[(r, c)],
+                    sol.gyro.correction_std_err[(r, c)]
+                )
+            })
+            .collect();
+        let _ = writeln!(s, "| {} | {} |", ["x", "y", "z"][r], cells.join(" ; "));
+    }
+    let gb = &sol.gyro.bias;
+    let _ = writeln!(
+        s,
+        "\nBias {:.3}, {:.3}, {:.3} input units ({}); nominal scale {:.4} units per deg/s ({}).",
+        gb.x,
+        gb.y,
+        gb.z,
+        if sol.gyro.bias_std_err.norm() > 0.0 { "refined by the fit" } else { "the first rest's mean" },
+        sol.gyro.nominal_scale,
+        if sol.gyro.nominal_from_data { "found from the data" } else { "given" }
+    );
+    let _ = writeln!(s, "\n## Residuals per rest and per turn\n\n| rest | from t (s) | to t (s) | accel before (g) | accel after (g) | turn to next before (deg) | after (deg) |\n|---|---|---|---|---|---|---|");
+    for (i, r) in sol.rests.iter().enumerate() {
+        let turn = |v: &[f64]| v.get(i).map_or(String::new(), |x| format!("{x:.4}"));
+        let _ = writeln!(
+            s,
+            "| {} | {:.2} | {:.2} | {:.6} | {:.6} | {} | {} |",
+            i + 1,
+            r.start_t,
+            r.end_t,
+            sol.accel.residual_before.get(i).copied().unwrap_or(f64::NAN),
+            sol.accel.residual_after[i],
+            turn(&sol.gyro.residual_before_deg),
+            turn(&sol.gyro.residual_after_deg)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nBefore: the accelerometer at the closed-form ellipsoid start, the gyro at the nominal scale on every axis. RMS after: accel {:.6} g, turns {:.4} deg.",
+        rms(&sol.accel.residual_after),
+        rms(&sol.gyro.residual_after_deg)
+    );
+    s
+}
+
+/// The figure: the detector's variance norm over the recording with the threshold and the
+/// rests used, and the residuals per rest and per turn before and after.
+pub fn plot(path: &Path, sol: &Solution) -> Result<()> {
+    let place = path.display().to_string();
+    let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
+    let root = SVGBackend::new(path, (1000, 900)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+    let areas = root.split_evenly((3, 1));
+    let red = RGBColor(200, 40, 40);
+    let blue = RGBColor(30, 60, 200);
+    let green = RGBColor(30, 140, 30);
+
+    // The detector, on a log scale: one point in a hundred is enough to draw it.
+    let n = sol.variance_norm.len();
+    let dt = sol.sample_interval_s;
+    let floor = sol.init_variance_norm * 1e-2;
+    let pts: Vec<(f64, f64)> = (0..n)
+        .step_by((n / 4000).max(1))
+        .map(|i| (i as f64 * dt, sol.variance_norm[i].max(floor)))
+        .collect();
+    let top = pts.iter().map(|p| p.1).fold(floor * 10.0, f64::max) * 2.0;
+    let end_t = n as f64 * dt;
+    let th = sol.multiple * sol.init_variance_norm;
+    let mut chart = ChartBuilder::on(&areas[0])
+        .caption("Rest detector: windowed accelerometer variance norm, rests used shaded", ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..end_t, (floor..top).log_scale())
+        .map_err(|e| fail(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("time from the start, s (sample count x median interval)")
+        .draw()
+        .map_err(|e| fail(e.to_string()))?;
+    chart
+        .draw_series(sol.rests.iter().map(|r| {
+            Rectangle::new(
+                [(r.start as f64 * dt, floor), (r.end as f64 * dt, top)],
+                green.mix(0.2).filled(),
+            )
+        }))
+        .map_err(|e| fail(e.to_string()))?;
+    chart
+        .draw_series(LineSeries::new(pts, blue.stroke_width(1)))
+        .map_err(|e| fail(e.to_string()))?;
+    chart
+        .draw_series(LineSeries::new(vec![(0.0, th), (end_t, th)], red.stroke_width(2)))
+        .map_err(|e| fail(e.to_string()))?
+        .label(format!("threshold {} x first rest", sol.multiple))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| fail(e.to_string()))?;
+
+    for (area, title, before, after) in [
+        (
+            &areas[1],
+            "Accelerometer: |a| - 1 g per rest, before (closed-form start) and after",
+            &sol.accel.residual_before,
+            &sol.accel.residual_after,
+        ),
+        (
+            &areas[2],
+            "Gyro: gravity predicted by each turn against the next rest, deg, before (nominal scale) and after",
+            &sol.gyro.residual_before_deg,
+            &sol.gyro.residual_after_deg,
+        ),
+    ] {
+        let top = before
+            .iter()
+            .chain(after.iter())
+            .map(|v| v.abs())
+            .fold(1e-9, f64::max)
+            * 1.2;
+        let lo = if before.iter().chain(after.iter()).any(|&v| v < 0.0) { -top } else { 0.0 };
+        let count = before.len().max(after.len()).max(1);
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.5..count as f64 + 0.5, lo..top)
+            .map_err(|e| fail(e.to_string()))?;
+        chart
+            .configure_mesh()
+            .x_desc("rest (turn: from this rest to the next)")
+            .draw()
+            .map_err(|e| fail(e.to_string()))?;
+        for (v, c, label) in [(before, red, "before"), (after, blue, "after")] {
+            chart
+                .draw_series(
+                    v.iter()
+                        .enumerate()
+                        .map(|(i, &y)| Circle::new((i as f64 + 1.0, y), 3, c.filled())),
+                )
+                .map_err(|e| fail(e.to_string()))?
+                .label(label)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 3, c.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| fail(e.to_string()))?;
+    }
+    root.present().map_err(|e| fail(e.to_string()))?;
+    Ok(())
+}
