@@ -402,8 +402,13 @@ fn multi_position_main(args: &Cli) -> Result<()> {
         "multi-position calibration from {} rests (threshold x{}): accelerometer RMS {:.5} g, turns RMS {:.4} deg",
         sol.rests.len(),
         sol.multiple,
-        (sol.accel.residual_after.iter().map(|x| x * x).sum::<f64>() / sol.rests.len() as f64).sqrt(),
-        (sol.gyro.residual_after_deg.iter().map(|x| x * x).sum::<f64>()
+        (sol.accel.residual_after.iter().map(|x| x * x).sum::<f64>() / sol.rests.len() as f64)
+            .sqrt(),
+        (sol.gyro
+            .residual_after_deg
+            .iter()
+            .map(|x| x * x)
+            .sum::<f64>()
             / sol.gyro.residual_after_deg.len().max(1) as f64)
             .sqrt()
     ));

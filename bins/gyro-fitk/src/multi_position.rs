@@ -127,14 +127,25 @@ pub fn report(sol: &Solution, source: &str) -> String {
         sol.rests.len().saturating_sub(1),
         sol.sample_interval_s
     );
-    let _ = writeln!(s, "## Rest detector\n\n| multiple | threshold | rests | accel RMS (g) |\n|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "## Rest detector\n\n| multiple | threshold | rests | accel RMS (g) |\n|---|---|---|---|"
+    );
     for t in &sol.thresholds {
         let res = match &t.accel_residual {
             Ok(r) => format!("{r:.6}"),
             Err(e) => format!("refused: {e}"),
         };
-        let mark = if t.multiple == sol.multiple { " (used)" } else { "" };
-        let _ = writeln!(s, "| {}{mark} | {:.4e} | {} | {res} |", t.multiple, t.threshold, t.rests);
+        let mark = if t.multiple == sol.multiple {
+            " (used)"
+        } else {
+            ""
+        };
+        let _ = writeln!(
+            s,
+            "| {}{mark} | {:.4e} | {} | {res} |",
+            t.multiple, t.threshold, t.rests
+        );
     }
     let (k, ang) = sol.accel.scales_and_angles();
     let c_se = sol.accel.correction_std_err;
@@ -157,7 +168,10 @@ pub fn report(sol: &Solution, source: &str) -> String {
         "\nMisalignment (rad): yz {:.5}, zy {:.5}, zx {:.5}.",
         ang[0], ang[1], ang[2]
     );
-    let _ = writeln!(s, "\n## Gyro: w = G (w_raw - b), deg/s\n\n| row | G (deg/s per unit) +- standard error |\n|---|---|");
+    let _ = writeln!(
+        s,
+        "\n## Gyro: w = G (w_raw - b), deg/s\n\n| row | G (deg/s per unit) +- standard error |\n|---|---|"
+    );
     for r in 0..3 {
         let cells: Vec<String> = (0..3)
             .map(|c| {
@@ -177,11 +191,22 @@ pub fn report(sol: &Solution, source: &str) -> String {
         gb.x,
         gb.y,
         gb.z,
-        if sol.gyro.bias_std_err.norm() > 0.0 { "refined by the fit" } else { "the first rest's mean" },
+        if sol.gyro.bias_std_err.norm() > 0.0 {
+            "refined by the fit"
+        } else {
+            "the first rest's mean"
+        },
         sol.gyro.nominal_scale,
-        if sol.gyro.nominal_from_data { "found from the data" } else { "given" }
+        if sol.gyro.nominal_from_data {
+            "found from the data"
+        } else {
+            "given"
+        }
     );
-    let _ = writeln!(s, "\n## Residuals per rest and per turn\n\n| rest | from t (s) | to t (s) | accel before (g) | accel after (g) | turn to next before (deg) | after (deg) |\n|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "\n## Residuals per rest and per turn\n\n| rest | from t (s) | to t (s) | accel before (g) | accel after (g) | turn to next before (deg) | after (deg) |\n|---|---|---|---|---|---|---|"
+    );
     for (i, r) in sol.rests.iter().enumerate() {
         let turn = |v: &[f64]| v.get(i).map_or(String::new(), |x| format!("{x:.4}"));
         let _ = writeln!(
@@ -190,7 +215,11 @@ pub fn report(sol: &Solution, source: &str) -> String {
             i + 1,
             r.start_t,
             r.end_t,
-            sol.accel.residual_before.get(i).copied().unwrap_or(f64::NAN),
+            sol.accel
+                .residual_before
+                .get(i)
+                .copied()
+                .unwrap_or(f64::NAN),
             sol.accel.residual_after[i],
             turn(&sol.gyro.residual_before_deg),
             turn(&sol.gyro.residual_after_deg)
@@ -229,7 +258,10 @@ pub fn plot(path: &Path, sol: &Solution) -> Result<()> {
     let end_t = n as f64 * dt;
     let th = sol.multiple * sol.init_variance_norm;
     let mut chart = ChartBuilder::on(&areas[0])
-        .caption("Rest detector: windowed accelerometer variance norm, rests used shaded", ("sans-serif", 16))
+        .caption(
+            "Rest detector: windowed accelerometer variance norm, rests used shaded",
+            ("sans-serif", 16),
+        )
         .margin(10)
         .x_label_area_size(30)
         .y_label_area_size(70)
@@ -252,7 +284,10 @@ pub fn plot(path: &Path, sol: &Solution) -> Result<()> {
         .draw_series(LineSeries::new(pts, blue.stroke_width(1)))
         .map_err(|e| fail(e.to_string()))?;
     chart
-        .draw_series(LineSeries::new(vec![(0.0, th), (end_t, th)], red.stroke_width(2)))
+        .draw_series(LineSeries::new(
+            vec![(0.0, th), (end_t, th)],
+            red.stroke_width(2),
+        ))
         .map_err(|e| fail(e.to_string()))?
         .label(format!("threshold {} x first rest", sol.multiple))
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
@@ -283,7 +318,11 @@ pub fn plot(path: &Path, sol: &Solution) -> Result<()> {
             .map(|v| v.abs())
             .fold(1e-9, f64::max)
             * 1.2;
-        let lo = if before.iter().chain(after.iter()).any(|&v| v < 0.0) { -top } else { 0.0 };
+        let lo = if before.iter().chain(after.iter()).any(|&v| v < 0.0) {
+            -top
+        } else {
+            0.0
+        };
         let count = before.len().max(after.len()).max(1);
         let mut chart = ChartBuilder::on(area)
             .caption(title, ("sans-serif", 16))

@@ -56,6 +56,32 @@ enum Mode {
         #[arg(long, value_name = "SECONDS", default_value_t = 10.0, value_parser = rest_seconds)]
         rest_s: f64,
     },
+    /// A hand-held multi-position session (gyro-fitk --multi-position's input): a first rest,
+    /// then rests in random orientations joined by turns about random axes. Writes raw.csv and
+    /// truth.json (the instrument's gyro and accelerometer models and the rests' spans) into
+    /// a folder.
+    Handheld {
+        #[arg(long, value_name = "FILE")]
+        config: PathBuf,
+        /// The session folder (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Turns between rests (the session has one rest more).
+        #[arg(long, value_name = "N", default_value_t = 24, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+        turns: u32,
+        /// The first rest, seconds.
+        #[arg(long, value_name = "SECONDS", default_value_t = 35.0, value_parser = rest_seconds)]
+        first_rest_s: f64,
+        /// Each later rest, seconds.
+        #[arg(long, value_name = "SECONDS", default_value_t = 3.0, value_parser = rest_seconds)]
+        rest_s: f64,
+        /// Each turn, seconds.
+        #[arg(long, value_name = "SECONDS", default_value_t = 1.5, value_parser = rest_seconds)]
+        turn_s: f64,
+        /// Seed of the turns (the noise has the config's seed).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Write a recording of the instrument at rest on stdout.
     Static {
         #[arg(long, value_name = "FILE")]
@@ -183,6 +209,51 @@ fn main() -> ExitCode {
                 return Err(Error::io("events.ndjson", e));
             }
             run
+        }
+        Mode::Handheld {
+            config,
+            out,
+            turns,
+            first_rest_s,
+            rest_s,
+            turn_s,
+            seed,
+        } => {
+            let cfg = SimConfig::load(&config)?;
+            std::fs::create_dir_all(&out)
+                .map_err(|e| Error::io(out.display().to_string(), e).into_usage())?;
+            let mut raw =
+                RecordWriter::new(Format::Csv, &RAW[..7], create(out.join("raw.csv"))?, false)?;
+            let session = gyrocal_sim::handheld::Session {
+                first_rest_s,
+                rest_s,
+                turn_s,
+                turns: turns as usize,
+                seed,
+                ..Default::default()
+            };
+            let mut failure = None;
+            let spans = gyrocal_sim::handheld::run(&cfg, &session, &mut |s| {
+                if failure.is_none()
+                    && let Err(e) = raw.write(&raw_cells(s)[..7])
+                {
+                    failure = Some(e);
+                }
+            })?;
+            if let Some(e) = failure {
+                return Err(e);
+            }
+            raw.flush()?;
+            let m = gyrocal_sim::Instrument::new(&cfg)?.matrix();
+            let rows = |m: &[[f64; 3]; 3]| serde_json::json!(m);
+            let truth = serde_json::json!({
+                "gyro": {"matrix": gyrocal::cal::matrix_json(&m), "bias": cfg.gyro.bias_counts},
+                "accel": {"matrix": rows(&cfg.accel.matrix), "bias": cfg.accel.bias_g},
+                "rests": spans.iter().map(|r| [r.start_t, r.end_t]).collect::<Vec<_>>(),
+            });
+            let path = out.join("truth.json");
+            std::fs::write(&path, format!("{truth:#}\n"))
+                .map_err(|e| Error::io(path.display().to_string(), e))
         }
         Mode::Static {
             config,

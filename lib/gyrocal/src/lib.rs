@@ -43,8 +43,8 @@ pub mod fusion;
 pub mod kalman;
 pub mod linalg;
 pub mod magfit;
-pub mod plan;
 pub mod multipos;
+pub mod plan;
 pub mod plateau;
 
 pub use gyrocal_core::{Error, Result, error, json};

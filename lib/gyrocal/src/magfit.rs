@@ -640,9 +640,13 @@ pub fn fit_auto(samples: &[Vector3<f64>]) -> Result<(MagFit, String), Refusal> {
         let diag = scope.spawn(move || fit_normalised(FitKind::Diag, norm));
         let sym = scope.spawn(move || fit_normalised(FitKind::Sym, norm));
         let eye = fit_normalised(FitKind::Eye, norm);
-        let joined = |h: std::thread::ScopedJoinHandle<'_, Result<MagFit, Refusal>>, kind: FitKind| {
+        let joined = |h: std::thread::ScopedJoinHandle<'_, Result<MagFit, Refusal>>,
+                      kind: FitKind| {
             h.join().unwrap_or_else(|_| {
-                Err(Refusal(format!("the {} fit failed unexpectedly", kind.name())))
+                Err(Refusal(format!(
+                    "the {} fit failed unexpectedly",
+                    kind.name()
+                )))
             })
         };
         [

@@ -109,6 +109,8 @@ pub struct Rest {
     pub end_t: f64,
     /// Mean raw accelerometer reading.
     pub accel_mean: Vector3<f64>,
+    /// The covariance of the raw readings about that mean (its scatter, not the mean's).
+    pub accel_cov: Matrix3<f64>,
 }
 
 /// What the detector found at one threshold.
@@ -311,7 +313,13 @@ pub fn calibrate(rec: &Recording, opts: &Options) -> Result<Solution, Refusal> {
             up_to: u[1],
         })
         .collect();
-    let gyro = fit_gyro(rec, &turns, rest_bias, bias_rest_std_err, opts)?;
+    let noise = Noise {
+        rests: &rests,
+        accel: &accel,
+        rate_cov: covariance_of(&rec.gyro[..init_end]),
+        init_samples: init_end,
+    };
+    let gyro = fit_gyro(rec, &turns, rest_bias, bias_rest_std_err, &noise, opts)?;
     Ok(Solution {
         accel,
         gyro,
@@ -363,7 +371,10 @@ fn check_recording(rec: &Recording) -> Result<f64, Refusal> {
     }
     for i in 0..n {
         let finite = rec.t[i].is_finite()
-            && rec.gyro[i].iter().chain(rec.accel[i].iter()).all(|v| v.is_finite());
+            && rec.gyro[i]
+                .iter()
+                .chain(rec.accel[i].iter())
+                .all(|v| v.is_finite());
         let largest = rec.gyro[i].amax().max(rec.accel[i].amax());
         if !finite || largest > 1e100 {
             return refuse(format!(
@@ -392,7 +403,11 @@ fn mean(v: &[Vector3<f64>]) -> Vector3<f64> {
 
 fn std_of_mean(v: &[Vector3<f64>], m: &Vector3<f64>) -> Vector3<f64> {
     let n = v.len() as f64;
-    let var = v.iter().map(|x| (x - m).component_mul(&(x - m))).sum::<Vector3<f64>>() / (n - 1.0);
+    let var = v
+        .iter()
+        .map(|x| (x - m).component_mul(&(x - m)))
+        .sum::<Vector3<f64>>()
+        / (n - 1.0);
     var.map(|s| (s / n).sqrt())
 }
 
@@ -400,10 +415,22 @@ fn rms(v: &[f64]) -> f64 {
     (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
 }
 
+/// The sample covariance of vectors.
+fn covariance_of(v: &[Vector3<f64>]) -> Matrix3<f64> {
+    let m = mean(v);
+    v.iter()
+        .map(|x| (x - m) * (x - m).transpose())
+        .sum::<Matrix3<f64>>()
+        / (v.len() as f64 - 1.0).max(1.0)
+}
+
 /// The norm of the three axes' variances over the samples.
 fn variance_norm_of(a: &[Vector3<f64>]) -> f64 {
     let m = mean(a);
-    let var = a.iter().map(|x| (x - m).component_mul(&(x - m))).sum::<Vector3<f64>>()
+    let var = a
+        .iter()
+        .map(|x| (x - m).component_mul(&(x - m)))
+        .sum::<Vector3<f64>>()
         / (a.len() as f64 - 1.0).max(1.0);
     var.norm()
 }
@@ -448,6 +475,7 @@ fn detect_rests(rec: &Recording, var: &[f64], th: f64, min_len: usize) -> Vec<Re
                         start_t: rec.t[s],
                         end_t: rec.t[i - 1],
                         accel_mean: mean(&rec.accel[s..i]),
+                        accel_cov: covariance_of(&rec.accel[s..i]),
                     });
                 }
                 start = None;
@@ -534,14 +562,14 @@ fn fit_accel(rests: &[Rest]) -> Result<AccelFit, Refusal> {
     let raw: Vec<Vector3<f64>> = rests.iter().map(|r| r.accel_mean).collect();
     // Normalised: about the means' centre, in units of their RMS distance from it.
     let centre = mean(&raw);
-    let scale = (raw.iter().map(|m| (m - centre).norm_squared()).sum::<f64>() / raw.len() as f64)
-        .sqrt();
+    let scale =
+        (raw.iter().map(|m| (m - centre).norm_squared()).sum::<f64>() / raw.len() as f64).sqrt();
     if !(scale.is_finite() && scale > 0.0) {
         return refuse("the rests all read the same: the instrument was not turned between them");
     }
     let us: Vec<Vector3<f64>> = raw.iter().map(|m| (m - centre) / scale).collect();
-    let spread = SymmetricEigen::new(us.iter().map(|u| u * u.transpose()).sum::<Matrix3<f64>>())
-        .eigenvalues;
+    let spread =
+        SymmetricEigen::new(us.iter().map(|u| u * u.transpose()).sum::<Matrix3<f64>>()).eigenvalues;
     let (lo, hi) = (spread.min(), spread.max());
     if !(lo >= MIN_SPREAD_RATIO * hi) {
         return refuse(format!(
@@ -561,7 +589,10 @@ fn fit_accel(rests: &[Rest]) -> Result<AccelFit, Refusal> {
     }
     p0.rows_mut(6, 3).copy_from(&b0);
     let start = AccelProblem { means: &us, p: p0 };
-    let before: Vec<f64> = start.residuals().map(|r| r.iter().copied().collect()).unwrap_or_default();
+    let before: Vec<f64> = start
+        .residuals()
+        .map(|r| r.iter().copied().collect())
+        .unwrap_or_default();
     let (problem, report) = LevenbergMarquardt::new().minimize(start);
     if report.termination.was_usage_issue() || !problem.p.iter().all(|v| v.is_finite()) {
         return refuse(format!(
@@ -569,16 +600,51 @@ fn fit_accel(rests: &[Rest]) -> Result<AccelFit, Refusal> {
             report.termination
         ));
     }
-    let r = problem.residuals().ok_or_else(|| Refusal("a rest sits at the fitted centre".into()))?;
-    let jac = problem.jacobian().ok_or_else(|| Refusal("a rest sits at the fitted centre".into()))?;
-    let dof = rests.len() as f64 - 9.0;
-    let cov = covariance(&jac, r.norm_squared() / dof.max(1.0))
+    let r = problem
+        .residuals()
+        .ok_or_else(|| Refusal("a rest sits at the fitted centre".into()))?;
+    let jac = problem
+        .jacobian()
+        .ok_or_else(|| Refusal("a rest sits at the fitted centre".into()))?;
+    let unit_cov = covariance(&jac, 1.0)
         .ok_or_else(|| Refusal("the rests do not determine the accelerometer's 9 parameters: add rests in other orientations".into()))?;
+    // Each rest's residual has the variance its mean's scatter gives it (through the
+    // correction, along the corrected direction): with those independent, the estimate's
+    // covariance is A J' Omega J A, A = (J'J)^-1. The residuals' own level is taken instead
+    // where it is higher (a rest not quite still, an error the model lacks): r'r against its
+    // expectation tr(Omega) - tr(A J' Omega J). (From the residuals alone, 16 degrees of
+    // freedom for 25 rests, the standard errors would scatter by a fifth from session to
+    // session.)
+    let cn = problem.c();
+    let variances: Vec<f64> = rests
+        .iter()
+        .zip(&us)
+        .map(|(rest, u)| {
+            let y = cn * (u - problem.b());
+            let n = y / y.norm();
+            let cov_u = rest.accel_cov / ((rest.end - rest.start) as f64 * scale * scale);
+            (n.transpose() * cn * cov_u * cn.transpose() * n)[(0, 0)]
+        })
+        .collect();
+    let jt_omega_j = DMatrix::from_fn(9, 9, |a, b| {
+        (0..rests.len())
+            .map(|k| jac[(k, a)] * variances[k] * jac[(k, b)])
+            .sum::<f64>()
+    });
+    let expected = variances.iter().sum::<f64>() - (&unit_cov * &jt_omega_j).trace();
+    let level = if expected.is_finite() && expected > 0.0 {
+        (r.norm_squared() / expected).max(1.0)
+    } else {
+        r.norm_squared() / (rests.len() as f64 - 9.0).max(1.0)
+    };
+    let cov = &unit_cov * jt_omega_j * &unit_cov * level;
     // Back to raw units: u = (m - centre) / scale, so C_raw = C / scale, b_raw = centre + scale b.
     let c = problem.c() / scale;
     let b = centre + problem.b() * scale;
     if c[(0, 0)] <= 0.0 || c[(1, 1)] <= 0.0 || c[(2, 2)] <= 0.0 {
-        return refuse("the accelerometer fit gave a negative scale: the rests do not determine it");
+        return refuse(
+            "the accelerometer fit gave a negative scale: the rests do not determine it",
+        );
     }
     let mut correction_std_err = [0.0; 6];
     for (k, se) in correction_std_err.iter_mut().enumerate() {
@@ -593,7 +659,12 @@ fn fit_accel(rests: &[Rest]) -> Result<AccelFit, Refusal> {
         residual_before: before,
         residual_after: r.iter().copied().collect(),
     };
-    if !(fit.correction.iter().chain(fit.bias.iter()).all(|v| v.is_finite())) {
+    if !(fit
+        .correction
+        .iter()
+        .chain(fit.bias.iter())
+        .all(|v| v.is_finite()))
+    {
         return refuse("the accelerometer fit gave a result that is not finite");
     }
     Ok(fit)
@@ -663,7 +734,9 @@ fn ellipsoid(us: &[Vector3<f64>]) -> Result<(Vector3<f64>, Matrix3<f64>), Refusa
     if !e.eigenvalues.iter().all(|&l| l.is_finite() && l > 0.0) {
         return Err(not_ellipsoid());
     }
-    let w = e.eigenvectors * Matrix3::from_diagonal(&e.eigenvalues.map(f64::sqrt)) * e.eigenvectors.transpose();
+    let w = e.eigenvectors
+        * Matrix3::from_diagonal(&e.eigenvalues.map(f64::sqrt))
+        * e.eigenvectors.transpose();
     Ok((centre, w))
 }
 
@@ -756,6 +829,28 @@ impl GyroProblem<'_> {
     }
 }
 
+impl GyroProblem<'_> {
+    /// A turn's rotation `C` (the end's attitude in the start's frame) and the covariance of
+    /// the turn `psi` that white rate noise of covariance `rate_cov` ((deg/s)^2 a sample)
+    /// adds at its end: `sum_i V_i rate_cov V_i'` with `V_i` as in [`GyroProblem::predict`].
+    fn turn_noise(&self, turn: &Turn, rate_cov: &Matrix3<f64>) -> (Matrix3<f64>, Matrix3<f64>) {
+        let (g, b) = (self.g(), self.bias());
+        let k = std::f64::consts::PI / 180.0;
+        let rec = self.rec;
+        let mut p: Matrix3<f64> = Matrix3::identity();
+        let mut psi: Matrix3<f64> = Matrix3::zeros();
+        for i in (turn.from..turn.to).rev() {
+            let dt = rec.t[i + 1] - rec.t[i];
+            let theta = g * (rec.gyro[i] - b) * (k * dt);
+            let v = p.transpose() * right_jacobian(&theta) * (k * dt);
+            psi += v * rate_cov * v.transpose();
+            let r = nalgebra::UnitQuaternion::new_unchecked(rotation_vector_quat(theta));
+            p = r.to_rotation_matrix().into_inner() * p;
+        }
+        (p, psi)
+    }
+}
+
 /// The rotation's right Jacobian: `exp(theta + d) = exp(theta) exp(J_r(theta) d)` to first
 /// order in `d`.
 fn right_jacobian(theta: &Vector3<f64>) -> Matrix3<f64> {
@@ -819,6 +914,7 @@ fn fit_gyro(
     turns: &[Turn],
     rest_bias: Vector3<f64>,
     bias_rest_std_err: Vector3<f64>,
+    noise: &Noise<'_>,
     opts: &Options,
 ) -> Result<GyroFit, Refusal> {
     let np = if opts.refine_gyro_bias { 12 } else { 9 };
@@ -869,7 +965,12 @@ fn fit_gyro(
                     "no turn between rests changes the gravity direction by 20 deg or more: turn the instrument further between rests",
                 );
             }
-            ((0..16).map(|k| bound * 0.25f64.powf(f64::from(k) / 15.0)).collect(), true)
+            (
+                (0..16)
+                    .map(|k| bound * 0.25f64.powf(f64::from(k) / 15.0))
+                    .collect(),
+                true,
+            )
         }
     };
     let (mut start_g, mut start_cost, mut nominal) = (Matrix3::identity(), f64::INFINITY, 1.0);
@@ -909,10 +1010,13 @@ fn fit_gyro(
             r.len()
         ));
     }
-    let cov = covariance(&jac, r.norm_squared() / dof).ok_or_else(|| {
+    let undetermined = || {
         Refusal("the turns do not determine the gyro matrix: turn the instrument about all three of its axes between rests".into())
-    })?;
+    };
+    let unit_cov = covariance(&jac, 1.0).ok_or_else(undetermined)?;
     let g = fitted.g();
+    let cov = propagated_cov(&fitted, &jac, &r, &unit_cov, noise)
+        .unwrap_or_else(|| unit_cov * (r.norm_squared() / dof));
     check_step_rates(rec, turns, &g, &fitted.bias())?;
     let after = turn_angles(&fitted);
     let fit = GyroFit {
@@ -934,6 +1038,129 @@ fn fit_gyro(
         return refuse("the gyro fit gave a singular matrix");
     }
     Ok(fit)
+}
+
+/// What the gyro's standard errors are propagated from: the rests' scatter, the accelerometer
+/// fit made from it, and the first rest's rate noise (raw units).
+struct Noise<'a> {
+    rests: &'a [Rest],
+    accel: &'a AccelFit,
+    rate_cov: Matrix3<f64>,
+    init_samples: usize,
+}
+
+/// The gyro parameters' covariance, propagated to first order from the noise that makes the
+/// residuals, which is not independent from turn to turn: each rest's mean enters two turns
+/// (the end of one, the start of the next) and, through the accelerometer fit, every turn;
+/// the first rest's mean is every turn's bias; the rate noise is integrated along each turn.
+/// With `L` the residuals' derivatives by those noises (covariance `N`), the least-squares
+/// estimate's covariance is `A J' Omega J A`, `Omega = L N L'`, `A = (J'J)^-1`. It is scaled
+/// so that `Omega` accounts for the residuals the fit left (`r'r` against its expectation
+/// `tr(Omega) - tr(A J' Omega J)`): the model gives the structure, the data the level (an
+/// unmodelled error, a rest not quite still, raises both). `None` if the expectation is not
+/// positive.
+fn propagated_cov(
+    p: &GyroProblem<'_>,
+    j: &DMatrix<f64>,
+    r: &DVector<f64>,
+    a: &DMatrix<f64>,
+    noise: &Noise<'_>,
+) -> Option<DMatrix<f64>> {
+    let rests = noise.rests;
+    let (ca, ba) = (noise.accel.correction, noise.accel.bias);
+    let (nr, nt) = (rests.len(), p.turns.len());
+    // Per rest: the direction's derivatives by its raw mean (U) and by the accelerometer's
+    // nine parameters (W), and the accelerometer residual's by the mean (row of D) and by the
+    // parameters (row of J_a), all in raw units.
+    let mut us = Vec::with_capacity(nr);
+    let mut ws = Vec::with_capacity(nr);
+    let mut d = Vec::with_capacity(nr);
+    let mut ja = DMatrix::<f64>::zeros(nr, 9);
+    for (k, rest) in rests.iter().enumerate() {
+        let v = rest.accel_mean - ba;
+        let y = ca * v;
+        let norm = y.norm();
+        let n = y / norm;
+        let across = (Matrix3::identity() - n * n.transpose()) / norm;
+        us.push(across * ca);
+        let mut w = nalgebra::Matrix3x6::<f64>::zeros().resize_horizontally(9, 0.0);
+        for (col, &(i, e)) in UPPER.iter().enumerate() {
+            w.set_column(col, &(across.column(i) * v[e]));
+            ja[(k, col)] = n[i] * v[e];
+        }
+        let db = -(across * ca);
+        let dr_db = -(ca.transpose() * n);
+        for c in 0..3 {
+            w.set_column(6 + c, &db.column(c));
+            ja[(k, 6 + c)] = dr_db[c];
+        }
+        ws.push(w);
+        d.push((ca.transpose() * n).transpose());
+    }
+    let aa = (ja.transpose() * &ja).try_inverse()?;
+    // The accelerometer parameters' response to the rests' means: -A_a J_a' D (9 x 3 nr).
+    let mut dmat = DMatrix::<f64>::zeros(nr, 3 * nr);
+    for (k, row) in d.iter().enumerate() {
+        dmat.view_mut((k, 3 * k), (1, 3)).copy_from(row);
+    }
+    let theta_by_mean = -(&aa * ja.transpose() * dmat);
+    // The residuals' derivatives by the rests' means (direct and through the accelerometer),
+    // by each turn's integrated rate noise, and by the bias.
+    let m = 3 * nt;
+    let mut l_mean = DMatrix::<f64>::zeros(m, 3 * nr);
+    let mut e_accel = DMatrix::<f64>::zeros(m, 9);
+    let mut omega = DMatrix::<f64>::zeros(m, m);
+    let g = p.g();
+    let rate_cov = g * noise.rate_cov * g.transpose();
+    for (k, turn) in p.turns.iter().enumerate() {
+        let (c, psi_cov) = p.turn_noise(turn, &rate_cov);
+        let u = c.transpose() * turn.up_from;
+        let ux = u.cross_matrix();
+        l_mean
+            .view_mut((3 * k, 3 * k), (3, 3))
+            .copy_from(&(c.transpose() * us[k]));
+        l_mean
+            .view_mut((3 * k, 3 * (k + 1)), (3, 3))
+            .copy_from(&(-us[k + 1]));
+        e_accel
+            .view_mut((3 * k, 0), (3, 9))
+            .copy_from(&(c.transpose() * &ws[k] - &ws[k + 1]));
+        omega
+            .view_mut((3 * k, 3 * k), (3, 3))
+            .copy_from(&(ux * psi_cov * ux.transpose()));
+    }
+    let l_mean = l_mean + e_accel * theta_by_mean;
+    let mut mean_cov = DMatrix::<f64>::zeros(3 * nr, 3 * nr);
+    for (k, rest) in rests.iter().enumerate() {
+        let n = (rest.end - rest.start) as f64;
+        mean_cov
+            .view_mut((3 * k, 3 * k), (3, 3))
+            .copy_from(&(rest.accel_cov / n));
+    }
+    omega += &l_mean * mean_cov * l_mean.transpose();
+    if p.p.len() == 9 {
+        // The bias is the first rest's mean, held fixed: its error is every turn's.
+        let mut full = DVector::zeros(12);
+        full.rows_mut(0, 9).copy_from(&p.p);
+        full.rows_mut(9, 3).copy_from(&p.fixed_bias);
+        let with_bias = GyroProblem {
+            rec: p.rec,
+            turns: p.turns,
+            p: full,
+            fixed_bias: p.fixed_bias,
+        };
+        let jb = with_bias.jacobian()?.columns(9, 3).into_owned();
+        let bias_cov = noise.rate_cov / noise.init_samples as f64;
+        omega += &jb * bias_cov * jb.transpose();
+    }
+    let b = j.transpose() * &omega * j;
+    let expected = omega.trace() - (a * &b).trace();
+    if !(expected.is_finite() && expected > 0.0) {
+        return None;
+    }
+    let level = r.norm_squared() / expected;
+    let cov = a * b * a * level;
+    cov.iter().all(|v| v.is_finite()).then_some(cov)
 }
 
 fn turn_angles(p: &GyroProblem<'_>) -> Vec<f64> {
@@ -979,6 +1206,20 @@ mod tests {
         b_a: Vector3<f64>,
         n: usize,
     ) -> Recording {
+        session_with(m_g, b_g, a_inv, b_a, n, false, 1.5)
+    }
+
+    /// [`session`] with every turn about body x when `planar` (the rests' gravity directions
+    /// then lie in one plane), and turns of `turn_s` seconds.
+    fn session_with(
+        m_g: Matrix3<f64>,
+        b_g: Vector3<f64>,
+        a_inv: Matrix3<f64>,
+        b_a: Vector3<f64>,
+        n: usize,
+        planar: bool,
+        turn_s: f64,
+    ) -> Recording {
         let mut rec = Recording::default();
         let hz = 100.0;
         let dt = 1.0 / hz;
@@ -1002,16 +1243,20 @@ mod tests {
             // Turn about an axis that changes from turn to turn, 60 to 130 deg in 1.5 s
             // with a sine-squared rate profile.
             let phase = k as f64 * 2.399;
-            let axis = Unit::new_normalize(Vector3::new(
-                phase.cos(),
-                phase.sin(),
-                0.6 * (1.7 * phase).cos(),
-            ));
+            let axis = if planar {
+                Vector3::x_axis()
+            } else {
+                Unit::new_normalize(Vector3::new(
+                    phase.cos(),
+                    phase.sin(),
+                    0.6 * (1.7 * phase).cos(),
+                ))
+            };
             let angle = (60.0 + 70.0 * ((k as f64 * 0.77).sin() * 0.5 + 0.5)).to_radians();
-            let steps = (1.5 * hz) as usize;
+            let steps = (turn_s * hz).round() as usize;
             for i in 0..steps {
                 let s = (std::f64::consts::PI * (i as f64 + 0.5) / steps as f64).sin();
-                let rate = angle / 1.5 * 2.0 * s * s; // rad/s; integrates to `angle`
+                let rate = angle / turn_s * 2.0 * s * s; // rad/s; integrates to `angle`
                 let w = axis.into_inner() * rate;
                 push(&q, w.map(f64::to_degrees), t, &mut rec);
                 q *= UnitQuaternion::from_scaled_axis(w * dt);
@@ -1065,7 +1310,13 @@ mod tests {
         // the difference's truncation error is ~1e-12 and its rounding ~1e-10).
         let (m_g, b_g, a_inv, b_a) = truth();
         let rec = session(m_g, b_g, a_inv, b_a, 4);
-        let rests = [(0, 3500), (3650, 3850), (4000, 4200), (4350, 4550), (4700, 4900)];
+        let rests = [
+            (0, 3500),
+            (3650, 3850),
+            (4000, 4200),
+            (4350, 4550),
+            (4700, 4900),
+        ];
         let a_c = a_inv.try_inverse().unwrap();
         let ups: Vec<Vector3<f64>> = rests
             .iter()
@@ -1086,7 +1337,8 @@ mod tests {
                 p[3 * r + c] = g0[(r, c)];
             }
         }
-        p.rows_mut(9, 3).copy_from(&(b_g + Vector3::new(1.0, 2.0, -1.0)));
+        p.rows_mut(9, 3)
+            .copy_from(&(b_g + Vector3::new(1.0, 2.0, -1.0)));
         let mut prob = GyroProblem {
             rec: &rec,
             turns: &turns,
@@ -1117,7 +1369,10 @@ mod tests {
         let few = session(m_g, b_g, a_inv, b_a, 6);
 
         let e = calibrate(&few, &Options::default()).unwrap_err();
-        assert!(e.0.contains("7 rests") && e.0.contains("12 are needed"), "{e}");
+        assert!(
+            e.0.contains("7 rests") && e.0.contains("12 are needed"),
+            "{e}"
+        );
         // A first rest too short for --init-rest-s 40 (the session's is 35 s).
         let rec = session(m_g, b_g, a_inv, b_a, 24);
         let o = Options {
@@ -1126,5 +1381,33 @@ mod tests {
         };
         let e = calibrate(&rec, &o).unwrap_err();
         assert!(e.0.contains("within the first rest"), "{e}");
+        // Every turn about one axis: the gravity directions lie in a plane.
+        let planar = session_with(m_g, b_g, a_inv, b_a, 24, true, 1.5);
+        let e = calibrate(&planar, &Options::default()).unwrap_err();
+        assert!(e.0.contains("lie near a plane"), "{e}");
+        // Turns of 60 to 130 deg in 0.1 s: up to 26 deg in one 10 ms sample.
+        let fast = session_with(m_g, b_g, a_inv, b_a, 24, false, 0.1);
+        let e = calibrate(&fast, &Options::default()).unwrap_err();
+        assert!(e.0.contains("too fast for the sampling rate"), "{e}");
+        // A dead accelerometer: no noise to detect rests by.
+        let mut dead = rec.clone();
+        dead.accel
+            .iter_mut()
+            .for_each(|a| *a = Vector3::new(1.0, 2.0, 3.0));
+        let e = calibrate(&dead, &Options::default()).unwrap_err();
+        assert!(e.0.contains("dead or constant"), "{e}");
+        // A reading beyond range, and time that stands still.
+        let mut huge = rec.clone();
+        huge.gyro[500].x = 1e300;
+        assert!(
+            calibrate(&huge, &Options::default())
+                .unwrap_err()
+                .0
+                .contains("sample 501")
+        );
+        let mut stuck = rec;
+        stuck.t[800] = stuck.t[799];
+        let e = calibrate(&stuck, &Options::default()).unwrap_err();
+        assert!(e.0.contains("time does not increase"), "{e}");
     }
 }

@@ -29,6 +29,7 @@ use serde::Deserialize;
 use gyrocal::error::{Error, Result};
 pub use gyrocal::fit::EARTH_RATE_DPS;
 
+pub mod handheld;
 pub mod rig;
 
 /// The whole simulator configuration (TOML). Units are in the names.
@@ -105,8 +106,18 @@ fn default_range() -> f64 {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AccelConfig {
+    /// Bias in the output unit (g unless `matrix` scales to counts).
     pub bias_g: [f64; 3],
+    /// White noise of each sample, g.
     pub noise_g: f64,
+    /// The model `a_raw = A (a + noise) + bias` (rows: accelerometer axes; output units per
+    /// g): the identity by default, so that the output is in g. imu_tk's model makes `A`
+    /// upper triangular (contract section 8.1).
+    #[serde(default = "identity3")]
+    pub matrix: [[f64; 3]; 3],
+    /// Round the output to whole counts.
+    #[serde(default)]
+    pub quantise: bool,
 }
 
 impl Default for AccelConfig {
@@ -114,6 +125,8 @@ impl Default for AccelConfig {
         AccelConfig {
             bias_g: [0.0; 3],
             noise_g: 0.002,
+            matrix: identity3(),
+            quantise: false,
         }
     }
 }
@@ -334,8 +347,13 @@ impl Instrument {
             *v = v.clamp(-g.range_counts, g.range_counts);
         }
         let up_b = c_bn.transpose() * Vector3::z();
-        let a =
-            up_b + Vector3::from(self.cfg.accel.bias_g) + self.normal3() * self.cfg.accel.noise_g;
+        let noise = self.normal3() * self.cfg.accel.noise_g;
+        let a_m = Matrix3::from_fn(|r, c| self.cfg.accel.matrix[r][c]);
+        // In this order, so that the identity gives the same numbers as before it existed.
+        let mut a = a_m * up_b + Vector3::from(self.cfg.accel.bias_g) + a_m * noise;
+        if self.cfg.accel.quantise {
+            a = a.map(f64::round);
+        }
         let soft = Matrix3::from_fn(|r, c| self.cfg.mag.soft_iron[r][c]);
         let m_b = soft * (c_bn.transpose() * Vector3::from(self.cfg.mag.field_enu_ut))
             + Vector3::from(self.cfg.mag.hard_iron_ut)
