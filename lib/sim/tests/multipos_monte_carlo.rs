@@ -177,16 +177,6 @@ fn hand_held_sessions_recover_the_models() {
                 "{name}: mean error {mean:e} beyond 3 standard errors ({:e})",
                 3.0 * sd / n.sqrt()
             );
-            if std::env::var("MC_Z").is_ok() {
-                let mut zs: Vec<(f64, usize)> = runs
-                    .iter()
-                    .enumerate()
-                    .map(|(i, r)| ((r.err[p] / r.se[p]).abs(), i))
-                    .collect();
-                zs.sort_by(|a, b| b.0.total_cmp(&a.0));
-                eprintln!("  top {:?}", &zs[..5]);
-                continue;
-            }
             assert!(
                 (z - 1.0).abs() <= 0.25,
                 "{name}: RMS of error / reported standard error {z}"
