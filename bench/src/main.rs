@@ -102,6 +102,21 @@ fn bench_fitk(bin_dir: &Path, root: &Path, tmp: &Path) {
     );
 }
 
+/// gyro-fitk --multi-position on imu_tk's Xsens recording (51,175 samples; issue #14's
+/// target: under 0.5 s), against reading the same file.
+fn bench_multipos(bin_dir: &Path, root: &Path) {
+    let path = root.join("testdata/imu_tk_xsens/xsens.csv");
+    let read = best(|| measure(&bin_dir.join("csv-passthrough"), &[], &path));
+    let fit = best(|| measure(&bin_dir.join("gyro-fitk"), &["--multi-position"], &path));
+    println!("\ngyro-fitk --multi-position: imu_tk's Xsens recording, 51,175 samples, 38 rests");
+    println!(
+        "  read the file (csv passthrough) {:.3} s; calibrate {:.3} s (target: under 0.5 s); ratio {:.2}",
+        read.seconds,
+        fit.seconds,
+        fit.seconds / read.seconds
+    );
+}
+
 /// gyro-magfit on 1,000,000 samples of a distorted field over the whole sphere (issue #15's
 /// target: under 1 s), against reading the same file.
 fn bench_magfit(bin_dir: &Path, tmp: &Path) {
@@ -333,6 +348,7 @@ fn main() {
     bench_decode(&bin_dir, &tmp);
     bench_fitk(&bin_dir, root, &tmp);
     bench_magfit(&bin_dir, &tmp);
+    bench_multipos(&bin_dir, root);
     bench_allan(&bin_dir, &tmp, 10_000_000);
     let _ = std::fs::remove_dir_all(&tmp);
 }

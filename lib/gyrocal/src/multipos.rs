@@ -571,7 +571,7 @@ fn fit_accel(rests: &[Rest]) -> Result<AccelFit, Refusal> {
     let spread =
         SymmetricEigen::new(us.iter().map(|u| u * u.transpose()).sum::<Matrix3<f64>>()).eigenvalues;
     let (lo, hi) = (spread.min(), spread.max());
-    if !(lo >= MIN_SPREAD_RATIO * hi) {
+    if lo.is_nan() || lo < MIN_SPREAD_RATIO * hi {
         return refuse(format!(
             "the rests' gravity directions lie near a plane (spread out of it {:.3} of the spread in it, at least {MIN_SPREAD_RATIO} needed): add rests with the instrument tilted out of that plane, face up, face down and on its sides",
             (lo / hi).max(0.0)
@@ -680,7 +680,8 @@ fn covariance(j: &DMatrix<f64>, s2: f64) -> Option<DMatrix<f64>> {
     // Scaled to a unit diagonal before inverting; refused beyond a condition of 1e12.
     let scaled = DMatrix::from_fn(jtj.nrows(), jtj.ncols(), |a, b| jtj[(a, b)] / (d[a] * d[b]));
     let eig = SymmetricEigen::new(scaled.clone());
-    if !(eig.eigenvalues.min() > 1e-12 * eig.eigenvalues.max()) {
+    let (lo, hi) = (eig.eigenvalues.min(), eig.eigenvalues.max());
+    if lo.is_nan() || lo <= 1e-12 * hi {
         return None;
     }
     let inv = scaled.try_inverse()?;
@@ -802,10 +803,10 @@ impl GyroProblem<'_> {
             let w = rec.gyro[i] - b;
             let theta = g * w * (k * dt);
             let v = p.transpose() * right_jacobian(&theta) * (k * dt);
-            for a in 0..3 {
+            for (a, ta) in t.iter_mut().enumerate() {
                 let col = v.column(a).into_owned();
-                for (c, tc) in t[a].iter_mut().enumerate() {
-                    *tc += col * w[c];
+                for (tc, wc) in ta.iter_mut().zip(w.iter()) {
+                    *tc += col * *wc;
                 }
             }
             s += v;
@@ -814,9 +815,9 @@ impl GyroProblem<'_> {
         }
         let u = p.transpose() * turn.up_from;
         let ux = u.cross_matrix();
-        for a in 0..3 {
-            for c in 0..3 {
-                jac.set_column(3 * a + c, &(ux * t[a][c]));
+        for (a, ta) in t.iter().enumerate() {
+            for (c, tc) in ta.iter().enumerate() {
+                jac.set_column(3 * a + c, &(ux * tc));
             }
         }
         if self.p.len() == 12 {

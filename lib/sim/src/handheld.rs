@@ -11,6 +11,9 @@ use crate::rig::TruthSample;
 use crate::{Instrument, SimConfig};
 use gyrocal::error::{Error, Result};
 
+/// Hands one sample (attitude, body rate in deg/s) out and advances the sample count.
+type Emit<'a> = dyn FnMut(&UnitQuaternion<f64>, Vector3<f64>, &mut u64) + 'a;
+
 /// The session's shape.
 #[derive(Debug, Clone, Copy)]
 pub struct Session {
@@ -86,10 +89,7 @@ pub fn run(
         *k += 1;
         out(&s);
     };
-    let rest = |seconds: f64,
-                q: &UnitQuaternion<f64>,
-                k: &mut u64,
-                emit: &mut dyn FnMut(&UnitQuaternion<f64>, Vector3<f64>, &mut u64)| {
+    let rest = |seconds: f64, q: &UnitQuaternion<f64>, k: &mut u64, emit: &mut Emit<'_>| {
         let start_t = cfg.start_epoch_s + *k as f64 * dt;
         for _ in 0..(seconds / dt).round() as usize {
             emit(q, Vector3::zeros(), k);
