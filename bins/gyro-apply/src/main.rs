@@ -15,7 +15,9 @@ use gyrocal_records::Stream;
 /// `gx gy gz` replaced by the body rates in deg/s; every other column passes through. When the
 /// file has an accelerometer part, `ax ay az` are corrected too (a = A^-1 (a_raw - a_0)); when it
 /// has a g-sensitivity, `ax ay az` are required and w_b = M^-1 (w_g - w_0 - G a). A
-/// magnetometer part (from gyro-magfit) corrects `mx my mz`: m = S^-1 (m_raw - b_m).
+/// magnetometer part (from gyro-magfit) corrects `mx my mz`: m = S^-1 (m_raw - b_m). A
+/// temperature part (from gyro-fitk --thermal) takes each record's bias at its `temp` (deg C,
+/// required then): w_0(T) = w_0 + sum_k c_k (clamp(T) - T_ref)^k.
 ///
 /// `--cal` may be given more than once (a gyro file and a magnetometer file, say): every part
 /// of every file is applied, in one pass. The same part in two files is refused.
@@ -107,6 +109,11 @@ fn main() -> ExitCode {
             .as_ref()
             .map(|_| s.input_cols(["mx", "my", "mz"]))
             .transpose()?;
+        let temp = cal
+            .as_ref()
+            .is_some_and(|c| c.temperature.is_some())
+            .then(|| s.input_col("temp"))
+            .transpose()?;
         let summary = s.for_each(|row| -> Result<()> {
             if let (Some(model), Some(m)) = (&mag, m) {
                 let v = model.correct([row.f64(m[0])?, row.f64(m[1])?, row.f64(m[2])?]);
@@ -129,7 +136,8 @@ fn main() -> ExitCode {
                 }
                 accel = Some(v);
             }
-            for (c, x) in g.iter().zip(cal.correct_gyro(w_g, accel)) {
+            let temp_c = temp.map(|c| row.f64(c)).transpose()?;
+            for (c, x) in g.iter().zip(cal.correct_gyro_at(w_g, accel, temp_c)) {
                 row.set(*c, x);
             }
             Ok(())

@@ -52,6 +52,127 @@ pub fn vector_json(v: &Vector3<f64>) -> Value {
     json!([v.x, v.y, v.z])
 }
 
+/// The gyro bias against temperature (contract section 8.3): at temperature T the bias is
+/// `bias + sum_k bias_poly[k-1] (clamp(T, t_min_c, t_max_c) - t_ref_c)^k`, in the input unit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TemperatureModel {
+    pub t_ref_c: f64,
+    pub t_min_c: f64,
+    pub t_max_c: f64,
+    /// Row k - 1 holds the coefficients of `(T - t_ref)^k`.
+    pub bias_poly: Vec<Vector3<f64>>,
+}
+
+/// The most terms a temperature polynomial may have: beyond the fifth power a fit over any
+/// sensor's range is rounding (PX4 and ArduPilot stop at the third).
+pub const MAX_TEMPERATURE_TERMS: usize = 6;
+
+impl TemperatureModel {
+    /// Validated: a finite range that holds the reference, finite coefficients, at most
+    /// [`MAX_TEMPERATURE_TERMS`] of them.
+    pub fn new(
+        t_ref_c: f64,
+        t_min_c: f64,
+        t_max_c: f64,
+        bias_poly: Vec<Vector3<f64>>,
+        place: &str,
+    ) -> Result<Self> {
+        let plausible = |v: f64| v.is_finite() && v.abs() <= 1000.0;
+        if !(plausible(t_ref_c) && plausible(t_min_c) && plausible(t_max_c)) {
+            return Err(Error::usage(
+                place,
+                "temperature: t_ref_c, t_min_c and t_max_c must be finite temperatures (deg C, within +-1000)",
+            ));
+        }
+        if !(t_min_c <= t_ref_c && t_ref_c <= t_max_c) {
+            return Err(Error::usage(
+                place,
+                format!(
+                    "temperature: t_ref_c {t_ref_c} is not within [t_min_c, t_max_c] = [{t_min_c}, {t_max_c}]"
+                ),
+            ));
+        }
+        if bias_poly.len() > MAX_TEMPERATURE_TERMS {
+            return Err(Error::usage(
+                place,
+                format!(
+                    "temperature: bias_poly has {} terms, at most {MAX_TEMPERATURE_TERMS} are read",
+                    bias_poly.len()
+                ),
+            ));
+        }
+        for (k, c) in bias_poly.iter().enumerate() {
+            check_vector(c, place, &format!("temperature.bias_poly[{k}]"))?;
+        }
+        Ok(TemperatureModel {
+            t_ref_c,
+            t_min_c,
+            t_max_c,
+            bias_poly,
+        })
+    }
+
+    /// The bias at `temp_c` less the bias at the reference, in the input unit.
+    pub fn bias_change(&self, temp_c: f64) -> Vector3<f64> {
+        let d = temp_c.clamp(self.t_min_c, self.t_max_c) - self.t_ref_c;
+        let mut power = 1.0;
+        let mut out = Vector3::zeros();
+        for c in &self.bias_poly {
+            power *= d;
+            out += c * power;
+        }
+        out
+    }
+
+    pub fn to_json(&self) -> Value {
+        json!({
+            "t_ref_c": self.t_ref_c,
+            "t_min_c": self.t_min_c,
+            "t_max_c": self.t_max_c,
+            "bias_poly": self.bias_poly.iter().map(|c| json!([c.x, c.y, c.z])).collect::<Vec<_>>(),
+        })
+    }
+
+    fn from_json(v: Value, place: &str) -> Result<Self> {
+        let bad = |what: &str| Error::usage(place, format!("temperature: {what}"));
+        let Value::Object(o) = v else {
+            return Err(bad(
+                "expected an object with t_ref_c, t_min_c, t_max_c and bias_poly",
+            ));
+        };
+        let num = |k: &str| {
+            o.get(k)
+                .and_then(Value::as_f64)
+                .ok_or_else(|| bad(&format!("{k} must be a number")))
+        };
+        let (t_ref, t_min, t_max) = (num("t_ref_c")?, num("t_min_c")?, num("t_max_c")?);
+        let rows = o
+            .get("bias_poly")
+            .and_then(Value::as_array)
+            .ok_or_else(|| bad("bias_poly must be an array of [x, y, z] rows"))?;
+        let mut poly = Vec::with_capacity(rows.len());
+        for (k, r) in rows.iter().enumerate() {
+            let row = r.as_array().filter(|a| a.len() == 3).ok_or_else(|| {
+                bad(&format!("bias_poly[{k}] must be an array of three numbers"))
+            })?;
+            let mut c = Vector3::zeros();
+            for (i, x) in row.iter().enumerate() {
+                c[i] = x
+                    .as_f64()
+                    .ok_or_else(|| bad(&format!("bias_poly[{k}][{i}] is not a number")))?;
+            }
+            poly.push(c);
+        }
+        if let Some(extra) = o
+            .keys()
+            .find(|k| !["t_ref_c", "t_min_c", "t_max_c", "bias_poly"].contains(&k.as_str()))
+        {
+            return Err(bad(&format!("unknown key {extra:?}")));
+        }
+        TemperatureModel::new(t_ref, t_min, t_max, poly, place)
+    }
+}
+
 /// A loaded, validated calibration.
 #[derive(Debug, Clone)]
 pub struct Calibration {
@@ -62,6 +183,8 @@ pub struct Calibration {
     pub accel: Option<AccelModel>,
     pub g_sensitivity: Option<Matrix3<f64>>,
     pub mag: Option<MagModel>,
+    /// The gyro bias against temperature (contract section 8.3).
+    pub temperature: Option<TemperatureModel>,
     /// Keys this version does not interpret (uncertainties, fit report, provenance), kept in
     /// order so that a rewritten file still carries them.
     pub extra: Map<String, Value>,
@@ -304,6 +427,7 @@ impl Calibration {
             accel: None,
             g_sensitivity: None,
             mag: None,
+            temperature: None,
             extra: Map::new(),
         })
     }
@@ -397,6 +521,9 @@ impl Calibration {
         if let Some(v) = obj.shift_remove("mag") {
             cal.mag = Some(MagModel::from_json(v, place)?);
         }
+        if let Some(v) = obj.shift_remove("temperature") {
+            cal.temperature = Some(TemperatureModel::from_json(v, place)?);
+        }
         cal.extra = obj;
         Ok(cal)
     }
@@ -404,7 +531,22 @@ impl Calibration {
     /// The corrected body rate in the output unit. `accel` (in g, already corrected when the
     /// file has an accelerometer part) is used only when the file has a g-sensitivity.
     pub fn correct_gyro(&self, w_g: [f64; 3], accel: Option<[f64; 3]>) -> [f64; 3] {
+        self.correct_gyro_at(w_g, accel, None)
+    }
+
+    /// [`Calibration::correct_gyro`] at a temperature (deg C): the bias is the file's at that
+    /// temperature when it has a temperature part (the caller supplies the `temp` column
+    /// whenever it does).
+    pub fn correct_gyro_at(
+        &self,
+        w_g: [f64; 3],
+        accel: Option<[f64; 3]>,
+        temp_c: Option<f64>,
+    ) -> [f64; 3] {
         let mut rhs = Vector3::from(w_g) - self.bias;
+        if let (Some(t), Some(temp)) = (&self.temperature, temp_c) {
+            rhs -= t.bias_change(temp);
+        }
         if let (Some(g), Some(a)) = (&self.g_sensitivity, accel) {
             rhs -= g * Vector3::from(a);
         }
@@ -434,6 +576,9 @@ impl Calibration {
         }
         if let Some(m) = &self.mag {
             obj.insert("mag".into(), m.to_json());
+        }
+        if let Some(t) = &self.temperature {
+            obj.insert("temperature".into(), t.to_json());
         }
         for (k, v) in &self.extra {
             obj.insert(k.clone(), v.clone());

@@ -46,5 +46,6 @@ pub mod magfit;
 pub mod multipos;
 pub mod plan;
 pub mod plateau;
+pub mod thermal;
 
 pub use gyrocal_core::{Error, Result, error, json};

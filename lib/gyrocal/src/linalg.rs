@@ -95,6 +95,29 @@ pub fn rcond(svd: &SVD<f64, Dyn, Dyn>) -> f64 {
     }
 }
 
+/// The inverse of a symmetric positive definite matrix (the normal matrix `J'J` of a fit),
+/// scaled to a unit diagonal before it is inverted: `None` when an element is not finite, a
+/// diagonal element is not positive, or the scaled matrix's condition passes 1e12 (the
+/// parameters are then not determined by the data).
+pub fn inverse_spd(m: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    if !m.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let d = m.diagonal().map(|v| v.max(0.0).sqrt());
+    if d.iter().any(|&v| !(v > 0.0 && v.is_finite())) {
+        return None;
+    }
+    let scaled = DMatrix::from_fn(m.nrows(), m.ncols(), |a, b| m[(a, b)] / (d[a] * d[b]));
+    let eig = nalgebra::SymmetricEigen::new(scaled.clone());
+    let (lo, hi) = (eig.eigenvalues.min(), eig.eigenvalues.max());
+    if lo.is_nan() || lo <= 1e-12 * hi {
+        return None;
+    }
+    let inv = scaled.try_inverse()?;
+    let out = DMatrix::from_fn(inv.nrows(), inv.ncols(), |a, b| inv[(a, b)] / (d[a] * d[b]));
+    out.iter().all(|v| v.is_finite()).then_some(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

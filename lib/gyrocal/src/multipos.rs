@@ -672,22 +672,7 @@ fn fit_accel(rests: &[Rest]) -> Result<AccelFit, Refusal> {
 
 /// `s^2 (J'J)^-1`, if `J'J` is well enough conditioned to invert.
 fn covariance(j: &DMatrix<f64>, s2: f64) -> Option<DMatrix<f64>> {
-    let jtj = j.transpose() * j;
-    let d = jtj.diagonal().map(|v| v.max(0.0).sqrt());
-    if d.iter().any(|&v| !(v > 0.0 && v.is_finite())) {
-        return None;
-    }
-    // Scaled to a unit diagonal before inverting; refused beyond a condition of 1e12.
-    let scaled = DMatrix::from_fn(jtj.nrows(), jtj.ncols(), |a, b| jtj[(a, b)] / (d[a] * d[b]));
-    let eig = SymmetricEigen::new(scaled.clone());
-    let (lo, hi) = (eig.eigenvalues.min(), eig.eigenvalues.max());
-    if lo.is_nan() || lo <= 1e-12 * hi {
-        return None;
-    }
-    let inv = scaled.try_inverse()?;
-    Some(DMatrix::from_fn(inv.nrows(), inv.ncols(), |a, b| {
-        s2 * inv[(a, b)] / (d[a] * d[b])
-    }))
+    crate::linalg::inverse_spd(&(j.transpose() * j)).map(|inv| inv * s2)
 }
 
 /// A closed-form ellipsoid through normalised points: centre `b` and symmetric `W` with

@@ -91,6 +91,18 @@ pub struct GyroConfig {
     /// Bias change with temperature, deg/s per deg C away from the reference temperature.
     #[serde(default)]
     pub bias_tempco_dps_per_c: f64,
+    /// The bias against the die temperature T as a polynomial about `bias_t_ref_c`: row k
+    /// (from 0) holds each axis's coefficient of (T - T_ref)^(k+1), deg/s per (deg C)^(k+1).
+    /// The truth that `gyro-fitk --thermal` fits (in counts: M times it, contract 8.3).
+    #[serde(default)]
+    pub bias_poly_dps: Vec<[f64; 3]>,
+    /// The reference temperature of `bias_poly_dps`, deg C.
+    #[serde(default = "default_t_ref")]
+    pub bias_t_ref_c: f64,
+}
+
+fn default_t_ref() -> f64 {
+    25.0
 }
 
 fn default_gm_tau() -> f64 {
@@ -204,10 +216,16 @@ pub struct SiteConfig {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TemperatureConfig {
+    /// The die temperature at the start, deg C (the reference of `bias_tempco_dps_per_c`).
     pub mean_c: f64,
+    /// White noise of the reported temperature, deg C.
     pub noise_c: f64,
-    /// Slow linear drift, deg C per hour.
+    /// Linear drift, deg C per hour: a thermal ramp (an oven) when large.
     pub drift_c_per_h: f64,
+    /// The reported temperature's step, deg C (0: not quantised). Real sensors give 0.01 to
+    /// 0.5 deg C.
+    #[serde(default)]
+    pub quantum_c: f64,
 }
 
 impl Default for TemperatureConfig {
@@ -216,6 +234,7 @@ impl Default for TemperatureConfig {
             mean_c: 25.0,
             noise_c: 0.05,
             drift_c_per_h: 0.0,
+            quantum_c: 0.0,
         }
     }
 }
@@ -277,7 +296,10 @@ pub struct Sample {
 /// The attitude instrument's error model, with its random state.
 #[derive(Debug, Clone)]
 pub struct Instrument {
+    /// The configuration, less the bias polynomial (in `poly`, so that a sample's copy of the
+    /// gyro settings allocates nothing).
     cfg: SimConfig,
+    poly: Vec<[f64; 3]>,
     m: Matrix3<f64>,
     rng: ChaCha12Rng,
     gm: Vector3<f64>,
@@ -294,8 +316,11 @@ impl Instrument {
             let n: f64 = StandardNormal.sample(&mut rng);
             cfg.gyro.gm_sigma_dps * n
         });
+        let mut cfg = cfg.clone();
+        let poly = std::mem::take(&mut cfg.gyro.bias_poly_dps);
         Ok(Instrument {
-            cfg: cfg.clone(),
+            cfg,
+            poly,
             m,
             rng,
             gm,
@@ -336,8 +361,14 @@ impl Instrument {
         let white = self.normal3() * (g.white_dps_rthz / dt_s.sqrt());
         let temp = self.cfg.temperature.mean_c
             + self.cfg.temperature.drift_c_per_h * self.elapsed_s / 3600.0;
-        let tempco =
+        let mut tempco =
             Vector3::repeat(g.bias_tempco_dps_per_c * (temp - self.cfg.temperature.mean_c));
+        let dt_c = temp - g.bias_t_ref_c;
+        let mut power = 1.0;
+        for c in &self.poly {
+            power *= dt_c;
+            tempco += Vector3::from(*c) * power;
+        }
         let w = w_b_dps + white + self.gm + self.rrw + tempco;
         let mut out = self.m * w + Vector3::from(g.bias_counts);
         for v in out.iter_mut() {
@@ -358,7 +389,11 @@ impl Instrument {
         let m_b = soft * (c_bn.transpose() * Vector3::from(self.cfg.mag.field_enu_ut))
             + Vector3::from(self.cfg.mag.hard_iron_ut)
             + self.normal3() * self.cfg.mag.noise_ut;
-        let temp_c = temp + self.cfg.temperature.noise_c * self.normal();
+        let mut temp_c = temp + self.cfg.temperature.noise_c * self.normal();
+        let q = self.cfg.temperature.quantum_c;
+        if q > 0.0 {
+            temp_c = (temp_c / q).round() * q;
+        }
         Sample {
             gyro: [out.x, out.y, out.z],
             accel_g: [a.x, a.y, a.z],
