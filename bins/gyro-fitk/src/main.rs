@@ -5,6 +5,7 @@ mod multi_position;
 mod plateaus;
 mod plot;
 mod report;
+mod thermal;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -48,9 +49,10 @@ struct Cli {
     #[arg(long, value_name = "N", default_value_t = 20, value_parser = cli::at_least_one)]
     min_samples: usize,
 
-    /// Unit of the input's gx gy gz, written into the calibration.
-    #[arg(long, value_name = "UNIT", default_value = "counts")]
-    input_unit: String,
+    /// Unit of the input's gx gy gz, written into the calibration [default: counts; with
+    /// --thermal, deg/s (or --cal's)].
+    #[arg(long, value_name = "UNIT")]
+    input_unit: Option<String>,
 
     /// Nominal (datasheet) scale, input units per deg/s, for the "before" columns: one or three.
     #[arg(long, value_name = "S", default_value = "1", allow_hyphen_values = true, value_parser = cli::non_zero_triple)]
@@ -186,6 +188,51 @@ struct Cli {
     #[arg(long, requires = "multi_position")]
     refine_gyro_bias: bool,
 
+    /// The gyro bias against temperature (contract section 8.3) from a static recording
+    /// `t gx gy gz temp` over a temperature ramp (an oven, or the warm-up after power-on): a
+    /// polynomial in T - T_ref per axis, fitted to temperature bins. With --cal the matrix and
+    /// every other part come from FILE and the fitted bias replaces its bias; without it the
+    /// matrix is the identity in the input unit. --plot draws bias against temperature,
+    /// --px4-params writes PX4's TC_G0_* parameters.
+    #[arg(long, conflicts_with_all = ["events", "auto", "ferraris", "multi_position", "latitude"])]
+    thermal: bool,
+
+    /// With --thermal: the polynomial's degree (1 to 5).
+    #[arg(long, default_value_t = 3, requires = "thermal", value_parser = clap::value_parser!(u8).range(1..=5))]
+    degree: u8,
+
+    /// With --thermal: the reference temperature, deg C [default: the middle of the range].
+    #[arg(long, value_name = "DEG_C", requires = "thermal", allow_hyphen_values = true, value_parser = cli::finite)]
+    t_ref_c: Option<f64>,
+
+    /// With --thermal: the width of a temperature bin, deg C.
+    #[arg(long, value_name = "DEG_C", default_value_t = 0.5, requires = "thermal", value_parser = cli::positive)]
+    bin_c: f64,
+
+    /// With --thermal: bins with fewer samples are left out.
+    #[arg(long, value_name = "N", default_value_t = 50, requires = "thermal", value_parser = cli::at_least_one)]
+    min_per_bin: usize,
+
+    /// With --thermal: the temperature reading's smoothing window, seconds (0: none); a
+    /// quantised reading wants at least as long as one step lasts on the ramp.
+    #[arg(long, value_name = "SECONDS", default_value_t = 60.0, requires = "thermal", value_parser = cli::non_negative)]
+    temp_smooth_s: f64,
+
+    /// With --thermal: the largest rate, deg/s after the calibration's matrix, that a static
+    /// recording may show.
+    #[arg(long, value_name = "DPS", default_value_t = 5.0, requires = "thermal", value_parser = cli::positive)]
+    max_rate_dps: f64,
+
+    /// With --thermal: write PX4's gyro thermal-compensation parameters (TC_G0_*, `param
+    /// set` lines) to FILE.
+    #[arg(long, value_name = "FILE", requires = "thermal")]
+    px4_params: Option<PathBuf>,
+
+    /// Start from this calibration file: every part the fit does not make is kept (with
+    /// --thermal, its matrix too).
+    #[arg(long, value_name = "FILE")]
+    cal: Option<PathBuf>,
+
     #[command(flatten)]
     io: IoArgs,
 }
@@ -205,6 +252,9 @@ fn main() -> ExitCode {
         }
         if args.multi_position {
             return multi_position_main(&args);
+        }
+        if args.thermal {
+            return thermal_main(&args);
         }
         let input = if args.auto {
             let axes = args
@@ -249,7 +299,8 @@ fn main() -> ExitCode {
                 min_samples: args.min_samples,
             },
         )?;
-        let mut cal = fit.calibration(&args.input_unit)?;
+        let mut cal = fit.calibration(args.unit_or("counts"))?;
+        keep_parts(&mut cal, &args)?;
         let mut sections = fit::RateTestSections::new(&fit, &stats, args.trim_s, &input.source);
         if let (Some(lat), Some(heading)) = (args.latitude, args.table_heading) {
             sections.earth_rate = Some(fit::EarthRateRemoved {
@@ -365,7 +416,8 @@ fn known_angle_main(args: &Cli) -> Result<()> {
     };
     let (sol, source, counts) =
         known_angle::run(args.io.input.as_deref(), &(&args.io).into(), &labels, &opts)?;
-    let mut cal = sol.calibration(&args.input_unit)?;
+    let mut cal = sol.calibration(args.unit_or("counts"))?;
+    keep_parts(&mut cal, args)?;
     gyrocal::ferraris::KnownAngleSections::new(counts, &source).write_into(&mut cal);
     cli::note(format!(
         "known-angle calibration from {} samples in nine sections",
@@ -390,7 +442,8 @@ fn multi_position_main(args: &Cli) -> Result<()> {
         ));
     }
     let (sol, source) = multi_position::run(args.io.input.as_deref(), &(&args.io).into(), &opts)?;
-    let cal = multi_position::calibration(&sol, &args.input_unit, &source)?;
+    let mut cal = multi_position::calibration(&sol, args.unit_or("counts"), &source)?;
+    keep_parts(&mut cal, args)?;
     if let Some(path) = &args.report {
         std::fs::write(path, multi_position::report(&sol, &source))
             .map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
@@ -411,6 +464,106 @@ fn multi_position_main(args: &Cli) -> Result<()> {
             .sum::<f64>()
             / sol.gyro.residual_after_deg.len().max(1) as f64)
             .sqrt()
+    ));
+    cal.write_stdout()
+}
+
+impl Cli {
+    /// The input unit given, or the mode's default.
+    fn unit_or<'a>(&'a self, default: &'a str) -> &'a str {
+        self.input_unit.as_deref().unwrap_or(default)
+    }
+}
+
+/// With --cal, the parts of FILE the fit did not make (accelerometer, g-sensitivity,
+/// magnetometer, temperature) are carried into `cal`; a file in another input unit is refused.
+fn keep_parts(cal: &mut gyrocal::cal::Calibration, args: &Cli) -> Result<()> {
+    let Some(path) = &args.cal else {
+        return Ok(());
+    };
+    let base = gyrocal::cal::Calibration::load(path)?;
+    if base.input_unit != cal.input_unit {
+        return Err(Error::usage(
+            path.display().to_string(),
+            format!(
+                "input_unit: the file is in {:?}, the fit in {:?} (--input-unit)",
+                base.input_unit, cal.input_unit
+            ),
+        ));
+    }
+    if cal.accel.is_none() {
+        cal.accel = base.accel;
+    }
+    if cal.g_sensitivity.is_none() {
+        cal.g_sensitivity = base.g_sensitivity;
+    }
+    if cal.mag.is_none() {
+        cal.mag = base.mag;
+    }
+    if cal.temperature.is_none() {
+        cal.temperature = base.temperature;
+    }
+    Ok(())
+}
+
+fn thermal_main(args: &Cli) -> Result<()> {
+    let base = match &args.cal {
+        Some(path) => {
+            let base = gyrocal::cal::Calibration::load(path)?;
+            if let Some(unit) = &args.input_unit
+                && unit != &base.input_unit
+            {
+                return Err(Error::usage(
+                    path.display().to_string(),
+                    format!(
+                        "input_unit: the file is in {:?}, --input-unit says {unit:?}",
+                        base.input_unit
+                    ),
+                ));
+            }
+            base
+        }
+        None => thermal::identity(args.unit_or("deg/s"))?,
+    };
+    let opts = gyrocal::thermal::Options {
+        degree: usize::from(args.degree),
+        t_ref_c: args.t_ref_c,
+        bin_c: args.bin_c,
+        min_per_bin: args.min_per_bin,
+        smooth_s: args.temp_smooth_s,
+        max_rate_dps: args.max_rate_dps,
+        to_dps: thermal::to_dps(&base),
+    };
+    let unit = base.input_unit.clone();
+    // PX4's parameters are checked before the fit, so that a wrong unit costs no time.
+    if args.px4_params.is_some() && !(unit == "deg/s" || unit == "rad/s") {
+        return Err(Error::usage_msg(format!(
+            "--px4-params: PX4's parameters are in rad/s of the sensor's own output; the input is in {unit:?}: give it in deg/s or rad/s (--input-unit)"
+        )));
+    }
+    let (fit, source) = thermal::run(args.io.input.as_deref(), &(&args.io).into(), &opts)?;
+    let cal = thermal::calibration(&fit, base, &source)?;
+    if let Some(path) = &args.report {
+        std::fs::write(path, thermal::report(&fit, &source, &unit))
+            .map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
+    }
+    if let Some(path) = &args.plot {
+        thermal::plot(path, &fit, &unit)?;
+    }
+    if let Some(path) = &args.px4_params {
+        std::fs::write(path, thermal::px4_params(&fit, &unit)?)
+            .map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
+    }
+    cli::note(format!(
+        "thermal fit of degree {} over {:.1} to {:.1} deg C ({} bins); bias at {:.2} deg C: {:.4}, {:.4}, {:.4} {unit}",
+        fit.poly.len(),
+        fit.t_min_c,
+        fit.t_max_c,
+        fit.bins.len(),
+        fit.t_ref_c,
+        fit.bias.x,
+        fit.bias.y,
+        fit.bias.z
     ));
     cal.write_stdout()
 }

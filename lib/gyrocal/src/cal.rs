@@ -152,9 +152,10 @@ impl TemperatureModel {
             .ok_or_else(|| bad("bias_poly must be an array of [x, y, z] rows"))?;
         let mut poly = Vec::with_capacity(rows.len());
         for (k, r) in rows.iter().enumerate() {
-            let row = r.as_array().filter(|a| a.len() == 3).ok_or_else(|| {
-                bad(&format!("bias_poly[{k}] must be an array of three numbers"))
-            })?;
+            let row = r
+                .as_array()
+                .filter(|a| a.len() == 3)
+                .ok_or_else(|| bad(&format!("bias_poly[{k}] must be an array of three numbers")))?;
             let mut c = Vector3::zeros();
             for (i, x) in row.iter().enumerate() {
                 c[i] = x

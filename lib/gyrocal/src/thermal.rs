@@ -111,9 +111,21 @@ pub struct ThermalFit {
     pub bins: Vec<Bin>,
     /// Reduced chi-square of each axis's fit against the bins' noise.
     pub reduced_chi2: Vector3<f64>,
+    /// Each axis's covariance of (bias, poly...), for the band of the fitted curve.
+    pub covariance: [DMatrix<f64>; 3],
 }
 
 impl ThermalFit {
+    /// The standard error of the fitted bias of `axis` at `temp_c` (within the range).
+    pub fn bias_std_err_at(&self, axis: usize, temp_c: f64) -> f64 {
+        let d = temp_c - self.t_ref_c;
+        let p = self.poly.len() + 1;
+        let x = DVector::from_fn(p, |k, _| d.powi(k as i32));
+        (x.transpose() * &self.covariance[axis] * &x)[(0, 0)]
+            .max(0.0)
+            .sqrt()
+    }
+
     /// The fitted bias at `temp_c` (clamped to the range), input units.
     pub fn bias_at(&self, temp_c: f64) -> Vector3<f64> {
         let d = temp_c.clamp(self.t_min_c, self.t_max_c) - self.t_ref_c;
@@ -153,7 +165,9 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
     for i in 0..n {
         let finite = rec.t[i].is_finite()
             && rec.temp[i].is_finite()
-            && rec.gyro[i].iter().all(|v| v.is_finite() && v.abs() <= 1e100);
+            && rec.gyro[i]
+                .iter()
+                .all(|v| v.is_finite() && v.abs() <= 1e100);
         if !finite {
             return refuse(format!(
                 "sample {}: a reading that is not finite or beyond 1e100",
@@ -247,6 +261,7 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
     let mut coef = vec![Vector3::zeros(); params];
     let mut std_err = vec![Vector3::zeros(); params];
     let mut chi2 = Vector3::zeros();
+    let mut covariance: [DMatrix<f64>; 3] = std::array::from_fn(|_| DMatrix::zeros(params, params));
     for axis in 0..3 {
         let var_true: Vec<f64> = bins.iter().map(|b| b.std_err[axis].powi(2)).collect();
         if var_true.iter().any(|&v| !(v > 0.0)) {
@@ -288,6 +303,7 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
             std_err[c][axis] = cov[(c, c)].max(0.0).sqrt();
         }
         chi2[axis] = chi;
+        covariance[axis] = cov;
         for (r, b) in bins.iter_mut().enumerate() {
             b.residual[axis] = resid[r];
         }
@@ -301,6 +317,7 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
         std_err,
         bins,
         reduced_chi2: chi2,
+        covariance,
     };
     let finite = fit
         .poly
@@ -423,12 +440,18 @@ mod tests {
         // A span too narrow for a cubic (15 deg C needed).
         let (rec, _) = ramp(30.0, 20.0, 30.0, 0.0);
         let e = fit(&rec, &Options::default()).unwrap_err();
-        assert!(e.0.contains("spans 10.00") && e.0.contains("at least 15"), "{e}");
+        assert!(
+            e.0.contains("spans 10.00") && e.0.contains("at least 15"),
+            "{e}"
+        );
         // Not at rest.
         let (mut moving, _) = ramp(60.0, 0.0, 40.0, 0.0);
         moving.gyro[5000].y += 30.0;
         let e = fit(&moving, &Options::default()).unwrap_err();
-        assert!(e.0.contains("sample 5001") && e.0.contains("--max-rate-dps"), "{e}");
+        assert!(
+            e.0.contains("sample 5001") && e.0.contains("--max-rate-dps"),
+            "{e}"
+        );
         // Too few samples a bin: 40 deg C in a minute at 10 Hz is 7.5 samples a bin.
         let (fast, _) = ramp(1.0, 0.0, 40.0, 0.0);
         let e = fit(&fast, &Options::default()).unwrap_err();
@@ -441,6 +464,11 @@ mod tests {
         // A reading beyond range.
         let (mut huge, _) = ramp(60.0, 0.0, 40.0, 0.0);
         huge.gyro[10].x = 1e300;
-        assert!(fit(&huge, &Options::default()).unwrap_err().0.contains("sample 11"));
+        assert!(
+            fit(&huge, &Options::default())
+                .unwrap_err()
+                .0
+                .contains("sample 11")
+        );
     }
 }

@@ -1,0 +1,258 @@
+//! `--thermal`: the gyro bias against temperature (lib `thermal`), its calibration file,
+//! report, figure and PX4 parameters.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use gyrocal::cal::{Calibration, TemperatureModel};
+use gyrocal::thermal::{self, Options, Recording, ThermalFit};
+use gyrocal::{Error, Result};
+use gyrocal_records::{Stream, StreamOptions};
+use nalgebra::{Matrix3, Vector3};
+use plotters::prelude::*;
+use serde_json::json;
+
+/// Reads `t gx gy gz temp` and fits.
+pub fn run(
+    input: Option<&Path>,
+    io: &StreamOptions,
+    opts: &Options,
+) -> Result<(ThermalFit, String)> {
+    let mut s = Stream::open(input, io)?;
+    let t = s.input_col("t")?;
+    let g = s.input_cols(["gx", "gy", "gz"])?;
+    let temp = s.input_col("temp")?;
+    let mut rec = Recording::default();
+    let mut last: Option<f64> = None;
+    s.read_each(|row| {
+        let ti = row.f64(t)?;
+        if let Some(prev) = last
+            && ti <= prev
+        {
+            return Err(row.column_error(t, format!("time does not increase ({prev} then {ti})")));
+        }
+        last = Some(ti);
+        rec.push(
+            ti,
+            [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?],
+            row.f64(temp)?,
+        );
+        Ok(())
+    })?;
+    let place = s.place().to_string();
+    let fit = thermal::fit(&rec, opts).map_err(|e| Error::data(&place, e.0))?;
+    Ok((fit, place))
+}
+
+/// The calibration: `base` (from --cal, or the identity in the input unit) with its bias
+/// replaced by the fitted bias at the reference and the temperature part set; the fit's
+/// figures under `thermal`.
+pub fn calibration(fit: &ThermalFit, base: Calibration, source: &str) -> Result<Calibration> {
+    let place = "thermal fit";
+    let mut cal = base;
+    cal.bias = fit.bias;
+    cal.temperature = Some(TemperatureModel::new(
+        fit.t_ref_c,
+        fit.t_min_c,
+        fit.t_max_c,
+        fit.poly.clone(),
+        place,
+    )?);
+    let v = |x: &Vector3<f64>| json!([x.x, x.y, x.z]);
+    cal.extra.insert(
+        "thermal".into(),
+        json!({
+            "method": "bias against temperature: temperature smoothed, samples binned by it, a polynomial in T - t_ref_c fitted to the bins' means by weighted least squares",
+            "source": source,
+            "degree": fit.poly.len(),
+            "bias_std_err": v(&fit.std_err[0]),
+            "bias_poly_std_err": fit.std_err[1..].iter().map(v).collect::<Vec<_>>(),
+            "reduced_chi2": v(&fit.reduced_chi2),
+            "bins": fit.bins.iter().map(|b| json!({
+                "temp_c": b.temp_c,
+                "samples": b.samples,
+                "mean": v(&b.mean),
+                "residual": v(&b.residual),
+            })).collect::<Vec<_>>(),
+        }),
+    );
+    Ok(cal)
+}
+
+/// The identity calibration in `input_unit`, for a fit without --cal.
+pub fn identity(input_unit: &str) -> Result<Calibration> {
+    Calibration::new(
+        Matrix3::identity(),
+        Vector3::zeros(),
+        input_unit,
+        "--input-unit",
+    )
+}
+
+/// The rest check's conversion to deg/s: the calibration's inverse matrix.
+pub fn to_dps(cal: &Calibration) -> Matrix3<f64> {
+    cal.matrix.try_inverse().unwrap_or_else(Matrix3::identity)
+}
+
+/// PX4's gyro thermal calibration parameters (`TC_G0_*`), as `param set` lines for its shell.
+/// PX4 subtracts `X0 + X1 dT + X2 dT^2 + X3 dT^3`, `dT = clamp(T, TMIN, TMAX) - TREF`, from
+/// the gyro's rad/s: the fitted bias and polynomial converted to rad/s.
+pub fn px4_params(fit: &ThermalFit, input_unit: &str) -> Result<String> {
+    let to_rad = match input_unit {
+        "deg/s" => std::f64::consts::PI / 180.0,
+        "rad/s" => 1.0,
+        other => {
+            return Err(Error::usage_msg(format!(
+                "--px4-params: PX4's parameters are in rad/s of the sensor's own output; the input is in {other:?}: give it in deg/s or rad/s (--input-unit)"
+            )));
+        }
+    };
+    if fit.poly.len() > 3 {
+        return Err(Error::usage_msg(format!(
+            "--px4-params: PX4's polynomial stops at the third power; this fit has degree {} (--degree 3 or less)",
+            fit.poly.len()
+        )));
+    }
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "# gyrocal thermal calibration as PX4 gyro thermal compensation (rad/s; deg C).\n# Set TC_G0_ID to the gyro's device id (listed by `sensors status`) before use."
+    );
+    let _ = writeln!(s, "param set TC_G_ENABLE 1");
+    let _ = writeln!(s, "param set TC_G0_TREF {}", fit.t_ref_c);
+    let _ = writeln!(s, "param set TC_G0_TMIN {}", fit.t_min_c);
+    let _ = writeln!(s, "param set TC_G0_TMAX {}", fit.t_max_c);
+    for k in 0..=3 {
+        let c = match k {
+            0 => Some(fit.bias),
+            _ => fit.poly.get(k - 1).copied(),
+        }
+        .unwrap_or_else(Vector3::zeros);
+        for axis in 0..3 {
+            let _ = writeln!(s, "param set TC_G0_X{k}_{axis} {:e}", c[axis] * to_rad);
+        }
+    }
+    Ok(s)
+}
+
+/// The report (Markdown).
+pub fn report(fit: &ThermalFit, source: &str, unit: &str) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# Gyro bias against temperature: {source}\n");
+    let _ = writeln!(
+        s,
+        "{} bins from {:.2} to {:.2} deg C; reference {:.2} deg C; bias = b + sum_k c_k (T - T_ref)^k, {unit}.\n",
+        fit.bins.len(),
+        fit.t_min_c,
+        fit.t_max_c,
+        fit.t_ref_c
+    );
+    let _ = writeln!(s, "| term | x | y | z |\n|---|---|---|---|");
+    for k in 0..=fit.poly.len() {
+        let c = if k == 0 { fit.bias } else { fit.poly[k - 1] };
+        let e = fit.std_err[k];
+        let name = if k == 0 {
+            "b".to_string()
+        } else {
+            format!("c{k}")
+        };
+        let _ = writeln!(
+            s,
+            "| {name} | {:.6e} +- {:.1e} | {:.6e} +- {:.1e} | {:.6e} +- {:.1e} |",
+            c.x, e.x, c.y, e.y, c.z, e.z
+        );
+    }
+    let chi = fit.reduced_chi2;
+    let _ = writeln!(
+        s,
+        "\nReduced chi-square against the bins' noise: {:.2}, {:.2}, {:.2}.\n\n| T (deg C) | samples | mean x | mean y | mean z | residual x | residual y | residual z |\n|---|---|---|---|---|---|---|---|",
+        chi.x, chi.y, chi.z
+    );
+    for b in &fit.bins {
+        let _ = writeln!(
+            s,
+            "| {:.2} | {} | {:.5} | {:.5} | {:.5} | {:.5} | {:.5} | {:.5} |",
+            b.temp_c,
+            b.samples,
+            b.mean.x,
+            b.mean.y,
+            b.mean.z,
+            b.residual.x,
+            b.residual.y,
+            b.residual.z
+        );
+    }
+    s
+}
+
+/// The figure: each axis's bin means against temperature with the fitted curve and its band
+/// of two standard errors.
+pub fn plot(path: &Path, fit: &ThermalFit, unit: &str) -> Result<()> {
+    let place = path.display().to_string();
+    let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
+    let root = SVGBackend::new(path, (900, 900)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+    let areas = root.split_evenly((3, 1));
+    let (t0, t1) = (fit.t_min_c, fit.t_max_c);
+    let pad = 0.05 * (t1 - t0);
+    let blue = RGBColor(30, 60, 200);
+    let red = RGBColor(200, 40, 40);
+    for (axis, area) in areas.iter().enumerate() {
+        let curve: Vec<(f64, f64, f64)> = (0..=200)
+            .map(|i| {
+                let t = t0 + (t1 - t0) * i as f64 / 200.0;
+                (t, fit.bias_at(t)[axis], 2.0 * fit.bias_std_err_at(axis, t))
+            })
+            .collect();
+        let ys = fit
+            .bins
+            .iter()
+            .map(|b| b.mean[axis])
+            .chain(curve.iter().map(|c| c.1));
+        let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
+            (a.min(y), b.max(y))
+        });
+        let margin = 0.1 * (hi - lo).max(1e-9);
+        let mut chart = ChartBuilder::on(area)
+            .caption(
+                format!(
+                    "{} axis: bias against temperature ({unit}), bins and fit with a 2-sigma band",
+                    ["x", "y", "z"][axis]
+                ),
+                ("sans-serif", 16),
+            )
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(80)
+            .build_cartesian_2d((t0 - pad)..(t1 + pad), (lo - margin)..(hi + margin))
+            .map_err(|e| fail(e.to_string()))?;
+        chart
+            .configure_mesh()
+            .x_desc("temperature, deg C")
+            .draw()
+            .map_err(|e| fail(e.to_string()))?;
+        let band: Vec<(f64, f64)> = curve
+            .iter()
+            .map(|c| (c.0, c.1 + c.2))
+            .chain(curve.iter().rev().map(|c| (c.0, c.1 - c.2)))
+            .collect();
+        chart
+            .draw_series(std::iter::once(Polygon::new(band, red.mix(0.2).filled())))
+            .map_err(|e| fail(e.to_string()))?;
+        chart
+            .draw_series(LineSeries::new(
+                curve.iter().map(|c| (c.0, c.1)),
+                red.stroke_width(2),
+            ))
+            .map_err(|e| fail(e.to_string()))?;
+        chart
+            .draw_series(
+                fit.bins
+                    .iter()
+                    .map(|b| Circle::new((b.temp_c, b.mean[axis]), 2, blue.filled())),
+            )
+            .map_err(|e| fail(e.to_string()))?;
+    }
+    root.present().map_err(|e| fail(e.to_string()))?;
+    Ok(())
+}
