@@ -1,6 +1,6 @@
 //! gyro-apply run as a program.
 
-use gyrotest::{check_bad_inputs, check_bad_invocations, run, testdata};
+use gyrotest::{check_bad_inputs, check_bad_invocations, run, scratch, testdata};
 
 const EXE: &str = env!("CARGO_BIN_EXE_gyro-apply");
 
@@ -417,4 +417,40 @@ fn several_files_apply_every_part_in_one_pass() {
     .fails(2, "holds the gyro part, which");
     run(EXE, &["--cal", &mag], "t,gx,gy,gz\n0,1,2,3\n").fails(1, "column \"mx\": not in the input");
     let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Issue #16: a temperature part takes each record's bias at its `temp`, clamped to the
+/// file's range, and needs the column. The expected rates are the contract's formula worked
+/// by hand: w = M^-1 (w_g - b - sum_k c_k (clamp(T) - T_ref)^k) with M = 2 I.
+#[test]
+fn a_temperature_part_uses_each_record_temp() {
+    let dir = scratch("apply-temperature");
+    let path = dir.join("thermal.json");
+    std::fs::write(
+        &path,
+        r#"{"kind":"gyrocal.gyro.v1","matrix":[[2,0,0],[0,2,0],[0,0,2]],"bias":[1,2,3],"input_unit":"counts","output_unit":"deg/s","temperature":{"t_ref_c":20,"t_min_c":0,"t_max_c":40,"bias_poly":[[0.1,0,0],[0,0.01,0]]}}"#,
+    )
+    .unwrap();
+    let cal = path.to_str().unwrap();
+    // At 30 deg C: x bias 1 + 0.1 * 10 = 2, y 2 + 0.01 * 100 = 3, z 3. At 60 deg C the
+    // temperature is held at 40: x 1 + 2 = 3, y 2 + 4 = 6.
+    let out = run(
+        EXE,
+        &["--cal", cal],
+        "t,gx,gy,gz,temp\n0,6,7,9,30\n1,7,10,9,60\n",
+    );
+    out.success();
+    assert_eq!(
+        out.lines(),
+        ["t,gx,gy,gz,temp", "0,2.0,2.0,3.0,30", "1,2.0,2.0,3.0,60"]
+    );
+    run(EXE, &["--cal", cal], "t,gx,gy,gz\n0,1,2,3\n")
+        .fails(1, "column \"temp\": not in the input");
+    // A bad temperature part is a usage error.
+    std::fs::write(
+        &path,
+        r#"{"kind":"gyrocal.gyro.v1","matrix":[[1,0,0],[0,1,0],[0,0,1]],"bias":[0,0,0],"input_unit":"counts","output_unit":"deg/s","temperature":{"t_ref_c":50,"t_min_c":0,"t_max_c":40,"bias_poly":[]}}"#,
+    )
+    .unwrap();
+    run(EXE, &["--cal", cal], "t,gx,gy,gz,temp\n0,1,2,3,4\n").fails(2, "t_ref_c 50 is not within");
 }
