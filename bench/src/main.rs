@@ -117,6 +117,67 @@ fn bench_multipos(bin_dir: &Path, root: &Path) {
     );
 }
 
+/// gyro-fitk --thermal on a two-hour ramp at 100 Hz (720,000 rows, made by gyro-sim; issue
+/// #16's target: under 1 s), against reading the same file; then gyro-apply on it with the
+/// fitted file against the same file without its temperature part (target: within 10 %),
+/// five runs each in alternation, the best of each.
+fn bench_thermal(bin_dir: &Path, root: &Path, tmp: &Path) {
+    let path = tmp.join("ramp.csv");
+    let status = Command::new(bin_dir.join("gyro-sim"))
+        .args(["static", "--config"])
+        .arg(root.join("testdata/sim/thermal.toml"))
+        .args(["--seconds", "7200"])
+        .stdout(File::create(&path).expect("create the ramp"))
+        .status()
+        .expect("run gyro-sim");
+    assert!(status.success());
+    let read = best(|| measure(&bin_dir.join("csv-passthrough"), &[], &path));
+    let fit = best(|| measure(&bin_dir.join("gyro-fitk"), &["--thermal"], &path));
+    println!("\ngyro-fitk --thermal: a two-hour ramp at 100 Hz, 720,000 rows");
+    println!(
+        "  read the file (csv passthrough) {:.3} s; fit {:.3} s (target: under 1 s); ratio {:.2}",
+        read.seconds,
+        fit.seconds,
+        fit.seconds / read.seconds
+    );
+    let cal = tmp.join("thermal.json");
+    let out = Command::new(bin_dir.join("gyro-fitk"))
+        .arg("--thermal")
+        .arg(&path)
+        .stderr(Stdio::null())
+        .output()
+        .expect("run gyro-fitk");
+    assert!(out.status.success());
+    std::fs::write(&cal, &out.stdout).expect("write the calibration");
+    let text = String::from_utf8_lossy(&out.stdout);
+    let plain: serde_json::Value = serde_json::from_str(&text).expect("a calibration");
+    let mut plain = plain;
+    if let Some(m) = plain.as_object_mut() {
+        m.remove("temperature");
+    }
+    let plain_path = tmp.join("plain.json");
+    std::fs::write(&plain_path, plain.to_string()).expect("write the calibration");
+    let (mut with, mut without) = (Vec::new(), Vec::new());
+    for _ in 0..RUNS {
+        without.push(measure(
+            &bin_dir.join("gyro-apply"),
+            &["--cal", plain_path.to_str().unwrap()],
+            &path,
+        ));
+        with.push(measure(
+            &bin_dir.join("gyro-apply"),
+            &["--cal", cal.to_str().unwrap()],
+            &path,
+        ));
+    }
+    let (a, b) = (best_of(&without).0, best_of(&with).0);
+    println!(
+        "  gyro-apply without the temperature part {a:.3} s, with it {b:.3} s: {:+.1} % (target: within 10 %)",
+        100.0 * (b / a - 1.0)
+    );
+    let _ = std::fs::remove_file(&path);
+}
+
 /// gyro-magfit on 1,000,000 samples of a distorted field over the whole sphere (issue #15's
 /// target: under 1 s), against reading the same file.
 fn bench_magfit(bin_dir: &Path, tmp: &Path) {
@@ -349,6 +410,7 @@ fn main() {
     bench_fitk(&bin_dir, root, &tmp);
     bench_magfit(&bin_dir, &tmp);
     bench_multipos(&bin_dir, root);
+    bench_thermal(&bin_dir, root, &tmp);
     bench_allan(&bin_dir, &tmp, 10_000_000);
     let _ = std::fs::remove_dir_all(&tmp);
 }
