@@ -15,6 +15,10 @@
 # 5. The same corrected manoeuvre through the Fusion AHRS (gyro-attitude --fusion), which holds
 #    pitch and roll from gravity and heading from the field; both attitudes' errors against the
 #    truth, sample by sample.
+# 6. The bias against temperature: a two-hour warming ramp fitted by gyro-fitk --thermal (the
+#    fit's figure, report and PX4 parameters), then a cooling ramp of the same instrument
+#    corrected by gyro-apply with and without the temperature part: the drift-over-temperature
+#    figure before and after.
 #
 # Needs: bash, awk, sed and the built programs in BIN_DIR. Writes everything into RUN_DIR
 # (default runs/demo-DATE). The simulator runs faster than real time on its own clock.
@@ -95,5 +99,35 @@ err='FNR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; next }
 awk -F, -v who=integrated "$err" "$run/manoeuvre/attitude.csv" "$run/manoeuvre/truth.csv"
 awk -F, -v who=fused "$err" "$run/manoeuvre/fused.csv" "$run/manoeuvre/truth.csv"
 
+echo "== 6. the bias against temperature: a warming ramp fitted, a cooling ramp corrected"
+# testdata/sim/thermal.toml's two-hour ramp from -10 to 50 deg C, at 20 Hz here (its 100 Hz
+# takes five times as long for the same figures), then the same instrument cooling back.
+sed 's/^rate_hz = .*/rate_hz = 20.0/' "$root/testdata/sim/thermal.toml" > "$run/warming.toml"
+sed -e 's/^mean_c = .*/mean_c = 50.0/' -e 's/^drift_c_per_h = .*/drift_c_per_h = -30.0/' \
+    -e 's/^seed = .*/seed = 1602/' "$run/warming.toml" > "$run/cooling.toml"
+gyro-sim static --config "$run/warming.toml" --seconds 7200 > "$run/warming.csv"
+gyro-sim static --config "$run/cooling.toml" --seconds 7200 > "$run/cooling.csv"
+gyro-fitk --thermal --t-ref-c 20 --plot "$run/thermal_fit.svg" --report "$run/thermal.md" \
+    --px4-params "$run/px4_params.txt" "$run/warming.csv" > "$run/thermal.json" 2> "$run/thermal.log"
+sed 's/^/   /' "$run/thermal.log"
+# "Before": the same file without its temperature part, the bias at 20 deg C alone.
+grep -v '^  "temperature":' "$run/thermal.json" > "$run/thermal_const.json"
+gyro-apply --cal "$run/thermal_const.json" "$run/cooling.csv" > "$run/cooling_before.csv"
+gyro-apply --cal "$run/thermal.json" "$run/cooling.csv" > "$run/cooling_after.csv"
+# 10 s means of both, side by side, against the mean temperature.
+means='FNR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; if (NR == 1) print "temp,before_gx,before_gy,before_gz,after_gx,after_gy,after_gz"; next }
+       NR == FNR { k = int((FNR - 2) / 200); n[k]++; T[k] += $c["temp"]; for (a = 0; a < 3; a++) b[k, a] += $c["g" substr("xyz", a + 1, 1)]; next }
+       { k = int((FNR - 2) / 200); for (a = 0; a < 3; a++) f[k, a] += $c["g" substr("xyz", a + 1, 1)]; last = k }
+       END { for (k = 0; k <= last; k++) if (n[k] == 200) {
+                 printf "%.3f", T[k] / n[k]; for (a = 0; a < 3; a++) printf ",%.6f", b[k, a] / n[k]
+                 for (a = 0; a < 3; a++) printf ",%.6f", f[k, a] / n[k]; printf "\n" } }'
+awk -F, "$means" "$run/cooling_before.csv" "$run/cooling_after.csv" > "$run/cooling_means.csv"
+gyro-plot --x temp --y before_gx,before_gy,before_gz,after_gx,after_gy,after_gz --y-label deg/s \
+    --title "Cooling ramp at rest, 10 s means: bias at 20 deg C only (before) and against temperature (after)" \
+    --out "$run/thermal_drift.svg" "$run/cooling_means.csv"
+awk -F, 'NR > 1 { for (i = 2; i <= 7; i++) { v = $i < 0 ? -$i : $i; if (i <= 4 && v > b) b = v; if (i > 4 && v > a) a = v } }
+         END { printf "   cooling ramp, largest 10 s mean at rest: %.4f deg/s with the bias at 20 deg C only, %.4f deg/s with the temperature part\n", b, a }' \
+    "$run/cooling_means.csv"
+
 end=$(date +%s.%N)
-echo "== done in $(awk -v a="$start" -v b="$end" 'BEGIN { printf "%.1f", b - a }') s; figures: $run/{fig2,allan,table1,mag,attitude}.svg"
+echo "== done in $(awk -v a="$start" -v b="$end" 'BEGIN { printf "%.1f", b - a }') s; figures: $run/{fig2,allan,table1,mag,attitude,thermal_fit,thermal_drift}.svg"

@@ -30,6 +30,10 @@ fn the_demo_runs_end_to_end_and_meets_table1() {
         "turnaround/raw.csv",
         "mag.json",
         "mag.svg",
+        "thermal.json",
+        "thermal_fit.svg",
+        "thermal_drift.svg",
+        "px4_params.txt",
     ] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
@@ -76,5 +80,22 @@ fn the_demo_runs_end_to_end_and_meets_table1() {
         .lines()
         .filter(|l| l.contains("attitude error against the truth"));
     assert_eq!(fused.count(), 2, "{}", out.stdout);
+    // Issue #16: on the cooling ramp the bias at 20 deg C alone leaves 10 s means of a tenth
+    // of a deg/s and more (the simulated cubic moves the bias by 0.1 to 0.2 deg/s at the
+    // ends); with the temperature part they are within the noise of a 10 s mean at 20 Hz
+    // (0.005 deg/s/sqrt(Hz) over 10 s: 0.0016 deg/s, 4.5 of them 0.007).
+    let line = out
+        .stdout
+        .lines()
+        .find(|l| l.contains("largest 10 s mean at rest"))
+        .unwrap_or_else(|| panic!("no thermal line\n{}", out.stdout));
+    let words: Vec<&str> = line.split_whitespace().collect();
+    let figures: Vec<f64> = words
+        .windows(2)
+        .filter(|w| w[1] == "deg/s")
+        .map(|w| w[0].parse().unwrap())
+        .collect();
+    let (before, after) = (figures[0], figures[1]);
+    assert!(before > 0.1 && after < 0.007, "{line}");
     let _ = std::fs::remove_dir_all(dir);
 }
