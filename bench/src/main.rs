@@ -120,20 +120,39 @@ fn bench_multipos(bin_dir: &Path, root: &Path) {
 /// gyro-fitk --thermal on a two-hour ramp at 100 Hz (720,000 rows, made by gyro-sim; issue
 /// #16's target: under 1 s), against reading the same file; then gyro-apply on it with the
 /// fitted file against the same file without its temperature part (target: within 10 %),
-/// five runs each in alternation, the best of each.
+/// eleven runs each in alternation, the best of each.
 fn bench_thermal(bin_dir: &Path, root: &Path, tmp: &Path) {
-    let path = tmp.join("ramp.csv");
+    let sim = tmp.join("ramp-sim.csv");
     let status = Command::new(bin_dir.join("gyro-sim"))
         .args(["static", "--config"])
         .arg(root.join("testdata/sim/thermal.toml"))
         .args(["--seconds", "7200"])
-        .stdout(File::create(&path).expect("create the ramp"))
+        .stdout(File::create(&sim).expect("create the ramp"))
         .status()
         .expect("run gyro-sim");
     assert!(status.success());
+    // The columns a thermal recording has (the simulator writes its accelerometer and
+    // magnetometer too, at full precision, which would double the file).
+    let path = tmp.join("ramp.csv");
+    {
+        let mut rdr = csv::Reader::from_path(&sim).expect("read the ramp");
+        let header = rdr.headers().expect("a header").clone();
+        let keep: Vec<usize> = ["t", "gx", "gy", "gz", "temp"]
+            .iter()
+            .map(|c| header.iter().position(|h| h == *c).expect("a ramp column"))
+            .collect();
+        let mut w = csv::Writer::from_path(&path).expect("write the ramp");
+        w.write_record(["t", "gx", "gy", "gz", "temp"]).unwrap();
+        for rec in rdr.records() {
+            let rec = rec.expect("a record");
+            w.write_record(keep.iter().map(|&i| &rec[i])).unwrap();
+        }
+        w.flush().unwrap();
+    }
+    let _ = std::fs::remove_file(&sim);
     let read = best(|| measure(&bin_dir.join("csv-passthrough"), &[], &path));
     let fit = best(|| measure(&bin_dir.join("gyro-fitk"), &["--thermal"], &path));
-    println!("\ngyro-fitk --thermal: a two-hour ramp at 100 Hz, 720,000 rows");
+    println!("\ngyro-fitk --thermal: a two-hour ramp at 100 Hz, 720,000 rows of t gx gy gz temp");
     println!(
         "  read the file (csv passthrough) {:.3} s; fit {:.3} s (target: under 1 s); ratio {:.2}",
         read.seconds,
@@ -158,7 +177,8 @@ fn bench_thermal(bin_dir: &Path, root: &Path, tmp: &Path) {
     let plain_path = tmp.join("plain.json");
     std::fs::write(&plain_path, plain.to_string()).expect("write the calibration");
     let (mut with, mut without) = (Vec::new(), Vec::new());
-    for _ in 0..RUNS {
+    // Eleven runs each: the difference sought is a few per cent, the machine's noise more.
+    for _ in 0..11 {
         without.push(measure(
             &bin_dir.join("gyro-apply"),
             &["--cal", plain_path.to_str().unwrap()],

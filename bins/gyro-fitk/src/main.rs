@@ -188,6 +188,12 @@ struct Cli {
     #[arg(long, requires = "multi_position")]
     refine_gyro_bias: bool,
 
+    /// With --multi-position: how the rates are integrated over a turn: `exact` holds each
+    /// sample's rate over its interval, `coning` takes it as changing linearly between
+    /// samples (third order, as a Runge-Kutta step on interpolated rates).
+    #[arg(long, value_enum, default_value_t = Integration::Exact, requires = "multi_position")]
+    integration: Integration,
+
     /// The gyro bias against temperature (contract section 8.3) from a static recording
     /// `t gx gy gz temp` over a temperature ramp (an oven, or the warm-up after power-on): a
     /// polynomial in T - T_ref per axis, fitted to temperature bins. With --cal the matrix and
@@ -235,6 +241,13 @@ struct Cli {
 
     #[command(flatten)]
     io: IoArgs,
+}
+
+/// `--integration`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Integration {
+    Exact,
+    Coning,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -433,6 +446,10 @@ fn multi_position_main(args: &Cli) -> Result<()> {
         min_rests: args.min_rests,
         gyro_scale: args.gyro_scale,
         refine_gyro_bias: args.refine_gyro_bias,
+        integration: match args.integration {
+            Integration::Exact => gyrocal::multipos::Integration::Exact,
+            Integration::Coning => gyrocal::multipos::Integration::Coning,
+        },
         ..Default::default()
     };
     if opts.min_rests < 10 {

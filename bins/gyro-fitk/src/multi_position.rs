@@ -68,6 +68,10 @@ pub fn calibration(sol: &Solution, input_unit: &str, source: &str) -> Result<Cal
             "method": "Tedaldi, Pretto and Menegatti (ICRA 2014), as imu_tk: accel a = C (a_raw - b_a), C upper triangular; gyro w = G (w_raw - b_g) in deg/s, integrated between rests",
             "source": source,
             "sample_interval_s": sol.sample_interval_s,
+            "integration": match sol.integration {
+                multipos::Integration::Exact => "exact",
+                multipos::Integration::Coning => "coning",
+            },
             "threshold_multiple": sol.multiple,
             "init_variance_norm": sol.init_variance_norm,
             "thresholds": sol.thresholds.iter().map(|t| json!({

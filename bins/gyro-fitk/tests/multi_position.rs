@@ -72,6 +72,31 @@ fn the_xsens_recording_gives_the_factory_scales() {
     }
 }
 
+/// `--integration coning` (the rate taken as changing linearly between samples) on the same
+/// recording: the same scales within 0.05 % (the two integrations differ by third-order terms
+/// over turns of a few seconds at 100 Hz), and the file says which was used.
+#[test]
+fn the_coning_integration_agrees_with_the_exact_one() {
+    let exact: Value =
+        serde_json::from_str(&run(EXE, &["--multi-position", &xsens()], "").stdout).unwrap();
+    let out = run(
+        EXE,
+        &["--multi-position", "--integration", "coning", &xsens()],
+        "",
+    );
+    out.success();
+    let coning: Value = serde_json::from_str(&out.stdout).unwrap();
+    assert_eq!(coning["multi_position"]["integration"], "coning");
+    assert_eq!(exact["multi_position"]["integration"], "exact");
+    for k in 0..3 {
+        let (a, b) = (diag(&exact["matrix"], k), diag(&coning["matrix"], k));
+        assert!(
+            (a / b - 1.0).abs() < 5e-4,
+            "axis {k}: {a} exact, {b} coning"
+        );
+    }
+}
+
 #[test]
 fn the_report_and_the_figure_are_written() {
     let dir = scratch("fitk-multipos-report");

@@ -47,6 +47,23 @@ pub struct Options {
     pub gyro_scale: Option<f64>,
     /// Refine the gyro bias with the matrix (else the first rest's mean is kept).
     pub refine_gyro_bias: bool,
+    /// How the rates are integrated over each turn.
+    pub integration: Integration,
+}
+
+/// How a turn's rates are integrated, as `attitude`'s methods of the same names do it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Integration {
+    /// Each sample's rate held until the next sample: the rotation vector `w_i dt` exactly.
+    #[default]
+    Exact,
+    /// The rate taken as changing linearly between samples: the rotation vector of the mean
+    /// rate with the two-sample coning term, `(w_i + w_i+1) dt / 2 + (w_i x w_i+1) dt^2 / 12`,
+    /// third-order in the interval (as a fourth-order Runge-Kutta step on linearly
+    /// interpolated rates is). Its Jacobian leaves out the coning term's own derivative, a part
+    /// in 1e4 at hand-held rates, which moves the standard errors by as much and the solution
+    /// not at all.
+    Coning,
 }
 
 impl Default for Options {
@@ -58,6 +75,7 @@ impl Default for Options {
             min_rests: 12,
             gyro_scale: None,
             refine_gyro_bias: false,
+            integration: Integration::Exact,
         }
     }
 }
@@ -193,6 +211,8 @@ pub struct Solution {
     pub variance_norm: Vec<f64>,
     pub init_variance_norm: f64,
     pub sample_interval_s: f64,
+    /// How the turns were integrated.
+    pub integration: Integration,
 }
 
 /// The largest turn one sample may make, deg: beyond it the hand turned faster than the
@@ -329,6 +349,7 @@ pub fn calibrate(rec: &Recording, opts: &Options) -> Result<Solution, Refusal> {
         variance_norm,
         init_variance_norm: init_var,
         sample_interval_s: dt,
+        integration: opts.integration,
     })
 }
 
@@ -745,9 +766,27 @@ struct GyroProblem<'a> {
     /// G row by row (9), then the bias (3) when it is refined.
     p: DVector<f64>,
     fixed_bias: Vector3<f64>,
+    integration: Integration,
 }
 
 impl GyroProblem<'_> {
+    /// Step `i` (from sample `i` to `i + 1`): its rotation vector, and the raw rate less the
+    /// bias whose product with `G` the step's derivatives by `G` follow (the mean of the two
+    /// samples' for [`Integration::Coning`]).
+    fn step(&self, i: usize, g: &Matrix3<f64>, b: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        let rec = self.rec;
+        let k_dt = std::f64::consts::PI / 180.0 * (rec.t[i + 1] - rec.t[i]);
+        let w = rec.gyro[i] - b;
+        match self.integration {
+            Integration::Exact => (g * w * k_dt, w),
+            Integration::Coning => {
+                let next = rec.gyro[i + 1] - b;
+                let (a, c) = (g * w * k_dt, g * next * k_dt);
+                (0.5 * (a + c) + a.cross(&c) / 12.0, 0.5 * (w + next))
+            }
+        }
+    }
+
     fn g(&self) -> Matrix3<f64> {
         Matrix3::from_fn(|r, c| self.p[3 * r + c])
     }
@@ -770,8 +809,7 @@ impl GyroProblem<'_> {
             // The attitude of the end in the start's frame: q = q_1 q_2 ... q_N.
             let mut q = Quaternion::identity();
             for i in turn.from..turn.to {
-                let theta = g * (rec.gyro[i] - b) * (k * (rec.t[i + 1] - rec.t[i]));
-                q *= rotation_vector_quat(theta);
+                q *= rotation_vector_quat(self.step(i, &g, &b).0);
             }
             let r = nalgebra::UnitQuaternion::new_unchecked(q);
             return r.inverse_transform_vector(&turn.up_from);
@@ -785,8 +823,7 @@ impl GyroProblem<'_> {
         let mut s: Matrix3<f64> = Matrix3::zeros();
         for i in (turn.from..turn.to).rev() {
             let dt = rec.t[i + 1] - rec.t[i];
-            let w = rec.gyro[i] - b;
-            let theta = g * w * (k * dt);
+            let (theta, w) = self.step(i, &g, &b);
             let v = p.transpose() * right_jacobian(&theta) * (k * dt);
             for (a, ta) in t.iter_mut().enumerate() {
                 let col = v.column(a).into_owned();
@@ -827,7 +864,7 @@ impl GyroProblem<'_> {
         let mut psi: Matrix3<f64> = Matrix3::zeros();
         for i in (turn.from..turn.to).rev() {
             let dt = rec.t[i + 1] - rec.t[i];
-            let theta = g * (rec.gyro[i] - b) * (k * dt);
+            let theta = self.step(i, &g, &b).0;
             let v = p.transpose() * right_jacobian(&theta) * (k * dt);
             psi += v * rate_cov * v.transpose();
             let r = nalgebra::UnitQuaternion::new_unchecked(rotation_vector_quat(theta));
@@ -919,6 +956,7 @@ fn fit_gyro(
             turns,
             p,
             fixed_bias: rest_bias,
+            integration: opts.integration,
         }
     };
     let cost = |g: Matrix3<f64>| {
@@ -1134,6 +1172,7 @@ fn propagated_cov(
             turns: p.turns,
             p: full,
             fixed_bias: p.fixed_bias,
+            integration: p.integration,
         };
         let jb = with_bias.jacobian()?.columns(9, 3).into_owned();
         let bias_cov = noise.rate_cov / noise.init_samples as f64;
@@ -1268,26 +1307,32 @@ mod tests {
 
     #[test]
     fn a_noise_free_session_is_recovered() {
-        // Exact readings: what is left is the integration's own error (each rate held over its
-        // 10 ms interval, against a smooth true profile), which the fit absorbs to about 1e-5
-        // of the scale; the accelerometer is exact to rounding.
+        // Exact readings of rates held over each 10 ms interval: the exact integration is the
+        // session's own model, the coning one differs from it by its third-order term (about
+        // 1e-5 of the scale); 1e-4 holds both. The accelerometer is exact to the dither.
         let (m_g, b_g, a_inv, b_a) = truth();
         let rec = session(m_g, b_g, a_inv, b_a, 24);
-        let sol = calibrate(&rec, &Options::default()).expect("calibrates");
-        assert_eq!(sol.rests.len(), 25);
-        let a_true_c = a_inv.try_inverse().unwrap();
-        assert!(
-            ((sol.accel.correction - a_true_c).norm() / a_true_c.norm()) < 1e-6,
-            "{} vs {a_true_c}",
-            sol.accel.correction
-        );
-        assert!((sol.accel.bias - b_a).norm() < 2e-2, "{}", sol.accel.bias);
-        let g_true = m_g.try_inverse().unwrap();
-        let rel = (sol.gyro.correction - g_true).norm() / g_true.norm();
-        assert!(rel < 1e-4, "{rel}: {} vs {g_true}", sol.gyro.correction);
-        assert!((sol.gyro.bias - b_g).norm() < 1e-9);
-        assert!(sol.gyro.nominal_from_data);
-        assert!(sol.gyro.residual_after_deg.iter().all(|&a| a < 0.01));
+        let coning = Options {
+            integration: Integration::Coning,
+            ..Options::default()
+        };
+        for opts in [Options::default(), coning] {
+            let sol = calibrate(&rec, &opts).expect("calibrates");
+            assert_eq!(sol.rests.len(), 25);
+            let a_true_c = a_inv.try_inverse().unwrap();
+            assert!(
+                ((sol.accel.correction - a_true_c).norm() / a_true_c.norm()) < 1e-6,
+                "{} vs {a_true_c}",
+                sol.accel.correction
+            );
+            assert!((sol.accel.bias - b_a).norm() < 2e-2, "{}", sol.accel.bias);
+            let g_true = m_g.try_inverse().unwrap();
+            let rel = (sol.gyro.correction - g_true).norm() / g_true.norm();
+            assert!(rel < 1e-4, "{rel}: {} vs {g_true}", sol.gyro.correction);
+            assert!((sol.gyro.bias - b_g).norm() < 1e-9);
+            assert!(sol.gyro.nominal_from_data);
+            assert!(sol.gyro.residual_after_deg.iter().all(|&a| a < 0.01));
+        }
     }
 
     #[test]
@@ -1325,26 +1370,35 @@ mod tests {
         }
         p.rows_mut(9, 3)
             .copy_from(&(b_g + Vector3::new(1.0, 2.0, -1.0)));
-        let mut prob = GyroProblem {
-            rec: &rec,
-            turns: &turns,
-            p: p.clone(),
-            fixed_bias: b_g,
-        };
-        let j = prob.jacobian().unwrap();
-        for k in 0..12 {
-            let h = 1e-6 * p[k].abs().max(1e-3);
-            let mut plus = p.clone();
-            plus[k] += h;
-            prob.set_params(&plus);
-            let rp = prob.residuals().unwrap();
-            let mut minus = p.clone();
-            minus[k] -= h;
-            prob.set_params(&minus);
-            let rm = prob.residuals().unwrap();
-            let numeric = (rp - rm) / (2.0 * h);
-            let err = (numeric - j.column(k)).norm() / j.column(k).norm().max(1e-12);
-            assert!(err < 1e-5, "parameter {k}: relative error {err}");
+        // Exact: the analytic Jacobian is exact. Coning: it leaves out the coning term's own
+        // derivative, a part in 1e4 at these rates (up to 170 deg/s over 10 ms: the term is
+        // 1/12 of the product of two steps of 0.03 rad).
+        for (integration, tol) in [(Integration::Exact, 1e-5), (Integration::Coning, 1e-3)] {
+            let mut prob = GyroProblem {
+                rec: &rec,
+                turns: &turns,
+                p: p.clone(),
+                fixed_bias: b_g,
+                integration,
+            };
+            let j = prob.jacobian().unwrap();
+            for k in 0..12 {
+                let h = 1e-6 * p[k].abs().max(1e-3);
+                let mut plus = p.clone();
+                plus[k] += h;
+                prob.set_params(&plus);
+                let rp = prob.residuals().unwrap();
+                let mut minus = p.clone();
+                minus[k] -= h;
+                prob.set_params(&minus);
+                let rm = prob.residuals().unwrap();
+                let numeric = (rp - rm) / (2.0 * h);
+                let err = (numeric - j.column(k)).norm() / j.column(k).norm().max(1e-12);
+                assert!(
+                    err < tol,
+                    "{integration:?}, parameter {k}: relative error {err}"
+                );
+            }
         }
     }
 

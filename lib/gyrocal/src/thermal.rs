@@ -204,15 +204,21 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
             opts.degree
         ));
     }
-    let count = ((span / opts.bin_c).floor() as usize + 1).min(100_000);
+    if span / opts.bin_c > 100_000.0 {
+        return refuse(format!(
+            "bins of {} deg C over {span:.2} deg C are more than 100,000: give wider bins (--bin-c)",
+            opts.bin_c
+        ));
+    }
+    let count = (span / opts.bin_c).floor() as usize + 1;
     let mut sums = vec![(0usize, 0.0f64, Vector3::zeros(), Vector3::zeros()); count];
     let origin = rec.gyro[0];
-    for i in 0..n {
-        let k = (((smooth[i] - lo) / opts.bin_c) as usize).min(count - 1);
-        let d = rec.gyro[i] - origin;
+    for (temp, g) in smooth.iter().zip(&rec.gyro) {
+        let k = (((temp - lo) / opts.bin_c) as usize).min(count - 1);
+        let d = g - origin;
         let s = &mut sums[k];
         s.0 += 1;
-        s.1 += smooth[i];
+        s.1 += temp;
         s.2 += d;
         s.3 += d.component_mul(&d);
     }
@@ -264,7 +270,7 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
     let mut covariance: [DMatrix<f64>; 3] = std::array::from_fn(|_| DMatrix::zeros(params, params));
     for axis in 0..3 {
         let var_true: Vec<f64> = bins.iter().map(|b| b.std_err[axis].powi(2)).collect();
-        if var_true.iter().any(|&v| !(v > 0.0)) {
+        if var_true.iter().any(|&v| v.is_nan() || v <= 0.0) {
             return refuse(format!(
                 "gyro axis {}: a temperature bin shows no noise at all (a dead or constant axis)",
                 ["x", "y", "z"][axis]
@@ -368,13 +374,19 @@ fn smoothed(t: &[f64], v: &[f64], window_s: f64) -> Vec<f64> {
     }
     // Near the ends the window shrinks to what is on both sides, so that it stays centred
     // (a one-sided window on a ramp would shift the temperature by a quarter of the window).
+    // Both ends of the window only move forward (time increases), so two pointers serve.
     let (first, last) = (t[0], t[n - 1]);
     let full = window_s / 2.0;
+    let (mut lo, mut hi) = (0usize, 0usize);
     (0..n)
         .map(|i| {
             let half = full.min(t[i] - first).min(last - t[i]);
-            let lo = t.partition_point(|&x| x < t[i] - half);
-            let hi = t.partition_point(|&x| x <= t[i] + half);
+            while t[lo] < t[i] - half {
+                lo += 1;
+            }
+            while hi < n && t[hi] <= t[i] + half {
+                hi += 1;
+            }
             origin + (sum[hi] - sum[lo]) / (hi - lo) as f64
         })
         .collect()
@@ -426,9 +438,9 @@ mod tests {
         )
         .unwrap();
         assert!((f.bias - truth[0]).norm() < 2e-4, "{}", f.bias);
-        for k in 1..4 {
-            let rel = (f.poly[k - 1] - truth[k]).norm() / truth[k].norm();
-            assert!(rel < 0.02, "term {k}: {} vs {}", f.poly[k - 1], truth[k]);
+        for (k, (fitted, want)) in f.poly.iter().zip(&truth[1..]).enumerate() {
+            let rel = (fitted - want).norm() / want.norm();
+            assert!(rel < 0.02, "term {}: {fitted} vs {want}", k + 1);
         }
         assert!((f.t_min_c - (-10.0)).abs() < 0.6 && (f.t_max_c - 50.0).abs() < 0.6);
         // The clamp: beyond the range, the end value.

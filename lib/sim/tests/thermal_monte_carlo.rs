@@ -16,6 +16,9 @@ use nalgebra::{Rotation3, Vector3};
 
 const RUNS: u64 = 100;
 
+/// One run's estimates and standard errors: rows bias, c1, c2, c3; columns the axes.
+type Run = (Vec<[f64; 3]>, Vec<[f64; 3]>);
+
 #[test]
 fn ramps_recover_the_cubic_within_its_standard_errors() {
     let path =
@@ -51,7 +54,7 @@ fn ramps_recover_the_cubic_within_its_standard_errors() {
         let se: Vec<[f64; 3]> = fit.std_err.iter().map(|&v| v.into()).collect();
         (est, se)
     };
-    let runs: Vec<(Vec<[f64; 3]>, Vec<[f64; 3]>)> = std::thread::scope(|s| {
+    let runs: Vec<Run> = std::thread::scope(|s| {
         let halves: Vec<_> = (0..2u64)
             .map(|h| {
                 let one = &one;
@@ -67,8 +70,8 @@ fn ramps_recover_the_cubic_within_its_standard_errors() {
     });
     let n = runs.len() as f64;
     for (k, row) in truth.iter().enumerate() {
-        for axis in 0..3 {
-            let errs: Vec<f64> = runs.iter().map(|r| r.0[k][axis] - row[axis]).collect();
+        for (axis, want) in row.iter().enumerate() {
+            let errs: Vec<f64> = runs.iter().map(|r| r.0[k][axis] - want).collect();
             let mean = errs.iter().sum::<f64>() / n;
             let sd = (errs.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
             let se = runs.iter().map(|r| r.1[k][axis]).sum::<f64>() / n;
