@@ -38,7 +38,11 @@ fn every_example_that_needs_only_testdata_runs() {
     let runnable: Vec<_> = blocks.iter().filter(|(_, b)| !needs_more(b)).collect();
     // The page has examples of the calibration, the known-angle, multi-position and thermal
     // modes at least: a parser that found none would pass vacuously.
-    assert!(runnable.len() >= 4, "found {} runnable blocks", runnable.len());
+    assert!(
+        runnable.len() >= 4,
+        "found {} runnable blocks",
+        runnable.len()
+    );
     for (line, block) in runnable {
         let dir = scratch("readme");
         std::os::unix::fs::symlink(repo_root().join("testdata"), dir.join("testdata")).unwrap();

@@ -13,7 +13,7 @@ use std::process::ExitCode;
 use clap::{Parser, ValueEnum};
 use gyrocal::fit::{self, FitOptions};
 use gyrocal::{Error, Result};
-use gyrocal_cli::{self as cli, IoArgs, Triple};
+use gyrocal_cli::{self as cli, ReadArgs, Triple};
 
 /// Fit the gyro model of eq. (1), w_g = M w_b + w_0, to a rate test (Cao & Zhang, section 2.2).
 ///
@@ -240,7 +240,7 @@ struct Cli {
     cal: Option<PathBuf>,
 
     #[command(flatten)]
-    io: IoArgs,
+    io: ReadArgs,
 }
 
 /// `--integration`.

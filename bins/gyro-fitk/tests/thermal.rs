@@ -166,4 +166,6 @@ fn refusals_name_what_is_missing() {
     .fails(2, "third power");
     run(EXE, &["--thermal", "--degree", "7"], "").fails(2, "--degree");
     run(EXE, &["--degree", "2"], "").fails(2, "--thermal");
+    // Issue #19: a calibration file is not a record stream; --output is not a flag here.
+    run(EXE, &["--thermal", "--output", "csv"], "").fails(2, "--output");
 }

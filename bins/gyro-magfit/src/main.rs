@@ -9,7 +9,7 @@ use clap::{Parser, ValueEnum};
 use gyrocal::cal::{CalFile, MagFile, MagModel, matrix_json, vector_json};
 use gyrocal::magfit::{self, FitKind, MagFit};
 use gyrocal::{Error, Result};
-use gyrocal_cli::{self as cli, IoArgs};
+use gyrocal_cli::{self as cli, ReadArgs};
 use gyrocal_records::Stream;
 use nalgebra::Vector3;
 use serde_json::{Map, Value, json};
@@ -50,7 +50,7 @@ struct Cli {
     plot: Option<PathBuf>,
 
     #[command(flatten)]
-    io: IoArgs,
+    io: ReadArgs,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use gyrocal::{Error, Result};
-use gyrocal_cli::{self as cli, IoArgs};
+use gyrocal_cli::{self as cli, ReadArgs};
 use gyrocal_records::Stream;
 use plotters::prelude::*;
 
@@ -44,7 +44,7 @@ struct Cli {
     #[arg(long, default_value_t = 4000, value_parser = cli::at_least_one)]
     points: usize,
     #[command(flatten)]
-    io: IoArgs,
+    io: ReadArgs,
 }
 
 fn main() -> ExitCode {

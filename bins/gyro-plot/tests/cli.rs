@@ -57,3 +57,15 @@ fn issue_12_bad_flags_are_usage_errors() {
     gyrotest::check_usage_errors(EXE, &["--y", "gx", "--out", out.to_str().unwrap()]);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// Issue #19: a figure is not a record stream, so `--output` (which it would ignore) is not a
+/// flag of gyro-plot, nor of gyro-fitk and gyro-magfit, whose output is a file of their own.
+#[test]
+fn output_format_is_not_a_flag_of_programs_that_write_no_records() {
+    run(
+        EXE,
+        &["--y", "a", "--out", "/dev/null", "--output", "csv"],
+        "t,a\n0,1\n",
+    )
+    .fails(2, "--output");
+}

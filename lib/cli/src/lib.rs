@@ -102,6 +102,30 @@ impl From<&IoArgs> for StreamOptions {
     }
 }
 
+/// Input flags of a program whose output is not a record stream (a calibration file, a
+/// figure): [`IoArgs`] without `--output`, which such a program would ignore.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReadArgs {
+    /// Input file; `-` or nothing reads stdin. CSV or NDJSON, told apart by the first byte.
+    #[arg(value_name = "INPUT")]
+    pub input: Option<PathBuf>,
+
+    /// Skip rows with a missing or malformed value instead of stopping; the count and the first
+    /// such row are reported on stderr at the end.
+    #[arg(long)]
+    pub skip_bad: bool,
+}
+
+impl From<&ReadArgs> for StreamOptions {
+    fn from(a: &ReadArgs) -> Self {
+        StreamOptions {
+            output: None,
+            skip_bad: a.skip_bad,
+            stop: Some(stop_on_signals),
+        }
+    }
+}
+
 /// A record format flag: `csv` or `ndjson` (clap lists them in `--help`).
 pub fn format_parser() -> impl clap::builder::TypedValueParser<Value = Format> {
     use clap::builder::TypedValueParser;
