@@ -103,7 +103,10 @@ fn main() -> ExitCode {
         }
         let mut source = open(&args)?;
         let place = args.port.display().to_string();
-        let mut out = RecordWriter::stdout(args.output, &COLUMNS, true)?;
+        // Flushed after each read of the source (below), not after each record: a live
+        // port's read returns as soon as bytes arrive, so its records go out as promptly, and
+        // a replayed file costs one write for each block read instead of one for each record.
+        let mut out = RecordWriter::stdout(args.output, &COLUMNS, false)?;
         let started = Instant::now();
         let mut capture = Capture {
             decoder: Decoder::default(),
@@ -116,7 +119,12 @@ fn main() -> ExitCode {
         let bar = args.duration.and_then(|d| {
             cli::progress_bar(d.ceil() as u64, "gyro-capture {bar:40} {pos}/{len} s")
         });
-        let mut buf = vec![0u8; 4096];
+        // A port delivers a few frames a read; a replayed file is read in blocks.
+        let block = match source {
+            Source::Replay(_) => 64 * 1024,
+            Source::Serial(_) => 4096,
+        };
+        let mut buf = vec![0u8; block];
         let result: Result<()> = loop {
             if stop.load(Ordering::Relaxed)
                 || args
@@ -145,7 +153,10 @@ fn main() -> ExitCode {
                 },
             };
             let t = now_s();
-            if let Err(e) = capture.bytes(&buf[..n], args.protocol, t, &mut out) {
+            if let Err(e) = capture
+                .bytes(&buf[..n], args.protocol, t, &mut out)
+                .and_then(|()| out.flush())
+            {
                 break Err(e);
             }
             if let Some(b) = &bar {

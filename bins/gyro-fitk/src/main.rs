@@ -595,5 +595,26 @@ fn latitude(s: &str) -> std::result::Result<f64, String> {
     }
 }
 
+/// Reads every record of `s`, refusing a time (`t`) that does not increase, and gives `f`
+/// each row with its time: what the modes that keep a whole recording share.
+pub fn read_timed(
+    s: &mut gyrocal_records::Stream,
+    mut f: impl FnMut(&gyrocal_records::Row<'_>, f64) -> Result<()>,
+) -> Result<()> {
+    let t = s.input_col("t")?;
+    let mut last: Option<f64> = None;
+    s.read_each(|row| {
+        let ti = row.f64(t)?;
+        if let Some(prev) = last
+            && ti <= prev
+        {
+            return Err(row.column_error(t, format!("time does not increase ({prev} then {ti})")));
+        }
+        last = Some(ti);
+        f(row, ti)
+    })?;
+    Ok(())
+}
+
 /// For `Result` in the modules.
 pub type R<T> = Result<T>;

@@ -15,21 +15,13 @@ use serde_json::json;
 /// Reads the records (`t gx gy gz ax ay az`) and calibrates.
 pub fn run(input: Option<&Path>, io: &StreamOptions, opts: &Options) -> Result<(Solution, String)> {
     let mut s = Stream::open(input, io)?;
-    let t = s.input_col("t")?;
+    s.input_col("t")?;
     let g = s.input_cols(["gx", "gy", "gz"])?;
     let a = s.input_cols(["ax", "ay", "az"])?;
     let mut rec = Recording::default();
-    let mut last: Option<f64> = None;
-    s.read_each(|row| {
-        let ti = row.f64(t)?;
-        if let Some(prev) = last
-            && ti <= prev
-        {
-            return Err(row.column_error(t, format!("time does not increase ({prev} then {ti})")));
-        }
-        last = Some(ti);
+    crate::read_timed(&mut s, |row, t| {
         rec.push(
-            ti,
+            t,
             [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?],
             [row.f64(a[0])?, row.f64(a[1])?, row.f64(a[2])?],
         );

@@ -19,21 +19,13 @@ pub fn run(
     opts: &Options,
 ) -> Result<(ThermalFit, String)> {
     let mut s = Stream::open(input, io)?;
-    let t = s.input_col("t")?;
+    s.input_col("t")?;
     let g = s.input_cols(["gx", "gy", "gz"])?;
     let temp = s.input_col("temp")?;
     let mut rec = Recording::default();
-    let mut last: Option<f64> = None;
-    s.read_each(|row| {
-        let ti = row.f64(t)?;
-        if let Some(prev) = last
-            && ti <= prev
-        {
-            return Err(row.column_error(t, format!("time does not increase ({prev} then {ti})")));
-        }
-        last = Some(ti);
+    crate::read_timed(&mut s, |row, t| {
         rec.push(
-            ti,
+            t,
             [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?],
             row.f64(temp)?,
         );

@@ -49,3 +49,34 @@ pub mod plateau;
 pub mod thermal;
 
 pub use gyrocal_core::{Error, Result, error, json};
+
+/// Why a fit refused its data, said so that the user knows what to record again; the program
+/// reports it as a data error (exit 1) naming the input.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refusal(pub String);
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// The parameter storage and accessors that every least-squares problem of this crate gives
+/// the levenberg-marquardt crate's `LeastSquaresProblem` (dynamic sizes, the parameters in a
+/// field `p`), written once.
+macro_rules! lsq_parameters {
+    () => {
+        type ResidualStorage = nalgebra::Owned<f64, nalgebra::Dyn>;
+        type JacobianStorage = nalgebra::Owned<f64, nalgebra::Dyn, nalgebra::Dyn>;
+        type ParameterStorage = nalgebra::Owned<f64, nalgebra::Dyn>;
+
+        fn set_params(&mut self, x: &nalgebra::DVector<f64>) {
+            self.p.copy_from(x);
+        }
+
+        fn params(&self) -> nalgebra::DVector<f64> {
+            self.p.clone()
+        }
+    };
+}
+pub(crate) use lsq_parameters;

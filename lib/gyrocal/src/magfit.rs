@@ -17,8 +17,9 @@
 //! algebraic fit is biased under noise by an amount of the order of the noise squared. The
 //! standard errors come from the Jacobian at the solution.
 
+pub use crate::Refusal;
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
-use nalgebra::{DMatrix, DVector, Dyn, Matrix3, Owned, SymmetricEigen, Vector3};
+use nalgebra::{DMatrix, DVector, Dyn, Matrix3, SymmetricEigen, Vector3};
 
 use crate::linalg::magnitude_problem;
 
@@ -101,16 +102,6 @@ impl MagFit {
     /// The corrected field of a raw sample.
     pub fn correct(&self, m_raw: &Vector3<f64>) -> Vector3<f64> {
         self.correction * (m_raw - self.offset)
-    }
-}
-
-/// Why a fit was refused.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Refusal(pub String);
-
-impl std::fmt::Display for Refusal {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
     }
 }
 
@@ -350,17 +341,7 @@ impl Geometric<'_> {
 }
 
 impl LeastSquaresProblem<f64, Dyn, Dyn> for Geometric<'_> {
-    type ResidualStorage = Owned<f64, Dyn>;
-    type JacobianStorage = Owned<f64, Dyn, Dyn>;
-    type ParameterStorage = Owned<f64, Dyn>;
-
-    fn set_params(&mut self, x: &DVector<f64>) {
-        self.p.copy_from(x);
-    }
-
-    fn params(&self) -> DVector<f64> {
-        self.p.clone()
-    }
+    crate::lsq_parameters!();
 
     fn residuals(&self) -> Option<DVector<f64>> {
         let (w, b) = (self.w(), Vector3::new(self.p[0], self.p[1], self.p[2]));

@@ -26,8 +26,9 @@
 //! In the contract's calibration file (section 2 and 8.1): `matrix` is `G^-1`, `bias` is
 //! `b_g`, `accel.matrix` is `C^-1` (upper triangular) and `accel.bias` is `b_a`.
 
+pub use crate::Refusal;
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
-use nalgebra::{DMatrix, DVector, Dyn, Matrix3, Owned, Quaternion, SymmetricEigen, Vector3};
+use nalgebra::{DMatrix, DVector, Dyn, Matrix3, Quaternion, SymmetricEigen, Vector3};
 
 use crate::attitude::rotation_vector_quat;
 
@@ -77,16 +78,6 @@ impl Default for Options {
             refine_gyro_bias: false,
             integration: Integration::Exact,
         }
-    }
-}
-
-/// Why a calibration was refused: said so that the user knows what to record again.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Refusal(pub String);
-
-impl std::fmt::Display for Refusal {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
     }
 }
 
@@ -534,17 +525,7 @@ impl AccelProblem<'_> {
 }
 
 impl LeastSquaresProblem<f64, Dyn, Dyn> for AccelProblem<'_> {
-    type ResidualStorage = Owned<f64, Dyn>;
-    type JacobianStorage = Owned<f64, Dyn, Dyn>;
-    type ParameterStorage = Owned<f64, Dyn>;
-
-    fn set_params(&mut self, x: &DVector<f64>) {
-        self.p.copy_from(x);
-    }
-
-    fn params(&self) -> DVector<f64> {
-        self.p.clone()
-    }
+    crate::lsq_parameters!();
 
     fn residuals(&self) -> Option<DVector<f64>> {
         let (c, b) = (self.c(), self.b());
@@ -894,17 +875,7 @@ fn right_jacobian(theta: &Vector3<f64>) -> Matrix3<f64> {
 }
 
 impl LeastSquaresProblem<f64, Dyn, Dyn> for GyroProblem<'_> {
-    type ResidualStorage = Owned<f64, Dyn>;
-    type JacobianStorage = Owned<f64, Dyn, Dyn>;
-    type ParameterStorage = Owned<f64, Dyn>;
-
-    fn set_params(&mut self, x: &DVector<f64>) {
-        self.p.copy_from(x);
-    }
-
-    fn params(&self) -> DVector<f64> {
-        self.p.clone()
-    }
+    crate::lsq_parameters!();
 
     fn residuals(&self) -> Option<DVector<f64>> {
         let mut r = DVector::zeros(3 * self.turns.len());

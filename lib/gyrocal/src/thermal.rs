@@ -17,6 +17,7 @@
 //! gyro's (a fast ramp shows it as a loop between warming and cooling); Earth's rate, which
 //! stays in the bias (up to 15 deg/h).
 
+pub use crate::Refusal;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 use crate::cal::MAX_TEMPERATURE_TERMS;
@@ -57,16 +58,6 @@ impl Default for Options {
 
 /// The span of temperature each degree of the polynomial needs, deg C.
 pub const SPAN_PER_DEGREE_C: f64 = 5.0;
-
-/// Why a fit was refused.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Refusal(pub String);
-
-impl std::fmt::Display for Refusal {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
 
 /// The recording: time (s), raw gyro readings (input units), reported temperature (deg C).
 #[derive(Debug, Clone, Default)]
