@@ -243,7 +243,12 @@ pub fn calibrate(rec: &Recording, opts: &Options) -> Result<Solution, Refusal> {
     // typical (median) level there.
     let mut within: Vec<f64> = variance_norm[..init_end].to_vec();
     let mid = within.len() / 2;
-    let typical = *within.select_nth_unstable_by(mid, f64::total_cmp).1;
+    // (Floored at a tenth of the whole rest's: a sensor quantised so coarsely that most
+    // windows show no change at all must not read its first flicker as motion.)
+    let typical = within
+        .select_nth_unstable_by(mid, f64::total_cmp)
+        .1
+        .max(0.1 * init_var);
     if let Some(i) = (0..init_end).find(|&i| variance_norm[i] > 10.0 * typical) {
         return refuse(format!(
             "the instrument moved at t = {:.2} s, within the first rest (--init-rest-s {} s): record a rest of at least that long before the first turn, or lower --init-rest-s",
@@ -266,7 +271,10 @@ pub fn calibrate(rec: &Recording, opts: &Options) -> Result<Solution, Refusal> {
         } else {
             fit_accel(&rests).map_err(|r| r.0)
         };
-        let residual = accel.as_ref().map(|a| rms(&a.residual_after)).cloned_err();
+        let residual = accel
+            .as_ref()
+            .map(|a| rms(&a.residual_after))
+            .map_err(Clone::clone);
         if let Ok(a) = accel {
             let r = rms(&a.residual_after);
             if best.as_ref().is_none_or(|b| r < b.0) {
@@ -342,16 +350,6 @@ pub fn calibrate(rec: &Recording, opts: &Options) -> Result<Solution, Refusal> {
         sample_interval_s: dt,
         integration: opts.integration,
     })
-}
-
-trait ClonedErr<T> {
-    fn cloned_err(self) -> Result<T, String>;
-}
-
-impl<T> ClonedErr<T> for Result<T, &String> {
-    fn cloned_err(self) -> Result<T, String> {
-        self.map_err(Clone::clone)
-    }
 }
 
 fn check_options(o: &Options) -> Result<(), Refusal> {
