@@ -21,15 +21,15 @@ use gyrocal_sim::rig::{self, TruthSample};
 /// (host epoch seconds from the config's `start_epoch_s`), and writes a run folder:
 /// `raw.csv` (what gyro-capture would record), `events.ndjson` (what turntable-step would log)
 /// and `truth.csv` (the true body rate in deg/s, and the true attitude as a quaternion and as
-/// eq. (8)'s Euler angles). `static` writes a recording at
-/// rest on stdout. The model and its configuration are described in lib/sim/src/lib.rs and
+/// eq. (8)'s Euler angles). `static` writes a recording at rest on stdout (over a temperature
+/// ramp when the config's temperature drifts). `handheld` writes a multi-position session. The model and its configuration are described in lib/sim/src/lib.rs and
 /// testdata/sim/paper.toml.
 #[derive(Debug, Parser)]
 #[command(
     version,
     about,
     long_about,
-    after_help = "Example:\n  gyro-sim record --config testdata/sim/paper.toml --plan testdata/sim/table1-plan.toml --out run/"
+    after_help = "Examples:\n  gyro-sim record --config testdata/sim/paper.toml --plan testdata/sim/table1-plan.toml --out run/\n  gyro-sim handheld --config testdata/sim/handheld.toml --out session/\n  gyro-sim static --config testdata/sim/thermal.toml --seconds 7200 > ramp.csv"
 )]
 struct Cli {
     #[command(subcommand)]
