@@ -34,7 +34,7 @@ use gyrocal_cli::{self as cli, ReadArgs, Triple};
     version,
     about,
     long_about,
-    after_help = "Examples:\n  gyro-fitk --events run/events.ndjson --trim-s 0.5 --report run/report.md run/raw.csv > run/cal.json\n  gyro-fitk --multi-position --report rests.md --plot rests.svg session.csv > cal.json\n  gyro-fitk --thermal --cal cal.json --plot bias.svg --px4-params px4.params ramp.csv > thermal.json"
+    after_help = "Examples:\n  gyro-fitk --events run/events.ndjson --trim-s 0.5 --report run/report.md run/raw.csv > run/cal.json\n  gyro-fitk --multi-position --report rests.md --plot rests.svg session.csv > cal.json\n  gyro-fitk --thermal --cal cal.json --plot bias.svg ramp.csv > thermal.json"
 )]
 struct Cli {
     /// Turntable event log (NDJSON, contract section 3); else the input's seg/axis/rate columns.
