@@ -243,12 +243,7 @@ pub fn calibrate(rec: &Recording, opts: &Options) -> Result<Solution, Refusal> {
     // typical (median) level there.
     let mut within: Vec<f64> = variance_norm[..init_end].to_vec();
     let mid = within.len() / 2;
-    // (Floored at a tenth of the whole rest's: a sensor quantised so coarsely that most
-    // windows show no change at all must not read its first flicker as motion.)
-    let typical = within
-        .select_nth_unstable_by(mid, f64::total_cmp)
-        .1
-        .max(0.1 * init_var);
+    let typical = *within.select_nth_unstable_by(mid, f64::total_cmp).1;
     if let Some(i) = (0..init_end).find(|&i| variance_norm[i] > 10.0 * typical) {
         return refuse(format!(
             "the instrument moved at t = {:.2} s, within the first rest (--init-rest-s {} s): record a rest of at least that long before the first turn, or lower --init-rest-s",
