@@ -122,7 +122,7 @@ means='FNR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; if (NR == 1) print "temp,
                  printf "%.3f", T[k] / n[k]; for (a = 0; a < 3; a++) printf ",%.6f", b[k, a] / n[k]
                  for (a = 0; a < 3; a++) printf ",%.6f", f[k, a] / n[k]; printf "\n" } }'
 awk -F, "$means" "$run/cooling_before.csv" "$run/cooling_after.csv" > "$run/cooling_means.csv"
-gyro-plot --x temp --y before_gx,before_gy,before_gz,after_gx,after_gy,after_gz --y-label deg/s \
+gyro-plot --x temp --x-label "temperature, deg C" --y before_gx,before_gy,before_gz,after_gx,after_gy,after_gz --y-label deg/s \
     --title "Cooling ramp at rest, 10 s means: bias at 20 deg C only (before) and against temperature (after)" \
     --out "$run/thermal_drift.svg" "$run/cooling_means.csv"
 awk -F, 'NR > 1 { for (i = 2; i <= 7; i++) { v = $i < 0 ? -$i : $i; if (i <= 4 && v > b) b = v; if (i > 4 && v > a) a = v } }

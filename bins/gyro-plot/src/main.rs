@@ -37,6 +37,10 @@ struct Cli {
     /// Label of the y axis.
     #[arg(long, default_value = "")]
     y_label: String,
+    /// Label of the x axis [default: the x column; for `t`, "t, s" or with --relative-x
+    /// "time from the start, s"].
+    #[arg(long)]
+    x_label: Option<String>,
     /// Plot x relative to its first value (times since the start).
     #[arg(long)]
     relative_x: bool,
@@ -141,9 +145,19 @@ fn draw(args: &Cli, series: &[Vec<(f64, f64)>]) -> Result<()> {
         .y_label_area_size(80)
         .build_cartesian_2d(x0..x1.max(x0 + 1e-9), (y0 - pad)..(y1 + pad))
         .map_err(|e| fail(e.to_string()))?;
+    // The contract's `t` is in seconds: its axis says so.
+    let x_label =
+        args.x_label
+            .clone()
+            .unwrap_or_else(|| match (args.x.as_str(), args.relative_x) {
+                ("t", true) => "time from the start, s".to_string(),
+                ("t", false) => "t, s".to_string(),
+                (x, true) => format!("{x}, from its first value"),
+                (x, false) => x.to_string(),
+            });
     chart
         .configure_mesh()
-        .x_desc(args.x.as_str())
+        .x_desc(x_label.as_str())
         .y_desc(args.y_label.as_str())
         .draw()
         .map_err(|e| fail(e.to_string()))?;

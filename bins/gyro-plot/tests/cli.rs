@@ -69,3 +69,35 @@ fn output_format_is_not_a_flag_of_programs_that_write_no_records() {
     )
     .fails(2, "--output");
 }
+
+/// Issue #19: the time axis says its unit (the contract's `t` is in seconds).
+#[test]
+fn the_time_axis_names_its_unit() {
+    let dir = scratch("plot-x-label");
+    let svg = dir.join("t.svg");
+    run(
+        EXE,
+        &["--y", "a", "--relative-x", "--out", svg.to_str().unwrap()],
+        "t,a\n5,1\n6,2\n",
+    )
+    .success();
+    assert!(
+        std::fs::read_to_string(&svg)
+            .unwrap()
+            .contains("time from the start, s")
+    );
+    run(
+        EXE,
+        &[
+            "--y",
+            "a",
+            "--x-label",
+            "minutes",
+            "--out",
+            svg.to_str().unwrap(),
+        ],
+        "t,a\n5,1\n6,2\n",
+    )
+    .success();
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("minutes"));
+}
