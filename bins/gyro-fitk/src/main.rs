@@ -175,7 +175,7 @@ struct Cli {
     rest_window_s: f64,
 
     /// With --multi-position: the fewest rests accepted (at least 10).
-    #[arg(long, value_name = "N", default_value_t = 12, requires = "multi_position", value_parser = cli::at_least_one)]
+    #[arg(long, value_name = "N", default_value_t = 12, requires = "multi_position", value_parser = ten_or_more)]
     min_rests: usize,
 
     /// With --multi-position: the gyro's nominal scale, input units per deg/s (found from the
@@ -452,12 +452,6 @@ fn multi_position_main(args: &Cli) -> Result<()> {
         },
         ..Default::default()
     };
-    if opts.min_rests < 10 {
-        return Err(Error::usage(
-            "--min-rests",
-            "at least 10: the accelerometer has 9 parameters and the fit must judge them",
-        ));
-    }
     let (sol, source) = multi_position::run(args.io.input.as_deref(), &(&args.io).into(), &opts)?;
     let mut cal = multi_position::calibration(&sol, args.unit_or("counts"), &source)?;
     keep_parts(&mut cal, args)?;
@@ -472,15 +466,8 @@ fn multi_position_main(args: &Cli) -> Result<()> {
         "multi-position calibration from {} rests (threshold x{}): accelerometer RMS {:.5} g, turns RMS {:.4} deg",
         sol.rests.len(),
         sol.multiple,
-        (sol.accel.residual_after.iter().map(|x| x * x).sum::<f64>() / sol.rests.len() as f64)
-            .sqrt(),
-        (sol.gyro
-            .residual_after_deg
-            .iter()
-            .map(|x| x * x)
-            .sum::<f64>()
-            / sol.gyro.residual_after_deg.len().max(1) as f64)
-            .sqrt()
+        sol.accel.rms_g(),
+        sol.gyro.rms_deg()
     ));
     cal.write_stdout()
 }
@@ -552,12 +539,12 @@ fn thermal_main(args: &Cli) -> Result<()> {
         to_dps: thermal::to_dps(&base),
     };
     let unit = base.input_unit.clone();
-    // PX4's parameters are checked before the fit, so that a wrong unit costs no time.
-    if args.px4_params.is_some() && !(unit == "deg/s" || unit == "rad/s") {
-        return Err(Error::usage_msg(format!(
-            "--px4-params: PX4's parameters are in rad/s of the sensor's own output; the input is in {unit:?}: give it in deg/s or rad/s (--input-unit)"
-        )));
-    }
+    // PX4's needs are checked before the fit, so that a wrong unit or degree costs no time.
+    let px4 = args
+        .px4_params
+        .as_ref()
+        .map(|path| thermal::px4_scale(&unit, usize::from(args.degree)).map(|s| (path, s)))
+        .transpose()?;
     let (fit, source) = thermal::run(args.io.input.as_deref(), &(&args.io).into(), &opts)?;
     let cal = thermal::calibration(&fit, base, &source)?;
     if let Some(path) = &args.report {
@@ -567,8 +554,8 @@ fn thermal_main(args: &Cli) -> Result<()> {
     if let Some(path) = &args.plot {
         thermal::plot(path, &fit, &unit)?;
     }
-    if let Some(path) = &args.px4_params {
-        std::fs::write(path, thermal::px4_params(&fit, &unit)?)
+    if let Some((path, to_rad)) = px4 {
+        std::fs::write(path, thermal::px4_params(&fit, to_rad))
             .map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
     }
     cli::note(format!(
@@ -583,6 +570,17 @@ fn thermal_main(args: &Cli) -> Result<()> {
         fit.bias.z
     ));
     cal.write_stdout()
+}
+
+/// `--min-rests`: a count of at least 10, the accelerometer's 9 parameters and one to judge
+/// them by (the library refuses fewer too, as a data error; here it is the user's flag).
+fn ten_or_more(s: &str) -> std::result::Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if n >= 10 => Ok(n),
+        _ => Err(format!(
+            "at least 10: the accelerometer has 9 parameters and the fit must judge them, not {s:?}"
+        )),
+    }
 }
 
 /// A latitude in degrees, within +-90.

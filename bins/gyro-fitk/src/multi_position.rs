@@ -10,6 +10,8 @@ use gyrocal::{Error, Result};
 use gyrocal_records::{Stream, StreamOptions};
 use nalgebra::Matrix3;
 use plotters::prelude::*;
+
+use crate::plot::{legend, panel};
 use serde_json::json;
 
 /// Reads the records (`t gx gy gz ax ay az`) and calibrates.
@@ -86,7 +88,7 @@ pub fn calibration(sol: &Solution, input_unit: &str, source: &str) -> Result<Cal
                 "bias_std_err": vector_json(&sol.accel.bias_std_err),
                 "scale_g_per_unit": vector_json(&k),
                 "misalignment_rad": {"yz": angles[0], "zy": angles[1], "zx": angles[2]},
-                "rms_g": rms(&sol.accel.residual_after),
+                "rms_g": sol.accel.rms_g(),
             },
             "gyro": {
                 "correction": matrix_json(&sol.gyro.correction),
@@ -99,15 +101,11 @@ pub fn calibration(sol: &Solution, input_unit: &str, source: &str) -> Result<Cal
                 "bias_refined": sol.gyro.bias_std_err.norm() > 0.0,
                 "nominal_scale": sol.gyro.nominal_scale,
                 "nominal_scale_from_data": sol.gyro.nominal_from_data,
-                "rms_deg": rms(&sol.gyro.residual_after_deg),
+                "rms_deg": sol.gyro.rms_deg(),
             },
         }),
     );
     Ok(cal)
-}
-
-fn rms(v: &[f64]) -> f64 {
-    (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
 }
 
 /// The report (Markdown): the detector at each threshold, the parameters with their standard
@@ -224,8 +222,8 @@ pub fn report(sol: &Solution, source: &str) -> String {
     let _ = writeln!(
         s,
         "\nBefore: the accelerometer at the closed-form ellipsoid start, the gyro at the nominal scale on every axis. RMS after: accel {:.6} g, turns {:.4} deg.",
-        rms(&sol.accel.residual_after),
-        rms(&sol.gyro.residual_after_deg)
+        sol.accel.rms_g(),
+        sol.gyro.rms_deg()
     );
     s
 }
@@ -253,16 +251,13 @@ pub fn plot(path: &Path, sol: &Solution) -> Result<()> {
     let top = pts.iter().map(|p| p.1).fold(floor * 10.0, f64::max) * 2.0;
     let end_t = n as f64 * dt;
     let th = sol.multiple * sol.init_variance_norm;
-    let mut chart = ChartBuilder::on(&areas[0])
-        .caption(
-            "Rest detector: windowed accelerometer variance norm, rests used shaded",
-            ("sans-serif", 16),
-        )
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..end_t, (floor..top).log_scale())
-        .map_err(|e| fail(e.to_string()))?;
+    let mut chart = panel(
+        &areas[0],
+        "Rest detector: windowed accelerometer variance norm, rests used shaded",
+        70,
+    )
+    .build_cartesian_2d(0.0..end_t, (floor..top).log_scale())
+    .map_err(|e| fail(e.to_string()))?;
     chart
         .configure_mesh()
         .x_desc("time from the start, s (sample count x median interval)")
@@ -287,12 +282,7 @@ pub fn plot(path: &Path, sol: &Solution) -> Result<()> {
         .map_err(|e| fail(e.to_string()))?
         .label(format!("threshold {} x first rest", sol.multiple))
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| fail(e.to_string()))?;
+    legend(&mut chart).map_err(fail)?;
 
     for (area, title, before, after) in [
         (
@@ -320,11 +310,7 @@ pub fn plot(path: &Path, sol: &Solution) -> Result<()> {
             0.0
         };
         let count = before.len().max(after.len()).max(1);
-        let mut chart = ChartBuilder::on(area)
-            .caption(title, ("sans-serif", 16))
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(70)
+        let mut chart = panel(area, title, 70)
             .build_cartesian_2d(0.5..count as f64 + 0.5, lo..top)
             .map_err(|e| fail(e.to_string()))?;
         chart
@@ -343,12 +329,7 @@ pub fn plot(path: &Path, sol: &Solution) -> Result<()> {
                 .label(label)
                 .legend(move |(x, y)| Circle::new((x + 10, y), 3, c.filled()));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| fail(e.to_string()))?;
+        legend(&mut chart).map_err(fail)?;
     }
     root.present().map_err(|e| fail(e.to_string()))?;
     Ok(())

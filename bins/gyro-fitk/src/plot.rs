@@ -1,11 +1,40 @@
-//! The before and after errors against the input rate, as SVG (the paper's Table 1 drawn).
+//! The before and after errors against the input rate, as SVG (the paper's Table 1 drawn), and
+//! the pieces every figure of gyro-fitk shares.
 
 use std::path::Path;
 
 use gyrocal::fit::TableRow;
 use gyrocal::plan::BodyAxis;
 use gyrocal::{Error, Result};
+use plotters::coord::Shift;
 use plotters::prelude::*;
+
+/// A panel of a figure: its caption, margin and label areas, as the multi-position and thermal
+/// figures draw them (`y_labels` wide enough for the numbers of its axis).
+pub fn panel<'a, 'b, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    y_labels: u32,
+) -> ChartBuilder<'a, 'b, DB> {
+    let mut b = ChartBuilder::on(area);
+    b.caption(title, ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(y_labels);
+    b
+}
+
+/// A chart's legend on a framed white box, as every figure of gyro-fitk draws it.
+pub fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> std::result::Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())
+}
 
 pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
     let place = path.display().to_string();
@@ -72,12 +101,7 @@ pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
                 .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))
                 .map_err(|e| fail(e.to_string()))?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| fail(e.to_string()))?;
+        legend(&mut chart).map_err(fail)?;
     }
     root.present().map_err(|e| fail(e.to_string()))?;
     Ok(())

@@ -86,10 +86,10 @@ pub fn to_dps(cal: &Calibration) -> Matrix3<f64> {
     cal.matrix.try_inverse().unwrap_or_else(Matrix3::identity)
 }
 
-/// PX4's gyro thermal calibration parameters (`TC_G0_*`), as `param set` lines for its shell.
-/// PX4 subtracts `X0 + X1 dT + X2 dT^2 + X3 dT^3`, `dT = clamp(T, TMIN, TMAX) - TREF`, from
-/// the gyro's rad/s: the fitted bias and polynomial converted to rad/s.
-pub fn px4_params(fit: &ThermalFit, input_unit: &str) -> Result<String> {
+/// What PX4's parameters need, checked before any reading: the input in deg/s or rad/s (PX4's
+/// offsets are rad/s of the sensor's own output) and a degree of at most 3. Returns the factor
+/// from the input unit to rad/s.
+pub fn px4_scale(input_unit: &str, degree: usize) -> Result<f64> {
     let to_rad = match input_unit {
         "deg/s" => std::f64::consts::PI / 180.0,
         "rad/s" => 1.0,
@@ -99,12 +99,18 @@ pub fn px4_params(fit: &ThermalFit, input_unit: &str) -> Result<String> {
             )));
         }
     };
-    if fit.poly.len() > 3 {
+    if degree > 3 {
         return Err(Error::usage_msg(format!(
-            "--px4-params: PX4's polynomial stops at the third power; this fit has degree {} (--degree 3 or less)",
-            fit.poly.len()
+            "--px4-params: PX4's polynomial stops at the third power; this fit has degree {degree} (--degree 3 or less)"
         )));
     }
+    Ok(to_rad)
+}
+
+/// PX4's gyro thermal calibration parameters (`TC_G0_*`), as `param set` lines for its shell.
+/// PX4 subtracts `X0 + X1 dT + X2 dT^2 + X3 dT^3`, `dT = clamp(T, TMIN, TMAX) - TREF`, from
+/// the gyro's rad/s: the fitted bias and polynomial times `to_rad` (from [`px4_scale`]).
+pub fn px4_params(fit: &ThermalFit, to_rad: f64) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -124,7 +130,7 @@ pub fn px4_params(fit: &ThermalFit, input_unit: &str) -> Result<String> {
             let _ = writeln!(s, "param set TC_G0_X{k}_{axis} {:e}", c[axis] * to_rad);
         }
     }
-    Ok(s)
+    s
 }
 
 /// The report (Markdown).
@@ -205,17 +211,11 @@ pub fn plot(path: &Path, fit: &ThermalFit, unit: &str) -> Result<()> {
             (a.min(y), b.max(y))
         });
         let margin = 0.1 * (hi - lo).max(1e-9);
-        let mut chart = ChartBuilder::on(area)
-            .caption(
-                format!(
-                    "{} axis: bias against temperature ({unit}), bins and fit with a 2-sigma band",
-                    ["x", "y", "z"][axis]
-                ),
-                ("sans-serif", 16),
-            )
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(80)
+        let title = format!(
+            "{} axis: bias against temperature ({unit}), bins and fit with a 2-sigma band",
+            ["x", "y", "z"][axis]
+        );
+        let mut chart = crate::plot::panel(area, &title, 80)
             .build_cartesian_2d((t0 - pad)..(t1 + pad), (lo - margin)..(hi + margin))
             .map_err(|e| fail(e.to_string()))?;
         chart

@@ -61,6 +61,12 @@ fn the_xsens_recording_gives_the_factory_scales() {
     // used, and its turns predicting the next rest's gravity within a degree.
     let mp = &cal["multi_position"];
     assert_eq!(mp["rests"].as_array().unwrap().len(), 38);
+    // The limits: this unit's accelerometer scatters 0.8 mg a sample at rest (its first
+    // 40 s), so a rest's mean of several hundred samples is good to well under 1e-4 g, and a
+    // calibrated rest within 1 mg RMS leaves room for its nonlinearity; its gyro scatters
+    // 0.32 deg/s a sample, which over a hand turn of a few seconds at 100 Hz integrates to a
+    // few tenths of a degree, so within 1 deg RMS. Counts per g that differ by 0.5 % between
+    // axes, uncorrected, would already give 5 mg.
     assert!(mp["gyro"]["rms_deg"].as_f64().unwrap() < 1.0);
     assert!(mp["accel"]["rms_g"].as_f64().unwrap() < 0.001);
     // Standard errors are there for every parameter, and positive.

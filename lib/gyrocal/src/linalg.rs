@@ -5,7 +5,7 @@
 //! results are not checked for being finite. Every decomposition of data goes through here:
 //! the input must be finite, the iterations are bounded, and the result must be finite.
 
-use nalgebra::{DMatrix, DVector, Dyn, SVD};
+use nalgebra::{DMatrix, DVector, Dyn, SVD, Vector3};
 
 /// The largest magnitude a reading may have: beyond it, squares and products of readings
 /// (variances, normal sums, weights) leave the range of f64. No sensor unit comes near it.
@@ -93,6 +93,29 @@ pub fn rcond(svd: &SVD<f64, Dyn, Dyn>) -> f64 {
     } else {
         0.0
     }
+}
+
+/// The checks every fit of a whole recording makes first: time finite and increasing, each
+/// sample's vectors finite and within [`MAX_READING`]. `Err` says which sample (from 1) and
+/// what is wrong with it.
+pub fn check_timed_samples(t: &[f64], series: &[&[Vector3<f64>]]) -> Result<(), String> {
+    for (i, &ti) in t.iter().enumerate() {
+        let bad = |v: &Vector3<f64>| !v.iter().all(|x| x.is_finite() && x.abs() <= MAX_READING);
+        if !ti.is_finite() || series.iter().any(|s| s.get(i).is_some_and(bad)) {
+            return Err(format!(
+                "sample {}: a reading that is not finite or beyond {MAX_READING:e}",
+                i + 1
+            ));
+        }
+        if i > 0 && ti <= t[i - 1] {
+            return Err(format!(
+                "sample {}: time does not increase ({} then {ti})",
+                i + 1,
+                t[i - 1]
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The inverse of a symmetric positive definite matrix (the normal matrix `J'J` of a fit),

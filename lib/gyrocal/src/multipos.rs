@@ -148,6 +148,11 @@ pub struct AccelFit {
 }
 
 impl AccelFit {
+    /// RMS of `|a| - 1` over the rests after the fit, g.
+    pub fn rms_g(&self) -> f64 {
+        rms(&self.residual_after)
+    }
+
     /// imu_tk's factors `C = T K`: the scales `K` (g per input unit) and the misalignment
     /// angles `[a_yz, a_zy, a_zx]` (rad) of `T = [[1, -a_yz, a_zy], [0, 1, -a_zx], [0, 0, 1]]`.
     pub fn scales_and_angles(&self) -> (Vector3<f64>, [f64; 3]) {
@@ -186,6 +191,14 @@ pub struct GyroFit {
     /// start and after the fit.
     pub residual_before_deg: Vec<f64>,
     pub residual_after_deg: Vec<f64>,
+}
+
+impl GyroFit {
+    /// RMS over the turns of the angle between predicted and measured gravity after the fit,
+    /// deg.
+    pub fn rms_deg(&self) -> f64 {
+        rms(&self.residual_after_deg)
+    }
 }
 
 /// Everything a calibration found.
@@ -374,28 +387,7 @@ fn check_recording(rec: &Recording) -> Result<f64, Refusal> {
             "{n} samples: a multi-position session has thousands (a first rest, then many rests and turns)"
         ));
     }
-    for i in 0..n {
-        let finite = rec.t[i].is_finite()
-            && rec.gyro[i]
-                .iter()
-                .chain(rec.accel[i].iter())
-                .all(|v| v.is_finite());
-        let largest = rec.gyro[i].amax().max(rec.accel[i].amax());
-        if !finite || largest > 1e100 {
-            return refuse(format!(
-                "sample {}: a reading that is not finite or beyond 1e100",
-                i + 1
-            ));
-        }
-        if i > 0 && rec.t[i] <= rec.t[i - 1] {
-            return refuse(format!(
-                "sample {}: time does not increase ({} then {})",
-                i + 1,
-                rec.t[i - 1],
-                rec.t[i]
-            ));
-        }
-    }
+    crate::linalg::check_timed_samples(&rec.t, &[&rec.gyro, &rec.accel]).map_err(Refusal)?;
     let mut dts: Vec<f64> = rec.t.windows(2).map(|w| w[1] - w[0]).collect();
     let mid = dts.len() / 2;
     let (_, &mut dt, _) = dts.select_nth_unstable_by(mid, f64::total_cmp);

@@ -153,33 +153,17 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
             "{n} samples: a thermal ramp has thousands (the instrument at rest while its temperature moves)"
         ));
     }
-    for i in 0..n {
-        let finite = rec.t[i].is_finite()
-            && rec.temp[i].is_finite()
-            && rec.gyro[i]
-                .iter()
-                .all(|v| v.is_finite() && v.abs() <= 1e100);
-        if !finite {
-            return refuse(format!(
-                "sample {}: a reading that is not finite or beyond 1e100",
-                i + 1
-            ));
-        }
-        if rec.temp[i].abs() > 1000.0 {
-            return refuse(format!(
-                "sample {}: temperature {} deg C is not a temperature a sensor reports",
-                i + 1,
-                rec.temp[i]
-            ));
-        }
-        if i > 0 && rec.t[i] <= rec.t[i - 1] {
-            return refuse(format!(
-                "sample {}: time does not increase ({} then {})",
-                i + 1,
-                rec.t[i - 1],
-                rec.t[i]
-            ));
-        }
+    crate::linalg::check_timed_samples(&rec.t, &[&rec.gyro]).map_err(Refusal)?;
+    if let Some(i) = rec
+        .temp
+        .iter()
+        .position(|v| !(v.is_finite() && v.abs() <= 1000.0))
+    {
+        return refuse(format!(
+            "sample {}: temperature {} deg C is not a temperature a sensor reports",
+            i + 1,
+            rec.temp[i]
+        ));
     }
     check_at_rest(rec, opts)?;
     let smooth = smoothed(&rec.t, &rec.temp, opts.smooth_s);
