@@ -1,0 +1,374 @@
+//! gyro-bag: ROS 1 bags, ROS 2 bags and MCAP files as record streams (contract section 8.6).
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+mod mcapfile;
+mod msg;
+mod ros1;
+mod ros2;
+mod source;
+
+use clap::{Parser, ValueEnum};
+use gyrocal_cli as cli;
+use gyrocal_core::{Error, Result};
+use gyrocal_records::{Cell, Format, RecordWriter};
+use msg::MsgType;
+use source::{Recording, Topic};
+
+/// Turn the IMU messages of a ROS recording into records: one per `sensor_msgs/Imu` message
+/// on `--topic`, with `t` in seconds, `gx gy gz` in deg/s and `ax ay az` in g.
+///
+/// PATH is a ROS 1 bag (format 2.0, chunks uncompressed, bz2 or lz4), a ROS 2 bag folder
+/// (sqlite3 or MCAP storage, several files in the order of metadata.yaml), a single ROS 2
+/// `.db3` file or a single MCAP file (chunks uncompressed, zstd or lz4; CDR or ROS 1
+/// messages). Nothing else needs to be installed: no ROS, no Python.
+///
+/// `--mag-topic` (sensor_msgs/MagneticField) adds `mx my mz` in microtesla, `--temp-topic`
+/// (sensor_msgs/Temperature) adds `temp` in deg C, and `--accel-topic` takes `ax ay az` from
+/// another Imu topic (a RealSense publishes its accelerometer and its gyro apart): each is the
+/// latest value at or before the record's time, empty before the first. Records come out in
+/// time order even when the recording's are not (several publishers, network delays).
+///
+/// Units: rad/s times 180/pi, m/s^2 divided by 9.80665, tesla times 1e6.
+#[derive(Debug, Parser)]
+#[command(
+    version,
+    about,
+    long_about,
+    after_help = "Examples:\n  gyro-bag run.bag --list\n  gyro-bag run.bag --topic /imu/data | gyro-allan --imu-yaml imu.yaml > adev.csv\n  gyro-bag rosbag2_2024_05_01/ --topic /imu --mag-topic /mag --temp-topic /imu/temp > run.csv\n  gyro-bag realsense.mcap --topic /camera/gyro/sample --accel-topic /camera/accel/sample"
+)]
+struct Cli {
+    /// The recording: a .bag file, a ROS 2 bag folder, a .db3 file or an .mcap file.
+    #[arg(value_name = "PATH")]
+    path: PathBuf,
+
+    /// The sensor_msgs/Imu topic: one record per message.
+    #[arg(long, value_name = "TOPIC", required_unless_present = "list")]
+    topic: Option<String>,
+
+    /// A sensor_msgs/Imu topic whose linear acceleration gives `ax ay az` (instead of --topic's).
+    #[arg(long, value_name = "TOPIC")]
+    accel_topic: Option<String>,
+
+    /// A sensor_msgs/MagneticField topic: adds `mx my mz` (uT).
+    #[arg(long, value_name = "TOPIC")]
+    mag_topic: Option<String>,
+
+    /// A sensor_msgs/Temperature topic: adds `temp` (deg C).
+    #[arg(long, value_name = "TOPIC")]
+    temp_topic: Option<String>,
+
+    /// Which time `t` is: the message's header stamp, or the time the recorder logged it.
+    #[arg(long, value_enum, default_value_t = TimeSource::Header)]
+    time: TimeSource,
+
+    /// Print the recording's topics (records: topic, type, messages, rate_hz, start_s,
+    /// end_s, the times being log times) and read no message.
+    #[arg(long)]
+    list: bool,
+
+    /// Output format.
+    #[arg(long, value_name = "csv|ndjson", default_value = "csv", value_parser = cli::format_parser())]
+    output: Format,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum TimeSource {
+    Header,
+    Log,
+}
+
+/// m/s^2 per g (contract section 8.6).
+const STANDARD_GRAVITY: f64 = 9.80665;
+
+fn main() -> ExitCode {
+    cli::run("gyro-bag", || {
+        let args: Cli = cli::parse()?;
+        let mut rec = open(&args.path)?;
+        if let Some(bar) = cli::progress_bar(
+            rec.size(),
+            "{bytes}/{total_bytes} {wide_bar} {bytes_per_sec} eta {eta}",
+        ) {
+            rec.set_progress(bar);
+        }
+        if args.list {
+            return list(rec.as_mut(), args.output);
+        }
+        extract(rec.as_mut(), &args)
+    })
+}
+
+/// Opens PATH as whichever recording it is, by its first bytes (or as a folder).
+fn open(path: &Path) -> Result<Box<dyn Recording>> {
+    let place = path.display().to_string();
+    if path.is_dir() {
+        return Ok(Box::new(ros2::Folder::open(path)?));
+    }
+    if path.file_name().is_some_and(|n| n == "metadata.yaml") {
+        let dir = path.parent().unwrap_or(Path::new("."));
+        return Ok(Box::new(ros2::Folder::open(dir)?));
+    }
+    let mut head = Vec::with_capacity(16);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(16).read_to_end(&mut head))
+        .map_err(|e| Error::io(&place, e).into_usage())?;
+    if head.starts_with(ros1::MAGIC) {
+        return Ok(Box::new(ros1::Bag::open(path)?));
+    }
+    if head.starts_with(mcapfile::MAGIC) {
+        return Ok(Box::new(mcapfile::Mcap::open(path)?));
+    }
+    if head.starts_with(ros2::SQLITE_MAGIC) {
+        return Ok(Box::new(ros2::Sqlite::open(path)?));
+    }
+    if head.starts_with(b"#ROSBAG V") {
+        let line = String::from_utf8_lossy(&head);
+        return Err(Error::usage(
+            place,
+            format!(
+                "a ROS 1 bag of format {}; only 2.0 is read (`rosbag fix` converts older bags)",
+                line.trim_start_matches("#ROSBAG V").trim()
+            ),
+        ));
+    }
+    Err(Error::usage(
+        place,
+        format!(
+            "not a ROS 1 bag, a ROS 2 bag folder, a .db3 or an MCAP file (it starts with {:?})",
+            String::from_utf8_lossy(&head[..head.len().min(12)])
+        ),
+    ))
+}
+
+fn list(rec: &mut dyn Recording, format: Format) -> Result<()> {
+    let topics = rec.list()?;
+    let mut out = RecordWriter::stdout(
+        format,
+        &["topic", "type", "messages", "rate_hz", "start_s", "end_s"],
+        false,
+    )?;
+    for t in &topics {
+        let span = match (t.first_ns, t.last_ns) {
+            (Some(a), Some(b)) => Some((a, b)),
+            _ => None,
+        };
+        let rate = span
+            .filter(|&(a, b)| b > a && t.count >= 2)
+            .map(|(a, b)| (t.count - 1) as f64 / ((b - a) as f64 * 1e-9));
+        let cell = |v: Option<f64>| v.map_or(Cell::Missing, Cell::Num);
+        out.write(&[
+            Cell::Text(&t.name),
+            Cell::Text(&t.type_name),
+            Cell::Int(i64::try_from(t.count).unwrap_or(i64::MAX)),
+            cell(rate),
+            cell(span.map(|s| seconds(s.0))),
+            cell(span.map(|s| seconds(s.1))),
+        ])?;
+    }
+    out.flush()
+}
+
+/// Nanoseconds as seconds: the whole seconds exactly, then the fraction, one rounding each.
+fn seconds(ns: i64) -> f64 {
+    let s = ns.div_euclid(1_000_000_000);
+    let n = ns.rem_euclid(1_000_000_000);
+    s as f64 + n as f64 / 1e9
+}
+
+/// The roles of the topics asked for, in the order of the `wanted` list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Imu,
+    Accel,
+    Mag,
+    Temp,
+}
+
+impl Role {
+    fn flag(self) -> &'static str {
+        match self {
+            Role::Imu => "--topic",
+            Role::Accel => "--accel-topic",
+            Role::Mag => "--mag-topic",
+            Role::Temp => "--temp-topic",
+        }
+    }
+
+    fn msg_type(self) -> MsgType {
+        match self {
+            Role::Imu | Role::Accel => MsgType::Imu,
+            Role::Mag => MsgType::MagneticField,
+            Role::Temp => MsgType::Temperature,
+        }
+    }
+}
+
+/// Every wanted topic is there, of the right type and in an encoding that is decoded.
+fn check_topics(path: &Path, topics: &[Topic], wanted: &[(Role, String)]) -> Result<()> {
+    for (role, name) in wanted {
+        let place = format!("{} {name}", role.flag());
+        let Some(t) = topics.iter().find(|t| t.name == *name) else {
+            let mut there: Vec<String> = topics
+                .iter()
+                .map(|t| format!("{} ({})", t.name, t.type_name))
+                .collect();
+            if there.is_empty() {
+                there.push("none".into());
+            }
+            return Err(Error::usage(
+                place,
+                format!(
+                    "no such topic in {}; its topics: {}",
+                    path.display(),
+                    there.join(", ")
+                ),
+            ));
+        };
+        if MsgType::of(&t.type_name) != Some(role.msg_type()) {
+            return Err(Error::usage(
+                place,
+                format!("is {}, not {}", t.type_name, role.msg_type().name()),
+            ));
+        }
+        if t.encoding.is_none() {
+            return Err(Error::usage(
+                place,
+                "its messages are in an encoding other than cdr or ros1",
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// One decoded message: its time (header or log, as asked) and values.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    t_ns: i64,
+    values: [f64; 6],
+}
+
+fn extract(rec: &mut dyn Recording, args: &Cli) -> Result<()> {
+    let mut wanted: Vec<(Role, String)> = Vec::new();
+    for (role, topic) in [
+        (Role::Imu, &args.topic),
+        (Role::Accel, &args.accel_topic),
+        (Role::Mag, &args.mag_topic),
+        (Role::Temp, &args.temp_topic),
+    ] {
+        if let Some(topic) = topic {
+            if let Some((other, _)) = wanted.iter().find(|(_, t)| t == topic) {
+                return Err(Error::usage_msg(format!(
+                    "{} and {} name the same topic {topic}",
+                    other.flag(),
+                    role.flag()
+                )));
+            }
+            wanted.push((role, topic.clone()));
+        }
+    }
+    if let Some(topics) = rec.indexed_topics()? {
+        check_topics(&args.path, &topics, &wanted)?;
+    }
+    let names: Vec<String> = wanted.iter().map(|(_, t)| t.clone()).collect();
+    let mut samples: Vec<Vec<Sample>> = vec![Vec::new(); wanted.len()];
+    let mut counts = vec![0u64; wanted.len()];
+    let path = args.path.display().to_string();
+    let header_time = args.time == TimeSource::Header;
+    let read = rec.read(&names, &mut |w, log_ns, enc, data| {
+        let (role, topic) = &wanted[w];
+        counts[w] += 1;
+        let d = msg::decode(role.msg_type(), enc, data).map_err(|e| {
+            Error::data(
+                format!("{path}: {topic} message {}", counts[w]),
+                format!(
+                    "{e} (a {} logged at {} s); every record before it was written",
+                    role.msg_type().name(),
+                    seconds(log_ns)
+                ),
+            )
+        })?;
+        samples[w].push(Sample {
+            t_ns: if header_time { d.stamp_ns } else { log_ns },
+            values: d.values,
+        });
+        Ok(())
+    });
+    let failure = match read {
+        Ok(topics) => {
+            check_topics(&args.path, &topics, &wanted)?;
+            None
+        }
+        Err(e) => Some(e),
+    };
+    for s in &mut samples {
+        // Stable: messages with one time keep their order in the file.
+        s.sort_by_key(|s| s.t_ns);
+    }
+    write(&wanted, &samples, args.output)?;
+    match failure {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// Writes one record per sample of the Imu topic, each joined with the latest accelerometer,
+/// magnetometer and temperature sample at or before its time.
+fn write(wanted: &[(Role, String)], samples: &[Vec<Sample>], format: Format) -> Result<()> {
+    let slot = |role| wanted.iter().position(|(r, _)| *r == role);
+    let (imu, accel, mag, temp) = (
+        slot(Role::Imu),
+        slot(Role::Accel),
+        slot(Role::Mag),
+        slot(Role::Temp),
+    );
+    let mut columns = vec!["t", "gx", "gy", "gz", "ax", "ay", "az"];
+    if mag.is_some() {
+        columns.extend(["mx", "my", "mz"]);
+    }
+    if temp.is_some() {
+        columns.push("temp");
+    }
+    let mut out = RecordWriter::stdout(format, &columns, false)?;
+    let Some(imu) = imu else {
+        return out.flush();
+    };
+    // For each joined topic: its samples and the index of the next one not yet taken.
+    let mut joins: Vec<(&[Sample], usize)> = [accel, mag, temp]
+        .iter()
+        .map(|s| (s.map_or(&[][..], |i| samples[i].as_slice()), 0))
+        .collect();
+    let mut cells = Vec::with_capacity(columns.len());
+    for s in &samples[imu] {
+        let mut latest = [None; 3];
+        for (j, (list, next)) in joins.iter_mut().enumerate() {
+            while *next < list.len() && list[*next].t_ns <= s.t_ns {
+                *next += 1;
+            }
+            latest[j] = next.checked_sub(1).map(|k| list[k].values);
+        }
+        cells.clear();
+        cells.push(Cell::Num(seconds(s.t_ns)));
+        cells.extend(s.values[..3].iter().map(|w| Cell::Num(w.to_degrees())));
+        let a = match accel {
+            Some(_) => latest[0].map(|v| [v[3], v[4], v[5]]),
+            None => Some([s.values[3], s.values[4], s.values[5]]),
+        };
+        match a {
+            Some(a) => cells.extend(a.iter().map(|v| Cell::Num(v / STANDARD_GRAVITY))),
+            None => cells.extend([Cell::Missing; 3]),
+        }
+        if mag.is_some() {
+            match latest[1] {
+                Some(m) => cells.extend(m[..3].iter().map(|v| Cell::Num(v * 1e6))),
+                None => cells.extend([Cell::Missing; 3]),
+            }
+        }
+        if temp.is_some() {
+            cells.push(latest[2].map_or(Cell::Missing, |v| Cell::Num(v[0])));
+        }
+        out.write(&cells)?;
+    }
+    out.flush()
+}
