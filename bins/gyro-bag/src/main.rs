@@ -276,9 +276,16 @@ fn extract(rec: &mut dyn Recording, args: &Cli) -> Result<()> {
     let mut counts = vec![0u64; wanted.len()];
     let path = args.path.display().to_string();
     let header_time = args.time == TimeSource::Header;
-    let read = rec.read(&names, &mut |w, log_ns, enc, data| {
+    let read = rec.read(&names, &mut |w, type_name, log_ns, enc, data| {
         let (role, topic) = &wanted[w];
         counts[w] += 1;
+        // A recording without an index names a topic's type only when its messages come.
+        if counts[w] == 1 && MsgType::of(type_name) != Some(role.msg_type()) {
+            return Err(Error::usage(
+                format!("{} {topic}", role.flag()),
+                format!("is {type_name}, not {}", role.msg_type().name()),
+            ));
+        }
         let d = msg::decode(role.msg_type(), enc, data).map_err(|e| {
             Error::data(
                 format!("{path}: {topic} message {}", counts[w]),
@@ -300,6 +307,8 @@ fn extract(rec: &mut dyn Recording, args: &Cli) -> Result<()> {
             check_topics(&args.path, &topics, &wanted)?;
             None
         }
+        // A usage error (a topic of another type) is found before any record is kept.
+        Err(e) if e.exit_code() == 2 => return Err(e),
         Err(e) => Some(e),
     };
     for s in &mut samples {

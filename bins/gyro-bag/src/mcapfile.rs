@@ -84,7 +84,11 @@ impl Mcap {
             let ty = c.schema.as_ref().map_or("", |s| s.name.as_str());
             let i = topics.add(&c.topic, ty, Encoding::of(&c.message_encoding));
             if let Some(stats) = &summary.stats {
-                topics.list[i].count += stats.channel_message_counts.get(&c.id).copied().unwrap_or(0);
+                topics.list[i].count += stats
+                    .channel_message_counts
+                    .get(&c.id)
+                    .copied()
+                    .unwrap_or(0);
             }
         }
         topics
@@ -95,12 +99,13 @@ impl Mcap {
             unreachable!("read_indexed is called with a summary");
         };
         let topics = Self::summary_topics(summary);
-        let slot: HashMap<u16, (usize, Option<Encoding>)> = summary
+        let slot: HashMap<u16, (usize, &str, Option<Encoding>)> = summary
             .channels
             .values()
             .filter_map(|c| {
                 let w = wanted.iter().position(|t| *t == c.topic)?;
-                Some((c.id, (w, Encoding::of(&c.message_encoding))))
+                let ty = c.schema.as_ref().map_or("", |s| s.name.as_str());
+                Some((c.id, (w, ty, Encoding::of(&c.message_encoding))))
             })
             .collect();
         let options = IndexedReaderOptions::new()
@@ -132,8 +137,8 @@ impl Mcap {
                         .map_err(|e| self.damaged(e))?;
                 }
                 IndexedReadEvent::Message { header, data } => {
-                    if let Some(&(w, Some(enc))) = slot.get(&header.channel_id) {
-                        on(w, log_ns(header.log_time), enc, data)?;
+                    if let Some(&(w, ty, Some(enc))) = slot.get(&header.channel_id) {
+                        on(w, ty, log_ns(header.log_time), enc, data)?;
                     }
                 }
             }
@@ -171,7 +176,8 @@ impl Mcap {
             let t = log_ns(m.log_time);
             topics.list[i].saw(t);
             if let (Some(w), Some(enc), false) = (w, enc, list_only) {
-                on(w, t, enc, &m.data)?;
+                let ty = c.schema.as_ref().map_or("", |s| s.name.as_str());
+                on(w, ty, t, enc, &m.data)?;
             }
         }
         Ok(topics.list)
@@ -191,14 +197,19 @@ impl Mcap {
         channels.sort_by_key(|c| c.id);
         for c in channels {
             let ty = c.schema.as_ref().map_or("", |s| s.name.as_str());
-            of_channel.insert(c.id, topics.add(&c.topic, ty, Encoding::of(&c.message_encoding)));
+            of_channel.insert(
+                c.id,
+                topics.add(&c.topic, ty, Encoding::of(&c.message_encoding)),
+            );
         }
         let mut buf = Vec::new();
         for chunk in &summary.chunk_indexes {
             let start = chunk.chunk_start_offset.saturating_add(chunk.chunk_length);
             let len = chunk.message_index_length;
             if start.saturating_add(len) > self.len || len > 1 << 30 {
-                return Err(format!("a message index at bytes {start}.. lies outside the file"));
+                return Err(format!(
+                    "a message index at bytes {start}.. lies outside the file"
+                ));
             }
             buf.resize(len as usize, 0);
             self.file
@@ -206,10 +217,12 @@ impl Mcap {
                 .and_then(|_| self.file.read_exact(&mut buf))
                 .map_err(|e| e.to_string())?;
             for record in mcap::read::LinearReader::sans_magic(&buf) {
-                if let mcap::records::Record::MessageIndex(index) = record.map_err(|e| e.to_string())? {
-                    let &i = of_channel
-                        .get(&index.channel_id)
-                        .ok_or_else(|| format!("message index of unknown channel {}", index.channel_id))?;
+                if let mcap::records::Record::MessageIndex(index) =
+                    record.map_err(|e| e.to_string())?
+                {
+                    let &i = of_channel.get(&index.channel_id).ok_or_else(|| {
+                        format!("message index of unknown channel {}", index.channel_id)
+                    })?;
                     for e in &index.records {
                         topics.list[i].saw(log_ns(e.log_time));
                     }
@@ -222,10 +235,7 @@ impl Mcap {
 
 impl Recording for Mcap {
     fn indexed_topics(&mut self) -> Result<Option<Vec<Topic>>> {
-        Ok(self
-            .summary
-            .as_ref()
-            .map(|s| Self::summary_topics(s).list))
+        Ok(self.summary.as_ref().map(|s| Self::summary_topics(s).list))
     }
 
     fn read(&mut self, wanted: &[String], on: &mut OnMessage<'_>) -> Result<Vec<Topic>> {
@@ -240,10 +250,12 @@ impl Recording for Mcap {
         if self.summary.is_some() {
             match self.list_indexed() {
                 Ok(topics) => return Ok(topics),
-                Err(why) => self.no_summary = Some(format!("its message indexes do not read ({why})")),
+                Err(why) => {
+                    self.no_summary = Some(format!("its message indexes do not read ({why})"))
+                }
             }
         }
-        self.read_linear(&[], &mut |_, _, _, _| Ok(()), true)
+        self.read_linear(&[], &mut |_, _, _, _, _| Ok(()), true)
     }
 
     fn size(&self) -> u64 {

@@ -144,7 +144,11 @@ impl<'a> Cursor<'a> {
 
     fn string(&mut self) -> Result<(), DecodeError> {
         let len = self.u32()? as usize;
-        if self.pos.checked_add(len).is_none_or(|end| end > self.buf.len()) {
+        if self
+            .pos
+            .checked_add(len)
+            .is_none_or(|end| end > self.buf.len())
+        {
             return Err(DecodeError(format!(
                 "frame_id of {len} bytes runs past the message's {} bytes",
                 self.buf.len()
@@ -239,10 +243,10 @@ mod tests {
         b.extend(500u32.to_le_bytes());
         b.extend((frame.len() as u32).to_le_bytes());
         b.extend(frame.as_bytes());
-        for v in [0.0, 0.0, 0.0, 1.0].iter().chain(&[0.0; 9]) {
+        for v in [0.0f64, 0.0, 0.0, 1.0].iter().chain(&[0.0; 9]) {
             b.extend(v.to_le_bytes());
         }
-        for v in w.iter().chain(&[0.0; 9]).chain(&a).chain(&[0.0; 9]) {
+        for v in w.iter().chain(&[0.0f64; 9]).chain(&a).chain(&[0.0; 9]) {
             b.extend(v.to_le_bytes());
         }
         b

@@ -118,7 +118,10 @@ fn ros_time(b: [u8; 8]) -> i64 {
 /// Why a record at the top level of the file could not be read.
 enum RecordError {
     /// The file ends inside the record; `op` is known when its header was whole.
-    Truncated { op: Option<u8>, what: String },
+    Truncated {
+        op: Option<u8>,
+        what: String,
+    },
     /// The record is there but does not parse.
     Bad(String),
     Io(io::Error),
@@ -147,6 +150,9 @@ pub struct Bag {
     index: Option<Index>,
     /// Why the index was not used, for the note on stderr.
     no_index: Option<String>,
+    /// Where the bag header says the index starts: the file cut off after it has lost only
+    /// (part of) its index, not a message.
+    index_pos: Option<u64>,
     progress: Option<indicatif::ProgressBar>,
     header_buf: Vec<u8>,
     data_buf: Vec<u8>,
@@ -180,6 +186,7 @@ impl Bag {
             len,
             index: None,
             no_index: None,
+            index_pos: None,
             progress: None,
             header_buf: Vec::new(),
             data_buf: Vec::new(),
@@ -198,7 +205,9 @@ impl Bag {
 
     /// Reads the record at `pos` into `header_buf`/`data_buf`; returns the position after it.
     fn record_at(&mut self, pos: u64) -> std::result::Result<(Header, u64), RecordError> {
-        self.file.seek(SeekFrom::Start(pos)).map_err(RecordError::Io)?;
+        self.file
+            .seek(SeekFrom::Start(pos))
+            .map_err(RecordError::Io)?;
         self.record_here(pos)
     }
 
@@ -228,7 +237,9 @@ impl Bag {
     /// The record header at `pos` alone, the reader left after it; returns the header and the
     /// data's length.
     fn header_at(&mut self, pos: u64) -> std::result::Result<(Header, u64), RecordError> {
-        self.file.seek(SeekFrom::Start(pos)).map_err(RecordError::Io)?;
+        self.file
+            .seek(SeekFrom::Start(pos))
+            .map_err(RecordError::Io)?;
         let left = self.len.saturating_sub(pos);
         let hlen = read_len(&mut self.file, left, None, "record header length")?;
         if hlen > MAX_RECORD {
@@ -239,7 +250,12 @@ impl Bag {
         read_into(&mut self.file, &mut self.header_buf, hlen, left - 4, None)?;
         let header = Header::parse(&self.header_buf).map_err(RecordError::Bad)?;
         let op = header.op().map_err(RecordError::Bad)?;
-        let dlen = read_len(&mut self.file, left - 4 - hlen, Some(op), "record data length")?;
+        let dlen = read_len(
+            &mut self.file,
+            left - 4 - hlen,
+            Some(op),
+            "record data length",
+        )?;
         Ok((header, dlen))
     }
 
@@ -252,6 +268,9 @@ impl Bag {
             return Err("the first record is not the bag header".into());
         }
         let index_pos = h.u64("index_pos")?;
+        if index_pos > 0 {
+            self.index_pos = Some(index_pos);
+        }
         let conn_count = h.u32("conn_count")? as usize;
         let chunk_count = h.u32("chunk_count")? as usize;
         if index_pos == 0 {
@@ -338,7 +357,11 @@ impl Bag {
                     .read_to_end(&mut self.chunk_buf)
                     .map_err(|e| bad(format!("lz4 chunk does not decompress: {e}")))?;
             }
-            other => return Err(bad(format!("chunk compression {other:?} is not none, bz2 or lz4"))),
+            other => {
+                return Err(bad(format!(
+                    "chunk compression {other:?} is not none, bz2 or lz4"
+                )));
+            }
         }
         if self.chunk_buf.len() != size {
             return Err(bad(format!(
@@ -350,11 +373,7 @@ impl Bag {
     }
 
     /// Goes through the records of the chunk in `chunk_buf`.
-    fn each_inner(
-        &self,
-        pos: u64,
-        mut f: impl FnMut(Inner<'_>) -> Result<()>,
-    ) -> Result<()> {
+    fn each_inner(&self, pos: u64, mut f: impl FnMut(Inner<'_>) -> Result<()>) -> Result<()> {
         let bad = |what: String| {
             Error::data(
                 format!("{}: chunk at byte {pos}", self.path),
@@ -398,13 +417,13 @@ impl Bag {
             unreachable!("read_indexed is called with an index");
         };
         let mut topics = Topics::default();
-        let mut slot: HashMap<u32, usize> = HashMap::new();
+        let mut slot: HashMap<u32, (usize, &str)> = HashMap::new();
         let mut conns: Vec<_> = index.connections.iter().collect();
         conns.sort_by_key(|(c, _)| **c);
         for (&conn, (topic, type_name)) in conns {
             topics.add(topic, type_name, Some(Encoding::Ros1));
             if let Some(w) = wanted.iter().position(|t| t == topic) {
-                slot.insert(conn, w);
+                slot.insert(conn, (w, type_name));
             }
         }
         let result = (|| {
@@ -431,9 +450,9 @@ impl Bag {
                 self.unpack_chunk(&h, *pos)?;
                 self.each_inner(*pos, |r| {
                     if let Inner::Message { conn, log_ns, data } = r
-                        && let Some(&w) = slot.get(&conn)
+                        && let Some(&(w, ty)) = slot.get(&conn)
                     {
-                        on(w, log_ns, Encoding::Ros1, data)?;
+                        on(w, ty, log_ns, Encoding::Ros1, data)?;
                     }
                     Ok(())
                 })?;
@@ -463,10 +482,10 @@ impl Bag {
             let (h, next) = match self.record_here(pos) {
                 Ok(r) => r,
                 // The file ends inside the index, after the last chunk: every message is read.
-                Err(RecordError::Truncated {
-                    op: Some(OP_INDEX_DATA | OP_CONNECTION | OP_CHUNK_INFO),
-                    ..
-                }) => {
+                Err(RecordError::Truncated { op, .. })
+                    if matches!(op, Some(OP_INDEX_DATA | OP_CONNECTION | OP_CHUNK_INFO))
+                        || self.index_pos.is_some_and(|at| pos >= at) =>
+                {
                     gyrocal_cli::note(format!(
                         "{}: the file ends inside the index at byte {pos}, after the last chunk; every message was read",
                         self.path
@@ -504,7 +523,7 @@ impl Bag {
                                 };
                                 topics.list[i].saw(log_ns);
                                 if let (Some(w), false) = (w, list_only) {
-                                    on(w, log_ns, Encoding::Ros1, data)?;
+                                    on(w, &topics.list[i].type_name, log_ns, Encoding::Ros1, data)?;
                                 }
                             }
                         }
@@ -516,8 +535,8 @@ impl Bag {
                     }
                 }
                 OP_CONNECTION => {
-                    let (conn, topic, type_name) = connection(&h, &self.data_buf)
-                        .map_err(|e| Error::data(self.at(pos), e))?;
+                    let (conn, topic, type_name) =
+                        connection(&h, &self.data_buf).map_err(|e| Error::data(self.at(pos), e))?;
                     let i = topics.add(&topic, &type_name, Some(Encoding::Ros1));
                     conns.insert(conn, (i, wanted.iter().position(|t| *t == topic)));
                 }
@@ -582,11 +601,7 @@ impl Bag {
                 let (_, dlen) = self
                     .header_at(*pos)
                     .map_err(|e| format!("at byte {pos}: {}", describe(e, "a chunk")))?;
-                let mut at = self
-                    .file
-                    .stream_position()
-                    .map_err(|e| e.to_string())?
-                    + dlen;
+                let mut at = self.file.stream_position().map_err(|e| e.to_string())? + dlen;
                 // One index-data record per connection of the chunk follows it.
                 for _ in 0..counts.len() {
                     let (h, next) = self
@@ -647,7 +662,7 @@ impl Recording for Bag {
         if let Some(why) = &self.no_index {
             gyrocal_cli::note(format!("{}: scanning the chunks: {why}", self.path));
         }
-        self.read_scan(&[], &mut |_, _, _, _| Ok(()), true)
+        self.read_scan(&[], &mut |_, _, _, _, _| Ok(()), true)
     }
 
     fn size(&self) -> u64 {
@@ -676,12 +691,13 @@ fn connection(h: &Header, data: &[u8]) -> std::result::Result<(u32, String, Stri
     Ok((conn, topic, type_name))
 }
 
-/// Splits one record off the front of a chunk's bytes: (header, data, rest).
-fn split_record(buf: &[u8]) -> std::result::Result<(&[u8], &[u8], &[u8]), String> {
+/// A record split off the front of a chunk's bytes: (header, data, the bytes after it).
+type Split<'a> = (&'a [u8], &'a [u8], &'a [u8]);
+
+/// Splits one record off the front of a chunk's bytes.
+fn split_record(buf: &[u8]) -> std::result::Result<Split<'_>, String> {
     let take = |b: &'_ [u8]| -> std::result::Result<(usize, usize), String> {
-        let (len, _) = b
-            .split_first_chunk::<4>()
-            .ok_or("record length cut off")?;
+        let (len, _) = b.split_first_chunk::<4>().ok_or("record length cut off")?;
         let len = u32::from_le_bytes(*len) as usize;
         if len > b.len() - 4 {
             return Err(format!(

@@ -64,9 +64,9 @@ impl Folder {
             Yaml::Array(a) => a
                 .iter()
                 .map(|f| {
-                    f.as_str()
-                        .map(|f| dir.join(f))
-                        .ok_or_else(|| Error::usage(&place, "relative_file_paths holds a non-string"))
+                    f.as_str().map(|f| dir.join(f)).ok_or_else(|| {
+                        Error::usage(&place, "relative_file_paths holds a non-string")
+                    })
                 })
                 .collect::<Result<_>>()?,
             _ => return Err(Error::usage(&place, "no relative_file_paths list")),
@@ -182,7 +182,7 @@ impl Sqlite {
             let mut q = db
                 .prepare("SELECT id, name, type, serialization_format FROM topics ORDER BY id")
                 .map_err(|e| {
-                    Error::data(&place, format!("not a ROS 2 bag's storage (no topics table?): {e}"))
+                    Error::data(&place, format!("its topics table cannot be read: {e}"))
                 })?;
             let rows = q
                 .query_map([], |r| {
@@ -222,12 +222,12 @@ impl Recording for Sqlite {
     }
 
     fn read(&mut self, wanted: &[String], on: &mut OnMessage<'_>) -> Result<Vec<Topic>> {
-        let slot: HashMap<i64, (usize, Encoding)> = self
+        let slot: HashMap<i64, (usize, &str, Encoding)> = self
             .topics
             .iter()
             .filter_map(|(id, t)| {
                 let w = wanted.iter().position(|n| *n == t.name)?;
-                Some((*id, (w, t.encoding?)))
+                Some((*id, (w, t.type_name.as_str(), t.encoding?)))
             })
             .collect();
         if slot.is_empty() {
@@ -255,8 +255,8 @@ impl Recording for Sqlite {
             if let Some(bar) = &self.progress {
                 bar.inc(data.len() as u64);
             }
-            if let Some(&(w, enc)) = slot.get(&id) {
-                on(w, t, enc, data)?;
+            if let Some(&(w, ty, enc)) = slot.get(&id) {
+                on(w, ty, t, enc, data)?;
             }
         }
         Ok(self.topics.iter().map(|(_, t)| t.clone()).collect())
@@ -273,7 +273,12 @@ impl Recording for Sqlite {
                 .map_err(|e| self.bad(e))?;
             let rows = q
                 .query_map([], |r| {
-                    Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get(2)?, r.get(3)?))
+                    Ok((
+                        r.get::<_, i64>(0)?,
+                        r.get::<_, i64>(1)?,
+                        r.get(2)?,
+                        r.get(3)?,
+                    ))
                 })
                 .map_err(|e| self.bad(e))?;
             for row in rows {

@@ -57,12 +57,11 @@ impl Topics {
         self.by_name.insert(name.to_string(), self.list.len() - 1);
         self.list.len() - 1
     }
-
 }
 
 /// A message handed to the reader's caller: the index of its topic in the `wanted` list, its
-/// log time, its encoding and its bytes.
-pub type OnMessage<'a> = dyn FnMut(usize, i64, Encoding, &[u8]) -> Result<()> + 'a;
+/// topic's type name, its log time, its encoding and its bytes.
+pub type OnMessage<'a> = dyn FnMut(usize, &str, i64, Encoding, &[u8]) -> Result<()> + 'a;
 
 /// A recording opened for reading.
 pub trait Recording {
