@@ -116,7 +116,10 @@ fn expected(
         .collect()
 }
 
-fn parse(out: &Output) -> (Vec<String>, Vec<(f64, Vec<Option<f64>>)>) {
+/// A record as read back: t in seconds and the other columns, None where empty.
+type Got = (f64, Vec<Option<f64>>);
+
+fn parse(out: &Output) -> (Vec<String>, Vec<Got>) {
     let mut lines = out.stdout.lines();
     let header = lines
         .next()
@@ -137,7 +140,7 @@ fn parse(out: &Output) -> (Vec<String>, Vec<(f64, Vec<Option<f64>>)>) {
 }
 
 #[track_caller]
-fn assert_records(got: &[(f64, Vec<Option<f64>>)], want: &[(i64, Vec<Option<f64>>)], what: &str) {
+fn assert_records(got: &[Got], want: &[(i64, Vec<Option<f64>>)], what: &str) {
     assert_eq!(got.len(), want.len(), "{what}: record count");
     for (i, ((t, g), (tn, w))) in got.iter().zip(want).enumerate() {
         // f64 seconds near 40 s resolve 7e-15 s: the nanosecond comes back exactly.
