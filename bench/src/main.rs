@@ -8,7 +8,8 @@
 //! maximum resident set size as the kernel reports it (wait4), on 1 M and 4 M rows: a stage that
 //! streams in constant memory shows the same figure for both.
 //!
-//! Usage: gyrocal-bench BIN_DIR [ROWS...]   (default rows: 1000000 4000000)
+//! Usage: gyrocal-bench BIN_DIR [ROWS...] [NAME...]   (default rows: 1000000 4000000; names
+//! stages decode fitk magfit multipos thermal allan bag run those alone)
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -329,9 +330,10 @@ fn generate(path: &Path, rows: usize) {
 fn main() {
     let mut args = std::env::args().skip(1);
     let bin_dir = PathBuf::from(args.next().expect("usage: gyrocal-bench BIN_DIR [ROWS...]"));
-    let mut sizes: Vec<usize> = args
-        .map(|a| a.parse().expect("ROWS is a whole number"))
-        .collect();
+    // Names instead of row counts run those benches alone: `gyrocal-bench target/release bag`.
+    let (names, rows): (Vec<String>, Vec<String>) = args.partition(|a| a.parse::<usize>().is_err());
+    let mut sizes: Vec<usize> = rows.iter().map(|a| a.parse().unwrap_or(0)).collect();
+    let only = |name: &str| names.is_empty() || names.iter().any(|n| n == name);
     if sizes.is_empty() {
         sizes = vec![1_000_000, 4_000_000];
     }
@@ -382,7 +384,7 @@ fn main() {
         "{:>9}  {:<16} {:>9} {:>12} {:>9} {:>10} {:>11}",
         "rows", "program", "seconds", "rows/s", "ratio", "peak MiB", "baseline s"
     );
-    for &rows in &sizes {
+    for &rows in sizes.iter().filter(|_| only("stages")) {
         let input = tmp.join(format!("bench-{rows}.csv"));
         generate(&input, rows);
         // Each stage runs five times, each run right after a run of the baseline, and its ratio
@@ -426,12 +428,27 @@ fn main() {
         }
         let _ = std::fs::remove_file(&input);
     }
-    bench_decode(&bin_dir, &tmp);
-    bench_fitk(&bin_dir, root, &tmp);
-    bench_magfit(&bin_dir, &tmp);
-    bench_multipos(&bin_dir, root);
-    bench_thermal(&bin_dir, root, &tmp);
-    bench_allan(&bin_dir, &tmp, 10_000_000);
+    if only("decode") {
+        bench_decode(&bin_dir, &tmp);
+    }
+    if only("fitk") {
+        bench_fitk(&bin_dir, root, &tmp);
+    }
+    if only("magfit") {
+        bench_magfit(&bin_dir, &tmp);
+    }
+    if only("multipos") {
+        bench_multipos(&bin_dir, root);
+    }
+    if only("thermal") {
+        bench_thermal(&bin_dir, root, &tmp);
+    }
+    if only("allan") {
+        bench_allan(&bin_dir, &tmp, 10_000_000);
+    }
+    if only("bag") {
+        bench_bag(&bin_dir, &tmp);
+    }
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
@@ -500,5 +517,272 @@ fn best(mut f: impl FnMut() -> Measured) -> Measured {
     Measured {
         seconds,
         max_rss_kib,
+    }
+}
+
+/// One field of a ROS 1 record header: length, then `name=value`.
+fn ros1_field(out: &mut Vec<u8>, name: &str, value: &[u8]) {
+    out.extend(((name.len() + 1 + value.len()) as u32).to_le_bytes());
+    out.extend(name.as_bytes());
+    out.push(b'=');
+    out.extend(value);
+}
+
+/// A ROS 1 record: header length, header, data length, data.
+fn ros1_record(out: &mut Vec<u8>, header: &[u8], data: &[u8]) {
+    out.extend((header.len() as u32).to_le_bytes());
+    out.extend(header);
+    out.extend((data.len() as u32).to_le_bytes());
+    out.extend(data);
+}
+
+fn ros1_time(ns: u64) -> [u8; 8] {
+    let mut b = [0u8; 8];
+    b[..4].copy_from_slice(&((ns / 1_000_000_000) as u32).to_le_bytes());
+    b[4..].copy_from_slice(&((ns % 1_000_000_000) as u32).to_le_bytes());
+    b
+}
+
+/// A sensor_msgs/Imu message at sample `i` of 400 Hz, in ROS 1 serialisation (`ros1`) or CDR.
+fn imu_message(i: u64, ros1: bool) -> (u64, Vec<u8>) {
+    let stamp = 1_700_000_000_000_000_000 + i * 2_500_000;
+    let mut m = Vec::with_capacity(330);
+    if ros1 {
+        m.extend((i as u32).to_le_bytes());
+    } else {
+        m.extend([0, 1, 0, 0]);
+    }
+    m.extend(((stamp / 1_000_000_000) as u32).to_le_bytes());
+    m.extend(((stamp % 1_000_000_000) as u32).to_le_bytes());
+    let frame = if ros1 {
+        &b"imu_link"[..]
+    } else {
+        &b"imu_link\0"[..]
+    };
+    m.extend((frame.len() as u32).to_le_bytes());
+    m.extend(frame);
+    if !ros1 {
+        // CDR: the doubles are aligned to 8 from the end of the 4-byte encapsulation header.
+        while (m.len() - 4) % 8 != 0 {
+            m.push(0);
+        }
+    }
+    let t = i as f64 / 400.0;
+    let mut v = [0.0f64; 37];
+    v[3] = 1.0;
+    v[13] = 0.01 * (t * 1.3).sin();
+    v[14] = 0.02 * (t * 0.7).cos();
+    v[15] = -0.005 + 1e-4 * (i % 17) as f64;
+    v[25] = 0.1 * (t * 2.1).sin();
+    v[26] = -0.2 + 1e-3 * (i % 11) as f64;
+    v[27] = 9.80665 + 0.01 * (t * 0.3).cos();
+    for x in v {
+        m.extend(x.to_le_bytes());
+    }
+    (stamp + 700_000, m)
+}
+
+/// A ROS 1 bag (format 2.0, uncompressed chunks of about 1 MiB, with its index) of `n` Imu
+/// messages on /imu/data, as rosbag record writes one.
+fn write_ros1_bag(path: &Path, n: u64) {
+    let mut w = BufWriter::with_capacity(1 << 20, File::create(path).expect("create the bag"));
+    let mut conn_hdr = Vec::new();
+    ros1_field(&mut conn_hdr, "op", &[0x07]);
+    ros1_field(&mut conn_hdr, "conn", &0u32.to_le_bytes());
+    ros1_field(&mut conn_hdr, "topic", b"/imu/data");
+    let mut conn_data = Vec::new();
+    ros1_field(&mut conn_data, "topic", b"/imu/data");
+    ros1_field(&mut conn_data, "type", b"sensor_msgs/Imu");
+    ros1_field(
+        &mut conn_data,
+        "md5sum",
+        b"6a62c6daae103f4ff57a132d6f95cec2",
+    );
+    ros1_field(
+        &mut conn_data,
+        "message_definition",
+        b"(see sensor_msgs/Imu)",
+    );
+    let mut connection = Vec::new();
+    ros1_record(&mut connection, &conn_hdr, &conn_data);
+
+    let bag_header = |index_pos: u64, chunks: u32| {
+        let mut h = Vec::new();
+        ros1_field(&mut h, "op", &[0x03]);
+        ros1_field(&mut h, "index_pos", &index_pos.to_le_bytes());
+        ros1_field(&mut h, "conn_count", &1u32.to_le_bytes());
+        ros1_field(&mut h, "chunk_count", &chunks.to_le_bytes());
+        let mut r = Vec::new();
+        ros1_record(&mut r, &h, &vec![b' '; 4096 - h.len() - 8]);
+        r
+    };
+    w.write_all(b"#ROSBAG V2.0\n").unwrap();
+    w.write_all(&bag_header(0, 0)).unwrap();
+    let mut pos = 13 + 4096u64;
+    let mut infos = Vec::new();
+    let mut i = 0u64;
+    while i < n {
+        let mut chunk = Vec::with_capacity(1 << 21);
+        if i == 0 {
+            chunk.extend(&connection);
+        }
+        let mut index = Vec::new();
+        let (mut first, mut last, mut count) = (u64::MAX, 0, 0u32);
+        while i < n && chunk.len() < 1 << 20 {
+            let (log, data) = imu_message(i, true);
+            let mut h = Vec::new();
+            ros1_field(&mut h, "op", &[0x02]);
+            ros1_field(&mut h, "conn", &0u32.to_le_bytes());
+            ros1_field(&mut h, "time", &ros1_time(log));
+            index.extend(ros1_time(log));
+            index.extend((chunk.len() as u32).to_le_bytes());
+            ros1_record(&mut chunk, &h, &data);
+            first = first.min(log);
+            last = last.max(log);
+            count += 1;
+            i += 1;
+        }
+        let mut h = Vec::new();
+        ros1_field(&mut h, "op", &[0x05]);
+        ros1_field(&mut h, "compression", b"none");
+        ros1_field(&mut h, "size", &(chunk.len() as u32).to_le_bytes());
+        let mut rec = Vec::new();
+        ros1_record(&mut rec, &h, &chunk);
+        let mut ih = Vec::new();
+        ros1_field(&mut ih, "op", &[0x04]);
+        ros1_field(&mut ih, "ver", &1u32.to_le_bytes());
+        ros1_field(&mut ih, "conn", &0u32.to_le_bytes());
+        ros1_field(&mut ih, "count", &count.to_le_bytes());
+        ros1_record(&mut rec, &ih, &index);
+        w.write_all(&rec).unwrap();
+        infos.push((pos, first, last, count));
+        pos += rec.len() as u64;
+    }
+    let index_pos = pos;
+    w.write_all(&connection).unwrap();
+    for (chunk_pos, first, last, count) in &infos {
+        let mut h = Vec::new();
+        ros1_field(&mut h, "op", &[0x06]);
+        ros1_field(&mut h, "ver", &1u32.to_le_bytes());
+        ros1_field(&mut h, "chunk_pos", &chunk_pos.to_le_bytes());
+        ros1_field(&mut h, "start_time", &ros1_time(*first));
+        ros1_field(&mut h, "end_time", &ros1_time(*last));
+        ros1_field(&mut h, "count", &1u32.to_le_bytes());
+        let mut d = Vec::new();
+        d.extend(0u32.to_le_bytes());
+        d.extend(count.to_le_bytes());
+        let mut r = Vec::new();
+        ros1_record(&mut r, &h, &d);
+        w.write_all(&r).unwrap();
+    }
+    let mut f = w.into_inner().expect("flush the bag");
+    use std::io::{Seek, SeekFrom};
+    f.seek(SeekFrom::Start(13)).unwrap();
+    f.write_all(&bag_header(index_pos, infos.len() as u32))
+        .unwrap();
+}
+
+/// An MCAP file of `n` Imu messages in CDR, zstd chunks, with its summary (the mcap crate's
+/// writer, as rosbag2 and Foxglove write them).
+fn write_mcap(path: &Path, n: u64) {
+    let file = BufWriter::with_capacity(1 << 20, File::create(path).expect("create the MCAP"));
+    let mut w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .profile("ros2")
+        .create(file)
+        .expect("start the MCAP");
+    let schema = w
+        .add_schema(
+            "sensor_msgs/msg/Imu",
+            "ros2msg",
+            b"(see sensor_msgs/msg/Imu)",
+        )
+        .unwrap();
+    let channel = w
+        .add_channel(schema, "/imu/data", "cdr", &Default::default())
+        .unwrap();
+    for i in 0..n {
+        let (log, data) = imu_message(i, false);
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: i as u32,
+            log_time: log,
+            publish_time: log,
+        };
+        w.write_to_known_channel(&header, &data).unwrap();
+    }
+    w.finish().expect("finish the MCAP");
+}
+
+/// gyro-bag on a ROS 1 bag and an MCAP file of at least 200 MB of Imu messages (issue #17's
+/// target: at least 200 MB/s), made here and removed after; and, where Python's `rosbags` is
+/// installed, its reader deserialising every message of the same bag, in the same run.
+fn bench_bag(bin_dir: &Path, tmp: &Path) {
+    let exe = bin_dir.join("gyro-bag");
+    if !exe.exists() {
+        println!("\ngyro-bag: not built, skipped");
+        return;
+    }
+    let n = 640_000u64; // 366 bytes a message in a ROS 1 bag: 234 MB, 26 min at 400 Hz
+    let bag = tmp.join("bench.bag");
+    write_ros1_bag(&bag, n);
+    let mcap_path = tmp.join("bench.mcap");
+    write_mcap(&mcap_path, n);
+    let empty = tmp.join("empty");
+    File::create(&empty).expect("create an empty stdin");
+    println!("\ngyro-bag: {n} sensor_msgs/Imu messages at 400 Hz, records on /dev/null");
+    for (what, path) in [
+        ("ROS 1 bag, uncompressed", &bag),
+        ("MCAP, zstd chunks", &mcap_path),
+    ] {
+        let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) as f64;
+        let p = path.to_str().expect("a UTF-8 path");
+        let m = best(|| measure(&exe, &[p, "--topic", "/imu/data"], &empty));
+        println!(
+            "  {what:<24} {:>6.0} MB  {:.3} s  {:>5.0} MB/s of recording (target at least 200), peak {:.0} MiB",
+            bytes / 1e6,
+            m.seconds,
+            bytes / 1e6 / m.seconds,
+            m.max_rss_kib as f64 / 1024.0
+        );
+        if path == &bag {
+            bench_rosbags(path, bytes, m.seconds);
+        }
+    }
+    let _ = std::fs::remove_file(bag);
+    let _ = std::fs::remove_file(mcap_path);
+}
+
+/// Python's rosbags reading and deserialising every message of the same bag, when installed.
+fn bench_rosbags(bag: &Path, bytes: f64, ours: f64) {
+    let script = "import sys, time\n\
+from rosbags.highlevel import AnyReader\n\
+from pathlib import Path\n\
+t0 = time.perf_counter()\n\
+n = 0\n\
+with AnyReader([Path(sys.argv[1])]) as r:\n\
+    for c, t, raw in r.messages(connections=[c for c in r.connections if c.topic == '/imu/data']):\n\
+        m = r.deserialize(raw, c.msgtype)\n\
+        n += 1\n\
+print(n, time.perf_counter() - t0)\n";
+    let out = Command::new("python3")
+        .args(["-c", script, bag.to_str().unwrap_or("")])
+        .stderr(Stdio::null())
+        .output();
+    match out {
+        Ok(o) if o.status.success() => {
+            let text = String::from_utf8_lossy(&o.stdout);
+            let secs: f64 = text
+                .split_whitespace()
+                .nth(1)
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(f64::NAN);
+            println!(
+                "  Python rosbags (AnyReader, deserialise each message): {secs:.3} s, {:.0} MB/s; gyro-bag is {:.1}x faster",
+                bytes / 1e6 / secs,
+                secs / ours
+            );
+        }
+        _ => println!("  Python rosbags is not installed: no comparison (pip install rosbags)"),
     }
 }

@@ -27,6 +27,9 @@ integer nanoseconds), which the tests compare gyro-bag's output with. The record
   mcap_none.mcap mcap_zstd.mcap mcap_lz4.mcap bare MCAP, CDR little-endian, ros2 profile
   mcap_be.mcap                                bare MCAP, CDR big-endian, uncompressed
   mcap_nosummary.mcap                         bare MCAP, zstd chunks, no index or summary
+
+and rest_lz4.bag: the cut's first 10 s (the instrument at rest), /imu/data alone, for the
+README's noise example (gyro-bag | gyro-allan).
 """
 
 import csv
@@ -45,13 +48,13 @@ N = 300
 START_T = 40.0
 
 
-def load_samples():
+def load_samples(start=START_T, n=N):
     rows = []
     with SOURCE.open() as f:
         for r in csv.DictReader(f):
-            if float(r["t"]) >= START_T:
+            if float(r["t"]) >= start:
                 rows.append(r)
-            if len(rows) == N:
+            if len(rows) == n:
                 break
     return rows
 
@@ -208,6 +211,14 @@ def main():
     write_mcap(HERE / "mcap_lz4.mcap", msgs, CompressionType.LZ4)
     write_mcap(HERE / "mcap_be.mcap", msgs, CompressionType.NONE, little_endian=False)
     write_mcap(HERE / "mcap_nosummary.mcap", msgs, CompressionType.ZSTD, summary=False)
+    rest = [r for r in load_samples(start=0.0, n=100_000) if float(r["t"]) < 40.0]
+    rest_msgs = []
+    for i, r in enumerate(rest):
+        s = round(float(r["t"]) * 1e9)
+        w = tuple(float(r[c]) for c in ("gx", "gy", "gz"))
+        a = tuple(float(r[c]) * G for c in ("ax", "ay", "az"))
+        rest_msgs.append(("imu", "/imu/data", s, s + 1_000_000, w + a))
+    write_ros1(HERE / "rest_lz4.bag", rest_msgs, Ros1Writer.CompressionFormat.LZ4)
 
 
 if __name__ == "__main__":

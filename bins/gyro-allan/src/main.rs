@@ -281,24 +281,35 @@ fn summary_line(axis: &str, p: &NoiseParams, unit: Unit) -> String {
 
 fn imu_yaml(params: &[NoiseParams], unit: Unit, rate_hz: f64) -> String {
     let to_rad = to_dps(unit).map(|f| f * std::f64::consts::PI / 180.0);
+    // The largest of the axes that show the term; None when no axis does (a recording too
+    // short for the +1/2 slope of rate random walk, say). A zero would tell Kalibr the term
+    // is absent, so an unmeasured one is left commented out for the user to fill in.
     let worst =
-        |f: &dyn Fn(&NoiseParams) -> Option<f64>| params.iter().filter_map(f).fold(0.0, f64::max);
-    let (n, k) = (worst(&|p| p.n), worst(&|p| p.k));
-    match to_rad {
-        Some(r) => format!(
+        |f: &dyn Fn(&NoiseParams) -> Option<f64>| params.iter().filter_map(f).reduce(f64::max);
+    let (scale, head, n_unit, k_unit) = match to_rad {
+        Some(r) => (
+            r,
             "# Gyroscope noise from gyro-allan (the largest of the three axes), Kalibr's imu.yaml keys.\n\
-             # Accelerometer entries are not measured by gyro-allan and are left out.\n\
-             gyroscope_noise_density: {:e}   # rad/s/sqrt(Hz)\n\
-             gyroscope_random_walk: {:e}     # rad/s^2/sqrt(Hz)\n\
-             update_rate: {rate_hz}\n",
-            n * r,
-            k * r
+             # Accelerometer entries are not measured by gyro-allan and are left out.\n",
+            "rad/s/sqrt(Hz)",
+            "rad/s^2/sqrt(Hz)",
         ),
+        None => (
+            1.0,
+            "# Gyroscope noise from gyro-allan in counts: calibrate first (gyro-apply) for rad/s.\n",
+            "counts/sqrt(Hz)",
+            "counts/s/sqrt(Hz)",
+        ),
+    };
+    let line = |key: &str, v: Option<f64>, unit: &str, slope: &str| match v {
+        Some(v) => format!("{key}: {:e}   # {unit}\n", v * scale),
         None => format!(
-            "# Gyroscope noise from gyro-allan in counts: calibrate first (gyro-apply) for rad/s.\n\
-             gyroscope_noise_density: {n:e}   # counts/sqrt(Hz)\n\
-             gyroscope_random_walk: {k:e}     # counts/s/sqrt(Hz)\n\
-             update_rate: {rate_hz}\n"
+            "# {key}: not measured: no axis's curve shows the {slope} slope (record for longer)\n"
         ),
-    }
+    };
+    format!(
+        "{head}{}{}update_rate: {rate_hz}\n",
+        line("gyroscope_noise_density", worst(&|p| p.n), n_unit, "-1/2"),
+        line("gyroscope_random_walk", worst(&|p| p.k), k_unit, "+1/2"),
+    )
 }

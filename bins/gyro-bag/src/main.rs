@@ -1,21 +1,13 @@
 //! gyro-bag: ROS 1 bags, ROS 2 bags and MCAP files as record streams (contract section 8.6).
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-mod mcapfile;
-mod msg;
-mod ros1;
-mod ros2;
-mod source;
-
 use clap::{Parser, ValueEnum};
+use gyrocal_bag::{Feedback, MsgType, Recording, Topic, msg};
 use gyrocal_cli as cli;
 use gyrocal_core::{Error, Result};
 use gyrocal_records::{Cell, Format, RecordWriter};
-use msg::MsgType;
-use source::{Recording, Topic};
 
 /// Turn the IMU messages of a ROS recording into records: one per `sensor_msgs/Imu` message
 /// on `--topic`, with `t` in seconds, `gx gy gz` in deg/s and `ax ay az` in g.
@@ -86,60 +78,28 @@ const STANDARD_GRAVITY: f64 = 9.80665;
 fn main() -> ExitCode {
     cli::run("gyro-bag", || {
         let args: Cli = cli::parse()?;
-        let mut rec = open(&args.path)?;
-        if let Some(bar) = cli::progress_bar(
+        let mut rec = gyrocal_bag::open(&args.path)?;
+        let bar = cli::progress_bar(
             rec.size(),
             "{bytes}/{total_bytes} {wide_bar} {bytes_per_sec} eta {eta}",
-        ) {
-            rec.set_progress(bar);
-        }
+        );
+        let notes_bar = bar.clone();
+        rec.set_feedback(Feedback::new(
+            move |n| {
+                if let Some(b) = &bar {
+                    b.inc(n);
+                }
+            },
+            move |msg| match &notes_bar {
+                Some(b) => b.suspend(|| cli::note(msg)),
+                None => cli::note(msg),
+            },
+        ));
         if args.list {
             return list(rec.as_mut(), args.output);
         }
         extract(rec.as_mut(), &args)
     })
-}
-
-/// Opens PATH as whichever recording it is, by its first bytes (or as a folder).
-fn open(path: &Path) -> Result<Box<dyn Recording>> {
-    let place = path.display().to_string();
-    if path.is_dir() {
-        return Ok(Box::new(ros2::Folder::open(path)?));
-    }
-    if path.file_name().is_some_and(|n| n == "metadata.yaml") {
-        let dir = path.parent().unwrap_or(Path::new("."));
-        return Ok(Box::new(ros2::Folder::open(dir)?));
-    }
-    let mut head = Vec::with_capacity(16);
-    std::fs::File::open(path)
-        .and_then(|f| f.take(16).read_to_end(&mut head))
-        .map_err(|e| Error::io(&place, e).into_usage())?;
-    if head.starts_with(ros1::MAGIC) {
-        return Ok(Box::new(ros1::Bag::open(path)?));
-    }
-    if head.starts_with(mcapfile::MAGIC) {
-        return Ok(Box::new(mcapfile::Mcap::open(path)?));
-    }
-    if head.starts_with(ros2::SQLITE_MAGIC) {
-        return Ok(Box::new(ros2::Sqlite::open(path)?));
-    }
-    if head.starts_with(b"#ROSBAG V") {
-        let line = String::from_utf8_lossy(&head);
-        return Err(Error::usage(
-            place,
-            format!(
-                "a ROS 1 bag of format {}; only 2.0 is read (`rosbag fix` converts older bags)",
-                line.trim_start_matches("#ROSBAG V").trim()
-            ),
-        ));
-    }
-    Err(Error::usage(
-        place,
-        format!(
-            "not a ROS 1 bag, a ROS 2 bag folder, a .db3 or an MCAP file (it starts with {:?})",
-            String::from_utf8_lossy(&head[..head.len().min(12)])
-        ),
-    ))
 }
 
 fn list(rec: &mut dyn Recording, format: Format) -> Result<()> {

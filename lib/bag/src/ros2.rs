@@ -15,7 +15,7 @@ use yaml_rust2::{Yaml, YamlLoader};
 
 use crate::mcapfile::Mcap;
 use crate::msg::Encoding;
-use crate::source::{OnMessage, Recording, Topic, Topics};
+use crate::source::{Feedback, OnMessage, Recording, Topic, Topics};
 
 pub const SQLITE_MAGIC: &[u8] = b"SQLite format 3\0";
 
@@ -142,9 +142,9 @@ impl Recording for Folder {
         self.parts.iter().map(|p| p.size()).sum()
     }
 
-    fn set_progress(&mut self, bar: indicatif::ProgressBar) {
+    fn set_feedback(&mut self, feedback: Feedback) {
         for p in &mut self.parts {
-            p.set_progress(bar.clone());
+            p.set_feedback(feedback.clone());
         }
     }
 }
@@ -156,7 +156,7 @@ pub struct Sqlite {
     len: u64,
     /// Topic id -> (name, type, encoding).
     topics: Vec<(i64, Topic)>,
-    progress: Option<indicatif::ProgressBar>,
+    feedback: Feedback,
 }
 
 impl std::fmt::Debug for Sqlite {
@@ -204,7 +204,7 @@ impl Sqlite {
             db,
             len,
             topics,
-            progress: None,
+            feedback: Feedback::default(),
         })
     }
 
@@ -252,9 +252,7 @@ impl Recording for Sqlite {
             let data = data
                 .as_blob()
                 .map_err(|e| Error::data(&self.path, format!("message data is not a blob: {e}")))?;
-            if let Some(bar) = &self.progress {
-                bar.inc(data.len() as u64);
-            }
+            self.feedback.advance(data.len() as u64);
             if let Some(&(w, ty, enc)) = slot.get(&id) {
                 on(w, ty, t, enc, data)?;
             }
@@ -305,7 +303,7 @@ impl Recording for Sqlite {
         self.len
     }
 
-    fn set_progress(&mut self, bar: indicatif::ProgressBar) {
-        self.progress = Some(bar);
+    fn set_feedback(&mut self, feedback: Feedback) {
+        self.feedback = feedback;
     }
 }

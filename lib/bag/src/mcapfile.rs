@@ -18,7 +18,7 @@ use mcap::sans_io::indexed_reader::{
 use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 
 use crate::msg::Encoding;
-use crate::source::{OnMessage, Recording, Topic, Topics};
+use crate::source::{Feedback, OnMessage, Recording, Topic, Topics};
 
 pub const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
@@ -30,7 +30,7 @@ pub struct Mcap {
     summary: Option<Summary>,
     /// Why the summary was not used, for the note on stderr.
     no_summary: Option<String>,
-    progress: Option<indicatif::ProgressBar>,
+    feedback: Feedback,
 }
 
 impl std::fmt::Debug for Mcap {
@@ -59,13 +59,14 @@ impl Mcap {
             len,
             summary,
             no_summary,
-            progress: None,
+            feedback: Feedback::default(),
         })
     }
 
     fn note_scan(&self) {
         if let Some(why) = &self.no_summary {
-            gyrocal_cli::note(format!("{}: reading from the start: {why}", self.path));
+            self.feedback
+                .note(&format!("{}: reading from the start: {why}", self.path));
         }
     }
 
@@ -129,9 +130,7 @@ impl Mcap {
                         .seek(SeekFrom::Start(offset))
                         .and_then(|_| self.file.read_exact(&mut buf))
                         .map_err(|e| Error::io(&self.path, e))?;
-                    if let Some(bar) = &self.progress {
-                        bar.inc(length as u64);
-                    }
+                    self.feedback.advance(length as u64);
                     reader
                         .insert_chunk_record_data(offset, &buf)
                         .map_err(|e| self.damaged(e))?;
@@ -160,7 +159,7 @@ impl Mcap {
             .map_err(|e| Error::io(&self.path, e))?;
         let counting = Counting {
             inner: BufReader::with_capacity(1 << 16, file),
-            bar: self.progress.clone(),
+            feedback: self.feedback.clone(),
         };
         let mut topics = Topics::default();
         let mut slot: HashMap<u16, (usize, Option<usize>, Option<Encoding>)> = HashMap::new();
@@ -262,8 +261,8 @@ impl Recording for Mcap {
         self.len
     }
 
-    fn set_progress(&mut self, bar: indicatif::ProgressBar) {
-        self.progress = Some(bar);
+    fn set_feedback(&mut self, feedback: Feedback) {
+        self.feedback = feedback;
     }
 }
 
@@ -293,18 +292,16 @@ fn read_summary(file: &mut File, len: u64) -> mcap::McapResult<Option<Summary>> 
     Ok(reader.finish())
 }
 
-/// A reader that advances a progress bar by the bytes it hands over.
+/// A reader that reports the bytes it hands over.
 struct Counting<R> {
     inner: R,
-    bar: Option<indicatif::ProgressBar>,
+    feedback: Feedback,
 }
 
 impl<R: Read> Read for Counting<R> {
     fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
         let n = self.inner.read(buf)?;
-        if let Some(bar) = &self.bar {
-            bar.inc(n as u64);
-        }
+        self.feedback.advance(n as u64);
         Ok(n)
     }
 }

@@ -1,6 +1,7 @@
 //! What every recording format offers gyro-bag: its topics, and its messages one at a time.
 
 use std::collections::HashMap;
+use std::sync::Arc;
 
 use gyrocal_core::Result;
 
@@ -78,9 +79,47 @@ pub trait Recording {
     /// Every topic with its count and time span, reading as little as the format allows.
     fn list(&mut self) -> Result<Vec<Topic>>;
 
-    /// The number of bytes a full read goes through, for the progress bar.
+    /// The number of bytes a full read goes through, for a progress bar.
     fn size(&self) -> u64;
 
-    /// A bar to advance, in bytes of the recording, while reading.
-    fn set_progress(&mut self, bar: indicatif::ProgressBar);
+    /// Where to report progress (bytes read) and notes (an index not used, say) as they come.
+    fn set_feedback(&mut self, feedback: Feedback);
+}
+
+/// What a reader reports while it works; the library prints nothing itself.
+#[derive(Clone, Default)]
+pub struct Feedback {
+    bytes: Option<Arc<dyn Fn(u64) + Send + Sync>>,
+    note: Option<Arc<dyn Fn(&str) + Send + Sync>>,
+}
+
+impl std::fmt::Debug for Feedback {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Feedback").finish_non_exhaustive()
+    }
+}
+
+impl Feedback {
+    /// `bytes` is called with each amount of the recording read, `note` with each remark.
+    pub fn new(
+        bytes: impl Fn(u64) + Send + Sync + 'static,
+        note: impl Fn(&str) + Send + Sync + 'static,
+    ) -> Feedback {
+        Feedback {
+            bytes: Some(Arc::new(bytes)),
+            note: Some(Arc::new(note)),
+        }
+    }
+
+    pub(crate) fn advance(&self, n: u64) {
+        if let Some(f) = &self.bytes {
+            f(n);
+        }
+    }
+
+    pub(crate) fn note(&self, msg: &str) {
+        if let Some(f) = &self.note {
+            f(msg);
+        }
+    }
 }

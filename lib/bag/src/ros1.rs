@@ -25,7 +25,7 @@ use std::path::Path;
 use gyrocal_core::{Error, Result};
 
 use crate::msg::Encoding;
-use crate::source::{OnMessage, Recording, Topic, Topics};
+use crate::source::{Feedback, OnMessage, Recording, Topic, Topics};
 
 pub const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
 
@@ -153,7 +153,7 @@ pub struct Bag {
     /// Where the bag header says the index starts: the file cut off after it has lost only
     /// (part of) its index, not a message.
     index_pos: Option<u64>,
-    progress: Option<indicatif::ProgressBar>,
+    feedback: Feedback,
     header_buf: Vec<u8>,
     data_buf: Vec<u8>,
     chunk_buf: Vec<u8>,
@@ -187,7 +187,7 @@ impl Bag {
             index: None,
             no_index: None,
             index_pos: None,
-            progress: None,
+            feedback: Feedback::default(),
             header_buf: Vec::new(),
             data_buf: Vec::new(),
             chunk_buf: Vec::new(),
@@ -406,9 +406,7 @@ impl Bag {
     }
 
     fn advance(&self, bytes: u64) {
-        if let Some(bar) = &self.progress {
-            bar.inc(bytes);
-        }
+        self.feedback.advance(bytes);
     }
 
     /// Reads by the index: the chunks that hold a wanted connection, in file order.
@@ -486,7 +484,7 @@ impl Bag {
                     if matches!(op, Some(OP_INDEX_DATA | OP_CONNECTION | OP_CHUNK_INFO))
                         || self.index_pos.is_some_and(|at| pos >= at) =>
                 {
-                    gyrocal_cli::note(format!(
+                    self.feedback.note(&format!(
                         "{}: the file ends inside the index at byte {pos}, after the last chunk; every message was read",
                         self.path
                     ));
@@ -557,7 +555,8 @@ impl Bag {
             pos = next;
         }
         if chunks == 0 && self.len > MAGIC.len() as u64 + 4096 {
-            gyrocal_cli::note(format!("{}: the bag holds no chunk", self.path));
+            self.feedback
+                .note(&format!("{}: the bag holds no chunk", self.path));
         }
         Ok(topics.list)
     }
@@ -646,7 +645,8 @@ impl Recording for Bag {
             self.read_indexed(wanted, on)
         } else {
             if let Some(why) = &self.no_index {
-                gyrocal_cli::note(format!("{}: scanning the chunks: {why}", self.path));
+                self.feedback
+                    .note(&format!("{}: scanning the chunks: {why}", self.path));
             }
             self.read_scan(wanted, on, false)
         }
@@ -660,7 +660,8 @@ impl Recording for Bag {
             }
         }
         if let Some(why) = &self.no_index {
-            gyrocal_cli::note(format!("{}: scanning the chunks: {why}", self.path));
+            self.feedback
+                .note(&format!("{}: scanning the chunks: {why}", self.path));
         }
         self.read_scan(&[], &mut |_, _, _, _, _| Ok(()), true)
     }
@@ -669,8 +670,8 @@ impl Recording for Bag {
         self.len
     }
 
-    fn set_progress(&mut self, bar: indicatif::ProgressBar) {
-        self.progress = Some(bar);
+    fn set_feedback(&mut self, feedback: Feedback) {
+        self.feedback = feedback;
     }
 }
 
