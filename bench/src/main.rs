@@ -380,10 +380,12 @@ fn main() {
         ),
     ];
 
-    println!(
-        "{:>9}  {:<16} {:>9} {:>12} {:>9} {:>10} {:>11}",
-        "rows", "program", "seconds", "rows/s", "ratio", "peak MiB", "baseline s"
-    );
+    if only("stages") {
+        println!(
+            "{:>9}  {:<16} {:>9} {:>12} {:>9} {:>10} {:>11}",
+            "rows", "program", "seconds", "rows/s", "ratio", "peak MiB", "baseline s"
+        );
+    }
     for &rows in sizes.iter().filter(|_| only("stages")) {
         let input = tmp.join(format!("bench-{rows}.csv"));
         generate(&input, rows);
@@ -582,6 +584,33 @@ fn imu_message(i: u64, ros1: bool) -> (u64, Vec<u8>) {
     (stamp + 700_000, m)
 }
 
+/// sensor_msgs/Imu's definition with its dependencies, as a ROS 1 connection record carries it
+/// (readers such as Python's rosbags build their decoder from it).
+const IMU_DEFINITION: &str = "std_msgs/Header header
+geometry_msgs/Quaternion orientation
+float64[9] orientation_covariance
+geometry_msgs/Vector3 angular_velocity
+float64[9] angular_velocity_covariance
+geometry_msgs/Vector3 linear_acceleration
+float64[9] linear_acceleration_covariance
+================================================================================
+MSG: std_msgs/Header
+uint32 seq
+time stamp
+string frame_id
+================================================================================
+MSG: geometry_msgs/Quaternion
+float64 x
+float64 y
+float64 z
+float64 w
+================================================================================
+MSG: geometry_msgs/Vector3
+float64 x
+float64 y
+float64 z
+";
+
 /// A ROS 1 bag (format 2.0, uncompressed chunks of about 1 MiB, with its index) of `n` Imu
 /// messages on /imu/data, as rosbag record writes one.
 fn write_ros1_bag(path: &Path, n: u64) {
@@ -601,7 +630,7 @@ fn write_ros1_bag(path: &Path, n: u64) {
     ros1_field(
         &mut conn_data,
         "message_definition",
-        b"(see sensor_msgs/Imu)",
+        IMU_DEFINITION.as_bytes(),
     );
     let mut connection = Vec::new();
     ros1_record(&mut connection, &conn_hdr, &conn_data);
@@ -682,12 +711,12 @@ fn write_ros1_bag(path: &Path, n: u64) {
         .unwrap();
 }
 
-/// An MCAP file of `n` Imu messages in CDR, zstd chunks, with its summary (the mcap crate's
-/// writer, as rosbag2 and Foxglove write them).
-fn write_mcap(path: &Path, n: u64) {
+/// An MCAP file of `n` Imu messages in CDR, with its summary (the mcap crate's writer, as
+/// rosbag2 and Foxglove write them), its chunks compressed or not.
+fn write_mcap(path: &Path, n: u64, compression: Option<mcap::Compression>) {
     let file = BufWriter::with_capacity(1 << 20, File::create(path).expect("create the MCAP"));
     let mut w = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
+        .compression(compression)
         .profile("ros2")
         .create(file)
         .expect("start the MCAP");
@@ -726,20 +755,31 @@ fn bench_bag(bin_dir: &Path, tmp: &Path) {
     let n = 640_000u64; // 366 bytes a message in a ROS 1 bag: 234 MB, 26 min at 400 Hz
     let bag = tmp.join("bench.bag");
     write_ros1_bag(&bag, n);
-    let mcap_path = tmp.join("bench.mcap");
-    write_mcap(&mcap_path, n);
+    let plain = tmp.join("bench.mcap");
+    write_mcap(&plain, n, None);
+    let zstd = tmp.join("bench-zstd.mcap");
+    write_mcap(&zstd, n, Some(mcap::Compression::Zstd));
     let empty = tmp.join("empty");
     File::create(&empty).expect("create an empty stdin");
     println!("\ngyro-bag: {n} sensor_msgs/Imu messages at 400 Hz, records on /dev/null");
+    // The target is for a recording of 200 MB or more; the zstd file is smaller (the synthetic
+    // covariances are zeros), so its rate is also given per MB of the messages it holds.
+    let message_bytes = std::fs::metadata(&plain).map(|m| m.len()).unwrap_or(0) as f64;
     for (what, path) in [
         ("ROS 1 bag, uncompressed", &bag),
-        ("MCAP, zstd chunks", &mcap_path),
+        ("MCAP, uncompressed", &plain),
+        ("MCAP, zstd chunks", &zstd),
     ] {
         let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) as f64;
         let p = path.to_str().expect("a UTF-8 path");
         let m = best(|| measure(&exe, &[p, "--topic", "/imu/data"], &empty));
+        let extra = if path == &zstd {
+            format!(" ({:.0} MB/s of messages)", message_bytes / 1e6 / m.seconds)
+        } else {
+            String::new()
+        };
         println!(
-            "  {what:<24} {:>6.0} MB  {:.3} s  {:>5.0} MB/s of recording (target at least 200), peak {:.0} MiB",
+            "  {what:<24} {:>6.0} MB  {:.3} s  {:>5.0} MB/s of recording{extra} (target at least 200), peak {:.0} MiB",
             bytes / 1e6,
             m.seconds,
             bytes / 1e6 / m.seconds,
@@ -749,25 +789,28 @@ fn bench_bag(bin_dir: &Path, tmp: &Path) {
             bench_rosbags(path, bytes, m.seconds);
         }
     }
-    let _ = std::fs::remove_file(bag);
-    let _ = std::fs::remove_file(mcap_path);
+    for f in [bag, plain, zstd] {
+        let _ = std::fs::remove_file(f);
+    }
 }
 
 /// Python's rosbags reading and deserialising every message of the same bag, when installed.
 fn bench_rosbags(bag: &Path, bytes: f64, ours: f64) {
-    let script = "import sys, time\n\
-from rosbags.highlevel import AnyReader\n\
-from pathlib import Path\n\
-t0 = time.perf_counter()\n\
-n = 0\n\
-with AnyReader([Path(sys.argv[1])]) as r:\n\
-    for c, t, raw in r.messages(connections=[c for c in r.connections if c.topic == '/imu/data']):\n\
-        m = r.deserialize(raw, c.msgtype)\n\
-        n += 1\n\
-print(n, time.perf_counter() - t0)\n";
+    let script = r#"
+import sys, time
+from pathlib import Path
+from rosbags.highlevel import AnyReader
+t0 = time.perf_counter()
+n = 0
+with AnyReader([Path(sys.argv[1])]) as r:
+    conns = [c for c in r.connections if c.topic == "/imu/data"]
+    for c, t, raw in r.messages(connections=conns):
+        m = r.deserialize(raw, c.msgtype)
+        n += 1
+print(n, time.perf_counter() - t0)
+"#;
     let out = Command::new("python3")
         .args(["-c", script, bag.to_str().unwrap_or("")])
-        .stderr(Stdio::null())
         .output();
     match out {
         Ok(o) if o.status.success() => {
@@ -783,6 +826,16 @@ print(n, time.perf_counter() - t0)\n";
                 secs / ours
             );
         }
-        _ => println!("  Python rosbags is not installed: no comparison (pip install rosbags)"),
+        Ok(o) if String::from_utf8_lossy(&o.stderr).contains("ModuleNotFoundError") => {
+            println!("  Python rosbags is not installed: no comparison (pip install rosbags)")
+        }
+        Ok(o) => println!(
+            "  Python rosbags failed on the bag: {}",
+            String::from_utf8_lossy(&o.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        ),
+        Err(_) => println!("  no python3: no comparison with Python rosbags"),
     }
 }

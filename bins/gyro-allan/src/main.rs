@@ -313,3 +313,51 @@ fn imu_yaml(params: &[NoiseParams], unit: Unit, rate_hz: f64) -> String {
         line("gyroscope_random_walk", worst(&|p| p.k), k_unit, "+1/2"),
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(n: Option<f64>, k: Option<f64>) -> NoiseParams {
+        NoiseParams {
+            n,
+            k,
+            q: None,
+            b: 0.01,
+            b_tau: 1.0,
+            min_dev: 0.0066,
+            sample_dev: 0.1,
+        }
+    }
+
+    /// Kalibr reads a zero as "no such noise": a term no axis shows must not be written as a
+    /// number, and the worst axis that shows it is the one written (in rad/s from deg/s).
+    #[test]
+    fn imu_yaml_writes_the_worst_axis_and_comments_out_what_is_unmeasured() {
+        let p = [
+            params(Some(0.01), None),
+            params(Some(0.03), None),
+            params(None, None),
+        ];
+        let y = imu_yaml(&p, Unit::DegPerS, 200.0);
+        let n = 0.03 * std::f64::consts::PI / 180.0;
+        let line = y
+            .lines()
+            .find(|l| l.starts_with("gyroscope_noise_density: "))
+            .expect("N is written");
+        let v: f64 = line
+            .trim_start_matches("gyroscope_noise_density: ")
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!((v - n).abs() <= 1e-15 * n, "{line}");
+        assert!(
+            !y.lines().any(|l| l.starts_with("gyroscope_random_walk")),
+            "{y}"
+        );
+        assert!(y.contains("# gyroscope_random_walk: not measured"), "{y}");
+        assert!(y.contains("update_rate: 200"));
+    }
+}

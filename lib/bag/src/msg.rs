@@ -131,10 +131,19 @@ impl<'a> Cursor<'a> {
         })
     }
 
+    /// Skips `n` doubles (a covariance): one alignment, then a bounds check for all of them.
     fn skip_f64(&mut self, n: usize) -> Result<(), DecodeError> {
-        for _ in 0..n {
+        if n > 0 {
             self.f64()?;
         }
+        let end = self.pos + 8 * (n.saturating_sub(1));
+        if end > self.buf.len() {
+            return Err(DecodeError(format!(
+                "message ends at byte {} but its layout needs at least {end}",
+                self.buf.len()
+            )));
+        }
+        self.pos = end;
         Ok(())
     }
 

@@ -95,12 +95,6 @@ impl Header {
         Ok(u64::from_le_bytes(self.bytes(name)?))
     }
 
-    /// A ROS time field (sec, nsec as two u32), in nanoseconds.
-    fn time(&self, name: &str) -> std::result::Result<i64, String> {
-        let b: [u8; 8] = self.bytes(name)?;
-        Ok(ros_time(b))
-    }
-
     fn text(&self, name: &str) -> std::result::Result<String, String> {
         let v = self
             .get(name)
@@ -383,13 +377,14 @@ impl Bag {
         let mut rest = self.chunk_buf.as_slice();
         while !rest.is_empty() {
             let (header, data, tail) = split_record(rest).map_err(bad)?;
+            // Message records, nearly all of a chunk, are read without building a Header.
+            if let Some((conn, log_ns)) = message_fields(header).map_err(bad)? {
+                f(Inner::Message { conn, log_ns, data })?;
+                rest = tail;
+                continue;
+            }
             let h = Header::parse(header).map_err(bad)?;
             match h.op().map_err(bad)? {
-                OP_MSG_DATA => f(Inner::Message {
-                    conn: h.u32("conn").map_err(bad)?,
-                    log_ns: h.time("time").map_err(bad)?,
-                    data,
-                })?,
                 OP_CONNECTION => {
                     let (conn, topic, type_name) = connection(&h, data).map_err(bad)?;
                     f(Inner::Connection {
@@ -690,6 +685,38 @@ fn connection(h: &Header, data: &[u8]) -> std::result::Result<(u32, String, Stri
     let inner = Header::parse(data)?;
     let type_name = inner.text("type")?;
     Ok((conn, topic, type_name))
+}
+
+/// The connection and log time of a message-data record's header, or None for another op;
+/// reads the fields in place.
+fn message_fields(header: &[u8]) -> std::result::Result<Option<(u32, i64)>, String> {
+    let (mut op, mut conn, mut time) = (None, None, None);
+    let mut rest = header;
+    while !rest.is_empty() {
+        let Some((len, tail)) = rest.split_first_chunk::<4>() else {
+            return Err("header field length cut off".into());
+        };
+        let len = u32::from_le_bytes(*len) as usize;
+        let field = tail
+            .get(..len)
+            .ok_or_else(|| format!("header field of {len} bytes runs past the header"))?;
+        if let Some(v) = field.strip_prefix(b"op=") {
+            op = v.first().copied();
+        } else if let Some(v) = field.strip_prefix(b"conn=") {
+            conn = <[u8; 4]>::try_from(v).ok().map(u32::from_le_bytes);
+        } else if let Some(v) = field.strip_prefix(b"time=") {
+            time = <[u8; 8]>::try_from(v).ok().map(ros_time);
+        }
+        rest = &tail[len..];
+    }
+    match op {
+        Some(OP_MSG_DATA) => match (conn, time) {
+            (Some(c), Some(t)) => Ok(Some((c, t))),
+            _ => Err("message record without a 4-byte conn or an 8-byte time".into()),
+        },
+        Some(_) => Ok(None),
+        None => Err("record header without op".into()),
+    }
 }
 
 /// A record split off the front of a chunk's bytes: (header, data, the bytes after it).
