@@ -22,6 +22,9 @@ use crate::source::{Feedback, OnMessage, Recording, Topic, Topics};
 
 pub const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
+/// See [`Mcap::record_limit`].
+const RECORD_LIMIT: usize = 1 << 30;
+
 /// An open MCAP file.
 pub struct Mcap {
     path: String,
@@ -61,6 +64,14 @@ impl Mcap {
             no_summary,
             feedback: Feedback::default(),
         })
+    }
+
+    /// The longest record believed: no record is longer than the file, and none of an IMU
+    /// recording comes near 1 GiB. A damaged length beyond it is an error, not an allocation.
+    fn record_limit(&self) -> usize {
+        usize::try_from(self.len)
+            .unwrap_or(usize::MAX)
+            .min(RECORD_LIMIT)
     }
 
     fn note_scan(&self) {
@@ -111,6 +122,7 @@ impl Mcap {
             .collect();
         let options = IndexedReaderOptions::new()
             .with_order(ReadOrder::File)
+            .with_record_length_limit(self.record_limit())
             .include_topics(wanted.iter().cloned());
         let mut reader = IndexedReader::new_with_options(summary, options)
             .map_err(|e| Error::data(&self.path, format!("its summary is not usable: {e}")))?;
@@ -163,7 +175,9 @@ impl Mcap {
         };
         let mut topics = Topics::default();
         let mut slot: HashMap<u16, (usize, Option<usize>, Option<Encoding>)> = HashMap::new();
-        for m in mcap::io::MessageReader::new(counting) {
+        let options = mcap::sans_io::LinearReaderOptions::default()
+            .with_record_length_limit(self.record_limit());
+        for m in mcap::io::MessageReader::new_with_options(counting, options) {
             let m = m.map_err(|e| self.damaged(e))?;
             let c = &m.channel;
             let &mut (i, w, enc) = slot.entry(c.id).or_insert_with(|| {
@@ -275,7 +289,7 @@ fn read_summary(file: &mut File, len: u64) -> mcap::McapResult<Option<Summary>> 
     let mut reader = SummaryReader::new_with_options(
         SummaryReaderOptions::default()
             .with_file_size(len)
-            .with_record_length_limit(1 << 30),
+            .with_record_length_limit(RECORD_LIMIT),
     );
     while let Some(event) = reader.next_event() {
         match event? {

@@ -338,14 +338,16 @@ impl Bag {
                 std::mem::swap(&mut self.chunk_buf, &mut self.data_buf);
             }
             "bz2" => {
-                self.chunk_buf.reserve(size);
+                // The header's size is believed only as far as the data bears it out.
+                self.chunk_buf.reserve(size.min(1 << 26));
                 bzip2::read::BzDecoder::new(self.data_buf.as_slice())
                     .take(size as u64 + 1)
                     .read_to_end(&mut self.chunk_buf)
                     .map_err(|e| bad(format!("bz2 chunk does not decompress: {e}")))?;
             }
             "lz4" => {
-                self.chunk_buf.reserve(size);
+                // The header's size is believed only as far as the data bears it out.
+                self.chunk_buf.reserve(size.min(1 << 26));
                 lz4_flex::frame::FrameDecoder::new(self.data_buf.as_slice())
                     .take(size as u64 + 1)
                     .read_to_end(&mut self.chunk_buf)

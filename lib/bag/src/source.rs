@@ -86,11 +86,14 @@ pub trait Recording {
     fn set_feedback(&mut self, feedback: Feedback);
 }
 
+type OnBytes = Arc<dyn Fn(u64) + Send + Sync>;
+type OnNote = Arc<dyn Fn(&str) + Send + Sync>;
+
 /// What a reader reports while it works; the library prints nothing itself.
 #[derive(Clone, Default)]
 pub struct Feedback {
-    bytes: Option<Arc<dyn Fn(u64) + Send + Sync>>,
-    note: Option<Arc<dyn Fn(&str) + Send + Sync>>,
+    bytes: Option<OnBytes>,
+    note: Option<OnNote>,
 }
 
 impl std::fmt::Debug for Feedback {
