@@ -1,10 +1,28 @@
-//! Allan curves on log-log axes with their error bars and the fitted N and K lines (SVG).
+//! Allan curves on log-log axes with their error bars and the noise terms read off them (SVG).
+//!
+//! As IEEE Std 952 annex C draws them: each axis's curve with its 68 % interval, the fitted
+//! slope -1/2 line of angle random walk marked and labelled N where it crosses tau = 1 s, the
+//! flat line of bias instability at the curve's minimum labelled B (the minimum / 0.664), and
+//! the slope +1/2 line of rate random walk labelled K where it crosses tau = 3 s. The values and
+//! their units are listed in a panel below the data, with the legend, so nothing covers a point.
 
 use std::path::Path;
 
 use gyrocal::allan::{NoiseParams, Point};
 use gyrocal::{Error, Result};
 use plotters::prelude::*;
+
+const COLOURS: [RGBColor; 3] = [
+    RGBColor(200, 40, 40),
+    RGBColor(30, 120, 30),
+    RGBColor(30, 60, 200),
+];
+const AXES: [&str; 3] = ["gx", "gy", "gz"];
+
+/// A value as the panel shows it: four significant digits, or a dash when not measured.
+fn value(v: Option<f64>) -> String {
+    v.map_or("-".to_string(), |v| format!("{v:.4e}"))
+}
 
 pub fn curves(
     path: &Path,
@@ -28,86 +46,169 @@ pub fn curves(
     let lo = all
         .iter()
         .map(|p| p.lo.max(p.dev * 0.1))
-        .fold(f64::INFINITY, f64::min);
+        .fold(f64::INFINITY, f64::min)
+        * 0.8;
     let hi = all
         .iter()
         .map(|p| p.hi.min(p.dev * 10.0))
-        .fold(0.0, f64::max);
-    let root = SVGBackend::new(path, (900, 650)).into_drawing_area();
+        .fold(0.0, f64::max)
+        * 1.25;
+    let (x0, x1) = (tmin * 0.8, tmax * 1.25);
+    let root = SVGBackend::new(path, (900, 760)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
-    let mut chart = ChartBuilder::on(&root)
+    let (top, panel) = root.split_vertically(610);
+    let mut chart = ChartBuilder::on(&top)
         .caption(format!("Allan deviation ({unit})"), ("sans-serif", 20))
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(80)
-        .build_cartesian_2d(
-            (tmin * 0.8..tmax * 1.25).log_scale(),
-            (lo * 0.8..hi * 1.25).log_scale(),
-        )
+        .build_cartesian_2d((x0..x1).log_scale(), (lo..hi).log_scale())
         .map_err(|e| fail(e.to_string()))?;
     chart
         .configure_mesh()
-        .x_desc("tau, s")
-        .y_desc(format!("sigma, {unit}"))
+        .x_desc("averaging time tau, s")
+        .y_desc(format!("Allan deviation, {unit}"))
         .draw()
         .map_err(|e| fail(e.to_string()))?;
-    let colours = [
-        RGBColor(200, 40, 40),
-        RGBColor(30, 120, 30),
-        RGBColor(30, 60, 200),
-    ];
+    let inside = |t: f64, v: f64| t > x0 && t < x1 && v > lo && v < hi;
     for (i, (c, p)) in curves.iter().zip(params).enumerate() {
-        let col = colours[i % 3];
+        let col = COLOURS[i % 3];
         let pts: Vec<(f64, f64)> = c
             .iter()
             .filter(|q| q.dev > 0.0)
             .map(|q| (q.tau, q.dev))
             .collect();
         chart
-            .draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))
-            .map_err(|e| fail(e.to_string()))?
-            .label(["gx", "gy", "gz"][i % 3])
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+            .draw_series(LineSeries::new(pts, col.stroke_width(2)))
+            .map_err(|e| fail(e.to_string()))?;
         chart
             .draw_series(
                 c.iter()
                     .filter(|q| q.lo > 0.0 && q.hi.is_finite())
                     .map(|q| {
                         PathElement::new(
-                            vec![(q.tau, q.lo.max(lo * 0.8)), (q.tau, q.hi.min(hi * 1.25))],
+                            vec![(q.tau, q.lo.max(lo)), (q.tau, q.hi.min(hi))],
                             col.stroke_width(1),
                         )
                     }),
             )
             .map_err(|e| fail(e.to_string()))?;
-        // The fitted lines: N / sqrt(tau) and K sqrt(tau / 3), dashed as light strokes.
-        let light = col.mix(0.45);
-        // The fitted -1/2 (N) and +1/2 (K) lines, drawn where they stay inside the plot.
-        type Slope = fn(f64, f64) -> f64;
-        let lines: [(Option<f64>, Slope); 2] = [
-            (p.n, |n, t| n / t.sqrt()),
-            (p.k, |k, t| k * (t / 3.0).sqrt()),
+        let light = col.mix(0.5);
+        // The fitted lines, each drawn where it stays inside the plot, and its reading point.
+        type Line = fn(f64, f64) -> f64;
+        let lines: [(Option<f64>, Line, f64, &str); 2] = [
+            (p.n, |n, t| n / t.sqrt(), 1.0, "N"),
+            (p.k, |k, t| k * (t / 3.0).sqrt(), 3.0, "K"),
         ];
-        for (c, f) in lines {
-            let Some(c) = c else { continue };
-            let line: Vec<(f64, f64)> = [tmin, tmax]
-                .iter()
-                .map(|&t| (t, f(c, t)))
-                .filter(|(_, v)| *v > lo * 0.8 && *v < hi * 1.25)
+        for (coef, f, at, name) in lines {
+            let Some(coef) = coef else { continue };
+            let line: Vec<(f64, f64)> = (0..=40)
+                .map(|j| x0 * (x1 / x0).powf(j as f64 / 40.0))
+                .map(|t| (t, f(coef, t)))
+                .filter(|&(t, v)| inside(t, v))
                 .collect();
-            if line.len() == 2 {
+            if line.len() >= 2 {
                 chart
                     .draw_series(LineSeries::new(line, light.stroke_width(1)))
                     .map_err(|e| fail(e.to_string()))?;
             }
+            mark(&mut chart, (at, f(coef, at)), name, col, inside).map_err(fail)?;
+        }
+        // Bias instability: the flat line at the minimum, over a decade about where it is.
+        if p.min_dev > 0.0 && p.b_tau > 0.0 {
+            let flat: Vec<(f64, f64)> = [p.b_tau / 3.0, p.b_tau * 3.0]
+                .iter()
+                .map(|&t| (t.clamp(x0, x1), p.min_dev))
+                .collect();
+            if inside(p.b_tau, p.min_dev) {
+                chart
+                    .draw_series(LineSeries::new(flat, light.stroke_width(1)))
+                    .map_err(|e| fail(e.to_string()))?;
+            }
+            mark(&mut chart, (p.b_tau, p.min_dev), "B", col, inside).map_err(fail)?;
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
+    // The panel: one line an axis with its colour, the values and units; then what they are.
+    let text = |s: String, x: i32, y: i32, c: RGBColor| {
+        panel.draw(&Text::new(
+            s,
+            (x, y),
+            ("sans-serif", 14).into_font().color(&c),
+        ))
+    };
+    for (i, p) in params.iter().enumerate().take(3) {
+        let y = 12 + 24 * i as i32;
+        let col = COLOURS[i];
+        panel
+            .draw(&PathElement::new(
+                vec![(95, y + 7), (125, y + 7)],
+                col.stroke_width(2),
+            ))
+            .map_err(|e| fail(e.to_string()))?;
+        text(
+            format!(
+                "{}   N {} {unit}/sqrt(Hz)   B {:.4e} {unit} (at tau {:.3} s)   K {} {unit}/sqrt(s)",
+                AXES[i],
+                value(p.n),
+                p.b,
+                p.b_tau,
+                value(p.k)
+            ),
+            135,
+            y,
+            BLACK,
+        )
         .map_err(|e| fail(e.to_string()))?;
+    }
+    text(
+        "N: angle random walk, the slope -1/2 line at tau = 1 s.  B: bias instability, the flat \
+         line at the minimum, divided by 0.664.  K: rate random walk, the slope +1/2 line at tau = 3 s."
+            .to_string(),
+        95,
+        12 + 24 * 3 + 8,
+        RGBColor(80, 80, 80),
+    )
+    .map_err(|e| fail(e.to_string()))?;
+    text(
+        "Bars: 68.3 % intervals (chi-square with the equivalent degrees of freedom, NIST SP 1065)."
+            .to_string(),
+        95,
+        12 + 24 * 4 + 8,
+        RGBColor(80, 80, 80),
+    )
+    .map_err(|e| fail(e.to_string()))?;
     root.present().map_err(|e| fail(e.to_string()))?;
     Ok(())
+}
+
+/// A ring at `at` with the term's letter beside it, when it falls inside the plot.
+fn mark<DB: DrawingBackend>(
+    chart: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<
+            plotters::coord::combinators::LogCoord<f64>,
+            plotters::coord::combinators::LogCoord<f64>,
+        >,
+    >,
+    at: (f64, f64),
+    name: &str,
+    col: RGBColor,
+    inside: impl Fn(f64, f64) -> bool,
+) -> std::result::Result<(), String> {
+    if !inside(at.0, at.1) {
+        return Ok(());
+    }
+    chart
+        .draw_series([Circle::new(at, 5, col.stroke_width(2))])
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series([EmptyElement::at(at)
+            + Text::new(
+                name.to_string(),
+                (7, -16),
+                ("sans-serif", 15).into_font().color(&col),
+            )])
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
