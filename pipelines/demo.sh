@@ -72,8 +72,18 @@ gyro-apply --cal "$run/cal.json" "$run/manoeuvre/raw.csv" | gyro-attitude --init
 gyro-apply --cal "$run/cal.json" --cal "$run/mag.json" "$run/manoeuvre/raw.csv" \
     | gyro-attitude --init-s 4 --method exact --declination-deg=-2.7 > "$run/manoeuvre/attitude.csv"
 awk -F, -v who="corrected (mag.json):" "$first" "$run/manoeuvre/attitude.csv"
-gyro-plot --y heading,pitch,roll --relative-x --title "Attitude during the manoeuvre" --y-label deg \
-    --out "$run/attitude.svg" "$run/manoeuvre/attitude.csv"
+# The estimate beside the simulator's truth, and below them the angle between the two
+# (2 acos |q_est . q_true|), row by row (the two files share their times).
+vs='FNR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; if (NR == FNR) print "t,heading,pitch,roll,truth_heading,truth_pitch,truth_roll,error_deg"; next }
+    NR == FNR { t[FNR] = $c["t"]; h[FNR] = $c["heading"]; p[FNR] = $c["pitch"]; r[FNR] = $c["roll"]; for (k = 0; k < 4; k++) q[FNR, k] = $c["q" k]; next }
+    (FNR in t) { d = 0; for (k = 0; k < 4; k++) d += q[FNR, k] * $c["q" k]
+        d = d < 0 ? -d : d; d = d > 1 ? 1 : d
+        printf "%s,%s,%s,%s,%s,%s,%s,%.6f\n", t[FNR], h[FNR], p[FNR], r[FNR], $c["heading"], $c["pitch"], $c["roll"], 2 * atan2(sqrt(1 - d * d), d) * 45 / atan2(1, 1) }'
+awk -F, "$vs" "$run/manoeuvre/attitude.csv" "$run/manoeuvre/truth.csv" > "$run/manoeuvre/vs_truth.csv"
+gyro-plot --y truth_heading,heading,truth_pitch,pitch,truth_roll,roll --relative-x --break-jumps 180 \
+    --title "Attitude during the manoeuvre: estimate against the simulator's truth" --y-label deg \
+    --lower error_deg --lower-label "error, deg" \
+    --out "$run/attitude.svg" "$run/manoeuvre/vs_truth.csv"
 # First and last attitude of the estimate and of the truth: the difference at the start is the
 # initial alignment (accelerometer bias, magnetometer), its growth to the end the integration.
 ends='NR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; next }

@@ -36,6 +36,31 @@ pub fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
         .map_err(|e| e.to_string())
 }
 
+/// A key beside the data, in its own strip of the figure, so that it covers no point: a short
+/// line in each entry's colour and its name.
+pub fn key<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[(String, RGBColor)],
+) -> std::result::Result<(), String> {
+    for (i, (name, colour)) in entries.iter().enumerate() {
+        let y = 50 + 24 * i as i32;
+        area.draw(&PathElement::new(
+            vec![(8, y), (32, y)],
+            colour.stroke_width(2),
+        ))
+        .map_err(|e| e.to_string())?;
+        area.draw(&Circle::new((20, y), 3, colour.filled()))
+            .map_err(|e| e.to_string())?;
+        area.draw(&Text::new(
+            name.clone(),
+            (40, y - 7),
+            ("sans-serif", 14).into_font(),
+        ))
+        .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
 pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
     let place = path.display().to_string();
     let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
@@ -47,7 +72,7 @@ pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
         RGBColor(30, 120, 30),
         RGBColor(30, 60, 200),
     ];
-    for (area, title, before) in [
+    for (panel, title, before) in [
         (
             top,
             "Before calibration (nominal scale): error, deg/s",
@@ -62,6 +87,10 @@ pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
                 r.after_error()
             }
         };
+        // The data on the left, the key in a strip on the right: the +100 deg/s points are
+        // where a key inside the plot would go.
+        let (area, strip) = panel.split_horizontally(780);
+        let mut entries = Vec::new();
         let max_in = table.iter().map(|r| r.input_dps.abs()).fold(1.0, f64::max) * 1.1;
         let max_err = table.iter().map(|r| err(r).abs()).fold(1e-6, f64::max) * 1.2;
         let mut chart = ChartBuilder::on(&area)
@@ -92,16 +121,13 @@ pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
             let c = colours[i];
             chart
                 .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-                .map_err(|e| fail(e.to_string()))?
-                .label(format!("{} axis", a.name()))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                });
+                .map_err(|e| fail(e.to_string()))?;
+            entries.push((format!("{} axis", a.name()), c));
             chart
                 .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))
                 .map_err(|e| fail(e.to_string()))?;
         }
-        legend(&mut chart).map_err(fail)?;
+        key(&strip, &entries).map_err(fail)?;
     }
     root.present().map_err(|e| fail(e.to_string()))?;
     Ok(())

@@ -11,7 +11,9 @@ use plotters::prelude::*;
 
 /// Draw columns of a record stream against another (default `t`) as an SVG line chart.
 ///
-/// For figures like the paper's Fig. 2 (raw and filtered rates) or an attitude history. Long
+/// For figures like the paper's Fig. 2 (raw and filtered rates) or an attitude history. The
+/// first column is drawn thin (a raw rate behind its filtered one); a column `truth_X` beside
+/// X is drawn thin in X's colour; `--lower` columns go to a panel below on the same x axis. Long
 /// recordings are reduced to at most `--points` per series by keeping each bucket's minimum
 /// and maximum, so that spikes stay visible. Rows with a missing value in a plotted column are
 /// left out of that series.
@@ -47,6 +49,17 @@ struct Cli {
     /// Most points per series.
     #[arg(long, default_value_t = 4000, value_parser = cli::at_least_one)]
     points: usize,
+    /// Columns for a second panel below the first, on the same x axis (an error against a
+    /// truth, say), comma-separated.
+    #[arg(long, value_delimiter = ',', value_name = "COLS")]
+    lower: Vec<String>,
+    /// Label of the lower panel's y axis.
+    #[arg(long, default_value = "")]
+    lower_label: String,
+    /// Break a line where neighbouring values differ by more than this, instead of drawing
+    /// the jump: for angles that wrap (heading at +-180 deg: `--break-jumps 180`).
+    #[arg(long, value_name = "AMOUNT", value_parser = cli::positive)]
+    break_jumps: Option<f64>,
     #[command(flatten)]
     io: ReadArgs,
 }
@@ -59,6 +72,7 @@ fn main() -> ExitCode {
         let ycs = args
             .y
             .iter()
+            .chain(&args.lower)
             .map(|n| s.input_col(n))
             .collect::<Result<Vec<_>>>()?;
         let mut series: Vec<Vec<(f64, f64)>> = vec![Vec::new(); ycs.len()];
@@ -84,11 +98,12 @@ fn main() -> ExitCode {
                 sv.iter_mut().for_each(|p| p.0 -= x0);
             }
         }
-        let series: Vec<Vec<(f64, f64)>> = series
+        let mut series: Vec<Vec<(f64, f64)>> = series
             .into_iter()
             .map(|s| reduce(s, args.points.max(2)))
             .collect();
-        draw(&args, &series)
+        let lower = series.split_off(args.y.len());
+        draw(&args, &series, &lower)
     })
 }
 
@@ -113,38 +128,63 @@ fn reduce(s: Vec<(f64, f64)>, max: usize) -> Vec<(f64, f64)> {
     out
 }
 
-fn draw(args: &Cli, series: &[Vec<(f64, f64)>]) -> Result<()> {
-    let place = args.out.display().to_string();
-    let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
-    let pts = series.iter().flatten();
+/// The series cut where neighbouring values differ by more than `jump` (the whole series
+/// when no jump is given).
+fn pieces(s: &[(f64, f64)], jump: Option<f64>) -> Vec<&[(f64, f64)]> {
+    let Some(jump) = jump else {
+        return vec![s];
+    };
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..s.len() {
+        if (s[i].1 - s[i - 1].1).abs() > jump {
+            out.push(&s[start..i]);
+            start = i;
+        }
+    }
+    out.push(&s[start..]);
+    out
+}
+
+/// For a column `truth_X` when X is plotted too: X.
+fn truth_of<'a>(name: &str, names: &'a [String]) -> Option<&'a String> {
+    let base = name.strip_prefix("truth_")?;
+    names.iter().find(|n| *n == base)
+}
+
+/// The smallest and largest x and y of some series, or None when they hold no point.
+fn bounds(series: &[Vec<(f64, f64)>]) -> Option<(f64, f64, f64, f64)> {
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
         f64::INFINITY,
         f64::NEG_INFINITY,
     );
-    for &(x, y) in pts {
+    for &(x, y) in series.iter().flatten() {
         x0 = x0.min(x);
         x1 = x1.max(x);
         y0 = y0.min(y);
         y1 = y1.max(y);
     }
-    if !x0.is_finite() {
+    x0.is_finite().then_some((x0, x1, y0, y1))
+}
+
+fn draw(args: &Cli, series: &[Vec<(f64, f64)>], lower: &[Vec<(f64, f64)>]) -> Result<()> {
+    let place = args.out.display().to_string();
+    let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
+    let Some((x0, x1, _, _)) = bounds(series).or(bounds(lower)) else {
         return Err(Error::data(
             place,
             "nothing to draw: no values in the plotted columns",
         ));
-    }
-    let pad = ((y1 - y0) * 0.05).max(1e-12);
-    let root = SVGBackend::new(&args.out, (1000, 520)).into_drawing_area();
+    };
+    let (x0, x1) = match bounds(lower) {
+        Some((a, b, _, _)) => (x0.min(a), x1.max(b)),
+        None => (x0, x1),
+    };
+    let height = if args.lower.is_empty() { 520 } else { 760 };
+    let root = SVGBackend::new(&args.out, (1000, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(&args.title, ("sans-serif", 20))
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(80)
-        .build_cartesian_2d(x0..x1.max(x0 + 1e-9), (y0 - pad)..(y1 + pad))
-        .map_err(|e| fail(e.to_string()))?;
     // The contract's `t` is in seconds: its axis says so.
     let x_label =
         args.x_label
@@ -155,12 +195,36 @@ fn draw(args: &Cli, series: &[Vec<(f64, f64)>]) -> Result<()> {
                 (x, true) => format!("{x}, from its first value"),
                 (x, false) => x.to_string(),
             });
-    chart
-        .configure_mesh()
-        .x_desc(x_label.as_str())
-        .y_desc(args.y_label.as_str())
-        .draw()
-        .map_err(|e| fail(e.to_string()))?;
+    let panels = if args.lower.is_empty() {
+        vec![(
+            root.clone(),
+            series,
+            &args.y,
+            args.title.as_str(),
+            args.y_label.as_str(),
+            0,
+        )]
+    } else {
+        let (top, bottom) = root.split_vertically(500);
+        vec![
+            (
+                top,
+                series,
+                &args.y,
+                args.title.as_str(),
+                args.y_label.as_str(),
+                0,
+            ),
+            (
+                bottom,
+                lower,
+                &args.lower,
+                "",
+                args.lower_label.as_str(),
+                args.y.len(),
+            ),
+        ]
+    };
     let colours = [
         RGBColor(160, 160, 160),
         RGBColor(200, 40, 40),
@@ -168,22 +232,68 @@ fn draw(args: &Cli, series: &[Vec<(f64, f64)>]) -> Result<()> {
         RGBColor(30, 120, 30),
         RGBColor(150, 60, 170),
     ];
-    for (i, (s, name)) in series.iter().zip(&args.y).enumerate() {
-        let c = colours[i % colours.len()];
+    for (area, series, names, title, y_label, first_colour) in panels {
+        let (y0, y1) = bounds(series).map_or((-1.0, 1.0), |b| (b.2, b.3));
+        let pad = ((y1 - y0) * 0.05).max(1e-12);
+        let mut chart = ChartBuilder::on(&area)
+            .caption(title, ("sans-serif", 20))
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(80)
+            .build_cartesian_2d(x0..x1.max(x0 + 1e-9), (y0 - pad)..(y1 + pad))
+            .map_err(|e| fail(e.to_string()))?;
         chart
-            .draw_series(LineSeries::new(
-                s.iter().copied(),
-                c.stroke_width(if i == 0 { 1 } else { 2 }),
-            ))
-            .map_err(|e| fail(e.to_string()))?
-            .label(name.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+            .configure_mesh()
+            .x_desc(x_label.as_str())
+            .y_desc(y_label)
+            .draw()
+            .map_err(|e| fail(e.to_string()))?;
+        // Each series its colour in order, the first thin (Fig. 2's raw rate); a column named
+        // `truth_X` beside X is drawn thin in X's colour, so that each pair reads as one.
+        let plain: Vec<&String> = names
+            .iter()
+            .filter(|n| truth_of(n, names).is_none())
+            .collect();
+        for (s, name) in series.iter().zip(names) {
+            let base = truth_of(name, names).unwrap_or(name);
+            let i = plain.iter().position(|n| *n == base).unwrap_or(0);
+            let k = first_colour + i;
+            let c = colours[k % colours.len()];
+            let thin = k == 0 || truth_of(name, names).is_some();
+            let style = c.stroke_width(if thin { 1 } else { 2 });
+            for (j, piece) in pieces(s, args.break_jumps).iter().enumerate() {
+                let drawn = chart
+                    .draw_series(LineSeries::new(piece.iter().copied(), style))
+                    .map_err(|e| fail(e.to_string()))?;
+                if j == 0 {
+                    drawn.label(name.as_str()).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                    });
+                }
+            }
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| fail(e.to_string()))?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| fail(e.to_string()))?;
     root.present().map_err(|e| fail(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::pieces;
+
+    /// A heading that wraps from +179 to -179 deg is two pieces, not one with a vertical stroke.
+    #[test]
+    fn a_wrap_breaks_the_line() {
+        let s = [(0.0, 170.0), (1.0, 179.0), (2.0, -179.0), (3.0, -170.0)];
+        let p = pieces(&s, Some(180.0));
+        assert_eq!(p, vec![&s[..2], &s[2..]]);
+        assert_eq!(pieces(&s, None), vec![&s[..]]);
+        // A turn of 9 deg a sample is not a wrap.
+        assert_eq!(pieces(&s[..2], Some(180.0)).len(), 1);
+    }
 }
