@@ -1,5 +1,6 @@
 //! gyro-fitk: the installation-error matrix and zero bias from a rate test.
 
+mod certificate;
 mod known_angle;
 mod multi_position;
 mod plateaus;
@@ -12,6 +13,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, ValueEnum};
 use gyrocal::fit::{self, FitOptions};
+use gyrocal::plan::BodyAxis;
 use gyrocal::{Error, Result};
 use gyrocal_cli::{self as cli, ReadArgs, Triple};
 
@@ -67,13 +69,24 @@ struct Cli {
     )]
     nominal_offset: Triple,
 
-    /// Write the report (Table 1 for every axis, per-axis figures) to FILE.
+    /// Write the report (Table 1 for every axis, per-axis figures) to FILE; may be given more
+    /// than once. Its format is --report-format's, else the file's extension: .csv, .json,
+    /// .html (the calibration certificate: one self-contained page with what was calibrated,
+    /// the inputs' SHA-256, the results and the figures, printable on A4), else Markdown.
     #[arg(long, value_name = "FILE")]
-    report: Option<PathBuf>,
+    report: Vec<PathBuf>,
 
-    /// The report's format.
-    #[arg(long, value_enum, default_value_t = ReportFormat::Md)]
-    report_format: ReportFormat,
+    /// The report's format [default: by the file's extension].
+    #[arg(long, value_enum)]
+    report_format: Option<ReportFormat>,
+
+    /// The instrument's name or serial number, for the certificate.
+    #[arg(long, value_name = "ID")]
+    instrument: Option<String>,
+
+    /// gyro-allan's noise parameters (its --params file), summarised in the certificate.
+    #[arg(long, value_name = "FILE")]
+    noise: Option<PathBuf>,
 
     /// Draw the before and after errors against the input rate (SVG).
     #[arg(long, value_name = "FILE.svg")]
@@ -255,6 +268,66 @@ pub enum ReportFormat {
     Md,
     Csv,
     Json,
+    Html,
+}
+
+impl ReportFormat {
+    /// The format a report file gets: the flag's, else its extension's, else Markdown.
+    fn of(path: &std::path::Path, flag: Option<ReportFormat>) -> ReportFormat {
+        flag.unwrap_or_else(|| {
+            match path
+                .extension()
+                .and_then(|e| e.to_str())
+                .map(str::to_ascii_lowercase)
+                .as_deref()
+            {
+                Some("csv") => ReportFormat::Csv,
+                Some("json") => ReportFormat::Json,
+                Some("html" | "htm") => ReportFormat::Html,
+                _ => ReportFormat::Md,
+            }
+        })
+    }
+}
+
+fn write_report(path: &std::path::Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).map_err(|e| Error::io(path.display().to_string(), e).into_usage())
+}
+
+/// The reports of a fit with a Markdown report and one figure (multi-position, thermal): each
+/// file Markdown or, for .html, the certificate around the same text.
+fn write_md_reports(
+    args: &Cli,
+    title: &str,
+    markdown: &str,
+    figure: (&str, &dyn Fn(&std::path::Path) -> Result<()>),
+    facts: Vec<(String, String)>,
+) -> Result<()> {
+    for path in &args.report {
+        match ReportFormat::of(path, args.report_format) {
+            ReportFormat::Md => write_report(path, markdown)?,
+            ReportFormat::Html => {
+                let meta = certificate::Meta {
+                    title: title.to_string(),
+                    instrument: args.instrument.clone(),
+                    inputs: vec![certificate::Input::of("Input", args.io.input.as_deref())?],
+                    facts: facts.clone(),
+                };
+                let svg = certificate::figure(figure.1)?;
+                write_report(
+                    path,
+                    &certificate::page(&meta, markdown, &[(figure.0.to_string(), svg)]),
+                )?;
+            }
+            f => {
+                return Err(Error::usage(
+                    path.display().to_string(),
+                    format!("this fit writes Markdown or HTML reports, not {f:?}"),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -342,17 +415,50 @@ fn main() -> ExitCode {
         sections.write_into(&mut cal);
         let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
         let figures = fit::axis_figures(&fit, &stats);
-        if let Some(path) = &args.report {
-            let text = report::render(
-                args.report_format,
-                &input.source,
-                &fit,
-                &stats,
-                &table,
-                &figures,
-            );
-            std::fs::write(path, text)
-                .map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
+        // The noise file is read first: a bad one is a usage error before anything is written.
+        let noise = args.noise.as_deref().map(report::Noise::load).transpose()?;
+        for path in &args.report {
+            let format = ReportFormat::of(path, args.report_format);
+            let text = match format {
+                ReportFormat::Html => {
+                    let markdown = report::render(
+                        ReportFormat::Md,
+                        &input.source,
+                        &fit,
+                        &stats,
+                        &table,
+                        &figures,
+                    ) + &report::plateaus_md(&stats, &input.windows, args.trim_s)
+                        + &noise
+                            .as_ref()
+                            .map_or(String::new(), report::Noise::markdown);
+                    let mut inputs =
+                        vec![certificate::Input::of("Input", args.io.input.as_deref())?];
+                    if let Some(ev) = &args.events {
+                        inputs.push(certificate::Input::of("Event log", Some(ev))?);
+                    }
+                    if let Some(n) = &args.noise {
+                        inputs.push(certificate::Input::of("Noise parameters", Some(n))?);
+                    }
+                    let meta = certificate::Meta {
+                        title: "Gyroscope calibration certificate: rate test".into(),
+                        instrument: args.instrument.clone(),
+                        inputs,
+                        facts: rate_test_facts(&args, &input, &stats),
+                    };
+                    let svg = certificate::figure(|p| plot::errors(p, &table))?;
+                    certificate::page(
+                        &meta,
+                        &markdown,
+                        &[(
+                            "The paper's Table 1 drawn: the error against the input rate, before (nominal scale) and after calibration, each axis.".to_string(),
+                            svg,
+                        )],
+                    )
+                }
+                f => report::render(f, &input.source, &fit, &stats, &table, &figures),
+            };
+            write_report(path, &text)?;
         }
         if let Some(path) = &args.plot {
             plot::errors(path, &table)?;
@@ -368,6 +474,62 @@ fn main() -> ExitCode {
         ));
         cal.write_stdout()
     })
+}
+
+/// The certificate's facts of a rate test: the run's date and span from the event log, the
+/// plateaus, the fit's settings.
+fn rate_test_facts(
+    args: &Cli,
+    input: &plateaus::Input,
+    stats: &[gyrocal::fit::PlateauStats],
+) -> Vec<(String, String)> {
+    let mut facts = Vec::new();
+    if let (Some(first), Some(last)) = (input.windows.first(), input.windows.last()) {
+        facts.push((
+            "Run".into(),
+            format!(
+                "{} to {} (the plateaus' windows on the log's clock)",
+                certificate::utc(first.start_t),
+                certificate::utc(last.end_t)
+            ),
+        ));
+    }
+    let mut rates: Vec<f64> = stats.iter().map(|p| p.rate_dps).collect();
+    rates.sort_by(f64::total_cmp);
+    rates.dedup();
+    let axes: Vec<&str> = [BodyAxis::X, BodyAxis::Y, BodyAxis::Z]
+        .into_iter()
+        .filter(|a| stats.iter().any(|p| p.axis == *a))
+        .map(|a| a.name())
+        .collect();
+    facts.push((
+        "Plan".into(),
+        format!(
+            "{} plateaus about {} at {} deg/s",
+            stats.len(),
+            axes.join(", "),
+            rates
+                .iter()
+                .map(|r| format!("{r}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    ));
+    facts.push((
+        "Fit".into(),
+        format!(
+            "least squares of w_g = M w_b + w_0 over the plateau means, {} s trimmed at each plateau's start, at least {} samples a plateau; \"before\" with the nominal scale {:?} and offset {:?}",
+            args.trim_s, args.min_samples, args.nominal_scale.0, args.nominal_offset.0
+        ),
+    ));
+    facts.push((
+        "Earth's rate".into(),
+        match (args.latitude, args.table_heading) {
+            (Some(lat), Some(h)) => format!("removed: latitude {lat} deg, table heading {h} deg"),
+            _ => "not removed (it stays in the bias, up to 15 deg/h)".into(),
+        },
+    ));
+    facts
 }
 
 /// Each plateau's mean body-frame Earth rate, from its window's table angles.
@@ -455,10 +617,19 @@ fn multi_position_main(args: &Cli) -> Result<()> {
     let (sol, source) = multi_position::run(args.io.input.as_deref(), &(&args.io).into(), &opts)?;
     let mut cal = multi_position::calibration(&sol, args.unit_or("counts"), &source)?;
     keep_parts(&mut cal, args)?;
-    if let Some(path) = &args.report {
-        std::fs::write(path, multi_position::report(&sol, &source))
-            .map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
-    }
+    write_md_reports(
+        args,
+        "Calibration certificate: multi-position (hand-held rests)",
+        &multi_position::report(&sol, &source),
+        (
+            "The rest detector over the recording, and the residuals per rest and per turn before and after.",
+            &|p| multi_position::plot(p, &sol),
+        ),
+        vec![(
+            "Method".into(),
+            "multi-position calibration by rests (Tedaldi, Pretto and Menegatti 2014, as imu_tk does it)".into(),
+        )],
+    )?;
     if let Some(path) = &args.plot {
         multi_position::plot(path, &sol)?;
     }
@@ -547,10 +718,23 @@ fn thermal_main(args: &Cli) -> Result<()> {
         .transpose()?;
     let (fit, source) = thermal::run(args.io.input.as_deref(), &(&args.io).into(), &opts)?;
     let cal = thermal::calibration(&fit, base, &source)?;
-    if let Some(path) = &args.report {
-        std::fs::write(path, thermal::report(&fit, &source, &unit))
-            .map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
-    }
+    write_md_reports(
+        args,
+        "Calibration certificate: gyro bias against temperature",
+        &thermal::report(&fit, &source, &unit),
+        (
+            "The bias against temperature, binned means and the fitted polynomial with its 2-sigma band.",
+            &|p| thermal::plot(p, &fit, &unit),
+        ),
+        vec![(
+            "Method".into(),
+            format!(
+                "bias polynomial of degree {} in temperature about {:.2} deg C",
+                fit.poly.len(),
+                fit.t_ref_c
+            ),
+        )],
+    )?;
     if let Some(path) = &args.plot {
         thermal::plot(path, &fit, &unit)?;
     }

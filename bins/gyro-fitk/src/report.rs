@@ -18,7 +18,8 @@ pub fn render(
     figures: &[AxisFigures],
 ) -> String {
     match format {
-        ReportFormat::Md => markdown(source, fit, stats, table, figures),
+        // The certificate's body is the Markdown report (certificate::page renders it).
+        ReportFormat::Md | ReportFormat::Html => markdown(source, fit, stats, table, figures),
         ReportFormat::Csv => {
             let mut s = String::from(
                 "axis,input_dps,before_dps,after_dps,before_error_dps,after_error_dps\n",
@@ -198,4 +199,88 @@ fn markdown(
         );
     }
     s
+}
+
+/// The plateaus as the certificate lists them: each one's axis, rate, window and samples.
+pub fn plateaus_md(
+    stats: &[PlateauStats],
+    windows: &[gyrocal::events::Window],
+    trim_s: f64,
+) -> String {
+    let mut s = String::from(
+        "\n## Plateaus\n\n| seg | axis | rate (deg/s) | window (s) | samples used |\n|---|---|---|---|---|\n",
+    );
+    for p in stats {
+        let window = windows
+            .iter()
+            .find(|w| i64::from(w.seg) == p.seg)
+            .map_or("-".to_string(), |w| format!("{:.2}", w.end_t - w.start_t));
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {window} | {} |",
+            p.seg,
+            p.axis.name(),
+            p.rate_dps,
+            p.count
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nThe first {trim_s} s of each window is dropped (the table settling), the rest averaged."
+    );
+    s
+}
+
+/// gyro-allan's noise parameters (`gyrocal.noise.v1`), for the certificate.
+#[derive(Debug, Clone)]
+pub struct Noise {
+    value: serde_json::Value,
+}
+
+impl Noise {
+    pub fn load(path: &std::path::Path) -> gyrocal::Result<Noise> {
+        let place = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| gyrocal::Error::io(&place, e).into_usage())?;
+        let value: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| gyrocal::Error::usage(&place, format!("not JSON: {e}")))?;
+        if value["kind"] != "gyrocal.noise.v1" {
+            return Err(gyrocal::Error::usage(
+                &place,
+                "not gyro-allan's noise parameters (kind gyrocal.noise.v1; gyro-allan --params FILE)",
+            ));
+        }
+        Ok(Noise { value })
+    }
+
+    pub fn markdown(&self) -> String {
+        let v = &self.value;
+        let unit = v["unit"].as_str().unwrap_or("?");
+        let num =
+            |x: &serde_json::Value| x.as_f64().map_or("-".to_string(), |x| format!("{x:.4e}"));
+        let mut s = format!(
+            "\n## Noise (gyro-allan)\n\nFrom `{}`: {} samples at {} s. N: angle random walk (the slope -1/2 line at tau = 1 s); B: bias instability (the Allan minimum / 0.664); K: rate random walk (the slope +1/2 line at tau = 3 s); IEEE Std 952 annex C.\n\n| axis | N ({unit}/sqrt(Hz)) | B ({unit}) | at tau (s) | K ({unit}/sqrt(s)) | one sample's scatter ({unit}) |\n|---|---|---|---|---|---|\n",
+            v["source"].as_str().unwrap_or("?"),
+            v["samples"],
+            v["tau0_s"],
+        );
+        for axis in ["gx", "gy", "gz"] {
+            let a = &v["axes"][axis];
+            if a.is_null() {
+                continue;
+            }
+            let _ = writeln!(
+                s,
+                "| {axis} | {} | {} | {} | {} | {} |",
+                num(&a["angle_random_walk_per_rt_hz"]),
+                num(&a["bias_instability"]),
+                a["bias_instability_tau_s"]
+                    .as_f64()
+                    .map_or("-".into(), |t| format!("{t}")),
+                num(&a["rate_random_walk_per_rt_s"]),
+                num(&a["zero_bias_stability"]),
+            );
+        }
+        s
+    }
 }

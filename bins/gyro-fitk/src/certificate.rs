@@ -1,0 +1,258 @@
+//! The calibration certificate: one self-contained HTML page (issue #19).
+//!
+//! What a lab hands over with a calibration: what was calibrated and from what (instrument,
+//! input files with their SHA-256, the run's date and settings from the event log, the program
+//! and its version, the date of issue), the results (the fit's own report, rendered from its
+//! Markdown), and the figures, inline as SVG. No script, font or style is fetched from
+//! anywhere; the print styles lay it out on A4 with each table and figure kept on one page.
+//!
+//! The date of issue is the current time, or `SOURCE_DATE_EPOCH` when set (the reproducible-
+//! builds convention), so that a page can be made again byte for byte.
+
+use std::io::Read;
+use std::path::Path;
+use std::time::{Duration, SystemTime};
+
+use gyrocal::{Error, Result};
+use sha2::{Digest, Sha256};
+
+/// An input the calibration was made from.
+#[derive(Debug, Clone)]
+pub struct Input {
+    pub role: &'static str,
+    pub name: String,
+    /// The SHA-256 of the file, or why there is none (standard input).
+    pub digest: std::result::Result<String, String>,
+}
+
+impl Input {
+    /// A file named on the command line, with its digest; standard input has none.
+    pub fn of(role: &'static str, path: Option<&Path>) -> Result<Input> {
+        Ok(match path {
+            Some(p) if p.as_os_str() != "-" => Input {
+                role,
+                name: p.display().to_string(),
+                digest: Ok(sha256(p)?),
+            },
+            _ => Input {
+                role,
+                name: "standard input".into(),
+                digest: Err("none: the records came on standard input (name the file to have its digest here)".into()),
+            },
+        })
+    }
+}
+
+/// What the page's header states.
+#[derive(Debug, Clone)]
+pub struct Meta {
+    pub title: String,
+    pub instrument: Option<String>,
+    pub inputs: Vec<Input>,
+    /// Further facts, in order: the run's date, the plan, the fit's settings.
+    pub facts: Vec<(String, String)>,
+}
+
+/// The SHA-256 of a file, in lower-case hex.
+pub fn sha256(path: &Path) -> Result<String> {
+    let place = path.display().to_string();
+    let mut f = std::fs::File::open(path).map_err(|e| Error::io(&place, e).into_usage())?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        let n = f.read(&mut buf).map_err(|e| Error::io(&place, e))?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// A Unix time as an RFC 3339 UTC date and time, to the second.
+pub fn utc(unix_s: f64) -> String {
+    if !unix_s.is_finite() || unix_s < 0.0 || unix_s > 1e11 {
+        return format!("{unix_s} s (not a date)");
+    }
+    let t = SystemTime::UNIX_EPOCH + Duration::from_secs_f64(unix_s);
+    humantime::format_rfc3339_seconds(t).to_string()
+}
+
+/// The date of issue: `SOURCE_DATE_EPOCH` when it is set to whole seconds, else now.
+pub fn issued() -> String {
+    let now = std::env::var("SOURCE_DATE_EPOCH")
+        .ok()
+        .and_then(|s| s.trim().parse::<u64>().ok())
+        .map(|s| SystemTime::UNIX_EPOCH + Duration::from_secs(s))
+        .unwrap_or_else(SystemTime::now);
+    humantime::format_rfc3339_seconds(now).to_string()
+}
+
+/// Text made safe for HTML content and attribute values.
+pub fn esc(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+const STYLE: &str = "
+body { font-family: 'DejaVu Sans', Helvetica, Arial, sans-serif; font-size: 10.5pt; color: #111;
+       max-width: 190mm; margin: 1.5em auto; padding: 0 1em; line-height: 1.35; }
+h1 { font-size: 17pt; margin: 0 0 0.2em 0; }
+h2 { font-size: 13pt; border-bottom: 1px solid #999; margin-top: 1.4em; }
+table { border-collapse: collapse; margin: 0.6em 0; }
+th, td { border: 1px solid #bbb; padding: 0.15em 0.5em; text-align: right; }
+th { background: #eee; }
+td:first-child, th:first-child { text-align: left; }
+table.meta td { text-align: left; border: none; padding: 0.1em 0.8em 0.1em 0; }
+table.meta td:first-child { color: #555; white-space: nowrap; }
+code, .digest { font-family: 'DejaVu Sans Mono', monospace; font-size: 9pt; word-break: break-all; }
+figure { margin: 1em 0; }
+figure svg { width: 100%; height: auto; }
+figcaption { font-size: 9.5pt; color: #444; }
+footer { margin-top: 2em; font-size: 9pt; color: #555; border-top: 1px solid #999; }
+@page { size: A4; margin: 15mm; }
+@media print {
+  body { margin: 0; max-width: none; font-size: 9.5pt; }
+  table, figure { break-inside: avoid; }
+  h2 { break-after: avoid; }
+  section.figures { break-before: page; }
+}
+";
+
+/// The whole page: the header from `meta`, the body from the fit's Markdown report (its first
+/// `# ` line, the report's own title, is left out: the page has its own), and the figures
+/// (caption, SVG text).
+pub fn page(meta: &Meta, markdown: &str, figures: &[(String, String)]) -> String {
+    let mut s = String::new();
+    s.push_str("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n");
+    s.push_str(&format!("<title>{}</title>\n", esc(&meta.title)));
+    s.push_str(&format!(
+        "<style>{STYLE}</style>\n</head>\n<body>\n<header>\n"
+    ));
+    s.push_str(&format!(
+        "<h1>{}</h1>\n<table class=\"meta\">\n",
+        esc(&meta.title)
+    ));
+    let row = |s: &mut String, k: &str, v: &str| {
+        s.push_str(&format!("<tr><td>{}</td><td>{v}</td></tr>\n", esc(k)));
+    };
+    row(
+        &mut s,
+        "Instrument",
+        &esc(meta
+            .instrument
+            .as_deref()
+            .unwrap_or("not given (gyro-fitk --instrument ID)")),
+    );
+    for input in &meta.inputs {
+        row(
+            &mut s,
+            input.role,
+            &format!("<code>{}</code>", esc(&input.name)),
+        );
+        match &input.digest {
+            Ok(d) => row(
+                &mut s,
+                &format!("{}, SHA-256", input.role),
+                &format!("<span class=\"digest\">{d}</span>"),
+            ),
+            Err(why) => row(&mut s, &format!("{}, SHA-256", input.role), &esc(why)),
+        }
+    }
+    for (k, v) in &meta.facts {
+        row(&mut s, k, &esc(v));
+    }
+    row(
+        &mut s,
+        "Program",
+        &format!("gyro-fitk {} (gyrocal)", env!("CARGO_PKG_VERSION")),
+    );
+    row(&mut s, "Issued", &issued());
+    s.push_str("</table>\n</header>\n<main>\n");
+    let body: String = markdown
+        .lines()
+        .skip_while(|l| l.trim().is_empty())
+        .enumerate()
+        .filter(|(i, l)| !(*i == 0 && l.starts_with("# ")))
+        .map(|(_, l)| format!("{l}\n"))
+        .collect();
+    let parser = pulldown_cmark::Parser::new_ext(&body, pulldown_cmark::Options::ENABLE_TABLES);
+    pulldown_cmark::html::push_html(&mut s, parser);
+    s.push_str("</main>\n");
+    if !figures.is_empty() {
+        s.push_str("<section class=\"figures\">\n<h2>Figures</h2>\n");
+        for (caption, svg) in figures {
+            // plotters writes a bare <svg> element; an XML declaration, if any, cannot be inline.
+            let svg = match svg.find("<svg") {
+                Some(i) => &svg[i..],
+                None => svg.as_str(),
+            };
+            s.push_str(&format!(
+                "<figure>\n{svg}\n<figcaption>{}</figcaption>\n</figure>\n",
+                esc(caption)
+            ));
+        }
+        s.push_str("</section>\n");
+    }
+    s.push_str(
+        "<footer>Made by gyrocal's gyro-fitk from the inputs named above; their SHA-256 digests tie this page to them. \
+         The model is w_g = M w_b + w_0 (Cao &amp; Zhang, eq. 1): M and w_0 as the calibration file holds them.</footer>\n",
+    );
+    s.push_str("</body>\n</html>\n");
+    s
+}
+
+/// A figure drawn by `draw` into a scratch file, read back as SVG text: the figures of
+/// gyro-fitk draw to a path, and the page holds them inline.
+pub fn figure(draw: impl FnOnce(&Path) -> Result<()>) -> Result<String> {
+    let path = std::env::temp_dir().join(format!(
+        "gyro-fitk-figure-{}-{}.svg",
+        std::process::id(),
+        SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos())
+    ));
+    let drawn = draw(&path);
+    let text = std::fs::read_to_string(&path);
+    let _ = std::fs::remove_file(&path);
+    drawn?;
+    text.map_err(|e| Error::io(path.display().to_string(), e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dates_and_escapes() {
+        // 1765630000 s after the epoch is 2025-12-13 12:46:40 UTC (date -u -d @1765630000).
+        assert_eq!(utc(1765630000.0), "2025-12-13T12:46:40Z");
+        assert!(utc(f64::NAN).contains("not a date"));
+        assert_eq!(
+            esc("<a href=\"x\">&'"),
+            "&lt;a href=&quot;x&quot;&gt;&amp;&#39;"
+        );
+    }
+
+    #[test]
+    fn sha256_of_a_known_text() {
+        // FIPS 180-2's example: SHA-256("abc").
+        let p = std::env::temp_dir().join(format!("gyro-fitk-sha-{}", std::process::id()));
+        std::fs::write(&p, b"abc").unwrap();
+        assert_eq!(
+            sha256(&p).unwrap(),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+        let _ = std::fs::remove_file(p);
+    }
+}
