@@ -6,7 +6,8 @@
 # 2. The Kalman filter on that record: raw and filtered rates, as in the paper's Fig. 2.
 # 3. The rate test: the Table 1 rates about every body axis, the instrument mounted once
 #    (testdata/sim/table1-plan.toml), filtered, then fitted by gyro-fitk: cal.json, the report
-#    with our Table 1 beside the paper's, the errors figure.
+#    with our Table 1 beside the paper's, the calibration certificate (certificate.html, with
+#    the noise of step 1), the errors figure.
 # 4. The magnetometer: the instrument on a board whose iron distorts the field (soft and hard
 #    iron), turned around on the table and fitted by gyro-magfit; the initial heading of the
 #    manoeuvre that follows, without and with that correction, against the truth.
@@ -48,7 +49,9 @@ gyro-sim record --config "$cfg" --plan "$root/testdata/sim/table1-plan.toml" --o
 gyro-kalman --noise "$run/noise.json" --events "$run/ratetest/events.ndjson" --keep-raw "$run/ratetest/raw.csv" > "$run/ratetest/filtered.csv"
 gyro-fitk --events "$run/ratetest/events.ndjson" --trim-s 0.5 \
     --nominal-scale 18.2,50.5,18.2 --nominal-offset=-12,90,-55.8 \
-    --report "$run/report.md" --plot "$run/table1.svg" "$run/ratetest/filtered.csv" > "$run/cal.json"
+    --instrument "simulated ($(basename "$cfg"))" --noise "$run/noise.json" \
+    --report "$run/report.md" --report "$run/certificate.html" --plot "$run/table1.svg" \
+    "$run/ratetest/filtered.csv" > "$run/cal.json"
 echo
 sed -n '/^## Table 1, z axis/,/^Largest error on z/p' "$run/report.md"
 echo

@@ -120,9 +120,11 @@ fn the_rate_test_certificate_holds_what_it_certifies() {
     assert_eq!(doc.select(&sel("figure svg")).count(), 1);
     // Self-contained: nothing fetched, nothing run.
     assert_eq!(doc.select(&sel("script, link, img, iframe")).count(), 0);
-    for a in doc.select(&sel("[src], [href]")) {
-        panic!("an external reference: {:?}", a.value());
-    }
+    let external: Vec<_> = doc
+        .select(&sel("[src], [href]"))
+        .map(|a| a.value().clone())
+        .collect();
+    assert!(external.is_empty(), "external references: {external:?}");
     assert!(html.contains("@page { size: A4"));
 
     // The model table's numbers are the calibration file's (printed to 6 and 4 decimals).

@@ -21,6 +21,7 @@ fn the_demo_runs_end_to_end_and_meets_table1() {
         "fig2.svg",
         "cal.json",
         "report.md",
+        "certificate.html",
         "table1.svg",
         "attitude.svg",
         "ratetest/raw.csv",

@@ -71,7 +71,7 @@ pub fn sha256(path: &Path) -> Result<String> {
 
 /// A Unix time as an RFC 3339 UTC date and time, to the second.
 pub fn utc(unix_s: f64) -> String {
-    if !unix_s.is_finite() || unix_s < 0.0 || unix_s > 1e11 {
+    if !(0.0..=1e11).contains(&unix_s) {
         return format!("{unix_s} s (not a date)");
     }
     let t = SystemTime::UNIX_EPOCH + Duration::from_secs_f64(unix_s);

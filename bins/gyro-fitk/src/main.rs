@@ -294,13 +294,16 @@ fn write_report(path: &std::path::Path, text: &str) -> Result<()> {
     std::fs::write(path, text).map_err(|e| Error::io(path.display().to_string(), e).into_usage())
 }
 
+/// A figure drawn to a path.
+type Draw<'a> = dyn Fn(&std::path::Path) -> Result<()> + 'a;
+
 /// The reports of a fit with a Markdown report and one figure (multi-position, thermal): each
 /// file Markdown or, for .html, the certificate around the same text.
 fn write_md_reports(
     args: &Cli,
     title: &str,
     markdown: &str,
-    figure: (&str, &dyn Fn(&std::path::Path) -> Result<()>),
+    figure: (&str, &Draw<'_>),
     facts: Vec<(String, String)>,
 ) -> Result<()> {
     for path in &args.report {
