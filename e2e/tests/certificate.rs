@@ -208,3 +208,88 @@ fn the_hand_held_fit_writes_the_same_kind_of_page() {
     bad.fails(2, "Markdown or HTML");
     assert!(bad.stdout.is_empty());
 }
+
+/// Checks a certificate page of any fit: it parses without error, names its input with the
+/// digest `sha256sum` gives, carries the date of issue, and its calibration-file tables hold
+/// the numbers of the file the program wrote (printed to 6 decimals: 5e-7).
+fn check_page(html: &str, input: &str, cal: &Value, parts: &[(&str, &str)]) -> Html {
+    let doc = Html::parse_document(html);
+    assert!(doc.errors.is_empty(), "{:?}", doc.errors);
+    let m = meta(&doc);
+    assert_eq!(value(&m, "Input, SHA-256"), sha256sum(input));
+    assert_eq!(value(&m, "Issued"), ISSUED);
+    for (heading, key) in parts {
+        let h3 = doc
+            .select(&sel("h3"))
+            .find(|h| h.text().collect::<String>().starts_with(heading))
+            .unwrap_or_else(|| panic!("no part {heading:?}"));
+        // The table after the heading.
+        let table = h3
+            .next_siblings()
+            .filter_map(scraper::ElementRef::wrap)
+            .find(|e| e.value().name() == "table")
+            .expect("a table after the heading");
+        let (matrix, bias) = match *key {
+            "" => (&cal["matrix"], Some(&cal["bias"])),
+            k => (&cal[k]["matrix"], Some(&cal[k]["bias"])),
+        };
+        for (r, tr) in table.select(&sel("tbody tr")).enumerate() {
+            let cells: Vec<f64> = tr
+                .select(&sel("td"))
+                .skip(1)
+                .map(|td| td.text().collect::<String>().parse().unwrap())
+                .collect();
+            for c in 0..3 {
+                let want = matrix[r][c].as_f64().unwrap();
+                assert!((cells[c] - want).abs() <= 5e-7, "{heading} [{r}][{c}]");
+            }
+            if let Some(b) = bias {
+                let want = b[r].as_f64().unwrap();
+                assert!((cells[3] - want).abs() <= 5e-7, "{heading} offset [{r}]");
+            }
+        }
+    }
+    doc
+}
+
+#[test]
+fn the_known_angle_and_magnetometer_fits_write_the_same_kind_of_page() {
+    let dir = scratch("certificate-others");
+    let (cert, cal) = (dir.join("ferraris.html"), dir.join("ferraris.json"));
+    let input = "testdata/imucal/sessionA.csv";
+    let out = shell(&format!(
+        "SOURCE_DATE_EPOCH=1765700000 gyro-fitk --ferraris --rate-hz 204.8 --report {} {input} > {}",
+        cert.display(),
+        cal.display()
+    ));
+    out.success();
+    let cal: Value = serde_json::from_str(&std::fs::read_to_string(&cal).unwrap()).unwrap();
+    let doc = check_page(
+        &std::fs::read_to_string(&cert).unwrap(),
+        input,
+        &cal,
+        &[("Gyro", ""), ("Accelerometer", "accel")],
+    );
+    assert!(
+        doc.select(&sel("h2"))
+            .any(|h| h.text().collect::<String>() == "Sections")
+    );
+
+    let (cert, cal) = (dir.join("mag.html"), dir.join("mag.json"));
+    let input = "testdata/fusion/sensor_data.csv";
+    let out = shell(&format!(
+        "SOURCE_DATE_EPOCH=1765700000 gyro-magfit --instrument x-io --report {} {input} > {}",
+        cert.display(),
+        cal.display()
+    ));
+    out.success();
+    let cal: Value = serde_json::from_str(&std::fs::read_to_string(&cal).unwrap()).unwrap();
+    let doc = check_page(
+        &std::fs::read_to_string(&cert).unwrap(),
+        input,
+        &cal,
+        &[("Magnetometer", "mag")],
+    );
+    assert_eq!(doc.select(&sel("figure svg")).count(), 1);
+    assert_eq!(value(&meta(&doc), "Instrument"), "x-io");
+}

@@ -1,6 +1,5 @@
 //! gyro-fitk: the installation-error matrix and zero bias from a rate test.
 
-mod certificate;
 mod known_angle;
 mod multi_position;
 mod plateaus;
@@ -15,6 +14,7 @@ use clap::{Parser, ValueEnum};
 use gyrocal::fit::{self, FitOptions};
 use gyrocal::plan::BodyAxis;
 use gyrocal::{Error, Result};
+use gyrocal_certificate as certificate;
 use gyrocal_cli::{self as cli, ReadArgs, Triple};
 
 /// Fit the gyro model of eq. (1), w_g = M w_b + w_0, to a rate test (Cao & Zhang, section 2.2).
@@ -147,7 +147,7 @@ struct Cli {
     /// gyro matrix, bias and g-sensitivity and the accelerometer model. The input needs
     /// `gx gy gz ax ay az` and a `part` column naming each sample's section (x_p x_a y_p y_a
     /// z_p z_a x_rot y_rot z_rot), or `--sections`.
-    #[arg(long, conflicts_with_all = ["events", "report", "plot"])]
+    #[arg(long, conflicts_with_all = ["events", "plot"])]
     ferraris: bool,
 
     /// With --ferraris: the sections as record ranges (JSON, imucal's section list:
@@ -312,6 +312,7 @@ fn write_md_reports(
             ReportFormat::Html => {
                 let meta = certificate::Meta {
                     title: title.to_string(),
+                    program: format!("gyro-fitk {}", env!("CARGO_PKG_VERSION")),
                     instrument: args.instrument.clone(),
                     inputs: vec![certificate::Input::of("Input", args.io.input.as_deref())?],
                     facts: facts.clone(),
@@ -445,6 +446,7 @@ fn main() -> ExitCode {
                     }
                     let meta = certificate::Meta {
                         title: "Gyroscope calibration certificate: rate test".into(),
+                        program: format!("gyro-fitk {}", env!("CARGO_PKG_VERSION")),
                         instrument: args.instrument.clone(),
                         inputs,
                         facts: rate_test_facts(&args, &input, &stats),
@@ -597,6 +599,41 @@ fn known_angle_main(args: &Cli) -> Result<()> {
     let mut cal = sol.calibration(args.unit_or("counts"))?;
     keep_parts(&mut cal, args)?;
     gyrocal::ferraris::KnownAngleSections::new(counts, &source).write_into(&mut cal);
+    if !args.report.is_empty() {
+        let mut md = format!(
+            "# Known-angle calibration\n\nFerraris et al. (1995) as imucal does it: six static poses and a rotation through {} deg about each axis, sampled at {rate_hz} Hz, local gravity {} m/s^2. Input: `{source}`.\n\n## Sections\n\n| section | samples |\n|---|---|\n",
+            args.angle_deg, args.grav
+        );
+        for (name, n) in gyrocal::ferraris::SECTIONS.iter().zip(counts) {
+            md += &format!("| {name} | {n} |\n");
+        }
+        md += &certificate::calibration_md(&cal.to_json());
+        for path in &args.report {
+            match ReportFormat::of(path, args.report_format) {
+                ReportFormat::Md => write_report(path, &md)?,
+                ReportFormat::Html => {
+                    let meta = certificate::Meta {
+                        title: "Calibration certificate: known angles (gyro and accelerometer)"
+                            .into(),
+                        program: format!("gyro-fitk {}", env!("CARGO_PKG_VERSION")),
+                        instrument: args.instrument.clone(),
+                        inputs: vec![certificate::Input::of("Input", args.io.input.as_deref())?],
+                        facts: vec![(
+                            "Method".into(),
+                            "known-angle calibration (Ferraris, Grimaldi and Parvis 1995)".into(),
+                        )],
+                    };
+                    write_report(path, &certificate::page(&meta, &md, &[]))?;
+                }
+                f => {
+                    return Err(Error::usage(
+                        path.display().to_string(),
+                        format!("this fit writes Markdown or HTML reports, not {f:?}"),
+                    ));
+                }
+            }
+        }
+    }
     cli::note(format!(
         "known-angle calibration from {} samples in nine sections",
         counts.iter().sum::<usize>()

@@ -49,6 +49,16 @@ struct Cli {
     #[arg(long, value_name = "FILE.svg")]
     plot: Option<PathBuf>,
 
+    /// Write the fit's report to FILE, Markdown or, for a .html file, the calibration
+    /// certificate (one self-contained page with the input's SHA-256, the fit and the
+    /// figure); may be given more than once.
+    #[arg(long, value_name = "FILE")]
+    report: Vec<PathBuf>,
+
+    /// The instrument's name or serial number, for the certificate.
+    #[arg(long, value_name = "ID")]
+    instrument: Option<String>,
+
     #[command(flatten)]
     io: ReadArgs,
 }
@@ -103,8 +113,75 @@ fn main() -> ExitCode {
                 CalFile::Gyro(c)
             }
         };
+        for path in &args.report {
+            write_report(path, &args, &file, &samples, &fit)?;
+        }
         file.write_stdout()
     })
+}
+
+/// The fit as Markdown, and for a .html file the certificate around it with the figure.
+fn write_report(
+    path: &std::path::Path,
+    args: &Cli,
+    file: &CalFile,
+    samples: &[Vector3<f64>],
+    fit: &MagFit,
+) -> Result<()> {
+    let cal: Value = serde_json::from_str(&file.to_json_string()).map_err(|e| {
+        Error::data(
+            "gyro-magfit",
+            format!("its own file does not read back: {e}"),
+        )
+    })?;
+    let f = &cal["mag_fit"];
+    let mut md = format!(
+        "# Magnetometer calibration\n\n## Fit\n\n| | |\n|---|---|\n| fit | {} ({}) |\n| samples | {} |\n| residual (relative to the field) | {:.4e} |\n| field | {:.6} (standard error {:.2e}) |\n| directions covered | {} |\n",
+        f["fit"].as_str().unwrap_or("?"),
+        f["why"].as_str().unwrap_or("?"),
+        samples.len(),
+        fit.residual,
+        fit.field,
+        fit.field_std_err,
+        f["coverage"],
+    );
+    md += &format!(
+        "\nHard iron b_m (standard errors): {:.4} ({:.2e}), {:.4} ({:.2e}), {:.4} ({:.2e}).\n",
+        fit.offset[0],
+        fit.offset_std_err[0],
+        fit.offset[1],
+        fit.offset_std_err[1],
+        fit.offset[2],
+        fit.offset_std_err[2]
+    );
+    md += &gyrocal_certificate::calibration_md(&cal);
+    let text = if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("html") || e.eq_ignore_ascii_case("htm"))
+    {
+        let meta = gyrocal_certificate::Meta {
+            title: "Calibration certificate: magnetometer hard and soft iron".into(),
+            program: format!("gyro-magfit {}", env!("CARGO_PKG_VERSION")),
+            instrument: args.instrument.clone(),
+            inputs: vec![gyrocal_certificate::Input::of("Input", args.io.input.as_deref())?],
+            facts: vec![(
+                "Method".into(),
+                "ellipsoid fit of the raw field (m_raw = S m + b_m), MATLAB magcal's eye, diag and sym".into(),
+            )],
+        };
+        let svg = gyrocal_certificate::figure(|p| plot::draw(p, samples, fit))?;
+        gyrocal_certificate::page(
+            &meta,
+            &md,
+            &[(
+                "The samples before and after the correction in three projections, with the fitted ellipse and the field's circle.".into(),
+                svg,
+            )],
+        )
+    } else {
+        md
+    };
+    std::fs::write(path, text).map_err(|e| Error::io(path.display().to_string(), e).into_usage())
 }
 
 /// One kind, as asked on the command line.

@@ -1,4 +1,4 @@
-//! The calibration certificate: one self-contained HTML page (issue #19).
+//! gyrocal-certificate: the calibration certificate, one self-contained HTML page (issue #19).
 //!
 //! What a lab hands over with a calibration: what was calibrated and from what (instrument,
 //! input files with their SHA-256, the run's date and settings from the event log, the program
@@ -13,7 +13,7 @@ use std::io::Read;
 use std::path::Path;
 use std::time::{Duration, SystemTime};
 
-use gyrocal::{Error, Result};
+use gyrocal_core::{Error, Result};
 use sha2::{Digest, Sha256};
 
 /// An input the calibration was made from.
@@ -47,6 +47,8 @@ impl Input {
 #[derive(Debug, Clone)]
 pub struct Meta {
     pub title: String,
+    /// The program that made the page, with its version (`gyro-fitk 0.1.0`).
+    pub program: String,
     pub instrument: Option<String>,
     pub inputs: Vec<Input>,
     /// Further facts, in order: the run's date, the plan, the fit's settings.
@@ -175,7 +177,7 @@ pub fn page(meta: &Meta, markdown: &str, figures: &[(String, String)]) -> String
     row(
         &mut s,
         "Program",
-        &format!("gyro-fitk {} (gyrocal)", env!("CARGO_PKG_VERSION")),
+        &format!("{} (gyrocal)", esc(&meta.program)),
     );
     row(&mut s, "Issued", &issued());
     s.push_str("</table>\n</header>\n<main>\n");
@@ -205,18 +207,20 @@ pub fn page(meta: &Meta, markdown: &str, figures: &[(String, String)]) -> String
         s.push_str("</section>\n");
     }
     s.push_str(
-        "<footer>Made by gyrocal's gyro-fitk from the inputs named above; their SHA-256 digests tie this page to them. \
-         The model is w_g = M w_b + w_0 (Cao &amp; Zhang, eq. 1): M and w_0 as the calibration file holds them.</footer>\n",
+        "<footer>Made by gyrocal from the inputs named above; their SHA-256 digests tie this page to them. \
+         The parts and their models are those of gyrocal's calibration file (contract section 2): the gyro's \
+         w_g = M w_b + w_0 (Cao &amp; Zhang, eq. 1), the accelerometer's a_raw = A a + a_0, the magnetometer's \
+         m_raw = S m + b_m.</footer>\n",
     );
     s.push_str("</body>\n</html>\n");
     s
 }
 
-/// A figure drawn by `draw` into a scratch file, read back as SVG text: the figures of
-/// gyro-fitk draw to a path, and the page holds them inline.
+/// A figure drawn by `draw` into a scratch file, read back as SVG text: the programs' figures
+/// draw to a path, and the page holds them inline.
 pub fn figure(draw: impl FnOnce(&Path) -> Result<()>) -> Result<String> {
     let path = std::env::temp_dir().join(format!(
-        "gyro-fitk-figure-{}-{}.svg",
+        "gyrocal-figure-{}-{}.svg",
         std::process::id(),
         SystemTime::now()
             .duration_since(SystemTime::UNIX_EPOCH)
@@ -227,6 +231,104 @@ pub fn figure(draw: impl FnOnce(&Path) -> Result<()>) -> Result<String> {
     let _ = std::fs::remove_file(&path);
     drawn?;
     text.map_err(|e| Error::io(path.display().to_string(), e))
+}
+
+/// The parts of a calibration file (contract section 2 and 8) as Markdown tables: the gyro's
+/// matrix and bias, the accelerometer's, the g-sensitivity, the magnetometer's, the
+/// temperature polynomial; each when present.
+pub fn calibration_md(cal: &serde_json::Value) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let num = |v: &serde_json::Value| v.as_f64().map_or("-".to_string(), |x| format!("{x:.6}"));
+    let matrix =
+        |s: &mut String, title: &str, m: &serde_json::Value, b: Option<&serde_json::Value>| {
+            let _ = writeln!(s, "\n### {title}\n");
+            let head = if b.is_some() {
+                " | offset |\n|---|---|---|---|---|"
+            } else {
+                " |\n|---|---|---|---|"
+            };
+            let _ = writeln!(s, "| row | column x | column y | column z{head}");
+            for r in 0..3 {
+                let _ = write!(
+                    s,
+                    "| {} | {} | {} | {} |",
+                    ["x", "y", "z"][r],
+                    num(&m[r][0]),
+                    num(&m[r][1]),
+                    num(&m[r][2])
+                );
+                if let Some(b) = b {
+                    let _ = write!(s, " {} |", num(&b[r]));
+                }
+                s.push('\n');
+            }
+        };
+    let _ = writeln!(s, "\n## Calibration file\n");
+    let _ = writeln!(
+        s,
+        "Kind `{}`; rows are sensor axes, columns body axes, as in contract section 2.",
+        cal["kind"].as_str().unwrap_or("?")
+    );
+    if cal.get("matrix").is_some() {
+        matrix(
+            &mut s,
+            &format!(
+                "Gyro: M and w_0 ({} in, {} out)",
+                cal["input_unit"].as_str().unwrap_or("?"),
+                cal["output_unit"].as_str().unwrap_or("?")
+            ),
+            &cal["matrix"],
+            Some(&cal["bias"]),
+        );
+    }
+    if let Some(a) = cal.get("accel") {
+        matrix(
+            &mut s,
+            "Accelerometer: A and a_0 (g)",
+            &a["matrix"],
+            Some(&a["bias"]),
+        );
+    }
+    if let Some(g) = cal.get("g_sensitivity") {
+        matrix(&mut s, "g-sensitivity G (gyro input unit per g)", g, None);
+    }
+    if let Some(m) = cal.get("mag") {
+        matrix(
+            &mut s,
+            "Magnetometer: S and b_m",
+            &m["matrix"],
+            Some(&m["bias"]),
+        );
+        let _ = writeln!(
+            s,
+            "\nField strength of the corrected vectors: {}.",
+            num(&m["field"])
+        );
+    }
+    if let Some(t) = cal.get("temperature") {
+        let _ = writeln!(
+            s,
+            "\n### Gyro bias against temperature\n\nAbout {} deg C, held outside {} to {} deg C; coefficients per axis, lowest power first:\n",
+            num(&t["t_ref_c"]),
+            num(&t["t_min_c"]),
+            num(&t["t_max_c"])
+        );
+        let _ = writeln!(s, "| power | x | y | z |\n|---|---|---|---|");
+        if let Some(rows) = t["bias_poly"].as_array() {
+            for (k, c) in rows.iter().enumerate() {
+                let _ = writeln!(
+                    s,
+                    "| {} | {:.6e} | {:.6e} | {:.6e} |",
+                    k + 1,
+                    c[0].as_f64().unwrap_or(f64::NAN),
+                    c[1].as_f64().unwrap_or(f64::NAN),
+                    c[2].as_f64().unwrap_or(f64::NAN)
+                );
+            }
+        }
+    }
+    s
 }
 
 #[cfg(test)]
@@ -247,7 +349,7 @@ mod tests {
     #[test]
     fn sha256_of_a_known_text() {
         // FIPS 180-2's example: SHA-256("abc").
-        let p = std::env::temp_dir().join(format!("gyro-fitk-sha-{}", std::process::id()));
+        let p = std::env::temp_dir().join(format!("gyrocal-sha-{}", std::process::id()));
         std::fs::write(&p, b"abc").unwrap();
         assert_eq!(
             sha256(&p).unwrap(),
