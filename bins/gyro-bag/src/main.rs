@@ -271,6 +271,15 @@ fn extract(rec: &mut dyn Recording, args: &Cli) -> Result<()> {
         Err(e) if e.exit_code() == 2 => return Err(e),
         Err(e) => Some(e),
     };
+    if header_time {
+        // Drivers that leave the stamp unset give every message t = 0.
+        let unset: usize = samples.iter().flatten().filter(|s| s.t_ns == 0).count();
+        if unset > 0 {
+            cli::note(format!(
+                "{unset} messages have no header stamp (0); --time log takes the recorder's time instead"
+            ));
+        }
+    }
     for s in &mut samples {
         // Stable: messages with one time keep their order in the file.
         s.sort_by_key(|s| s.t_ns);

@@ -54,7 +54,9 @@ fn exercise(path: &Path) {
 
 fn damage_each(fixture: &str, cases: usize, seed: u64) {
     let original = std::fs::read(testdata(fixture)).expect("the fixture");
-    let dir = std::env::temp_dir().join(format!("gyrocal-bag-hostile-{}", std::process::id()));
+    // A folder of its own for each call: the tests run on parallel threads.
+    let dir =
+        std::env::temp_dir().join(format!("gyrocal-bag-hostile-{}-{seed}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let name = Path::new(fixture)
         .file_name()
