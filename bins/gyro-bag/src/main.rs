@@ -56,8 +56,9 @@ struct Cli {
     #[arg(long, value_enum, default_value_t = TimeSource::Header)]
     time: TimeSource,
 
-    /// Print the recording's topics (records: topic, type, messages, rate_hz, start_s,
-    /// end_s, the times being log times) and read no message.
+    /// Print the recording's topics as records: topic, type, messages, rate_hz, start_s,
+    /// end_s (log times). From the index, summary or tables when there is one, reading no
+    /// message; else by reading the recording through.
     #[arg(long)]
     list: bool,
 
