@@ -54,7 +54,7 @@ pub fn curves(
         .fold(0.0, f64::max)
         * 1.25;
     let (x0, x1) = (tmin * 0.8, tmax * 1.25);
-    let root = SVGBackend::new(path, (900, 760)).into_drawing_area();
+    let root = SVGBackend::new(path, (900, 780)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
     let (top, panel) = root.split_vertically(610);
     let mut chart = ChartBuilder::on(&top)
@@ -160,23 +160,22 @@ pub fn curves(
         )
         .map_err(|e| fail(e.to_string()))?;
     }
-    text(
-        "N: angle random walk, the slope -1/2 line at tau = 1 s.  B: bias instability, the flat \
-         line at the minimum, divided by 0.664.  K: rate random walk, the slope +1/2 line at tau = 3 s."
-            .to_string(),
-        95,
-        12 + 24 * 3 + 8,
-        RGBColor(80, 80, 80),
-    )
-    .map_err(|e| fail(e.to_string()))?;
-    text(
-        "Bars: 68.3 % intervals (chi-square with the equivalent degrees of freedom, NIST SP 1065)."
-            .to_string(),
-        95,
-        12 + 24 * 4 + 8,
-        RGBColor(80, 80, 80),
-    )
-    .map_err(|e| fail(e.to_string()))?;
+    for (k, line) in [
+        "N: angle random walk, the slope -1/2 line at tau = 1 s.  K: rate random walk, the slope +1/2 line at tau = 3 s.",
+        "B: bias instability, the flat line at the curve's minimum, divided by 0.664.",
+        "Bars: 68.3 % intervals (chi-square with the equivalent degrees of freedom, NIST SP 1065).",
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        text(
+            line.to_string(),
+            95,
+            12 + 24 * 3 + 4 + 20 * k as i32,
+            RGBColor(80, 80, 80),
+        )
+        .map_err(|e| fail(e.to_string()))?;
+    }
     root.present().map_err(|e| fail(e.to_string()))?;
     Ok(())
 }
