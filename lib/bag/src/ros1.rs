@@ -207,24 +207,11 @@ impl Bag {
 
     /// Reads the record at the reader's position, which is `pos`.
     fn record_here(&mut self, pos: u64) -> std::result::Result<(Header, u64), RecordError> {
-        let left = self.len.saturating_sub(pos);
-        let hlen = read_len(&mut self.file, left, None, "record header length")?;
-        if hlen > MAX_RECORD {
-            return Err(RecordError::Bad(format!(
-                "record header length {hlen} is not believable"
-            )));
-        }
-        read_into(&mut self.file, &mut self.header_buf, hlen, left - 4, None)?;
-        let header = Header::parse(&self.header_buf).map_err(RecordError::Bad)?;
+        let (header, hlen, dlen) = self.head_here(pos)?;
         let op = header.op().map_err(RecordError::Bad)?;
-        let left = left - 4 - hlen;
-        let dlen = read_len(&mut self.file, left, Some(op), "record data length")?;
-        if dlen > MAX_RECORD {
-            return Err(RecordError::Bad(format!(
-                "record data length {dlen} is not believable"
-            )));
-        }
-        read_into(&mut self.file, &mut self.data_buf, dlen, left - 4, Some(op))?;
+        // head_here found at least 8 + hlen bytes left.
+        let left = self.len.saturating_sub(pos) - 8 - hlen;
+        read_into(&mut self.file, &mut self.data_buf, dlen, left, Some(op))?;
         Ok((header, pos + 8 + hlen + dlen))
     }
 
@@ -234,6 +221,13 @@ impl Bag {
         self.file
             .seek(SeekFrom::Start(pos))
             .map_err(RecordError::Io)?;
+        let (header, _, dlen) = self.head_here(pos)?;
+        Ok((header, dlen))
+    }
+
+    /// A record's header (into `header_buf`, parsed) and the lengths of its header and data,
+    /// at the reader's position `pos`; the reader is left at the data.
+    fn head_here(&mut self, pos: u64) -> std::result::Result<(Header, u64, u64), RecordError> {
         let left = self.len.saturating_sub(pos);
         let hlen = read_len(&mut self.file, left, None, "record header length")?;
         if hlen > MAX_RECORD {
@@ -250,7 +244,12 @@ impl Bag {
             Some(op),
             "record data length",
         )?;
-        Ok((header, dlen))
+        if dlen > MAX_RECORD {
+            return Err(RecordError::Bad(format!(
+                "record data length {dlen} is not believable"
+            )));
+        }
+        Ok((header, hlen, dlen))
     }
 
     fn read_index(&mut self) -> std::result::Result<Index, String> {
