@@ -148,6 +148,27 @@ enum Role {
 }
 
 impl Role {
+    /// A message's values in the records' units (contract 8.6): rates rad/s to deg/s,
+    /// acceleration m/s^2 to g, field tesla to uT. A NaN stays NaN (an empty field); a finite
+    /// value that the conversion takes beyond f64 is an error, not an empty field.
+    fn to_record_units(self, v: [f64; 6]) -> std::result::Result<[f64; 6], String> {
+        let mut out = v;
+        for (i, (o, &x)) in out.iter_mut().zip(&v).enumerate() {
+            *o = match self {
+                Role::Imu | Role::Accel if i < 3 => x.to_degrees(),
+                Role::Imu | Role::Accel => x / STANDARD_GRAVITY,
+                Role::Mag => x * 1e6,
+                Role::Temp => x,
+            };
+            if x.is_finite() && !o.is_finite() {
+                return Err(format!(
+                    "value {x:e} is beyond the range of the records' unit"
+                ));
+            }
+        }
+        Ok(out)
+    }
+
     fn flag(self) -> &'static str {
         match self {
             Role::Imu => "--topic",
@@ -203,7 +224,7 @@ fn check_topics(path: &Path, topics: &[Topic], wanted: &[(Role, String)]) -> Res
     Ok(())
 }
 
-/// One decoded message: its time (header or log, as asked) and values.
+/// One decoded message: its time (header or log, as asked) and values in the records' units.
 #[derive(Debug, Clone, Copy)]
 struct Sample {
     t_ns: i64,
@@ -247,19 +268,20 @@ fn extract(rec: &mut dyn Recording, args: &Cli) -> Result<()> {
                 format!("is {type_name}, not {}", role.msg_type().name()),
             ));
         }
-        let d = msg::decode(role.msg_type(), enc, data).map_err(|e| {
+        let bad = |what: String| {
             Error::data(
                 format!("{path}: {topic} message {}", counts[w]),
                 format!(
-                    "{e} (a {} logged at {} s); every record before it was written",
+                    "{what} (a {} logged at {} s); every record before it was written",
                     role.msg_type().name(),
                     seconds(log_ns)
                 ),
             )
-        })?;
+        };
+        let d = msg::decode(role.msg_type(), enc, data).map_err(|e| bad(e.to_string()))?;
         samples[w].push(Sample {
             t_ns: if header_time { d.stamp_ns } else { log_ns },
-            values: d.values,
+            values: role.to_record_units(d.values).map_err(bad)?,
         });
         Ok(())
     });
@@ -329,18 +351,18 @@ fn write(wanted: &[(Role, String)], samples: &[Vec<Sample>], format: Format) -> 
         }
         cells.clear();
         cells.push(Cell::Num(seconds(s.t_ns)));
-        cells.extend(s.values[..3].iter().map(|w| Cell::Num(w.to_degrees())));
+        cells.extend(s.values[..3].iter().map(|&w| Cell::Num(w)));
         let a = match accel {
             Some(_) => latest[0].map(|v| [v[3], v[4], v[5]]),
             None => Some([s.values[3], s.values[4], s.values[5]]),
         };
         match a {
-            Some(a) => cells.extend(a.iter().map(|v| Cell::Num(v / STANDARD_GRAVITY))),
+            Some(a) => cells.extend(a.iter().map(|&v| Cell::Num(v))),
             None => cells.extend([Cell::Missing; 3]),
         }
         if mag.is_some() {
             match latest[1] {
-                Some(m) => cells.extend(m[..3].iter().map(|v| Cell::Num(v * 1e6))),
+                Some(m) => cells.extend(m[..3].iter().map(|&v| Cell::Num(v))),
                 None => cells.extend([Cell::Missing; 3]),
             }
         }
@@ -350,4 +372,36 @@ fn write(wanted: &[(Role, String)], samples: &[Vec<Sample>], format: Format) -> 
         out.write(&cells)?;
     }
     out.flush()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Role;
+
+    /// The contract's factors, NaN kept as a missing value, and an overflow refused.
+    #[test]
+    fn record_units_and_their_range() {
+        let v = Role::Imu
+            .to_record_units([std::f64::consts::PI, 0.0, f64::NAN, 9.80665, 0.0, 0.0])
+            .unwrap();
+        assert_eq!(v[0], 180.0);
+        assert!(v[2].is_nan());
+        assert_eq!(v[3], 1.0);
+        assert!(
+            Role::Imu
+                .to_record_units([1e308, 0.0, 0.0, 0.0, 0.0, 0.0])
+                .is_err()
+        );
+        assert!(
+            Role::Mag
+                .to_record_units([1e303, 0.0, 0.0, 0.0, 0.0, 0.0])
+                .is_err()
+        );
+        assert_eq!(
+            Role::Mag
+                .to_record_units([2e-5, 0.0, 0.0, 0.0, 0.0, 0.0])
+                .unwrap()[0],
+            20.0
+        );
+    }
 }

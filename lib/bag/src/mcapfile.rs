@@ -44,12 +44,7 @@ impl std::fmt::Debug for Mcap {
 
 impl Mcap {
     pub fn open(path: &Path) -> Result<Mcap> {
-        let place = path.display().to_string();
-        let mut file = File::open(path).map_err(|e| Error::io(&place, e).into_usage())?;
-        let len = file
-            .metadata()
-            .map_err(|e| Error::io(&place, e).into_usage())?
-            .len();
+        let (place, mut file, len) = crate::source::open_file(path)?;
         let (summary, no_summary) = match read_summary(&mut file, len) {
             Ok(Some(s)) if !s.chunk_indexes.is_empty() => (Some(s), None),
             Ok(Some(_)) => (None, Some("its summary indexes no chunk".to_string())),

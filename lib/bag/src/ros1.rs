@@ -46,25 +46,36 @@ struct Header {
     fields: Vec<(Vec<u8>, Vec<u8>)>,
 }
 
+/// Goes through the fields of a record header (`len`, `name=value`, ...) in place.
+fn each_field<'a>(
+    buf: &'a [u8],
+    mut f: impl FnMut(&'a [u8], &'a [u8]),
+) -> std::result::Result<(), String> {
+    let mut rest = buf;
+    while !rest.is_empty() {
+        let Some((len, tail)) = rest.split_first_chunk::<4>() else {
+            return Err("header field length cut off".into());
+        };
+        let len = u32::from_le_bytes(*len) as usize;
+        let field = tail
+            .get(..len)
+            .ok_or_else(|| format!("header field of {len} bytes runs past the header"))?;
+        let eq = field
+            .iter()
+            .position(|&b| b == b'=')
+            .ok_or("header field without '='")?;
+        f(&field[..eq], &field[eq + 1..]);
+        rest = &tail[len..];
+    }
+    Ok(())
+}
+
 impl Header {
     fn parse(buf: &[u8]) -> std::result::Result<Header, String> {
         let mut fields = Vec::new();
-        let mut rest = buf;
-        while !rest.is_empty() {
-            let Some((len, tail)) = rest.split_first_chunk::<4>() else {
-                return Err("header field length cut off".into());
-            };
-            let len = u32::from_le_bytes(*len) as usize;
-            let field = tail
-                .get(..len)
-                .ok_or_else(|| format!("header field of {len} bytes runs past the header"))?;
-            let eq = field
-                .iter()
-                .position(|&b| b == b'=')
-                .ok_or("header field without '='")?;
-            fields.push((field[..eq].to_vec(), field[eq + 1..].to_vec()));
-            rest = &tail[len..];
-        }
+        each_field(buf, |name, value| {
+            fields.push((name.to_vec(), value.to_vec()))
+        })?;
         Ok(Header { fields })
     }
 
@@ -168,12 +179,7 @@ struct Index {
 
 impl Bag {
     pub fn open(path: &Path) -> Result<Bag> {
-        let place = path.display().to_string();
-        let file = File::open(path).map_err(|e| Error::io(&place, e).into_usage())?;
-        let len = file
-            .metadata()
-            .map_err(|e| Error::io(&place, e).into_usage())?
-            .len();
+        let (place, file, len) = crate::source::open_file(path)?;
         let mut bag = Bag {
             path: place,
             file: BufReader::with_capacity(1 << 16, file),
@@ -692,24 +698,12 @@ fn connection(h: &Header, data: &[u8]) -> std::result::Result<(u32, String, Stri
 /// reads the fields in place.
 fn message_fields(header: &[u8]) -> std::result::Result<Option<(u32, i64)>, String> {
     let (mut op, mut conn, mut time) = (None, None, None);
-    let mut rest = header;
-    while !rest.is_empty() {
-        let Some((len, tail)) = rest.split_first_chunk::<4>() else {
-            return Err("header field length cut off".into());
-        };
-        let len = u32::from_le_bytes(*len) as usize;
-        let field = tail
-            .get(..len)
-            .ok_or_else(|| format!("header field of {len} bytes runs past the header"))?;
-        if let Some(v) = field.strip_prefix(b"op=") {
-            op = v.first().copied();
-        } else if let Some(v) = field.strip_prefix(b"conn=") {
-            conn = <[u8; 4]>::try_from(v).ok().map(u32::from_le_bytes);
-        } else if let Some(v) = field.strip_prefix(b"time=") {
-            time = <[u8; 8]>::try_from(v).ok().map(ros_time);
-        }
-        rest = &tail[len..];
-    }
+    each_field(header, |name, v| match name {
+        b"op" => op = v.first().copied(),
+        b"conn" => conn = <[u8; 4]>::try_from(v).ok().map(u32::from_le_bytes),
+        b"time" => time = <[u8; 8]>::try_from(v).ok().map(ros_time),
+        _ => {}
+    })?;
     match op {
         Some(OP_MSG_DATA) => match (conn, time) {
             (Some(c), Some(t)) => Ok(Some((c, t))),

@@ -3,9 +3,21 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use gyrocal_core::Result;
+use gyrocal_core::{Error, Result};
 
 use crate::msg::Encoding;
+
+/// A recording's file opened for reading: its name for messages, the file and its length. A
+/// file that cannot be opened is a usage error (it was named on the command line).
+pub(crate) fn open_file(path: &std::path::Path) -> Result<(String, std::fs::File, u64)> {
+    let place = path.display().to_string();
+    let file = std::fs::File::open(path).map_err(|e| Error::io(&place, e).into_usage())?;
+    let len = file
+        .metadata()
+        .map_err(|e| Error::io(&place, e).into_usage())?
+        .len();
+    Ok((place, file, len))
+}
 
 /// One topic of a recording, with what is known of it (counts and times may need a full read).
 #[derive(Debug, Clone, PartialEq)]

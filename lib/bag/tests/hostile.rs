@@ -1,6 +1,6 @@
 //! Damaged recordings never panic or hang: every fixture of testdata/bag, cut at random
 //! places and with random bytes replaced, is opened, listed and read; each attempt must end
-//! with a value or an error. The seeds are fixed, so a failure is reproducible.
+//! with a value or an error within 10 s. The seeds are fixed, so a failure is reproducible.
 
 use std::path::{Path, PathBuf};
 
@@ -52,6 +52,26 @@ fn exercise(path: &Path) {
     });
 }
 
+/// Runs [`exercise`] on a thread and fails the test if it has no answer within 10 s (none
+/// takes a tenth of that on these small files): a hang must fail, not stall CI.
+fn within_time(path: &Path, case: usize) {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let p = path.to_path_buf();
+    std::thread::spawn(move || {
+        exercise(&p);
+        let _ = tx.send(());
+    });
+    match rx.recv_timeout(std::time::Duration::from_secs(10)) {
+        Ok(()) => {}
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+            panic!("case {case} on {}: no answer within 10 s", path.display())
+        }
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+            panic!("case {case} on {}: the reader panicked", path.display())
+        }
+    }
+}
+
 fn damage_each(fixture: &str, cases: usize, seed: u64) {
     let original = std::fs::read(testdata(fixture)).expect("the fixture");
     // A folder of its own for each call: the tests run on parallel threads.
@@ -85,7 +105,7 @@ fn damage_each(fixture: &str, cases: usize, seed: u64) {
             }
         }
         std::fs::write(&path, &bytes).unwrap();
-        exercise(&path);
+        within_time(&path, case);
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
