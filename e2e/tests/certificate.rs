@@ -252,20 +252,37 @@ fn check_page(html: &str, input: &str, cal: &Value, parts: &[(&str, &str)]) -> H
     doc
 }
 
+/// Runs `program` on `input` with `--report NAME.html` (the date of issue fixed), and returns
+/// the page and the calibration file it wrote on stdout.
+fn page_and_file(dir: &std::path::Path, name: &str, program: &str, input: &str) -> (String, Value) {
+    let (cert, cal) = (
+        dir.join(format!("{name}.html")),
+        dir.join(format!("{name}.json")),
+    );
+    shell(&format!(
+        "SOURCE_DATE_EPOCH=1765700000 {program} --report {} {input} > {}",
+        cert.display(),
+        cal.display()
+    ))
+    .success();
+    (
+        std::fs::read_to_string(&cert).unwrap(),
+        serde_json::from_str(&std::fs::read_to_string(&cal).unwrap()).unwrap(),
+    )
+}
+
 #[test]
 fn the_known_angle_and_magnetometer_fits_write_the_same_kind_of_page() {
     let dir = scratch("certificate-others");
-    let (cert, cal) = (dir.join("ferraris.html"), dir.join("ferraris.json"));
     let input = "testdata/imucal/sessionA.csv";
-    let out = shell(&format!(
-        "SOURCE_DATE_EPOCH=1765700000 gyro-fitk --ferraris --rate-hz 204.8 --report {} {input} > {}",
-        cert.display(),
-        cal.display()
-    ));
-    out.success();
-    let cal: Value = serde_json::from_str(&std::fs::read_to_string(&cal).unwrap()).unwrap();
+    let (html, cal) = page_and_file(
+        &dir,
+        "ferraris",
+        "gyro-fitk --ferraris --rate-hz 204.8",
+        input,
+    );
     let doc = check_page(
-        &std::fs::read_to_string(&cert).unwrap(),
+        &html,
         input,
         &cal,
         &[("Gyro", ""), ("Accelerometer", "accel")],
@@ -275,21 +292,9 @@ fn the_known_angle_and_magnetometer_fits_write_the_same_kind_of_page() {
             .any(|h| h.text().collect::<String>() == "Sections")
     );
 
-    let (cert, cal) = (dir.join("mag.html"), dir.join("mag.json"));
     let input = "testdata/fusion/sensor_data.csv";
-    let out = shell(&format!(
-        "SOURCE_DATE_EPOCH=1765700000 gyro-magfit --instrument x-io --report {} {input} > {}",
-        cert.display(),
-        cal.display()
-    ));
-    out.success();
-    let cal: Value = serde_json::from_str(&std::fs::read_to_string(&cal).unwrap()).unwrap();
-    let doc = check_page(
-        &std::fs::read_to_string(&cert).unwrap(),
-        input,
-        &cal,
-        &[("Magnetometer", "mag")],
-    );
+    let (html, cal) = page_and_file(&dir, "mag", "gyro-magfit --instrument x-io", input);
+    let doc = check_page(&html, input, &cal, &[("Magnetometer", "mag")]);
     assert_eq!(doc.select(&sel("figure svg")).count(), 1);
     assert_eq!(value(&meta(&doc), "Instrument"), "x-io");
 }

@@ -39,6 +39,13 @@ struct Message {
     v: Vec<f64>,
 }
 
+/// gyro-bag on a recording with the flags given.
+fn bag(path: &std::path::Path, args: &[&str]) -> Output {
+    let mut all = vec![path.to_str().expect("a UTF-8 path")];
+    all.extend_from_slice(args);
+    run(EXE, &all, "")
+}
+
 fn messages() -> Vec<Message> {
     let text = std::fs::read_to_string(testdata("bag/messages.csv")).expect("messages.csv");
     text.lines()
@@ -174,10 +181,9 @@ fn every_format_gives_back_the_messages() {
     assert!(stamps.windows(2).any(|w| w[1] < w[0]));
     for rec in RECORDINGS {
         let path = testdata(rec);
-        let out = run(
-            EXE,
+        let out = bag(
+            &path,
             &[
-                path.to_str().unwrap(),
                 "--topic",
                 "/imu/data",
                 "--mag-topic",
@@ -185,7 +191,6 @@ fn every_format_gives_back_the_messages() {
                 "--temp-topic",
                 "/imu/temp",
             ],
-            "",
         );
         out.success();
         let (header, rows) = parse(&out);
@@ -210,10 +215,9 @@ fn log_time_gives_the_recorders_order() {
         "bag/mcap_nosummary.mcap",
     ] {
         let path = testdata(rec);
-        let out = run(
-            EXE,
+        let out = bag(
+            &path,
             &[
-                path.to_str().unwrap(),
                 "--topic",
                 "/imu/data",
                 "--mag-topic",
@@ -221,7 +225,6 @@ fn log_time_gives_the_recorders_order() {
                 "--time",
                 "log",
             ],
-            "",
         );
         out.success();
         assert_records(&parse(&out).1, &want, rec);
@@ -236,16 +239,9 @@ fn accelerometer_and_gyro_on_separate_topics_are_joined() {
     assert!(want[0].1[3].is_none());
     for rec in ["bag/ros1_bz2.bag", "bag/ros2_mcap", "bag/mcap_be.mcap"] {
         let path = testdata(rec);
-        let out = run(
-            EXE,
-            &[
-                path.to_str().unwrap(),
-                "--topic",
-                "/cam/gyro",
-                "--accel-topic",
-                "/cam/accel",
-            ],
-            "",
+        let out = bag(
+            &path,
+            &["--topic", "/cam/gyro", "--accel-topic", "/cam/accel"],
         );
         out.success();
         assert_records(&parse(&out).1, &want, rec);
@@ -255,21 +251,10 @@ fn accelerometer_and_gyro_on_separate_topics_are_joined() {
 #[test]
 fn ndjson_output_holds_the_same_values() {
     let path = testdata("bag/mcap_lz4.mcap");
-    let csv = run(
-        EXE,
+    let csv = bag(&path, &["--topic", "/imu/data", "--mag-topic", "/imu/mag"]);
+    let nd = bag(
+        &path,
         &[
-            path.to_str().unwrap(),
-            "--topic",
-            "/imu/data",
-            "--mag-topic",
-            "/imu/mag",
-        ],
-        "",
-    );
-    let nd = run(
-        EXE,
-        &[
-            path.to_str().unwrap(),
             "--topic",
             "/imu/data",
             "--mag-topic",
@@ -277,7 +262,6 @@ fn ndjson_output_holds_the_same_values() {
             "--output",
             "ndjson",
         ],
-        "",
     );
     nd.success();
     let (header, rows) = parse(&csv);
@@ -318,7 +302,7 @@ fn list_gives_topics_types_counts_rates_and_spans() {
     let truth = listed_truth();
     for rec in RECORDINGS {
         let path = testdata(rec);
-        let out = run(EXE, &[path.to_str().unwrap(), "--list"], "");
+        let out = bag(&path, &["--list"]);
         out.success();
         let lines = out.lines();
         assert_eq!(
@@ -346,6 +330,8 @@ fn list_gives_topics_types_counts_rates_and_spans() {
             assert_eq!((start * 1e9).round() as i64, *first, "{rec} {name} start");
             assert_eq!((end * 1e9).round() as i64, *last, "{rec} {name} end");
             let rate: f64 = f[3].parse().unwrap();
+            // The same integers through the same formula: only the seconds' f64 rounding
+            // (a few ulp of 1 s) separates them.
             let want_rate = (*n - 1) as f64 / ((last - first) as f64 * 1e-9);
             assert!(
                 (rate - want_rate).abs() <= 1e-9 * want_rate,
@@ -373,7 +359,7 @@ fn index_pos(bag: &[u8]) -> usize {
 #[test]
 fn a_bag_whose_index_is_cut_off_is_scanned_whole() {
     let path = cut("index_cut.bag", "bag/ros1_plain.bag", |b| index_pos(b) + 40);
-    let out = run(EXE, &[path.to_str().unwrap(), "--topic", "/imu/data"], "");
+    let out = bag(&path, &["--topic", "/imu/data"]);
     out.success();
     assert!(out.stderr.contains("scanning the chunks"), "{}", out.stderr);
     assert_records(
@@ -391,7 +377,7 @@ fn a_bag_whose_index_is_cut_off_is_scanned_whole() {
     bytes[at..at + 8].copy_from_slice(&0u64.to_le_bytes());
     let open = scratch("gyro-bag").join("unclosed.bag");
     std::fs::write(&open, &bytes).unwrap();
-    let out = run(EXE, &[open.to_str().unwrap(), "--topic", "/imu/data"], "");
+    let out = bag(&open, &["--topic", "/imu/data"]);
     out.success();
     assert_eq!(out.lines().len(), 301);
     assert!(out.stderr.contains("not closed"), "{}", out.stderr);
@@ -402,6 +388,9 @@ fn a_bag_whose_index_is_cut_off_is_scanned_whole() {
 fn assert_partial(out: &Output, what: &str) -> usize {
     let want = expected("/imu/data", None, false, false, false);
     let rows = parse(out).1;
+    // A cut at 60 % of a file leaves about 60 % of its chunks whole (each holds 16 KiB of
+    // messages, compressed or not): about 180 of the 300 Imu records (179 from the plain bag).
+    // At least 50 shows the records before the damage were written; all 300, that it was seen.
     assert!(
         rows.len() >= 50 && rows.len() < 300,
         "{what}: {} records",
@@ -427,7 +416,7 @@ fn assert_partial(out: &Output, what: &str) -> usize {
 fn a_truncated_chunk_is_exit_1_after_the_records_before_it() {
     for from in ["bag/ros1_plain.bag", "bag/ros1_bz2.bag", "bag/ros1_lz4.bag"] {
         let path = cut("chunk_cut.bag", from, |b| b.len() * 6 / 10);
-        let out = run(EXE, &[path.to_str().unwrap(), "--topic", "/imu/data"], "");
+        let out = bag(&path, &["--topic", "/imu/data"]);
         out.fails(1, "chunk truncated");
         assert!(out.stderr.contains("gyro-bag: "), "{}", out.stderr);
         assert_partial(&out, from);
@@ -442,7 +431,7 @@ fn a_truncated_mcap_is_exit_1_after_the_records_before_it() {
         "bag/mcap_nosummary.mcap",
     ] {
         let path = cut("cut.mcap", from, |b| b.len() * 6 / 10);
-        let out = run(EXE, &[path.to_str().unwrap(), "--topic", "/imu/data"], "");
+        let out = bag(&path, &["--topic", "/imu/data"]);
         out.fails(1, "every message before it was written");
         assert_partial(&out, from);
     }
@@ -465,7 +454,7 @@ fn a_damaged_chunk_is_exit_1() {
     }
     let path = scratch("gyro-bag").join("damaged.bag");
     std::fs::write(&path, &bytes).unwrap();
-    let out = run(EXE, &[path.to_str().unwrap(), "--topic", "/imu/data"], "");
+    let out = bag(&path, &["--topic", "/imu/data"]);
     out.fails(1, "bz2 chunk does not decompress");
 }
 
@@ -480,7 +469,7 @@ fn a_damaged_database_is_exit_1() {
         dir.join("metadata.yaml"),
     )
     .unwrap();
-    let out = run(EXE, &[dir.to_str().unwrap(), "--topic", "/imu/data"], "");
+    let out = bag(&dir, &["--topic", "/imu/data"]);
     out.fails(1, "malformed");
 }
 
@@ -506,10 +495,9 @@ fn a_bag_of_several_files_is_read_in_order() {
         );
     assert!(meta.contains("part_1.db3"));
     std::fs::write(dir.join("metadata.yaml"), meta).unwrap();
-    let out = run(
-        EXE,
+    let out = bag(
+        &dir,
         &[
-            dir.to_str().unwrap(),
             "--topic",
             "/imu/data",
             "--mag-topic",
@@ -517,7 +505,6 @@ fn a_bag_of_several_files_is_read_in_order() {
             "--temp-topic",
             "/imu/temp",
         ],
-        "",
     );
     out.success();
     assert_records(
@@ -525,7 +512,7 @@ fn a_bag_of_several_files_is_read_in_order() {
         &expected("/imu/data", None, true, true, false),
         "split",
     );
-    let list = run(EXE, &[dir.to_str().unwrap(), "--list"], "");
+    let list = bag(&dir, &["--list"]);
     list.success();
     assert!(
         list.stdout.contains("/imu/data,sensor_msgs/msg/Imu,300,"),
@@ -561,31 +548,23 @@ fn a_topic_that_is_absent_or_of_another_type_is_exit_2() {
 #[test]
 fn what_is_no_recording_is_exit_2() {
     let csv = testdata("broad/slow_rotation_B_cut.csv");
-    run(EXE, &[csv.to_str().unwrap(), "--topic", "/imu"], "")
-        .fails(2, "not a ROS 1 bag, a ROS 2 bag folder");
+    bag(&csv, &["--topic", "/imu"]).fails(2, "not a ROS 1 bag, a ROS 2 bag folder");
     run(EXE, &["/no/such/file.bag", "--topic", "/imu"], "").fails(2, "/no/such/file.bag");
     let empty = scratch("gyro-bag").join("empty.bag");
     std::fs::write(&empty, b"").unwrap();
-    run(EXE, &[empty.to_str().unwrap(), "--topic", "/imu"], "").fails(2, "not a ROS 1 bag");
+    bag(&empty, &["--topic", "/imu"]).fails(2, "not a ROS 1 bag");
     let dir = scratch("gyro-bag").join("not_a_bag_dir");
     std::fs::create_dir_all(&dir).unwrap();
-    run(EXE, &[dir.to_str().unwrap(), "--topic", "/imu"], "").fails(2, "not a ROS 2 bag");
+    bag(&dir, &["--topic", "/imu"]).fails(2, "not a ROS 2 bag");
     let old = scratch("gyro-bag").join("old.bag");
     std::fs::write(&old, b"#ROSBAG V1.2\n....").unwrap();
-    run(EXE, &[old.to_str().unwrap(), "--topic", "/imu"], "").fails(2, "only 2.0 is read");
+    bag(&old, &["--topic", "/imu"]).fails(2, "only 2.0 is read");
     // Flags: --topic is needed unless --list; one topic cannot serve two roles.
-    let bag = testdata("bag/ros1_plain.bag");
-    run(EXE, &[bag.to_str().unwrap()], "").fails(2, "--topic");
-    run(
-        EXE,
-        &[
-            bag.to_str().unwrap(),
-            "--topic",
-            "/imu/data",
-            "--accel-topic",
-            "/imu/data",
-        ],
-        "",
+    let plain = testdata("bag/ros1_plain.bag");
+    bag(&plain, &[]).fails(2, "--topic");
+    bag(
+        &plain,
+        &["--topic", "/imu/data", "--accel-topic", "/imu/data"],
     )
     .fails(2, "name the same topic");
 }

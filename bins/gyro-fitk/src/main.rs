@@ -283,7 +283,7 @@ impl ReportFormat {
             {
                 Some("csv") => ReportFormat::Csv,
                 Some("json") => ReportFormat::Json,
-                Some("html" | "htm") => ReportFormat::Html,
+                _ if certificate::is_html(path) => ReportFormat::Html,
                 _ => ReportFormat::Md,
             }
         })
@@ -297,13 +297,13 @@ fn write_report(path: &std::path::Path, text: &str) -> Result<()> {
 /// A figure drawn to a path.
 type Draw<'a> = dyn Fn(&std::path::Path) -> Result<()> + 'a;
 
-/// The reports of a fit with a Markdown report and one figure (multi-position, thermal): each
-/// file Markdown or, for .html, the certificate around the same text.
+/// The reports of a fit with a Markdown report and its figures (multi-position, thermal,
+/// known-angle): each file Markdown or, for .html, the certificate around the same text.
 fn write_md_reports(
     args: &Cli,
     title: &str,
     markdown: &str,
-    figure: (&str, &Draw<'_>),
+    figures: &[(&str, &Draw<'_>)],
     facts: Vec<(String, String)>,
 ) -> Result<()> {
     for path in &args.report {
@@ -317,11 +317,11 @@ fn write_md_reports(
                     inputs: vec![certificate::Input::of("Input", args.io.input.as_deref())?],
                     facts: facts.clone(),
                 };
-                let svg = certificate::figure(figure.1)?;
-                write_report(
-                    path,
-                    &certificate::page(&meta, markdown, &[(figure.0.to_string(), svg)]),
-                )?;
+                let svgs = figures
+                    .iter()
+                    .map(|(caption, draw)| Ok((caption.to_string(), certificate::figure(draw)?)))
+                    .collect::<Result<Vec<_>>>()?;
+                write_report(path, &certificate::page(&meta, markdown, &svgs))?;
             }
             f => {
                 return Err(Error::usage(
@@ -608,31 +608,16 @@ fn known_angle_main(args: &Cli) -> Result<()> {
             md += &format!("| {name} | {n} |\n");
         }
         md += &certificate::calibration_md(&cal.to_json());
-        for path in &args.report {
-            match ReportFormat::of(path, args.report_format) {
-                ReportFormat::Md => write_report(path, &md)?,
-                ReportFormat::Html => {
-                    let meta = certificate::Meta {
-                        title: "Calibration certificate: known angles (gyro and accelerometer)"
-                            .into(),
-                        program: format!("gyro-fitk {}", env!("CARGO_PKG_VERSION")),
-                        instrument: args.instrument.clone(),
-                        inputs: vec![certificate::Input::of("Input", args.io.input.as_deref())?],
-                        facts: vec![(
-                            "Method".into(),
-                            "known-angle calibration (Ferraris, Grimaldi and Parvis 1995)".into(),
-                        )],
-                    };
-                    write_report(path, &certificate::page(&meta, &md, &[]))?;
-                }
-                f => {
-                    return Err(Error::usage(
-                        path.display().to_string(),
-                        format!("this fit writes Markdown or HTML reports, not {f:?}"),
-                    ));
-                }
-            }
-        }
+        write_md_reports(
+            args,
+            "Calibration certificate: known angles (gyro and accelerometer)",
+            &md,
+            &[],
+            vec![(
+                "Method".into(),
+                "known-angle calibration (Ferraris, Grimaldi and Parvis 1995)".into(),
+            )],
+        )?;
     }
     cli::note(format!(
         "known-angle calibration from {} samples in nine sections",
@@ -661,10 +646,10 @@ fn multi_position_main(args: &Cli) -> Result<()> {
         args,
         "Calibration certificate: multi-position (hand-held rests)",
         &multi_position::report(&sol, &source),
-        (
+        &[(
             "The rest detector over the recording, and the residuals per rest and per turn before and after.",
             &|p| multi_position::plot(p, &sol),
-        ),
+        )],
         vec![(
             "Method".into(),
             "multi-position calibration by rests (Tedaldi, Pretto and Menegatti 2014, as imu_tk does it)".into(),
@@ -762,10 +747,10 @@ fn thermal_main(args: &Cli) -> Result<()> {
         args,
         "Calibration certificate: gyro bias against temperature",
         &thermal::report(&fit, &source, &unit),
-        (
+        &[(
             "The bias against temperature, binned means and the fitted polynomial with its 2-sigma band.",
             &|p| thermal::plot(p, &fit, &unit),
-        ),
+        )],
         vec![(
             "Method".into(),
             format!(

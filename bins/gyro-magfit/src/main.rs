@@ -113,27 +113,19 @@ fn main() -> ExitCode {
                 CalFile::Gyro(c)
             }
         };
-        for path in &args.report {
-            write_report(path, &args, &file, &samples, &fit)?;
+        if !args.report.is_empty() {
+            let md = report_md(&file, &samples, &fit);
+            for path in &args.report {
+                write_report(path, &args, &md, &samples, &fit)?;
+            }
         }
         file.write_stdout()
     })
 }
 
-/// The fit as Markdown, and for a .html file the certificate around it with the figure.
-fn write_report(
-    path: &std::path::Path,
-    args: &Cli,
-    file: &CalFile,
-    samples: &[Vector3<f64>],
-    fit: &MagFit,
-) -> Result<()> {
-    let cal: Value = serde_json::from_str(&file.to_json_string()).map_err(|e| {
-        Error::data(
-            "gyro-magfit",
-            format!("its own file does not read back: {e}"),
-        )
-    })?;
+/// The fit and the file's parts as Markdown.
+fn report_md(file: &CalFile, samples: &[Vector3<f64>], fit: &MagFit) -> String {
+    let cal = file.to_json();
     let f = &cal["mag_fit"];
     let mut md = format!(
         "# Magnetometer calibration\n\n## Fit\n\n| | |\n|---|---|\n| fit | {} ({}) |\n| samples | {} |\n| residual (relative to the field) | {:.4e} |\n| field | {:.6} (standard error {:.2e}) |\n| directions covered | {} |\n",
@@ -154,11 +146,18 @@ fn write_report(
         fit.offset[2],
         fit.offset_std_err[2]
     );
-    md += &gyrocal_certificate::calibration_md(&cal);
-    let text = if path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("html") || e.eq_ignore_ascii_case("htm"))
-    {
+    md + &gyrocal_certificate::calibration_md(&cal)
+}
+
+/// One report file: the Markdown, or for a .html file the certificate around it with the figure.
+fn write_report(
+    path: &std::path::Path,
+    args: &Cli,
+    md: &str,
+    samples: &[Vector3<f64>],
+    fit: &MagFit,
+) -> Result<()> {
+    let text = if gyrocal_certificate::is_html(path) {
         let meta = gyrocal_certificate::Meta {
             title: "Calibration certificate: magnetometer hard and soft iron".into(),
             program: format!("gyro-magfit {}", env!("CARGO_PKG_VERSION")),
@@ -172,14 +171,14 @@ fn write_report(
         let svg = gyrocal_certificate::figure(|p| plot::draw(p, samples, fit))?;
         gyrocal_certificate::page(
             &meta,
-            &md,
+            md,
             &[(
                 "The samples before and after the correction in three projections, with the fitted ellipse and the field's circle.".into(),
                 svg,
             )],
         )
     } else {
-        md
+        md.to_string()
     };
     std::fs::write(path, text).map_err(|e| Error::io(path.display().to_string(), e).into_usage())
 }

@@ -55,6 +55,12 @@ pub struct Meta {
     pub facts: Vec<(String, String)>,
 }
 
+/// True for a file that the certificate goes to: `.html` or `.htm`, in any case.
+pub fn is_html(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("html") || e.eq_ignore_ascii_case("htm"))
+}
+
 /// The SHA-256 of a file, in lower-case hex.
 pub fn sha256(path: &Path) -> Result<String> {
     let place = path.display().to_string();

@@ -336,6 +336,14 @@ impl CalFile {
         write_stdout(&self.to_json_string())
     }
 
+    /// The file's JSON.
+    pub fn to_json(&self) -> Value {
+        match self {
+            CalFile::Gyro(c) => c.to_json(),
+            CalFile::Mag(m) => m.to_json(),
+        }
+    }
+
     /// The file's text, laid out as [`Calibration::to_json_string`] lays it out.
     pub fn to_json_string(&self) -> String {
         match self {
