@@ -57,6 +57,9 @@ pub(crate) struct CsvOut {
     pub(crate) buf: Vec<u8>,
     pub(crate) fields: usize,
     pub(crate) last_empty: bool,
+    /// Whether a full block goes to `out` as soon as it is complete. The reading thread's
+    /// renderer (see [`crate::writer::Batcher::send`]) keeps a whole batch in `buf` instead.
+    pub(crate) spill: bool,
 }
 
 impl CsvOut {
@@ -160,6 +163,16 @@ impl CsvOut {
         }
         self.buf.push(b'\n');
         self.fields = 0;
+        if self.spill && self.buf.len() >= BLOCK {
+            self.out.write_all(&self.buf)?;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+
+    /// Bytes already rendered as CSV records (a batch the reading thread rendered).
+    pub(crate) fn rendered(&mut self, bytes: &[u8]) -> io::Result<()> {
+        self.buf.extend_from_slice(bytes);
         if self.buf.len() >= BLOCK {
             self.out.write_all(&self.buf)?;
             self.buf.clear();

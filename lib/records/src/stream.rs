@@ -337,8 +337,8 @@ impl Stream {
             return Err(Error::usage_msg("a stream is read once"));
         };
         let n_cols = self.columns.len();
-        let (tx, rx) = mpsc::sync_channel::<Batch>(2);
-        let (recycle_tx, recycled) = mpsc::sync_channel::<Batch>(4);
+        let (tx, rx) = mpsc::sync_channel::<Batch>(8);
+        let (recycle_tx, recycled) = mpsc::sync_channel::<Batch>(12);
         let failed = Arc::new(AtomicBool::new(false));
         let writer = RowWriter {
             sink: Sink::new(self.output_format, output),
@@ -346,6 +346,7 @@ impl Stream {
             nums: std::array::from_fn(|_| zmij::Buffer::new()),
             finish: self.finish.clone(),
         };
+        let render = writer.renderer();
         let thread_failed = Arc::clone(&failed);
         let handle = std::thread::Builder::new()
             .name("gyrocal-writer".into())
@@ -358,6 +359,7 @@ impl Stream {
             recycled,
             failed: Arc::clone(&failed),
             finish: self.finish.take(),
+            render,
         });
         self.slots = vec![Slot::Keep; n_cols];
 

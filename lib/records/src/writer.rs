@@ -30,6 +30,7 @@ impl Sink {
                 buf: Vec::with_capacity(2 * BLOCK),
                 fields: 0,
                 last_empty: false,
+                spill: true,
             }),
             Format::Ndjson => Sink::Ndjson(BufWriter::with_capacity(BLOCK, out)),
         }
@@ -67,6 +68,10 @@ pub(crate) struct Batch {
     pub(crate) flush: bool,
     /// The reading thread ran the stream's finisher on these rows (see [`crate::Stream::share_finish`]).
     pub(crate) finished: bool,
+    /// The reading thread rendered these rows: `bytes` holds their CSV text, and the rows
+    /// are only buffers to recycle.
+    pub(crate) rendered: bool,
+    pub(crate) bytes: Vec<u8>,
 }
 
 impl Batch {
@@ -76,6 +81,8 @@ impl Batch {
             len: 0,
             flush: false,
             finished: false,
+            rendered: false,
+            bytes: Vec::new(),
         }
     }
 }
@@ -98,6 +105,9 @@ pub(crate) struct Batcher {
     pub(crate) recycled: mpsc::Receiver<Batch>,
     pub(crate) failed: Arc<AtomicBool>,
     pub(crate) finish: Option<Finisher>,
+    /// The writer's work done on this thread, for a batch that finds the writer busy (CSV
+    /// output only; NDJSON output shares only the finisher).
+    pub(crate) render: Option<RowWriter>,
 }
 
 impl Batcher {
@@ -146,13 +156,18 @@ impl Batcher {
         next.len = 0;
         next.flush = false;
         next.finished = false;
+        next.rendered = false;
         let mut full = std::mem::replace(&mut self.batch, next);
         full.flush = flush;
         let sent = match self.tx.try_send(full) {
             Ok(()) => Ok(()),
             Err(mpsc::TrySendError::Full(mut full)) => {
-                // The writer is behind: do its share of this batch rather than wait.
-                if let Some(finish) = &self.finish {
+                // The writer is behind: do its work on this batch rather than wait, so that
+                // the two threads share the load whichever side is the heavier (the
+                // program's step, or formatting its numbers).
+                if let Some(render) = &mut self.render {
+                    render.render(&mut full);
+                } else if let Some(finish) = &self.finish {
                     for row in &mut full.rows[..full.len] {
                         row.finish(finish);
                     }
@@ -179,6 +194,43 @@ pub(crate) struct RowWriter {
 }
 
 impl RowWriter {
+    /// The rendering twin of a CSV writer, for the reading thread: the same formatting, kept
+    /// in memory for [`Batch::bytes`].
+    pub(crate) fn renderer(&self) -> Option<RowWriter> {
+        let Sink::Csv(_) = self.sink else {
+            return None;
+        };
+        Some(RowWriter {
+            sink: Sink::Csv(CsvOut {
+                out: Box::new(io::sink()),
+                buf: Vec::with_capacity(2 * BLOCK),
+                fields: 0,
+                last_empty: false,
+                spill: false,
+            }),
+            columns: self.columns.clone(),
+            nums: std::array::from_fn(|_| zmij::Buffer::new()),
+            finish: self.finish.clone(),
+        })
+    }
+
+    /// Finishes and formats a batch's rows into its `bytes` (see [`Batcher::send`]). Writing
+    /// to memory cannot fail.
+    pub(crate) fn render(&mut self, batch: &mut Batch) {
+        for row in &mut batch.rows[..batch.len] {
+            if let Some(finish) = self.finish.as_ref().filter(|_| !batch.finished) {
+                row.finish(finish);
+            }
+            let _ = self.write_row(row);
+        }
+        if let Sink::Csv(out) = &mut self.sink {
+            std::mem::swap(&mut out.buf, &mut batch.bytes);
+            out.buf.clear();
+        }
+        batch.finished = true;
+        batch.rendered = true;
+    }
+
     pub(crate) fn run(
         mut self,
         rx: mpsc::Receiver<Batch>,
@@ -192,6 +244,27 @@ impl RowWriter {
         let mut result = Ok(());
         for mut batch in rx {
             if result.is_ok() {
+                result = self.write_batch(&mut batch);
+                if result.is_err() {
+                    failed.store(true, Ordering::Relaxed);
+                }
+            }
+            // After a failure the batches are still taken (and dropped), so the reading side
+            // never waits on a full channel.
+            batch.len = 0;
+            let _ = recycle.try_send(batch);
+        }
+        result?;
+        self.sink.flush().map_err(|e| Error::io("<stdout>", e))
+    }
+
+    /// Writes a batch's records (or the text the reading thread rendered for them), and
+    /// flushes if the batch asks.
+    fn write_batch(&mut self, batch: &mut Batch) -> Result<()> {
+        let io_err = |e| Error::io("<stdout>", e);
+        match &mut self.sink {
+            Sink::Csv(out) if batch.rendered => out.rendered(&batch.bytes).map_err(io_err)?,
+            _ => {
                 let rows = &mut batch.rows[..batch.len];
                 let finish = self.finish.clone().filter(|_| !batch.finished);
                 for i in 0..rows.len() {
@@ -202,23 +275,14 @@ impl RowWriter {
                     if let Some(finish) = &finish {
                         rows[i].finish(finish);
                     }
-                    if let Err(e) = self.write_row(&mut rows[i]) {
-                        result = Err(e);
-                        failed.store(true, Ordering::Relaxed);
-                        break;
-                    }
-                }
-                if result.is_ok() && batch.flush {
-                    result = self.sink.flush().map_err(|e| Error::io("<stdout>", e));
+                    self.write_row(&mut rows[i])?;
                 }
             }
-            // After a failure the batches are still taken (and dropped), so the reading side
-            // never waits on a full channel.
-            batch.len = 0;
-            let _ = recycle.try_send(batch);
         }
-        result?;
-        self.sink.flush().map_err(|e| Error::io("<stdout>", e))
+        if batch.flush {
+            self.sink.flush().map_err(io_err)?;
+        }
+        Ok(())
     }
 
     pub(crate) fn write_row(&mut self, row: &mut RowBuf) -> Result<()> {
