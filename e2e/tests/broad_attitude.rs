@@ -7,7 +7,7 @@
 //! movement. The estimate is compared with the optical quaternions on the movement rows.
 
 use gyrocal::attitude::inclination_heading_error;
-use gyrotest::{scratch, shell, testdata};
+use gyrotest::{Table, num, scratch, shell, testdata};
 use nalgebra::Quaternion;
 
 const CUT: &str = "broad/slow_rotation_B_cut.csv";
@@ -56,21 +56,14 @@ fn errors_of(name: &str, pipeline: &str, from_t_s: f64) -> (f64, f64, usize) {
     let cal = bias_cal(&dir);
     let out = shell(&pipeline.replace("{cal}", &cal.display().to_string()));
     assert_eq!(out.code, Some(0), "{}", out.stderr);
-    let mut rdr = csv::Reader::from_reader(out.stdout.as_bytes());
-    let headers = rdr.headers().expect("a header").clone();
-    let col = |n: &str| {
-        headers
-            .iter()
-            .position(|h| h == n)
-            .unwrap_or_else(|| panic!("no {n}"))
-    };
+    let table = Table::parse(&out.stdout);
+    let col = |n: &str| table.col(n);
     let q = [col("q0"), col("q1"), col("q2"), col("q3")];
     let r = [col("ref_q0"), col("ref_q1"), col("ref_q2"), col("ref_q3")];
     let (t, mv) = (col("t"), col("movement"));
     let (mut si, mut sh, mut n) = (0.0, 0.0, 0usize);
-    for rec in rdr.records() {
-        let rec = rec.expect("a record");
-        let num = |i: usize| rec[i].parse::<f64>().expect("a number");
+    for rec in &table.rows {
+        let num = |i: usize| num(&rec[i]);
         if &rec[mv] != "1" || rec[r[0]].is_empty() || num(t) < from_t_s {
             continue; // rest, the optical system lost track, or before the window
         }

@@ -2,7 +2,7 @@
 //! on the Fusion example recording, in ENU with Fusion's recommended settings
 //! (testdata/fusion/reference_ahrs_enu*.csv, made once by testdata/fusion/make_reference.py).
 
-use gyrotest::{shell, testdata};
+use gyrotest::{Table, num, shell, testdata};
 
 struct Record {
     t: f64,
@@ -11,23 +11,18 @@ struct Record {
 }
 
 fn records(csv_text: &str) -> Vec<Record> {
-    let mut rdr = csv::Reader::from_reader(csv_text.as_bytes());
-    let headers = rdr.headers().expect("a header").clone();
-    let col = |n: &str| {
-        headers
-            .iter()
-            .position(|h| h == n)
-            .unwrap_or_else(|| panic!("no {n}"))
-    };
+    let table = Table::parse(csv_text);
+    let col = |n: &str| table.col(n);
     let (t, q, f) = (
         col("t"),
         [col("q0"), col("q1"), col("q2"), col("q3")],
         [col("accel_rejected"), col("mag_rejected")],
     );
-    rdr.records()
+    table
+        .rows
+        .iter()
         .map(|rec| {
-            let rec = rec.expect("a record");
-            let num = |i: usize| rec[i].parse::<f64>().expect("a number");
+            let num = |i: usize| num(&rec[i]);
             Record {
                 t: num(t),
                 q: q.map(num),

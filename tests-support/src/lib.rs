@@ -494,3 +494,38 @@ pub fn event_kinds(ndjson: &str) -> Vec<String> {
         })
         .collect()
 }
+
+/// A program's CSV output read back: the header and the records, columns found by name.
+#[derive(Debug)]
+pub struct Table {
+    pub headers: csv::StringRecord,
+    pub rows: Vec<csv::StringRecord>,
+}
+
+impl Table {
+    /// Reads CSV text; panics (failing the test) on text the csv crate cannot read.
+    #[track_caller]
+    pub fn parse(text: &str) -> Table {
+        let mut rdr = csv::Reader::from_reader(text.as_bytes());
+        let headers = rdr.headers().expect("a CSV header").clone();
+        let rows = rdr.records().map(|r| r.expect("a CSV record")).collect();
+        Table { headers, rows }
+    }
+
+    /// The index of column `name`; panics if there is none.
+    #[track_caller]
+    pub fn col(&self, name: &str) -> usize {
+        self.headers
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name} in {:?}", self.headers))
+    }
+}
+
+/// A field that must be a number.
+#[track_caller]
+pub fn num(field: &str) -> f64 {
+    field
+        .parse()
+        .unwrap_or_else(|_| panic!("not a number: {field:?}"))
+}

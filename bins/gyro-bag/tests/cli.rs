@@ -9,6 +9,16 @@
 
 use std::path::PathBuf;
 
+/// The fixtures' three topics, each in its column.
+const ALL_TOPICS: &[&str] = &[
+    "--topic",
+    "/imu/data",
+    "--mag-topic",
+    "/imu/mag",
+    "--temp-topic",
+    "/imu/temp",
+];
+
 use gyrotest::{Output, run, scratch, testdata};
 
 const EXE: &str = env!("CARGO_BIN_EXE_gyro-bag");
@@ -181,17 +191,7 @@ fn every_format_gives_back_the_messages() {
     assert!(stamps.windows(2).any(|w| w[1] < w[0]));
     for rec in RECORDINGS {
         let path = testdata(rec);
-        let out = bag(
-            &path,
-            &[
-                "--topic",
-                "/imu/data",
-                "--mag-topic",
-                "/imu/mag",
-                "--temp-topic",
-                "/imu/temp",
-            ],
-        );
+        let out = bag(&path, ALL_TOPICS);
         out.success();
         let (header, rows) = parse(&out);
         assert_eq!(
@@ -495,17 +495,7 @@ fn a_bag_of_several_files_is_read_in_order() {
         );
     assert!(meta.contains("part_1.db3"));
     std::fs::write(dir.join("metadata.yaml"), meta).unwrap();
-    let out = bag(
-        &dir,
-        &[
-            "--topic",
-            "/imu/data",
-            "--mag-topic",
-            "/imu/mag",
-            "--temp-topic",
-            "/imu/temp",
-        ],
-    );
+    let out = bag(&dir, ALL_TOPICS);
     out.success();
     assert_records(
         &parse(&out).1,

@@ -11,6 +11,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, ValueEnum};
+use gyrocal::allan::NoiseReport;
 use gyrocal::fit::{self, FitOptions};
 use gyrocal::plan::BodyAxis;
 use gyrocal::{Error, Result};
@@ -420,22 +421,21 @@ fn main() -> ExitCode {
         let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
         let figures = fit::axis_figures(&fit, &stats);
         // The noise file is read first: a bad one is a usage error before anything is written.
-        let noise = args.noise.as_deref().map(report::Noise::load).transpose()?;
+        let noise = args.noise.as_deref().map(NoiseReport::load).transpose()?;
+        let contents = report::Report {
+            source: &input.source,
+            fit: &fit,
+            stats: &stats,
+            table: &table,
+            figures: &figures,
+        };
         for path in &args.report {
             let format = ReportFormat::of(path, args.report_format);
             let text = match format {
                 ReportFormat::Html => {
-                    let markdown = report::render(
-                        ReportFormat::Md,
-                        &input.source,
-                        &fit,
-                        &stats,
-                        &table,
-                        &figures,
-                    ) + &report::plateaus_md(&stats, &input.windows, args.trim_s)
-                        + &noise
-                            .as_ref()
-                            .map_or(String::new(), report::Noise::markdown);
+                    let markdown = report::render(ReportFormat::Md, &contents)
+                        + &report::plateaus_md(&stats, &input.windows, args.trim_s)
+                        + &noise.as_ref().map_or(String::new(), report::noise_md);
                     let mut inputs =
                         vec![certificate::Input::of("Input", args.io.input.as_deref())?];
                     if let Some(ev) = &args.events {
@@ -461,7 +461,7 @@ fn main() -> ExitCode {
                         )],
                     )
                 }
-                f => report::render(f, &input.source, &fit, &stats, &table, &figures),
+                f => report::render(f, &contents),
             };
             write_report(path, &text)?;
         }

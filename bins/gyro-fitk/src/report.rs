@@ -3,37 +3,49 @@
 
 use std::fmt::Write;
 
+use gyrocal::allan::NoiseReport;
 use gyrocal::fit::{AxisFigures, Fit, PAPER_TABLE1, PlateauStats, TableRow};
 use gyrocal::plan::BodyAxis;
 use serde_json::json;
 
 use crate::ReportFormat;
 
-pub fn render(
-    format: ReportFormat,
-    source: &str,
-    fit: &Fit,
-    stats: &[PlateauStats],
-    table: &[TableRow],
-    figures: &[AxisFigures],
-) -> String {
+/// What a rate-test report says: the fit, its plateaus, Table 1 and the per-axis figures.
+pub struct Report<'a> {
+    pub source: &'a str,
+    pub fit: &'a Fit,
+    pub stats: &'a [PlateauStats],
+    pub table: &'a [TableRow],
+    pub figures: &'a [AxisFigures],
+}
+
+pub fn render(format: ReportFormat, report: &Report<'_>) -> String {
+    let &Report {
+        source,
+        table,
+        figures,
+        ..
+    } = report;
     match format {
         // The certificate's body is the Markdown report (certificate::page renders it).
-        ReportFormat::Md | ReportFormat::Html => markdown(source, fit, stats, table, figures),
+        ReportFormat::Md | ReportFormat::Html => markdown(report),
         ReportFormat::Csv => {
             let mut s = String::from(
                 "axis,input_dps,before_dps,after_dps,before_error_dps,after_error_dps\n",
             );
             for r in table {
-                let _ = writeln!(
-                    s,
-                    "{},{},{},{},{},{}",
-                    r.axis.name(),
+                let cells = [
                     r.input_dps,
                     r.before_dps,
                     r.after_dps,
                     r.before_error(),
-                    r.after_error()
+                    r.after_error(),
+                ];
+                let _ = writeln!(
+                    s,
+                    "{},{}",
+                    r.axis.name(),
+                    cells.map(|c| c.to_string()).join(",")
                 );
             }
             s
@@ -66,13 +78,14 @@ fn figure_json(f: &AxisFigures) -> serde_json::Value {
     })
 }
 
-fn markdown(
-    source: &str,
-    fit: &Fit,
-    stats: &[PlateauStats],
-    table: &[TableRow],
-    figures: &[AxisFigures],
-) -> String {
+fn markdown(report: &Report<'_>) -> String {
+    let &Report {
+        source,
+        fit,
+        stats,
+        table,
+        figures,
+    } = report;
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -188,14 +201,17 @@ fn markdown(
             .map(|(b, v)| format!("{v:.3} to {}", b.name()))
             .collect::<Vec<_>>()
             .join(", ");
-        let _ = writeln!(
-            s,
-            "| {} | {:.6} | {:.1} | {asym} | {mis} | {:.4} | {:.4} |",
-            f.axis.name(),
-            f.scale,
-            f.nonlinearity_ppm,
-            f.bias,
-            f.bias_dps
+        md_row(
+            &mut s,
+            &[
+                f.axis.name().to_string(),
+                format!("{:.6}", f.scale),
+                format!("{:.1}", f.nonlinearity_ppm),
+                asym,
+                mis,
+                format!("{:.4}", f.bias),
+                format!("{:.4}", f.bias_dps),
+            ],
         );
     }
     s
@@ -215,13 +231,15 @@ pub fn plateaus_md(
             .iter()
             .find(|w| i64::from(w.seg) == p.seg)
             .map_or("-".to_string(), |w| format!("{:.2}", w.end_t - w.start_t));
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {window} | {} |",
-            p.seg,
-            p.axis.name(),
-            p.rate_dps,
-            p.count
+        md_row(
+            &mut s,
+            &[
+                p.seg.to_string(),
+                p.axis.name().to_string(),
+                p.rate_dps.to_string(),
+                window,
+                p.count.to_string(),
+            ],
         );
     }
     let _ = writeln!(
@@ -231,56 +249,32 @@ pub fn plateaus_md(
     s
 }
 
-/// gyro-allan's noise parameters (`gyrocal.noise.v1`), for the certificate.
-#[derive(Debug, Clone)]
-pub struct Noise {
-    value: serde_json::Value,
+/// gyro-allan's noise parameters (`gyrocal.noise.v1`, read with [`NoiseReport::load`]) as the
+/// certificate shows them.
+pub fn noise_md(n: &NoiseReport) -> String {
+    let unit = &n.unit;
+    let num = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.4e}"));
+    let mut s = format!(
+        "\n## Noise (gyro-allan)\n\nFrom `{}`: {} samples at {:?} s. N: angle random walk (the slope -1/2 line at tau = 1 s); B: bias instability (the Allan minimum / 0.664); K: rate random walk (the slope +1/2 line at tau = 3 s); IEEE Std 952 annex C.\n\n| axis | N ({unit}/sqrt(Hz)) | B ({unit}) | at tau (s) | K ({unit}/sqrt(s)) | one sample's scatter ({unit}) |\n|---|---|---|---|---|---|\n",
+        n.source, n.samples, n.tau0_s,
+    );
+    for (axis, a) in [("gx", &n.axes.gx), ("gy", &n.axes.gy), ("gz", &n.axes.gz)] {
+        md_row(
+            &mut s,
+            &[
+                axis.to_string(),
+                num(a.angle_random_walk_per_rt_hz),
+                num(Some(a.bias_instability)),
+                a.bias_instability_tau_s.to_string(),
+                num(a.rate_random_walk_per_rt_s),
+                num(Some(a.zero_bias_stability)),
+            ],
+        );
+    }
+    s
 }
 
-impl Noise {
-    pub fn load(path: &std::path::Path) -> gyrocal::Result<Noise> {
-        let place = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| gyrocal::Error::io(&place, e).into_usage())?;
-        let value: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| gyrocal::Error::usage(&place, format!("not JSON: {e}")))?;
-        if value["kind"] != "gyrocal.noise.v1" {
-            return Err(gyrocal::Error::usage(
-                &place,
-                "not gyro-allan's noise parameters (kind gyrocal.noise.v1; gyro-allan --params FILE)",
-            ));
-        }
-        Ok(Noise { value })
-    }
-
-    pub fn markdown(&self) -> String {
-        let v = &self.value;
-        let unit = v["unit"].as_str().unwrap_or("?");
-        let num =
-            |x: &serde_json::Value| x.as_f64().map_or("-".to_string(), |x| format!("{x:.4e}"));
-        let mut s = format!(
-            "\n## Noise (gyro-allan)\n\nFrom `{}`: {} samples at {} s. N: angle random walk (the slope -1/2 line at tau = 1 s); B: bias instability (the Allan minimum / 0.664); K: rate random walk (the slope +1/2 line at tau = 3 s); IEEE Std 952 annex C.\n\n| axis | N ({unit}/sqrt(Hz)) | B ({unit}) | at tau (s) | K ({unit}/sqrt(s)) | one sample's scatter ({unit}) |\n|---|---|---|---|---|---|\n",
-            v["source"].as_str().unwrap_or("?"),
-            v["samples"],
-            v["tau0_s"],
-        );
-        for axis in ["gx", "gy", "gz"] {
-            let a = &v["axes"][axis];
-            if a.is_null() {
-                continue;
-            }
-            let _ = writeln!(
-                s,
-                "| {axis} | {} | {} | {} | {} | {} |",
-                num(&a["angle_random_walk_per_rt_hz"]),
-                num(&a["bias_instability"]),
-                a["bias_instability_tau_s"]
-                    .as_f64()
-                    .map_or("-".into(), |t| format!("{t}")),
-                num(&a["rate_random_walk_per_rt_s"]),
-                num(&a["zero_bias_stability"]),
-            );
-        }
-        s
-    }
+/// One row of a Markdown table.
+fn md_row(s: &mut String, cells: &[String]) {
+    let _ = writeln!(s, "| {} |", cells.join(" | "));
 }

@@ -9,22 +9,7 @@ fn record_writes_a_run_folder_whose_events_follow_the_contract() {
     let dir = scratch("sim-record");
     let cfg = testdata("sim/paper.toml");
     let plan = testdata("sim/manoeuvre-plan.toml");
-    let out = run(
-        EXE,
-        &[
-            "record",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--plan",
-            plan.to_str().unwrap(),
-            "--out",
-            dir.to_str().unwrap(),
-            "--rest-s",
-            "1",
-        ],
-        "",
-    );
-    out.success();
+    record(&cfg, &plan, &dir, &["--rest-s", "1"]).success();
     let events = std::fs::read_to_string(dir.join("events.ndjson")).unwrap();
     let kinds = gyrotest::event_kinds(&events);
     assert_eq!(kinds.first().map(String::as_str), Some("start"));
@@ -55,40 +40,21 @@ fn record_writes_a_run_folder_whose_events_follow_the_contract() {
 #[test]
 fn the_same_seed_gives_the_same_bytes() {
     let cfg = testdata("sim/paper.toml");
-    let a = run(
-        EXE,
-        &[
+    let two_seconds = |more: &[&str]| {
+        let mut args = vec![
             "static",
             "--config",
             cfg.to_str().unwrap(),
             "--seconds",
             "2",
-        ],
-        "",
-    );
-    let b = run(
-        EXE,
-        &[
-            "static",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--seconds",
-            "2",
-        ],
-        "",
-    );
-    let c = run(
-        EXE,
-        &[
-            "static",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--seconds",
-            "2",
-            "--seed",
-            "7",
-        ],
-        "",
+        ];
+        args.extend_from_slice(more);
+        run(EXE, &args, "")
+    };
+    let (a, b, c) = (
+        two_seconds(&[]),
+        two_seconds(&[]),
+        two_seconds(&["--seed", "7"]),
     );
     a.success();
     assert_eq!(a.stdout, b.stdout);
@@ -96,25 +62,24 @@ fn the_same_seed_gives_the_same_bytes() {
     assert_eq!(a.lines().len(), 401);
 }
 
-/// `gyro-sim record` with a config, a plan and a run folder.
+/// `gyro-sim record` with a config, a plan, a run folder and any further flags.
 fn record(
     cfg: &std::path::Path,
     plan: &std::path::Path,
     out: &std::path::Path,
+    more: &[&str],
 ) -> gyrotest::Output {
-    run(
-        EXE,
-        &[
-            "record",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--plan",
-            plan.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        "",
-    )
+    let mut args = vec![
+        "record",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--plan",
+        plan.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(more);
+    run(EXE, &args, "")
 }
 
 #[test]
@@ -123,7 +88,7 @@ fn unsafe_plans_and_bad_configs_are_refused() {
     let plan = dir.join("plan.toml");
     std::fs::write(&plan, "max_rate_dps = 50.0\nsettle_s = 1.0\ndwell_s = 1.0\n[[step]]\naxis = \"z\"\ntable_axis = 1\nrates_dps = [100.0]\n").unwrap();
     let cfg = testdata("sim/paper.toml");
-    record(&cfg, &plan, &dir).fails(2, "rate 100 deg/s exceeds max_rate_dps = 50");
+    record(&cfg, &plan, &dir, &[]).fails(2, "rate 100 deg/s exceeds max_rate_dps = 50");
     let bad = dir.join("bad.toml");
     std::fs::write(
         &bad,
@@ -157,7 +122,7 @@ fn issue_12_endless_runs_are_refused_before_anything_is_written() {
     std::fs::write(&plan, "max_rate_dps = 200.0\nsettle_s = 1.0\ndwell_s = 1e300\n[[step]]\naxis = \"z\"\ntable_axis = 1\nrates_dps = [100.0]\n").unwrap();
     let cfg = testdata("sim/paper.toml");
     let out_dir = dir.join("run");
-    record(&cfg, &plan, &out_dir).fails(2, "dwell_s = 1e300 s is longer than a day");
+    record(&cfg, &plan, &out_dir, &[]).fails(2, "dwell_s = 1e300 s is longer than a day");
     assert!(!out_dir.exists(), "no run folder");
     let out = run(
         EXE,
