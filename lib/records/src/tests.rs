@@ -286,9 +286,10 @@ impl Write for Slow {
 
 #[test]
 fn a_shared_finisher_completes_every_record_once_on_either_thread() {
-    // 20,000 records, about 40 batches. The first batch finds the channel to the writer
-    // empty, so the writer finishes it. The sink then sleeps at every 64 KiB write, the
-    // channel fills, and the reading thread must finish batches itself.
+    // 20,000 records, about 40 batches. The first batches find the channel to the writer
+    // free, so the writer finishes them. The sink then sleeps at every 64 KiB write, the
+    // channel fills, and the reading thread must finish and render batches itself: the
+    // output compared below is then partly the reading thread's rendering.
     use std::fmt::Write as _;
     use std::sync::atomic::AtomicUsize;
     let n = 20_000;

@@ -50,7 +50,9 @@ impl Sink {
 // Parsing the input and running the program's step happen on the caller's thread; formatting
 // numbers and writing the output happen on a second one. Records travel in batches that go
 // back and forth between the two, so no record is allocated twice. A program's finisher (see
-// `Stream::share_finish`) runs on whichever thread has time. The writer prefetches each
+// `Stream::share_finish`) runs on whichever thread has time, and so does the formatting: a
+// batch that finds the writer busy is rendered to CSV text on the reading thread
+// ([`Batcher::send`]), which the writer then only copies out. The writer prefetches each
 // record a little ahead: the record was written on the other core, and a first touch that
 // misses the cache stalls it.
 
