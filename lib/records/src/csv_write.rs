@@ -63,6 +63,16 @@ pub(crate) struct CsvOut {
 }
 
 impl CsvOut {
+    pub(crate) fn new(out: Box<dyn Write + Send>, spill: bool) -> Self {
+        CsvOut {
+            out,
+            buf: Vec::with_capacity(2 * BLOCK),
+            fields: 0,
+            last_empty: false,
+            spill,
+        }
+    }
+
     pub(crate) fn sep(&mut self) {
         if self.fields > 0 {
             self.buf.push(b',');

@@ -25,13 +25,7 @@ pub(crate) const BLOCK: usize = 64 * 1024;
 impl Sink {
     pub(crate) fn new(format: Format, out: Box<dyn Write + Send>) -> Self {
         match format {
-            Format::Csv => Sink::Csv(CsvOut {
-                out,
-                buf: Vec::with_capacity(2 * BLOCK),
-                fields: 0,
-                last_empty: false,
-                spill: true,
-            }),
+            Format::Csv => Sink::Csv(CsvOut::new(out, true)),
             Format::Ndjson => Sink::Ndjson(BufWriter::with_capacity(BLOCK, out)),
         }
     }
@@ -203,13 +197,7 @@ impl RowWriter {
             return None;
         };
         Some(RowWriter {
-            sink: Sink::Csv(CsvOut {
-                out: Box::new(io::sink()),
-                buf: Vec::with_capacity(2 * BLOCK),
-                fields: 0,
-                last_empty: false,
-                spill: false,
-            }),
+            sink: Sink::Csv(CsvOut::new(Box::new(io::sink()), false)),
             columns: self.columns.clone(),
             nums: std::array::from_fn(|_| zmij::Buffer::new()),
             finish: self.finish.clone(),
@@ -219,12 +207,7 @@ impl RowWriter {
     /// Finishes and formats a batch's rows into its `bytes` (see [`Batcher::send`]). Writing
     /// to memory cannot fail.
     pub(crate) fn render(&mut self, batch: &mut Batch) {
-        for row in &mut batch.rows[..batch.len] {
-            if let Some(finish) = self.finish.as_ref().filter(|_| !batch.finished) {
-                row.finish(finish);
-            }
-            let _ = self.write_row(row);
-        }
+        let _ = self.write_rows(batch);
         if let Sink::Csv(out) = &mut self.sink {
             std::mem::swap(&mut out.buf, &mut batch.bytes);
             out.buf.clear();
@@ -266,23 +249,27 @@ impl RowWriter {
         let io_err = |e| Error::io("<stdout>", e);
         match &mut self.sink {
             Sink::Csv(out) if batch.rendered => out.rendered(&batch.bytes).map_err(io_err)?,
-            _ => {
-                let rows = &mut batch.rows[..batch.len];
-                let finish = self.finish.clone().filter(|_| !batch.finished);
-                for i in 0..rows.len() {
-                    if let Some(next) = rows.get(i + 2) {
-                        next.csv.prefetch();
-                        csv_read::prefetch_bytes(&next.slots);
-                    }
-                    if let Some(finish) = &finish {
-                        rows[i].finish(finish);
-                    }
-                    self.write_row(&mut rows[i])?;
-                }
-            }
+            _ => self.write_rows(batch)?,
         }
         if batch.flush {
             self.sink.flush().map_err(io_err)?;
+        }
+        Ok(())
+    }
+
+    /// Finishes (unless the reading thread did) and formats a batch's rows into the sink.
+    fn write_rows(&mut self, batch: &mut Batch) -> Result<()> {
+        let rows = &mut batch.rows[..batch.len];
+        let finish = self.finish.clone().filter(|_| !batch.finished);
+        for i in 0..rows.len() {
+            if let Some(next) = rows.get(i + 2) {
+                next.csv.prefetch();
+                csv_read::prefetch_bytes(&next.slots);
+            }
+            if let Some(finish) = &finish {
+                rows[i].finish(finish);
+            }
+            self.write_row(&mut rows[i])?;
         }
         Ok(())
     }
