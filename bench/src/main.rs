@@ -301,30 +301,63 @@ fn bench_allan(bin_dir: &Path, tmp: &Path, samples: usize) {
 
 /// A recording like a capture's: t (ms resolution), raw gyro counts, accelerometer in g (4
 /// decimals) and magnetometer counts: 10 columns, with rates that move so that the filter and
-/// the attitude integration do real work.
-fn generate(path: &Path, rows: usize) {
+/// the attitude integration do real work, and a few counts of noise, so that the gyro and the
+/// accelerometer change in nearly every record as a real sensor's do. The magnetometer is
+/// read every `mag_every` records and repeated between: x-io's example recording
+/// (`testdata/fusion/sensor_data.csv`) repeats it in 80 % of its records, which is every 5th.
+fn generate(path: &Path, rows: usize, mag_every: usize) {
+    // A uniform deviate in [-1, 1) from the record's index (splitmix64), so the file is the
+    // same on every run.
+    let noise = |i: u64| {
+        let mut z = i.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    };
     let mut w = BufWriter::with_capacity(1 << 20, File::create(path).expect("create the input"));
     writeln!(w, "t,gx,gy,gz,ax,ay,az,mx,my,mz").unwrap();
+    let mut m = [0.0; 3];
     for i in 0..rows {
         let t = 1_765_630_000.0 + i as f64 * 0.001;
         let s = (i as f64 * 0.0007).sin();
-        let g = [-403.0 + 300.0 * s, 4972.0 - 200.0 * s, -795.0 + 500.0 * s].map(f64::round);
+        let n = |k: u64| noise(10 * i as u64 + k);
+        let g = [
+            -403.0 + 300.0 * s + 6.0 * n(0),
+            4972.0 - 200.0 * s + 6.0 * n(1),
+            -795.0 + 500.0 * s + 6.0 * n(2),
+        ]
+        .map(f64::round);
+        let a = [
+            0.01 * s + 0.002 * n(3),
+            -0.02 + 0.002 * n(4),
+            0.998 + 0.002 * n(5),
+        ];
+        if i % mag_every == 0 {
+            m = [
+                215.0 + 2.0 * n(6),
+                325.0 * s + 2.0 * n(7),
+                -401.0 + 2.0 * n(8),
+            ]
+            .map(f64::round);
+        }
         writeln!(
             w,
             "{t:.3},{},{},{},{:.4},{:.4},{:.4},{},{},{}",
-            g[0],
-            g[1],
-            g[2],
-            0.01 * s,
-            -0.02,
-            0.998,
-            215,
-            (325.0 * s).round(),
-            -401
+            g[0], g[1], g[2], a[0], a[1], a[2], m[0], m[1], m[2]
         )
         .unwrap();
     }
     w.flush().unwrap();
+}
+
+/// The magnetometer's period in records in the main input (x-io's example: see [`generate`]).
+const MAG_EVERY: usize = 5;
+
+/// Which generated recording a stage reads.
+enum Input {
+    Main,
+    MagEveryRecord,
 }
 
 fn main() {
@@ -354,29 +387,41 @@ fn main() {
     .expect("write the magnetometer file");
     let mag = mag.to_str().expect("a UTF-8 path");
     let baseline = bin_dir.join("csv-passthrough");
-    // (label, program, arguments). The fusion stage's range is raised because the synthetic
-    // rates are raw counts up to 5,200, which would restart the filter on every record.
-    let stages: Vec<(&str, &str, Vec<&str>)> = vec![
-        ("gyro-apply", "gyro-apply", vec!["--cal", cal]),
+    // (label, program, arguments, input). The fusion stage's range is raised because the
+    // synthetic rates are raw counts up to 5,200, which would restart the filter on every
+    // record. The second input has a new magnetometer reading in every record, the worst case
+    // for the two-file pass.
+    let stages: Vec<(&str, &str, Vec<&str>, Input)> = vec![
+        ("gyro-apply", "gyro-apply", vec!["--cal", cal], Input::Main),
         (
             "  + mag file",
             "gyro-apply",
             vec!["--cal", cal, "--cal", mag],
+            Input::Main,
+        ),
+        (
+            "  + mag, 1 kHz",
+            "gyro-apply",
+            vec!["--cal", cal, "--cal", mag],
+            Input::MagEveryRecord,
         ),
         (
             "gyro-kalman",
             "gyro-kalman",
             vec!["--r", "0.0004", "--keep-raw"],
+            Input::Main,
         ),
         (
             "gyro-attitude",
             "gyro-attitude",
             vec!["--init", "0,0,0", "--method", "exact"],
+            Input::Main,
         ),
         (
             "  --fusion",
             "gyro-attitude",
             vec!["--fusion", "--gyro-range-dps", "10000"],
+            Input::Main,
         ),
     ];
 
@@ -387,25 +432,32 @@ fn main() {
         );
     }
     for &rows in sizes.iter().filter(|_| only("stages")) {
-        let input = tmp.join(format!("bench-{rows}.csv"));
-        generate(&input, rows);
-        // Each stage runs five times, each run right after a run of the baseline, and its ratio
-        // is its best run against the best of those baseline runs (printed last): the machine
-        // is shared, so its load drifts, and runs side by side see the same load. The fastest
-        // run is the one least disturbed by others. The baseline's own line is its best run.
+        let main_input = tmp.join(format!("bench-{rows}.csv"));
+        generate(&main_input, rows, MAG_EVERY);
+        let every_input = tmp.join(format!("bench-{rows}-mag-every.csv"));
+        generate(&every_input, rows, 1);
+        // Each stage runs five times, each run right after a run of the baseline on the same
+        // input, and its ratio is its best run against the best of those baseline runs
+        // (printed last): the machine is shared, so its load drifts, and runs side by side
+        // see the same load. The fastest run is the one least disturbed by others. The
+        // baseline's own line is its best run on the main input.
         let mut lines = Vec::new();
         let mut base_all = Vec::new();
-        for (name, program, args) in &stages {
+        for (name, program, args, which) in &stages {
             let exe = bin_dir.join(program);
             if !exe.exists() {
                 lines.push(format!("{rows:>9}  {name:<16} (not built, skipped)"));
                 continue;
             }
+            let input = match which {
+                Input::Main => &main_input,
+                Input::MagEveryRecord => &every_input,
+            };
             let mut base = Vec::new();
             let mut runs = Vec::new();
             for _ in 0..RUNS {
-                base.push(measure(&baseline, &[], &input));
-                runs.push(measure(&exe, args, &input));
+                base.push(measure(&baseline, &[], input));
+                runs.push(measure(&exe, args, input));
             }
             let (best, rss) = best_of(&runs);
             let (base_best, _) = best_of(&base);
@@ -415,7 +467,9 @@ fn main() {
                 base_best / best,
                 rss as f64 / 1024.0
             ));
-            base_all.extend(base);
+            if let Input::Main = which {
+                base_all.extend(base);
+            }
         }
         let (best, rss) = best_of(&base_all);
         println!(
@@ -428,7 +482,29 @@ fn main() {
         for l in lines {
             println!("{l}");
         }
-        let _ = std::fs::remove_file(&input);
+        // Issue #15: the two-file pass against the gyro-only one on the same input, in runs
+        // that alternate one with the other, each the best of its runs.
+        let apply = bin_dir.join("gyro-apply");
+        if apply.exists() {
+            for (what, input) in [
+                ("magnetometer every 5th record", &main_input),
+                ("magnetometer every record", &every_input),
+            ] {
+                let (mut one, mut two) = (Vec::new(), Vec::new());
+                for _ in 0..PAIRED_RUNS {
+                    one.push(measure(&apply, &["--cal", cal], input));
+                    two.push(measure(&apply, &["--cal", cal, "--cal", mag], input));
+                }
+                let (one, _) = best_of(&one);
+                let (two, _) = best_of(&two);
+                println!(
+                    "{rows:>9}  gyro-apply, {what}: one file {one:.3} s, two files {two:.3} s; time ratio {:.3} (target: at most 1.10)",
+                    two / one
+                );
+            }
+        }
+        let _ = std::fs::remove_file(&main_input);
+        let _ = std::fs::remove_file(&every_input);
     }
     if only("decode") {
         bench_decode(&bin_dir, &tmp);
@@ -502,6 +578,8 @@ fn bench_decode(bin_dir: &Path, tmp: &Path) {
 
 /// Runs of each streaming stage (and of the baseline beside it).
 const RUNS: usize = 5;
+/// Runs of each side in a paired comparison of two programs (no baseline between them).
+const PAIRED_RUNS: usize = 11;
 
 /// The shortest time of `runs` and the largest peak memory.
 fn best_of(runs: &[Measured]) -> (f64, i64) {

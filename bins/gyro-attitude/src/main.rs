@@ -179,8 +179,9 @@ enum Propagator {
         mag: Option<[Col; 3]>,
         /// Output columns of the rejection flags.
         flags: Option<[Col; 2]>,
-        /// The filter runs in magnetic ENU; this turns its attitude into true ENU.
-        to_true: Quaternion<f64>,
+        /// The filter runs in magnetic ENU; this turns its attitude into true ENU (None with
+        /// no declination).
+        to_true: Option<Quaternion<f64>>,
     },
 }
 
@@ -348,7 +349,8 @@ fn main() -> ExitCode {
                     accel,
                     mag,
                     flags,
-                    to_true: about_up(-decl),
+                    // No declination, no turn (a product with the identity costs as much).
+                    to_true: (decl != 0.0).then(|| about_up(-decl)),
                 }
             }
         };
@@ -413,7 +415,7 @@ fn main() -> ExitCode {
                         row.set(*ca, f64::from(u8::from(f.accel_ignored)));
                         row.set(*cm, f64::from(u8::from(f.mag_ignored)));
                     }
-                    *to_true * q
+                    to_true.map_or(q, |r| r * q)
                 }
             };
             last_t = Some(ti);

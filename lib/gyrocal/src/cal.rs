@@ -2,8 +2,8 @@
 //!
 //! The gyro measures `w_g = M w_b + w_0` (M: row = sensor axis, column = body input axis; w_0 the
 //! zero bias in the input unit). [`Calibration::correct_gyro`] inverts it, `w_b = M^-1 (w_g - w_0)`,
-//! with an LU factorisation made once when the file is loaded, so every record costs one
-//! triangular solve. Optional parts: an accelerometer model `a = A^-1 (a_raw - a_0)`, a gyro
+//! with the inverse formed once when the file is loaded, so every record costs one
+//! matrix-vector product. Optional parts: an accelerometer model `a = A^-1 (a_raw - a_0)`, a gyro
 //! g-sensitivity G with `w_b = M^-1 (w_g - w_0 - G a)`, and a magnetometer model
 //! `m = S^-1 (m_raw - b_m)` (contract section 8.2), which is also a file of its own
 //! ([`MagFile`], kind `gyrocal.mag.v1`). [`CalFile::load`] reads either kind.
@@ -17,7 +17,7 @@
 //! assert_eq!(w, [1.0, 2.0, 0.0]);
 //! ```
 
-use nalgebra::{LU, Matrix3, U3, Vector3};
+use nalgebra::{Matrix3, Vector3};
 use serde_json::{Map, Value, json};
 
 use crate::error::{Error, Result};
@@ -189,7 +189,8 @@ pub struct Calibration {
     /// Keys this version does not interpret (uncertainties, fit report, provenance), kept in
     /// order so that a rewritten file still carries them.
     pub extra: Map<String, Value>,
-    lu: LU<f64, U3, U3>,
+    /// The matrix's inverse, formed once (see [`inverse`]).
+    inv: Matrix3<f64>,
 }
 
 /// The optional accelerometer part: `a_raw = A a + a_0`, in g.
@@ -197,14 +198,15 @@ pub struct Calibration {
 pub struct AccelModel {
     pub matrix: Matrix3<f64>,
     pub bias: Vector3<f64>,
-    lu: LU<f64, U3, U3>,
+    /// The matrix's inverse, formed once (see [`inverse`]).
+    inv: Matrix3<f64>,
 }
 
 impl AccelModel {
     pub fn new(matrix: Matrix3<f64>, bias: Vector3<f64>, place: &str) -> Result<Self> {
         check_matrix(&matrix, place, "accel.matrix")?;
         Ok(AccelModel {
-            lu: matrix.lu(),
+            inv: inverse(&matrix),
             matrix,
             bias,
         })
@@ -212,7 +214,7 @@ impl AccelModel {
 
     /// Corrected specific force in g.
     pub fn correct(&self, a_raw: [f64; 3]) -> [f64; 3] {
-        solve(&self.lu, &(Vector3::from(a_raw) - self.bias))
+        apply_inverse(&self.inv, &(Vector3::from(a_raw) - self.bias))
     }
 }
 
@@ -223,7 +225,8 @@ pub struct MagModel {
     pub matrix: Matrix3<f64>,
     pub bias: Vector3<f64>,
     pub field: f64,
-    lu: LU<f64, U3, U3>,
+    /// The matrix's inverse, formed once (see [`inverse`]).
+    inv: Matrix3<f64>,
 }
 
 impl MagModel {
@@ -237,7 +240,7 @@ impl MagModel {
             ));
         }
         Ok(MagModel {
-            lu: matrix.lu(),
+            inv: inverse(&matrix),
             matrix,
             bias,
             field,
@@ -246,7 +249,7 @@ impl MagModel {
 
     /// The corrected field.
     pub fn correct(&self, m_raw: [f64; 3]) -> [f64; 3] {
-        solve(&self.lu, &(Vector3::from(m_raw) - self.bias))
+        apply_inverse(&self.inv, &(Vector3::from(m_raw) - self.bias))
     }
 
     pub fn to_json(&self) -> Value {
@@ -373,15 +376,20 @@ fn parse_object(text: &str, place: &str) -> Result<Map<String, Value>> {
     Ok(obj)
 }
 
-fn solve(lu: &LU<f64, U3, U3>, b: &Vector3<f64>) -> [f64; 3] {
-    // The matrix passed `check_matrix`, so the factorisation is regular and the solve succeeds;
-    // NaN is returned rather than a panic should that ever not hold.
-    let mut x = *b;
-    if lu.solve_mut(&mut x) {
-        [x.x, x.y, x.z]
-    } else {
-        [f64::NAN; 3]
-    }
+/// The inverse of a matrix that passed [`check_matrix`], formed once per file: a correction
+/// is then one matrix-vector product per record. A solve with the LU factors was a tenth of
+/// gyro-apply's time with a magnetometer part (perf on a million records; the CHANGELOG has
+/// the figures). The matrices are checked to be far from
+/// singular, and for those the product's error is of the order of the solve's (both are
+/// bounded by the condition number times the rounding unit). A matrix whose inverse cannot
+/// be formed gives NaN, which the stream refuses, rather than a panic.
+fn inverse(m: &Matrix3<f64>) -> Matrix3<f64> {
+    m.try_inverse().unwrap_or(Matrix3::from_element(f64::NAN))
+}
+
+fn apply_inverse(inv: &Matrix3<f64>, b: &Vector3<f64>) -> [f64; 3] {
+    let x = inv * b;
+    [x.x, x.y, x.z]
 }
 
 fn check_vector(v: &Vector3<f64>, place: &str, key: &str) -> Result<()> {
@@ -428,7 +436,7 @@ impl Calibration {
         check_vector(&bias, place, "bias")?;
         check_input_unit(input_unit, place)?;
         Ok(Calibration {
-            lu: matrix.lu(),
+            inv: inverse(&matrix),
             matrix,
             bias,
             input_unit: input_unit.to_string(),
@@ -559,7 +567,7 @@ impl Calibration {
         if let (Some(g), Some(a)) = (&self.g_sensitivity, accel) {
             rhs -= g * Vector3::from(a);
         }
-        solve(&self.lu, &rhs)
+        apply_inverse(&self.inv, &rhs)
     }
 
     /// The file's JSON, with the extra keys after the fixed ones.

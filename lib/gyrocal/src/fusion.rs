@@ -342,7 +342,7 @@ impl Ahrs {
                 ),
             });
         }
-        self.q = q / norm;
+        self.q = q * norm.recip();
         if mag.is_none() && self.startup {
             // Without a field, heading is held at zero until start-up ends (Fusion's choice:
             // the ramp's gain would otherwise turn an arbitrary heading).
@@ -443,10 +443,15 @@ fn check_inputs(
 }
 
 /// The unit vector along `v`, or None for a zero vector. Scaled by its largest component
-/// first, so that neither 1e300 nor 1e-300 over- or underflows.
+/// first, so that neither 1e300 nor 1e-300 over- or underflows. Each scaling is one division
+/// and three products rather than three divisions (the filter normalises three vectors an
+/// update, and divisions were a tenth of its time); that moves the result by an ulp or so.
 fn direction(v: &Vector3<f64>) -> Option<Vector3<f64>> {
     let m = v.amax();
-    (m > 0.0).then(|| (v / m).normalize())
+    (m > 0.0).then(|| {
+        let s = v * m.recip();
+        s * s.norm().recip()
+    })
 }
 
 /// The half residual between a measured unit vector and a predicted half-length one: their

@@ -14,15 +14,12 @@ use crate::writer::{BLOCK, Sink};
 /// Numbers in a row that [`CsvOut::plain_record`] formats before it copies them.
 pub(crate) const NUM_GROUP: usize = 8;
 
-/// Appends a formatted number (at most 24 bytes) with fixed-size moves: for a copy this short,
-/// the call to the C library's memmove that `extend_from_slice` makes costs more than the copy,
-/// and seven of them a record were the writing thread's largest cost after formatting.
-pub(crate) fn push_short(buf: &mut Vec<u8>, s: &str) {
-    let s = s.as_bytes();
+/// Copies `s` (at most 24 bytes) to the start of `dst` with fixed-size moves: for a copy this
+/// short, the call to the C library's memmove that `copy_from_slice` on a slice of unknown
+/// length makes costs more than the copy, and seven of them a record were the writing
+/// thread's largest cost after formatting.
+fn copy_short(dst: &mut [u8; 24], s: &[u8]) {
     let n = s.len();
-    let at = buf.len();
-    buf.extend_from_slice(&[0; 24]);
-    let dst = &mut buf[at..at + 24];
     if n >= 8 {
         // Up to three 8-byte moves that may overlap; the last one ends where `s` ends.
         dst[..8].copy_from_slice(&s[..8]);
@@ -38,7 +35,38 @@ pub(crate) fn push_short(buf: &mut Vec<u8>, s: &str) {
             *d = *b;
         }
     }
+}
+
+/// Appends a formatted number (at most 24 bytes) with [`copy_short`]'s moves.
+pub(crate) fn push_short(buf: &mut Vec<u8>, s: &[u8]) {
+    let n = s.len();
+    let at = buf.len();
+    buf.extend_from_slice(&[0; 24]);
+    let dst: &mut [u8; 24] = (&mut buf[at..at + 24]).try_into().expect("24 bytes");
+    copy_short(dst, s);
     buf.truncate(at + n);
+}
+
+/// The text of the number a column had in the last record, so that a value that repeats
+/// is formatted once. Values repeat in whole runs where a sensor is read more slowly than
+/// the records come: x-io's example recording (`testdata/fusion/`) repeats its
+/// magnetometer in 80 % of its records, BROAD's cut in 29 %, and gyro-bag's joined topics
+/// and a WitMotion capture repeat whatever has not been updated. The same f64 (bit for
+/// bit) always has the same shortest text, so the cache changes no output.
+#[derive(Clone, Copy)]
+pub(crate) struct LastNum {
+    bits: u64,
+    len: u8,
+    text: [u8; 24],
+}
+
+impl LastNum {
+    /// No value yet: the bits of a NaN, which no finite value has.
+    const NONE: LastNum = LastNum {
+        bits: u64::MAX,
+        len: 0,
+        text: [0; 24],
+    };
 }
 
 /// Whether CSV text must be quoted: it holds a separator, a quote or a line break.
@@ -60,6 +88,8 @@ pub(crate) struct CsvOut {
     /// Whether a full block goes to `out` as soon as it is complete. The reading thread's
     /// renderer (see [`crate::writer::Batcher::send`]) keeps a whole batch in `buf` instead.
     pub(crate) spill: bool,
+    /// Per output column, the last number written there (see [`LastNum`]).
+    pub(crate) last: Vec<LastNum>,
 }
 
 impl CsvOut {
@@ -70,6 +100,7 @@ impl CsvOut {
             fields: 0,
             last_empty: false,
             spill,
+            last: Vec::new(),
         }
     }
 
@@ -135,16 +166,23 @@ impl CsvOut {
             if let Slot::Num(_) = slots[i] {
                 // A run of numbers is formatted first and copied after: the formatter writes
                 // each number with stores of several sizes, and reading it back at once
-                // would wait for them to reach the cache (a store-forwarding stall).
-                let mut text = [""; NUM_GROUP];
+                // would wait for them to reach the cache (a store-forwarding stall). A
+                // number that is the column's last one is copied from its text instead.
+                if self.last.len() < slots.len() {
+                    self.last.resize(slots.len(), LastNum::NONE);
+                }
+                let mut text: [Option<&str>; NUM_GROUP] = [None; NUM_GROUP];
                 let mut n = 0;
                 for (buf, t) in nums.iter_mut().zip(&mut text) {
                     let Some(&Slot::Num(v)) = slots.get(i + n) else {
                         break;
                     };
                     slots[i + n] = Slot::Keep;
-                    if v.is_finite() {
-                        *t = buf.format_finite(v);
+                    if !v.is_finite() {
+                        *t = Some("");
+                    } else if self.last[i + n].bits != v.to_bits() {
+                        self.last[i + n].bits = v.to_bits();
+                        *t = Some(buf.format_finite(v));
                     }
                     n += 1;
                 }
@@ -152,7 +190,17 @@ impl CsvOut {
                     if k > 0 {
                         self.buf.push(b',');
                     }
-                    push_short(&mut self.buf, t);
+                    let last = &mut self.last[i + k];
+                    match t {
+                        Some(t) => {
+                            push_short(&mut self.buf, t.as_bytes());
+                            if !t.is_empty() {
+                                copy_short(&mut last.text, t.as_bytes());
+                                last.len = t.len() as u8;
+                            }
+                        }
+                        None => push_short(&mut self.buf, &last.text[..usize::from(last.len)]),
+                    }
                 }
                 i += n;
                 continue;

@@ -180,7 +180,7 @@ fn short_pushes_append_exactly_the_text() {
     for n in 0..=text.len() {
         for before in [0, 1, 7, 30] {
             let mut buf = vec![b'x'; before];
-            push_short(&mut buf, &text[..n]);
+            push_short(&mut buf, &text.as_bytes()[..n]);
             let mut want = vec![b'x'; before];
             want.extend_from_slice(&text.as_bytes()[..n]);
             assert_eq!(buf, want, "{n} bytes after {before}");
@@ -336,4 +336,51 @@ fn a_shared_finisher_completes_every_record_once_on_either_thread() {
         "{on_writer} of {n} records finished on the writing thread: both threads should have"
     );
     assert!(String::from_utf8(out.0.lock().unwrap().clone()).unwrap() == expected);
+}
+
+#[test]
+fn a_repeated_number_is_written_as_if_formatted_anew() {
+    // Runs of three equal values, among them the two zeros (equal as numbers, not as bits:
+    // "-0.0" and "0.0"), the largest and a subnormal magnitude, in two columns of which one
+    // repeats where the other does not. The sink is slow, so both threads write (each with a
+    // cache of its own), and runs cross batches. Each expected field is a fresh formatter's
+    // text of the value set, so the last-value cache must change nothing.
+    use std::fmt::Write as _;
+    let values = [0.1, -0.0, 0.0, 1e300, 2.5e-320, 123_456.789, -0.0];
+    let n = 6_000;
+    let mut input = String::from("i,v\n");
+    let mut expected = String::from("i,v,w\n");
+    let mut fresh = zmij::Buffer::new();
+    for i in 0..n {
+        let v = values[(i / 3) % values.len()];
+        let w = values[i % values.len()];
+        writeln!(input, "{i},{}", fresh.format_finite(v)).unwrap();
+        let (v3, w2) = (v * 3.0, w * 2.0);
+        let v3 = fresh.format_finite(v3).to_string();
+        writeln!(expected, "{i},{v3},{}", fresh.format_finite(w2)).unwrap();
+    }
+    let out = Shared::default();
+    let mut s = Stream::from_parts(
+        "<stdin>".into(),
+        Box::new(io::Cursor::new(input)),
+        Box::new(Slow(out.clone())),
+        false,
+        &StreamOptions::default(),
+    )
+    .unwrap();
+    let (i_col, v_col) = (s.input_col("i").unwrap(), s.input_col("v").unwrap());
+    let w_col = s.output_col("w");
+    s.for_each(|row| {
+        let i = row.f64(i_col)? as usize;
+        let v = row.f64(v_col)?;
+        row.set(v_col, v * 3.0);
+        row.set(w_col, values[i % values.len()] * 2.0);
+        Ok(())
+    })
+    .unwrap();
+    let got = String::from_utf8(out.0.lock().unwrap().clone()).unwrap();
+    for (k, (g, e)) in got.lines().zip(expected.lines()).enumerate() {
+        assert_eq!(g, e, "line {}", k + 1);
+    }
+    assert_eq!(got.lines().count(), n + 1);
 }
