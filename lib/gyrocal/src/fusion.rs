@@ -445,7 +445,7 @@ fn check_inputs(
 /// The unit vector along `v`, or None for a zero vector. Scaled by its largest component
 /// first, so that neither 1e300 nor 1e-300 over- or underflows. Each scaling is one division
 /// and three products rather than three divisions (the filter normalises three vectors an
-/// update, and divisions were a tenth of its time); that moves the result by an ulp or so.
+/// update); that moves the result by an ulp or so.
 fn direction(v: &Vector3<f64>) -> Option<Vector3<f64>> {
     let m = v.amax();
     (m > 0.0).then(|| {

@@ -51,8 +51,8 @@ pub(crate) fn push_short(buf: &mut Vec<u8>, s: &[u8]) {
 /// is formatted once. Values repeat in whole runs where a sensor is read more slowly than
 /// the records come: x-io's example recording (`testdata/fusion/`) repeats its
 /// magnetometer in 80 % of its records, BROAD's cut in 29 %, and gyro-bag's joined topics
-/// and a WitMotion capture repeat whatever has not been updated. The same f64 (bit for
-/// bit) always has the same shortest text, so the cache changes no output.
+/// repeat their latest value until the next message. The same f64 (bit for bit) always has
+/// the same shortest text, so the cache changes no output.
 #[derive(Clone, Copy)]
 pub(crate) struct LastNum {
     bits: u64,
