@@ -284,6 +284,20 @@ impl Write for Slow {
     }
 }
 
+/// A stream over `input` whose output is [`Slow`], and the output to read back.
+fn slow_stream(input: String) -> (Stream, Shared) {
+    let out = Shared::default();
+    let s = Stream::from_parts(
+        "<stdin>".into(),
+        Box::new(io::Cursor::new(input)),
+        Box::new(Slow(out.clone())),
+        false,
+        &StreamOptions::default(),
+    )
+    .unwrap();
+    (s, out)
+}
+
 #[test]
 fn a_shared_finisher_completes_every_record_once_on_either_thread() {
     // 20,000 records, about 40 batches. The first batches find the channel to the writer
@@ -299,15 +313,7 @@ fn a_shared_finisher_completes_every_record_once_on_either_thread() {
         writeln!(input, "{i},{}", 3 * i).unwrap();
         writeln!(expected, "{i},{},{}.0,{}.0,", 3 * i, 4 * i, 8 * i).unwrap();
     }
-    let out = Shared::default();
-    let mut s = Stream::from_parts(
-        "<stdin>".into(),
-        Box::new(io::Cursor::new(input)),
-        Box::new(Slow(out.clone())),
-        false,
-        &StreamOptions::default(),
-    )
-    .unwrap();
+    let (mut s, out) = slow_stream(input);
     let (a, b) = (s.input_col("a").unwrap(), s.input_col("b").unwrap());
     let (x, y, none) = (s.output_col("x"), s.output_col("y"), s.output_col("none"));
     let calls = Arc::new(AtomicUsize::new(0));
@@ -359,15 +365,7 @@ fn a_repeated_number_is_written_as_if_formatted_anew() {
         let v3 = fresh.format_finite(v3).to_string();
         writeln!(expected, "{i},{v3},{}", fresh.format_finite(w2)).unwrap();
     }
-    let out = Shared::default();
-    let mut s = Stream::from_parts(
-        "<stdin>".into(),
-        Box::new(io::Cursor::new(input)),
-        Box::new(Slow(out.clone())),
-        false,
-        &StreamOptions::default(),
-    )
-    .unwrap();
+    let (mut s, out) = slow_stream(input);
     let (i_col, v_col) = (s.input_col("i").unwrap(), s.input_col("v").unwrap());
     let w_col = s.output_col("w");
     s.for_each(|row| {
