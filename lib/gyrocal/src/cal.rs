@@ -189,7 +189,7 @@ pub struct Calibration {
     /// Keys this version does not interpret (uncertainties, fit report, provenance), kept in
     /// order so that a rewritten file still carries them.
     pub extra: Map<String, Value>,
-    /// The matrix's inverse, formed once (see [`inverse`]).
+    /// The matrix's inverse, formed once (see [`checked_inverse`]).
     inv: Matrix3<f64>,
 }
 
@@ -198,18 +198,14 @@ pub struct Calibration {
 pub struct AccelModel {
     pub matrix: Matrix3<f64>,
     pub bias: Vector3<f64>,
-    /// The matrix's inverse, formed once (see [`inverse`]).
+    /// The matrix's inverse, formed once (see [`checked_inverse`]).
     inv: Matrix3<f64>,
 }
 
 impl AccelModel {
     pub fn new(matrix: Matrix3<f64>, bias: Vector3<f64>, place: &str) -> Result<Self> {
-        check_matrix(&matrix, place, "accel.matrix")?;
-        Ok(AccelModel {
-            inv: inverse(&matrix),
-            matrix,
-            bias,
-        })
+        let inv = checked_inverse(&matrix, place, "accel.matrix")?;
+        Ok(AccelModel { inv, matrix, bias })
     }
 
     /// Corrected specific force in g.
@@ -225,13 +221,13 @@ pub struct MagModel {
     pub matrix: Matrix3<f64>,
     pub bias: Vector3<f64>,
     pub field: f64,
-    /// The matrix's inverse, formed once (see [`inverse`]).
+    /// The matrix's inverse, formed once (see [`checked_inverse`]).
     inv: Matrix3<f64>,
 }
 
 impl MagModel {
     pub fn new(matrix: Matrix3<f64>, bias: Vector3<f64>, field: f64, place: &str) -> Result<Self> {
-        check_matrix(&matrix, place, "mag.matrix")?;
+        let inv = checked_inverse(&matrix, place, "mag.matrix")?;
         check_vector(&bias, place, "mag.bias")?;
         if !(field.is_finite() && field > 0.0) {
             return Err(Error::usage(
@@ -240,7 +236,7 @@ impl MagModel {
             ));
         }
         Ok(MagModel {
-            inv: inverse(&matrix),
+            inv,
             matrix,
             bias,
             field,
@@ -379,12 +375,21 @@ fn parse_object(text: &str, place: &str) -> Result<Map<String, Value>> {
 /// The inverse of a matrix that passed [`check_matrix`], formed once per file: a correction
 /// is then one matrix-vector product per record. A solve with the LU factors was a tenth of
 /// gyro-apply's time with a magnetometer part (perf on a million records; the CHANGELOG has
-/// the figures). The matrices are checked to be far from
-/// singular, and for those the product's error is of the order of the solve's (both are
-/// bounded by the condition number times the rounding unit). A matrix whose inverse cannot
-/// be formed gives NaN, which the stream refuses, rather than a panic.
-fn inverse(m: &Matrix3<f64>) -> Matrix3<f64> {
-    m.try_inverse().unwrap_or(Matrix3::from_element(f64::NAN))
+/// the figures). The inverse is formed from the LU factors too, column by column, so a
+/// matrix of any scale (1e150 times the identity, whose determinant overflows) inverts as
+/// well as it solves; the matrices are checked to be far from singular, and for those the
+/// product's error is of the order of the solve's (both are bounded by the condition number
+/// times the rounding unit). An inverse that is not finite (a matrix of subnormal elements)
+/// is refused with the file's key.
+fn checked_inverse(m: &Matrix3<f64>, place: &str, key: &str) -> Result<Matrix3<f64>> {
+    check_matrix(m, place, key)?;
+    match m.lu().try_inverse() {
+        Some(inv) if inv.iter().all(|v| v.is_finite()) => Ok(inv),
+        _ => Err(Error::usage(
+            place,
+            format!("{key}: its inverse is beyond the range of f64 (elements too small)"),
+        )),
+    }
 }
 
 fn apply_inverse(inv: &Matrix3<f64>, b: &Vector3<f64>) -> [f64; 3] {
@@ -432,11 +437,11 @@ impl Calibration {
         input_unit: &str,
         place: &str,
     ) -> Result<Self> {
-        check_matrix(&matrix, place, "matrix")?;
+        let inv = checked_inverse(&matrix, place, "matrix")?;
         check_vector(&bias, place, "bias")?;
         check_input_unit(input_unit, place)?;
         Ok(Calibration {
-            inv: inverse(&matrix),
+            inv,
             matrix,
             bias,
             input_unit: input_unit.to_string(),
@@ -752,6 +757,26 @@ mod tests {
         for i in 0..3 {
             assert_relative_eq!(got[i], wb[i], max_relative = 1e-12);
         }
+    }
+
+    #[test]
+    fn matrices_of_any_scale_invert_and_subnormal_ones_are_refused() {
+        // s times a rotation-free matrix: the correction is (w_g - w_0) / s element by
+        // element, up to the rounding of 1/s and of one product (a few ulps; 1e-15 relative).
+        // The determinant of 1e150 I overflows and that of 1e-150 I underflows, so an inverse
+        // from the determinant would be all zeros or all infinite there.
+        for s in [1e150, 1e-150, 3.0] {
+            let m = format!("[[{s:e},0,0],[0,{s:e},0],[0,0,{s:e}]]");
+            let cal = Calibration::from_json_str(&file(&m, ""), "t").unwrap();
+            let got = cal.correct_gyro([11.0, 22.0, 33.0], None);
+            for (g, want) in got.iter().zip([10.0 / s, 20.0 / s, 30.0 / s]) {
+                assert_relative_eq!(*g, want, max_relative = 1e-15);
+            }
+        }
+        // 1e-310 is subnormal: its inverse, 1e310, is beyond f64.
+        let m = "[[1e-310,0,0],[0,1e-310,0],[0,0,1e-310]]";
+        let err = Calibration::from_json_str(&file(m, ""), "t").unwrap_err();
+        assert!(err.to_string().contains("matrix"), "{err}");
     }
 
     #[test]
