@@ -387,22 +387,18 @@ fn main() {
     .expect("write the magnetometer file");
     let mag = mag.to_str().expect("a UTF-8 path");
     let baseline = bin_dir.join("csv-passthrough");
+    let (one_file, two_files) = (vec!["--cal", cal], vec!["--cal", cal, "--cal", mag]);
     // (label, program, arguments, input). The fusion stage's range is raised because the
     // synthetic rates are raw counts up to 5,200, which would restart the filter on every
     // record. The second input has a new magnetometer reading in every record, the worst case
     // for the two-file pass.
     let stages: Vec<(&str, &str, Vec<&str>, Input)> = vec![
-        ("gyro-apply", "gyro-apply", vec!["--cal", cal], Input::Main),
-        (
-            "  + mag file",
-            "gyro-apply",
-            vec!["--cal", cal, "--cal", mag],
-            Input::Main,
-        ),
+        ("gyro-apply", "gyro-apply", one_file.clone(), Input::Main),
+        ("  + mag file", "gyro-apply", two_files.clone(), Input::Main),
         (
             "  + mag, 1 kHz",
             "gyro-apply",
-            vec!["--cal", cal, "--cal", mag],
+            two_files.clone(),
             Input::MagEveryRecord,
         ),
         (
@@ -492,8 +488,8 @@ fn main() {
             ] {
                 let (mut one, mut two) = (Vec::new(), Vec::new());
                 for _ in 0..PAIRED_RUNS {
-                    one.push(measure(&apply, &["--cal", cal], input));
-                    two.push(measure(&apply, &["--cal", cal, "--cal", mag], input));
+                    one.push(measure(&apply, &one_file, input));
+                    two.push(measure(&apply, &two_files, input));
                 }
                 let (one, _) = best_of(&one);
                 let (two, _) = best_of(&two);

@@ -761,7 +761,7 @@ mod tests {
 
     #[test]
     fn matrices_of_any_scale_invert_and_subnormal_ones_are_refused() {
-        // s times a rotation-free matrix: the correction is (w_g - w_0) / s element by
+        // s times the identity: the correction is (w_g - w_0) / s element by
         // element, up to the rounding of 1/s and of one product (a few ulps; 1e-15 relative).
         // The determinant of 1e150 I overflows and that of 1e-150 I underflows, so an inverse
         // from the determinant would be all zeros or all infinite there.

@@ -67,6 +67,16 @@ impl LastNum {
         len: 0,
         text: [0; 24],
     };
+
+    fn text(&self) -> &[u8] {
+        &self.text[..usize::from(self.len)]
+    }
+
+    /// Keeps the text formatted for the value whose bits were set.
+    fn remember(&mut self, t: &[u8]) {
+        copy_short(&mut self.text, t);
+        self.len = t.len() as u8;
+    }
 }
 
 /// Whether CSV text must be quoted: it holds a separator, a quote or a line break.
@@ -149,6 +159,9 @@ impl CsvOut {
         let n_in = rec.len();
         self.buf
             .reserve(rec.plain_span(0, n_in).len() + 25 * slots.len() + 1);
+        if self.last.len() < slots.len() {
+            self.last.resize(slots.len(), LastNum::NONE);
+        }
         let mut i = 0;
         while i < slots.len() {
             if i > 0 {
@@ -168,9 +181,6 @@ impl CsvOut {
                 // each number with stores of several sizes, and reading it back at once
                 // would wait for them to reach the cache (a store-forwarding stall). A
                 // number that is the column's last one is copied from its text instead.
-                if self.last.len() < slots.len() {
-                    self.last.resize(slots.len(), LastNum::NONE);
-                }
                 let mut text: [Option<&str>; NUM_GROUP] = [None; NUM_GROUP];
                 let mut n = 0;
                 for (buf, t) in nums.iter_mut().zip(&mut text) {
@@ -192,14 +202,13 @@ impl CsvOut {
                     }
                     let last = &mut self.last[i + k];
                     match t {
+                        // A value that is not finite is an empty field and no column's last.
+                        Some("") => {}
                         Some(t) => {
                             push_short(&mut self.buf, t.as_bytes());
-                            if !t.is_empty() {
-                                copy_short(&mut last.text, t.as_bytes());
-                                last.len = t.len() as u8;
-                            }
+                            last.remember(t.as_bytes());
                         }
-                        None => push_short(&mut self.buf, &last.text[..usize::from(last.len)]),
+                        None => push_short(&mut self.buf, last.text()),
                     }
                 }
                 i += n;
