@@ -7,7 +7,7 @@ use clap::Parser;
 use gyrocal::cal::{CalFile, Calibration, MagModel};
 use gyrocal::{Error, Result};
 use gyrocal_cli::{self as cli, IoArgs};
-use gyrocal_records::Stream;
+use gyrocal_records::{Repeat, Stream};
 
 /// Correct gyro rates with a calibration: w_b = M^-1 (w_g - w_0).
 ///
@@ -114,9 +114,12 @@ fn main() -> ExitCode {
             .is_some_and(|c| c.temperature.is_some())
             .then(|| s.input_col("temp"))
             .transpose()?;
+        // A magnetometer is often read more slowly than the gyro: a reading repeated from the
+        // last record is corrected once.
+        let mut last_mag = Repeat::default();
         let summary = s.for_each(|row| -> Result<()> {
             if let (Some(model), Some(m)) = (&mag, m) {
-                let v = model.correct([row.f64(m[0])?, row.f64(m[1])?, row.f64(m[2])?]);
+                let v = row.f64s_or_repeat(m, &mut last_mag, |raw| model.correct(raw))?;
                 for (c, x) in m.iter().zip(v) {
                     row.set(*c, x);
                 }

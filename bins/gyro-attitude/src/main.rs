@@ -9,7 +9,7 @@ use gyrocal::attitude::{
 use gyrocal::fusion::{self, Ahrs, Sensor};
 use gyrocal::{Error, Result};
 use gyrocal_cli::{self as cli, IoArgs, Triple};
-use gyrocal_records::{Col, Stream};
+use gyrocal_records::{Col, Repeat, Stream};
 use nalgebra::{Quaternion, Vector3};
 
 /// Attitude from gyro rates: quaternion update (eq. 3 to 7) and Euler angles (eq. 8).
@@ -177,6 +177,7 @@ enum Propagator {
         ahrs: Box<Ahrs>,
         accel: [Col; 3],
         mag: Option<[Col; 3]>,
+        last_mag: Repeat<Vector3<f64>, 3>,
         /// Output columns of the rejection flags.
         flags: Option<[Col; 2]>,
         /// The filter runs in magnetic ENU; this turns its attitude into true ENU (None with
@@ -348,6 +349,8 @@ fn main() -> ExitCode {
                     ahrs,
                     accel,
                     mag,
+                    // A magnetometer read more slowly than the gyro repeats its fields.
+                    last_mag: Repeat::default(),
                     flags,
                     // No declination, no turn (a product with the identity costs as much).
                     to_true: (decl != 0.0).then(|| about_up(-decl)),
@@ -394,12 +397,15 @@ fn main() -> ExitCode {
                     None => att.quaternion(),
                     Some(dt) => att.step(w, dt),
                 },
-                Propagator::Fusion { ahrs, accel, mag, flags, to_true } => {
+                Propagator::Fusion { ahrs, accel, mag, last_mag, flags, to_true } => {
                     let read = |c: &[Col; 3]| -> Result<Vector3<f64>> {
                         Ok(Vector3::new(row.f64(c[0])?, row.f64(c[1])?, row.f64(c[2])?))
                     };
                     let a = read(accel)?;
-                    let m = mag.as_ref().map(read).transpose()?;
+                    let m = match mag {
+                        Some(c) => Some(row.f64s_or_repeat(*c, last_mag, Vector3::from)?),
+                        None => None,
+                    };
                     let gyro_dps = Vector3::from(w).map(f64::to_degrees);
                     let q = ahrs.update(gyro_dps, a, m, dt.unwrap_or(0.0)).map_err(|e| {
                         let col = match e.sensor {

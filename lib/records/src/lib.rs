@@ -89,5 +89,5 @@ mod tests;
 mod writer;
 
 pub use csv_write::{Cell, RecordWriter};
-pub use row::{Finish, Row};
+pub use row::{Finish, Repeat, Row};
 pub use stream::Stream;

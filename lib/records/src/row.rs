@@ -123,6 +123,41 @@ impl Row<'_> {
             .ok_or_else(|| self.col_err(col, "missing value"))
     }
 
+    /// Reads `cols` as numbers that must be there, as [`Row::f64`] does, and returns what `f`
+    /// makes of them; when the fields hold the same text as they did in the last record `memo`
+    /// saw parse, `f`'s result for that record is returned without reading them again. For a
+    /// sensor read more slowly than the records come: a magnetometer at a fifth of the gyro's
+    /// rate repeats its fields in four records of five. The same text always parses to the
+    /// same numbers, so the result is the same as reading anew, as long as `f` depends on
+    /// its arguments alone. NDJSON input is read anew every time.
+    pub fn f64s_or_repeat<T: Copy, const N: usize>(
+        &self,
+        cols: [Col; N],
+        memo: &mut Repeat<T, N>,
+        f: impl FnOnce([f64; N]) -> T,
+    ) -> Result<T> {
+        let Some(rec) = self.csv else {
+            let mut v = [0.0; N];
+            for (x, c) in v.iter_mut().zip(cols) {
+                *x = self.f64(c)?;
+            }
+            return Ok(f(v));
+        };
+        if let Some(last) = memo.last
+            && memo.holds(rec, &cols)
+        {
+            return Ok(last);
+        }
+        let mut v = [0.0; N];
+        for (x, c) in v.iter_mut().zip(cols) {
+            *x = self.f64(c)?;
+        }
+        let out = f(v);
+        // Kept only once every field has parsed: a field that failed is read again next time.
+        memo.keep(rec, &cols, out);
+        Ok(out)
+    }
+
     /// Sets a column's value in the output record (an input column is replaced in place). A
     /// value that is not finite makes the record an error (its line and the column named)
     /// once the program's step returns.
@@ -146,6 +181,92 @@ impl Row<'_> {
     /// An error about one column of this record.
     pub fn column_error(&self, col: Col, what: impl std::fmt::Display) -> Error {
         self.col_err(col, what)
+    }
+}
+
+/// What [`Row::f64s_or_repeat`] remembers of the last record it read: the fields' text and
+/// the result made of them.
+#[derive(Debug, Clone)]
+pub struct Repeat<T, const N: usize> {
+    /// One piece of the input line, separators included, when the columns are consecutive
+    /// and the line has no quotes (`span`); else the fields one after another, each ending at
+    /// its `ends`.
+    text: Vec<u8>,
+    ends: [usize; N],
+    span: bool,
+    last: Option<T>,
+}
+
+impl<T, const N: usize> Default for Repeat<T, N> {
+    fn default() -> Self {
+        Repeat {
+            text: Vec::new(),
+            ends: [0; N],
+            span: false,
+            last: None,
+        }
+    }
+}
+
+impl<T, const N: usize> Repeat<T, N> {
+    /// The columns' text as one piece of a plain line, if they are consecutive.
+    fn span<'r>(rec: &'r Record, cols: &[Col; N]) -> Option<&'r [u8]> {
+        let first = cols.first()?.0;
+        let consecutive = cols.iter().enumerate().all(|(k, c)| c.0 == first + k);
+        (consecutive && rec.is_plain() && first + N <= rec.len())
+            .then(|| rec.plain_span(first, first + N))
+    }
+
+    fn holds(&self, rec: &Record, cols: &[Col; N]) -> bool {
+        match (Self::span(rec, cols), self.span) {
+            (Some(span), true) => same_bytes(span, &self.text),
+            (None, false) => {
+                let mut start = 0;
+                for (c, &end) in cols.iter().zip(&self.ends) {
+                    match rec.get(c.0) {
+                        Some(field) if same_bytes(field, &self.text[start..end]) => start = end,
+                        _ => return false,
+                    }
+                }
+                true
+            }
+            _ => false,
+        }
+    }
+
+    fn keep(&mut self, rec: &Record, cols: &[Col; N], out: T) {
+        self.text.clear();
+        match Self::span(rec, cols) {
+            Some(span) => self.text.extend_from_slice(span),
+            None => {
+                for (c, end) in cols.iter().zip(&mut self.ends) {
+                    self.text.extend_from_slice(rec.get(c.0).unwrap_or(b""));
+                    *end = self.text.len();
+                }
+            }
+        }
+        self.span = Self::span(rec, cols).is_some();
+        self.last = Some(out);
+    }
+}
+
+/// Byte equality of two short texts in two overlapping word loads each: a sensor's three
+/// fields take 6 to 20 bytes, and a call to the library's comparison costs more than that.
+#[inline]
+pub(crate) fn same_bytes(a: &[u8], b: &[u8]) -> bool {
+    fn word(s: &[u8], at: usize) -> u64 {
+        let mut w = [0; 8];
+        w.copy_from_slice(&s[at..at + 8]);
+        u64::from_le_bytes(w)
+    }
+    let n = a.len();
+    if n != b.len() {
+        return false;
+    }
+    if (8..=16).contains(&n) {
+        word(a, 0) == word(b, 0) && word(a, n - 8) == word(b, n - 8)
+    } else {
+        a == b
     }
 }
 

@@ -382,3 +382,100 @@ fn a_repeated_number_is_written_as_if_formatted_anew() {
     }
     assert_eq!(got.lines().count(), n + 1);
 }
+
+/// `Row::f64s_or_repeat` against reading anew: the same results record for record, with the
+/// function called only where the fields' text changed. The input mixes plain lines and
+/// quoted ones (which are compared field by field), a failed field that must be read again
+/// rather than remembered, "-0" after "0" (equal as numbers, not as text or sign), and a
+/// column read out of order (not one piece of the line).
+#[test]
+fn a_repeated_reading_gives_what_reading_it_anew_gives() {
+    let input = "t,mx,my,mz\n\
+                 1,10,0,-3\n\
+                 2,10,0,-3\n\
+                 3,\"10\",0,-3\n\
+                 4,\"10\",0,-3\n\
+                 5,10,-0,-3\n\
+                 6,10,x,-3\n\
+                 7,10,x,-3\n\
+                 8,10,-0,-3\n\
+                 9,1e300,-0,-3\n\
+                 10,1e300,-0,-3\n";
+    let run = |order: [&str; 3]| {
+        let out = Shared::default();
+        let calls = std::cell::Cell::new(0);
+        let opts = StreamOptions {
+            skip_bad: true,
+            ..Default::default()
+        };
+        let summary = Stream::from_parts(
+            "<stdin>".into(),
+            Box::new(io::Cursor::new(input.to_string())),
+            Box::new(out.clone()),
+            false,
+            &opts,
+        )
+        .and_then(|mut s| {
+            let cols = s.input_cols(order)?;
+            let (sum, sign) = (s.output_col("sum"), s.output_col("neg_zero"));
+            let mut memo = Repeat::default();
+            s.for_each(|row| {
+                let fresh = cols.map(|c| row.f64(c));
+                let got = row.f64s_or_repeat(cols, &mut memo, |v: [f64; 3]| {
+                    calls.set(calls.get() + 1);
+                    v
+                });
+                match (&got, fresh) {
+                    (Ok(v), [Ok(a), Ok(b), Ok(c)]) => {
+                        assert_eq!(v.map(f64::to_bits), [a, b, c].map(f64::to_bits))
+                    }
+                    (Err(e), _) => assert!(e.to_string().contains("\"my\""), "{e}"),
+                    (Ok(v), fresh) => panic!("read {v:?} where reading anew gave {fresh:?}"),
+                }
+                let v = got?;
+                row.set(sum, v.iter().sum());
+                row.set(
+                    sign,
+                    f64::from(u8::from(
+                        v.iter().any(|x| *x == 0.0 && x.is_sign_negative()),
+                    )),
+                );
+                Ok(())
+            })
+        })
+        .expect("bad records are skipped");
+        let text = String::from_utf8(out.0.lock().unwrap().clone()).expect("UTF-8");
+        (text, summary.skipped, calls.get())
+    };
+    let (text, skipped, calls) = run(["mx", "my", "mz"]);
+    assert_eq!(skipped, 2, "{text}");
+    // Read at the records of lines 2, 4 (quoted: compared field by field), 6 ("-0") and
+    // 10 (1e300). The failures at lines 7 and 8 are not remembered, so line 9 is the repeat
+    // of line 6. Four calls for eight good records.
+    assert_eq!(calls, 4, "{text}");
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[1], "1,10,0,-3,7.0,0.0");
+    assert_eq!(lines[3], "3,10,0,-3,7.0,0.0");
+    assert_eq!(lines[5], "5,10,-0,-3,7.0,1.0");
+    assert_eq!(lines[6], "8,10,-0,-3,7.0,1.0");
+    // Out of order, the fields are always compared one by one, unquoted, so the quoted "10"
+    // of line 4 is the same text as line 3's 10: one call fewer, the same output.
+    let (text2, _, calls2) = run(["mz", "mx", "my"]);
+    assert_eq!((text2, calls2), (text, 3));
+}
+
+/// The short-text comparison behind `Repeat` against the slice comparison, for every length
+/// up to 24 and a difference at every place (the word loads overlap for 8 to 16 bytes).
+#[test]
+fn short_texts_compare_as_slices_do() {
+    for n in 0..=24usize {
+        let a: Vec<u8> = (0..n as u8).map(|i| b'0' + i % 10).collect();
+        assert!(same_bytes(&a, &a.clone()), "length {n}");
+        for at in 0..n {
+            let mut b = a.clone();
+            b[at] ^= 0x40;
+            assert!(!same_bytes(&a, &b), "length {n}, byte {at}");
+        }
+        assert!(!same_bytes(&a, &a[..n.saturating_sub(1)]) || n == 0);
+    }
+}
