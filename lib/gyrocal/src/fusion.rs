@@ -200,6 +200,8 @@ pub struct Ahrs {
     mag: Rejection,
     /// In-filter gyro bias estimate, rad/s.
     bias: Vector3<f64>,
+    /// The last field reading (its bits) and its direction.
+    last_mag: Option<(Vector3<u64>, Option<Vector3<f64>>)>,
 }
 
 /// `(sin(deg) / 2)^2`, or infinity (never rejected) for 0.
@@ -236,6 +238,7 @@ impl Ahrs {
             accel: Rejection::new(accel_limit, timeout),
             mag: Rejection::new(mag_limit, timeout),
             bias: Vector3::zeros(),
+            last_mag: None,
         }
     }
 
@@ -269,6 +272,20 @@ impl Ahrs {
         self.startup = false;
         self.overrange_recovery = false;
         self.settings.gain
+    }
+
+    /// The field's direction, computed again only when the reading differs (bit for bit)
+    /// from the last: a magnetometer is often read more slowly than the gyro.
+    fn mag_direction(&mut self, m: Vector3<f64>) -> Option<Vector3<f64>> {
+        let bits = m.map(f64::to_bits);
+        match self.last_mag {
+            Some((last, dir)) if last == bits => dir,
+            _ => {
+                let dir = direction(&m);
+                self.last_mag = Some((bits, dir));
+                dir
+            }
+        }
     }
 
     /// Up in body axes, half its length.
@@ -314,7 +331,7 @@ impl Ahrs {
             half_feedback += self.accel.judge(r, self.startup, self.timeout);
         }
         self.mag.ignored = true;
-        if let Some(m) = mag.as_ref().and_then(direction) {
+        if let Some(m) = mag.and_then(|m| self.mag_direction(m)) {
             // A field along Up gives no heading: the feedback is then zero, as Fusion's is.
             let west = direction(&half_up.cross(&m)).unwrap_or_else(Vector3::zeros);
             let r = residual(&west, &self.half_west());
@@ -442,14 +459,20 @@ fn check_inputs(
     Ok(())
 }
 
-/// The unit vector along `v`, or None for a zero vector. Scaled by its largest component
-/// first, so that neither 1e300 nor 1e-300 over- or underflows. Each scaling is one division
-/// and three products rather than three divisions (the filter normalises three vectors an
-/// update); that moves the result by an ulp or so.
+/// The unit vector along `v`, or None for a zero vector, in one division and three
+/// products (the filter normalises three vectors an update, and the divisions were most of
+/// its time). When the squared length would leave the normal numbers (components beyond
+/// about 1e154 or below 1e-154, as 1e300 and 1e-300 do), the vector is scaled by its largest
+/// component first.
 fn direction(v: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let n2 = v.norm_squared();
+    if (f64::MIN_POSITIVE..=f64::MAX).contains(&n2) {
+        return Some(v * n2.sqrt().recip());
+    }
+    // A division each: the reciprocal of a subnormal component would overflow.
     let m = v.amax();
     (m > 0.0).then(|| {
-        let s = v * m.recip();
+        let s = v.map(|x| x / m);
         s * s.norm().recip()
     })
 }
@@ -680,6 +703,70 @@ mod tests {
                 .update(Vector3::zeros(), tilt * 1e-300, None, 0.01)
                 .expect("finite");
             assert!((q - qh).norm() < 1e-12 && (q - qt).norm() < 1e-12);
+        }
+    }
+
+    /// Unit length to a few ulps on both sides of the range where the squared length stays
+    /// a normal number, down to the smallest subnormal and up to the largest finite value.
+    #[test]
+    fn directions_of_any_size_have_unit_length() {
+        for scale in [
+            1.0,
+            1e150,
+            1e154,
+            1e155,
+            1e300,
+            f64::MAX / 2.0,
+            1e-150,
+            1e-154,
+            1e-155,
+            1e-300,
+            5e-324,
+        ] {
+            for v in [
+                Vector3::new(0.3, -0.2, 0.9),
+                Vector3::new(1.0, 0.0, 0.0),
+                Vector3::new(-1.0, 1.0, 1.0),
+            ] {
+                let d = direction(&(v * scale)).expect("not zero");
+                // 5e-324 times 0.3 rounds to 5e-324: the direction then differs, but its
+                // length must still be 1.
+                assert!(
+                    (d.norm() - 1.0).abs() < 4.0 * f64::EPSILON,
+                    "{scale:e} {v:?}: {d:?}"
+                );
+                if scale >= 1e-300 {
+                    assert!(
+                        (d - v.normalize()).norm() < 4.0 * f64::EPSILON,
+                        "{scale:e} {v:?}"
+                    );
+                }
+            }
+        }
+        assert_eq!(direction(&Vector3::zeros()), None);
+    }
+
+    /// A field repeated from the last update is not normalised again: the filter must give
+    /// bit for bit what it gives when every reading is taken anew, through repeats and
+    /// changes, among them a component that changes only its sign of zero.
+    #[test]
+    fn a_repeated_field_gives_what_a_new_one_gives() {
+        let (a, m) = readings(from_euler(0.2, -0.1, 1.0));
+        let m_neg = Vector3::new(m.x, m.y, -0.0);
+        let m_pos = Vector3::new(m.x, m.y, 0.0);
+        let fields = [m, m, m, m_pos, m_pos, m_neg, m_neg, m, m, m_pos];
+        let mut cached = Ahrs::new(Settings::default());
+        let mut fresh = Ahrs::new(Settings::default());
+        for (k, f) in fields.iter().cycle().take(500).enumerate() {
+            let w = Vector3::new(1.0, -2.0, 0.5) * ((k % 7) as f64);
+            let q1 = cached.update(w, a, Some(*f), 0.01).expect("valid");
+            fresh.last_mag = None;
+            let q2 = fresh.update(w, a, Some(*f), 0.01).expect("valid");
+            assert_eq!(
+                q1.coords.map(f64::to_bits),
+                q2.coords.map(f64::to_bits),
+                "update {k}"
+            );
         }
     }
 
