@@ -79,6 +79,16 @@ impl LastNum {
     }
 }
 
+/// The text of a whole run of numbers (the fields between two that pass through), with the
+/// commas between them, and their bits: a sensor's three fields that repeat are copied in one
+/// piece. Empty (`n` 0) unless every number of the run was finite.
+#[derive(Clone, Default)]
+pub(crate) struct LastRun {
+    n: usize,
+    bits: [u64; NUM_GROUP],
+    text: Vec<u8>,
+}
+
 /// Whether CSV text must be quoted: it holds a separator, a quote or a line break.
 pub(crate) fn needs_quoting(f: &[u8]) -> bool {
     memchr::memchr3(b',', b'"', b'\n', f).is_some() || memchr::memchr(b'\r', f).is_some()
@@ -100,6 +110,8 @@ pub(crate) struct CsvOut {
     pub(crate) spill: bool,
     /// Per output column, the last number written there (see [`LastNum`]).
     pub(crate) last: Vec<LastNum>,
+    /// Per output column, the last run of numbers that started there (see [`LastRun`]).
+    pub(crate) runs: Vec<LastRun>,
 }
 
 impl CsvOut {
@@ -111,6 +123,7 @@ impl CsvOut {
             last_empty: false,
             spill,
             last: Vec::new(),
+            runs: Vec::new(),
         }
     }
 
@@ -161,6 +174,7 @@ impl CsvOut {
             .reserve(rec.plain_span(0, n_in).len() + 25 * slots.len() + 1);
         if self.last.len() < slots.len() {
             self.last.resize(slots.len(), LastNum::NONE);
+            self.runs.resize_with(slots.len(), LastRun::default);
         }
         let mut i = 0;
         while i < slots.len() {
@@ -177,10 +191,27 @@ impl CsvOut {
                 continue;
             }
             if let Slot::Num(_) = slots[i] {
+                // A run of numbers that repeats the last run written at this column (a
+                // sensor read more slowly than the records come) is one copy.
+                let run = &self.runs[i];
+                let n = run.n;
+                if n > 0
+                    && (0..n).all(|k| {
+                        matches!(slots.get(i + k), Some(Slot::Num(v)) if v.to_bits() == run.bits[k])
+                    })
+                {
+                    self.buf.extend_from_slice(&run.text);
+                    slots[i..i + n].fill(Slot::Keep);
+                    i += n;
+                    continue;
+                }
                 // A run of numbers is formatted first and copied after: the formatter writes
                 // each number with stores of several sizes, and reading it back at once
                 // would wait for them to reach the cache (a store-forwarding stall). A
                 // number that is the column's last one is copied from its text instead.
+                let start = self.buf.len();
+                let mut bits = [0; NUM_GROUP];
+                let (mut finite, mut hits) = (true, 0);
                 let mut text: [Option<&str>; NUM_GROUP] = [None; NUM_GROUP];
                 let mut n = 0;
                 for (buf, t) in nums.iter_mut().zip(&mut text) {
@@ -188,11 +219,15 @@ impl CsvOut {
                         break;
                     };
                     slots[i + n] = Slot::Keep;
+                    bits[n] = v.to_bits();
                     if !v.is_finite() {
                         *t = Some("");
+                        finite = false;
                     } else if self.last[i + n].bits != v.to_bits() {
                         self.last[i + n].bits = v.to_bits();
                         *t = Some(buf.format_finite(v));
+                    } else {
+                        hits += 1;
                     }
                     n += 1;
                 }
@@ -210,6 +245,16 @@ impl CsvOut {
                         }
                         None => push_short(&mut self.buf, last.text()),
                     }
+                }
+                // Kept only where a number repeated, so that columns that change in every
+                // record pay no copy.
+                let run = &mut self.runs[i];
+                run.n = 0;
+                if finite && hits > 0 {
+                    run.n = n;
+                    run.bits = bits;
+                    run.text.clear();
+                    run.text.extend_from_slice(&self.buf[start..]);
                 }
                 i += n;
                 continue;

@@ -479,3 +479,49 @@ fn short_texts_compare_as_slices_do() {
         assert!(!same_bytes(&a, &a[..n.saturating_sub(1)]) || n == 0);
     }
 }
+
+/// Runs of three numbers that repeat as a whole, change in one place (a zero that only
+/// changes sign among them), or are split by a field left to pass through, on both threads:
+/// every field must be a fresh formatter's text, whatever the writer's run cache copied.
+#[test]
+fn a_repeated_run_of_numbers_is_written_as_if_formatted_anew() {
+    use std::fmt::Write as _;
+    let values = [0.1, -0.0, 0.0, 1e300, 2.5e-320, 123_456.789, -0.0];
+    let abc = |i: usize| {
+        [
+            values[(i / 4) % 7],
+            values[(i / 4) % 5] * 2.0,
+            values[(i / 8) % 3] - 1.0,
+        ]
+    };
+    // The middle field passes through in some records, splitting the run in two.
+    let split = |i: usize| i % 11 == 5 || i % 13 == 6;
+    let n = 6_000;
+    let mut input = String::from("i,a,b,c\n");
+    let mut expected = input.clone();
+    let mut fresh = zmij::Buffer::new();
+    for i in 0..n {
+        writeln!(input, "{i},x,y,z").unwrap();
+        let v = abc(i).map(|x| fresh.format_finite(x).to_string());
+        let b = if split(i) { "y" } else { v[1].as_str() };
+        writeln!(expected, "{i},{},{b},{}", v[0], v[2]).unwrap();
+    }
+    let (mut s, out) = slow_stream(input);
+    let i_col = s.input_col("i").unwrap();
+    let cols = s.input_cols(["a", "b", "c"]).unwrap();
+    s.for_each(|row| {
+        let i = row.f64(i_col)? as usize;
+        for (k, (c, x)) in cols.iter().zip(abc(i)).enumerate() {
+            if !(k == 1 && split(i)) {
+                row.set(*c, x);
+            }
+        }
+        Ok(())
+    })
+    .unwrap();
+    let got = String::from_utf8(out.0.lock().unwrap().clone()).unwrap();
+    for (k, (g, e)) in got.lines().zip(expected.lines()).enumerate() {
+        assert_eq!(g, e, "line {}", k + 1);
+    }
+    assert_eq!(got.lines().count(), n + 1);
+}
