@@ -76,6 +76,7 @@ impl Record {
     }
 
     /// Fields `a..b` of a plain record as the input wrote them, separators included.
+    #[inline]
     pub(super) fn plain_span(&self, a: usize, b: usize) -> &[u8] {
         debug_assert!(self.plain && a < b && b <= self.len());
         &self.bytes[self.start(a)..self.ends[b - 1]]

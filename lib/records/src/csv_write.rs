@@ -85,6 +85,8 @@ impl LastNum {
 #[derive(Clone, Default)]
 pub(crate) struct LastRun {
     n: usize,
+    /// The run was copied whole for the record before.
+    repeated: bool,
     bits: [u64; NUM_GROUP],
     text: Vec<u8>,
 }
@@ -193,13 +195,13 @@ impl CsvOut {
             if let Slot::Num(_) = slots[i] {
                 // A run of numbers that repeats the last run written at this column (a
                 // sensor read more slowly than the records come) is one copy.
-                let run = &self.runs[i];
+                let run = &mut self.runs[i];
                 let n = run.n;
-                if n > 0
+                run.repeated = n > 0
                     && (0..n).all(|k| {
                         matches!(slots.get(i + k), Some(Slot::Num(v)) if v.to_bits() == run.bits[k])
-                    })
-                {
+                    });
+                if run.repeated {
                     self.buf.extend_from_slice(&run.text);
                     slots[i..i + n].fill(Slot::Keep);
                     i += n;
@@ -246,11 +248,12 @@ impl CsvOut {
                         None => push_short(&mut self.buf, last.text()),
                     }
                 }
-                // Kept only where a number repeated, so that columns that change in every
-                // record pay no copy.
+                // Kept only where numbers repeat (some of this run's, or the whole run in the
+                // record before), so that columns that change in every record pay no copy.
                 let run = &mut self.runs[i];
+                let keep = finite && (hits > 0 || run.repeated);
                 run.n = 0;
-                if finite && hits > 0 {
+                if keep {
                     run.n = n;
                     run.bits = bits;
                     run.text.clear();

@@ -236,7 +236,9 @@ impl<T, const N: usize> Repeat<T, N> {
 
     fn keep(&mut self, rec: &Record, cols: &[Col; N], out: T) {
         self.text.clear();
-        match Self::span(rec, cols) {
+        let span = Self::span(rec, cols);
+        self.span = span.is_some();
+        match span {
             Some(span) => self.text.extend_from_slice(span),
             None => {
                 for (c, end) in cols.iter().zip(&mut self.ends) {
@@ -245,7 +247,6 @@ impl<T, const N: usize> Repeat<T, N> {
                 }
             }
         }
-        self.span = Self::span(rec, cols).is_some();
         self.last = Some(out);
     }
 }
