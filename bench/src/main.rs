@@ -482,9 +482,20 @@ fn main() {
         // that alternate one with the other, each the best of its runs.
         let apply = bin_dir.join("gyro-apply");
         if apply.exists() {
-            for (what, input) in [
-                ("magnetometer every 5th record", &main_input),
-                ("magnetometer every record", &every_input),
+            // The target is for a magnetometer read more slowly than the gyro, as x-io's is.
+            // With a new reading in every record the two-file pass parses, corrects and
+            // formats twice the numbers of the gyro-only one, and no target is set (README).
+            for (what, input, target) in [
+                (
+                    "magnetometer every 5th record",
+                    &main_input,
+                    "target: at most 1.10",
+                ),
+                (
+                    "magnetometer every record",
+                    &every_input,
+                    "no target: twice the numbers",
+                ),
             ] {
                 let (mut one, mut two) = (Vec::new(), Vec::new());
                 for _ in 0..PAIRED_RUNS {
@@ -494,7 +505,7 @@ fn main() {
                 let (one, _) = best_of(&one);
                 let (two, _) = best_of(&two);
                 println!(
-                    "{rows:>9}  gyro-apply, {what}: one file {one:.3} s, two files {two:.3} s; time ratio {:.3} (target: at most 1.10)",
+                    "{rows:>9}  gyro-apply, {what}: one file {one:.3} s, two files {two:.3} s; time ratio {:.3} ({target})",
                     two / one
                 );
             }
