@@ -40,8 +40,24 @@ lint:
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --workspace --all-targets -- -D warnings
 
-bench: release
-	$(RELEASE_BIN)/gyrocal-bench $(RELEASE_BIN) $(BENCH_ROWS)
+# Issue 15 compares gyro-apply's two-file pass with "today's gyro-only pass": gyro-apply as it
+# was when the issue was filed (THEN_REV, the parent of the first gyro-magfit commit), built
+# once from the repository's history into target/then. Without that history (a shallow clone)
+# the bench runs without the comparison.
+THEN_REV := 190d3b7
+THEN := $(TARGET_DIR)/then
+THEN_APPLY := $(THEN)/target/release/gyro-apply
+
+$(THEN_APPLY):
+	rm -rf $(THEN)/src && mkdir -p $(THEN)/src
+	if git cat-file -e $(THEN_REV)^{commit} 2>/dev/null; then \
+		git archive $(THEN_REV) | tar -x -C $(THEN)/src && \
+		$(CARGO) build --release -q -p gyro-apply --manifest-path $(THEN)/src/Cargo.toml --target-dir $(THEN)/target; \
+	else echo "bench: commit $(THEN_REV) is not in this clone: no comparison with issue 15's gyro-only pass"; fi
+
+bench: release $(THEN_APPLY)
+	GYROCAL_BENCH_THEN=$$(test -x $(THEN_APPLY) && echo $(THEN_APPLY)) \
+		$(RELEASE_BIN)/gyrocal-bench $(RELEASE_BIN) $(BENCH_ROWS)
 
 demo: build
 	bash pipelines/demo.sh $(DEBUG_BIN) $(RUN)

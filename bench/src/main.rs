@@ -9,7 +9,10 @@
 //! streams in constant memory shows the same figure for both.
 //!
 //! Usage: gyrocal-bench BIN_DIR [ROWS...] [NAME...]   (default rows: 1000000 4000000; names
-//! stages decode fitk magfit multipos thermal allan bag run those alone)
+//! stages decode fitk magfit multipos thermal allan bag run those alone). With
+//! `GYROCAL_BENCH_THEN=PROGRAM`, the stages also time gyro-apply's two-file pass against that
+//! build's gyro-only pass (`make bench` sets it to gyro-apply as it was when issue 15 was
+//! filed).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -508,6 +511,29 @@ fn main() {
                     "{rows:>9}  gyro-apply, {what}: one file {one:.3} s, two files {two:.3} s; time ratio {:.3} ({target})",
                     two / one
                 );
+            }
+            // Issue 15 asks for "today's gyro-only pass" within 10 %: gyro-apply as it was
+            // when the issue was filed, built by `make bench` into target/then.
+            if let Some(then) = std::env::var_os("GYROCAL_BENCH_THEN")
+                .filter(|p| !p.is_empty())
+                .map(PathBuf::from)
+            {
+                for (what, input) in [
+                    ("magnetometer every 5th record", &main_input),
+                    ("magnetometer every record", &every_input),
+                ] {
+                    let (mut old, mut two) = (Vec::new(), Vec::new());
+                    for _ in 0..PAIRED_RUNS {
+                        old.push(measure(&then, &one_file, input));
+                        two.push(measure(&apply, &two_files, input));
+                    }
+                    let (old, _) = best_of(&old);
+                    let (two, _) = best_of(&two);
+                    println!(
+                        "{rows:>9}  gyro-apply, {what}: gyro-only pass as filed {old:.3} s, two files now {two:.3} s; time ratio {:.3} (target: at most 1.10)",
+                        two / old
+                    );
+                }
             }
         }
         let _ = std::fs::remove_file(&main_input);
