@@ -20,15 +20,6 @@ use gyrocal_core::Error;
 /// Bytes read from the source at a time; a longer line makes the buffer grow.
 const BUF: usize = 64 * 1024;
 
-/// The bytes [`Record::set_plain`] stops at: the separator, the quote, the carriage return.
-static SPECIAL: [bool; 256] = {
-    let mut t = [false; 256];
-    t[b',' as usize] = true;
-    t[b'"' as usize] = true;
-    t[b'\r' as usize] = true;
-    t
-};
-
 /// One CSV record.
 #[derive(Debug, Clone, Default)]
 pub(super) struct Record {
@@ -85,15 +76,27 @@ impl Record {
     /// Takes `line` as a plain record; `false` (and `self` unusable until set again) if it
     /// holds a quote or a carriage return.
     fn set_plain(&mut self, line: &[u8]) -> bool {
-        // One pass over the bytes: fields are a few bytes long, too short for a vectorised
-        // search per field to pay off.
+        // Eight bytes at a time: fields are a few bytes long, too short for a vectorised
+        // search per field to pay off, and a byte at a time was a sixth of the reading
+        // thread's work.
         self.ends.clear();
-        for (i, &b) in line.iter().enumerate() {
-            if SPECIAL[usize::from(b)] {
-                if b != b',' {
-                    return false;
-                }
-                self.ends.push(i);
+        let mut words = line.chunks_exact(8);
+        let mut at = 0;
+        for w in &mut words {
+            let mut b = [0; 8];
+            b.copy_from_slice(w);
+            if !self.commas(u64::from_le_bytes(b), at) {
+                return false;
+            }
+            at += 8;
+        }
+        let rest = words.remainder();
+        if !rest.is_empty() {
+            // Padded with zero bytes, which are not special.
+            let mut b = [0; 8];
+            b[..rest.len()].copy_from_slice(rest);
+            if !self.commas(u64::from_le_bytes(b), at) {
+                return false;
             }
         }
         self.ends.push(line.len());
@@ -102,6 +105,33 @@ impl Record {
         self.plain = true;
         true
     }
+}
+
+impl Record {
+    /// Notes the commas among the eight bytes of `w` (little-endian, starting at byte `at`
+    /// of the line); `false` if one of them is a quote or a carriage return.
+    #[inline]
+    fn commas(&mut self, w: u64, at: usize) -> bool {
+        if (equal_bytes(w, b'"') | equal_bytes(w, b'\r')) != 0 {
+            return false;
+        }
+        let mut m = equal_bytes(w, b',');
+        while m != 0 {
+            self.ends.push(at + (m.trailing_zeros() / 8) as usize);
+            m &= m - 1;
+        }
+        true
+    }
+}
+
+/// The high bit of each byte of `w` that equals `b`, every other bit clear. Exact for every
+/// byte: adding 0x7f to a byte's low seven bits sets its high bit unless they are all zero,
+/// and never carries into the next byte.
+#[inline]
+fn equal_bytes(w: u64, b: u8) -> u64 {
+    const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+    let x = w ^ (u64::from(b) * 0x0101_0101_0101_0101);
+    !(((x & LOW7) + LOW7) | x) & !LOW7
 }
 
 /// Asks the processor to fetch (the first 512 bytes of) `data` into its cache. The writer
@@ -567,6 +597,71 @@ mod tests {
                 Ok((3, fields(&["2", &long]))),
             ]
         );
+    }
+
+    /// The word-at-a-time split against a byte-at-a-time one, on lines of every length up to
+    /// 40 made of digits, the three special bytes and the bytes that differ from them in one
+    /// bit or by one (where a carry between bytes would show).
+    #[test]
+    fn lines_split_as_a_byte_at_a_time_does() {
+        fn one_by_one(line: &[u8]) -> Option<Vec<usize>> {
+            let mut ends = Vec::new();
+            for (i, &b) in line.iter().enumerate() {
+                match b {
+                    b',' => ends.push(i),
+                    b'"' | b'\r' => return None,
+                    _ => {}
+                }
+            }
+            ends.push(line.len());
+            Some(ends)
+        }
+        let alphabet = [
+            b',',
+            b'"',
+            b'\r',
+            b'0',
+            b'7',
+            b'.',
+            b'-',
+            0,
+            1,
+            0x7f,
+            0x80,
+            0xff,
+            0xac,
+            0x2b,
+            0x2d,
+            0x2e,
+            0x6c,
+            0x22 ^ 0x80,
+            0x21,
+            0x23,
+            0x0c,
+            0x0e,
+            0x8d,
+        ];
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut rec = Record::default();
+        for len in 0..=40 {
+            for _ in 0..400 {
+                let line: Vec<u8> = (0..len)
+                    .map(|_| alphabet[(next() % alphabet.len() as u64) as usize])
+                    .collect();
+                let want = one_by_one(&line);
+                let got = rec.set_plain(&line).then(|| rec.ends.clone());
+                assert_eq!(got, want, "{line:?}");
+                if got.is_some() {
+                    assert_eq!(rec.bytes, line);
+                }
+            }
+        }
     }
 
     #[test]
