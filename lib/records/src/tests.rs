@@ -401,7 +401,7 @@ fn a_repeated_reading_gives_what_reading_it_anew_gives() {
                  8,10,-0,-3\n\
                  9,1e300,-0,-3\n\
                  10,1e300,-0,-3\n";
-    let run = |order: [&str; 3]| {
+    let run = |order: [&str; 3], input: &str| {
         let out = Shared::default();
         let calls = std::cell::Cell::new(0);
         let opts = StreamOptions {
@@ -447,7 +447,7 @@ fn a_repeated_reading_gives_what_reading_it_anew_gives() {
         let text = String::from_utf8(out.0.lock().unwrap().clone()).expect("UTF-8");
         (text, summary.skipped, calls.get())
     };
-    let (text, skipped, calls) = run(["mx", "my", "mz"]);
+    let (text, skipped, calls) = run(["mx", "my", "mz"], input);
     assert_eq!(skipped, 2, "{text}");
     // Read at the records of lines 2, 4 (quoted: compared field by field), 6 ("-0") and
     // 10 (1e300). The failures at lines 7 and 8 are not remembered, so line 9 is the repeat
@@ -460,8 +460,15 @@ fn a_repeated_reading_gives_what_reading_it_anew_gives() {
     assert_eq!(lines[6], "8,10,-0,-3,7.0,1.0");
     // Out of order, the fields are always compared one by one, unquoted, so the quoted "10"
     // of line 4 is the same text as line 3's 10: one call fewer, the same output.
-    let (text2, _, calls2) = run(["mz", "mx", "my"]);
+    let (text2, _, calls2) = run(["mz", "mx", "my"], input);
     assert_eq!((text2, calls2), (text, 3));
+    // NDJSON is read anew in every record: one call for each of its three good records.
+    let ndjson = "{\"t\":1,\"mx\":10,\"my\":0,\"mz\":-3}\n\
+                  {\"t\":2,\"mx\":10,\"my\":0,\"mz\":-3}\n\
+                  {\"t\":3,\"mx\":10,\"my\":\"x\",\"mz\":-3}\n\
+                  {\"t\":4,\"mx\":10,\"my\":-0.0,\"mz\":-3}\n";
+    let (_, skipped, calls) = run(["mx", "my", "mz"], ndjson);
+    assert_eq!((skipped, calls), (1, 3));
 }
 
 /// The short-text comparison behind `Repeat` against the slice comparison, for every length
