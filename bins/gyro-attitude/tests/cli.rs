@@ -331,3 +331,24 @@ fn fusion_refusals() {
         "the header and the 20 records before the fault"
     );
 }
+
+/// Readings of any size are directions, down to the smallest subnormal: a specific force of
+/// 5e-324 g straight up is level, as 1 g is. (The reciprocal of 5e-324 overflows; it used to
+/// turn the attitude into NaN and be blamed on the gyro.)
+#[test]
+fn a_subnormal_reading_is_a_direction() {
+    let input = "t,gx,gy,gz,ax,ay,az,mx,my,mz\n\
+                 0,0,0,0,0,0,1,0,20,-40\n\
+                 0.01,0,0,0,0,0,5e-324,0,5e-324,0\n\
+                 0.02,0,0,0,0,0,1,0,20,-40\n";
+    let out = run(EXE, &["--fusion"], input);
+    out.success();
+    let lines = out.lines();
+    assert_eq!(lines.len(), 4);
+    for line in &lines[1..] {
+        // Level and facing north throughout: the identity, to rounding.
+        assert!((field(line, lines[0], "q0") - 1.0).abs() < 1e-12, "{line}");
+        assert!(field(line, lines[0], "pitch").abs() < 1e-9, "{line}");
+        assert!(field(line, lines[0], "roll").abs() < 1e-9, "{line}");
+    }
+}
