@@ -3,7 +3,7 @@
 //!
 //! The baseline (`csv-passthrough`, in this crate) reads every record with the csv crate and
 //! writes it back unchanged: the least any CSV-to-CSV stage has to do. A stage's ratio is its
-//! rows per second over the baseline's, each the best of five runs made in alternation with the
+//! rows per second over the baseline's, each the best of nine runs made in alternation with the
 //! other's; the target is at least 0.6 (0.5 for gyro-attitude --fusion, issue #18). Peak memory is the child's
 //! maximum resident set size as the kernel reports it (wait4), on 1 M and 4 M rows: a stage that
 //! streams in constant memory shows the same figure for both.
@@ -435,7 +435,7 @@ fn main() {
         generate(&main_input, rows, MAG_EVERY);
         let every_input = tmp.join(format!("bench-{rows}-mag-every.csv"));
         generate(&every_input, rows, 1);
-        // Each stage runs five times, each run right after a run of the baseline on the same
+        // Each stage runs nine times, each run right after a run of the baseline on the same
         // input, and its ratio is its best run against the best of those baseline runs
         // (printed last): the machine is shared, so its load drifts, and runs side by side
         // see the same load. The fastest run is the one least disturbed by others. The
@@ -610,7 +610,7 @@ fn bench_decode(bin_dir: &Path, tmp: &Path) {
 }
 
 /// Runs of each streaming stage (and of the baseline beside it).
-const RUNS: usize = 5;
+const RUNS: usize = 9;
 /// Runs of each side in a paired comparison of two programs (no baseline between them).
 const PAIRED_RUNS: usize = 11;
 
