@@ -105,9 +105,7 @@ impl Record {
         self.plain = true;
         true
     }
-}
 
-impl Record {
     /// Notes the commas among the eight bytes of `w` (little-endian, starting at byte `at`
     /// of the line); `false` if one of them is a quote or a carriage return.
     #[inline]
