@@ -500,13 +500,7 @@ fn main() {
                     "no target: twice the numbers",
                 ),
             ] {
-                let (mut one, mut two) = (Vec::new(), Vec::new());
-                for _ in 0..PAIRED_RUNS {
-                    one.push(measure(&apply, &one_file, input));
-                    two.push(measure(&apply, &two_files, input));
-                }
-                let (one, _) = best_of(&one);
-                let (two, _) = best_of(&two);
+                let (one, two) = paired((&apply, &one_file), (&apply, &two_files), input);
                 println!(
                     "{rows:>9}  gyro-apply, {what}: one file {one:.3} s, two files {two:.3} s; time ratio {:.3} ({target})",
                     two / one
@@ -522,13 +516,7 @@ fn main() {
                     ("magnetometer every 5th record", &main_input),
                     ("magnetometer every record", &every_input),
                 ] {
-                    let (mut old, mut two) = (Vec::new(), Vec::new());
-                    for _ in 0..PAIRED_RUNS {
-                        old.push(measure(&then, &one_file, input));
-                        two.push(measure(&apply, &two_files, input));
-                    }
-                    let (old, _) = best_of(&old);
-                    let (two, _) = best_of(&two);
+                    let (old, two) = paired((&then, &one_file), (&apply, &two_files), input);
                     println!(
                         "{rows:>9}  gyro-apply, {what}: gyro-only pass as filed {old:.3} s, two files now {two:.3} s; time ratio {:.3} (target: at most 1.10)",
                         two / old
@@ -613,6 +601,16 @@ fn bench_decode(bin_dir: &Path, tmp: &Path) {
 const RUNS: usize = 9;
 /// Runs of each side in a paired comparison of two programs (no baseline between them).
 const PAIRED_RUNS: usize = 11;
+
+/// Two programs run in alternation on one input, each the best of [`PAIRED_RUNS`].
+fn paired(a: (&Path, &[&str]), b: (&Path, &[&str]), input: &Path) -> (f64, f64) {
+    let (mut ta, mut tb) = (Vec::new(), Vec::new());
+    for _ in 0..PAIRED_RUNS {
+        ta.push(measure(a.0, a.1, input));
+        tb.push(measure(b.0, b.1, input));
+    }
+    (best_of(&ta).0, best_of(&tb).0)
+}
 
 /// The shortest time of `runs` and the largest peak memory.
 fn best_of(runs: &[Measured]) -> (f64, i64) {

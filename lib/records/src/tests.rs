@@ -24,17 +24,34 @@ impl Write for Shared {
     }
 }
 
+/// What `out` received against `expected`, line by line (the first that differs named).
+fn assert_same_lines(out: &Shared, expected: &str) {
+    let got = String::from_utf8(out.0.lock().unwrap().clone()).unwrap();
+    for (k, (g, e)) in got.lines().zip(expected.lines()).enumerate() {
+        assert_eq!(g, e, "line {}", k + 1);
+    }
+    assert_eq!(got.lines().count(), expected.lines().count());
+}
+
+/// A stream over `input` in memory, writing to `sink`.
+fn stream_over(
+    input: &str,
+    sink: impl Write + Send + 'static,
+    opts: &StreamOptions,
+) -> Result<Stream> {
+    Stream::from_parts(
+        "<stdin>".into(),
+        Box::new(io::Cursor::new(input.to_string())),
+        Box::new(sink),
+        false,
+        opts,
+    )
+}
+
 /// Doubles `gx` and appends `n`, the line number; returns (stdout, result).
 fn double_gx(input: &str, opts: StreamOptions) -> (String, Result<Summary>) {
     let out = Shared::default();
-    let r = Stream::from_parts(
-        "<stdin>".into(),
-        Box::new(io::Cursor::new(input.to_string())),
-        Box::new(out.clone()),
-        false,
-        &opts,
-    )
-    .and_then(|mut s| {
+    let r = stream_over(input, out.clone(), &opts).and_then(|mut s| {
         let gx = s.input_col("gx")?;
         let n = s.output_col("n");
         s.for_each(|row| {
@@ -239,14 +256,7 @@ fn csv_output_reads_back_with_the_csv_crate() {
 fn look_ahead_holds_records_for_for_each_in_order() {
     let out = Shared::default();
     let input = "t,gx\n0,1\n1,2\n2,3\n3,4\n";
-    let mut s = Stream::from_parts(
-        "<stdin>".into(),
-        Box::new(io::Cursor::new(input)),
-        Box::new(out.clone()),
-        false,
-        &StreamOptions::default(),
-    )
-    .unwrap();
+    let mut s = stream_over(input, out.clone(), &StreamOptions::default()).unwrap();
     let gx = s.input_col("gx").unwrap();
     let mut seen = Vec::new();
     s.look_ahead(|row| {
@@ -287,14 +297,7 @@ impl Write for Slow {
 /// A stream over `input` whose output is [`Slow`], and the output to read back.
 fn slow_stream(input: String) -> (Stream, Shared) {
     let out = Shared::default();
-    let s = Stream::from_parts(
-        "<stdin>".into(),
-        Box::new(io::Cursor::new(input)),
-        Box::new(Slow(out.clone())),
-        false,
-        &StreamOptions::default(),
-    )
-    .unwrap();
+    let s = stream_over(&input, Slow(out.clone()), &StreamOptions::default()).unwrap();
     (s, out)
 }
 
@@ -376,11 +379,7 @@ fn a_repeated_number_is_written_as_if_formatted_anew() {
         Ok(())
     })
     .unwrap();
-    let got = String::from_utf8(out.0.lock().unwrap().clone()).unwrap();
-    for (k, (g, e)) in got.lines().zip(expected.lines()).enumerate() {
-        assert_eq!(g, e, "line {}", k + 1);
-    }
-    assert_eq!(got.lines().count(), n + 1);
+    assert_same_lines(&out, &expected);
 }
 
 /// `Row::f64s_or_repeat` against reading anew: the same results record for record, with the
@@ -408,42 +407,36 @@ fn a_repeated_reading_gives_what_reading_it_anew_gives() {
             skip_bad: true,
             ..Default::default()
         };
-        let summary = Stream::from_parts(
-            "<stdin>".into(),
-            Box::new(io::Cursor::new(input.to_string())),
-            Box::new(out.clone()),
-            false,
-            &opts,
-        )
-        .and_then(|mut s| {
-            let cols = s.input_cols(order)?;
-            let (sum, sign) = (s.output_col("sum"), s.output_col("neg_zero"));
-            let mut memo = Repeat::default();
-            s.for_each(|row| {
-                let fresh = cols.map(|c| row.f64(c));
-                let got = row.f64s_or_repeat(cols, &mut memo, |v: [f64; 3]| {
-                    calls.set(calls.get() + 1);
-                    v
-                });
-                match (&got, fresh) {
-                    (Ok(v), [Ok(a), Ok(b), Ok(c)]) => {
-                        assert_eq!(v.map(f64::to_bits), [a, b, c].map(f64::to_bits))
+        let summary = stream_over(input, out.clone(), &opts)
+            .and_then(|mut s| {
+                let cols = s.input_cols(order)?;
+                let (sum, sign) = (s.output_col("sum"), s.output_col("neg_zero"));
+                let mut memo = Repeat::default();
+                s.for_each(|row| {
+                    let fresh = cols.map(|c| row.f64(c));
+                    let got = row.f64s_or_repeat(cols, &mut memo, |v: [f64; 3]| {
+                        calls.set(calls.get() + 1);
+                        v
+                    });
+                    match (&got, fresh) {
+                        (Ok(v), [Ok(a), Ok(b), Ok(c)]) => {
+                            assert_eq!(v.map(f64::to_bits), [a, b, c].map(f64::to_bits))
+                        }
+                        (Err(e), _) => assert!(e.to_string().contains("\"my\""), "{e}"),
+                        (Ok(v), fresh) => panic!("read {v:?} where reading anew gave {fresh:?}"),
                     }
-                    (Err(e), _) => assert!(e.to_string().contains("\"my\""), "{e}"),
-                    (Ok(v), fresh) => panic!("read {v:?} where reading anew gave {fresh:?}"),
-                }
-                let v = got?;
-                row.set(sum, v.iter().sum());
-                row.set(
-                    sign,
-                    f64::from(u8::from(
-                        v.iter().any(|x| *x == 0.0 && x.is_sign_negative()),
-                    )),
-                );
-                Ok(())
+                    let v = got?;
+                    row.set(sum, v.iter().sum());
+                    row.set(
+                        sign,
+                        f64::from(u8::from(
+                            v.iter().any(|x| *x == 0.0 && x.is_sign_negative()),
+                        )),
+                    );
+                    Ok(())
+                })
             })
-        })
-        .expect("bad records are skipped");
+            .expect("bad records are skipped");
         let text = String::from_utf8(out.0.lock().unwrap().clone()).expect("UTF-8");
         (text, summary.skipped, calls.get())
     };
@@ -526,9 +519,5 @@ fn a_repeated_run_of_numbers_is_written_as_if_formatted_anew() {
         Ok(())
     })
     .unwrap();
-    let got = String::from_utf8(out.0.lock().unwrap().clone()).unwrap();
-    for (k, (g, e)) in got.lines().zip(expected.lines()).enumerate() {
-        assert_eq!(g, e, "line {}", k + 1);
-    }
-    assert_eq!(got.lines().count(), n + 1);
+    assert_same_lines(&out, &expected);
 }
