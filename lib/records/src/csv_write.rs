@@ -85,8 +85,8 @@ impl LastNum {
 #[derive(Clone, Default)]
 pub(crate) struct LastRun {
     n: usize,
-    /// The run was copied whole for the record before.
-    repeated: bool,
+    /// The run was copied whole for the last record that had a run here.
+    copied: bool,
     bits: [u64; NUM_GROUP],
     text: Vec<u8>,
 }
@@ -197,11 +197,12 @@ impl CsvOut {
                 // sensor read more slowly than the records come) is one copy.
                 let run = &mut self.runs[i];
                 let n = run.n;
-                run.repeated = n > 0
+                let repeats = n > 0
                     && (0..n).all(|k| {
                         matches!(slots.get(i + k), Some(Slot::Num(v)) if v.to_bits() == run.bits[k])
                     });
-                if run.repeated {
+                let copied_before = std::mem::replace(&mut run.copied, repeats);
+                if repeats {
                     self.buf.extend_from_slice(&run.text);
                     slots[i..i + n].fill(Slot::Keep);
                     i += n;
@@ -251,9 +252,8 @@ impl CsvOut {
                 // Kept only where numbers repeat (some of this run's, or the whole run in the
                 // record before), so that columns that change in every record pay no copy.
                 let run = &mut self.runs[i];
-                let keep = finite && (hits > 0 || run.repeated);
                 run.n = 0;
-                if keep {
+                if finite && (hits > 0 || copied_before) {
                     run.n = n;
                     run.bits = bits;
                     run.text.clear();
