@@ -136,25 +136,25 @@ impl Row<'_> {
         memo: &mut Repeat<T, N>,
         f: impl FnOnce([f64; N]) -> T,
     ) -> Result<T> {
-        let Some(rec) = self.csv else {
+        let read = || -> Result<[f64; N]> {
             let mut v = [0.0; N];
             for (x, c) in v.iter_mut().zip(cols) {
                 *x = self.f64(c)?;
             }
-            return Ok(f(v));
+            Ok(v)
         };
+        let Some(rec) = self.csv else {
+            return Ok(f(read()?));
+        };
+        let span = Repeat::<T, N>::span(rec, &cols);
         if let Some(last) = memo.last
-            && memo.holds(rec, &cols)
+            && memo.holds(rec, &cols, span)
         {
             return Ok(last);
         }
-        let mut v = [0.0; N];
-        for (x, c) in v.iter_mut().zip(cols) {
-            *x = self.f64(c)?;
-        }
-        let out = f(v);
+        let out = f(read()?);
         // Kept only once every field has parsed: a field that failed is read again next time.
-        memo.keep(rec, &cols, out);
+        memo.keep(rec, &cols, span, out);
         Ok(out)
     }
 
@@ -217,8 +217,10 @@ impl<T, const N: usize> Repeat<T, N> {
             .then(|| rec.plain_span(first, first + N))
     }
 
-    fn holds(&self, rec: &Record, cols: &[Col; N]) -> bool {
-        match (Self::span(rec, cols), self.span) {
+    /// Whether the fields (`span`, their piece of a plain line, if [`Repeat::span`] found
+    /// one) hold the text kept.
+    fn holds(&self, rec: &Record, cols: &[Col; N], span: Option<&[u8]>) -> bool {
+        match (span, self.span) {
             (Some(span), true) => same_bytes(span, &self.text),
             (None, false) => {
                 let mut start = 0;
@@ -234,9 +236,8 @@ impl<T, const N: usize> Repeat<T, N> {
         }
     }
 
-    fn keep(&mut self, rec: &Record, cols: &[Col; N], out: T) {
+    fn keep(&mut self, rec: &Record, cols: &[Col; N], span: Option<&[u8]>, out: T) {
         self.text.clear();
-        let span = Self::span(rec, cols);
         self.span = span.is_some();
         match span {
             Some(span) => self.text.extend_from_slice(span),
