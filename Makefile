@@ -13,7 +13,8 @@ help:
 	@echo "make lab-sim        the serial-port rate test against the simulator (pseudo-terminals)"
 	@echo "make lab TABLE=DEV IMU=DEV PLAN=FILE   the rate test on real hardware"
 	@echo "make lint           rustfmt check and clippy with warnings as errors"
-	@echo "make bench          throughput and memory against a csv passthrough baseline"
+	@echo "make bench          throughput and memory against a csv passthrough baseline (builds"
+	@echo "                    gyro-apply at $(THEN_REV) once, for issue 15's comparison)"
 	@echo "make golden         compare the golden cases in testdata/golden with their outputs"
 	@echo "make golden-update  rewrite the golden outputs, for review with git diff"
 
@@ -51,8 +52,9 @@ THEN_APPLY := $(THEN)/target/release/gyro-apply
 $(THEN_APPLY):
 	rm -rf $(THEN)/src && mkdir -p $(THEN)/src
 	if git cat-file -e $(THEN_REV)^{commit} 2>/dev/null; then \
-		git archive $(THEN_REV) | tar -x -C $(THEN)/src && \
-		$(CARGO) build --release -q -p gyro-apply --manifest-path $(THEN)/src/Cargo.toml --target-dir $(THEN)/target; \
+		{ git archive $(THEN_REV) | tar -x -C $(THEN)/src && \
+		$(CARGO) build --release -q -p gyro-apply --manifest-path $(THEN)/src/Cargo.toml --target-dir $(THEN)/target; } || \
+		echo "bench: gyro-apply at $(THEN_REV) did not build: no comparison with issue 15's gyro-only pass"; \
 	else echo "bench: commit $(THEN_REV) is not in this clone: no comparison with issue 15's gyro-only pass"; fi
 
 bench: release $(THEN_APPLY)

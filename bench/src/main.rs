@@ -180,21 +180,14 @@ fn bench_thermal(bin_dir: &Path, root: &Path, tmp: &Path) {
     }
     let plain_path = tmp.join("plain.json");
     std::fs::write(&plain_path, plain.to_string()).expect("write the calibration");
-    let (mut with, mut without) = (Vec::new(), Vec::new());
     // Eleven runs each: the difference sought is a few per cent, the machine's noise more.
-    for _ in 0..11 {
-        without.push(measure(
-            &bin_dir.join("gyro-apply"),
-            &["--cal", plain_path.to_str().unwrap()],
-            &path,
-        ));
-        with.push(measure(
-            &bin_dir.join("gyro-apply"),
-            &["--cal", cal.to_str().unwrap()],
-            &path,
-        ));
-    }
-    let (a, b) = (best_of(&without).0, best_of(&with).0);
+    let apply = bin_dir.join("gyro-apply");
+    let ((a, _), (b, _)) = alternate(
+        PAIRED_RUNS,
+        (&apply, &["--cal", plain_path.to_str().unwrap()]),
+        (&apply, &["--cal", cal.to_str().unwrap()]),
+        &path,
+    );
     println!(
         "  gyro-apply without the temperature part {a:.3} s, with it {b:.3} s: {:+.1} % (target: within 10 %)",
         100.0 * (b / a - 1.0)
@@ -441,7 +434,8 @@ fn main() {
         // see the same load. The fastest run is the one least disturbed by others. The
         // baseline's own line is its best run on the main input.
         let mut lines = Vec::new();
-        let mut base_all = Vec::new();
+        // The baseline's best time and largest peak memory on the main input.
+        let mut base_main = (f64::INFINITY, 0);
         for (name, program, args, which) in &stages {
             let exe = bin_dir.join(program);
             if !exe.exists() {
@@ -452,14 +446,8 @@ fn main() {
                 Input::Main => &main_input,
                 Input::MagEveryRecord => &every_input,
             };
-            let mut base = Vec::new();
-            let mut runs = Vec::new();
-            for _ in 0..RUNS {
-                base.push(measure(&baseline, &[], input));
-                runs.push(measure(&exe, args, input));
-            }
-            let (best, rss) = best_of(&runs);
-            let (base_best, _) = best_of(&base);
+            let ((base_best, base_rss), (best, rss)) =
+                alternate(RUNS, (&baseline, &[]), (&exe, args), input);
             lines.push(format!(
                 "{rows:>9}  {name:<16} {best:>9.3} {:>12.0} {:>9.2} {:>10.1} {base_best:>11.3}",
                 rows as f64 / best,
@@ -467,10 +455,10 @@ fn main() {
                 rss as f64 / 1024.0
             ));
             if let Input::Main = which {
-                base_all.extend(base);
+                base_main = (base_main.0.min(base_best), base_main.1.max(base_rss));
             }
         }
-        let (best, rss) = best_of(&base_all);
+        let (best, rss) = base_main;
         println!(
             "{rows:>9}  {:<16} {best:>9.3} {:>12.0} {:>9.2} {:>10.1}",
             "csv-passthrough",
@@ -488,19 +476,20 @@ fn main() {
             // The target is for a magnetometer read more slowly than the gyro, as x-io's is.
             // With a new reading in every record the two-file pass parses, corrects and
             // formats twice the numbers of the gyro-only one, and no target is set (README).
-            for (what, input, target) in [
-                (
-                    "magnetometer every 5th record",
-                    &main_input,
-                    "target: at most 1.10",
-                ),
-                (
-                    "magnetometer every record",
-                    &every_input,
-                    "no target: twice the numbers",
-                ),
-            ] {
-                let (one, two) = paired((&apply, &one_file), (&apply, &two_files), input);
+            let inputs = [
+                ("magnetometer every 5th record", &main_input),
+                ("magnetometer every record", &every_input),
+            ];
+            for ((what, input), target) in inputs
+                .iter()
+                .zip(["target: at most 1.10", "no target: twice the numbers"])
+            {
+                let ((one, _), (two, _)) = alternate(
+                    PAIRED_RUNS,
+                    (&apply, &one_file),
+                    (&apply, &two_files),
+                    input,
+                );
                 println!(
                     "{rows:>9}  gyro-apply, {what}: one file {one:.3} s, two files {two:.3} s; time ratio {:.3} ({target})",
                     two / one
@@ -512,11 +501,9 @@ fn main() {
                 .filter(|p| !p.is_empty())
                 .map(PathBuf::from)
             {
-                for (what, input) in [
-                    ("magnetometer every 5th record", &main_input),
-                    ("magnetometer every record", &every_input),
-                ] {
-                    let (old, two) = paired((&then, &one_file), (&apply, &two_files), input);
+                for (what, input) in &inputs {
+                    let ((old, _), (two, _)) =
+                        alternate(PAIRED_RUNS, (&then, &one_file), (&apply, &two_files), input);
                     println!(
                         "{rows:>9}  gyro-apply, {what}: gyro-only pass as filed {old:.3} s, two files now {two:.3} s; time ratio {:.3} (target: at most 1.10)",
                         two / old
@@ -599,17 +586,23 @@ fn bench_decode(bin_dir: &Path, tmp: &Path) {
 
 /// Runs of each streaming stage (and of the baseline beside it).
 const RUNS: usize = 9;
-/// Runs of each side in a paired comparison of two programs (no baseline between them).
+/// Runs of each side in a comparison of two programs with each other (no baseline between).
 const PAIRED_RUNS: usize = 11;
 
-/// Two programs run in alternation on one input, each the best of [`PAIRED_RUNS`].
-fn paired(a: (&Path, &[&str]), b: (&Path, &[&str]), input: &Path) -> (f64, f64) {
+/// Two programs run `runs` times each in alternation on one input: for each, the best time
+/// and the largest peak memory (see [`best_of`]).
+fn alternate(
+    runs: usize,
+    a: (&Path, &[&str]),
+    b: (&Path, &[&str]),
+    input: &Path,
+) -> ((f64, i64), (f64, i64)) {
     let (mut ta, mut tb) = (Vec::new(), Vec::new());
-    for _ in 0..PAIRED_RUNS {
+    for _ in 0..runs {
         ta.push(measure(a.0, a.1, input));
         tb.push(measure(b.0, b.1, input));
     }
-    (best_of(&ta).0, best_of(&tb).0)
+    (best_of(&ta), best_of(&tb))
 }
 
 /// The shortest time of `runs` and the largest peak memory.
