@@ -346,7 +346,8 @@ fn a_subnormal_reading_is_a_direction() {
     let lines = out.lines();
     assert_eq!(lines.len(), 4);
     for line in &lines[1..] {
-        // Level and facing north throughout: the identity, to rounding.
+        // Level and facing north throughout: the identity, to rounding (of order 1e-16; the
+        // bounds leave several orders of magnitude and still fail for any real turn).
         assert!((field(line, lines[0], "q0") - 1.0).abs() < 1e-12, "{line}");
         assert!(field(line, lines[0], "pitch").abs() < 1e-9, "{line}");
         assert!(field(line, lines[0], "roll").abs() < 1e-9, "{line}");

@@ -708,6 +708,8 @@ mod tests {
 
     /// Unit length to a few ulps on both sides of the range where the squared length stays
     /// a normal number, down to the smallest subnormal and up to the largest finite value.
+    /// The tolerance, 4 ulps of 1: the squared length, its root, the reciprocal and the
+    /// product each round once (half an ulp each), and the test's own norm adds one more.
     #[test]
     fn directions_of_any_size_have_unit_length() {
         for scale in [
