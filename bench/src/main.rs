@@ -4,15 +4,12 @@
 //! The baseline (`csv-passthrough`, in this crate) reads every record with the csv crate and
 //! writes it back unchanged: the least any CSV-to-CSV stage has to do. A stage's ratio is its
 //! rows per second over the baseline's, each the best of nine runs made in alternation with the
-//! other's; the target is at least 0.6 (0.5 for gyro-attitude --fusion, issue #18). Peak memory is the child's
+//! other's; the target is at least 0.6 (0.5 for gyro-attitude --fusion). Peak memory is the child's
 //! maximum resident set size as the kernel reports it (wait4), on 1 M and 4 M rows: a stage that
 //! streams in constant memory shows the same figure for both.
 //!
 //! Usage: gyrocal-bench BIN_DIR [ROWS...] [NAME...]   (default rows: 1000000 4000000; names
-//! stages decode fitk magfit multipos thermal allan bag run those alone). With
-//! `GYROCAL_BENCH_THEN=PROGRAM`, the stages also time gyro-apply's two-file pass against that
-//! build's gyro-only pass (`make bench` sets it to gyro-apply as it was when issue 15 was
-//! filed).
+//! stages decode fitk magfit multipos thermal allan bag run those alone).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -106,7 +103,7 @@ fn bench_fitk(bin_dir: &Path, root: &Path, tmp: &Path) {
     );
 }
 
-/// gyro-fitk --multi-position on imu_tk's Xsens recording (51,175 samples; issue #14's
+/// gyro-fitk --multi-position on imu_tk's Xsens recording (51,175 samples; the
 /// target: under 0.5 s), against reading the same file.
 fn bench_multipos(bin_dir: &Path, root: &Path) {
     let path = root.join("testdata/imu_tk_xsens/xsens.csv");
@@ -195,7 +192,7 @@ fn bench_thermal(bin_dir: &Path, root: &Path, tmp: &Path) {
     let _ = std::fs::remove_file(&path);
 }
 
-/// gyro-magfit on 1,000,000 samples of a distorted field over the whole sphere (issue #15's
+/// gyro-magfit on 1,000,000 samples of a distorted field over the whole sphere (the
 /// target: under 1 s), against reading the same file.
 fn bench_magfit(bin_dir: &Path, tmp: &Path) {
     let rows = 1_000_000usize;
@@ -374,7 +371,7 @@ fn main() {
     let tmp = std::env::temp_dir().join(format!("gyrocal-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).expect("create a temporary folder");
 
-    // A magnetometer file for gyro-apply's two-file stage (issue #15: within 10 % of one).
+    // A magnetometer file for gyro-apply's two-file stage (target: within 10 % of one).
     let mag = tmp.join("mag.json");
     std::fs::write(
         &mag,
@@ -469,7 +466,7 @@ fn main() {
         for l in lines {
             println!("{l}");
         }
-        // Issue #15: the two-file pass against the gyro-only one on the same input, in runs
+        // The two-file pass against the gyro-only one on the same input, in runs
         // that alternate one with the other, each the best of its runs.
         let apply = bin_dir.join("gyro-apply");
         if apply.exists() {
@@ -494,21 +491,6 @@ fn main() {
                     "{rows:>9}  gyro-apply, {what}: one file {one:.3} s, two files {two:.3} s; time ratio {:.3} ({target})",
                     two / one
                 );
-            }
-            // Issue 15 asks for "today's gyro-only pass" within 10 %: gyro-apply as it was
-            // when the issue was filed, built by `make bench` into target/then.
-            if let Some(then) = std::env::var_os("GYROCAL_BENCH_THEN")
-                .filter(|p| !p.is_empty())
-                .map(PathBuf::from)
-            {
-                for (what, input) in &inputs {
-                    let ((old, _), (two, _)) =
-                        alternate(PAIRED_RUNS, (&then, &one_file), (&apply, &two_files), input);
-                    println!(
-                        "{rows:>9}  gyro-apply, {what}: gyro-only pass as filed {old:.3} s, two files now {two:.3} s; time ratio {:.3} (target: at most 1.10)",
-                        two / old
-                    );
-                }
             }
         }
         let _ = std::fs::remove_file(&main_input);
@@ -845,7 +827,7 @@ fn write_mcap(path: &Path, n: u64, compression: Option<mcap::Compression>) {
     w.finish().expect("finish the MCAP");
 }
 
-/// gyro-bag on a ROS 1 bag and an MCAP file of at least 200 MB of Imu messages (issue #17's
+/// gyro-bag on a ROS 1 bag and an MCAP file of at least 200 MB of Imu messages (the
 /// target: at least 200 MB/s), made here and removed after; and, where Python's `rosbags` is
 /// installed, its reader deserialising every message of the same bag, in the same run.
 fn bench_bag(bin_dir: &Path, tmp: &Path) {

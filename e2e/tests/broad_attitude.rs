@@ -1,4 +1,4 @@
-//! gyro-attitude on a real recording with optical truth (BROAD trial 02, issue #5).
+//! gyro-attitude on a real recording with optical truth (BROAD trial 02).
 //!
 //! The cut in testdata/broad/ holds 10 s of the trial's initial rest and the first 60 s of its
 //! movement phase. The pipeline: the gyro bias is measured as the mean rate over the rest and

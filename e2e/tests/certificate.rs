@@ -1,4 +1,4 @@
-//! Issue #19: the calibration certificate of the golden rate test (testdata/golden/sim-rate-test)
+//! The calibration certificate of the golden rate test (testdata/golden/sim-rate-test)
 //! holds every section, the numbers of the calibration file, the inputs' SHA-256 and the date
 //! of issue asked for, and is HTML that a real parser (html5ever, through scraper) reads
 //! without a single parse error. The digests are checked against coreutils' `sha256sum`, an

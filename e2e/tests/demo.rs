@@ -1,4 +1,4 @@
-//! `make demo` (issue #7): the whole recipe runs and leaves its run folder.
+//! `make demo`: the whole recipe runs and leaves its run folder.
 
 use gyrotest::{scratch, shell};
 
@@ -55,7 +55,7 @@ fn the_demo_runs_end_to_end_and_meets_table1() {
         .collect();
     assert_eq!(worst.len(), 3);
     assert!(worst.iter().all(|w| *w < 0.01), "{worst:?}");
-    // Issue #15: the board's iron turns the initial heading by tens of degrees; after
+    // The board's iron turns the initial heading by tens of degrees; after
     // gyro-magfit's correction it is within 0.5 deg of the truth (0).
     let heading = |who: &str| -> f64 {
         let line = out
@@ -75,13 +75,13 @@ fn the_demo_runs_end_to_end_and_meets_table1() {
         raw.abs() > 10.0 && corrected.abs() < 0.5,
         "heading {raw} raw, {corrected} corrected"
     );
-    // Issue #18: the manoeuvre fused as well as integrated, both against the truth.
+    // The manoeuvre fused as well as integrated, both against the truth.
     let fused = out
         .stdout
         .lines()
         .filter(|l| l.contains("attitude error against the truth"));
     assert_eq!(fused.count(), 2, "{}", out.stdout);
-    // Issue #16: on the cooling ramp the bias at 20 deg C alone leaves 10 s means of a tenth
+    // On the cooling ramp the bias at 20 deg C alone leaves 10 s means of a tenth
     // of a deg/s and more (the simulated cubic moves the bias by 0.1 to 0.2 deg/s at the
     // ends); with the temperature part they are within the noise of a 10 s mean at 20 Hz
     // (0.005 deg/s/sqrt(Hz) over 10 s: 0.0016 deg/s, 4.5 of them 0.007).

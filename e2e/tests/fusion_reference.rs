@@ -1,4 +1,4 @@
-//! gyro-attitude --fusion against x-io's own package (issue #18): imufusion 1.3.3's plain AHRS
+//! gyro-attitude --fusion against x-io's own package: imufusion 1.3.3's plain AHRS
 //! on the Fusion example recording, in ENU with Fusion's recommended settings
 //! (testdata/fusion/reference_ahrs_enu*.csv, made once by testdata/fusion/make_reference.py).
 

@@ -1,4 +1,4 @@
-//! Issue #15: the magnetometer calibrated by gyro-magfit makes gyro-attitude's initial heading
+//! The magnetometer calibrated by gyro-magfit makes gyro-attitude's initial heading
 //! right. A distorted magnetometer (full soft iron, hard iron, noise) is turned through many
 //! attitudes; gyro-magfit fits it; then the instrument stands level at eight headings, and
 //! gyro-attitude takes its initial heading from the field, raw and corrected by gyro-apply.

@@ -1,4 +1,4 @@
-//! Issue #14: a hand-held calibration holds on a session the fit did not see. gyro-sim writes
+//! A hand-held calibration holds on a session the fit did not see. gyro-sim writes
 //! two sessions of the same consumer-grade IMU (testdata/sim/handheld.toml), each with its own
 //! rests, turns and noise; gyro-fitk --multi-position calibrates the first; gyro-apply corrects
 //! the second with it. Its rests must then read 1 g, and its corrected rates, integrated over

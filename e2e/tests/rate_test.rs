@@ -1,4 +1,4 @@
-//! The paper's rate test on the simulator (issue #4): gyro-sim records the Table 1 rates about
+//! The paper's rate test on the simulator: gyro-sim records the Table 1 rates about
 //! every axis with testdata/sim/paper.toml, gyro-fitk fits, and the after-calibration errors
 //! are compared with the paper's Table 1.
 

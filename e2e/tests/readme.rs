@@ -1,4 +1,4 @@
-//! Issue #19: the README's examples run as written. Every fenced `sh` block that needs nothing
+//! The README's examples run as written. Every fenced `sh` block that needs nothing
 //! but the programs and `testdata/` (no `make`, `cargo`, serial device or `cd`) is run by bash
 //! in a scratch folder where `testdata` is the repository's, with the workspace's programs
 //! first on PATH; each must exit 0.

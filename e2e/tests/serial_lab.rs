@@ -1,4 +1,4 @@
-//! The lab over real pseudo-terminals (issue #3): gyro-sim serves the table and the
+//! The lab over real pseudo-terminals: gyro-sim serves the table and the
 //! instrument, turntable-step drives the table, gyro-capture records, and every fault leaves
 //! the capture with intact records only and the table commanded to STOP.
 
@@ -469,7 +469,7 @@ fn the_live_chain_delivers_attitude_within_50_ms_of_the_frame() {
     // (200 Hz). Each attitude record is stamped as it reaches the end of the pipe and matched
     // to the rate frame it came from (through the raw acceleration and field words that the
     // chain passes on, which name the frame's sample); the simulator's frame log says when
-    // the port took that frame. The 99th percentile must be under 50 ms (issue #7). The
+    // the port took that frame. The 99th percentile must be under 50 ms. The
     // decoder alone holds a frame until the next one's header, 5 ms at 200 Hz.
     use std::io::BufRead;
     let mut lab = Lab::start_at("lab-live", &[], 1.0);

@@ -1,4 +1,4 @@
-//! Issue #16: the bias against temperature, fitted on a warming ramp and applied by gyro-apply
+//! The bias against temperature, fitted on a warming ramp and applied by gyro-apply
 //! on a cooling ramp of the same instrument (testdata/sim/thermal.toml: -10 to 50 deg C and
 //! back, two hours each way, a cubic bias, the temperature in 0.125 deg C steps), and the same
 //! correction through PX4's parameters and PX4's formula, written here from its documentation.

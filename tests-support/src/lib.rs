@@ -240,7 +240,7 @@ pub fn bad_inputs() -> Vec<BadInput<'static>> {
             needle: "<stdin>:2: column \"gx\": not a number: \"1.5\"",
             good_records: 1,
         },
-        // Issue 12: the classes a new-user trial found.
+        // The classes a new-user trial found.
         BadInput {
             name: "unterminated quote",
             stdin: "t,gx,gy,gz\n0,1,2,3\n0.01,1,2,3\n0.02,\"1,2,3\n0.03,1,2,3\n0.04,1,2,3\n",
@@ -469,6 +469,20 @@ pub fn shell(line: &str) -> Output {
         stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
         stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
     }
+}
+
+/// Runs a shell line as [`shell`] does, with its address space limited to `mem_mib` MiB and
+/// its CPU time to `cpu_s` seconds (setrlimit, through the shell's `ulimit`), and returns
+/// what it did with the wall time it took: a bound that a test can assert, for a program fed
+/// a file that claims gigabytes. A program that passes the memory bound fails its allocation
+/// (abort, exit 134); one that passes the CPU bound is killed (SIGXCPU).
+pub fn shell_limited(line: &str, mem_mib: u64, cpu_s: u64) -> (Output, std::time::Duration) {
+    let start = std::time::Instant::now();
+    let out = shell(&format!(
+        "ulimit -v {} && ulimit -t {cpu_s} && {{ {line}; }}",
+        mem_mib * 1024
+    ));
+    (out, start.elapsed())
 }
 
 /// Sends signal `sig` (`INT`, `TERM`, ...) to process `pid` with kill(1), asserting it went.

@@ -55,7 +55,7 @@ struct Cli {
     phase: bool,
 
     /// Sampling interval in seconds; by default the median interval of `t`.
-    #[arg(long, value_name = "SECONDS", value_parser = cli::positive)]
+    #[arg(long, value_name = "SECONDS", value_parser = cli::positive_up_to(86400.0))]
     tau0: Option<f64>,
 
     /// The unit of the rates (for the parameters' derived units).
@@ -111,9 +111,25 @@ fn main() -> ExitCode {
             (None, GridArg::Decade) => Grid::Decade,
             (None, GridArg::Dense) => Grid::PerDecade(10),
         };
+        let mut outs = cli::Outputs::new([args.input.as_deref()])?;
+        for (flag, path) in [
+            ("--params", &args.params),
+            ("--imu-yaml", &args.imu_yaml),
+            ("--plot", &args.plot),
+        ] {
+            if let Some(p) = path {
+                outs.claim(flag, p)?;
+            }
+        }
         let started = std::time::Instant::now();
         let data = read::read(args.input.as_deref())?;
         let read_s = started.elapsed().as_secs_f64();
+        if data.axes[0].is_empty() {
+            return Err(Error::data(
+                data.source.clone(),
+                "no records: the input has a header and no sample",
+            ));
+        }
         let tau0 = match args.tau0 {
             Some(t) => t,
             None => data.tau0.ok_or_else(|| Error::data(data.source.clone(), "cannot find the sampling interval from t (fewer than two increasing times); give --tau0"))?,
@@ -225,20 +241,18 @@ fn main() -> ExitCode {
                 to_dps(args.unit),
                 &params,
             );
-            write(path, &report.to_json_string())?;
+            outs.write(path, report.to_json_string().as_bytes())?;
         }
         if let Some(path) = &args.imu_yaml {
-            write(path, &imu_yaml(&params, args.unit, 1.0 / tau0))?;
+            outs.write(path, imu_yaml(&params, args.unit, 1.0 / tau0).as_bytes())?;
         }
         if let Some(path) = &args.plot {
-            plot::curves(path, &curves, &params, unit_name(args.unit))?;
+            outs.draw(path, |p| {
+                plot::curves(p, &curves, &params, unit_name(args.unit))
+            })?;
         }
-        Ok(())
+        outs.finish()
     })
-}
-
-fn write(path: &std::path::Path, text: &str) -> Result<()> {
-    std::fs::write(path, text).map_err(|e| Error::io(path.display().to_string(), e).into_usage())
 }
 
 fn unit_name(u: Unit) -> &'static str {

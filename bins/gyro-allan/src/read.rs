@@ -28,22 +28,34 @@ pub struct Data {
 
 const COLUMNS: [&str; 4] = ["t", "gx", "gy", "gz"];
 
+/// Reads the recording at `path` (`None` or `-`: stdin). The file is opened once: a regular
+/// file may be read again from its start (the fast path, then the record reader if the fast
+/// path declines it), anything else (a FIFO, `<(command)`) is read once, by the record reader.
 pub fn read(path: Option<&Path>) -> Result<Data> {
-    if let Some(p) = path.filter(|p| *p != Path::new("-"))
-        && is_csv(p)?
-        && let Some(d) = read_polars(p)
-    {
-        return Ok(d);
+    let Some(p) = path.filter(|p| *p != Path::new("-")) else {
+        return read_records("<stdin>".into(), Box::new(std::io::stdin()));
+    };
+    let place = p.display().to_string();
+    let mut f = gyrocal::error::open_named_file(p)?;
+    let regular = f.metadata().is_ok_and(|m| m.is_file());
+    if !regular {
+        return read_records(place, Box::new(f));
     }
-    read_records(path)
+    let rewind =
+        |f: &mut std::fs::File| std::io::Seek::rewind(f).map_err(|e| Error::io(place.clone(), e));
+    if is_csv(&mut f, &place)? {
+        rewind(&mut f)?;
+        if let Some(d) = read_polars(&f, &place) {
+            return Ok(d);
+        }
+    }
+    rewind(&mut f)?;
+    read_records(place, Box::new(f))
 }
 
-fn is_csv(p: &Path) -> Result<bool> {
-    let mut f = gyrocal::error::open_named_file(p)?;
+fn is_csv(f: &mut std::fs::File, place: &str) -> Result<bool> {
     let mut head = [0u8; 256];
-    let n = f
-        .read(&mut head)
-        .map_err(|e| Error::io(p.display().to_string(), e))?;
+    let n = f.read(&mut head).map_err(|e| Error::io(place, e))?;
     Ok(head[..n]
         .iter()
         .find(|b| !b.is_ascii_whitespace())
@@ -59,8 +71,7 @@ const PIECE: usize = 8 << 20;
 /// The file is read in pieces of whole lines, each parsed by polars with the header line in
 /// front, and only gx, gy and gz are kept, so that memory stays near 24 bytes a sample (a
 /// memory-mapped whole-file read held the file's pages and all four columns at once).
-fn read_polars(p: &Path) -> Option<Data> {
-    let file = std::fs::File::open(p).ok()?;
+fn read_polars(file: &std::fs::File, place: &str) -> Option<Data> {
     let size = file.metadata().ok()?.len();
     let mut reader = BufReader::with_capacity(1 << 16, file);
     let mut header = Vec::new();
@@ -112,7 +123,7 @@ fn read_polars(p: &Path) -> Option<Data> {
         }
     }
     Some(Data {
-        source: p.display().to_string(),
+        source: place.to_string(),
         axes,
         tau0: times.interval(),
     })
@@ -256,8 +267,14 @@ impl Times {
     }
 }
 
-fn read_records(path: Option<&Path>) -> Result<Data> {
-    let mut s = Stream::open(path, &StreamOptions::default())?;
+fn read_records(place: String, input: Box<dyn Read>) -> Result<Data> {
+    let mut s = Stream::from_parts(
+        place,
+        input,
+        Box::new(std::io::sink()),
+        false,
+        &StreamOptions::default(),
+    )?;
     let cols = [
         s.input_col("t")?,
         s.input_col("gx")?,

@@ -151,10 +151,10 @@ fn a_bad_value_in_a_file_names_its_line_and_column() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// Issue 12: a dead or degenerate axis is refused with its name, from a file (polars) and
+/// A dead or degenerate axis is refused with its name, from a file (polars) and
 /// from stdin alike; a file that breaks the CSV rules gets the same error either way.
 #[test]
-fn issue_12_degenerate_axes_and_broken_files_are_refused_alike() {
+fn degenerate_axes_and_broken_files_are_refused_alike() {
     let dir = scratch("allan-degenerate");
     let samples = |gx: &dyn Fn(usize) -> String| {
         let mut s = String::from("t,gx,gy,gz\n");

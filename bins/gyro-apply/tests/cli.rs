@@ -122,9 +122,9 @@ fn bad_calibration_files_are_usage_errors() {
         ("bad-json.json", "not valid JSON"),
         ("bad-nonfinite.json", "not valid JSON: number out of range"),
         ("no-such-file.json", "no-such-file.json: No such file"),
-        // Issue 12: serde_json alone would keep the second bias without a word.
+        // Serde_json alone would keep the second bias without a word.
         ("bad-duplicate.json", "key \"bias\" appears twice"),
-        (".", "Is a directory"),
+        (".", "is a folder, not a file"),
     ];
     for (file, needle) in cases {
         let out = run(EXE, &["--cal", &cal(file)], "t,gx,gy,gz\n0,1,2,3\n");
@@ -249,10 +249,10 @@ fn a_full_disk_on_stdout_is_a_clear_error() {
     );
 }
 
-/// Issue 12: a correction that overflows is an error naming the line and the column (it was
+/// A correction that overflows is an error naming the line and the column (it was
 /// written as an empty field with exit 0), after the good records.
 #[test]
-fn issue_12_a_correction_that_overflows_is_an_error() {
+fn a_correction_that_overflows_is_an_error() {
     // eq. (2)'s matrix divides by about 0.02 to 0.06: 1.7e308 counts have no finite rate.
     let out = run(
         EXE,
@@ -271,12 +271,12 @@ fn issue_12_a_correction_that_overflows_is_an_error() {
     );
 }
 
-/// Issue 12, through the program: 400 recordings (CSV and NDJSON, in turn) each with one byte
+/// 400 recordings (CSV and NDJSON, in turn) each with one byte
 /// replaced (a structural byte every other time) never give exit 0 with fewer records out
 /// than in, never a panic, and never run past 10 s (a hang: a run takes a few milliseconds).
 /// The library's property test covers 10,000 cases of the same in-process.
 #[test]
-fn issue_12_one_byte_replaced_never_loses_records_silently() {
+fn one_byte_replaced_never_loses_records_silently() {
     let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
     let mut next = move || {
         // xorshift64*: a fixed sequence, so every run sees the same cases.
@@ -419,7 +419,7 @@ fn several_files_apply_every_part_in_one_pass() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// Issue #16: a temperature part takes each record's bias at its `temp`, clamped to the
+/// A temperature part takes each record's bias at its `temp`, clamped to the
 /// file's range, and needs the column. The expected rates are the contract's formula worked
 /// by hand: w = M^-1 (w_g - b - sum_k c_k (clamp(T) - T_ref)^k) with M = 2 I.
 #[test]

@@ -65,7 +65,7 @@ struct Cli {
 
     /// Seconds at the start, at rest, whose accelerometer and magnetometer means give the
     /// initial attitude [default: 2; with --fusion, none: Fusion's start-up]
-    #[arg(long, value_name = "SECONDS", value_parser = cli::positive)]
+    #[arg(long, value_name = "SECONDS", value_parser = cli::positive_up_to(86400.0))]
     init_s: Option<f64>,
 
     /// Initial attitude given outright, `pitch,roll,heading` in degrees (eq. 8's angles).
@@ -78,17 +78,17 @@ struct Cli {
         value_name = "DEG",
         default_value_t = 0.0,
         allow_hyphen_values = true,
-        value_parser = cli::finite
+        value_parser = cli::within(-180.0, 180.0)
     )]
     declination_deg: f64,
 
     /// Longest allowed interval between records, in seconds.
-    #[arg(long, value_name = "SECONDS", value_parser = cli::positive)]
+    #[arg(long, value_name = "SECONDS", value_parser = cli::positive_up_to(86400.0))]
     max_gap_s: Option<f64>,
 
     /// Integrate with a fixed interval of 1/HZ seconds (the instrument's sampling rate)
     /// rather than the differences of `t`.
-    #[arg(long, value_name = "HZ", value_parser = cli::positive)]
+    #[arg(long, value_name = "HZ", value_parser = cli::positive_up_to(1e6))]
     rate_hz: Option<f64>,
 
     /// Add a `compass` column: heading clockwise from north, in [0, 360).
@@ -100,39 +100,40 @@ struct Cli {
     #[arg(long, conflicts_with_all = ["method", "no_normalize"])]
     fusion: bool,
 
-    /// Fusion: feedback gain (1/s), the corner of the complementary filter; 0 is gyro only.
-    #[arg(long, requires = "fusion", default_value_t = 0.5, value_parser = cli::non_negative)]
+    /// Fusion: feedback gain (1/s), the corner of the complementary filter; 0 is gyro only,
+    /// at most 10 (above, the accelerometer's noise is the attitude).
+    #[arg(long, requires = "fusion", default_value_t = 0.5, value_parser = cli::within(0.0, 10.0))]
     fusion_gain: f64,
 
     /// Fusion: the gyro's range in deg/s; rates above 98 % of it restart the filter. 0 turns
     /// the check off.
-    #[arg(long, value_name = "DPS", requires = "fusion", default_value_t = 2000.0, value_parser = cli::non_negative)]
+    #[arg(long, value_name = "DPS", requires = "fusion", default_value_t = 2000.0, value_parser = cli::within(0.0, 1e5))]
     gyro_range_dps: f64,
 
     /// Fusion: the accelerometer is left out of an update whose inclination differs from the
     /// estimate's by more than this (degrees, up to 90; 0 turns rejection off).
-    #[arg(long, value_name = "DEG", requires = "fusion", default_value_t = 10.0, value_parser = cli::non_negative)]
+    #[arg(long, value_name = "DEG", requires = "fusion", default_value_t = 10.0, value_parser = cli::within(0.0, 90.0))]
     accel_rejection_deg: f64,
 
     /// Fusion: likewise the magnetometer, on heading.
-    #[arg(long, value_name = "DEG", requires = "fusion", default_value_t = 10.0, value_parser = cli::non_negative)]
+    #[arg(long, value_name = "DEG", requires = "fusion", default_value_t = 10.0, value_parser = cli::within(0.0, 90.0))]
     mag_rejection_deg: f64,
 
     /// Fusion: after this long rejected (most updates), a sensor is used again whatever its
     /// error. 0 turns both rejections off.
-    #[arg(long, value_name = "SECONDS", requires = "fusion", default_value_t = 5.0, value_parser = cli::non_negative)]
+    #[arg(long, value_name = "SECONDS", requires = "fusion", default_value_t = 5.0, value_parser = cli::within(0.0, 3600.0))]
     rejection_timeout_s: f64,
 
     /// Fusion: integral gain (1/s^2) of a gyro bias estimate carried in the filter, learned
     /// in motion as at rest (Fusion has none: 0). The estimate converges with a time constant
     /// of about fusion-gain / bias-gain.
-    #[arg(long, requires = "fusion", default_value_t = 0.0, value_parser = cli::non_negative)]
+    #[arg(long, requires = "fusion", default_value_t = 0.0, value_parser = cli::within(0.0, 10.0))]
     bias_gain: f64,
 
     /// Fusion: the nominal sampling rate, which counts the start-up ramp and the rejection
     /// timeout in updates as Fusion's `sampleRate` setting does [default: --rate-hz, or the
     /// median interval of the first records]
-    #[arg(long, value_name = "HZ", requires = "fusion", value_parser = cli::positive)]
+    #[arg(long, value_name = "HZ", requires = "fusion", value_parser = cli::positive_up_to(1e6))]
     nominal_rate_hz: Option<f64>,
 
     /// Fusion: leave the magnetometer out (heading then follows the gyro alone, from 0 or

@@ -178,10 +178,10 @@ fn bad_inputs_stop_with_line_and_column() {
     check_bad_invocations(EXE, &["--init", "0,0,0", "--max-gap-s", "10"]);
 }
 
-/// Issue 12: an initialisation window longer than the recording, and readings too large to
+/// An initialisation window longer than the recording, and readings too large to
 /// take a direction from, are refused with what is wrong.
 #[test]
-fn issue_12_impossible_initial_windows_are_refused() {
+fn impossible_initial_windows_are_refused() {
     let mut rest = String::from("t,gx,gy,gz,ax,ay,az,mx,my,mz\n");
     for k in 0..50 {
         rest += &format!("{},0,0,0,0,0,1,0,20,-40\n", k as f64 * 0.01);
@@ -305,7 +305,7 @@ fn fusion_refusals() {
     run(EXE, &["--fusion", "--method", "coning"], &rest).fails(2, "cannot be used with");
     run(EXE, &["--fusion", "--accel-rejection-deg", "120"], &rest).fails(
         2,
-        "the acceleration rejection is 120 deg: above 90 deg nothing is ever rejected",
+        "--accel-rejection-deg <DEG>': must be a number from 0 to 90",
     );
     run(EXE, &["--fusion", "--no-mag", "--init-s", "0.2"], &rest)
         .fails(2, "--init-s: takes the initial heading from mx my mz");

@@ -20,7 +20,8 @@ use gyrocal_records::{Cell, Format, RecordWriter};
 /// `--mag-topic` (sensor_msgs/MagneticField) adds `mx my mz` in microtesla, `--temp-topic`
 /// (sensor_msgs/Temperature) adds `temp` in deg C, and `--accel-topic` takes `ax ay az` from
 /// another Imu topic (a RealSense publishes its accelerometer and its gyro apart): each is the
-/// latest value at or before the record's time, empty before the first. Records come out in
+/// latest value at or before the record's time; records before every joined topic has a value
+/// are left out and counted on stderr (--keep-partial keeps them). Records come out in
 /// time order even when the recording's are not (several publishers, network delays).
 ///
 /// Units: rad/s times 180/pi, m/s^2 divided by 9.80665, tesla times 1e6.
@@ -61,6 +62,12 @@ struct Cli {
     /// message; else by reading the recording through.
     #[arg(long)]
     list: bool,
+
+    /// Keep the records that come before every joined topic (--accel-topic, --mag-topic,
+    /// --temp-topic) has a value, with those values empty; by default they are left out and
+    /// counted on stderr, so that the stream feeds every program as it is.
+    #[arg(long)]
+    keep_partial: bool,
 
     /// Output format.
     #[arg(long, value_name = "csv|ndjson", default_value = "csv", value_parser = cli::format_parser())]
@@ -149,8 +156,9 @@ enum Role {
 
 impl Role {
     /// A message's values in the records' units (contract 8.6): rates rad/s to deg/s,
-    /// acceleration m/s^2 to g, field tesla to uT. A NaN stays NaN (an empty field); a finite
-    /// value that the conversion takes beyond f64 is an error, not an empty field.
+    /// acceleration m/s^2 to g, field tesla to uT. A NaN or infinite value, or a finite one
+    /// that the conversion takes beyond f64, is an error at its message: written as an empty
+    /// field it would only fail downstream, far from its cause.
     fn to_record_units(self, v: [f64; 6]) -> std::result::Result<[f64; 6], String> {
         let mut out = v;
         for (i, (o, &x)) in out.iter_mut().zip(&v).enumerate() {
@@ -160,13 +168,41 @@ impl Role {
                 Role::Mag => x * 1e6,
                 Role::Temp => x,
             };
-            if x.is_finite() && !o.is_finite() {
+            if !x.is_finite() {
+                return Err(format!("{} is {x}", self.field(i)));
+            }
+            if !o.is_finite() {
                 return Err(format!(
-                    "value {x:e} is beyond the range of the records' unit"
+                    "{} {x:e} is beyond the range of the records' unit",
+                    self.field(i)
                 ));
             }
         }
         Ok(out)
+    }
+
+    /// The message field that value `i` of [`msg::decode`] comes from.
+    fn field(self, i: usize) -> &'static str {
+        const IMU: [&str; 6] = [
+            "angular_velocity.x",
+            "angular_velocity.y",
+            "angular_velocity.z",
+            "linear_acceleration.x",
+            "linear_acceleration.y",
+            "linear_acceleration.z",
+        ];
+        match self {
+            Role::Imu | Role::Accel => IMU[i],
+            Role::Mag => [
+                "magnetic_field.x",
+                "magnetic_field.y",
+                "magnetic_field.z",
+                "",
+                "",
+                "",
+            ][i],
+            Role::Temp => "temperature",
+        }
     }
 
     fn flag(self) -> &'static str {
@@ -307,7 +343,24 @@ fn extract(rec: &mut dyn Recording, args: &Cli) -> Result<()> {
         // Stable: messages with one time keep their order in the file.
         s.sort_by_key(|s| s.t_ns);
     }
-    write(&wanted, &samples, args.output)?;
+    if failure.is_none()
+        && let Some(w) = counts.iter().position(|&n| n == 0)
+    {
+        let (role, topic) = &wanted[w];
+        return Err(Error::data(
+            format!("{} {topic}", role.flag()),
+            format!(
+                "the topic has 0 messages in {}, so there is no record to write",
+                args.path.display()
+            ),
+        ));
+    }
+    let left_out = write(&wanted, &samples, args.output, args.keep_partial)?;
+    if left_out > 0 {
+        cli::note(format!(
+            "left out the first {left_out} record(s), before every joined topic had a value (--keep-partial keeps them, with those fields empty)"
+        ));
+    }
     match failure {
         Some(e) => Err(e),
         None => Ok(()),
@@ -315,8 +368,14 @@ fn extract(rec: &mut dyn Recording, args: &Cli) -> Result<()> {
 }
 
 /// Writes one record per sample of the Imu topic, each joined with the latest accelerometer,
-/// magnetometer and temperature sample at or before its time.
-fn write(wanted: &[(Role, String)], samples: &[Vec<Sample>], format: Format) -> Result<()> {
+/// magnetometer and temperature sample at or before its time. A record for which a joined
+/// topic has no value yet is left out unless `keep_partial`; returns how many were.
+fn write(
+    wanted: &[(Role, String)],
+    samples: &[Vec<Sample>],
+    format: Format,
+    keep_partial: bool,
+) -> Result<u64> {
     let slot = |role| wanted.iter().position(|(r, _)| *r == role);
     let (imu, accel, mag, temp) = (
         slot(Role::Imu),
@@ -333,8 +392,9 @@ fn write(wanted: &[(Role, String)], samples: &[Vec<Sample>], format: Format) -> 
     }
     let mut out = RecordWriter::stdout(format, &columns, false)?;
     let Some(imu) = imu else {
-        return out.flush();
+        return out.flush().map(|()| 0);
     };
+    let mut left_out = 0u64;
     // For each joined topic: its samples and the index of the next one not yet taken.
     let mut joins: Vec<(&[Sample], usize)> = [accel, mag, temp]
         .iter()
@@ -348,6 +408,11 @@ fn write(wanted: &[(Role, String)], samples: &[Vec<Sample>], format: Format) -> 
                 *next += 1;
             }
             latest[j] = next.checked_sub(1).map(|k| list[k].values);
+        }
+        let joined = [accel, mag, temp];
+        if !keep_partial && (0..3).any(|j| joined[j].is_some() && latest[j].is_none()) {
+            left_out += 1;
+            continue;
         }
         cells.clear();
         cells.push(Cell::Num(seconds(s.t_ns)));
@@ -371,22 +436,27 @@ fn write(wanted: &[(Role, String)], samples: &[Vec<Sample>], format: Format) -> 
         }
         out.write(&cells)?;
     }
-    out.flush()
+    out.flush().map(|()| left_out)
 }
 
 #[cfg(test)]
 mod tests {
     use super::Role;
 
-    /// The contract's factors, NaN kept as a missing value, and an overflow refused.
+    /// The contract's factors; NaN, infinity and an overflow refused, naming the field.
     #[test]
     fn record_units_and_their_range() {
         let v = Role::Imu
-            .to_record_units([std::f64::consts::PI, 0.0, f64::NAN, 9.80665, 0.0, 0.0])
+            .to_record_units([std::f64::consts::PI, 0.0, 0.0, 9.80665, 0.0, 0.0])
             .unwrap();
         assert_eq!(v[0], 180.0);
-        assert!(v[2].is_nan());
         assert_eq!(v[3], 1.0);
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let e = Role::Imu
+                .to_record_units([0.0, 0.0, bad, 0.0, 0.0, 0.0])
+                .unwrap_err();
+            assert!(e.contains("angular_velocity.z"), "{e}");
+        }
         assert!(
             Role::Imu
                 .to_record_units([1e308, 0.0, 0.0, 0.0, 0.0, 0.0])

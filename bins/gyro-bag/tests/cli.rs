@@ -92,8 +92,22 @@ fn latest(list: &[(i64, Vec<f64>)], t: i64) -> Option<&Vec<f64>> {
     list.iter().rev().find(|(s, _)| *s <= t).map(|(_, v)| v)
 }
 
-/// The records the contract asks for: (t in ns, the values, None where empty).
+/// The records the contract asks for by default (section 8.6): those of
+/// [`expected_partial`] for which every joined topic has a value.
 fn expected(
+    imu: &str,
+    accel: Option<&str>,
+    mag: bool,
+    temp: bool,
+    log: bool,
+) -> Vec<(i64, Vec<Option<f64>>)> {
+    let mut all = expected_partial(imu, accel, mag, temp, log);
+    all.retain(|(_, v)| v.iter().all(Option::is_some));
+    all
+}
+
+/// The records with `--keep-partial`: (t in ns, the values, None where empty).
+fn expected_partial(
     imu: &str,
     accel: Option<&str>,
     mag: bool,
@@ -179,7 +193,11 @@ fn assert_records(got: &[Got], want: &[(i64, Vec<Option<f64>>)], what: &str) {
 #[test]
 fn every_format_gives_back_the_messages() {
     let want = expected("/imu/data", None, true, true, false);
-    assert_eq!(want.len(), 300);
+    let left_out = 300 - want.len();
+    assert!(
+        left_out > 0,
+        "the fixture's first records precede the first temperature"
+    );
     // The fixture's stamps are out of file order (make_fixtures.py swaps every 60th pair),
     // so a reader that kept the file's order would fail here.
     let all = messages();
@@ -193,6 +211,12 @@ fn every_format_gives_back_the_messages() {
         let path = testdata(rec);
         let out = bag(&path, ALL_TOPICS);
         out.success();
+        assert!(
+            out.stderr
+                .contains(&format!("left out the first {left_out} record(s)")),
+            "{rec}: {}",
+            out.stderr
+        );
         let (header, rows) = parse(&out);
         assert_eq!(
             header,
@@ -234,9 +258,12 @@ fn log_time_gives_the_recorders_order() {
 #[test]
 fn accelerometer_and_gyro_on_separate_topics_are_joined() {
     // /cam/accel publishes every third sample, 0.4 ms after it: the first gyro records have
-    // no accelerometer yet (empty), the others the latest one.
+    // no accelerometer yet (left out, or empty with --keep-partial), the others the latest
+    // one.
     let want = expected("/cam/gyro", Some("/cam/accel"), false, false, false);
-    assert!(want[0].1[3].is_none());
+    let partial = expected_partial("/cam/gyro", Some("/cam/accel"), false, false, false);
+    assert!(partial[0].1[3].is_none());
+    assert!(want.len() < partial.len());
     for rec in ["bag/ros1_bz2.bag", "bag/ros2_mcap", "bag/mcap_be.mcap"] {
         let path = testdata(rec);
         let out = bag(
@@ -245,6 +272,18 @@ fn accelerometer_and_gyro_on_separate_topics_are_joined() {
         );
         out.success();
         assert_records(&parse(&out).1, &want, rec);
+        let out = bag(
+            &path,
+            &[
+                "--topic",
+                "/cam/gyro",
+                "--accel-topic",
+                "/cam/accel",
+                "--keep-partial",
+            ],
+        );
+        out.success();
+        assert_records(&parse(&out).1, &partial, rec);
     }
 }
 
@@ -358,9 +397,11 @@ fn index_pos(bag: &[u8]) -> usize {
 
 #[test]
 fn a_bag_whose_index_is_cut_off_is_scanned_whole() {
+    // Every message is read, and the cut is still damage (exit 1), named as a cut in the
+    // index.
     let path = cut("index_cut.bag", "bag/ros1_plain.bag", |b| index_pos(b) + 40);
     let out = bag(&path, &["--topic", "/imu/data"]);
-    out.success();
+    out.fails(1, "every message was read");
     assert!(out.stderr.contains("scanning the chunks"), "{}", out.stderr);
     assert_records(
         &parse(&out).1,
@@ -470,7 +511,7 @@ fn a_damaged_database_is_exit_1() {
     )
     .unwrap();
     let out = bag(&dir, &["--topic", "/imu/data"]);
-    out.fails(1, "malformed");
+    out.fails(1, "the database is cut off");
 }
 
 #[test]

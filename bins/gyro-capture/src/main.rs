@@ -38,12 +38,13 @@ struct Cli {
     /// Serial device, a recorded byte file, or `-` for stdin.
     #[arg(long, value_name = "DEV")]
     port: PathBuf,
-    #[arg(long, default_value_t = 115_200)]
+    /// The serial line's speed in baud (50 to 4,000,000; ignored for a file or stdin).
+    #[arg(long, default_value_t = 115_200, value_parser = clap::value_parser!(u32).range(50..=4_000_000))]
     baud: u32,
     #[arg(long, value_enum, default_value_t = Protocol::Wit)]
     protocol: Protocol,
     /// Stop after this many seconds.
-    #[arg(long, value_name = "SECONDS", value_parser = cli::positive)]
+    #[arg(long, value_name = "SECONDS", value_parser = cli::positive_up_to(1e7))]
     duration: Option<f64>,
     /// Apply the protocol's documented scaling instead of writing raw counts.
     #[arg(long)]
@@ -112,6 +113,7 @@ fn main() -> ExitCode {
             decoder: Decoder::default(),
             asm: Assembler::default(),
             line: Vec::new(),
+            overlong: false,
             records: 0,
             bad_lines: 0,
             scaled: args.scaled,
@@ -189,6 +191,8 @@ struct Capture {
     decoder: Decoder,
     asm: Assembler,
     line: Vec<u8>,
+    /// The line being read has passed the longest line kept; the rest of it is dropped.
+    overlong: bool,
     records: u64,
     bad_lines: u64,
     scaled: bool,
@@ -215,9 +219,18 @@ impl Capture {
                 for &b in bytes {
                     if b == b'\n' {
                         let line = std::mem::take(&mut self.line);
-                        self.write_csv(&line, t, out)?;
-                    } else {
+                        if std::mem::take(&mut self.overlong) {
+                            self.bad_lines += 1;
+                        } else {
+                            self.write_csv(&line, t, out)?;
+                        }
+                    } else if self.line.len() < gyrocal_records::MAX_LINE {
                         self.line.push(b);
+                    } else {
+                        // A line this long is noise on the wire, not a record: its bytes are
+                        // dropped up to the next line end, and it counts as not understood.
+                        self.overlong = true;
+                        self.line.clear();
                     }
                 }
             }
@@ -235,6 +248,10 @@ impl Capture {
                 for r in recs {
                     self.write_wit(&r, t, out)?;
                 }
+                Ok(())
+            }
+            Protocol::Csv if self.overlong => {
+                self.bad_lines += 1;
                 Ok(())
             }
             Protocol::Csv if !self.line.is_empty() => {

@@ -45,7 +45,7 @@ struct Cli {
     events: Option<PathBuf>,
 
     /// Seconds dropped at the start of every plateau.
-    #[arg(long, value_name = "SECONDS", default_value_t = 0.0, value_parser = cli::non_negative)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0, value_parser = cli::within(0.0, 3600.0))]
     trim_s: f64,
 
     /// Fewest samples a plateau may have (after trimming).
@@ -109,7 +109,7 @@ struct Cli {
         value_name = "DEG",
         allow_hyphen_values = true,
         requires = "latitude",
-        value_parser = cli::finite
+        value_parser = cli::within(-360.0, 360.0)
     )]
     table_heading: Option<f64>,
 
@@ -135,7 +135,7 @@ struct Cli {
     axis_order: Vec<String>,
 
     /// With --auto: the shortest steady run that counts as a plateau, seconds.
-    #[arg(long, value_name = "SECONDS", default_value_t = 1.0, requires = "auto", value_parser = cli::positive)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 1.0, requires = "auto", value_parser = cli::positive_up_to(86400.0))]
     min_dwell_s: f64,
 
     /// With --auto: how far (input units) a block mean may stray from its run's mean; by
@@ -157,12 +157,12 @@ struct Cli {
     sections: Option<PathBuf>,
 
     /// With --ferraris: the sampling rate, which turns the rotations' sums into angles.
-    #[arg(long, value_name = "HZ", requires = "ferraris", value_parser = cli::positive)]
+    #[arg(long, value_name = "HZ", requires = "ferraris", value_parser = cli::positive_up_to(1e6))]
     rate_hz: Option<f64>,
 
     /// With --ferraris: gravity in the accelerometer's unit (9.81 for m/s^2, 1 for g, the
     /// counts per g of a raw sensor): the magnitude the static poses measure.
-    #[arg(long, value_name = "G", default_value_t = 9.81, requires = "ferraris", value_parser = cli::positive)]
+    #[arg(long, value_name = "G", default_value_t = 9.81, requires = "ferraris", value_parser = cli::positive_up_to(100.0))]
     grav: f64,
 
     /// With --ferraris: the known angle of each rotation, degrees (imucal's default, -360:
@@ -181,11 +181,11 @@ struct Cli {
 
     /// With --multi-position: the first rest's length, seconds (the gyro bias and the noise
     /// level the rest detector compares with).
-    #[arg(long, value_name = "SECONDS", default_value_t = 30.0, requires = "multi_position", value_parser = cli::positive)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 30.0, requires = "multi_position", value_parser = cli::positive_up_to(86400.0))]
     init_rest_s: f64,
 
     /// With --multi-position: the rest detector's window, seconds.
-    #[arg(long, value_name = "SECONDS", default_value_t = 1.0, requires = "multi_position", value_parser = cli::positive)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 1.0, requires = "multi_position", value_parser = cli::positive_up_to(3600.0))]
     rest_window_s: f64,
 
     /// With --multi-position: the fewest rests accepted (at least 10).
@@ -222,11 +222,11 @@ struct Cli {
     degree: u8,
 
     /// With --thermal: the reference temperature, deg C [default: the middle of the range].
-    #[arg(long, value_name = "DEG_C", requires = "thermal", allow_hyphen_values = true, value_parser = cli::finite)]
+    #[arg(long, value_name = "DEG_C", requires = "thermal", allow_hyphen_values = true, value_parser = cli::within(-273.15, 1000.0))]
     t_ref_c: Option<f64>,
 
     /// With --thermal: the width of a temperature bin, deg C.
-    #[arg(long, value_name = "DEG_C", default_value_t = 0.5, requires = "thermal", value_parser = cli::positive)]
+    #[arg(long, value_name = "DEG_C", default_value_t = 0.5, requires = "thermal", value_parser = cli::positive_up_to(100.0))]
     bin_c: f64,
 
     /// With --thermal: bins with fewer samples are left out.
@@ -235,12 +235,12 @@ struct Cli {
 
     /// With --thermal: the temperature reading's smoothing window, seconds (0: none); a
     /// quantised reading wants at least as long as one step lasts on the ramp.
-    #[arg(long, value_name = "SECONDS", default_value_t = 60.0, requires = "thermal", value_parser = cli::non_negative)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 60.0, requires = "thermal", value_parser = cli::within(0.0, 86400.0))]
     temp_smooth_s: f64,
 
     /// With --thermal: the largest rate, deg/s after the calibration's matrix, that a static
     /// recording may show.
-    #[arg(long, value_name = "DPS", default_value_t = 5.0, requires = "thermal", value_parser = cli::positive)]
+    #[arg(long, value_name = "DPS", default_value_t = 5.0, requires = "thermal", value_parser = cli::positive_up_to(1e5))]
     max_rate_dps: f64,
 
     /// With --thermal: write PX4's gyro thermal-compensation parameters (TC_G0_*, `param
@@ -291,8 +291,31 @@ impl ReportFormat {
     }
 }
 
-fn write_report(path: &std::path::Path, text: &str) -> Result<()> {
-    std::fs::write(path, text).map_err(|e| Error::io(path.display().to_string(), e).into_usage())
+/// Every file this run writes besides stdout, claimed before the work (see [`cli::Outputs`]):
+/// none may be an input, and each folder must take a file.
+fn outputs(args: &Cli) -> Result<cli::Outputs> {
+    let inputs = [
+        args.io.input.as_deref(),
+        args.events.as_deref(),
+        args.noise.as_deref(),
+        args.cal.as_deref(),
+        args.sections.as_deref(),
+    ];
+    let mut outs = cli::Outputs::new(
+        inputs
+            .into_iter()
+            .enumerate()
+            .filter(|(i, p)| *i == 0 || p.is_some())
+            .map(|(_, p)| p),
+    )?;
+    outs.claim_all("--report", &args.report)?;
+    if let Some(p) = &args.plot {
+        outs.claim("--plot", p)?;
+    }
+    if let Some(p) = &args.px4_params {
+        outs.claim("--px4-params", p)?;
+    }
+    Ok(outs)
 }
 
 /// A figure drawn to a path.
@@ -302,6 +325,7 @@ type Draw<'a> = dyn Fn(&std::path::Path) -> Result<()> + 'a;
 /// known-angle): each file Markdown or, for .html, the certificate around the same text.
 fn write_md_reports(
     args: &Cli,
+    outs: &mut cli::Outputs,
     title: &str,
     markdown: &str,
     figures: &[(&str, &Draw<'_>)],
@@ -309,7 +333,7 @@ fn write_md_reports(
 ) -> Result<()> {
     for path in &args.report {
         match ReportFormat::of(path, args.report_format) {
-            ReportFormat::Md => write_report(path, markdown)?,
+            ReportFormat::Md => outs.write(path, markdown.as_bytes())?,
             ReportFormat::Html => {
                 let meta = certificate::Meta {
                     title: title.to_string(),
@@ -322,7 +346,7 @@ fn write_md_reports(
                     .iter()
                     .map(|(caption, draw)| Ok((caption.to_string(), certificate::figure(draw)?)))
                     .collect::<Result<Vec<_>>>()?;
-                write_report(path, &certificate::page(&meta, markdown, &svgs))?;
+                outs.write(path, certificate::page(&meta, markdown, &svgs).as_bytes())?;
             }
             f => {
                 return Err(Error::usage(
@@ -338,14 +362,15 @@ fn write_md_reports(
 fn main() -> ExitCode {
     cli::run("gyro-fitk", || {
         let args: Cli = cli::parse()?;
+        let mut outs = outputs(&args)?;
         if args.ferraris {
-            return known_angle_main(&args);
+            return known_angle_main(&args, outs);
         }
         if args.multi_position {
-            return multi_position_main(&args);
+            return multi_position_main(&args, outs);
         }
         if args.thermal {
-            return thermal_main(&args);
+            return thermal_main(&args, outs);
         }
         let input = if args.auto {
             let axes = args
@@ -463,11 +488,12 @@ fn main() -> ExitCode {
                 }
                 f => report::render(f, &contents),
             };
-            write_report(path, &text)?;
+            outs.write(path, text.as_bytes())?;
         }
         if let Some(path) = &args.plot {
-            plot::errors(path, &table)?;
+            outs.draw(path, |p| plot::errors(p, &table))?;
         }
+        outs.finish()?;
         let worst = table
             .iter()
             .map(|r| r.after_error().abs())
@@ -581,7 +607,7 @@ fn remove_earth_rate(
     Ok(())
 }
 
-fn known_angle_main(args: &Cli) -> Result<()> {
+fn known_angle_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
     let rate_hz = args
         .rate_hz
         .ok_or_else(|| Error::usage_msg("--ferraris needs --rate-hz"))?;
@@ -601,8 +627,10 @@ fn known_angle_main(args: &Cli) -> Result<()> {
     gyrocal::ferraris::KnownAngleSections::new(counts, &source).write_into(&mut cal);
     if !args.report.is_empty() {
         let mut md = format!(
-            "# Known-angle calibration\n\nFerraris et al. (1995) as imucal does it: six static poses and a rotation through {} deg about each axis, sampled at {rate_hz} Hz, local gravity {} m/s^2. Input: `{source}`.\n\n## Sections\n\n| section | samples |\n|---|---|\n",
-            args.angle_deg, args.grav
+            "# Known-angle calibration\n\nFerraris et al. (1995) as imucal does it: six static poses and a rotation through {} deg about each axis, sampled at {rate_hz} Hz, local gravity {} m/s^2. Input: {}.\n\n## Sections\n\n| section | samples |\n|---|---|\n",
+            args.angle_deg,
+            args.grav,
+            certificate::md_code(&source)
         );
         for (name, n) in gyrocal::ferraris::SECTIONS.iter().zip(counts) {
             md += &format!("| {name} | {n} |\n");
@@ -610,6 +638,7 @@ fn known_angle_main(args: &Cli) -> Result<()> {
         md += &certificate::calibration_md(&cal.to_json());
         write_md_reports(
             args,
+            &mut outs,
             "Calibration certificate: known angles (gyro and accelerometer)",
             &md,
             &[],
@@ -623,10 +652,11 @@ fn known_angle_main(args: &Cli) -> Result<()> {
         "known-angle calibration from {} samples in nine sections",
         counts.iter().sum::<usize>()
     ));
+    outs.finish()?;
     cal.write_stdout()
 }
 
-fn multi_position_main(args: &Cli) -> Result<()> {
+fn multi_position_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
     let opts = gyrocal::multipos::Options {
         init_rest_s: args.init_rest_s,
         window_s: args.rest_window_s,
@@ -644,6 +674,7 @@ fn multi_position_main(args: &Cli) -> Result<()> {
     keep_parts(&mut cal, args)?;
     write_md_reports(
         args,
+        &mut outs,
         "Calibration certificate: multi-position (hand-held rests)",
         &multi_position::report(&sol, &source),
         &[(
@@ -656,8 +687,9 @@ fn multi_position_main(args: &Cli) -> Result<()> {
         )],
     )?;
     if let Some(path) = &args.plot {
-        multi_position::plot(path, &sol)?;
+        outs.draw(path, |p| multi_position::plot(p, &sol))?;
     }
+    outs.finish()?;
     cli::note(format!(
         "multi-position calibration from {} rests (threshold x{}): accelerometer RMS {:.5} g, turns RMS {:.4} deg",
         sol.rests.len(),
@@ -706,7 +738,7 @@ fn keep_parts(cal: &mut gyrocal::cal::Calibration, args: &Cli) -> Result<()> {
     Ok(())
 }
 
-fn thermal_main(args: &Cli) -> Result<()> {
+fn thermal_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
     let base = match &args.cal {
         Some(path) => {
             let base = gyrocal::cal::Calibration::load(path)?;
@@ -745,6 +777,7 @@ fn thermal_main(args: &Cli) -> Result<()> {
     let cal = thermal::calibration(&fit, base, &source)?;
     write_md_reports(
         args,
+        &mut outs,
         "Calibration certificate: gyro bias against temperature",
         &thermal::report(&fit, &source, &unit),
         &[(
@@ -761,12 +794,12 @@ fn thermal_main(args: &Cli) -> Result<()> {
         )],
     )?;
     if let Some(path) = &args.plot {
-        thermal::plot(path, &fit, &unit)?;
+        outs.draw(path, |p| thermal::plot(p, &fit, &unit))?;
     }
     if let Some((path, to_rad)) = px4 {
-        std::fs::write(path, thermal::px4_params(&fit, to_rad))
-            .map_err(|e| Error::io(path.display().to_string(), e).into_usage())?;
+        outs.write(path, thermal::px4_params(&fit, to_rad).as_bytes())?;
     }
+    outs.finish()?;
     cli::note(format!(
         "thermal fit of degree {} over {:.1} to {:.1} deg C ({} bins); bias at {:.2} deg C: {:.4}, {:.4}, {:.4} {unit}",
         fit.poly.len(),

@@ -112,7 +112,11 @@ pub fn calibration(sol: &Solution, input_unit: &str, source: &str) -> Result<Cal
 /// errors, and the residuals per rest and per turn before and after.
 pub fn report(sol: &Solution, source: &str) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "# Multi-position calibration of {source}\n");
+    let _ = writeln!(
+        s,
+        "# Multi-position calibration of {}\n",
+        gyrocal_certificate::md_code(source)
+    );
     let _ = writeln!(
         s,
         "{} rests used (threshold {} x the first rest's variance norm), {} turns between them; samples every {:.4} s.\n",

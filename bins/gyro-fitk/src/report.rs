@@ -89,7 +89,8 @@ fn markdown(report: &Report<'_>) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "# Gyro calibration report\n\nInput: `{source}`, {} plateaus.\n",
+        "# Gyro calibration report\n\nInput: {}, {} plateaus.\n",
+        gyrocal_certificate::md_code(source),
         stats.len()
     );
     let _ = writeln!(
@@ -252,11 +253,13 @@ pub fn plateaus_md(
 /// gyro-allan's noise parameters (`gyrocal.noise.v1`, read with [`NoiseReport::load`]) as the
 /// certificate shows them.
 pub fn noise_md(n: &NoiseReport) -> String {
-    let unit = &n.unit;
+    let unit = &gyrocal_certificate::md_text(&n.unit);
     let num = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.4e}"));
     let mut s = format!(
-        "\n## Noise (gyro-allan)\n\nFrom `{}`: {} samples at {:?} s. N: angle random walk (the slope -1/2 line at tau = 1 s); B: bias instability (the Allan minimum / 0.664); K: rate random walk (the slope +1/2 line at tau = 3 s); IEEE Std 952 annex C.\n\n| axis | N ({unit}/sqrt(Hz)) | B ({unit}) | at tau (s) | K ({unit}/sqrt(s)) | one sample's scatter ({unit}) |\n|---|---|---|---|---|---|\n",
-        n.source, n.samples, n.tau0_s,
+        "\n## Noise (gyro-allan)\n\nFrom {}: {} samples at {:?} s. N: angle random walk (the slope -1/2 line at tau = 1 s); B: bias instability (the Allan minimum / 0.664); K: rate random walk (the slope +1/2 line at tau = 3 s); IEEE Std 952 annex C.\n\n| axis | N ({unit}/sqrt(Hz)) | B ({unit}) | at tau (s) | K ({unit}/sqrt(s)) | one sample's scatter ({unit}) |\n|---|---|---|---|---|---|\n",
+        gyrocal_certificate::md_code(&n.source),
+        n.samples,
+        n.tau0_s,
     );
     for (axis, a) in [("gx", &n.axes.gx), ("gy", &n.axes.gy), ("gz", &n.axes.gz)] {
         md_row(

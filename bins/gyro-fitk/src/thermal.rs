@@ -135,8 +135,13 @@ pub fn px4_params(fit: &ThermalFit, to_rad: f64) -> String {
 
 /// The report (Markdown).
 pub fn report(fit: &ThermalFit, source: &str, unit: &str) -> String {
+    let unit = gyrocal_certificate::md_text(unit);
     let mut s = String::new();
-    let _ = writeln!(s, "# Gyro bias against temperature: {source}\n");
+    let _ = writeln!(
+        s,
+        "# Gyro bias against temperature: {}\n",
+        gyrocal_certificate::md_code(source)
+    );
     let _ = writeln!(
         s,
         "{} bins from {:.2} to {:.2} deg C; reference {:.2} deg C; bias = b + sum_k c_k (T - T_ref)^k, {unit}.\n",

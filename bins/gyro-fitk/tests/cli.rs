@@ -134,10 +134,10 @@ fn report_formats_and_plot() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// Issue 12: degenerate rate tests and impossible event logs end with exit 1 and a message
+/// Degenerate rate tests and impossible event logs end with exit 1 and a message
 /// that names the axis or the line; usage errors are exit 2 with the program's name.
 #[test]
-fn issue_12_degenerate_rate_tests_and_logs_are_refused() {
+fn degenerate_rate_tests_and_logs_are_refused() {
     let good = rate_test(&["x", "y", "z"], &[-100.0, -10.0, 10.0, 100.0], 40);
     // A dead sensor axis x: every sample 0 (the fit once spun for ever in the SVD here).
     let dead: String = good
@@ -171,7 +171,7 @@ fn issue_12_degenerate_rate_tests_and_logs_are_refused() {
 }
 
 #[test]
-fn issue_12_event_logs_no_run_could_write_are_refused() {
+fn event_logs_no_run_could_write_are_refused() {
     let dir = gyrotest::scratch("fitk-events");
     let raw = dir.join("raw.csv");
     let mut csv = String::from("t,gx,gy,gz\n");

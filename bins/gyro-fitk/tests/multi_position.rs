@@ -1,4 +1,4 @@
-//! gyro-fitk --multi-position (issue #14): imu_tk's own Xsens recording against the Xsens
+//! gyro-fitk --multi-position: imu_tk's own Xsens recording against the Xsens
 //! factory values, the report and the figure, and the refusals a user meets.
 
 use gyrotest::{run, scratch, testdata};

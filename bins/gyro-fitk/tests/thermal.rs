@@ -1,5 +1,5 @@
 //! gyro-fitk --thermal through the command line: the file it writes, its report, figure and
-//! PX4 parameters, and every refusal (issue #16). The recordings are made here: a ramp at
+//! PX4 parameters, and every refusal. The recordings are made here: a ramp at
 //! 10 Hz with a known cubic bias and a dither of +-6e-3 deg/s (the noise the bins need).
 
 use gyrotest::{run, scratch};
@@ -166,6 +166,6 @@ fn refusals_name_what_is_missing() {
     .fails(2, "third power");
     run(EXE, &["--thermal", "--degree", "7"], "").fails(2, "--degree");
     run(EXE, &["--degree", "2"], "").fails(2, "--thermal");
-    // Issue #19: a calibration file is not a record stream; --output is not a flag here.
+    // A calibration file is not a record stream; --output is not a flag here.
     run(EXE, &["--thermal", "--output", "csv"], "").fails(2, "--output");
 }

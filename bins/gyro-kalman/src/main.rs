@@ -52,8 +52,8 @@ struct Cli {
     #[arg(long, value_name = "VARIANCE", value_parser = cli::positive)]
     p0: Option<f64>,
 
-    /// Innovation gate, in predicted standard deviations.
-    #[arg(long, value_name = "SIGMAS", default_value_t = DEFAULT_GATE_SIGMA, value_parser = cli::positive)]
+    /// Innovation gate, in predicted standard deviations (at most 1000).
+    #[arg(long, value_name = "SIGMAS", default_value_t = DEFAULT_GATE_SIGMA, value_parser = cli::positive_up_to(1000.0))]
     gate: f64,
 
     /// Consecutive samples beyond the gate that restart the filter.

@@ -127,10 +127,10 @@ fn r_can_come_from_a_gyro_allan_parameters_file() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// Issue 12: a prior variance that is not one, and records out of time order against an event
+/// A prior variance that is not one, and records out of time order against an event
 /// log, are refused.
 #[test]
-fn issue_12_bad_priors_and_time_order_are_refused() {
+fn bad_priors_and_time_order_are_refused() {
     run(EXE, &["--r", "1", "--p0=-5"], "t,gx,gy,gz\n0,1,2,3\n").fails(
         2,
         "gyro-kalman: invalid value '-5' for '--p0 <VARIANCE>': must be a positive number",

@@ -74,6 +74,15 @@ enum FitArg {
 fn main() -> ExitCode {
     cli::run("gyro-magfit", || {
         let args: Cli = cli::parse()?;
+        let mut outs = cli::Outputs::new(
+            [args.io.input.as_deref()]
+                .into_iter()
+                .chain(args.cal.as_deref().map(Some)),
+        )?;
+        outs.claim_all("--report", &args.report)?;
+        if let Some(p) = &args.plot {
+            outs.claim("--plot", p)?;
+        }
         // The file is read first: a bad --cal is a usage error before any data is read.
         let base = args.cal.as_deref().map(CalFile::load).transpose()?;
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
@@ -94,7 +103,7 @@ fn main() -> ExitCode {
         .map_err(|e| Error::data(&place, e.to_string()))?;
         let model = model_of(&fit, &place)?;
         if let Some(path) = &args.plot {
-            plot::draw(path, &samples, &fit)?;
+            outs.draw(path, |p| plot::draw(p, &samples, &fit))?;
         }
         let report = report(&fit, &why, &samples, &place);
         let file = match base {
@@ -116,9 +125,11 @@ fn main() -> ExitCode {
         if !args.report.is_empty() {
             let md = report_md(&file, &samples, &fit);
             for path in &args.report {
-                write_report(path, &args, &md, &samples, &fit)?;
+                let text = report_text(path, &args, &md, &samples, &fit)?;
+                outs.write(path, text.as_bytes())?;
             }
         }
+        outs.finish()?;
         file.write_stdout()
     })
 }
@@ -150,14 +161,14 @@ fn report_md(file: &CalFile, samples: &[Vector3<f64>], fit: &MagFit) -> String {
 }
 
 /// One report file: the Markdown, or for a .html file the certificate around it with the figure.
-fn write_report(
+fn report_text(
     path: &std::path::Path,
     args: &Cli,
     md: &str,
     samples: &[Vector3<f64>],
     fit: &MagFit,
-) -> Result<()> {
-    let text = if gyrocal_certificate::is_html(path) {
+) -> Result<String> {
+    Ok(if gyrocal_certificate::is_html(path) {
         let meta = gyrocal_certificate::Meta {
             title: "Calibration certificate: magnetometer hard and soft iron".into(),
             program: format!("gyro-magfit {}", env!("CARGO_PKG_VERSION")),
@@ -179,8 +190,7 @@ fn write_report(
         )
     } else {
         md.to_string()
-    };
-    std::fs::write(path, text).map_err(|e| Error::io(path.display().to_string(), e).into_usage())
+    })
 }
 
 /// One kind, as asked on the command line.

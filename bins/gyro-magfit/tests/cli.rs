@@ -120,11 +120,13 @@ fn refusals_name_what_to_do_and_write_nothing() {
     let mut circle = String::from("t,mx,my,mz\n");
     for k in 0..200 {
         let a = k as f64 * 0.0314;
+        // mz with a little noise, as a working axis has.
         circle += &format!(
-            "{},{},{},-40\n",
+            "{},{},{},{}\n",
             k as f64 * 0.01,
             20.0 * a.cos() + 3.0,
-            20.0 * a.sin()
+            20.0 * a.sin(),
+            -40.0 + 0.01 * ((k * 7919) % 13) as f64 / 13.0
         );
     }
     let out = run(EXE, &["--fit", "eye"], &circle);
@@ -179,16 +181,18 @@ fn a_real_recording_that_turns_little_about_two_axes_gets_a_sphere() {
     // x-io's hand-held recording (testdata/fusion/) turns mostly about its z axis: its field
     // covers 35 % of the sphere's cells. A symmetric fit is not an ellipsoid there, a diagonal
     // one is not determined (its z offset would be known to tens of uT), so `auto` falls back
-    // on the sphere, and says why.
+    // on the sphere, and says why; the refusals advise only the sphere.
     let file = testdata("fusion/sensor_data.csv").display().to_string();
     let out = run(EXE, &["--fit", "sym", &file], "");
     out.fails(
         1,
         "the sym fit is not an ellipsoid (its matrix is not positive definite)",
     );
+    // Only the fit these samples determine is advised.
     assert!(
+        out.stderr.contains("or ask for a simpler fit (--fit eye)"),
+        "{}",
         out.stderr
-            .contains("or ask for a simpler fit (--fit diag or eye)")
     );
     assert!(out.stdout.is_empty());
     run(EXE, &["--fit", "diag", &file], "")

@@ -67,6 +67,8 @@ struct Cli {
 fn main() -> ExitCode {
     cli::run("gyro-plot", || {
         let args: Cli = cli::parse()?;
+        let mut outs = cli::Outputs::new([args.io.input.as_deref()])?;
+        outs.claim("--out", &args.out)?;
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
         let xc = s.input_col(&args.x)?;
         let ycs = args
@@ -103,7 +105,8 @@ fn main() -> ExitCode {
             .map(|s| reduce(s, args.points.max(2)))
             .collect();
         let lower = series.split_off(args.y.len());
-        draw(&args, &series, &lower)
+        outs.draw(&args.out, |path| draw(&args, path, &series, &lower))?;
+        outs.finish()
     })
 }
 
@@ -169,7 +172,12 @@ fn bounds(series: &[Vec<(f64, f64)>]) -> Option<(f64, f64, f64, f64)> {
     x0.is_finite().then_some((x0, x1, y0, y1))
 }
 
-fn draw(args: &Cli, series: &[Vec<(f64, f64)>], lower: &[Vec<(f64, f64)>]) -> Result<()> {
+fn draw(
+    args: &Cli,
+    path: &std::path::Path,
+    series: &[Vec<(f64, f64)>],
+    lower: &[Vec<(f64, f64)>],
+) -> Result<()> {
     let place = args.out.display().to_string();
     let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
     let Some((x0, x1, _, _)) = bounds(series).or(bounds(lower)) else {
@@ -183,7 +191,7 @@ fn draw(args: &Cli, series: &[Vec<(f64, f64)>], lower: &[Vec<(f64, f64)>]) -> Re
         None => (x0, x1),
     };
     let height = if args.lower.is_empty() { 520 } else { 760 };
-    let root = SVGBackend::new(&args.out, (1000, height)).into_drawing_area();
+    let root = SVGBackend::new(path, (1000, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
     // The contract's `t` is in seconds: its axis says so.
     let x_label =

@@ -40,9 +40,9 @@ fn draws_the_named_columns_and_refuses_unknown_ones() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// Issue 12: counts and files that cannot be are usage errors.
+/// Counts and files that cannot be are usage errors.
 #[test]
-fn issue_12_bad_flags_are_usage_errors() {
+fn bad_flags_are_usage_errors() {
     let dir = scratch("plot-bad");
     let out = dir.join("p.svg");
     run(
@@ -58,7 +58,7 @@ fn issue_12_bad_flags_are_usage_errors() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// Issue #19: a figure is not a record stream, so `--output` (which it would ignore) is not a
+/// A figure is not a record stream, so `--output` (which it would ignore) is not a
 /// flag of gyro-plot, nor of gyro-fitk and gyro-magfit, whose output is a file of their own.
 #[test]
 fn output_format_is_not_a_flag_of_programs_that_write_no_records() {
@@ -70,7 +70,7 @@ fn output_format_is_not_a_flag_of_programs_that_write_no_records() {
     .fails(2, "--output");
 }
 
-/// Issue #19: the time axis says its unit (the contract's `t` is in seconds).
+/// The time axis says its unit (the contract's `t` is in seconds).
 #[test]
 fn the_time_axis_names_its_unit() {
     let dir = scratch("plot-x-label");

@@ -113,10 +113,10 @@ fn unsafe_plans_and_bad_configs_are_refused() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// Issue 12: a hold or a recording so long it would fill the disk is refused before a sample
+/// A hold or a recording so long it would fill the disk is refused before a sample
 /// is written.
 #[test]
-fn issue_12_endless_runs_are_refused_before_anything_is_written() {
+fn endless_runs_are_refused_before_anything_is_written() {
     let dir = scratch("sim-endless");
     let plan = dir.join("plan.toml");
     std::fs::write(&plan, "max_rate_dps = 200.0\nsettle_s = 1.0\ndwell_s = 1e300\n[[step]]\naxis = \"z\"\ntable_axis = 1\nrates_dps = [100.0]\n").unwrap();

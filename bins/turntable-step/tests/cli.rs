@@ -200,10 +200,10 @@ fn the_manual_backend_asks_the_operator_for_each_move_and_for_stop_at_the_end() 
     assert!(!k.iter().any(|k| k == "abort"), "{k:?}");
 }
 
-/// Issue 12: an operator's typo in a plan is refused, naming it, before anything is logged or
+/// An operator's typo in a plan is refused, naming it, before anything is logged or
 /// moves; so is a hold no run could mean.
 #[test]
-fn issue_12_plan_typos_and_absurd_holds_are_refused_before_anything_moves() {
+fn plan_typos_and_absurd_holds_are_refused_before_anything_moves() {
     for (text, want) in [
         (
             PLAN.replace("dwell_s = 0.2", "dwel_s = 0.2\ndwell_s = 0.2"),

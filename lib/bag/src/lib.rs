@@ -31,7 +31,16 @@ pub use source::{Feedback, OnMessage, Recording, Topic};
 /// Opens PATH as whichever recording it is, by its first bytes (or as a ROS 2 bag folder).
 pub fn open(path: &Path) -> Result<Box<dyn Recording>> {
     let place = path.display().to_string();
-    if path.is_dir() {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(&place, e).into_usage())?;
+    if !meta.is_dir() && !meta.is_file() {
+        // A pipe, a FIFO or a device: a recording is read by seeking (to its index, its
+        // summary, its database pages), and a FIFO would not even open without a writer.
+        return Err(Error::usage(
+            place,
+            "not a file or a folder (a pipe or a device?): a recording is read by seeking, so save it to a file first",
+        ));
+    }
+    if meta.is_dir() {
         return Ok(Box::new(ros2::Folder::open(path)?));
     }
     if path.file_name().is_some_and(|n| n == "metadata.yaml") {
@@ -64,8 +73,8 @@ pub fn open(path: &Path) -> Result<Box<dyn Recording>> {
     Err(Error::usage(
         place,
         format!(
-            "not a ROS 1 bag, a ROS 2 bag folder, a .db3 or an MCAP file (it starts with {:?})",
-            String::from_utf8_lossy(&head[..head.len().min(12)])
+            "not a ROS 1 bag, a ROS 2 bag folder, a .db3 or an MCAP file (it starts with {})",
+            gyrocal_core::shown_bytes(&head[..head.len().min(12)])
         ),
     ))
 }

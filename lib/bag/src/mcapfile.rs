@@ -1,9 +1,10 @@
 //! MCAP files, alone or as the storage of a ROS 2 bag, read with the `mcap` crate.
 //!
-//! With a summary section that indexes the chunks, only the chunks that hold a wanted channel
-//! are read, and `--list` takes its counts from the summary's statistics. Without one (a
-//! recorder that died, a writer told to skip it) or when it does not parse, the file is read
-//! from the start, chunk after chunk.
+//! Messages are read from the start, chunk after chunk, each chunk's CRC checked before any of
+//! its messages is handed over. With a summary section, the topics are known before the read
+//! and `--list` takes its counts from the summary's statistics and message indexes; without
+//! one (a recorder that died, a writer told to skip it) or when it does not parse, `--list`
+//! reads the file through.
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -12,9 +13,6 @@ use std::path::Path;
 
 use gyrocal_core::{Error, Result};
 use mcap::Summary;
-use mcap::sans_io::indexed_reader::{
-    IndexedReadEvent, IndexedReader, IndexedReaderOptions, ReadOrder,
-};
 use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 
 use crate::msg::Encoding;
@@ -24,6 +22,10 @@ pub const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
 /// See [`Mcap::record_limit`].
 const RECORD_LIMIT: usize = 1 << 30;
+
+/// The most a compressed chunk is believed to inflate (see the ROS 1 reader's bound of the
+/// same name): a chunk that states more is a bomb.
+const MAX_INFLATION: usize = 256;
 
 /// An open MCAP file.
 pub struct Mcap {
@@ -61,12 +63,15 @@ impl Mcap {
         })
     }
 
-    /// The longest record believed: no record is longer than the file, and none of an IMU
-    /// recording comes near 1 GiB. A damaged length beyond it is an error, not an allocation.
+    /// The longest record believed, compressed or inflated: no record is longer than the
+    /// file, no chunk inflates to more than [`MAX_INFLATION`] times the file, and none of an
+    /// IMU recording comes near 1 GiB. A length beyond it is an error before anything is
+    /// allocated or decompressed.
     fn record_limit(&self) -> usize {
         usize::try_from(self.len)
             .unwrap_or(usize::MAX)
-            .min(RECORD_LIMIT)
+            .saturating_mul(MAX_INFLATION)
+            .clamp(1 << 20, RECORD_LIMIT)
     }
 
     fn note_scan(&self) {
@@ -101,64 +106,15 @@ impl Mcap {
         topics
     }
 
-    fn read_indexed(&mut self, wanted: &[String], on: &mut OnMessage<'_>) -> Result<Vec<Topic>> {
-        let Some(summary) = self.summary.as_ref() else {
-            unreachable!("read_indexed is called with a summary");
-        };
-        let topics = Self::summary_topics(summary);
-        let slot: HashMap<u16, (usize, &str, Option<Encoding>)> = summary
-            .channels
-            .values()
-            .filter_map(|c| {
-                let w = wanted.iter().position(|t| *t == c.topic)?;
-                let ty = c.schema.as_ref().map_or("", |s| s.name.as_str());
-                Some((c.id, (w, ty, Encoding::of(&c.message_encoding))))
-            })
-            .collect();
-        let options = IndexedReaderOptions::new()
-            .with_order(ReadOrder::File)
-            .with_record_length_limit(self.record_limit())
-            .include_topics(wanted.iter().cloned());
-        let mut reader = IndexedReader::new_with_options(summary, options)
-            .map_err(|e| Error::data(&self.path, format!("its summary is not usable: {e}")))?;
-        let mut buf = Vec::new();
-        while let Some(event) = reader.next_event() {
-            match event.map_err(|e| self.damaged(e))? {
-                IndexedReadEvent::ReadChunkRequest { offset, length } => {
-                    if offset.saturating_add(length as u64) > self.len {
-                        return Err(self.damaged(format!(
-                            "the summary points to a chunk at bytes {offset}..{} of a file of {} bytes",
-                            offset + length as u64,
-                            self.len
-                        )));
-                    }
-                    buf.resize(length, 0);
-                    self.file
-                        .seek(SeekFrom::Start(offset))
-                        .and_then(|_| self.file.read_exact(&mut buf))
-                        .map_err(|e| Error::io(&self.path, e))?;
-                    self.feedback.advance(length as u64);
-                    reader
-                        .insert_chunk_record_data(offset, &buf)
-                        .map_err(|e| self.damaged(e))?;
-                }
-                IndexedReadEvent::Message { header, data } => {
-                    if let Some(&(w, ty, Some(enc))) = slot.get(&header.channel_id) {
-                        on(w, ty, log_ns(header.log_time), enc, data)?;
-                    }
-                }
-            }
-        }
-        Ok(topics.list)
-    }
-
     fn read_linear(
         &mut self,
         wanted: &[String],
         on: &mut OnMessage<'_>,
         list_only: bool,
     ) -> Result<Vec<Topic>> {
-        self.note_scan();
+        if list_only {
+            self.note_scan();
+        }
         let file = self
             .file
             .try_clone()
@@ -170,7 +126,11 @@ impl Mcap {
         };
         let mut topics = Topics::default();
         let mut slot: HashMap<u16, (usize, Option<usize>, Option<Encoding>)> = HashMap::new();
+        // Every chunk's CRC is checked before any of its messages is handed over, and the
+        // data section's at its end: a flipped bit is damage, never a reading.
         let options = mcap::sans_io::LinearReaderOptions::default()
+            .with_prevalidate_chunk_crcs(true)
+            .with_validate_data_section_crc(true)
             .with_record_length_limit(self.record_limit());
         for m in mcap::io::MessageReader::new_with_options(counting, options) {
             let m = m.map_err(|e| self.damaged(e))?;
@@ -247,11 +207,7 @@ impl Recording for Mcap {
     }
 
     fn read(&mut self, wanted: &[String], on: &mut OnMessage<'_>) -> Result<Vec<Topic>> {
-        if self.summary.is_some() {
-            self.read_indexed(wanted, on)
-        } else {
-            self.read_linear(wanted, on, false)
-        }
+        self.read_linear(wanted, on, false)
     }
 
     fn list(&mut self) -> Result<Vec<Topic>> {
@@ -284,7 +240,8 @@ fn read_summary(file: &mut File, len: u64) -> mcap::McapResult<Option<Summary>> 
     let mut reader = SummaryReader::new_with_options(
         SummaryReaderOptions::default()
             .with_file_size(len)
-            .with_record_length_limit(RECORD_LIMIT),
+            // Summary records are never compressed: none is longer than the file.
+            .with_record_length_limit(usize::try_from(len).unwrap_or(usize::MAX).min(RECORD_LIMIT)),
     );
     while let Some(event) = reader.next_event() {
         match event? {

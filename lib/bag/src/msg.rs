@@ -237,6 +237,21 @@ pub fn decode(ty: MsgType, enc: Encoding, buf: &[u8]) -> Result<Decoded, DecodeE
             c.f64()?;
         }
     }
+    // The bytes end where the type does: ROS 1 exactly, CDR after at most the three bytes of
+    // padding a serialiser may add to a multiple of four. More is another type under this
+    // one's name, or damage.
+    let extra = c.buf.len() - c.pos;
+    let allowed = match enc {
+        Encoding::Ros1 => 0,
+        Encoding::Cdr => 3,
+    };
+    if extra > allowed {
+        return Err(DecodeError(format!(
+            "message has {} bytes, {extra} more than a {} holds",
+            c.buf.len(),
+            ty.name()
+        )));
+    }
     Ok(Decoded { stamp_ns, values })
 }
 
@@ -276,6 +291,15 @@ mod tests {
             let e = decode(MsgType::Imu, Encoding::Ros1, &b[..cut]).unwrap_err();
             assert!(e.to_string().contains("byte") || e.to_string().contains("frame_id"));
         }
+        // Bytes after the message's last field.
+        let mut long = b.clone();
+        long.push(0);
+        assert!(
+            decode(MsgType::Imu, Encoding::Ros1, &long)
+                .unwrap_err()
+                .to_string()
+                .contains("1 more than")
+        );
         // A frame_id length that points past the end.
         let mut bad = b.clone();
         bad[12..16].copy_from_slice(&u32::MAX.to_le_bytes());

@@ -40,6 +40,24 @@ const OP_CONNECTION: u8 = 0x07;
 /// allocate gigabytes.
 const MAX_RECORD: u64 = 1 << 31;
 
+/// The most a compressed chunk is believed to inflate. Recorded messages compress by a small
+/// factor (their stamps and readings change from one to the next); bz2 and lz4 reach
+/// hundreds or more only on long runs of one byte, which is a bomb, not a recording.
+const MAX_INFLATION: u64 = 256;
+
+/// The largest inflated size believed for `packed` compressed bytes: [`MAX_INFLATION`] times
+/// them, and at least 1 MiB, so that a tiny chunk of a few messages is never refused.
+fn inflate_limit(packed: u64) -> u64 {
+    packed.saturating_mul(MAX_INFLATION).max(1 << 20)
+}
+
+/// Decompresses `decoder` into `out`, at most `size + 1` bytes (one more than stated, so that
+/// a chunk that holds more is seen to), growing `out` as the data comes rather than by the
+/// stated size.
+fn inflate(decoder: impl Read, size: usize, out: &mut Vec<u8>) -> io::Result<()> {
+    decoder.take(size as u64 + 1).read_to_end(out).map(|_| ())
+}
+
 /// The fields of a record header.
 #[derive(Debug, Default)]
 struct Header {
@@ -338,29 +356,36 @@ impl Bag {
         let compression = h.text("compression").map_err(&bad)?;
         let size = h.u32("size").map_err(&bad)? as usize;
         self.chunk_buf.clear();
+        let packed = self.data_buf.len();
+        if matches!(compression.as_str(), "bz2" | "lz4")
+            && size as u64 > inflate_limit(packed as u64)
+        {
+            return Err(bad(format!(
+                "a {compression} chunk of {packed} bytes that says it holds {size}: more than {MAX_INFLATION} times its size, which no IMU recording compresses to"
+            )));
+        }
         match compression.as_str() {
             "none" => {
                 std::mem::swap(&mut self.chunk_buf, &mut self.data_buf);
             }
-            "bz2" => {
-                // The header's size is believed only as far as the data bears it out.
-                self.chunk_buf.reserve(size.min(1 << 26));
-                bzip2::read::BzDecoder::new(self.data_buf.as_slice())
-                    .take(size as u64 + 1)
-                    .read_to_end(&mut self.chunk_buf)
-                    .map_err(|e| bad(format!("bz2 chunk does not decompress: {e}")))?;
-            }
-            "lz4" => {
-                // The header's size is believed only as far as the data bears it out.
-                self.chunk_buf.reserve(size.min(1 << 26));
-                lz4_flex::frame::FrameDecoder::new(self.data_buf.as_slice())
-                    .take(size as u64 + 1)
-                    .read_to_end(&mut self.chunk_buf)
-                    .map_err(|e| bad(format!("lz4 chunk does not decompress: {e}")))?;
-            }
+            // Both decoders stop one byte past the stated size, which the check above has
+            // bounded: a chunk that inflates further is found out after that byte.
+            "bz2" => inflate(
+                bzip2::read::BzDecoder::new(self.data_buf.as_slice()),
+                size,
+                &mut self.chunk_buf,
+            )
+            .map_err(|e| bad(format!("bz2 chunk does not decompress: {e}")))?,
+            "lz4" => inflate(
+                lz4_flex::frame::FrameDecoder::new(self.data_buf.as_slice()),
+                size,
+                &mut self.chunk_buf,
+            )
+            .map_err(|e| bad(format!("lz4 chunk does not decompress: {e}")))?,
             other => {
                 return Err(bad(format!(
-                    "chunk compression {other:?} is not none, bz2 or lz4"
+                    "chunk compression {} is not none, bz2 or lz4",
+                    gyrocal_core::shown(other)
                 )));
             }
         }
@@ -482,15 +507,16 @@ impl Bag {
             let (h, next) = match self.record_here(pos) {
                 Ok(r) => r,
                 // The file ends inside the index, after the last chunk: every message is read.
-                Err(RecordError::Truncated { op, .. })
-                    if matches!(op, Some(OP_INDEX_DATA | OP_CONNECTION | OP_CHUNK_INFO))
-                        || self.index_pos.is_some_and(|at| pos >= at) =>
+                // Only the bag header's index position tells the index from the index-data
+                // records that follow every chunk (both hold the same kinds of record).
+                // Still a cut file: exit 1, with every record written.
+                Err(RecordError::Truncated { .. })
+                    if self.index_pos.is_some_and(|at| pos >= at) =>
                 {
-                    self.feedback.note(&format!(
-                        "{}: the file ends inside the index at byte {pos}, after the last chunk; every message was read",
-                        self.path
+                    return Err(Error::data(
+                        self.at(pos),
+                        "the file is cut off inside its index, after the last chunk: every message was read and written",
                     ));
-                    break;
                 }
                 Err(e) => return Err(self.record_error(e, pos)),
             };
@@ -556,6 +582,26 @@ impl Bag {
             }
             pos = next;
         }
+        if let Some(at) = self.index_pos {
+            if pos < at {
+                return Err(Error::data(
+                    self.at(pos),
+                    format!(
+                        "the file ends here, before the index at byte {at} that its header points to: it is cut off; every message before it was written"
+                    ),
+                ));
+            }
+            // Closed by its recorder, yet its index does not read: cut inside the index at a
+            // record's end, or damaged there.
+            if let Some(why) = &self.no_index {
+                return Err(Error::data(
+                    &self.path,
+                    format!(
+                        "the index that the bag header points to is damaged or cut off ({why}): every message was read and written"
+                    ),
+                ));
+            }
+        }
         if chunks == 0 && self.len > MAGIC.len() as u64 + 4096 {
             self.feedback
                 .note(&format!("{}: the bag holds no chunk", self.path));
@@ -575,7 +621,7 @@ impl Bag {
                 Error::data(
                     self.at(pos),
                     format!(
-                        "{kind} truncated: {what} (the file has {} bytes); every message before it was written",
+                        "{kind} truncated, the file is cut off: {what} (the file has {} bytes); every message before it was written",
                         self.len
                     ),
                 )

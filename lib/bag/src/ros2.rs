@@ -32,16 +32,41 @@ impl std::fmt::Debug for Folder {
     }
 }
 
+/// The largest `metadata.yaml` believed: rosbag2 writes a few kilobytes, even for a bag of
+/// hundreds of topics and files.
+const METADATA_LIMIT: u64 = 1 << 20;
+
+/// YAML nesting deeper than this is not rosbag2's (its metadata is six levels deep).
+const YAML_DEPTH: usize = 32;
+
 impl Folder {
     pub fn open(dir: &Path) -> Result<Folder> {
         let meta_path = dir.join("metadata.yaml");
         let place = meta_path.display().to_string();
-        let text = std::fs::read_to_string(&meta_path).map_err(|e| {
+        let not_a_bag = |why: String| {
             Error::usage(
                 dir.display().to_string(),
-                format!("a folder, but not a ROS 2 bag: metadata.yaml cannot be read ({e})"),
+                format!("a folder, but not a ROS 2 bag: {why}"),
             )
-        })?;
+        };
+        let meta = std::fs::metadata(&meta_path)
+            .map_err(|e| not_a_bag(format!("metadata.yaml cannot be read ({e})")))?;
+        if !meta.is_file() {
+            return Err(not_a_bag("metadata.yaml is not a regular file".into()));
+        }
+        if meta.len() > METADATA_LIMIT {
+            return Err(Error::usage(
+                &place,
+                format!(
+                    "{} bytes, more than any rosbag2 metadata ({} at most are read)",
+                    meta.len(),
+                    METADATA_LIMIT
+                ),
+            ));
+        }
+        let text = std::fs::read_to_string(&meta_path)
+            .map_err(|e| not_a_bag(format!("metadata.yaml cannot be read ({e})")))?;
+        check_yaml_shape(&text).map_err(|e| Error::usage(&place, e))?;
         let docs = YamlLoader::load_from_str(&text)
             .map_err(|e| Error::usage(&place, format!("not YAML: {e}")))?;
         let info = docs
@@ -55,24 +80,47 @@ impl Folder {
             return Err(Error::usage(
                 &place,
                 format!(
-                    "the bag is compressed ({compression}, {} mode); decompress it first with `ros2 bag decompress` or `rosbags-convert`",
-                    info["compression_mode"].as_str().unwrap_or("?")
+                    "the bag is compressed ({}, {} mode); decompress it first with `ros2 bag decompress` or `rosbags-convert`",
+                    gyrocal_core::shown(compression),
+                    gyrocal_core::shown(info["compression_mode"].as_str().unwrap_or("?"))
                 ),
             ));
         }
-        let files: Vec<PathBuf> = match &info["relative_file_paths"] {
+        let names: Vec<&str> = match &info["relative_file_paths"] {
             Yaml::Array(a) => a
                 .iter()
                 .map(|f| {
-                    f.as_str().map(|f| dir.join(f)).ok_or_else(|| {
+                    f.as_str().ok_or_else(|| {
                         Error::usage(&place, "relative_file_paths holds a non-string")
                     })
                 })
                 .collect::<Result<_>>()?,
             _ => return Err(Error::usage(&place, "no relative_file_paths list")),
         };
-        if files.is_empty() {
+        if names.is_empty() {
             return Err(Error::usage(&place, "relative_file_paths is empty"));
+        }
+        let mut files: Vec<PathBuf> = Vec::with_capacity(names.len());
+        for name in names {
+            let f = storage_file(dir, name).map_err(|e| {
+                Error::usage(
+                    &place,
+                    format!(
+                        "relative_file_paths entry {}: {e}",
+                        gyrocal_core::shown(name)
+                    ),
+                )
+            })?;
+            if files.contains(&f) {
+                return Err(Error::usage(
+                    &place,
+                    format!(
+                        "relative_file_paths names {} twice: its messages would be read twice",
+                        gyrocal_core::shown(name)
+                    ),
+                ));
+            }
+            files.push(f);
         }
         let mut parts: Vec<Box<dyn Recording>> = Vec::new();
         for f in &files {
@@ -82,12 +130,74 @@ impl Folder {
                 other => {
                     return Err(Error::usage(
                         &place,
-                        format!("storage {other:?} is neither sqlite3 nor mcap"),
+                        format!(
+                            "storage {} is neither sqlite3 nor mcap",
+                            gyrocal_core::shown(other)
+                        ),
                     ));
                 }
             });
         }
         Ok(Folder { parts })
+    }
+}
+
+/// A storage file named by the metadata, as a path that stays inside the bag's folder: a
+/// plain relative path (no `..`, no root, no drive) to a regular file whose real location,
+/// after every symbolic link, is inside the folder's real location. rosbag2 writes bare file
+/// names; anything else could make a bag read `/etc/passwd`, a device or a FIFO elsewhere.
+fn storage_file(dir: &Path, name: &str) -> std::result::Result<PathBuf, String> {
+    use std::path::Component;
+    let rel = Path::new(name);
+    if name.is_empty() || !rel.components().all(|c| matches!(c, Component::Normal(_))) {
+        return Err("not a plain path inside the bag's folder (no root, no `..`)".into());
+    }
+    let root = dir
+        .canonicalize()
+        .map_err(|e| format!("the bag's folder cannot be resolved ({e})"))?;
+    let real = dir
+        .join(rel)
+        .canonicalize()
+        .map_err(|e| format!("cannot be opened ({e})"))?;
+    if !real.starts_with(&root) {
+        return Err("leads outside the bag's folder (through a symbolic link)".into());
+    }
+    let meta = std::fs::metadata(&real).map_err(|e| format!("cannot be opened ({e})"))?;
+    if !meta.is_file() {
+        return Err("not a regular file (a device, a FIFO or a folder)".into());
+    }
+    Ok(real)
+}
+
+/// Refuses YAML that rosbag2 never writes and that costs more to load than its size: aliases
+/// (nested aliases expand exponentially, a "billion laughs") and deep nesting. The events are
+/// read one by one, so the check itself costs time and memory in proportion to the text.
+fn check_yaml_shape(text: &str) -> std::result::Result<(), String> {
+    use yaml_rust2::parser::{Event, Parser};
+    let mut parser = Parser::new_from_str(text);
+    let mut depth = 0usize;
+    loop {
+        let (event, mark) = parser.next_token().map_err(|e| format!("not YAML: {e}"))?;
+        match event {
+            Event::StreamEnd => return Ok(()),
+            Event::Alias(_) => {
+                return Err(format!(
+                    "line {}: a YAML alias, which rosbag2 never writes (aliases are refused: nested ones expand without bound)",
+                    mark.line()
+                ));
+            }
+            Event::SequenceStart(..) | Event::MappingStart(..) => {
+                depth += 1;
+                if depth > YAML_DEPTH {
+                    return Err(format!(
+                        "line {}: nested more than {YAML_DEPTH} levels deep, which rosbag2 never writes",
+                        mark.line()
+                    ));
+                }
+            }
+            Event::SequenceEnd | Event::MappingEnd => depth = depth.saturating_sub(1),
+            _ => {}
+        }
     }
 }
 
@@ -165,17 +275,166 @@ impl std::fmt::Debug for Sqlite {
     }
 }
 
+/// The largest value a query may return: far above any IMU message, well below what a forged
+/// `zeroblob` would ask for.
+const VALUE_LIMIT: i32 = 64 << 20;
+
+/// The page size and page count that a database file's 100-byte header states, when it is a
+/// database at all; the count is `None` where the header's own validity mark says it is
+/// stale (files written by SQLite before 3.7.0).
+fn sqlite_header(head: &[u8]) -> std::result::Result<(u64, Option<u64>), String> {
+    if head.len() < 100 || !head.starts_with(SQLITE_MAGIC) {
+        return Err("shorter than a SQLite header (100 bytes)".into());
+    }
+    let page = match u16::from_be_bytes([head[16], head[17]]) {
+        1 => 65536,
+        p if p >= 512 && p.is_power_of_two() => u64::from(p),
+        p => {
+            return Err(format!(
+                "its header states a page size of {p}, which SQLite never uses"
+            ));
+        }
+    };
+    let be32 = |at: usize| u32::from_be_bytes([head[at], head[at + 1], head[at + 2], head[at + 3]]);
+    let count = (be32(24) == be32(92) && be32(28) > 0).then(|| u64::from(be32(28)));
+    Ok((page, count))
+}
+
+/// A path as an SQLite URI (`file:` with `%`, `?` and `#` escaped), so that the query
+/// parameters `mode=ro&immutable=1` can be given.
+fn sqlite_uri(path: &Path) -> String {
+    let mut uri = String::from("file:");
+    for c in path.to_string_lossy().chars() {
+        match c {
+            '%' => uri.push_str("%25"),
+            '?' => uri.push_str("%3f"),
+            '#' => uri.push_str("%23"),
+            c => uri.push(c),
+        }
+    }
+    uri.push_str("?mode=ro&immutable=1");
+    uri
+}
+
+/// The columns rosbag2 gives its two tables; a table may have more.
+const TOPICS_COLUMNS: [&str; 4] = ["id", "name", "type", "serialization_format"];
+const MESSAGES_COLUMNS: [&str; 4] = ["id", "topic_id", "timestamp", "data"];
+
+/// `table` is an ordinary table (not a view, not a virtual table) with `columns` among its
+/// columns, none of them computed (a generated column can compute anything).
+fn check_table(db: &Connection, table: &str, columns: &[&str]) -> std::result::Result<(), String> {
+    let sql: Option<(String, String)> = db
+        .query_row(
+            "SELECT type, sql FROM sqlite_schema WHERE name = ?1 COLLATE NOCASE",
+            [table],
+            |r| {
+                Ok((
+                    r.get(0)?,
+                    r.get::<_, Option<String>>(1)?.unwrap_or_default(),
+                ))
+            },
+        )
+        .map(Some)
+        .or_else(|e| match e {
+            rusqlite::Error::QueryReturnedNoRows => Ok(None),
+            e => Err(e.to_string()),
+        })?;
+    let Some((kind, sql)) = sql else {
+        return Err(format!(
+            "it has no table {table:?}, so it is not a ROS 2 bag"
+        ));
+    };
+    if kind != "table"
+        || sql
+            .trim_start()
+            .to_ascii_uppercase()
+            .starts_with("CREATE VIRTUAL")
+    {
+        return Err(format!(
+            "its {table:?} is a {}, not a table as rosbag2 writes it",
+            if kind == "table" {
+                "virtual table"
+            } else {
+                kind.as_str()
+            }
+        ));
+    }
+    let mut q = db
+        .prepare("SELECT name, hidden FROM pragma_table_xinfo(?1)")
+        .map_err(|e| e.to_string())?;
+    let found: Vec<(String, i64)> = q
+        .query_map([table], |r| Ok((r.get(0)?, r.get(1)?)))
+        .and_then(|rows| rows.collect())
+        .map_err(|e| e.to_string())?;
+    if let Some((name, _)) = found.iter().find(|(_, hidden)| *hidden != 0) {
+        return Err(format!(
+            "its table {table:?} has a computed or hidden column {}",
+            gyrocal_core::shown(name)
+        ));
+    }
+    for c in columns {
+        if !found.iter().any(|(name, _)| name == c) {
+            return Err(format!("its table {table:?} has no column {c:?}"));
+        }
+    }
+    Ok(())
+}
+
 impl Sqlite {
+    /// Opens a storage file read-only and immutable (SQLite writes nothing beside it, not even
+    /// `-shm` or `-wal` files), with views, triggers and schema functions off and a bound on
+    /// any value a query returns, after checking that the file is as long as its header says
+    /// (a cut database is damage, not a shorter recording).
     pub fn open(path: &Path) -> Result<Sqlite> {
         let place = path.display().to_string();
-        let len = std::fs::metadata(path)
-            .map_err(|e| Error::io(&place, e).into_usage())?
-            .len();
+        let (_, mut file, len) = crate::source::open_file(path)?;
+        let mut head = Vec::with_capacity(100);
+        std::io::Read::read_to_end(&mut std::io::Read::take(&mut file, 100), &mut head)
+            .map_err(|e| Error::io(&place, e))?;
+        drop(file);
+        let (page, pages) = sqlite_header(&head)
+            .map_err(|e| Error::usage(&place, format!("not a SQLite database: {e}")))?;
+        let whole = match pages {
+            Some(n) => len == n.saturating_mul(page),
+            None => len % page == 0,
+        };
+        if !whole {
+            return Err(Error::data(
+                &place,
+                match pages {
+                    Some(n) => format!(
+                        "the database is cut off: its header states {n} pages of {page} bytes ({} bytes), the file has {len}; no message was read",
+                        n.saturating_mul(page)
+                    ),
+                    None => format!(
+                        "the database is cut off: {len} bytes is not a whole number of its {page}-byte pages; no message was read"
+                    ),
+                },
+            ));
+        }
+        let mut wal = path.as_os_str().to_owned();
+        wal.push("-wal");
+        if std::fs::metadata(&wal).is_ok_and(|m| m.len() > 0) {
+            return Err(Error::data(
+                &place,
+                format!(
+                    "it has a write-ahead log ({}) whose messages are not in the database yet; \
+                     checkpoint it first (sqlite3 FILE 'PRAGMA wal_checkpoint;', on a copy)",
+                    Path::new(&wal).display()
+                ),
+            ));
+        }
         let db = Connection::open_with_flags(
-            path,
-            OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+            sqlite_uri(path),
+            OpenFlags::SQLITE_OPEN_READ_ONLY
+                | OpenFlags::SQLITE_OPEN_URI
+                | OpenFlags::SQLITE_OPEN_NO_MUTEX,
         )
         .map_err(|e| Error::usage(&place, format!("cannot be opened as SQLite: {e}")))?;
+        harden(&db).map_err(|e| Error::usage(&place, format!("cannot be opened safely: {e}")))?;
+        check_table(&db, "topics", &TOPICS_COLUMNS)
+            .and_then(|()| check_table(&db, "messages", &MESSAGES_COLUMNS))
+            .map_err(|e| Error::usage(&place, e))?;
         let bad = |e: rusqlite::Error| Error::data(&place, format!("{e}"));
         let mut topics = Vec::new();
         {
@@ -306,4 +565,18 @@ impl Recording for Sqlite {
     fn set_feedback(&mut self, feedback: Feedback) {
         self.feedback = feedback;
     }
+}
+
+/// Turns off what a hostile database could make a query do besides reading rows: views
+/// (an endless recursive CTE, a `zeroblob` of gigabytes), triggers, functions called from
+/// the schema; and bounds the length of any value a query returns.
+fn harden(db: &Connection) -> rusqlite::Result<()> {
+    use rusqlite::config::DbConfig;
+    use rusqlite::limits::Limit;
+    db.set_db_config(DbConfig::SQLITE_DBCONFIG_DEFENSIVE, true)?;
+    db.set_db_config(DbConfig::SQLITE_DBCONFIG_TRUSTED_SCHEMA, false)?;
+    db.set_db_config(DbConfig::SQLITE_DBCONFIG_ENABLE_VIEW, false)?;
+    db.set_db_config(DbConfig::SQLITE_DBCONFIG_ENABLE_TRIGGER, false)?;
+    db.set_limit(Limit::SQLITE_LIMIT_LENGTH, VALUE_LIMIT)?;
+    Ok(())
 }

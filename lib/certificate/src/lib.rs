@@ -1,4 +1,4 @@
-//! gyrocal-certificate: the calibration certificate, one self-contained HTML page (issue #19).
+//! gyrocal-certificate: the calibration certificate, one self-contained HTML page.
 //!
 //! What a lab hands over with a calibration: what was calibrated and from what (instrument,
 //! input files with their SHA-256, the run's date and settings from the event log, the program
@@ -96,6 +96,66 @@ pub fn issued() -> String {
     humantime::format_rfc3339_seconds(now).to_string()
 }
 
+/// What the page may load or run: nothing but its own inline styles and inline images. No
+/// script runs, whatever a text from outside smuggled in.
+pub const CSP: &str = "default-src 'none'; style-src 'unsafe-inline'; img-src data:; base-uri 'none'; form-action 'none'";
+
+/// The events of a Markdown text with everything that could act turned into plain text: raw
+/// HTML (a block or inline, which pulldown-cmark passes through as it is) is shown as its
+/// text, and links and images keep their text without their address. The reports' Markdown
+/// holds texts from outside (file names, a noise file's source), so none of it may become
+/// markup.
+fn inert(markdown: &str) -> impl Iterator<Item = pulldown_cmark::Event<'_>> {
+    use pulldown_cmark::{Event, Tag, TagEnd};
+    pulldown_cmark::Parser::new_ext(markdown, pulldown_cmark::Options::ENABLE_TABLES).filter_map(
+        |e| match e {
+            Event::Html(t) | Event::InlineHtml(t) => Some(Event::Text(t)),
+            Event::Start(Tag::Link { .. } | Tag::Image { .. })
+            | Event::End(TagEnd::Link | TagEnd::Image) => None,
+            e => Some(e),
+        },
+    )
+}
+
+/// A text from outside as a Markdown code span that shows it literally: the fence is one
+/// backtick longer than the longest run of backticks in it, so that none of them closes the
+/// span, and line ends become spaces (a span is one line).
+pub fn md_code(text: &str) -> String {
+    let mut longest = 0usize;
+    let mut run = 0usize;
+    for c in text.chars() {
+        run = if c == '`' { run + 1 } else { 0 };
+        longest = longest.max(run);
+    }
+    let fence = "`".repeat(longest + 1);
+    let text: String = text
+        .chars()
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .collect();
+    // A space on each side when the text starts or ends with a backtick (CommonMark strips
+    // one such space on each side).
+    let pad = if text.starts_with('`') || text.ends_with('`') || text.starts_with(' ') {
+        " "
+    } else {
+        ""
+    };
+    format!("{fence}{pad}{text}{pad}{fence}")
+}
+
+/// A text from outside as plain Markdown text: every ASCII punctuation character that
+/// Markdown could read as markup is escaped with a backslash (CommonMark allows that for
+/// any of them), so `|` cannot end a table cell and `*` cannot start emphasis.
+pub fn md_text(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        if c.is_ascii_punctuation() {
+            out.push('\\');
+        }
+        out.push(if c.is_control() { ' ' } else { c });
+    }
+    out
+}
+
 /// Text made safe for HTML content and attribute values.
 pub fn esc(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
@@ -143,6 +203,9 @@ footer { margin-top: 2em; font-size: 9pt; color: #555; border-top: 1px solid #99
 pub fn page(meta: &Meta, markdown: &str, figures: &[(String, String)]) -> String {
     let mut s = String::new();
     s.push_str("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n");
+    s.push_str(&format!(
+        "<meta http-equiv=\"Content-Security-Policy\" content=\"{CSP}\">\n"
+    ));
     s.push_str(&format!("<title>{}</title>\n", esc(&meta.title)));
     s.push_str(&format!(
         "<style>{STYLE}</style>\n</head>\n<body>\n<header>\n"
@@ -194,8 +257,7 @@ pub fn page(meta: &Meta, markdown: &str, figures: &[(String, String)]) -> String
         .filter(|(i, l)| !(*i == 0 && l.starts_with("# ")))
         .map(|(_, l)| format!("{l}\n"))
         .collect();
-    let parser = pulldown_cmark::Parser::new_ext(&body, pulldown_cmark::Options::ENABLE_TABLES);
-    pulldown_cmark::html::push_html(&mut s, parser);
+    pulldown_cmark::html::push_html(&mut s, inert(&body));
     s.push_str("</main>\n");
     if !figures.is_empty() {
         s.push_str("<section class=\"figures\">\n<h2>Figures</h2>\n");
@@ -273,16 +335,16 @@ pub fn calibration_md(cal: &serde_json::Value) -> String {
     let _ = writeln!(s, "\n## Calibration file\n");
     let _ = writeln!(
         s,
-        "Kind `{}`; rows are sensor axes, columns body axes, as in contract section 2.",
-        cal["kind"].as_str().unwrap_or("?")
+        "Kind {}; rows are sensor axes, columns body axes, as in contract section 2.",
+        md_code(cal["kind"].as_str().unwrap_or("?"))
     );
     if cal.get("matrix").is_some() {
         matrix(
             &mut s,
             &format!(
                 "Gyro: M and w_0 ({} in, {} out)",
-                cal["input_unit"].as_str().unwrap_or("?"),
-                cal["output_unit"].as_str().unwrap_or("?")
+                md_text(cal["input_unit"].as_str().unwrap_or("?")),
+                md_text(cal["output_unit"].as_str().unwrap_or("?"))
             ),
             &cal["matrix"],
             Some(&cal["bias"]),

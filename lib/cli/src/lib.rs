@@ -9,7 +9,8 @@
 //! (the input and output flags of a record stream, turned into `StreamOptions` with SIGINT and
 //! SIGTERM armed by [`stop_on_signals`]), the value parsers that state a flag's range once
 //! ([`positive`], [`non_negative`], [`at_least_one`], [`format_parser`], ...), [`Triple`] for
-//! per-axis values, and [`progress_bar`] (on stderr, only on a terminal).
+//! per-axis values, [`progress_bar`] (on stderr, only on a terminal), and [`Outputs`], the
+//! files a program writes besides stdout (never over an input, whole or not at all).
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -20,12 +21,15 @@ use std::sync::{Arc, OnceLock};
 use gyrocal_core::Result;
 use gyrocal_records::{Format, StreamOptions};
 
+pub mod output;
+pub use output::Outputs;
+
 static PROGRAM: OnceLock<&'static str> = OnceLock::new();
 
 /// Runs a program's body and maps its outcome to an exit code.
 pub fn run(program: &'static str, body: impl FnOnce() -> Result<()>) -> ExitCode {
     let _ = PROGRAM.set(program);
-    match body() {
+    match output::check_stdout_open().and_then(|()| body()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if e.is_broken_pipe() => ExitCode::SUCCESS,
         Err(e) => {
@@ -180,6 +184,29 @@ pub fn positive(s: &str) -> std::result::Result<f64, String> {
     match s.trim().parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
         _ => Err(format!("must be a positive number, not {s:?}")),
+    }
+}
+
+/// A number in `[lo, hi]`: the range that makes sense for the flag, stated beside it
+/// (`value_parser = cli::within(0.0, 10.0)`), so that a value far outside it is a usage
+/// error rather than a run that ends in nonsense or blames the data.
+pub fn within(
+    lo: f64,
+    hi: f64,
+) -> impl Fn(&str) -> std::result::Result<f64, String> + Clone + Send + Sync + 'static {
+    move |s: &str| match s.trim().parse::<f64>() {
+        Ok(v) if (lo..=hi).contains(&v) => Ok(v),
+        _ => Err(format!("must be a number from {lo} to {hi}, not {s:?}")),
+    }
+}
+
+/// A number in `(0, hi]`: positive, and at most what makes sense for the flag.
+pub fn positive_up_to(
+    hi: f64,
+) -> impl Fn(&str) -> std::result::Result<f64, String> + Clone + Send + Sync + 'static {
+    move |s: &str| match s.trim().parse::<f64>() {
+        Ok(v) if v > 0.0 && v <= hi => Ok(v),
+        _ => Err(format!("must be a positive number up to {hi}, not {s:?}")),
     }
 }
 

@@ -157,12 +157,43 @@ pub fn open_named_file(p: &std::path::Path) -> Result<std::fs::File> {
     }
 }
 
-/// Reads a text file named on the command line: its name as errors show it, and its text. A
-/// file that cannot be read is a usage error (exit 2).
+/// The largest settings file (a calibration, a plan, a configuration) read: each is a few
+/// kilobytes, and a larger one is not read into memory.
+pub const MAX_SETTINGS_FILE: u64 = 16 << 20;
+
+/// Reads a text file named on the command line: its name as errors show it, and its text
+/// without a UTF-8 byte-order mark (which some Windows editors put first). A file that cannot
+/// be read, is larger than [`MAX_SETTINGS_FILE`] or is not UTF-8 is a usage error (exit 2).
 pub fn read_named_file(path: &std::path::Path) -> Result<(String, String)> {
+    use std::io::Read;
     let place = path.display().to_string();
-    let text =
-        std::fs::read_to_string(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+    let f = std::fs::File::open(path).map_err(|e| Error::io(place.clone(), e).into_usage())?;
+    if f.metadata().is_ok_and(|m| m.is_dir()) {
+        return Err(Error::usage(place, "is a folder, not a file"));
+    }
+    let mut bytes = Vec::new();
+    f.take(MAX_SETTINGS_FILE + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| Error::io(place.clone(), e).into_usage())?;
+    if bytes.len() as u64 > MAX_SETTINGS_FILE {
+        return Err(Error::usage(
+            place,
+            format!(
+                "more than {} MiB, which no settings or calibration file is",
+                MAX_SETTINGS_FILE >> 20
+            ),
+        ));
+    }
+    let body = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(&bytes);
+    if body.starts_with(b"\xff\xfe") || body.starts_with(b"\xfe\xff") {
+        return Err(Error::usage(
+            place,
+            "is UTF-16 text; it must be UTF-8 (iconv -f UTF-16 -t UTF-8 converts it)",
+        ));
+    }
+    let text = std::str::from_utf8(body)
+        .map_err(|e| Error::usage(&place, format!("is not UTF-8 text ({e})")))?
+        .to_string();
     Ok((place, text))
 }
 

@@ -3,6 +3,7 @@
 //! - [`Error`] and [`Result`]: the one error type, a place (`<stdin>:12`, `cal.json`, `seg 3`)
 //!   and a message, and the exit code each kind maps to (contract section 7).
 //! - [`json`]: JSON read strictly (a key given twice is refused), for records and for files.
+//! - [`shown`]: text from a file, escaped and cut to a length fit for a message.
 //! - [`error::read_named_file`] and [`error::open_named_file`]: files named on the command line,
 //!   whose faults are usage errors.
 
@@ -11,5 +12,7 @@
 
 pub mod error;
 pub mod json;
+pub mod text;
 
 pub use error::{Error, Kind, Result};
+pub use text::{clipped, shown, shown_bytes};

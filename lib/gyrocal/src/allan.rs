@@ -884,7 +884,7 @@ mod tests {
         );
     }
 
-    /// Issue 12: degenerate axes are refused with what is wrong, never a panic; quantised
+    /// Degenerate axes are refused with what is wrong, never a panic; quantised
     /// and extreme-but-usable ones give finite parameters.
     #[test]
     fn degenerate_axes_are_refused_or_analysed() {

@@ -696,7 +696,7 @@ mod tests {
             InitWindow::default().solve(RestLimits::default(), 0.0),
             Err(InitError::Empty)
         );
-        // Issue 12: readings whose norms over- or underflow are named, not turned into a NaN
+        // Readings whose norms over- or underflow are named, not turned into a NaN
         // angle; readings small but within range give the attitude as at any scale.
         for (a, m, sensor) in [
             ([0.0, 0.0, 1e300], [0.0, 20.0, -40.0], "accelerometer"),

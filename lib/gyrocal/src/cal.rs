@@ -415,14 +415,21 @@ fn check_matrix(m: &Matrix3<f64>, place: &str, key: &str) -> Result<()> {
             format!("{key}: has a non-finite element"),
         ));
     }
-    let sv = m.singular_values();
+    // The condition number does not depend on the scale, but the SVD's arithmetic does: a
+    // matrix of 1e-200 would underflow in it and look singular. Scaled to a largest element
+    // of 1 first, any finite matrix is judged by its shape alone.
+    let largest = m.amax();
+    if largest == 0.0 {
+        return Err(Error::usage(place, format!("{key}: every element is zero")));
+    }
+    let sv = (m / largest).singular_values();
     let (max, min) = (sv.max(), sv.min());
-    if max == 0.0 || min / max < MIN_RCOND {
+    if min / max < MIN_RCOND {
         return Err(Error::usage(
             place,
             format!(
                 "{key}: singular (reciprocal condition number {:.3e}, needs at least {MIN_RCOND:e})",
-                if max == 0.0 { 0.0 } else { min / max }
+                min / max
             ),
         ));
     }

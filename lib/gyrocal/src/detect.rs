@@ -402,7 +402,7 @@ mod tests {
         );
     }
 
-    /// Issue 12: a dead instrument and readings out of range are refused with what is wrong,
+    /// A dead instrument and readings out of range are refused with what is wrong,
     /// not reported as "0 steady runs".
     #[test]
     fn degenerate_recordings_are_refused_with_what_is_wrong() {

@@ -338,7 +338,7 @@ mod tests {
         let _ = std::fs::remove_dir_all(dir);
     }
 
-    /// Issue 12: logs no run could have written are refused, naming the line.
+    /// Logs no run could have written are refused, naming the line.
     #[test]
     fn logs_no_run_could_write_are_refused() {
         let dir = std::env::temp_dir().join(format!("gyrocal-events-bad-{}", std::process::id()));

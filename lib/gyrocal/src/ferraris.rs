@@ -337,7 +337,7 @@ mod tests {
         assert!(e.to_string().contains("section x_a has no samples"), "{e}");
     }
 
-    /// Issue 12: a dead axis of either sensor is named, not divided by.
+    /// A dead axis of either sensor is named, not divided by.
     #[test]
     fn a_dead_axis_is_named() {
         let g = 9.81;

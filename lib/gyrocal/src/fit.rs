@@ -667,7 +667,7 @@ mod tests {
         );
     }
 
-    /// Issue 12: degenerate plateaus (zero, constant, quantised, huge, tiny, rank-deficient)
+    /// Degenerate plateaus (zero, constant, quantised, huge, tiny, rank-deficient)
     /// end in a message that names the sensor axis and what is wrong, or in a finite fit;
     /// never a hang in the SVD (the constant axis with no scatter once spun for ever there).
     #[test]

@@ -310,7 +310,7 @@ mod tests {
         assert_eq!(f.restarts(), 1);
     }
 
-    /// Issue 12: degenerate rates (zero, constant, the ends of the f64 range, swings between
+    /// Degenerate rates (zero, constant, the ends of the f64 range, swings between
     /// them) never give a result that is not finite; the filter follows them or restarts.
     #[test]
     fn degenerate_rates_give_finite_estimates() {

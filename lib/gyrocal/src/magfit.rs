@@ -71,6 +71,11 @@ pub const MIN_SAMPLES: usize = 30;
 /// lie on a plane (a turn about one axis): no sphere or ellipsoid is determined by them.
 pub const MIN_SPREAD_RATIO: f64 = 0.05;
 
+/// The least spread of the samples, relative to the mean field's size, that shows a turn:
+/// turned through many attitudes a field spreads by about half its size, held still by its
+/// noise (a few thousandths for common magnetometers).
+pub const MIN_TURN_SPREAD: f64 = 0.02;
+
 /// A fit is determined when no parameter's dilution of precision exceeds this: the standard
 /// error it would have with residuals of 1 per sample, times the square root of the count, in
 /// normalised units (the samples about 1 from their mean, the correction about 1). Samples
@@ -167,6 +172,18 @@ fn check_samples(samples: &[Vector3<f64>]) -> Result<(Vector3<f64>, f64), Refusa
     if let Some(what) = magnitude_problem(largest) {
         return Err(Refusal(format!("the field {what}")));
     }
+    // An axis that reads the same in every sample, bit for bit, is stuck or dead: a real axis
+    // has noise even when the instrument turns about it. (All three at once is said below.)
+    let constant: Vec<usize> = (0..3)
+        .filter(|&i| samples.iter().all(|m| m[i] == samples[0][i]))
+        .collect();
+    if let [i] | [i, _] = constant.as_slice() {
+        return Err(Refusal(format!(
+            "axis {} reads {} in every sample: a stuck or dead magnetometer axis (an axis that works shows noise even when the instrument turns about it)",
+            ["mx", "my", "mz"][*i],
+            samples[0][*i]
+        )));
+    }
     let n = samples.len() as f64;
     let mean = samples.iter().sum::<Vector3<f64>>() / n;
     let scatter = samples
@@ -178,6 +195,14 @@ fn check_samples(samples: &[Vector3<f64>]) -> Result<(Vector3<f64>, f64), Refusa
     let (lo, hi) = (ev.min().max(0.0), ev.max());
     if hi <= 0.0 {
         return Err(Refusal("the field is the same in every sample: the instrument did not turn, or the magnetometer is dead".into()));
+    }
+    // Turned through many attitudes, the samples spread over a good part of the field's size;
+    // held in one orientation, they spread by the noise alone.
+    let spread = hi.sqrt() / mean.norm();
+    if spread < MIN_TURN_SPREAD {
+        return Err(Refusal(format!(
+            "the field hardly changes over the samples (its largest spread is {spread:.4} of its size, at least {MIN_TURN_SPREAD} is needed): the instrument stayed in one orientation; turn it through many attitudes, about all three axes"
+        )));
     }
     let ratio = (lo / hi).sqrt();
     if ratio < MIN_SPREAD_RATIO {
@@ -205,19 +230,9 @@ fn design_row(kind: FitKind, u: &Vector3<f64>, row: &mut [f64]) -> usize {
 
 fn undetermined(kind: FitKind) -> Refusal {
     Refusal(format!(
-        "the samples do not determine a {} fit: they leave out directions it needs; turn the instrument through more attitudes, about all three axes{}",
-        kind.name(),
-        simpler(kind)
+        "the samples do not determine a {} fit: they leave out directions it needs; turn the instrument through more attitudes, about all three axes",
+        kind.name()
     ))
-}
-
-/// The advice to ask for a simpler fit, where there is one.
-fn simpler(kind: FitKind) -> &'static str {
-    match kind {
-        FitKind::Eye => "",
-        FitKind::Diag => ", or ask for a simpler fit (--fit eye)",
-        FitKind::Sym => ", or ask for a simpler fit (--fit diag or eye)",
-    }
 }
 
 /// The sums of products of the algebraic fit's design rows (of `P` elements, which the
@@ -297,9 +312,8 @@ fn algebraic(kind: FitKind, us: &[Vector3<f64>]) -> Result<(Vector3<f64>, Matrix
     };
     let not_ellipsoid = || {
         Refusal(format!(
-            "the {} fit is not an ellipsoid (its matrix is not positive definite): the samples cover too little of the sphere for it, or the field was not steady (a magnet or iron moving with the instrument); turn it through more attitudes, about all three axes{}",
-            kind.name(),
-            simpler(kind)
+            "the {} fit is not an ellipsoid (its matrix is not positive definite): the samples cover too little of the sphere for it, or the field was not steady (a magnet or iron moving with the instrument); turn it through more attitudes, about all three axes",
+            kind.name()
         ))
     };
     let Some(inv) = a.try_inverse() else {
@@ -448,7 +462,27 @@ pub const LM_SAMPLES: usize = 20_000;
 
 /// Fits one kind. `samples` are raw field vectors in any unit.
 pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
-    fit_normalised(kind, &Normalised::new(samples)?)
+    let norm = Normalised::new(samples)?;
+    fit_normalised(kind, &norm).map_err(|e| advise_simpler(kind, &norm, e))
+}
+
+/// A refusal of a fit the samples do not determine advises the simpler fits only when the same
+/// samples determine them: advice that is then refused too helps nobody.
+fn advise_simpler(kind: FitKind, norm: &Normalised, e: Refusal) -> Refusal {
+    if kind == FitKind::Eye {
+        return e;
+    }
+    let simpler: Vec<&str> = [FitKind::Diag, FitKind::Eye]
+        .into_iter()
+        .filter(|k| k.matrix_params() < kind.matrix_params())
+        .filter(|k| fit_normalised(*k, norm).is_ok())
+        .map(FitKind::name)
+        .collect();
+    let advice = match simpler.as_slice() {
+        [] => "; no simpler fit is determined by these samples either".to_string(),
+        names => format!(", or ask for a simpler fit (--fit {})", names.join(" or ")),
+    };
+    Refusal(format!("{}{advice}", e.0))
 }
 
 /// Checked samples moved to their mean and scaled by their RMS distance from it, so that the
@@ -530,9 +564,8 @@ fn fit_normalised(kind: FitKind, norm: &Normalised) -> Result<MagFit, Refusal> {
     let b = Vector3::new(problem.p[0], problem.p[1], problem.p[2]);
     if sqrt_pd(&w).is_none() {
         return Err(Refusal(format!(
-            "the {} fit is not an ellipsoid (its matrix is not positive definite): the samples cover too little of the sphere for it; turn the instrument through more attitudes{}",
-            kind.name(),
-            simpler(kind)
+            "the {} fit is not an ellipsoid (its matrix is not positive definite): the samples cover too little of the sphere for it; turn the instrument through more attitudes",
+            kind.name()
         )));
     }
     let dof = (us.len() - np) as f64;
@@ -735,6 +768,46 @@ mod tests {
         assert!(e.residual > 1.0, "{}", e.residual);
     }
 
+    #[test]
+    fn a_stuck_axis_is_named_as_one_not_as_a_turn_about_one_axis() {
+        let mut pts = matlab_ellipsoid([-50.0, 20.0, 100.0], [30.0, 20.0, 50.0], 20);
+        for p in &mut pts {
+            p.y = 17.0;
+        }
+        for kind in [FitKind::Eye, FitKind::Diag, FitKind::Sym] {
+            let e = fit(kind, &pts).unwrap_err();
+            assert!(e.0.contains("axis my reads 17 in every sample"), "{e}");
+            assert!(!e.0.contains("one axis only"), "{e}");
+        }
+    }
+
+    #[test]
+    fn one_orientation_is_named_and_no_refused_fit_is_advised() {
+        // Held still: the field of one attitude with noise of 0.2 % of its size.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let noise = Normal::new(0.0, 0.1).expect("valid");
+        let pts: Vec<Vector3<f64>> = (0..500)
+            .map(|_| {
+                Vector3::new(20.0, -5.0, 45.0)
+                    + Vector3::new(
+                        noise.sample(&mut rng),
+                        noise.sample(&mut rng),
+                        noise.sample(&mut rng),
+                    )
+            })
+            .collect();
+        for kind in [FitKind::Eye, FitKind::Diag, FitKind::Sym] {
+            let e = fit(kind, &pts).unwrap_err();
+            assert!(e.0.contains("stayed in one orientation"), "{e}");
+            assert!(!e.0.contains("--fit"), "{e}");
+        }
+        // Where a simpler fit is advised, it is one that these samples determine.
+        let pts = matlab_ellipsoid([-50.0, 20.0, 100.0], [30.0, 20.0, 50.0], 20);
+        let norm = Normalised::new(&pts).unwrap();
+        let advised = advise_simpler(FitKind::Sym, &norm, undetermined(FitKind::Sym));
+        assert!(advised.0.contains("--fit diag or eye"), "{advised}");
+    }
+
     /// A distorted field: truth W (symmetric, det 1), offset, strength, and unit directions
     /// spread over the sphere, with Gaussian noise of `sigma` on each axis.
     fn distorted(
@@ -819,11 +892,13 @@ mod tests {
             few.0.contains("10 samples: a fit needs at least 30"),
             "{few}"
         );
-        // A turn about z only: a circle, on a plane.
+        // A turn about z only: a circle, on a plane (mz with a little noise, as a working
+        // axis has).
         let circle: Vec<_> = (0..200)
             .map(|k| {
                 let a = k as f64 * 0.0314;
-                Vector3::new(20.0 * a.cos() + 3.0, 20.0 * a.sin(), -40.0)
+                let noise = 0.01 * ((k * 7919) % 13) as f64 / 13.0;
+                Vector3::new(20.0 * a.cos() + 3.0, 20.0 * a.sin(), -40.0 + noise)
             })
             .collect();
         for kind in [FitKind::Eye, FitKind::Diag, FitKind::Sym] {

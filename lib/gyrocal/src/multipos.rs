@@ -228,6 +228,20 @@ pub const MAX_STEP_DEG: f64 = 10.0;
 /// over the largest at least this ratio (about 13 deg out of the plane on average).
 pub const MIN_SPREAD_RATIO: f64 = 0.05;
 
+/// The median of `v` (reordered in place); 0 for none.
+fn median_of(v: &mut [f64]) -> f64 {
+    percentile_of(v, 0.5)
+}
+
+/// The value at fraction `p` of `v` in order (reordered in place); 0 for none.
+fn percentile_of(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let k = ((v.len() - 1) as f64 * p).round() as usize;
+    *v.select_nth_unstable_by(k, f64::total_cmp).1
+}
+
 /// Runs the calibration.
 pub fn calibrate(rec: &Recording, opts: &Options) -> Result<Solution, Refusal> {
     check_options(opts)?;
@@ -252,12 +266,26 @@ pub fn calibrate(rec: &Recording, opts: &Options) -> Result<Solution, Refusal> {
             "the accelerometer does not change at all over the first rest (variance {init_var}): a dead or constant sensor; the rest detector needs its noise"
         ));
     }
-    // A first rest that was not one: the windowed variance somewhere within it far above its
-    // typical (median) level there.
-    let mut within: Vec<f64> = variance_norm[..init_end].to_vec();
-    let mid = within.len() / 2;
-    let typical = *within.select_nth_unstable_by(mid, f64::total_cmp).1;
-    if let Some(i) = (0..init_end).find(|&i| variance_norm[i] > 10.0 * typical) {
+    // A first rest that was not one. Only the windows that lie wholly inside the first rest
+    // are judged: the last `half` samples' windows reach into the turn after it, and a user
+    // who held still for exactly --init-rest-s seconds held still for the whole rest.
+    let judged = init_end.saturating_sub(half).max(1);
+    let mut within: Vec<f64> = variance_norm[..judged].to_vec();
+    let typical = median_of(&mut within);
+    // Moving from the first sample: the whole first rest is far busier than the quietest
+    // tenth of the recording, which its later rests make up. A hand's tremor raises a rest's
+    // variance a few times over a table's; a turn raises it by orders of magnitude, so 30
+    // times tells them apart.
+    let mut all = variance_norm.clone();
+    let quiet = percentile_of(&mut all, 0.1);
+    if typical > 30.0 * quiet {
+        return refuse(format!(
+            "the recording does not start at rest: over the first {} s (--init-rest-s) the accelerometer varies {:.0} times as much as in the quietest tenth of the recording; hold the instrument still for that long before the first turn",
+            opts.init_rest_s,
+            typical / quiet
+        ));
+    }
+    if let Some(i) = (0..judged).find(|&i| variance_norm[i] > 10.0 * typical) {
         return refuse(format!(
             "the instrument moved at t = {:.2} s, within the first rest (--init-rest-s {} s): record a rest of at least that long before the first turn, or lower --init-rest-s",
             rec.t[i] - t0,
@@ -298,6 +326,19 @@ pub fn calibrate(rec: &Recording, opts: &Options) -> Result<Solution, Refusal> {
     }
     let Some((_, multiple, rests, accel)) = best else {
         let most = thresholds.iter().map(|t| t.rests).max().unwrap_or(0);
+        if most >= opts.min_rests {
+            // Enough rests, but they do not determine the accelerometer (all in a few
+            // orientations, say): the reason of the threshold that found the most is the one.
+            let why = thresholds
+                .iter()
+                .max_by_key(|t| t.rests)
+                .and_then(|t| t.accel_residual.as_ref().err().cloned())
+                .unwrap_or_default();
+            return refuse(format!(
+                "no threshold gave a calibration: up to {most} rests were found ({} are needed), but they do not determine the accelerometer: {why}",
+                opts.min_rests
+            ));
+        }
         let why = thresholds
             .iter()
             .map(|t| {
@@ -1359,6 +1400,19 @@ mod tests {
     }
 
     #[test]
+    fn a_first_rest_exactly_as_long_as_asked_is_accepted() {
+        // The session's first rest lasts 35 s; the detector's window at its end reaches into
+        // the turn after it, which must not count as a move within the rest.
+        let (m_g, b_g, a_inv, b_a) = truth();
+        let rec = session(m_g, b_g, a_inv, b_a, 24);
+        let o = Options {
+            init_rest_s: 35.0,
+            ..Options::default()
+        };
+        calibrate(&rec, &o).expect("a first rest of exactly --init-rest-s");
+    }
+
+    #[test]
     fn refusals_say_what_is_missing() {
         let (m_g, b_g, a_inv, b_a) = truth();
         // Too few rests: six turns give seven rests, the default needs 12.
@@ -1377,10 +1431,21 @@ mod tests {
         };
         let e = calibrate(&rec, &o).unwrap_err();
         assert!(e.0.contains("within the first rest"), "{e}");
-        // Every turn about one axis: the gravity directions lie in a plane.
+        // Every turn about one axis: the gravity directions lie in a plane. Enough rests were
+        // found, so the message does not say too few were.
         let planar = session_with(m_g, b_g, a_inv, b_a, 24, true, 1.5);
         let e = calibrate(&planar, &Options::default()).unwrap_err();
         assert!(e.0.contains("lie near a plane"), "{e}");
+        assert!(e.0.contains("do not determine the accelerometer"), "{e}");
+        assert!(!e.0.contains("at most"), "{e}");
+        // A recording that moves from its first sample: the first rest is missing.
+        let first_turn = rec.t.partition_point(|&t| t < 35.0);
+        let mut moving = Recording::default();
+        for i in first_turn..rec.len() {
+            moving.push(rec.t[i], rec.gyro[i].into(), rec.accel[i].into());
+        }
+        let e = calibrate(&moving, &Options::default()).unwrap_err();
+        assert!(e.0.contains("does not start at rest"), "{e}");
         // Turns of 60 to 130 deg in 0.1 s: up to 26 deg in one 10 ms sample.
         let fast = session_with(m_g, b_g, a_inv, b_a, 24, false, 0.1);
         let e = calibrate(&fast, &Options::default()).unwrap_err();

@@ -296,7 +296,7 @@ mod tests {
                 "max_rate_dps = 200.0\nsettle_s = 1.0\ndwell_s = 1.0\nstep = []\n".to_string(),
                 "the plan has no [[step]]",
             ),
-            // Issue 12: typos that must not pass.
+            // Typos that must not pass.
             (
                 OK.replace("dwell_s = 10.0", "dwell_s = 10.0\ndwel_s = 20.0"),
                 "unknown field `dwel_s`",

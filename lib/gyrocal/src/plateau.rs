@@ -210,7 +210,7 @@ mod tests {
         assert_eq!((s[1].axis, s[1].rate_dps), (BodyAxis::Y, -20.0));
     }
 
-    /// Issue 12: a wild value is refused where it is, not found later as a non-finite fit.
+    /// A wild value is refused where it is, not found later as a non-finite fit.
     #[test]
     fn a_wild_value_or_a_changed_label_is_refused() {
         let mut acc = Accumulator::new(0.0);

@@ -17,7 +17,8 @@ use std::io::{self, Read};
 
 use gyrocal_core::Error;
 
-/// Bytes read from the source at a time; a longer line makes the buffer grow.
+/// Bytes read from the source at a time; a longer line makes the buffer grow, up to
+/// [`crate::MAX_LINE`].
 const BUF: usize = 64 * 1024;
 
 /// One CSV record.
@@ -175,6 +176,11 @@ pub(super) enum ReadError {
     /// A quoted field starting on `line` is never closed: the input ends inside it, and every
     /// line after its start was read as part of it. Nothing can be read after this.
     Unterminated {
+        line: u64,
+    },
+    /// The record starting on `line` is longer than [`crate::MAX_LINE`]: no recording has
+    /// such lines, and reading on would hold the whole of it in memory.
+    TooLong {
         line: u64,
     },
 }
@@ -343,10 +349,16 @@ impl<R: Read> CsvReader<R> {
                     (avail.len(), 0)
                 }
                 _ => {
+                    if avail.len() > crate::MAX_LINE {
+                        return Err(ReadError::TooLong { line: self.line });
+                    }
                     self.fill().map_err(ReadError::Io)?;
                     continue;
                 }
             };
+            if len > crate::MAX_LINE {
+                return Err(ReadError::TooLong { line: self.line });
+            }
             let body = &avail[..len];
             let blank = body.is_empty();
             if !blank && !rec.set_plain(body) {
@@ -418,6 +430,9 @@ impl<R: Read> CsvReader<R> {
             self.pos += nin;
             nout += o;
             nends += e;
+            if nout > crate::MAX_LINE {
+                return Err(ReadError::TooLong { line: at });
+            }
             match res {
                 R::InputEmpty => {}
                 R::OutputFull => rec.bytes.resize(2 * rec.bytes.len(), 0),
@@ -495,6 +510,14 @@ pub(crate) fn read_error(place: &str, e: ReadError) -> Error {
             );
             if rest_lost { e.fatal() } else { e }
         }
+        ReadError::TooLong { line } => Error::data(
+            format!("{place}:{line}"),
+            format!(
+                "a line of more than {} MiB: no recording has such lines, so reading stops here",
+                crate::MAX_LINE >> 20
+            ),
+        )
+        .fatal(),
         ReadError::Unterminated { line } => Error::data(
             format!("{place}:{line}"),
             "a quoted field starts here and is never closed: the input ends inside it, and every line after this one was read into it",

@@ -38,6 +38,10 @@ use std::sync::atomic::AtomicBool;
 mod csv_read;
 pub mod wit;
 
+/// The longest record line read (contract section 7): a longer one is an error at its line,
+/// so that memory stays bounded whatever an input holds.
+pub const MAX_LINE: usize = 1 << 20;
+
 /// What an input with neither a CSV header nor an NDJSON record is told.
 pub(crate) const EMPTY_INPUT: &str = "empty input: expected a CSV header or NDJSON records";
 

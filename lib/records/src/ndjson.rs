@@ -1,6 +1,6 @@
 //! NDJSON input: one flat JSON object a line, every key once.
 
-use std::io::{self, BufRead};
+use std::io::{self, BufRead, Read};
 
 use gyrocal_core::{Error, Result};
 use serde_json::{Map, Number, Value};
@@ -33,7 +33,8 @@ pub(crate) fn read_json(reader: &mut Reader, place: &str) -> Result<Option<Map<S
     };
     loop {
         buf.clear();
-        let n = match rdr.read_line(buf) {
+        // One byte more than the longest line allowed: a line that fills it is too long.
+        let n = match rdr.by_ref().take(crate::MAX_LINE as u64 + 1).read_line(buf) {
             Ok(n) => n,
             Err(e) if e.kind() == io::ErrorKind::InvalidData => {
                 *line += 1;
@@ -48,6 +49,16 @@ pub(crate) fn read_json(reader: &mut Reader, place: &str) -> Result<Option<Map<S
             return Ok(None);
         }
         *line += 1;
+        if n > crate::MAX_LINE && !buf.ends_with('\n') {
+            return Err(Error::data(
+                format!("{place}:{line}"),
+                format!(
+                    "a line of more than {} MiB: no recording has such lines, so reading stops here",
+                    crate::MAX_LINE >> 20
+                ),
+            )
+            .fatal());
+        }
         let text = buf.trim();
         if text.is_empty() {
             continue;

@@ -112,7 +112,9 @@ impl Row<'_> {
                 Some(v) if v.is_finite() => Ok(Some(v)),
                 _ => Err(self.col_err(col, format!("not a finite number: {n}"))),
             },
-            Some(Value::String(s)) => Err(self.col_err(col, format!("not a number: {:?}", s))),
+            Some(Value::String(s)) => {
+                Err(self.col_err(col, format!("not a number: {}", gyrocal_core::shown(s))))
+            }
             Some(other) => Err(self.col_err(col, format!("not a number: {other}"))),
         }
     }
@@ -275,7 +277,7 @@ pub(crate) fn same_bytes(a: &[u8], b: &[u8]) -> bool {
 /// Parses a CSV field as a finite f64, with the contract's distinction between "not a number"
 /// and "not finite" (NaN, inf). Surrounding ASCII spaces are allowed.
 pub(crate) fn parse_number(bytes: &[u8]) -> std::result::Result<f64, String> {
-    let quoted = || format!("{:?}", String::from_utf8_lossy(bytes));
+    let quoted = || gyrocal_core::shown_bytes(bytes);
     let trimmed = bytes.trim_ascii();
     // Most fields of a recording are integer counts, which an integer parser reads in a
     // fraction of the float parser's time. The conversion rounds to nearest as the float

@@ -40,6 +40,42 @@ impl Read for FlushBeforeRead {
     }
 }
 
+/// Refuses a standard output redirected onto the input file (`> raw.csv` for `raw.csv`, or
+/// through another name): the shell has emptied the input already, and reading on would turn
+/// nothing into nothing without a word (contract section 7: no output over an input).
+fn refuse_stdout_onto(input: &std::fs::File, path: &Path) -> Result<()> {
+    use std::os::fd::AsFd;
+    use std::os::unix::fs::MetadataExt;
+    let Ok(out) = io::stdout().as_fd().try_clone_to_owned() else {
+        return Ok(());
+    };
+    let (Ok(a), Ok(b)) = (input.metadata(), std::fs::File::from(out).metadata()) else {
+        return Ok(());
+    };
+    if a.is_file() && b.is_file() && a.dev() == b.dev() && a.ino() == b.ino() {
+        return Err(Error::usage(
+            "<stdout>",
+            format!(
+                "is the input {}: a program never writes over its own input",
+                path.display()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// What a UTF-16 input looks like from its first bytes: a byte-order mark, or ASCII text with
+/// a NUL byte after (little-endian) or before (big-endian) each character.
+fn utf16(head: &[u8]) -> Option<&'static str> {
+    match head {
+        [0xff, 0xfe, ..] => Some("UTF-16 (little-endian, with a byte-order mark)"),
+        [0xfe, 0xff, ..] => Some("UTF-16 (big-endian, with a byte-order mark)"),
+        [a, 0, b, 0, ..] if *a != 0 && *b != 0 => Some("UTF-16 (little-endian)"),
+        [0, a, 0, b, ..] if *a != 0 && *b != 0 => Some("UTF-16 (big-endian)"),
+        _ => None,
+    }
+}
+
 /// An NDJSON record.
 pub(crate) type Object = Map<String, Value>;
 
@@ -106,6 +142,7 @@ impl Stream {
             Some(p) if p == Path::new("-") => ("<stdin>".into(), Box::new(io::stdin())),
             Some(p) => {
                 let f = gyrocal_core::error::open_named_file(p)?;
+                refuse_stdout_onto(&f, p)?;
                 (p.display().to_string(), Box::new(f))
             }
         };
@@ -155,6 +192,14 @@ impl Stream {
                 break None;
             }
         };
+        if let Some(what) = utf16(&prefix) {
+            return Err(Error::data(
+                format!("{place}:1"),
+                format!(
+                    "the input is {what}; records are UTF-8 text (iconv -f UTF-16 -t UTF-8 converts it)"
+                ),
+            ));
+        }
         let Some(first_at) = first else {
             return Err(Error::data(place, EMPTY_INPUT));
         };
@@ -272,9 +317,11 @@ impl Stream {
                 Reader::Csv { header_line, .. } => *header_line,
                 Reader::Ndjson { line, .. } => *line,
             };
+            // The header is quoted through `clipped`: it is cut to a readable length and its
+            // control characters are escaped, whatever the input holds.
             let mut what = format!(
                 "column \"{name}\": not in the input (it has: {})",
-                self.input_columns().join(",")
+                gyrocal_core::clipped(&self.input_columns().join(","))
             );
             // The near misses a hand-edited header has: spaces after the commas, capitals.
             if let Some(near) = self
@@ -283,7 +330,8 @@ impl Stream {
                 .find(|c| c.trim().eq_ignore_ascii_case(name))
             {
                 what.push_str(&format!(
-                    "; the header has {near:?}, and names are matched exactly (spaces and case count)"
+                    "; the header has {}, and names are matched exactly (spaces and case count)",
+                    gyrocal_core::shown(near)
                 ));
             }
             Error::data(format!("{}:{line}", self.place), what)

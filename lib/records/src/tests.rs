@@ -124,6 +124,61 @@ fn error_names_line_and_column_after_writing_good_rows() {
 }
 
 #[test]
+fn a_long_line_is_an_error_at_its_line() {
+    let long = "7".repeat(crate::MAX_LINE + 10);
+    let quoted = format!("\"{}\"", "7".repeat(crate::MAX_LINE + 10));
+    // (input, the line named, the lines written before it: a CSV header and one record, or
+    // one NDJSON record).
+    for (input, line, written) in [
+        (format!("t,gx\n0,1\n1,{long}\n2,3\n"), 3, 2),
+        (format!("t,gx\n0,1\n1,{long}"), 3, 2),
+        (format!("t,gx\n0,1\n1,{quoted}\n"), 3, 2),
+        (format!("t,{long}\n0,1\n"), 1, 0),
+        (format!("{{\"t\":0,\"gx\":1}}\n{{\"t\":{long}}}\n"), 2, 1),
+    ] {
+        let opts = StreamOptions {
+            skip_bad: true,
+            ..Default::default()
+        };
+        let (out, r) = double_gx(&input, opts);
+        let e = r.expect_err("a line over the limit");
+        assert!(
+            e.to_string()
+                .starts_with(&format!("<stdin>:{line}: a line of more than 1 MiB")),
+            "{e}"
+        );
+        // The record before it is written; the error is not one a skip passes over.
+        assert_eq!(out.lines().count(), written, "{out}");
+    }
+    // A line just under the limit is a record like any other.
+    let near = "7".repeat(crate::MAX_LINE - 10);
+    let (_, r) = double_gx(
+        &format!("t,gx,note\n0,1,{near}\n"),
+        StreamOptions::default(),
+    );
+    assert!(r.is_ok(), "{r:?}");
+}
+
+#[test]
+fn a_utf16_input_is_named() {
+    let text: Vec<u8> = "t,gx\n0,1\n"
+        .encode_utf16()
+        .flat_map(|u| u.to_le_bytes())
+        .collect();
+    for input in [[&[0xff, 0xfe][..], &text].concat(), text.clone()] {
+        let r = Stream::from_parts(
+            "<stdin>".into(),
+            Box::new(std::io::Cursor::new(input)),
+            Box::new(std::io::sink()),
+            false,
+            &StreamOptions::default(),
+        );
+        let e = r.expect_err("UTF-16");
+        assert!(e.to_string().contains("UTF-16"), "{e}");
+    }
+}
+
+#[test]
 fn blank_lines_before_the_header_keep_line_numbers_true() {
     let (_, r) = double_gx("\n\nt,gx\n0,x\n", StreamOptions::default());
     assert_eq!(

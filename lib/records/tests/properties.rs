@@ -634,7 +634,7 @@ proptest! {
             r += 1;
             Ok(())
         });
-        // A value that is not finite is never written as an empty field (issue 12): the
+        // A value that is not finite is never written as an empty field: the
         // first record that sets one is an error naming its line and the column, and nothing
         // of it is written.
         if let Some(c) = actions.iter().position(|a| matches!(a, Action::SetNan)) {
@@ -759,7 +759,7 @@ fn apply_like(
 proptest! {
     #![proptest_config(config(10_000))]
 
-    /// Issue 12: one byte of a valid CSV or NDJSON recording replaced by any byte (a cable's
+    /// One byte of a valid CSV or NDJSON recording replaced by any byte (a cable's
     /// flipped bit, a stray keystroke) is either harmless, and every record comes out, or an
     /// error; never exit 0 with records lost, never a panic or a hang (each case has 10 s;
     /// one takes well under a millisecond).

@@ -6,7 +6,7 @@
 //! time spent in each bin set, are those of the file's rate). The instrument is sampled at
 //! rest directly, without the turntable.
 //!
-//! Tolerances, as issue #16 asks: each coefficient's mean error over the runs within 3
+//! Tolerances: each coefficient's mean error over the runs within 3
 //! standard errors of that mean (the runs' scatter over sqrt(runs): a true bias would show,
 //! chance would not, about 1 in 400 a coefficient), and the mean reported standard error
 //! within 25 % of the runs' scatter (with 100 runs the scatter is itself known to about 7 %).
