@@ -29,14 +29,20 @@ bin=$(cd "${1:?usage: demo.sh BIN_DIR [RUN_DIR]}" && pwd)
 root=$(cd "$(dirname "$0")/.." && pwd)
 run=${2:-$root/runs/demo-$(date +%Y%m%d-%H%M%S)}
 mkdir -p "$run"
+run=$(cd "$run" && pwd)
+folder=$run
 export PATH="$bin:$PATH"
 cfg=$root/testdata/sim/paper.toml
 start=$(date +%s.%N)
 
 echo "gyrocal demo: run folder $run"
+# The programs run inside the run folder and name its files relatively, so that the reports
+# and the certificate name them as a user in that folder would, not by this machine's paths.
+cd "$run"
+run=.
 echo "== 1. static record (600 s at 200 Hz) and its Allan deviation"
-gyro-sim static --config "$cfg" --seconds 600 > "$run/static.csv"
-gyro-allan --unit counts --per-decade 8 --params "$run/noise.json" --plot "$run/allan.svg" "$run/static.csv" > "$run/allan.csv" 2> "$run/allan.log"
+gyro-sim static --config "$cfg" --duration 600 > "$run/static.csv"
+gyro-allan --gyro-unit counts --per-decade 8 --params "$run/noise.json" --plot "$run/allan.svg" "$run/static.csv" > "$run/allan.csv" 2> "$run/allan.log"
 sed 's/^/   /' "$run/allan.log"
 
 echo "== 2. the Kalman filter on the static record (Fig. 2)"
@@ -64,10 +70,10 @@ board=$run/board.toml
 sed 's/^hard_iron_ut = .*/hard_iron_ut = [9.0, -14.0, 5.0]\nsoft_iron = [[1.12, 0.06, -0.03], [0.06, 0.91, 0.04], [-0.03, 0.04, 1.02]]/' \
     "$cfg" > "$board"
 grep -q '^soft_iron' "$board" || { echo "demo.sh: $cfg has no hard_iron_ut line to distort" >&2; exit 1; }
-gyro-sim record --config "$board" --plan "$root/testdata/sim/turnaround-plan.toml" --rest-s 1 --out "$run/turnaround"
+gyro-sim record --config "$board" --plan "$root/testdata/sim/turnaround-plan.toml" --idle-s 1 --out "$run/turnaround"
 gyro-magfit --plot "$run/mag.svg" "$run/turnaround/raw.csv" > "$run/mag.json"
 awk -F'"fit": *"' 'NF > 1 { split($2, a, "\""); fit = a[1] } END { printf "   gyro-magfit: %s fit\n", fit }' "$run/mag.json"
-gyro-sim record --config "$board" --plan "$root/testdata/sim/manoeuvre-plan.toml" --rest-s 5 --out "$run/manoeuvre"
+gyro-sim record --config "$board" --plan "$root/testdata/sim/manoeuvre-plan.toml" --idle-s 5 --out "$run/manoeuvre"
 # The initial heading (truth: 0) from the rest window, field raw and corrected.
 first='NR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; next } NR == 2 { printf "   initial heading, %-21s %8.3f deg (truth 0)\n", who, $c["heading"]; exit }'
 gyro-apply --cal "$run/cal.json" "$run/manoeuvre/raw.csv" | gyro-attitude --init-s 4 --declination-deg=-2.7 \
@@ -118,8 +124,8 @@ echo "== 6. the bias against temperature: a warming ramp fitted, a cooling ramp 
 sed 's/^rate_hz = .*/rate_hz = 20.0/' "$root/testdata/sim/thermal.toml" > "$run/warming.toml"
 sed -e 's/^mean_c = .*/mean_c = 50.0/' -e 's/^drift_c_per_h = .*/drift_c_per_h = -30.0/' \
     -e 's/^seed = .*/seed = 1602/' "$run/warming.toml" > "$run/cooling.toml"
-gyro-sim static --config "$run/warming.toml" --seconds 7200 > "$run/warming.csv"
-gyro-sim static --config "$run/cooling.toml" --seconds 7200 > "$run/cooling.csv"
+gyro-sim static --config "$run/warming.toml" --duration 7200 > "$run/warming.csv"
+gyro-sim static --config "$run/cooling.toml" --duration 7200 > "$run/cooling.csv"
 gyro-fitk --thermal --t-ref-c 20 --plot "$run/thermal_fit.svg" --report "$run/thermal.md" \
     --px4-params "$run/px4_params.txt" "$run/warming.csv" > "$run/thermal.json" 2> "$run/thermal.log"
 sed 's/^/   /' "$run/thermal.log"
@@ -143,4 +149,4 @@ awk -F, 'NR > 1 { for (i = 2; i <= 7; i++) { v = $i < 0 ? -$i : $i; if (i <= 4 &
     "$run/cooling_means.csv"
 
 end=$(date +%s.%N)
-echo "== done in $(awk -v a="$start" -v b="$end" 'BEGIN { printf "%.1f", b - a }') s; figures: $run/{fig2,allan,table1,mag,attitude,thermal_fit,thermal_drift}.svg"
+echo "== done in $(awk -v a="$start" -v b="$end" 'BEGIN { printf "%.1f", b - a }') s; figures: $folder/{fig2,allan,table1,mag,attitude,thermal_fit,thermal_drift}.svg"

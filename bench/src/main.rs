@@ -77,7 +77,7 @@ fn bench_fitk(bin_dir: &Path, root: &Path, tmp: &Path) {
     let status = Command::new(bin_dir.join("gyro-sim"))
         .args(["record", "--config", cfg_path.to_str().unwrap(), "--plan"])
         .arg(root.join("testdata/sim/table1-plan.toml"))
-        .args(["--out", run.to_str().unwrap(), "--rest-s", "1"])
+        .args(["--out", run.to_str().unwrap(), "--idle-s", "1"])
         .status()
         .expect("run gyro-sim");
     assert!(status.success());
@@ -127,7 +127,7 @@ fn bench_thermal(bin_dir: &Path, root: &Path, tmp: &Path) {
     let status = Command::new(bin_dir.join("gyro-sim"))
         .args(["static", "--config"])
         .arg(root.join("testdata/sim/thermal.toml"))
-        .args(["--seconds", "7200"])
+        .args(["--duration", "7200"])
         .stdout(File::create(&sim).expect("create the ramp"))
         .status()
         .expect("run gyro-sim");
@@ -359,7 +359,14 @@ fn main() {
     // Names instead of row counts run those benches alone: `gyrocal-bench target/release bag`.
     let (names, rows): (Vec<String>, Vec<String>) = args.partition(|a| a.parse::<usize>().is_err());
     let mut sizes: Vec<usize> = rows.iter().map(|a| a.parse().unwrap_or(0)).collect();
-    let only = |name: &str| names.is_empty() || names.iter().any(|n| n == name);
+    // Each bench that runs starts with a line `== NAME` (bench/doc.sh makes a section of it).
+    let only = |name: &str| {
+        let run = names.is_empty() || names.iter().any(|n| n == name);
+        if run && name != "stages" {
+            println!("\n== {name}");
+        }
+        run
+    };
     if sizes.is_empty() {
         sizes = vec![1_000_000, 4_000_000];
     }
@@ -415,6 +422,7 @@ fn main() {
     ];
 
     if only("stages") {
+        println!("== stages");
         println!(
             "{:>9}  {:<16} {:>9} {:>12} {:>9} {:>10} {:>11}",
             "rows", "program", "seconds", "rows/s", "ratio", "peak MiB", "baseline s"

@@ -278,7 +278,7 @@ fn the_known_angle_and_magnetometer_fits_write_the_same_kind_of_page() {
     let (html, cal) = page_and_file(
         &dir,
         "ferraris",
-        "gyro-fitk --ferraris --rate-hz 204.8",
+        "gyro-fitk --ferraris --sample-rate-hz 204.8",
         input,
     );
     let doc = check_page(

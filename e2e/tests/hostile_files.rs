@@ -32,7 +32,7 @@ fn texts_from_outside_never_become_markup_in_a_certificate() {
     let (dir, raw) = raw_as(evil);
     let noise = dir.join("noise.json");
     let allan = shell(&format!(
-        "gyro-sim static --config testdata/sim/paper.toml --seconds 60 | gyro-allan --params {} > /dev/null",
+        "gyro-sim static --config testdata/sim/paper.toml --duration 60 | gyro-allan --params {} > /dev/null",
         q(&noise)
     ));
     allan.success();
@@ -56,7 +56,7 @@ fn texts_from_outside_never_become_markup_in_a_certificate() {
     // The known-angle fit puts the input's name into its page too; it may refuse the data,
     // but a page it writes must be as safe.
     let _ = shell(&format!(
-        "gyro-fitk --ferraris --rate-hz 100 --report {} {}",
+        "gyro-fitk --ferraris --sample-rate-hz 100 --report {} {}",
         q(&known),
         q(&raw)
     ));
@@ -118,7 +118,7 @@ fn an_output_named_as_an_input_is_refused_and_the_input_kept() {
     let before = std::fs::read(&raw).unwrap();
     let rest = dir.join("rest.csv");
     shell(&format!(
-        "gyro-sim static --config testdata/sim/paper.toml --seconds 20 > {}",
+        "gyro-sim static --config testdata/sim/paper.toml --duration 20 > {}",
         q(&rest)
     ))
     .success();
@@ -245,7 +245,7 @@ fn a_closed_stdout_is_an_error_not_a_silent_loss() {
 #[test]
 fn gyro_allan_reads_a_fifo_or_a_process_substitution_once() {
     let out = shell(
-        "gyro-allan <(gyro-sim static --config testdata/sim/paper.toml --seconds 30) > /dev/null",
+        "gyro-allan <(gyro-sim static --config testdata/sim/paper.toml --duration 30) > /dev/null",
     );
     out.success();
     assert!(
@@ -257,7 +257,7 @@ fn gyro_allan_reads_a_fifo_or_a_process_substitution_once() {
     let fifo = dir.join("in.csv");
     shell(&format!("mkfifo {}", q(&fifo))).success();
     let out = shell(&format!(
-        "gyro-sim static --config testdata/sim/paper.toml --seconds 30 > {} & gyro-allan {} > /dev/null",
+        "gyro-sim static --config testdata/sim/paper.toml --duration 30 > {} & gyro-allan {} > /dev/null",
         q(&fifo),
         q(&fifo)
     ));

@@ -481,11 +481,18 @@ fn the_live_chain_delivers_attitude_within_50_ms_of_the_frame() {
         .stdout(Stdio::piped())
         .spawn()
         .expect("start gyro-apply");
-    // --rate-hz, as the lab's live stage runs it: the capture stamps a record when its bytes
+    // --sample-rate-hz, as the lab's live stage runs it: the capture stamps a record when its bytes
     // arrive, so two frames read together share one time (this test failed once on a loaded
     // machine without it, "time does not increase").
     let mut att = Command::new(workspace_bin("gyro-attitude"))
-        .args(["--init", "0,0,0", "--max-gap-s", "1", "--rate-hz", "200"])
+        .args([
+            "--init",
+            "0,0,0",
+            "--max-gap-s",
+            "1",
+            "--sample-rate-hz",
+            "200",
+        ])
         .stdin(Stdio::from(apply.stdout.take().unwrap()))
         .stdout(Stdio::piped())
         .spawn()

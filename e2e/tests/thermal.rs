@@ -59,8 +59,8 @@ fn a_warming_fit_corrects_a_cooling_ramp_and_px4_agrees() {
         .replace("seed = 1601", "seed = 1602");
     std::fs::write(dir.join("cooling.toml"), cooling).unwrap();
     let out = shell(&format!(
-        "gyro-sim static --config testdata/sim/thermal.toml --seconds 7200 > {d}/warm.csv && \
-         gyro-sim static --config {d}/cooling.toml --seconds 7200 > {d}/cool.csv && \
+        "gyro-sim static --config testdata/sim/thermal.toml --duration 7200 > {d}/warm.csv && \
+         gyro-sim static --config {d}/cooling.toml --duration 7200 > {d}/cool.csv && \
          gyro-fitk --thermal --px4-params {d}/px4.txt {d}/warm.csv > {d}/cal.json && \
          gyro-apply --cal {d}/cal.json {d}/cool.csv > {d}/corrected.csv"
     ));

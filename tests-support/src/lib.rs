@@ -543,3 +543,76 @@ pub fn num(field: &str) -> f64 {
         .parse()
         .unwrap_or_else(|_| panic!("not a number: {field:?}"))
 }
+
+/// Runs a shell line as [`shell`] does, but with its stderr on a pseudo-terminal (120 columns),
+/// as a user at a terminal sees it: for the progress bars, which are drawn only there. Returns
+/// what the terminal received as `stderr` (bar drawings, escape codes and all).
+#[allow(unsafe_code)]
+pub fn shell_with_terminal_stderr(line: &str) -> Output {
+    use std::io::Read;
+    use std::os::fd::{FromRawFd, OwnedFd};
+    let (mut master, mut slave) = (0, 0);
+    let size = libc::winsize {
+        ws_row: 40,
+        ws_col: 120,
+        ws_xpixel: 0,
+        ws_ypixel: 0,
+    };
+    // SAFETY: openpty writes two descriptors into the locals; the name and the settings may be
+    // null, the size is read only.
+    let r = unsafe {
+        libc::openpty(
+            &mut master,
+            &mut slave,
+            std::ptr::null_mut(),
+            std::ptr::null(),
+            &size,
+        )
+    };
+    assert_eq!(r, 0, "openpty: {}", std::io::Error::last_os_error());
+    // SAFETY: both descriptors were just opened and belong to nobody else.
+    let (master, slave) = unsafe { (OwnedFd::from_raw_fd(master), OwnedFd::from_raw_fd(slave)) };
+    let bin_dir = workspace_bin("gyro-apply")
+        .parent()
+        .expect("a folder")
+        .to_path_buf();
+    let path = format!(
+        "{}:{}",
+        bin_dir.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let mut child = Command::new("bash")
+        .args(["-c", &format!("set -o pipefail; {line}")])
+        .current_dir(repo_root())
+        .env("PATH", path)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::from(slave))
+        .spawn()
+        .expect("run bash");
+    // The parent's copy of the slave went into the child's stderr and is closed here with
+    // `Command`, so the master reads EIO once the child and its children have exited.
+    let reader = std::thread::spawn(move || {
+        let mut file = std::fs::File::from(master);
+        let mut seen = Vec::new();
+        let mut buf = [0u8; 4096];
+        loop {
+            match file.read(&mut buf) {
+                Ok(0) | Err(_) => break,
+                Ok(n) => seen.extend_from_slice(&buf[..n]),
+            }
+        }
+        seen
+    });
+    let mut stdout = String::new();
+    if let Some(mut out) = child.stdout.take() {
+        let _ = out.read_to_string(&mut stdout);
+    }
+    let status = child.wait().expect("wait for bash");
+    let stderr = reader.join().expect("the terminal's reader");
+    Output {
+        code: status.code(),
+        stdout,
+        stderr: String::from_utf8_lossy(&stderr).into_owned(),
+    }
+}

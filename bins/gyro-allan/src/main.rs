@@ -31,7 +31,7 @@ use gyrocal_records::{Cell, Format, RecordWriter};
     version,
     about,
     long_about,
-    after_help = "Example:\n  gyro-sim static --config testdata/sim/paper.toml --seconds 600 | gyro-apply --cal cal.json | gyro-allan --params noise.json --plot allan.svg > allan.csv"
+    after_help = "Example:\n  gyro-sim static --config testdata/sim/paper.toml --duration 600 | gyro-apply --cal cal.json | gyro-allan --params noise.json --plot allan.svg > allan.csv"
 )]
 struct Cli {
     /// Input file; `-` or nothing reads stdin.
@@ -58,9 +58,13 @@ struct Cli {
     #[arg(long, value_name = "SECONDS", value_parser = cli::positive_up_to(86400.0))]
     tau0: Option<f64>,
 
+    /// The sampling rate, as the other programs take it: the same as `--tau0 1/HZ`.
+    #[arg(long, value_name = "HZ", conflicts_with = "tau0", value_parser = cli::positive_up_to(1e6))]
+    sample_rate_hz: Option<f64>,
+
     /// The unit of the rates (for the parameters' derived units).
-    #[arg(long, value_enum, default_value_t = Unit::DegPerS)]
-    unit: Unit,
+    #[arg(long, value_enum, alias = "unit", default_value_t = Unit::DegPerS)]
+    gyro_unit: Unit,
 
     /// Write the noise parameters as JSON.
     #[arg(long, value_name = "FILE")]
@@ -130,9 +134,9 @@ fn main() -> ExitCode {
                 "no records: the input has a header and no sample",
             ));
         }
-        let tau0 = match args.tau0 {
+        let tau0 = match args.tau0.or(args.sample_rate_hz.map(|hz| 1.0 / hz)) {
             Some(t) => t,
-            None => data.tau0.ok_or_else(|| Error::data(data.source.clone(), "cannot find the sampling interval from t (fewer than two increasing times); give --tau0"))?,
+            None => data.tau0.ok_or_else(|| Error::data(data.source.clone(), "cannot find the sampling interval from t (fewer than two increasing times); give --tau0 or --sample-rate-hz"))?,
         };
         let n = data.axes[0].len();
         let n_phase = if args.phase { n } else { n + 1 };
@@ -224,7 +228,10 @@ fn main() -> ExitCode {
         out.flush()?;
 
         for (a, p) in AXES.iter().zip(&params) {
-            cli::note(summary_line(a, p, args.unit));
+            cli::note(summary_line(a, p, args.gyro_unit));
+        }
+        for note in short_recording_notes(&params, n as f64 * tau0) {
+            cli::note(note);
         }
         let r: Vec<f64> = params.iter().map(|p| p.sample_dev * p.sample_dev).collect();
         cli::note(format!(
@@ -237,22 +244,63 @@ fn main() -> ExitCode {
                 &data.source,
                 n,
                 tau0,
-                unit_name(args.unit),
-                to_dps(args.unit),
+                unit_name(args.gyro_unit),
+                to_dps(args.gyro_unit),
                 &params,
             );
             outs.write(path, report.to_json_string().as_bytes())?;
         }
         if let Some(path) = &args.imu_yaml {
-            outs.write(path, imu_yaml(&params, args.unit, 1.0 / tau0).as_bytes())?;
+            outs.write(
+                path,
+                imu_yaml(&params, args.gyro_unit, 1.0 / tau0).as_bytes(),
+            )?;
         }
         if let Some(path) = &args.plot {
             outs.draw(path, |p| {
-                plot::curves(p, &curves, &params, unit_name(args.unit))
+                plot::curves(p, &curves, &params, unit_name(args.gyro_unit))
             })?;
         }
         outs.finish()
     })
+}
+
+/// What a recording of `span_s` seconds is too short to show, one line per term: the bias
+/// instability when the curve still falls at its longest tau (B is then only an upper bound),
+/// and the rate random walk when no axis shows its +1/2 slope.
+fn short_recording_notes(params: &[NoiseParams], span_s: f64) -> Vec<String> {
+    let mut notes = Vec::new();
+    let falling: Vec<&str> = AXES
+        .iter()
+        .zip(params)
+        .filter(|(_, p)| p.b_at_longest_tau)
+        .map(|(a, _)| *a)
+        .collect();
+    if !falling.is_empty() {
+        notes.push(format!(
+            "the recording ({}) is too short for the bias instability of {}: the curve still falls at its longest tau, so B is only an upper bound; record for longer (hours for a MEMS gyro)",
+            duration(span_s),
+            falling.join(", ")
+        ));
+    }
+    if params.iter().all(|p| p.k.is_none()) {
+        notes.push(format!(
+            "the recording ({}) is too short to show a rate random walk (K) on any axis",
+            duration(span_s)
+        ));
+    }
+    notes
+}
+
+/// A span for a person: seconds to the tenth below ten minutes, then minutes, then hours.
+fn duration(s: f64) -> String {
+    if s < 600.0 {
+        format!("{s:.1} s")
+    } else if s < 36_000.0 {
+        format!("{:.1} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
 }
 
 fn unit_name(u: Unit) -> &'static str {
@@ -340,6 +388,7 @@ mod tests {
             b: 0.01,
             b_tau: 1.0,
             min_dev: 0.0066,
+            b_at_longest_tau: false,
             sample_dev: 0.1,
         }
     }

@@ -15,6 +15,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use gyrocal::{Error, Result};
+use gyrocal_cli as cli;
 use gyrocal_records::{Stream, StreamOptions};
 use polars::prelude::*;
 
@@ -43,14 +44,27 @@ pub fn read(path: Option<&Path>) -> Result<Data> {
     }
     let rewind =
         |f: &mut std::fs::File| std::io::Seek::rewind(f).map_err(|e| Error::io(place.clone(), e));
+    let size = f.metadata().map_or(0, |m| m.len());
+    let bar = (size >= cli::PROGRESS_MIN_BYTES)
+        .then(|| cli::Progress::new(size, "bytes"))
+        .flatten();
     if is_csv(&mut f, &place)? {
         rewind(&mut f)?;
-        if let Some(d) = read_polars(&f, &place) {
+        if let Some(d) = read_polars(&f, &place, bar.as_ref()) {
             return Ok(d);
         }
     }
     rewind(&mut f)?;
-    read_records(place, Box::new(f))
+    match bar {
+        Some(bar) => read_records(
+            place,
+            Box::new(gyrocal_records::Progressed::new(
+                f,
+                Box::new(move |n| bar.set(n)),
+            )),
+        ),
+        None => read_records(place, Box::new(f)),
+    }
 }
 
 fn is_csv(f: &mut std::fs::File, place: &str) -> Result<bool> {
@@ -71,7 +85,7 @@ const PIECE: usize = 8 << 20;
 /// The file is read in pieces of whole lines, each parsed by polars with the header line in
 /// front, and only gx, gy and gz are kept, so that memory stays near 24 bytes a sample (a
 /// memory-mapped whole-file read held the file's pages and all four columns at once).
-fn read_polars(file: &std::fs::File, place: &str) -> Option<Data> {
+fn read_polars(file: &std::fs::File, place: &str, bar: Option<&cli::Progress>) -> Option<Data> {
     let size = file.metadata().ok()?.len();
     let mut reader = BufReader::with_capacity(1 << 16, file);
     let mut header = Vec::new();
@@ -83,6 +97,7 @@ fn read_polars(file: &std::fs::File, place: &str) -> Option<Data> {
     let mut axes: [Vec<f64>; 3] = Default::default();
     let mut times = Times::default();
     let mut carry: Vec<u8> = Vec::new();
+    let mut done = header.len() as u64;
     loop {
         let mut buf = Vec::with_capacity(header.len() + carry.len() + PIECE);
         buf.extend_from_slice(&header);
@@ -93,6 +108,10 @@ fn read_polars(file: &std::fs::File, place: &str) -> Option<Data> {
             .read_to_end(&mut buf)
             .ok()?
             < PIECE;
+        done += (buf.len() - start) as u64;
+        if let Some(bar) = bar {
+            bar.set(done);
+        }
         if !eof {
             // Whole lines only; the rest goes in front of the next piece.
             let cut = buf[start..].iter().rposition(|&b| b == b'\n')? + start + 1;

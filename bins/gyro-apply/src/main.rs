@@ -34,8 +34,8 @@ struct Cli {
     cal: Vec<PathBuf>,
 
     /// The unit the input's rates are in; refused if the calibration expects another.
-    #[arg(long, value_name = "UNIT")]
-    input_unit: Option<String>,
+    #[arg(long, value_name = "UNIT", alias = "input-unit")]
+    gyro_unit: Option<String>,
 
     #[command(flatten)]
     io: IoArgs,
@@ -81,7 +81,7 @@ fn main() -> ExitCode {
     cli::run("gyro-apply", || {
         let args: Cli = cli::parse()?;
         let parts = load(&args.cal)?;
-        if let (Some(unit), Some((cal, name))) = (&args.input_unit, &parts.gyro)
+        if let (Some(unit), Some((cal, name))) = (&args.gyro_unit, &parts.gyro)
             && unit != &cal.input_unit
         {
             return Err(Error::usage(

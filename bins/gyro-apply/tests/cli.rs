@@ -137,7 +137,7 @@ fn bad_calibration_files_are_usage_errors() {
 fn unit_mismatch_is_refused() {
     let out = run(
         EXE,
-        &["--cal", &cal("paper-eq2.json"), "--input-unit", "deg/s"],
+        &["--cal", &cal("paper-eq2.json"), "--gyro-unit", "deg/s"],
         "t,gx,gy,gz\n0,1,2,3\n",
     );
     out.fails(

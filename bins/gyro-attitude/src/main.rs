@@ -25,7 +25,7 @@ use nalgebra::{Quaternion, Vector3};
 /// gyro-kalman); dt comes from `t`. Time must increase; a gap longer than `--max-gap-s`
 /// (default: ten times the median sampling interval of the first records) is an error. A live
 /// capture stamps `t` when bytes arrive, so frames that arrive together share one `t`: for it,
-/// `--rate-hz` integrates with the instrument's fixed interval instead (`t` may then repeat
+/// `--sample-rate-hz` integrates with the instrument's fixed interval instead (`t` may then repeat
 /// but not go back, and the gap check, by default 10 intervals, still reads it).
 ///
 /// `--fusion` runs x-io's Fusion AHRS instead (the revised Madgwick filter with
@@ -34,7 +34,7 @@ use nalgebra::{Quaternion, Vector3};
 /// the columns are absent or with `--no-mag`), so that pitch and roll hold for hours. Unless
 /// `--init` or `--init-s` is given it starts as Fusion does, from the identity with its gain
 /// falling from 10 to `--fusion-gain` over 3 s. Fusion counts its start-up and rejection timeout in
-/// updates at the nominal sampling rate: `--nominal-rate-hz`, `--rate-hz`, or the median
+/// updates at the nominal sampling rate: `--nominal-rate-hz`, `--sample-rate-hz`, or the median
 /// interval of the first records.
 ///
 /// Appends `q0 q1 q2 q3` (body to ENU, scalar first) and `pitch roll heading` in degrees:
@@ -88,8 +88,8 @@ struct Cli {
 
     /// Integrate with a fixed interval of 1/HZ seconds (the instrument's sampling rate)
     /// rather than the differences of `t`.
-    #[arg(long, value_name = "HZ", value_parser = cli::positive_up_to(1e6))]
-    rate_hz: Option<f64>,
+    #[arg(long, value_name = "HZ", alias = "rate-hz", value_parser = cli::positive_up_to(1e6))]
+    sample_rate_hz: Option<f64>,
 
     /// Add a `compass` column: heading clockwise from north, in [0, 360).
     #[arg(long)]
@@ -131,7 +131,7 @@ struct Cli {
     bias_gain: f64,
 
     /// Fusion: the nominal sampling rate, which counts the start-up ramp and the rejection
-    /// timeout in updates as Fusion's `sampleRate` setting does [default: --rate-hz, or the
+    /// timeout in updates as Fusion's `sampleRate` setting does [default: --sample-rate-hz, or the
     /// median interval of the first records]
     #[arg(long, value_name = "HZ", requires = "fusion", value_parser = cli::positive_up_to(1e6))]
     nominal_rate_hz: Option<f64>,
@@ -288,15 +288,15 @@ fn main() -> ExitCode {
         // nominal rate; with both given (or a window read), nothing more is held back and a
         // live stream's first record goes out at once.
         let need_period = args.max_gap_s.is_none()
-            || (args.fusion && args.rate_hz.is_none() && args.nominal_rate_hz.is_none());
-        if times.is_empty() && need_period && args.rate_hz.is_none() {
+            || (args.fusion && args.sample_rate_hz.is_none() && args.nominal_rate_hz.is_none());
+        if times.is_empty() && need_period && args.sample_rate_hz.is_none() {
             s.look_ahead(|row| {
                 times.push(row.f64(t)?);
                 Ok(times.len() < PERIOD_RECORDS)
             })?;
         }
         let median = gyrocal::events::median_interval(&times);
-        let max_gap_s = match (args.max_gap_s, args.rate_hz) {
+        let max_gap_s = match (args.max_gap_s, args.sample_rate_hz) {
             (Some(g), _) => g,
             (None, Some(hz)) => 10.0 / hz,
             (None, None) => 10.0 * median.unwrap_or(0.1),
@@ -329,7 +329,7 @@ fn main() -> ExitCode {
                     // One record alone has no interval: any rate serves, nothing integrates.
                     sample_rate_hz: args
                         .nominal_rate_hz
-                        .or(args.rate_hz)
+                        .or(args.sample_rate_hz)
                         .or(median.filter(|&m| m > 0.0).map(|m| 1.0 / m))
                         .unwrap_or(100.0),
                     bias_gain: args.bias_gain,
@@ -373,7 +373,7 @@ fn main() -> ExitCode {
                 out.set(c, compass_deg(h));
             }
         });
-        let fixed_dt = args.rate_hz.map(|hz| 1.0 / hz);
+        let fixed_dt = args.sample_rate_hz.map(|hz| 1.0 / hz);
         let mut last_t: Option<f64> = None;
         let summary = s.for_each(|row| -> Result<()> {
             let ti = row.f64(t)?;
@@ -385,7 +385,7 @@ fn main() -> ExitCode {
                 Some(prev) => {
                     let dt = ti - prev;
                     if dt < 0.0 || (dt == 0.0 && fixed_dt.is_none()) {
-                        return Err(row.column_error(t, format!("time does not increase ({prev} then {ti}; see --rate-hz for a live capture)")));
+                        return Err(row.column_error(t, format!("time does not increase ({prev} then {ti}; see --sample-rate-hz for a live capture)")));
                     }
                     if dt > max_gap_s {
                         return Err(row.column_error(t, format!("gap of {dt} s after t = {prev} (longest allowed {max_gap_s} s; see --max-gap-s)")));

@@ -62,8 +62,8 @@ fn a_live_capture_whose_frames_share_arrival_times_integrates_with_rate_hz() {
             1000.0 + (k / 4) as f64 * 0.04
         );
     }
-    run(EXE, &["--init", "0,0,0"], &input).fails(1, "see --rate-hz");
-    let out = run(EXE, &["--init", "0,0,0", "--rate-hz", "100"], &input);
+    run(EXE, &["--init", "0,0,0"], &input).fails(1, "see --sample-rate-hz");
+    let out = run(EXE, &["--init", "0,0,0", "--sample-rate-hz", "100"], &input);
     out.success();
     let lines = out.lines();
     let h = field(lines.last().unwrap(), lines[0], "heading");
@@ -71,11 +71,11 @@ fn a_live_capture_whose_frames_share_arrival_times_integrates_with_rate_hz() {
     assert!((h - 90.0).abs() < 1e-9, "heading {h}");
     // Going back in time is still an error, and so is a gap of more than 10 intervals.
     let back = format!("{input}999,0,0,90\n");
-    run(EXE, &["--init", "0,0,0", "--rate-hz", "100"], &back)
+    run(EXE, &["--init", "0,0,0", "--sample-rate-hz", "100"], &back)
         .fails(1, "<stdin>:103: column \"t\": time does not increase");
     let gap = format!("{input}1001.2,0,0,90\n");
-    run(EXE, &["--init", "0,0,0", "--rate-hz", "100"], &gap).fails(1, "gap of");
-    run(EXE, &["--init", "0,0,0", "--rate-hz", "0"], &input).fails(2, "--rate-hz");
+    run(EXE, &["--init", "0,0,0", "--sample-rate-hz", "100"], &gap).fails(1, "gap of");
+    run(EXE, &["--init", "0,0,0", "--sample-rate-hz", "0"], &input).fails(2, "--sample-rate-hz");
 }
 
 #[test]

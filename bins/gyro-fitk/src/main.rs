@@ -54,8 +54,8 @@ struct Cli {
 
     /// Unit of the input's gx gy gz, written into the calibration [default: counts; with
     /// --thermal, deg/s (or --cal's)].
-    #[arg(long, value_name = "UNIT")]
-    input_unit: Option<String>,
+    #[arg(long, value_name = "UNIT", alias = "input-unit")]
+    gyro_unit: Option<String>,
 
     /// Nominal (datasheet) scale, input units per deg/s, for the "before" columns: one or three.
     #[arg(long, value_name = "S", default_value = "1", allow_hyphen_values = true, value_parser = cli::non_zero_triple)]
@@ -157,8 +157,8 @@ struct Cli {
     sections: Option<PathBuf>,
 
     /// With --ferraris: the sampling rate, which turns the rotations' sums into angles.
-    #[arg(long, value_name = "HZ", requires = "ferraris", value_parser = cli::positive_up_to(1e6))]
-    rate_hz: Option<f64>,
+    #[arg(long, value_name = "HZ", alias = "rate-hz", requires = "ferraris", value_parser = cli::positive_up_to(1e6))]
+    sample_rate_hz: Option<f64>,
 
     /// With --ferraris: gravity in the accelerometer's unit (9.81 for m/s^2, 1 for g, the
     /// counts per g of a raw sensor): the magnitude the static poses measure.
@@ -609,8 +609,8 @@ fn remove_earth_rate(
 
 fn known_angle_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
     let rate_hz = args
-        .rate_hz
-        .ok_or_else(|| Error::usage_msg("--ferraris needs --rate-hz"))?;
+        .sample_rate_hz
+        .ok_or_else(|| Error::usage_msg("--ferraris needs --sample-rate-hz"))?;
     let labels = match &args.sections {
         Some(p) => known_angle::Labels::load(p)?,
         None => known_angle::Labels::Column,
@@ -703,7 +703,7 @@ fn multi_position_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
 impl Cli {
     /// The input unit given, or the mode's default.
     fn unit_or<'a>(&'a self, default: &'a str) -> &'a str {
-        self.input_unit.as_deref().unwrap_or(default)
+        self.gyro_unit.as_deref().unwrap_or(default)
     }
 }
 
@@ -718,7 +718,7 @@ fn keep_parts(cal: &mut gyrocal::cal::Calibration, args: &Cli) -> Result<()> {
         return Err(Error::usage(
             path.display().to_string(),
             format!(
-                "input_unit: the file is in {:?}, the fit in {:?} (--input-unit)",
+                "input_unit: the file is in {:?}, the fit in {:?} (--gyro-unit)",
                 base.input_unit, cal.input_unit
             ),
         ));
@@ -742,13 +742,13 @@ fn thermal_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
     let base = match &args.cal {
         Some(path) => {
             let base = gyrocal::cal::Calibration::load(path)?;
-            if let Some(unit) = &args.input_unit
+            if let Some(unit) = &args.gyro_unit
                 && unit != &base.input_unit
             {
                 return Err(Error::usage(
                     path.display().to_string(),
                     format!(
-                        "input_unit: the file is in {:?}, --input-unit says {unit:?}",
+                        "input_unit: the file is in {:?}, --gyro-unit says {unit:?}",
                         base.input_unit
                     ),
                 ));

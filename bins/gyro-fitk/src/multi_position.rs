@@ -12,6 +12,7 @@ use nalgebra::Matrix3;
 use plotters::prelude::*;
 
 use crate::plot::{legend, panel};
+use crate::report::value_pm;
 use serde_json::json;
 
 /// Reads the records (`t gx gy gz ax ay az`) and calibrates.
@@ -151,15 +152,19 @@ pub fn report(sol: &Solution, source: &str) -> String {
     let _ = writeln!(s, "| | x | y | z |\n|---|---|---|---|");
     let _ = writeln!(
         s,
-        "| scale (g per unit) | {:.6e} +- {:.1e} | {:.6e} +- {:.1e} | {:.6e} +- {:.1e} |",
-        k.x, c_se[0], k.y, c_se[3], k.z, c_se[5]
+        "| scale (g per unit) | {} | {} | {} |",
+        value_pm(k.x, c_se[0]),
+        value_pm(k.y, c_se[3]),
+        value_pm(k.z, c_se[5])
     );
     let b = &sol.accel.bias;
     let bs = &sol.accel.bias_std_err;
     let _ = writeln!(
         s,
-        "| bias (input units) | {:.3} +- {:.3} | {:.3} +- {:.3} | {:.3} +- {:.3} |",
-        b.x, bs.x, b.y, bs.y, b.z, bs.z
+        "| bias (input units) | {} | {} | {} |",
+        value_pm(b.x, bs.x),
+        value_pm(b.y, bs.y),
+        value_pm(b.z, bs.z)
     );
     let _ = writeln!(
         s,
@@ -173,10 +178,9 @@ pub fn report(sol: &Solution, source: &str) -> String {
     for r in 0..3 {
         let cells: Vec<String> = (0..3)
             .map(|c| {
-                format!(
-                    "{:.6e} +- {:.1e}",
+                value_pm(
                     sol.gyro.correction[(r, c)],
-                    sol.gyro.correction_std_err[(r, c)]
+                    sol.gyro.correction_std_err[(r, c)],
                 )
             })
             .collect();

@@ -5,6 +5,7 @@ use std::fmt::Write;
 
 use gyrocal::allan::NoiseReport;
 use gyrocal::fit::{AxisFigures, Fit, PAPER_TABLE1, PlateauStats, TableRow};
+use gyrocal::numbers::{seconds, sig, with_se};
 use gyrocal::plan::BodyAxis;
 use serde_json::json;
 
@@ -102,25 +103,28 @@ fn markdown(report: &Report<'_>) -> String {
         "| sensor | M[.,x] | M[.,y] | M[.,z] | w_0 |\n|---|---|---|---|---|"
     );
     for r in 0..3 {
-        let _ = writeln!(
-            s,
-            "| {} | {:.6} ({:.1e}) | {:.6} ({:.1e}) | {:.6} ({:.1e}) | {:.4} ({:.1e}) |",
-            ["x", "y", "z"][r],
-            fit.matrix[(r, 0)],
-            fit.se_matrix[(r, 0)],
-            fit.matrix[(r, 1)],
-            fit.se_matrix[(r, 1)],
-            fit.matrix[(r, 2)],
-            fit.se_matrix[(r, 2)],
-            fit.bias[r],
-            fit.se_bias[r]
+        md_row(
+            &mut s,
+            &[
+                ["x", "y", "z"][r].to_string(),
+                value_se(fit.matrix[(r, 0)], fit.se_matrix[(r, 0)]),
+                value_se(fit.matrix[(r, 1)], fit.se_matrix[(r, 1)]),
+                value_se(fit.matrix[(r, 2)], fit.se_matrix[(r, 2)]),
+                value_se(fit.bias[r], fit.se_bias[r]),
+            ],
         );
     }
     let _ = writeln!(
         s,
-        "\nFit RMS per sensor axis: {:.4e}, {:.4e}, {:.4e}; reduced chi-square {:.2}, {:.2}, {:.2}.\n",
-        fit.rms[0], fit.rms[1], fit.rms[2], fit.chi2_red[0], fit.chi2_red[1], fit.chi2_red[2]
+        "\nFit RMS per sensor axis: {}, {}, {}; reduced chi-square {}, {}, {}.\n",
+        sig(fit.rms[0], 3),
+        sig(fit.rms[1], 3),
+        sig(fit.rms[2], 3),
+        sig(fit.chi2_red[0], 3),
+        sig(fit.chi2_red[1], 3),
+        sig(fit.chi2_red[2], 3)
     );
+    let _ = writeln!(s, "{}\n", chi_square_meaning(&fit.chi2_red));
     for a in [BodyAxis::X, BodyAxis::Y, BodyAxis::Z] {
         let rows: Vec<&TableRow> = table.iter().filter(|r| r.axis == a).collect();
         if rows.is_empty() {
@@ -231,7 +235,7 @@ pub fn plateaus_md(
         let window = windows
             .iter()
             .find(|w| i64::from(w.seg) == p.seg)
-            .map_or("-".to_string(), |w| format!("{:.2}", w.end_t - w.start_t));
+            .map_or("-".to_string(), |w| seconds(w.end_t - w.start_t));
         md_row(
             &mut s,
             &[
@@ -245,7 +249,8 @@ pub fn plateaus_md(
     }
     let _ = writeln!(
         s,
-        "\nThe first {trim_s} s of each window is dropped (the table settling), the rest averaged."
+        "\nThe first {} s of each window is dropped (the table settling), the rest averaged.",
+        seconds(trim_s)
     );
     s
 }
@@ -254,12 +259,13 @@ pub fn plateaus_md(
 /// certificate shows them.
 pub fn noise_md(n: &NoiseReport) -> String {
     let unit = &gyrocal_certificate::md_text(&n.unit);
-    let num = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.4e}"));
+    let num = |x: Option<f64>| x.map_or("-".to_string(), |x| sig(x, 3));
     let mut s = format!(
-        "\n## Noise (gyro-allan)\n\nFrom {}: {} samples at {:?} s. N: angle random walk (the slope -1/2 line at tau = 1 s); B: bias instability (the Allan minimum / 0.664); K: rate random walk (the slope +1/2 line at tau = 3 s); IEEE Std 952 annex C.\n\n| axis | N ({unit}/sqrt(Hz)) | B ({unit}) | at tau (s) | K ({unit}/sqrt(s)) | one sample's scatter ({unit}) |\n|---|---|---|---|---|---|\n",
+        "\n## Noise (gyro-allan)\n\nFrom {}: {} samples at {} s ({} Hz). N: angle random walk (the slope -1/2 line at tau = 1 s); B: bias instability (the Allan minimum / 0.664); K: rate random walk (the slope +1/2 line at tau = 3 s); IEEE Std 952 annex C.\n\n| axis | N ({unit}/sqrt(Hz)) | B ({unit}) | at tau (s) | K ({unit}/sqrt(s)) | one sample's scatter ({unit}) |\n|---|---|---|---|---|---|\n",
         gyrocal_certificate::md_code(&n.source),
         n.samples,
-        n.tau0_s,
+        sig(n.tau0_s, 4),
+        sig(1.0 / n.tau0_s, 4),
     );
     for (axis, a) in [("gx", &n.axes.gx), ("gy", &n.axes.gy), ("gz", &n.axes.gz)] {
         md_row(
@@ -268,13 +274,47 @@ pub fn noise_md(n: &NoiseReport) -> String {
                 axis.to_string(),
                 num(a.angle_random_walk_per_rt_hz),
                 num(Some(a.bias_instability)),
-                a.bias_instability_tau_s.to_string(),
+                sig(a.bias_instability_tau_s, 3),
                 num(a.rate_random_walk_per_rt_s),
                 num(Some(a.zero_bias_stability)),
             ],
         );
     }
     s
+}
+
+/// A value with its standard error in brackets, each to the digits the error supports.
+pub fn value_se(value: f64, se: f64) -> String {
+    let (v, e) = with_se(value, se);
+    format!("{v} ({e})")
+}
+
+/// A value and its standard error as `value +- error`, each to the digits the error supports.
+pub fn value_pm(value: f64, se: f64) -> String {
+    let (v, e) = with_se(value, se);
+    format!("{v} +- {e}")
+}
+
+/// What the fit's reduced chi-square says, for the reader of the report. The standard errors
+/// are scaled by the residuals' own scatter (each plateau mean's variance estimated from its
+/// samples, which a Kalman-filtered or otherwise correlated stream makes far too small), so a
+/// large value means the plateau means scatter more than their samples suggest, not that the
+/// standard errors are too small.
+fn chi_square_meaning(chi2: &[f64; 3]) -> String {
+    let worst = chi2.iter().copied().fold(0.0, f64::max);
+    let base = "The reduced chi-square compares the plateau means' scatter about the fit with \
+the scatter their own samples predict (1 when the samples are independent and the model fits).";
+    if worst > 3.0 {
+        format!(
+            "{base} Here it reaches {}: the samples within a plateau are correlated (a filtered \
+stream, such as gyro-kalman's, or slow bias drift), so they predict less scatter than the means \
+show, or the model leaves something out (a nonlinearity); the standard errors above come from the residuals themselves and stay valid. Fitting the \
+raw recording gives a value near 1.",
+            sig(worst, 3)
+        )
+    } else {
+        base.to_string()
+    }
 }
 
 /// One row of a Markdown table.

@@ -12,6 +12,8 @@ use nalgebra::{Matrix3, Vector3};
 use plotters::prelude::*;
 use serde_json::json;
 
+use crate::report::value_pm;
+
 /// Reads `t gx gy gz temp` and fits.
 pub fn run(
     input: Option<&Path>,
@@ -77,7 +79,7 @@ pub fn identity(input_unit: &str) -> Result<Calibration> {
         Matrix3::identity(),
         Vector3::zeros(),
         input_unit,
-        "--input-unit",
+        "--gyro-unit",
     )
 }
 
@@ -95,7 +97,7 @@ pub fn px4_scale(input_unit: &str, degree: usize) -> Result<f64> {
         "rad/s" => 1.0,
         other => {
             return Err(Error::usage_msg(format!(
-                "--px4-params: PX4's parameters are in rad/s of the sensor's own output; the input is in {other:?}: give it in deg/s or rad/s (--input-unit)"
+                "--px4-params: PX4's parameters are in rad/s of the sensor's own output; the input is in {other:?}: give it in deg/s or rad/s (--gyro-unit)"
             )));
         }
     };
@@ -161,8 +163,10 @@ pub fn report(fit: &ThermalFit, source: &str, unit: &str) -> String {
         };
         let _ = writeln!(
             s,
-            "| {name} | {:.6e} +- {:.1e} | {:.6e} +- {:.1e} | {:.6e} +- {:.1e} |",
-            c.x, e.x, c.y, e.y, c.z, e.z
+            "| {name} | {} | {} | {} |",
+            value_pm(c.x, e.x),
+            value_pm(c.y, e.y),
+            value_pm(c.z, e.z)
         );
     }
     let chi = fit.reduced_chi2;

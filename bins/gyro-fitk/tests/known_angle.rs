@@ -81,7 +81,12 @@ fn session_a_matches_imucal_to_1e_6() {
     let input = testdata("imucal/sessionA.csv");
     let out = run(
         EXE,
-        &["--ferraris", "--rate-hz", "204.8", input.to_str().unwrap()],
+        &[
+            "--ferraris",
+            "--sample-rate-hz",
+            "204.8",
+            input.to_str().unwrap(),
+        ],
         "",
     );
     out.success();
@@ -99,9 +104,9 @@ fn session_b_matches_imucal_and_gyro_apply_reproduces_its_calibrated_samples() {
         EXE,
         &[
             "--ferraris",
-            "--rate-hz",
+            "--sample-rate-hz",
             "102.4",
-            "--input-unit",
+            "--gyro-unit",
             "deg/s",
             input.to_str().unwrap(),
         ],
@@ -168,14 +173,19 @@ fn sections_given_as_record_ranges_give_the_same_calibration() {
     std::fs::write(&sections, Value::Object(ranges).to_string()).unwrap();
     let a = run(
         EXE,
-        &["--ferraris", "--rate-hz", "204.8", input.to_str().unwrap()],
+        &[
+            "--ferraris",
+            "--sample-rate-hz",
+            "204.8",
+            input.to_str().unwrap(),
+        ],
         "",
     );
     let b = run(
         EXE,
         &[
             "--ferraris",
-            "--rate-hz",
+            "--sample-rate-hz",
             "204.8",
             "--sections",
             sections.to_str().unwrap(),
@@ -195,9 +205,10 @@ fn sections_given_as_record_ranges_give_the_same_calibration() {
 #[test]
 fn a_missing_section_and_bad_flags_are_refused() {
     let no_rot = "part,gx,gy,gz,ax,ay,az\nx_p,0,0,0,9.81,0,0\nx_a,0,0,0,-9.81,0,0\n";
-    run(EXE, &["--ferraris", "--rate-hz", "100"], no_rot).fails(1, "section y_p has no samples");
-    run(EXE, &["--ferraris"], no_rot).fails(2, "--rate-hz");
-    run(EXE, &["--ferraris", "--rate-hz=-5"], no_rot).fails(2, "--rate-hz");
+    run(EXE, &["--ferraris", "--sample-rate-hz", "100"], no_rot)
+        .fails(1, "section y_p has no samples");
+    run(EXE, &["--ferraris"], no_rot).fails(2, "--sample-rate-hz");
+    run(EXE, &["--ferraris", "--sample-rate-hz=-5"], no_rot).fails(2, "--sample-rate-hz");
     run(EXE, &["--sections", "x.json"], no_rot).fails(2, "--ferraris");
     let dir = scratch("ferraris-bad-sections");
     let bad = dir.join("s.json");
@@ -206,7 +217,7 @@ fn a_missing_section_and_bad_flags_are_refused() {
         EXE,
         &[
             "--ferraris",
-            "--rate-hz",
+            "--sample-rate-hz",
             "100",
             "--sections",
             bad.to_str().unwrap(),

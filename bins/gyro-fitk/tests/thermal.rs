@@ -108,14 +108,14 @@ fn with_cal_the_matrix_and_the_other_parts_are_kept() {
     assert_eq!(cal["matrix"][1][1], 2.0);
     assert_eq!(cal["mag"]["field"], 50.0);
     assert_ne!(cal["bias"][0], 9.0);
-    // A file in another unit than --input-unit says.
+    // A file in another unit than --gyro-unit says.
     run(
         EXE,
         &[
             "--thermal",
             "--cal",
             base.to_str().unwrap(),
-            "--input-unit",
+            "--gyro-unit",
             "counts",
         ],
         "",
@@ -150,7 +150,7 @@ fn refusals_name_what_is_missing() {
         EXE,
         &[
             "--thermal",
-            "--input-unit",
+            "--gyro-unit",
             "counts",
             "--px4-params",
             "/dev/null",

@@ -34,6 +34,7 @@ struct Cli {
     /// Output SVG file.
     #[arg(long, value_name = "FILE.svg")]
     out: PathBuf,
+    /// Title above the figure.
     #[arg(long, default_value = "")]
     title: String,
     /// Label of the y axis.

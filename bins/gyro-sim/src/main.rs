@@ -29,7 +29,7 @@ use gyrocal_sim::rig::{self, TruthSample};
     version,
     about,
     long_about,
-    after_help = "Examples:\n  gyro-sim record --config testdata/sim/paper.toml --plan testdata/sim/table1-plan.toml --out run/\n  gyro-sim handheld --config testdata/sim/handheld.toml --out session/\n  gyro-sim static --config testdata/sim/thermal.toml --seconds 7200 > ramp.csv"
+    after_help = "Examples:\n  gyro-sim record --config testdata/sim/paper.toml --plan testdata/sim/table1-plan.toml --out run/\n  gyro-sim handheld --config testdata/sim/handheld.toml --out session/\n  gyro-sim static --config testdata/sim/thermal.toml --duration 7200 > ramp.csv"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -40,8 +40,14 @@ struct Cli {
 enum Mode {
     /// The table and the instrument on two pseudo-terminals, in real time (or `--speed` times
     /// faster): the table speaks the reference protocol, the instrument streams WitMotion frames.
+    #[command(
+        after_help = "Example:\n  gyro-sim serve --config testdata/sim/paper.toml --speed 10 --table-link table.port --imu-link imu.port --log commands.ndjson"
+    )]
     Serve(serve::ServeArgs),
     /// Run a plan and write raw.csv, events.ndjson and truth.csv into a folder.
+    #[command(
+        after_help = "Example:\n  gyro-sim record --config testdata/sim/paper.toml --plan testdata/sim/table1-plan.toml --out run"
+    )]
     Record {
         /// Simulator configuration (TOML).
         #[arg(long, value_name = "FILE")]
@@ -53,14 +59,18 @@ enum Mode {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
         /// Seconds at rest before the first and after the last plateau.
-        #[arg(long, value_name = "SECONDS", default_value_t = 10.0, value_parser = rest_seconds)]
-        rest_s: f64,
+        #[arg(long, value_name = "SECONDS", alias = "rest-s", default_value_t = 10.0, value_parser = rest_seconds)]
+        idle_s: f64,
     },
     /// A hand-held multi-position session (gyro-fitk --multi-position's input): a first rest,
     /// then rests in random orientations joined by turns about random axes. Writes raw.csv and
     /// truth.json (the instrument's gyro and accelerometer models and the rests' spans) into
     /// a folder.
+    #[command(
+        after_help = "Example:\n  gyro-sim handheld --config testdata/sim/handheld.toml --turns 30 --out session"
+    )]
     Handheld {
+        /// Simulator configuration (TOML), with the hand-held session's instrument.
         #[arg(long, value_name = "FILE")]
         config: PathBuf,
         /// The session folder (created if missing).
@@ -83,11 +93,16 @@ enum Mode {
         seed: u64,
     },
     /// Write a recording of the instrument at rest on stdout.
+    #[command(
+        after_help = "Example:\n  gyro-sim static --config testdata/sim/thermal.toml --duration 7200 > ramp.csv"
+    )]
     Static {
+        /// Simulator configuration (TOML); a `[temperature]` table makes it a temperature ramp.
         #[arg(long, value_name = "FILE")]
         config: PathBuf,
-        #[arg(long, value_name = "SECONDS", value_parser = recording_seconds)]
-        seconds: f64,
+        /// Length of the recording, seconds of the instrument's clock.
+        #[arg(long, value_name = "SECONDS", alias = "seconds", value_parser = recording_seconds)]
+        duration: f64,
         /// Output format.
         #[arg(long, value_parser = cli::format_parser(), default_value = "csv")]
         output: Format,
@@ -153,7 +168,7 @@ fn main() -> ExitCode {
             config,
             plan,
             out,
-            rest_s,
+            idle_s,
         } => {
             let cfg = SimConfig::load(&config)?;
             let plan = Plan::load(&plan)?;
@@ -171,10 +186,12 @@ fn main() -> ExitCode {
                 }
             };
             let mut log_failure = None;
+            let bar = cli::Progress::new(plan.plateaus().len() as u64, "plateaus");
+            let mut dwelt = 0;
             let run = rig::run_plan(
                 &cfg,
                 &plan,
-                rest_s,
+                idle_s,
                 &mut |s| {
                     keep(raw.write(&raw_cells(s)));
                     let q = s.attitude.quaternion();
@@ -197,8 +214,15 @@ fn main() -> ExitCode {
                     if let Err(err) = writeln!(log, "{}", e.to_line()) {
                         log_failure.get_or_insert(err);
                     }
+                    if e.event == gyrocal::events::Kind::DwellEnd
+                        && let Some(bar) = &bar
+                    {
+                        dwelt += 1;
+                        bar.set(dwelt);
+                    }
                 },
             );
+            drop(bar);
             raw.flush()?;
             truth.flush()?;
             log.flush().map_err(|e| Error::io("events.ndjson", e))?;
@@ -257,7 +281,7 @@ fn main() -> ExitCode {
         }
         Mode::Static {
             config,
-            seconds,
+            duration,
             output,
             seed,
         } => {
@@ -267,13 +291,20 @@ fn main() -> ExitCode {
             }
             let mut w = RecordWriter::stdout(output, &RAW, false)?;
             let mut failure = None;
-            rig::run_static(&cfg, seconds, &mut |s| {
+            let bar = cli::Progress::new(duration.ceil() as u64, "s");
+            let mut start = None;
+            rig::run_static(&cfg, duration, &mut |s| {
+                if let Some(bar) = &bar {
+                    let t0 = *start.get_or_insert(s.t);
+                    bar.set((s.t - t0) as u64);
+                }
                 if failure.is_none()
                     && let Err(e) = w.write(&raw_cells(s))
                 {
                     failure = Some(e);
                 }
             })?;
+            drop(bar);
             if let Some(e) = failure {
                 return Err(e);
             }

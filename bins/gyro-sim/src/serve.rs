@@ -34,7 +34,7 @@ fn probability(s: &str) -> std::result::Result<f64, String> {
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct Faults {
     /// Random garbage bytes inserted into the instrument's stream, per second of host time.
-    #[arg(long, default_value_t = 0.0, value_parser = cli::non_negative)]
+    #[arg(long, default_value_t = 0.0, value_parser = cli::within(0.0, 1e6))]
     pub garbage_per_s: f64,
     /// Probability that a byte of the instrument's stream has one bit flipped.
     #[arg(long, default_value_t = 0.0, value_parser = probability)]
@@ -46,15 +46,16 @@ pub struct Faults {
     #[arg(long)]
     pub silent_after: Option<u64>,
     /// The instrument's port closes after this many host seconds (a pulled cable).
-    #[arg(long, value_parser = cli::non_negative)]
+    #[arg(long, value_parser = cli::within(0.0, 86400.0))]
     pub close_after_s: Option<f64>,
     /// Axis 1 reports FAULT after this many host seconds.
-    #[arg(long, value_parser = cli::non_negative)]
+    #[arg(long, value_parser = cli::within(0.0, 86400.0))]
     pub fault_after_s: Option<f64>,
 }
 
 #[derive(Debug, clap::Args)]
 pub struct ServeArgs {
+    /// Simulator configuration (TOML): the instrument's errors and the table's limits.
     #[arg(long, value_name = "FILE")]
     pub config: PathBuf,
     /// Create this symlink to the table's port.
@@ -66,11 +67,11 @@ pub struct ServeArgs {
     /// Log every command the table receives, with host times (NDJSON).
     #[arg(long, value_name = "FILE")]
     pub log: Option<PathBuf>,
-    /// Simulated seconds per host second.
-    #[arg(long, default_value_t = 1.0, value_parser = cli::positive)]
+    /// Simulated seconds per host second (up to 1000).
+    #[arg(long, default_value_t = 1.0, value_parser = cli::positive_up_to(1000.0))]
     pub speed: f64,
     /// Stop after this many host seconds (else at SIGINT or SIGTERM).
-    #[arg(long, value_name = "SECONDS", value_parser = cli::positive)]
+    #[arg(long, value_name = "SECONDS", value_parser = cli::positive_up_to(gyrocal::plan::MAX_PLAN_S))]
     pub duration: Option<f64>,
     /// Write the truth of every sample (CSV: host time `t`, simulator time `t_sim`, true body
     /// rate in deg/s, attitude quaternion).

@@ -9,7 +9,7 @@ fn record_writes_a_run_folder_whose_events_follow_the_contract() {
     let dir = scratch("sim-record");
     let cfg = testdata("sim/paper.toml");
     let plan = testdata("sim/manoeuvre-plan.toml");
-    record(&cfg, &plan, &dir, &["--rest-s", "1"]).success();
+    record(&cfg, &plan, &dir, &["--idle-s", "1"]).success();
     let events = std::fs::read_to_string(dir.join("events.ndjson")).unwrap();
     let kinds = gyrotest::event_kinds(&events);
     assert_eq!(kinds.first().map(String::as_str), Some("start"));
@@ -45,7 +45,7 @@ fn the_same_seed_gives_the_same_bytes() {
             "static",
             "--config",
             cfg.to_str().unwrap(),
-            "--seconds",
+            "--duration",
             "2",
         ];
         args.extend_from_slice(more);
@@ -101,7 +101,7 @@ fn unsafe_plans_and_bad_configs_are_refused() {
             "static",
             "--config",
             bad.to_str().unwrap(),
-            "--seconds",
+            "--duration",
             "1",
         ],
         "",
@@ -130,14 +130,14 @@ fn endless_runs_are_refused_before_anything_is_written() {
             "static",
             "--config",
             cfg.to_str().unwrap(),
-            "--seconds",
+            "--duration",
             "1e300",
         ],
         "",
     );
     out.fails(
         2,
-        "gyro-sim: invalid value '1e300' for '--seconds <SECONDS>': at most 604800 s (a week)",
+        "gyro-sim: invalid value '1e300' for '--duration <SECONDS>': at most 604800 s (a week)",
     );
     assert!(out.stdout.is_empty());
     let _ = std::fs::remove_dir_all(dir);

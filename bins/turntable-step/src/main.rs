@@ -40,11 +40,14 @@ struct Cli {
     /// The table's serial port (ascii backend).
     #[arg(long, value_name = "DEV", required_unless_present_any = ["dry_run", "backend"])]
     port: Option<PathBuf>,
+    /// The serial line's speed in baud.
     #[arg(long, default_value_t = 115_200)]
     baud: u32,
     /// The plan (TOML).
     #[arg(long, value_name = "FILE")]
     plan: PathBuf,
+    /// How the table is driven: `ascii`, the reference protocol on --port; `manual`, an
+    /// operator at the table's front panel, prompted on the terminal.
     #[arg(long, value_enum, default_value_t = Backend::Ascii)]
     backend: Backend,
     /// Print the timeline the plan would take, without a table.

@@ -13,6 +13,7 @@ use std::io::Read;
 use std::path::Path;
 use std::time::{Duration, SystemTime};
 
+use gyrocal_core::numbers::sig;
 use gyrocal_core::{Error, Result};
 use sha2::{Digest, Sha256};
 
@@ -181,6 +182,8 @@ table { border-collapse: collapse; margin: 0.6em 0; }
 th, td { border: 1px solid #bbb; padding: 0.15em 0.5em; text-align: right; }
 th { background: #eee; }
 td:first-child, th:first-child { text-align: left; }
+td { white-space: nowrap; }
+table.meta td + td { white-space: normal; }
 table.meta td { text-align: left; border: none; padding: 0.1em 0.8em 0.1em 0; }
 table.meta td:first-child { color: #555; white-space: nowrap; }
 code, .digest { font-family: 'DejaVu Sans Mono', monospace; font-size: 9pt; word-break: break-all; }
@@ -307,7 +310,7 @@ pub fn figure(draw: impl FnOnce(&Path) -> Result<()>) -> Result<String> {
 pub fn calibration_md(cal: &serde_json::Value) -> String {
     use std::fmt::Write;
     let mut s = String::new();
-    let num = |v: &serde_json::Value| v.as_f64().map_or("-".to_string(), |x| format!("{x:.6}"));
+    let num = |v: &serde_json::Value| v.as_f64().map_or("-".to_string(), |x| sig(x, 7));
     let matrix =
         |s: &mut String, title: &str, m: &serde_json::Value, b: Option<&serde_json::Value>| {
             let _ = writeln!(s, "\n### {title}\n");
@@ -387,11 +390,11 @@ pub fn calibration_md(cal: &serde_json::Value) -> String {
             for (k, c) in rows.iter().enumerate() {
                 let _ = writeln!(
                     s,
-                    "| {} | {:.6e} | {:.6e} | {:.6e} |",
+                    "| {} | {} | {} | {} |",
                     k + 1,
-                    c[0].as_f64().unwrap_or(f64::NAN),
-                    c[1].as_f64().unwrap_or(f64::NAN),
-                    c[2].as_f64().unwrap_or(f64::NAN)
+                    sig(c[0].as_f64().unwrap_or(f64::NAN), 5),
+                    sig(c[1].as_f64().unwrap_or(f64::NAN), 5),
+                    sig(c[2].as_f64().unwrap_or(f64::NAN), 5)
                 );
             }
         }

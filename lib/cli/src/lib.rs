@@ -43,8 +43,18 @@ pub fn run(program: &'static str, body: impl FnOnce() -> Result<()>) -> ExitCode
 /// Parses the command line. `--help` and `--version` print and exit 0, as clap does; a bad
 /// flag is a usage error whose message, like every other, starts with the program's name
 /// (contract section 7) instead of clap's `error:`.
+///
+/// With `GYROCAL_GENERATE` set in the environment the program prints, instead of running, its
+/// manual page (`man`) or its completion script (`bash`, `zsh`, `fish`, `elvish`,
+/// `powershell`), made from the same definition that parses its flags, so that neither can
+/// drift from the program (`make install` writes them).
 pub fn parse<T: clap::Parser>() -> Result<T> {
-    T::try_parse().map_err(|e| {
+    if let Some(what) = std::env::var_os("GYROCAL_GENERATE") {
+        generate(T::command(), &what.to_string_lossy())?;
+        std::process::exit(0);
+    }
+    let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    let parsed = T::try_parse_from(&args).map_err(|e| {
         if !e.use_stderr() {
             // Help and version: clap prints them on stdout and exits 0.
             e.exit();
@@ -52,7 +62,78 @@ pub fn parse<T: clap::Parser>() -> Result<T> {
         let text = e.render().to_string();
         let text = text.strip_prefix("error: ").unwrap_or(&text).trim_end();
         gyrocal_core::Error::usage_msg(text.to_string())
-    })
+    })?;
+    for (old, new) in retired_names_used(&T::command(), &args) {
+        note(format_args!(
+            "--{old} is now --{new}; the old name still works in this version and goes in the next"
+        ));
+    }
+    Ok(parsed)
+}
+
+/// The retired flag names that `args` uses, each with the name that replaces it.
+///
+/// A renamed flag keeps its old name as a hidden alias for one version (contract section 6):
+/// every hidden alias of a long option is such a name, so the list comes from the definition
+/// itself. Only the subcommands that `args` chooses are searched, since one old name may have
+/// meant different things in two of them; nothing after `--` is a flag.
+pub fn retired_names_used(
+    cmd: &clap::Command,
+    args: &[std::ffi::OsString],
+) -> Vec<(String, String)> {
+    let mut used = Vec::new();
+    let mut cmd = cmd.clone();
+    cmd.build();
+    let mut current = &cmd;
+    for arg in args.iter().skip(1) {
+        let Some(arg) = arg.to_str() else { continue };
+        if arg == "--" {
+            break;
+        }
+        if let Some(sub) = current.find_subcommand(arg) {
+            current = sub;
+            continue;
+        }
+        let Some(name) = arg.strip_prefix("--") else {
+            continue;
+        };
+        let name = name.split_once('=').map_or(name, |(n, _)| n);
+        for opt in current.get_arguments() {
+            let visible = opt.get_visible_aliases().unwrap_or_default();
+            let hidden = opt.get_all_aliases().unwrap_or_default();
+            if hidden.contains(&name) && !visible.contains(&name) {
+                if let Some(long) = opt.get_long() {
+                    used.push((name.to_string(), long.to_string()));
+                }
+            }
+        }
+    }
+    used
+}
+
+/// Writes the manual page or a completion script of `cmd` on stdout (see [`parse`]).
+fn generate(mut cmd: clap::Command, what: &str) -> Result<()> {
+    use std::io::Write;
+    let name = cmd.get_name().to_string();
+    let mut out = Vec::new();
+    if what == "man" {
+        clap_mangen::Man::new(cmd)
+            .render(&mut out)
+            .map_err(|e| gyrocal_core::Error::io("<stdout>", e))?;
+    } else {
+        let shell: clap_complete::Shell = what.parse().map_err(|_| {
+            gyrocal_core::Error::usage(
+                "GYROCAL_GENERATE",
+                format!("{what:?} is not man, bash, zsh, fish, elvish or powershell"),
+            )
+        })?;
+        clap_complete::generate(shell, &mut cmd, name, &mut out);
+    }
+    let mut stdout = std::io::stdout().lock();
+    stdout
+        .write_all(&out)
+        .and_then(|()| stdout.flush())
+        .map_err(|e| gyrocal_core::Error::io("<stdout>", e))
 }
 
 /// Prints one line on stderr, prefixed with the program's name.
@@ -79,6 +160,62 @@ pub fn progress_bar(len: u64, template: &str) -> Option<indicatif::ProgressBar> 
     Some(bar)
 }
 
+/// Files smaller than this are read too fast for a bar to tell anything.
+pub const PROGRESS_MIN_BYTES: u64 = 1 << 20;
+
+/// A progress bar that is cleared from the terminal when it is dropped.
+#[derive(Debug)]
+pub struct Progress(indicatif::ProgressBar);
+
+impl Progress {
+    /// A bar of `len` units on stderr, or `None` when stderr is not a terminal. `unit` is
+    /// `bytes` (shown as sizes with a rate) or a word for what is counted (`s`, `records`).
+    pub fn new(len: u64, unit: &str) -> Option<Self> {
+        let program = PROGRAM.get().copied().unwrap_or("gyrocal");
+        let template = if unit == "bytes" {
+            format!(
+                "{program} {{bar:40}} {{bytes}}/{{total_bytes}} {{bytes_per_sec}}, {{eta}} left"
+            )
+        } else {
+            format!("{program} {{bar:40}} {{pos}}/{{len}} {unit} {{per_sec}}, {{eta}} left")
+        };
+        let bar = progress_bar(len, &template)?;
+        bar.tick();
+        Some(Progress(bar))
+    }
+
+    /// Moves the bar to `pos` units.
+    pub fn set(&self, pos: u64) {
+        self.0.set_position(pos);
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        self.0.finish_and_clear();
+    }
+}
+
+/// [`gyrocal_records::StreamOptions::progress`] for a program that writes its results at the
+/// end (a fit, a figure): a bar by bytes for a file of [`PROGRESS_MIN_BYTES`] or more, when
+/// stderr is a terminal.
+pub fn file_progress(len: u64) -> Option<Box<dyn FnMut(u64)>> {
+    if len < PROGRESS_MIN_BYTES {
+        return None;
+    }
+    let bar = Progress::new(len, "bytes")?;
+    Some(Box::new(move |n| bar.set(n)))
+}
+
+/// [`file_progress`] for a program that streams records to stdout: no bar when stdout is a
+/// terminal too, where the bar would be drawn over the records.
+pub fn stream_progress(len: u64) -> Option<Box<dyn FnMut(u64)>> {
+    if std::io::stdout().is_terminal() {
+        return None;
+    }
+    file_progress(len)
+}
+
 /// Input and output flags shared by every program that streams records.
 #[derive(Debug, Clone, clap::Args)]
 pub struct IoArgs {
@@ -102,6 +239,7 @@ impl From<&IoArgs> for StreamOptions {
             output: a.output,
             skip_bad: a.skip_bad,
             stop: Some(stop_on_signals),
+            progress: Some(stream_progress),
         }
     }
 }
@@ -126,6 +264,7 @@ impl From<&ReadArgs> for StreamOptions {
             output: None,
             skip_bad: a.skip_bad,
             stop: Some(stop_on_signals),
+            progress: Some(file_progress),
         }
     }
 }

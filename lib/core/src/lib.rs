@@ -12,6 +12,7 @@
 
 pub mod error;
 pub mod json;
+pub mod numbers;
 pub mod text;
 
 pub use error::{Error, Kind, Result};

@@ -372,6 +372,9 @@ pub struct NoiseParams {
     pub b_tau: f64,
     /// The curve's minimum itself.
     pub min_dev: f64,
+    /// True when the minimum is the longest usable tau: the curve still falls there, so the
+    /// recording is too short to show the bias instability and `b` is only an upper bound.
+    pub b_at_longest_tau: bool,
     /// The Allan deviation at the shortest tau (the scatter of one sample, for white noise):
     /// the zero-bias stability the paper squares into the filter's R.
     pub sample_dev: f64,
@@ -643,6 +646,7 @@ pub fn noise_params(points: &[Point]) -> Result<NoiseParams, String> {
         b: min.dev / FLICKER_FLOOR,
         b_tau: min.tau,
         min_dev: min.dev,
+        b_at_longest_tau: usable.iter().all(|p| p.tau <= min.tau),
         sample_dev: points[0].dev,
     })
 }

@@ -48,7 +48,7 @@ pub mod plan;
 pub mod plateau;
 pub mod thermal;
 
-pub use gyrocal_core::{Error, Result, error, json};
+pub use gyrocal_core::{Error, Result, error, json, numbers};
 
 /// Why a fit refused its data, said so that the user knows what to record again; the program
 /// reports it as a data error (exit 1) naming the input.

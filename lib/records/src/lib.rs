@@ -65,6 +65,58 @@ pub struct StreamOptions {
     /// by `for_each`: whole-recording analyses ([`Stream::read_each`]), which write only at the
     /// end, keep whatever a signal does by default.
     pub stop: Option<fn() -> Arc<AtomicBool>>,
+    /// Called by [`Stream::open`] with the size of a regular file it opens: a reporter, or
+    /// `None`, that is then told how many bytes have been read as the stream goes, and is
+    /// dropped when the input ends. `gyrocal_cli` draws a progress bar with it.
+    pub progress: Option<MakeProgress>,
+}
+
+/// Makes the reporter of [`StreamOptions::progress`] for an input of the given size in bytes.
+pub type MakeProgress = fn(u64) -> Option<Box<dyn FnMut(u64)>>;
+
+/// A reader that tells a reporter how far it has read, at most once every 256 KiB, and drops
+/// the reporter at the end of its input (which clears a progress bar).
+pub struct Progressed<R> {
+    inner: R,
+    done: u64,
+    told: u64,
+    report: Option<Box<dyn FnMut(u64)>>,
+}
+
+impl<R> std::fmt::Debug for Progressed<R> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Progressed")
+            .field("done", &self.done)
+            .finish()
+    }
+}
+
+impl<R> Progressed<R> {
+    /// `inner`, reporting to `report`.
+    pub fn new(inner: R, report: Box<dyn FnMut(u64)>) -> Self {
+        Progressed {
+            inner,
+            done: 0,
+            told: 0,
+            report: Some(report),
+        }
+    }
+}
+
+impl<R: std::io::Read> std::io::Read for Progressed<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.done += n as u64;
+        if n == 0 {
+            self.report = None;
+        } else if self.done - self.told >= 256 * 1024
+            && let Some(report) = &mut self.report
+        {
+            report(self.done);
+            self.told = self.done;
+        }
+        Ok(n)
+    }
 }
 
 /// What a finished stream did.

@@ -143,7 +143,17 @@ impl Stream {
             Some(p) => {
                 let f = gyrocal_core::error::open_named_file(p)?;
                 refuse_stdout_onto(&f, p)?;
-                (p.display().to_string(), Box::new(f))
+                let size = f
+                    .metadata()
+                    .ok()
+                    .filter(std::fs::Metadata::is_file)
+                    .map(|m| m.len());
+                let report = opts.progress.zip(size).and_then(|(make, len)| make(len));
+                let input: Box<dyn Read> = match report {
+                    Some(r) => Box::new(crate::Progressed::new(f, r)),
+                    None => Box::new(f),
+                };
+                (p.display().to_string(), input)
             }
         };
         let flush_each = io::stdout().is_terminal();
