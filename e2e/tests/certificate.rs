@@ -127,40 +127,46 @@ fn the_rate_test_certificate_holds_what_it_certifies() {
     assert!(external.is_empty(), "external references: {external:?}");
     assert!(html.contains("@page { size: A4"));
 
-    // The model table's numbers are the calibration file's (printed to 6 and 4 decimals).
+    // The model table's numbers are the calibration file's, each stated as the GUM asks
+    // (JCGM 100, 7.2.6): its standard error in brackets to two significant digits, the value
+    // rounded to the same decimal place, so within half a unit of that place.
     let cal: Value = serde_json::from_str(&std::fs::read_to_string(&cal).unwrap()).unwrap();
     let model = doc
         .select(&sel("table"))
         .find(|t| t.text().collect::<String>().contains("M[.,x]"))
         .expect("the model table");
-    let rows: Vec<Vec<f64>> = model
+    let rows: Vec<Vec<String>> = model
         .select(&sel("tbody tr"))
         .map(|tr| {
             tr.select(&sel("td"))
                 .skip(1)
-                .map(|td| {
-                    let t: String = td.text().collect();
-                    t.split_whitespace().next().unwrap().parse().unwrap()
-                })
+                .map(|td| td.text().collect())
                 .collect()
         })
         .collect();
     assert_eq!(rows.len(), 3);
+    let decimals = |t: &str| t.split_once('.').map_or(0, |(_, d)| d.len());
     for (r, row) in rows.iter().enumerate() {
-        for c in 0..3 {
-            let want = cal["matrix"][r][c].as_f64().unwrap();
+        for (c, cell) in row.iter().enumerate() {
+            let (value, se) = cell
+                .split_once(" (")
+                .and_then(|(v, e)| Some((v, e.strip_suffix(')')?)))
+                .unwrap_or_else(|| panic!("[{r}][{c}] {cell:?} is not `value (error)`"));
+            let want = if c < 3 {
+                cal["matrix"][r][c].as_f64().unwrap()
+            } else {
+                cal["bias"][r].as_f64().unwrap()
+            };
+            let d = decimals(value);
+            assert_eq!(d, decimals(se), "[{r}][{c}] {cell}: the same decimal place");
+            let digits = se.trim_start_matches(['0', '.']).replace('.', "");
+            assert_eq!(digits.len(), 2, "[{r}][{c}] {cell}: two significant digits");
+            let v: f64 = value.parse().unwrap();
             assert!(
-                (row[c] - want).abs() <= 5e-7,
-                "M[{r}][{c}] {} against {want}",
-                row[c]
+                (v - want).abs() <= 0.5 * 10f64.powi(-(d as i32)) + 1e-12,
+                "[{r}][{c}] {value} against {want}"
             );
         }
-        let want = cal["bias"][r].as_f64().unwrap();
-        assert!(
-            (row[3] - want).abs() <= 5e-5,
-            "w_0[{r}] {} against {want}",
-            row[3]
-        );
     }
     // Table 1 has the twelve rates of every axis.
     let table1 = doc
@@ -239,13 +245,15 @@ fn check_page(html: &str, input: &str, cal: &Value, parts: &[(&str, &str)]) -> H
                 .skip(1)
                 .map(|td| td.text().collect::<String>().parse().unwrap())
                 .collect();
+            // Seven significant digits: within half a unit of the seventh.
+            let close = |got: f64, want: f64| (got - want).abs() <= 5e-7 * want.abs() + 1e-300;
             for c in 0..3 {
                 let want = matrix[r][c].as_f64().unwrap();
-                assert!((cells[c] - want).abs() <= 5e-7, "{heading} [{r}][{c}]");
+                assert!(close(cells[c], want), "{heading} [{r}][{c}]");
             }
             if let Some(b) = bias {
                 let want = b[r].as_f64().unwrap();
-                assert!((cells[3] - want).abs() <= 5e-7, "{heading} offset [{r}]");
+                assert!(close(cells[3], want), "{heading} offset [{r}]");
             }
         }
     }

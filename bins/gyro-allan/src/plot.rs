@@ -21,7 +21,7 @@ const AXES: [&str; 3] = ["gx", "gy", "gz"];
 
 /// A value as the panel shows it: four significant digits, or a dash when not measured.
 fn value(v: Option<f64>) -> String {
-    v.map_or("-".to_string(), |v| format!("{v:.4e}"))
+    v.map_or("-".to_string(), |v| gyrocal::numbers::sig(v, 4))
 }
 
 pub fn curves(
@@ -147,11 +147,11 @@ pub fn curves(
             .map_err(|e| fail(e.to_string()))?;
         text(
             format!(
-                "{}   N {} {unit}/sqrt(Hz)   B {:.4e} {unit} (at tau {:.3} s)   K {} {unit}/sqrt(s)",
+                "{}   N {} {unit}/sqrt(Hz)   B {} {unit} (at tau {} s)   K {} {unit}/sqrt(s)",
                 AXES[i],
                 value(p.n),
-                p.b,
-                p.b_tau,
+                gyrocal::numbers::sig(p.b, 4),
+                gyrocal::numbers::sig(p.b_tau, 3),
                 value(p.k)
             ),
             135,

@@ -309,7 +309,7 @@ the scatter their own samples predict (1 when the samples are independent and th
             "{base} Here it reaches {}: the samples within a plateau are correlated (a filtered \
 stream, such as gyro-kalman's, or slow bias drift), so they predict less scatter than the means \
 show, or the model leaves something out (a nonlinearity); the standard errors above come from the residuals themselves and stay valid. Fitting the \
-raw recording gives a value near 1.",
+unfiltered recording gives a value much closer to 1.",
             sig(worst, 3)
         )
     } else {

@@ -8,6 +8,7 @@ mod plot;
 use clap::{Parser, ValueEnum};
 use gyrocal::cal::{CalFile, MagFile, MagModel, matrix_json, vector_json};
 use gyrocal::magfit::{self, FitKind, MagFit};
+use gyrocal::numbers::{sig, with_se};
 use gyrocal::{Error, Result};
 use gyrocal_cli::{self as cli, ReadArgs};
 use gyrocal_records::Stream;
@@ -138,24 +139,26 @@ fn main() -> ExitCode {
 fn report_md(file: &CalFile, samples: &[Vector3<f64>], fit: &MagFit) -> String {
     let cal = file.to_json();
     let f = &cal["mag_fit"];
+    let pm = |v: f64, e: f64| {
+        let (v, e) = with_se(v, e);
+        format!("{v} +- {e}")
+    };
     let mut md = format!(
-        "# Magnetometer calibration\n\n## Fit\n\n| | |\n|---|---|\n| fit | {} ({}) |\n| samples | {} |\n| residual (relative to the field) | {:.4e} |\n| field | {:.6} (standard error {:.2e}) |\n| directions covered | {} |\n",
+        "# Magnetometer calibration\n\n## Fit\n\n| | |\n|---|---|\n| fit | {} ({}) |\n| samples | {} |\n| residual (relative to the field) | {} |\n| field (standard error) | {} |\n| directions covered | {} |\n",
         f["fit"].as_str().unwrap_or("?"),
         f["why"].as_str().unwrap_or("?"),
         samples.len(),
-        fit.residual,
-        fit.field,
-        fit.field_std_err,
-        f["coverage"],
+        sig(fit.residual, 3),
+        pm(fit.field, fit.field_std_err),
+        f["coverage"]
+            .as_f64()
+            .map_or("?".to_string(), |c| sig(c, 2)),
     );
     md += &format!(
-        "\nHard iron b_m (standard errors): {:.4} ({:.2e}), {:.4} ({:.2e}), {:.4} ({:.2e}).\n",
-        fit.offset[0],
-        fit.offset_std_err[0],
-        fit.offset[1],
-        fit.offset_std_err[1],
-        fit.offset[2],
-        fit.offset_std_err[2]
+        "\nHard iron b_m (standard errors): {}, {}, {}.\n",
+        pm(fit.offset[0], fit.offset_std_err[0]),
+        pm(fit.offset[1], fit.offset_std_err[1]),
+        pm(fit.offset[2], fit.offset_std_err[2])
     );
     md + &gyrocal_certificate::calibration_md(&cal)
 }

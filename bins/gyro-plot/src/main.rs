@@ -150,10 +150,82 @@ fn pieces(s: &[(f64, f64)], jump: Option<f64>) -> Vec<&[(f64, f64)]> {
     out
 }
 
-/// For a column `truth_X` when X is plotted too: X.
-fn truth_of<'a>(name: &str, names: &'a [String]) -> Option<&'a String> {
-    let base = name.strip_prefix("truth_")?;
-    names.iter().find(|n| *n == base)
+/// Pixels at the right of each panel for its key.
+const KEY_WIDTH: u32 = 170;
+
+/// How a column is drawn: its colour and whether it is the thin partner of another.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Style {
+    colour: RGBColor,
+    thin: bool,
+}
+
+/// The axis colours every figure of the toolkit uses: x red, y green, z blue.
+const AXIS: [RGBColor; 3] = [
+    RGBColor(200, 40, 40),
+    RGBColor(30, 120, 30),
+    RGBColor(30, 60, 200),
+];
+
+/// Colours for columns of no axis, in order.
+const OTHER: [RGBColor; 4] = [
+    RGBColor(90, 90, 90),
+    RGBColor(150, 60, 170),
+    RGBColor(220, 130, 20),
+    RGBColor(20, 150, 160),
+];
+
+/// The axis a column belongs to: a name ending in x, y or z after a sensor's letter (`gx`,
+/// `ay`, `mz`, `before_gx`), or an Euler angle (roll is about x, pitch about y, heading about
+/// z); `truth_`, `before_`, `after_` and `_raw` are looked through.
+fn axis_of(name: &str) -> Option<usize> {
+    let base = name.strip_prefix("truth_").unwrap_or(name);
+    let base = base
+        .strip_prefix("before_")
+        .or_else(|| base.strip_prefix("after_"))
+        .unwrap_or(base);
+    let base = base.strip_suffix("_raw").unwrap_or(base);
+    match base {
+        "roll" => return Some(0),
+        "pitch" => return Some(1),
+        "heading" => return Some(2),
+        _ => {}
+    }
+    let b = base.as_bytes();
+    (b.len() == 2 && b[0].is_ascii_alphabetic())
+        .then(|| match b[1] {
+            b'x' => Some(0),
+            b'y' => Some(1),
+            b'z' => Some(2),
+            _ => None,
+        })
+        .flatten()
+}
+
+/// The style of each column: its axis's colour (others in turn from [`OTHER`]), drawn thin
+/// when it is the reference beside another of its axis (`truth_X`, `before_X`, `X_raw`).
+fn styles(names: &[String]) -> Vec<Style> {
+    // Columns of no axis take the next colour of OTHER; `truth_X` takes X's.
+    let mut plain: Vec<&str> = Vec::new();
+    names
+        .iter()
+        .map(|name| {
+            let thin =
+                name.starts_with("truth_") || name.starts_with("before_") || name.ends_with("_raw");
+            let colour = axis_of(name).map_or_else(
+                || {
+                    let base = name.strip_prefix("truth_").unwrap_or(name);
+                    let i = plain.iter().position(|n| *n == base).unwrap_or_else(|| {
+                        plain.push(base);
+                        plain.len() - 1
+                    });
+                    OTHER[i % OTHER.len()]
+                },
+                |a| AXIS[a],
+            );
+            Style { colour, thin }
+        })
+        .collect()
 }
 
 /// The smallest and largest x and y of some series, or None when they hold no point.
@@ -211,7 +283,6 @@ fn draw(
             &args.y,
             args.title.as_str(),
             args.y_label.as_str(),
-            0,
         )]
     } else {
         let (top, bottom) = root.split_vertically(500);
@@ -222,29 +293,17 @@ fn draw(
                 &args.y,
                 args.title.as_str(),
                 args.y_label.as_str(),
-                0,
             ),
-            (
-                bottom,
-                lower,
-                &args.lower,
-                "",
-                args.lower_label.as_str(),
-                args.y.len(),
-            ),
+            (bottom, lower, &args.lower, "", args.lower_label.as_str()),
         ]
     };
-    let colours = [
-        RGBColor(160, 160, 160),
-        RGBColor(200, 40, 40),
-        RGBColor(30, 60, 200),
-        RGBColor(30, 120, 30),
-        RGBColor(150, 60, 170),
-    ];
-    for (area, series, names, title, y_label, first_colour) in panels {
+    for (area, series, names, title, y_label) in panels {
+        // The key has a strip of its own at the right, so that it covers no data.
+        let width = area.dim_in_pixel().0;
+        let (plot_area, key_area) = area.split_horizontally(width.saturating_sub(KEY_WIDTH));
         let (y0, y1) = bounds(series).map_or((-1.0, 1.0), |b| (b.2, b.3));
         let pad = ((y1 - y0) * 0.05).max(1e-12);
-        let mut chart = ChartBuilder::on(&area)
+        let mut chart = ChartBuilder::on(&plot_area)
             .caption(title, ("sans-serif", 20))
             .margin(15)
             .x_label_area_size(40)
@@ -257,43 +316,66 @@ fn draw(
             .y_desc(y_label)
             .draw()
             .map_err(|e| fail(e.to_string()))?;
-        // Each series its colour in order, the first thin (Fig. 2's raw rate); a column named
-        // `truth_X` beside X is drawn thin in X's colour, so that each pair reads as one.
-        let plain: Vec<&String> = names
-            .iter()
-            .filter(|n| truth_of(n, names).is_none())
-            .collect();
-        for (s, name) in series.iter().zip(names) {
-            let base = truth_of(name, names).unwrap_or(name);
-            let i = plain.iter().position(|n| *n == base).unwrap_or(0);
-            let k = first_colour + i;
-            let c = colours[k % colours.len()];
-            let thin = k == 0 || truth_of(name, names).is_some();
-            let style = c.stroke_width(if thin { 1 } else { 2 });
-            for (j, piece) in pieces(s, args.break_jumps).iter().enumerate() {
-                let drawn = chart
-                    .draw_series(LineSeries::new(piece.iter().copied(), style))
+        let styles = styles(names);
+        for (s, style) in series.iter().zip(&styles) {
+            let line = style.colour.stroke_width(if style.thin { 1 } else { 2 });
+            for piece in pieces(s, args.break_jumps) {
+                chart
+                    .draw_series(LineSeries::new(piece.iter().copied(), line))
                     .map_err(|e| fail(e.to_string()))?;
-                if j == 0 {
-                    drawn.label(name.as_str()).legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                    });
-                }
             }
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| fail(e.to_string()))?;
+        for (i, (name, style)) in names.iter().zip(&styles).enumerate() {
+            let y = 40 + 22 * i as i32;
+            key_area
+                .draw(&PathElement::new(
+                    vec![(8, y), (32, y)],
+                    style.colour.stroke_width(if style.thin { 1 } else { 2 }),
+                ))
+                .map_err(|e| fail(e.to_string()))?;
+            key_area
+                .draw(&Text::new(
+                    name.clone(),
+                    (40, y - 7),
+                    ("sans-serif", 13).into_font(),
+                ))
+                .map_err(|e| fail(e.to_string()))?;
+        }
     }
     root.present().map_err(|e| fail(e.to_string()))
 }
 
 #[cfg(test)]
 mod tests {
-    use super::pieces;
+    use super::{AXIS, pieces, styles};
+
+    /// One colour per axis in every figure: a sensor's x, y and z, the Euler angle about each
+    /// axis, and a reference (truth, before, raw) in the same colour, thin.
+    #[test]
+    fn each_axis_has_its_colour_and_a_reference_is_thin() {
+        let names: Vec<String> = [
+            "gx",
+            "truth_heading",
+            "heading",
+            "before_gy",
+            "after_gy",
+            "gz_raw",
+            "ax",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let st = styles(&names);
+        let colours: Vec<_> = st.iter().map(|s| s.colour).collect();
+        assert_eq!(
+            colours,
+            vec![
+                AXIS[0], AXIS[2], AXIS[2], AXIS[1], AXIS[1], AXIS[2], AXIS[0]
+            ]
+        );
+        let thin: Vec<bool> = st.iter().map(|s| s.thin).collect();
+        assert_eq!(thin, vec![false, true, false, true, false, true, false]);
+    }
 
     /// A heading that wraps from +179 to -179 deg is two pieces, not one with a vertical stroke.
     #[test]

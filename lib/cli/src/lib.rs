@@ -101,10 +101,11 @@ pub fn retired_names_used(
         for opt in current.get_arguments() {
             let visible = opt.get_visible_aliases().unwrap_or_default();
             let hidden = opt.get_all_aliases().unwrap_or_default();
-            if hidden.contains(&name) && !visible.contains(&name) {
-                if let Some(long) = opt.get_long() {
-                    used.push((name.to_string(), long.to_string()));
-                }
+            if hidden.contains(&name)
+                && !visible.contains(&name)
+                && let Some(long) = opt.get_long()
+            {
+                used.push((name.to_string(), long.to_string()));
             }
         }
     }

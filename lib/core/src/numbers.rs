@@ -14,9 +14,16 @@ pub fn with_se(value: f64, se: f64) -> (String, String) {
         return (sig(value, 6), sig(se, 2));
     }
     let decimals = decimals_for(se);
-    if decimals > 12 {
-        // An error below 1e-11 of a value near one: plain decimals would be unreadable.
-        return (sig(value, 12), sig(se, 2));
+    if decimals > 6 {
+        // Beyond six decimals the zeros hide the digits: both get an exponent, the value as
+        // many significant digits as reach the error's second one.
+        let magnitude = |v: f64| v.abs().log10().floor() as i32;
+        let digits = if value == 0.0 {
+            1
+        } else {
+            (magnitude(value) - magnitude(round_sig(se, 2)) + 2).max(1)
+        };
+        return (sig(value, digits as usize), sig(se, 2));
     }
     (
         format!("{value:.decimals$}"),
@@ -87,6 +94,12 @@ mod tests {
         assert_eq!(with_se(12345.6, 37.0), ("12346".into(), "37".into()));
         assert_eq!(with_se(1.0, 0.0), ("1.00000".into(), "0".into()));
         assert_eq!(with_se(1.0, f64::NAN), ("1.00000".into(), "NaN".into()));
+        // Small values get exponents rather than runs of zeros.
+        assert_eq!(
+            with_se(-0.000049853, 0.00000022),
+            ("-4.985e-5".into(), "2.2e-7".into())
+        );
+        assert_eq!(with_se(1.0, 1e-9), ("1.0000000000".into(), "1.0e-9".into()));
     }
 
     #[test]
