@@ -32,8 +32,8 @@ describe() {
     decode) echo "gyro-capture decoding a recorded stream of WitMotion frames replayed from a file (target at least 50 MB/s)." ;;
     fitk) echo "gyro-fitk's rate-test fit on a 1 kHz recording of the Table 1 plan (target under 1 s)." ;;
     magfit) echo "gyro-magfit with --fit auto (three fits) on a million samples (target under 1 s)." ;;
-    multipos) echo "gyro-fitk --multi-position on imu_tk's Xsens recording (target under 0.5 s)." ;;
-    thermal) echo "gyro-fitk --thermal on a two-hour ramp at 100 Hz, and gyro-apply with and without the temperature part (target within 10 %)." ;;
+    multipos) echo "gyro-fitk multi-position on imu_tk's Xsens recording (target under 0.5 s)." ;;
+    thermal) echo "gyro-fitk thermal on a two-hour ramp at 100 Hz, and gyro-apply with and without the temperature part (target within 10 %)." ;;
     allan) echo "gyro-allan on 10 million samples of three axes: reading against analysing (target: analysis under the read's time), and memory a sample (target near 24 bytes)." ;;
     bag) echo "gyro-bag on ROS 1 and MCAP recordings made at bench time, records to /dev/null (target at least 200 MB/s), and Python's rosbags on the same bag where it is installed." ;;
     *) echo "" ;;

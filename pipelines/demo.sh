@@ -16,7 +16,7 @@
 # 5. The same corrected manoeuvre through the Fusion AHRS (gyro-attitude --fusion), which holds
 #    pitch and roll from gravity and heading from the field; both attitudes' errors against the
 #    truth, sample by sample.
-# 6. The bias against temperature: a two-hour warming ramp fitted by gyro-fitk --thermal (the
+# 6. The bias against temperature: a two-hour warming ramp fitted by gyro-fitk thermal (the
 #    fit's figure, report and PX4 parameters), then a cooling ramp of the same instrument
 #    corrected by gyro-apply with and without the temperature part: the drift-over-temperature
 #    figure before and after.
@@ -126,7 +126,7 @@ sed -e 's/^mean_c = .*/mean_c = 50.0/' -e 's/^drift_c_per_h = .*/drift_c_per_h =
     -e 's/^seed = .*/seed = 1602/' "$run/warming.toml" > "$run/cooling.toml"
 gyro-sim static --config "$run/warming.toml" --duration 7200 > "$run/warming.csv"
 gyro-sim static --config "$run/cooling.toml" --duration 7200 > "$run/cooling.csv"
-gyro-fitk --thermal --t-ref-c 20 --plot "$run/thermal_fit.svg" --report "$run/thermal.md" \
+gyro-fitk thermal --t-ref-c 20 --plot "$run/thermal_fit.svg" --report "$run/thermal.md" \
     --px4-params "$run/px4_params.txt" "$run/warming.csv" > "$run/thermal.json" 2> "$run/thermal.log"
 sed 's/^/   /' "$run/thermal.log"
 # "Before": the same file without its temperature part, the bias at 20 deg C alone.

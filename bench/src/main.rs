@@ -103,13 +103,13 @@ fn bench_fitk(bin_dir: &Path, root: &Path, tmp: &Path) {
     );
 }
 
-/// gyro-fitk --multi-position on imu_tk's Xsens recording (51,175 samples; the
+/// gyro-fitk multi-position on imu_tk's Xsens recording (51,175 samples; the
 /// target: under 0.5 s), against reading the same file.
 fn bench_multipos(bin_dir: &Path, root: &Path) {
     let path = root.join("testdata/imu_tk_xsens/xsens.csv");
     let read = best(|| measure(&bin_dir.join("csv-passthrough"), &[], &path));
-    let fit = best(|| measure(&bin_dir.join("gyro-fitk"), &["--multi-position"], &path));
-    println!("\ngyro-fitk --multi-position: imu_tk's Xsens recording, 51,175 samples, 38 rests");
+    let fit = best(|| measure(&bin_dir.join("gyro-fitk"), &["multi-position"], &path));
+    println!("\ngyro-fitk multi-position: imu_tk's Xsens recording, 51,175 samples, 38 rests");
     println!(
         "  read the file (csv passthrough) {:.3} s; calibrate {:.3} s (target: under 0.5 s); ratio {:.2}",
         read.seconds,
@@ -118,8 +118,8 @@ fn bench_multipos(bin_dir: &Path, root: &Path) {
     );
 }
 
-/// gyro-fitk --thermal on a two-hour ramp at 100 Hz (720,000 rows, made by gyro-sim; issue
-/// #16's target: under 1 s), against reading the same file; then gyro-apply on it with the
+/// gyro-fitk thermal on a two-hour ramp at 100 Hz (720,000 rows, made by gyro-sim; target:
+/// under 1 s), against reading the same file; then gyro-apply on it with the
 /// fitted file against the same file without its temperature part (target: within 10 %),
 /// eleven runs each in alternation, the best of each.
 fn bench_thermal(bin_dir: &Path, root: &Path, tmp: &Path) {
@@ -152,8 +152,8 @@ fn bench_thermal(bin_dir: &Path, root: &Path, tmp: &Path) {
     }
     let _ = std::fs::remove_file(&sim);
     let read = best(|| measure(&bin_dir.join("csv-passthrough"), &[], &path));
-    let fit = best(|| measure(&bin_dir.join("gyro-fitk"), &["--thermal"], &path));
-    println!("\ngyro-fitk --thermal: a two-hour ramp at 100 Hz, 720,000 rows of t gx gy gz temp");
+    let fit = best(|| measure(&bin_dir.join("gyro-fitk"), &["thermal"], &path));
+    println!("\ngyro-fitk thermal: a two-hour ramp at 100 Hz, 720,000 rows of t gx gy gz temp");
     println!(
         "  read the file (csv passthrough) {:.3} s; fit {:.3} s (target: under 1 s); ratio {:.2}",
         read.seconds,
@@ -162,7 +162,7 @@ fn bench_thermal(bin_dir: &Path, root: &Path, tmp: &Path) {
     );
     let cal = tmp.join("thermal.json");
     let out = Command::new(bin_dir.join("gyro-fitk"))
-        .arg("--thermal")
+        .arg("thermal")
         .arg(&path)
         .stderr(Stdio::null())
         .output()
@@ -480,7 +480,7 @@ fn main() {
         if apply.exists() {
             // The target is for a magnetometer read more slowly than the gyro, as x-io's is.
             // With a new reading in every record the two-file pass parses, corrects and
-            // formats twice the numbers of the gyro-only one, and no target is set (README).
+            // formats twice the numbers of the gyro-only one, and no target is set (docs/magnetometer.md).
             let inputs = [
                 ("magnetometer every 5th record", &main_input),
                 ("magnetometer every record", &every_input),

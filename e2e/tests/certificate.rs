@@ -183,7 +183,7 @@ fn the_hand_held_fit_writes_the_same_kind_of_page() {
     let md = dir.join("rests.md");
     let input = "testdata/imu_tk_xsens/xsens.csv";
     let out = shell(&format!(
-        "SOURCE_DATE_EPOCH=1765700000 gyro-fitk --multi-position --report {} --report {} {input} > /dev/null",
+        "SOURCE_DATE_EPOCH=1765700000 gyro-fitk multi-position --report {} --report {} {input} > /dev/null",
         cert.display(),
         md.display()
     ));
@@ -208,7 +208,7 @@ fn the_hand_held_fit_writes_the_same_kind_of_page() {
     );
     // A format this fit does not write is refused, and no calibration is written.
     let bad = shell(&format!(
-        "gyro-fitk --multi-position --report {}/rests.csv {input}",
+        "gyro-fitk multi-position --report {}/rests.csv {input}",
         dir.display()
     ));
     bad.fails(2, "Markdown or HTML");
@@ -286,7 +286,7 @@ fn the_known_angle_and_magnetometer_fits_write_the_same_kind_of_page() {
     let (html, cal) = page_and_file(
         &dir,
         "ferraris",
-        "gyro-fitk --ferraris --sample-rate-hz 204.8",
+        "gyro-fitk known-angle --sample-rate-hz 204.8",
         input,
     );
     let doc = check_page(

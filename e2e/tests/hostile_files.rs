@@ -56,7 +56,7 @@ fn texts_from_outside_never_become_markup_in_a_certificate() {
     // The known-angle fit puts the input's name into its page too; it may refuse the data,
     // but a page it writes must be as safe.
     let _ = shell(&format!(
-        "gyro-fitk --ferraris --sample-rate-hz 100 --report {} {}",
+        "gyro-fitk known-angle --sample-rate-hz 100 --report {} {}",
         q(&known),
         q(&raw)
     ));

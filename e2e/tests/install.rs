@@ -5,18 +5,7 @@
 
 use std::path::Path;
 
-use gyrotest::{repo_root, scratch, shell, workspace_bin};
-
-/// The programs, one per folder of `bins/`.
-fn programs() -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(repo_root().join("bins"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    names.sort();
-    assert!(names.len() >= 11, "{names:?}");
-    names
-}
+use gyrotest::{programs, scratch, shell, workspace_bin};
 
 #[test]
 fn install_puts_programs_man_pages_and_completions_under_the_prefix() {
@@ -28,6 +17,7 @@ fn install_puts_programs_man_pages_and_completions_under_the_prefix() {
         prefix.display()
     ));
     out.success();
+    assert!(programs().len() >= 11, "{:?}", programs());
     let has_man = shell("command -v man").code == Some(0);
     for p in programs() {
         let exe = prefix.join("bin").join(&p);
@@ -126,6 +116,9 @@ fn every_option_of_every_program_is_described() {
     for sub in ["serve", "record", "handheld", "static"] {
         commands.push(("gyro-sim".into(), vec![sub]));
     }
+    for sub in ["rate-test", "multi-position", "thermal", "known-angle"] {
+        commands.push(("gyro-fitk".into(), vec![sub]));
+    }
     let mut missing = Vec::new();
     for (p, sub) in &commands {
         let exe = workspace_bin(p);
@@ -185,10 +178,10 @@ fn retired_flag_names_are_hidden_and_still_work_with_a_warning() {
             "gyro-fitk --events testdata/golden/sim-rate-test/events.ndjson --input-unit counts testdata/golden/sim-rate-test/raw.csv".to_string(),
         ),
         (
-            "gyro-fitk",
+            "gyro-fitk known-angle",
             "rate-hz",
             "sample-rate-hz",
-            "gyro-fitk --ferraris --rate-hz 204.8 testdata/imucal/sessionA.csv".to_string(),
+            "gyro-fitk known-angle --rate-hz 204.8 testdata/imucal/sessionA.csv".to_string(),
         ),
         (
             "gyro-attitude",

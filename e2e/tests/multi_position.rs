@@ -1,6 +1,6 @@
 //! A hand-held calibration holds on a session the fit did not see. gyro-sim writes
 //! two sessions of the same consumer-grade IMU (testdata/sim/handheld.toml), each with its own
-//! rests, turns and noise; gyro-fitk --multi-position calibrates the first; gyro-apply corrects
+//! rests, turns and noise; gyro-fitk multi-position calibrates the first; gyro-apply corrects
 //! the second with it. Its rests must then read 1 g, and its corrected rates, integrated over
 //! each turn, must carry one rest's gravity into the next's. The same checks with only the
 //! datasheet's nominal sensitivities (65.5 counts per deg/s, 8192 per g, the offsets taken
@@ -100,7 +100,7 @@ fn a_calibration_holds_on_a_session_it_did_not_see() {
     let out = shell(&format!(
         "gyro-sim handheld --config testdata/sim/handheld.toml --out {d}/fit --seed 1 && \
          gyro-sim handheld --config {d}/other.toml --out {d}/check --seed 2 && \
-         gyro-fitk --multi-position {d}/fit/raw.csv > {d}/cal.json && \
+         gyro-fitk multi-position {d}/fit/raw.csv > {d}/cal.json && \
          gyro-apply --cal {d}/cal.json {d}/check/raw.csv > {d}/check/corrected.csv"
     ));
     assert_eq!(out.code, Some(0), "{}", out.stderr);

@@ -45,7 +45,7 @@ fn gyro_allan_shows_its_reading_on_a_terminal() {
 fn gyro_fitk_shows_its_reading_on_a_terminal() {
     bar_on_terminal_only(
         "gyro-fitk",
-        "gyro-fitk --multi-position testdata/imu_tk_xsens/xsens.csv",
+        "gyro-fitk multi-position testdata/imu_tk_xsens/xsens.csv",
     );
 }
 

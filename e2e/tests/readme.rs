@@ -11,7 +11,7 @@
 
 use std::path::Path;
 
-use gyrotest::{repo_root, scratch, shell, workspace_bin};
+use gyrotest::{programs, repo_root, scratch, shell, workspace_bin};
 
 /// The fenced `sh` blocks of the README, with the line each starts on.
 fn sh_blocks(text: &str) -> Vec<(usize, String)> {
@@ -61,16 +61,6 @@ fn needs_more(block: &str) -> bool {
         let l = l.trim_start();
         l.starts_with("make ") || l.starts_with("cargo ") || l.starts_with("cd ")
     }) || block.contains("/dev/")
-}
-
-/// The programs, one per folder of `bins/`.
-fn programs() -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(repo_root().join("bins"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    names.sort();
-    names
 }
 
 /// The README's Install command, run in a fresh clone: returns the prefix it installed into.

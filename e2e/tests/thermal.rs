@@ -61,7 +61,7 @@ fn a_warming_fit_corrects_a_cooling_ramp_and_px4_agrees() {
     let out = shell(&format!(
         "gyro-sim static --config testdata/sim/thermal.toml --duration 7200 > {d}/warm.csv && \
          gyro-sim static --config {d}/cooling.toml --duration 7200 > {d}/cool.csv && \
-         gyro-fitk --thermal --px4-params {d}/px4.txt {d}/warm.csv > {d}/cal.json && \
+         gyro-fitk thermal --px4-params {d}/px4.txt {d}/warm.csv > {d}/cal.json && \
          gyro-apply --cal {d}/cal.json {d}/cool.csv > {d}/corrected.csv"
     ));
     assert_eq!(out.code, Some(0), "{}", out.stderr);

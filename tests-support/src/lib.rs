@@ -165,7 +165,7 @@ pub struct BadInput<'a> {
     pub good_records: usize,
 }
 
-/// The bad-input classes of the foundation issue (#2), shared by every streaming program's tests.
+/// The classes of bad input that every streaming program's tests share.
 pub fn bad_inputs() -> Vec<BadInput<'static>> {
     vec![
         BadInput {
@@ -447,17 +447,64 @@ pub fn workspace_bin(name: &str) -> PathBuf {
     bin
 }
 
-/// Runs a shell line with the workspace's binaries first on PATH, from the repository root.
-pub fn shell(line: &str) -> Output {
+/// PATH with the workspace's binaries first.
+fn workspace_path() -> String {
     let bin_dir = workspace_bin("gyro-apply")
         .parent()
         .expect("a folder")
         .to_path_buf();
-    let path = format!(
+    format!(
         "{}:{}",
         bin_dir.display(),
         std::env::var("PATH").unwrap_or_default()
-    );
+    )
+}
+
+/// The programs of the workspace, one per folder of `bins/`, by name.
+pub fn programs() -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(repo_root().join("bins"))
+        .expect("bins/")
+        .map(|e| {
+            e.expect("a folder entry")
+                .file_name()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    names.sort();
+    names
+}
+
+/// A pseudo-terminal pair (master, slave) of `rows` by `cols` characters.
+#[allow(unsafe_code)]
+pub fn pty(rows: u16, cols: u16) -> (std::os::fd::OwnedFd, std::os::fd::OwnedFd) {
+    use std::os::fd::{FromRawFd, OwnedFd};
+    let (mut master, mut slave) = (0, 0);
+    let size = libc::winsize {
+        ws_row: rows,
+        ws_col: cols,
+        ws_xpixel: 0,
+        ws_ypixel: 0,
+    };
+    // SAFETY: openpty writes two descriptors into the locals; the name and the settings may be
+    // null, the size is read only.
+    let r = unsafe {
+        libc::openpty(
+            &mut master,
+            &mut slave,
+            std::ptr::null_mut(),
+            std::ptr::null(),
+            &size,
+        )
+    };
+    assert_eq!(r, 0, "openpty: {}", std::io::Error::last_os_error());
+    // SAFETY: both descriptors were just opened and belong to nobody else.
+    unsafe { (OwnedFd::from_raw_fd(master), OwnedFd::from_raw_fd(slave)) }
+}
+
+/// Runs a shell line with the workspace's binaries first on PATH, from the repository root.
+pub fn shell(line: &str) -> Output {
+    let path = workspace_path();
     let out = Command::new("bash")
         .args(["-c", &format!("set -o pipefail; {line}")])
         .current_dir(repo_root())
@@ -547,40 +594,10 @@ pub fn num(field: &str) -> f64 {
 /// Runs a shell line as [`shell`] does, but with its stderr on a pseudo-terminal (120 columns),
 /// as a user at a terminal sees it: for the progress bars, which are drawn only there. Returns
 /// what the terminal received as `stderr` (bar drawings, escape codes and all).
-#[allow(unsafe_code)]
 pub fn shell_with_terminal_stderr(line: &str) -> Output {
     use std::io::Read;
-    use std::os::fd::{FromRawFd, OwnedFd};
-    let (mut master, mut slave) = (0, 0);
-    let size = libc::winsize {
-        ws_row: 40,
-        ws_col: 120,
-        ws_xpixel: 0,
-        ws_ypixel: 0,
-    };
-    // SAFETY: openpty writes two descriptors into the locals; the name and the settings may be
-    // null, the size is read only.
-    let r = unsafe {
-        libc::openpty(
-            &mut master,
-            &mut slave,
-            std::ptr::null_mut(),
-            std::ptr::null(),
-            &size,
-        )
-    };
-    assert_eq!(r, 0, "openpty: {}", std::io::Error::last_os_error());
-    // SAFETY: both descriptors were just opened and belong to nobody else.
-    let (master, slave) = unsafe { (OwnedFd::from_raw_fd(master), OwnedFd::from_raw_fd(slave)) };
-    let bin_dir = workspace_bin("gyro-apply")
-        .parent()
-        .expect("a folder")
-        .to_path_buf();
-    let path = format!(
-        "{}:{}",
-        bin_dir.display(),
-        std::env::var("PATH").unwrap_or_default()
-    );
+    let (master, slave) = pty(40, 120);
+    let path = workspace_path();
     let mut child = Command::new("bash")
         .args(["-c", &format!("set -o pipefail; {line}")])
         .current_dir(repo_root())

@@ -257,9 +257,8 @@ fn main() -> ExitCode {
             )?;
         }
         if let Some(path) = &args.plot {
-            outs.draw(path, |p| {
-                plot::curves(p, &curves, &params, unit_name(args.gyro_unit))
-            })?;
+            let svg = plot::curves(&curves, &params, unit_name(args.gyro_unit))?;
+            outs.write(path, svg.as_bytes())?;
         }
         outs.finish()
     })

@@ -6,17 +6,10 @@
 //! the slope +1/2 line of rate random walk labelled K where it crosses tau = 3 s. The values and
 //! their units are listed in a panel below the data, with the legend, so nothing covers a point.
 
-use std::path::Path;
-
 use gyrocal::allan::{NoiseParams, Point};
 use gyrocal::{Error, Result};
-use plotters::prelude::*;
+use gyrocal_plot::plotters::prelude::*;
 
-const COLOURS: [RGBColor; 3] = [
-    RGBColor(200, 40, 40),
-    RGBColor(30, 120, 30),
-    RGBColor(30, 60, 200),
-];
 const AXES: [&str; 3] = ["gx", "gy", "gz"];
 
 /// A value as the panel shows it: four significant digits, or a dash when not measured.
@@ -24,14 +17,26 @@ fn value(v: Option<f64>) -> String {
     v.map_or("-".to_string(), |v| gyrocal::numbers::sig(v, 4))
 }
 
-pub fn curves(
-    path: &Path,
+/// The figure, as SVG text.
+pub fn curves(curves: &[Vec<Point>], params: &[NoiseParams], unit: &str) -> Result<String> {
+    if !curves
+        .iter()
+        .flatten()
+        .any(|p| p.dev > 0.0 && p.dev.is_finite())
+    {
+        return Err(Error::data("the Allan figure", "cannot draw: no points"));
+    }
+    gyrocal_plot::svg((900, 780), |root| curves_on(root, curves, params, unit))
+        .map_err(|e| Error::data("the Allan figure", format!("cannot draw: {e}")))
+}
+
+fn curves_on(
+    root: &gyrocal_plot::Area<'_>,
     curves: &[Vec<Point>],
     params: &[NoiseParams],
     unit: &str,
-) -> Result<()> {
-    let place = path.display().to_string();
-    let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
+) -> std::result::Result<(), String> {
+    let fail = |e: String| e;
     let all: Vec<&Point> = curves
         .iter()
         .flatten()
@@ -54,8 +59,6 @@ pub fn curves(
         .fold(0.0, f64::max)
         * 1.25;
     let (x0, x1) = (tmin * 0.8, tmax * 1.25);
-    let root = SVGBackend::new(path, (900, 780)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
     let (top, panel) = root.split_vertically(610);
     let mut chart = ChartBuilder::on(&top)
         .caption(format!("Allan deviation ({unit})"), ("sans-serif", 20))
@@ -72,7 +75,7 @@ pub fn curves(
         .map_err(|e| fail(e.to_string()))?;
     let inside = |t: f64, v: f64| t > x0 && t < x1 && v > lo && v < hi;
     for (i, (c, p)) in curves.iter().zip(params).enumerate() {
-        let col = COLOURS[i % 3];
+        let col = gyrocal_plot::AXIS[i % 3];
         let pts: Vec<(f64, f64)> = c
             .iter()
             .filter(|q| q.dev > 0.0)
@@ -138,7 +141,7 @@ pub fn curves(
     };
     for (i, p) in params.iter().enumerate().take(3) {
         let y = 12 + 24 * i as i32;
-        let col = COLOURS[i];
+        let col = gyrocal_plot::AXIS[i];
         panel
             .draw(&PathElement::new(
                 vec![(95, y + 7), (125, y + 7)],
@@ -172,11 +175,10 @@ pub fn curves(
             line.to_string(),
             95,
             12 + 24 * 3 + 4 + 20 * k as i32,
-            RGBColor(80, 80, 80),
+            gyrocal_plot::NOTE,
         )
         .map_err(|e| fail(e.to_string()))?;
     }
-    root.present().map_err(|e| fail(e.to_string()))?;
     Ok(())
 }
 
@@ -186,8 +188,8 @@ fn mark<DB: DrawingBackend>(
         '_,
         DB,
         Cartesian2d<
-            plotters::coord::combinators::LogCoord<f64>,
-            plotters::coord::combinators::LogCoord<f64>,
+            gyrocal_plot::plotters::coord::combinators::LogCoord<f64>,
+            gyrocal_plot::plotters::coord::combinators::LogCoord<f64>,
         >,
     >,
     at: (f64, f64),

@@ -16,7 +16,7 @@ use gyrocal_records::{Repeat, Stream};
 /// file has an accelerometer part, `ax ay az` are corrected too (a = A^-1 (a_raw - a_0)); when it
 /// has a g-sensitivity, `ax ay az` are required and w_b = M^-1 (w_g - w_0 - G a). A
 /// magnetometer part (from gyro-magfit) corrects `mx my mz`: m = S^-1 (m_raw - b_m). A
-/// temperature part (from gyro-fitk --thermal) takes each record's bias at its `temp` (deg C,
+/// temperature part (from gyro-fitk thermal) takes each record's bias at its `temp` (deg C,
 /// required then): w_0(T) = w_0 + sum_k c_k (clamp(T) - T_ref)^k.
 ///
 /// `--cal` may be given more than once (a gyro file and a magnetometer file, say): every part

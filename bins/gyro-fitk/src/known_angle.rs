@@ -1,4 +1,4 @@
-//! `--ferraris`: the known-angle calibration (lib `ferraris`), reading the recording record by
+//! `known-angle`: the known-angle calibration (lib `ferraris`), reading the recording record by
 //! record (it keeps only sums per section).
 
 use std::path::Path;

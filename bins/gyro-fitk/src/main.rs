@@ -7,7 +7,8 @@ mod plot;
 mod report;
 mod thermal;
 
-use std::path::PathBuf;
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, ValueEnum};
@@ -18,7 +19,12 @@ use gyrocal::{Error, Result};
 use gyrocal_certificate as certificate;
 use gyrocal_cli::{self as cli, ReadArgs, Triple};
 
-/// Fit the gyro model of eq. (1), w_g = M w_b + w_0, to a rate test (Cao & Zhang, section 2.2).
+/// Fit a calibration: the rate test (the default), or without a rate table hand-held rests
+/// (`multi-position`), the bias against temperature (`thermal`) or known angles
+/// (`known-angle`).
+///
+/// The rate test fits the gyro model of eq. (1), w_g = M w_b + w_0, to the plateaus of a
+/// turntable (Cao & Zhang, section 2.2).
 ///
 /// Input: records with `t gx gy gz` and the plateau columns `seg axis rate` (contract section
 /// 1), or raw records and `--events FILE`, the turntable log, whose `settled`/`dwell_end` pairs
@@ -37,9 +43,100 @@ use gyrocal_cli::{self as cli, ReadArgs, Triple};
     version,
     about,
     long_about,
-    after_help = "Examples:\n  gyro-fitk --events run/events.ndjson --trim-s 0.5 --report run/report.md run/raw.csv > run/cal.json\n  gyro-fitk --multi-position --report rests.md --plot rests.svg session.csv > cal.json\n  gyro-fitk --thermal --cal cal.json --plot bias.svg ramp.csv > thermal.json"
+    args_conflicts_with_subcommands = true,
+    after_help = "Examples:\n  gyro-fitk --events run/events.ndjson --trim-s 0.5 --report run/report.md run/raw.csv > run/cal.json\n  gyro-fitk multi-position --report rests.md --plot rests.svg session.csv > cal.json\n  gyro-fitk thermal --cal cal.json --plot bias.svg ramp.csv > thermal.json\n  gyro-fitk known-angle --sample-rate-hz 204.8 session.csv > cal.json"
 )]
 struct Cli {
+    #[command(subcommand)]
+    fit: Option<Fit>,
+
+    #[command(flatten)]
+    rate_test: RateTest,
+}
+
+/// The fits, each with its own flags.
+#[derive(Debug, clap::Subcommand)]
+enum Fit {
+    /// The rate test, what gyro-fitk does without a subcommand: the plateaus of a turntable's
+    /// event log (or of `seg axis rate` columns, or found with --auto) fitted by eq. (1).
+    #[command(
+        after_help = "Example:\n  gyro-fitk rate-test --events run/events.ndjson --trim-s 0.5 --report run/certificate.html run/raw.csv > run/cal.json"
+    )]
+    RateTest(RateTest),
+    /// Calibration by hand-held rests, without a rate table (Tedaldi, Pretto and Menegatti
+    /// 2014, the imu_tk method; contract section 8.1).
+    ///
+    /// Hold the instrument still for --init-rest-s, then in many orientations (a few seconds
+    /// each), turning it by hand in between. Input `t gx gy gz ax ay az` in any raw unit;
+    /// output the gyro part (deg/s) and the accelerometer part (g). --report writes the
+    /// detector's thresholds, the parameters with standard errors and the residuals per rest;
+    /// --plot draws them (SVG).
+    #[command(
+        after_help = "Example:\n  gyro-fitk multi-position --report rests.md --plot rests.svg testdata/imu_tk_xsens/xsens.csv > cal.json"
+    )]
+    MultiPosition(MultiPosition),
+    /// The gyro bias against temperature (contract section 8.3), from a static recording over
+    /// a temperature ramp.
+    ///
+    /// The input is `t gx gy gz temp` (an oven, or the warm-up after power-on); the fit is a
+    /// polynomial in T - T_ref per axis, fitted to temperature bins. With --cal the matrix and
+    /// every other part come from FILE and the fitted bias replaces its bias; without it the
+    /// matrix is the identity in the input unit. --plot draws bias against temperature,
+    /// --px4-params writes PX4's TC_G0_* parameters.
+    #[command(
+        after_help = "Example:\n  gyro-sim static --config testdata/sim/thermal.toml --duration 7200 | gyro-fitk thermal --plot bias.svg --px4-params px4.params > thermal.json"
+    )]
+    Thermal(Thermal),
+    /// Known-angle calibration for labs without a rate table (Ferraris et al. 1995, as imucal
+    /// does it).
+    ///
+    /// Six static poses and a rotation through a known angle about each axis give the gyro
+    /// matrix, bias and g-sensitivity and the accelerometer model. The input needs `gx gy gz
+    /// ax ay az` and a `part` column naming each sample's section (x_p x_a y_p y_a z_p z_a
+    /// x_rot y_rot z_rot), or `--sections`.
+    #[command(
+        after_help = "Example:\n  gyro-fitk known-angle --sample-rate-hz 204.8 --report ferraris.md testdata/imucal/sessionA.csv > cal.json"
+    )]
+    KnownAngle(KnownAngle),
+}
+
+/// What every fit takes: the input, its unit, the reports, the instrument, and a calibration
+/// to start from.
+#[derive(Debug, Clone, clap::Args)]
+struct Common {
+    /// Unit of the input's gx gy gz, written into the calibration [default: counts; for
+    /// `thermal`, deg/s or --cal's].
+    #[arg(long, value_name = "UNIT", alias = "input-unit")]
+    gyro_unit: Option<String>,
+
+    /// Write the fit's report to FILE; may be given more than once. Its format is
+    /// --report-format's, else the file's extension: .html (the calibration certificate: one
+    /// self-contained page with what was calibrated, the inputs' SHA-256, the results and the
+    /// figures, printable on A4), .csv and .json (the rate test's Table 1 and per-axis figures),
+    /// else Markdown.
+    #[arg(long, value_name = "FILE")]
+    report: Vec<PathBuf>,
+
+    /// The report's format [default: by the file's extension].
+    #[arg(long, value_enum)]
+    report_format: Option<ReportFormat>,
+
+    /// The instrument's name or serial number, for the certificate.
+    #[arg(long, value_name = "ID")]
+    instrument: Option<String>,
+
+    /// Start from this calibration file: every part the fit does not make is kept (for
+    /// `thermal`, its matrix too).
+    #[arg(long, value_name = "FILE")]
+    cal: Option<PathBuf>,
+
+    #[command(flatten)]
+    io: ReadArgs,
+}
+
+/// The rate test's flags.
+#[derive(Debug, Clone, clap::Args)]
+struct RateTest {
     /// Turntable event log (NDJSON, contract section 3); else the input's seg/axis/rate columns.
     #[arg(long, value_name = "FILE")]
     events: Option<PathBuf>,
@@ -51,11 +148,6 @@ struct Cli {
     /// Fewest samples a plateau may have (after trimming).
     #[arg(long, value_name = "N", default_value_t = 20, value_parser = cli::at_least_one)]
     min_samples: usize,
-
-    /// Unit of the input's gx gy gz, written into the calibration [default: counts; with
-    /// --thermal, deg/s (or --cal's)].
-    #[arg(long, value_name = "UNIT", alias = "input-unit")]
-    gyro_unit: Option<String>,
 
     /// Nominal (datasheet) scale, input units per deg/s, for the "before" columns: one or three.
     #[arg(long, value_name = "S", default_value = "1", allow_hyphen_values = true, value_parser = cli::non_zero_triple)]
@@ -70,28 +162,9 @@ struct Cli {
     )]
     nominal_offset: Triple,
 
-    /// Write the report (Table 1 for every axis, per-axis figures) to FILE; may be given more
-    /// than once. Its format is --report-format's, else the file's extension: .csv, .json,
-    /// .html (the calibration certificate: one self-contained page with what was calibrated,
-    /// the inputs' SHA-256, the results and the figures, printable on A4), else Markdown.
-    #[arg(long, value_name = "FILE")]
-    report: Vec<PathBuf>,
-
-    /// The report's format [default: by the file's extension].
-    #[arg(long, value_enum)]
-    report_format: Option<ReportFormat>,
-
-    /// The instrument's name or serial number, for the certificate.
-    #[arg(long, value_name = "ID")]
-    instrument: Option<String>,
-
     /// gyro-allan's noise parameters (its --params file), summarised in the certificate.
     #[arg(long, value_name = "FILE")]
     noise: Option<PathBuf>,
-
-    /// Draw the before and after errors against the input rate (SVG).
-    #[arg(long, value_name = "FILE.svg")]
-    plot: Option<PathBuf>,
 
     /// Remove Earth's rate: the site's latitude, degrees north. Each plateau's input then
     /// includes the mean body-frame Earth rate over its samples, found from the table's angles
@@ -143,118 +216,120 @@ struct Cli {
     #[arg(long, value_name = "UNITS", requires = "auto", value_parser = cli::positive)]
     steady_tol: Option<f64>,
 
-    /// Known-angle mode for labs without a rate table (Ferraris et al. 1995, as imucal does
-    /// it): six static poses and a rotation through a known angle about each axis give the
-    /// gyro matrix, bias and g-sensitivity and the accelerometer model. The input needs
-    /// `gx gy gz ax ay az` and a `part` column naming each sample's section (x_p x_a y_p y_a
-    /// z_p z_a x_rot y_rot z_rot), or `--sections`.
-    #[arg(long, conflicts_with_all = ["events", "plot"])]
-    ferraris: bool,
-
-    /// With --ferraris: the sections as record ranges (JSON, imucal's section list:
-    /// `{"x_p": {"start": 540, "end": 1271}, ...}`, records counted from 0, end excluded).
-    #[arg(long, value_name = "FILE", requires = "ferraris")]
-    sections: Option<PathBuf>,
-
-    /// With --ferraris: the sampling rate, which turns the rotations' sums into angles.
-    #[arg(long, value_name = "HZ", alias = "rate-hz", requires = "ferraris", value_parser = cli::positive_up_to(1e6))]
-    sample_rate_hz: Option<f64>,
-
-    /// With --ferraris: gravity in the accelerometer's unit (9.81 for m/s^2, 1 for g, the
-    /// counts per g of a raw sensor): the magnitude the static poses measure.
-    #[arg(long, value_name = "G", default_value_t = 9.81, requires = "ferraris", value_parser = cli::positive_up_to(100.0))]
-    grav: f64,
-
-    /// With --ferraris: the known angle of each rotation, degrees (imucal's default, -360:
-    /// one turn clockwise, the gyro reading negative).
-    #[arg(long, value_name = "DEG", default_value_t = -360.0, allow_hyphen_values = true, requires = "ferraris", value_parser = cli::non_zero)]
-    angle_deg: f64,
-
-    /// Calibration by hand-held rests, without a rate table (Tedaldi, Pretto and Menegatti
-    /// 2014, the imu_tk method; contract section 8.1): hold the instrument still for
-    /// --init-rest-s, then in many orientations (a few seconds each), turning it by hand in
-    /// between. Input `t gx gy gz ax ay az` in any raw unit; output the gyro part (deg/s) and
-    /// the accelerometer part (g). --report writes the detector's thresholds, the parameters
-    /// with standard errors and the residuals per rest; --plot draws them (SVG).
-    #[arg(long, conflicts_with_all = ["events", "auto", "ferraris", "latitude"])]
-    multi_position: bool,
-
-    /// With --multi-position: the first rest's length, seconds (the gyro bias and the noise
-    /// level the rest detector compares with).
-    #[arg(long, value_name = "SECONDS", default_value_t = 30.0, requires = "multi_position", value_parser = cli::positive_up_to(86400.0))]
-    init_rest_s: f64,
-
-    /// With --multi-position: the rest detector's window, seconds.
-    #[arg(long, value_name = "SECONDS", default_value_t = 1.0, requires = "multi_position", value_parser = cli::positive_up_to(3600.0))]
-    rest_window_s: f64,
-
-    /// With --multi-position: the fewest rests accepted (at least 10).
-    #[arg(long, value_name = "N", default_value_t = 12, requires = "multi_position", value_parser = ten_or_more)]
-    min_rests: usize,
-
-    /// With --multi-position: the gyro's nominal scale, input units per deg/s (found from the
-    /// data when not given).
-    #[arg(long, value_name = "UNITS", requires = "multi_position", allow_hyphen_values = true, value_parser = cli::non_zero)]
-    gyro_scale: Option<f64>,
-
-    /// With --multi-position: refine the gyro bias with the matrix (else the first rest's
-    /// mean is kept).
-    #[arg(long, requires = "multi_position")]
-    refine_gyro_bias: bool,
-
-    /// With --multi-position: how the rates are integrated over a turn: `exact` holds each
-    /// sample's rate over its interval, `coning` takes it as changing linearly between
-    /// samples (third order, as a Runge-Kutta step on interpolated rates).
-    #[arg(long, value_enum, default_value_t = Integration::Exact, requires = "multi_position")]
-    integration: Integration,
-
-    /// The gyro bias against temperature (contract section 8.3) from a static recording
-    /// `t gx gy gz temp` over a temperature ramp (an oven, or the warm-up after power-on): a
-    /// polynomial in T - T_ref per axis, fitted to temperature bins. With --cal the matrix and
-    /// every other part come from FILE and the fitted bias replaces its bias; without it the
-    /// matrix is the identity in the input unit. --plot draws bias against temperature,
-    /// --px4-params writes PX4's TC_G0_* parameters.
-    #[arg(long, conflicts_with_all = ["events", "auto", "ferraris", "multi_position", "latitude"])]
-    thermal: bool,
-
-    /// With --thermal: the polynomial's degree (1 to 5).
-    #[arg(long, default_value_t = 3, requires = "thermal", value_parser = clap::value_parser!(u8).range(1..=5))]
-    degree: u8,
-
-    /// With --thermal: the reference temperature, deg C [default: the middle of the range].
-    #[arg(long, value_name = "DEG_C", requires = "thermal", allow_hyphen_values = true, value_parser = cli::within(-273.15, 1000.0))]
-    t_ref_c: Option<f64>,
-
-    /// With --thermal: the width of a temperature bin, deg C.
-    #[arg(long, value_name = "DEG_C", default_value_t = 0.5, requires = "thermal", value_parser = cli::positive_up_to(100.0))]
-    bin_c: f64,
-
-    /// With --thermal: bins with fewer samples are left out.
-    #[arg(long, value_name = "N", default_value_t = 50, requires = "thermal", value_parser = cli::at_least_one)]
-    min_per_bin: usize,
-
-    /// With --thermal: the temperature reading's smoothing window, seconds (0: none); a
-    /// quantised reading wants at least as long as one step lasts on the ramp.
-    #[arg(long, value_name = "SECONDS", default_value_t = 60.0, requires = "thermal", value_parser = cli::within(0.0, 86400.0))]
-    temp_smooth_s: f64,
-
-    /// With --thermal: the largest rate, deg/s after the calibration's matrix, that a static
-    /// recording may show.
-    #[arg(long, value_name = "DPS", default_value_t = 5.0, requires = "thermal", value_parser = cli::positive_up_to(1e5))]
-    max_rate_dps: f64,
-
-    /// With --thermal: write PX4's gyro thermal-compensation parameters (TC_G0_*, `param
-    /// set` lines) to FILE.
-    #[arg(long, value_name = "FILE", requires = "thermal")]
-    px4_params: Option<PathBuf>,
-
-    /// Start from this calibration file: every part the fit does not make is kept (with
-    /// --thermal, its matrix too).
-    #[arg(long, value_name = "FILE")]
-    cal: Option<PathBuf>,
+    /// Draw the before and after errors against the input rate (SVG).
+    #[arg(long, value_name = "FILE.svg")]
+    plot: Option<PathBuf>,
 
     #[command(flatten)]
-    io: ReadArgs,
+    common: Common,
+}
+
+/// `multi-position`'s flags.
+#[derive(Debug, Clone, clap::Args)]
+struct MultiPosition {
+    /// The first rest's length, seconds (the gyro bias and the noise
+    /// level the rest detector compares with).
+    #[arg(long, value_name = "SECONDS", default_value_t = 30.0, value_parser = cli::positive_up_to(86400.0))]
+    init_rest_s: f64,
+
+    /// The rest detector's window, seconds.
+    #[arg(long, value_name = "SECONDS", default_value_t = 1.0, value_parser = cli::positive_up_to(3600.0))]
+    rest_window_s: f64,
+
+    /// The fewest rests accepted (at least 10).
+    #[arg(long, value_name = "N", default_value_t = 12, value_parser = ten_or_more)]
+    min_rests: usize,
+
+    /// The gyro's nominal scale, input units per deg/s (found from the
+    /// data when not given).
+    #[arg(long, value_name = "UNITS", allow_hyphen_values = true, value_parser = cli::non_zero)]
+    gyro_scale: Option<f64>,
+
+    /// Refine the gyro bias with the matrix (else the first rest's
+    /// mean is kept).
+    #[arg(long)]
+    refine_gyro_bias: bool,
+
+    /// How the rates are integrated over a turn: `exact` holds each
+    /// sample's rate over its interval, `coning` takes it as changing linearly between
+    /// samples (third order, as a Runge-Kutta step on interpolated rates).
+    #[arg(long, value_enum, default_value_t = Integration::Exact)]
+    integration: Integration,
+
+    /// Draw the rest detector over the recording and the residuals per rest and turn (SVG).
+    #[arg(long, value_name = "FILE.svg")]
+    plot: Option<PathBuf>,
+
+    #[command(flatten)]
+    common: Common,
+}
+
+/// `thermal`'s flags.
+#[derive(Debug, Clone, clap::Args)]
+struct Thermal {
+    /// The polynomial's degree (1 to 5).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=5))]
+    degree: u8,
+
+    /// The reference temperature, deg C [default: the middle of the range].
+    #[arg(long, value_name = "DEG_C", allow_hyphen_values = true, value_parser = cli::within(-273.15, 1000.0))]
+    t_ref_c: Option<f64>,
+
+    /// The width of a temperature bin, deg C.
+    #[arg(long, value_name = "DEG_C", default_value_t = 0.5, value_parser = cli::positive_up_to(100.0))]
+    bin_c: f64,
+
+    /// Bins with fewer samples are left out.
+    #[arg(long, value_name = "N", default_value_t = 50, value_parser = cli::at_least_one)]
+    min_per_bin: usize,
+
+    /// The temperature reading's smoothing window, seconds (0: none); a
+    /// quantised reading wants at least as long as one step lasts on the ramp.
+    #[arg(long, value_name = "SECONDS", default_value_t = 60.0, value_parser = cli::within(0.0, 86400.0))]
+    temp_smooth_s: f64,
+
+    /// The largest rate, deg/s after the calibration's matrix, that a static
+    /// recording may show.
+    #[arg(long, value_name = "DPS", default_value_t = 5.0, value_parser = cli::positive_up_to(1e5))]
+    max_rate_dps: f64,
+
+    /// Write PX4's gyro thermal-compensation parameters (TC_G0_*, `param
+    /// set` lines) to FILE.
+    #[arg(long, value_name = "FILE")]
+    px4_params: Option<PathBuf>,
+
+    /// Draw the bias against temperature: the bins' means and the polynomial (SVG).
+    #[arg(long, value_name = "FILE.svg")]
+    plot: Option<PathBuf>,
+
+    #[command(flatten)]
+    common: Common,
+}
+
+/// `known-angle`'s flags.
+#[derive(Debug, Clone, clap::Args)]
+struct KnownAngle {
+    /// The sections as record ranges (JSON, imucal's section list:
+    /// `{"x_p": {"start": 540, "end": 1271}, ...}`, records counted from 0, end excluded).
+    #[arg(long, value_name = "FILE")]
+    sections: Option<PathBuf>,
+
+    /// The sampling rate, which turns the rotations' sums into angles.
+    #[arg(long, value_name = "HZ", alias = "rate-hz", value_parser = cli::positive_up_to(1e6))]
+    sample_rate_hz: Option<f64>,
+
+    /// Gravity in the accelerometer's unit (9.81 for m/s^2, 1 for g, the
+    /// counts per g of a raw sensor): the magnitude the static poses measure.
+    #[arg(long, value_name = "G", default_value_t = 9.81, value_parser = cli::positive_up_to(100.0))]
+    grav: f64,
+
+    /// The known angle of each rotation, degrees (imucal's default, -360:
+    /// one turn clockwise, the gyro reading negative).
+    #[arg(long, value_name = "DEG", default_value_t = -360.0, allow_hyphen_values = true, value_parser = cli::non_zero)]
+    angle_deg: f64,
+
+    #[command(flatten)]
+    common: Common,
 }
 
 /// `--integration`.
@@ -292,39 +367,65 @@ impl ReportFormat {
 }
 
 /// Every file this run writes besides stdout, claimed before the work (see [`cli::Outputs`]):
-/// none may be an input, and each folder must take a file.
-fn outputs(args: &Cli) -> Result<cli::Outputs> {
-    let inputs = [
-        args.io.input.as_deref(),
-        args.events.as_deref(),
-        args.noise.as_deref(),
-        args.cal.as_deref(),
-        args.sections.as_deref(),
-    ];
-    let mut outs = cli::Outputs::new(
-        inputs
-            .into_iter()
-            .enumerate()
-            .filter(|(i, p)| *i == 0 || p.is_some())
-            .map(|(_, p)| p),
-    )?;
-    outs.claim_all("--report", &args.report)?;
-    if let Some(p) = &args.plot {
-        outs.claim("--plot", p)?;
-    }
-    if let Some(p) = &args.px4_params {
-        outs.claim("--px4-params", p)?;
+/// none may be an input (the records, `--cal`, and `inputs`), and each folder must take a file.
+/// `files` are the fit's own outputs besides `--report`, by flag.
+fn outputs(
+    common: &Common,
+    inputs: &[Option<&Path>],
+    files: &[(&str, Option<&PathBuf>)],
+) -> Result<cli::Outputs> {
+    let named = std::iter::once(common.cal.as_deref())
+        .chain(inputs.iter().copied())
+        .filter(Option::is_some);
+    let mut outs = cli::Outputs::new(std::iter::once(common.io.input.as_deref()).chain(named))?;
+    outs.claim_all("--report", &common.report)?;
+    for (flag, path) in files {
+        if let Some(p) = path {
+            outs.claim(flag, p)?;
+        }
     }
     Ok(outs)
 }
 
-/// A figure drawn to a path.
-type Draw<'a> = dyn Fn(&std::path::Path) -> Result<()> + 'a;
+/// The fits' old flags, `--multi-position`, `--thermal` and `--ferraris`, keep working for
+/// one version: the flag becomes its subcommand, in front, with a warning (contract
+/// section 6). Nothing after `--` is a flag.
+fn retired_mode_flags(mut args: Vec<OsString>) -> Vec<OsString> {
+    const OLD: [(&str, &str); 3] = [
+        ("--multi-position", "multi-position"),
+        ("--thermal", "thermal"),
+        ("--ferraris", "known-angle"),
+    ];
+    const SUBCOMMANDS: [&str; 4] = ["rate-test", "multi-position", "thermal", "known-angle"];
+    if args
+        .get(1)
+        .is_some_and(|a| SUBCOMMANDS.iter().any(|s| a == *s))
+    {
+        return args;
+    }
+    let end = args.iter().position(|a| a == "--").unwrap_or(args.len());
+    let found = args[..end].iter().enumerate().skip(1).find_map(|(i, a)| {
+        OLD.iter()
+            .find(|(old, _)| a == *old)
+            .map(|&(old, sub)| (i, old, sub))
+    });
+    if let Some((i, old, sub)) = found {
+        args.remove(i);
+        args.insert(1, sub.into());
+        cli::note(format!(
+            "{old} is now the subcommand `gyro-fitk {sub}`; the flag still works in this version and goes in the next"
+        ));
+    }
+    args
+}
+
+/// A figure, drawn when a report or `--plot` asks for it, as SVG text.
+type Draw<'a> = dyn Fn() -> Result<String> + 'a;
 
 /// The reports of a fit with a Markdown report and its figures (multi-position, thermal,
 /// known-angle): each file Markdown or, for .html, the certificate around the same text.
 fn write_md_reports(
-    args: &Cli,
+    args: &Common,
     outs: &mut cli::Outputs,
     title: &str,
     markdown: &str,
@@ -344,7 +445,7 @@ fn write_md_reports(
                 };
                 let svgs = figures
                     .iter()
-                    .map(|(caption, draw)| Ok((caption.to_string(), certificate::figure(draw)?)))
+                    .map(|(caption, draw)| Ok((caption.to_string(), draw()?)))
                     .collect::<Result<Vec<_>>>()?;
                 outs.write(path, certificate::page(&meta, markdown, &svgs).as_bytes())?;
             }
@@ -361,73 +462,78 @@ fn write_md_reports(
 
 fn main() -> ExitCode {
     cli::run("gyro-fitk", || {
-        let args: Cli = cli::parse()?;
-        let mut outs = outputs(&args)?;
-        if args.ferraris {
-            return known_angle_main(&args, outs);
+        let args: Cli = cli::parse_from(retired_mode_flags(std::env::args_os().collect()))?;
+        match args.fit {
+            None => rate_test_main(&args.rate_test),
+            Some(Fit::RateTest(a)) => rate_test_main(&a),
+            Some(Fit::MultiPosition(a)) => multi_position_main(&a),
+            Some(Fit::Thermal(a)) => thermal_main(&a),
+            Some(Fit::KnownAngle(a)) => known_angle_main(&a),
         }
-        if args.multi_position {
-            return multi_position_main(&args, outs);
-        }
-        if args.thermal {
-            return thermal_main(&args, outs);
-        }
-        let input = if args.auto {
-            let axes = args
-                .axis_order
-                .iter()
-                .map(|a| {
-                    gyrocal::plan::BodyAxis::parse(a.trim()).ok_or_else(|| {
-                        Error::usage("--axis-order", format!("not x, y or z: {a:?}"))
-                    })
-                })
-                .collect::<Result<Vec<_>>>()?;
-            let detect = gyrocal::detect::Options {
-                min_dwell_s: args.min_dwell_s,
-                tol: args.steady_tol,
-                ..Default::default()
-            };
-            plateaus::read_auto(
-                args.io.input.as_deref(),
-                &(&args.io).into(),
-                &axes,
-                &args.rates,
-                &detect,
-                args.trim_s,
-            )?
-        } else {
-            plateaus::read(
-                args.io.input.as_deref(),
-                &(&args.io).into(),
-                args.events.as_deref(),
-                args.trim_s,
-            )?
+    })
+}
+
+/// The rate test: plateaus, their fit, Table 1, the reports.
+fn rate_test_main(args: &RateTest) -> Result<()> {
+    let mut outs = outputs(
+        &args.common,
+        &[args.events.as_deref(), args.noise.as_deref()],
+        &[("--plot", args.plot.as_ref())],
+    )?;
+    let input = if args.auto {
+        let axes = args
+            .axis_order
+            .iter()
+            .map(|a| {
+                gyrocal::plan::BodyAxis::parse(a.trim())
+                    .ok_or_else(|| Error::usage("--axis-order", format!("not x, y or z: {a:?}")))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let detect = gyrocal::detect::Options {
+            min_dwell_s: args.min_dwell_s,
+            tol: args.steady_tol,
+            ..Default::default()
         };
-        let mut stats = input.stats.clone();
-        if let (Some(lat), Some(heading), Some(ev)) =
-            (args.latitude, args.table_heading, &args.events)
-        {
-            remove_earth_rate(&mut stats, &input.windows, ev, lat, heading, args.trim_s)?;
-        }
-        let fit = fit::fit(
-            &stats,
-            FitOptions {
-                min_samples: args.min_samples,
-            },
-        )?;
-        let mut cal = fit.calibration(args.unit_or("counts"))?;
-        keep_parts(&mut cal, &args)?;
-        let mut sections = fit::RateTestSections::new(&fit, &stats, args.trim_s, &input.source);
-        if let (Some(lat), Some(heading)) = (args.latitude, args.table_heading) {
-            sections.earth_rate = Some(fit::EarthRateRemoved {
-                removed: true,
-                latitude_deg: lat,
-                table_heading_deg: heading,
-                per_plateau_dps: stats.iter().map(|p| p.earth_dps).collect(),
-            });
-        }
-        if args.auto {
-            sections.auto = Some(fit::AutoPlateaus {
+        plateaus::read_auto(
+            args.common.io.input.as_deref(),
+            &(&args.common.io).into(),
+            &axes,
+            &args.rates,
+            &detect,
+            args.trim_s,
+        )?
+    } else {
+        plateaus::read(
+            args.common.io.input.as_deref(),
+            &(&args.common.io).into(),
+            args.events.as_deref(),
+            args.trim_s,
+        )?
+    };
+    let mut stats = input.stats.clone();
+    if let (Some(lat), Some(heading), Some(ev)) = (args.latitude, args.table_heading, &args.events)
+    {
+        remove_earth_rate(&mut stats, &input.windows, ev, lat, heading, args.trim_s)?;
+    }
+    let fit = fit::fit(
+        &stats,
+        FitOptions {
+            min_samples: args.min_samples,
+        },
+    )?;
+    let mut cal = fit.calibration(args.common.unit_or("counts"))?;
+    keep_parts(&mut cal, &args.common)?;
+    let mut sections = fit::RateTestSections::new(&fit, &stats, args.trim_s, &input.source);
+    if let (Some(lat), Some(heading)) = (args.latitude, args.table_heading) {
+        sections.earth_rate = Some(fit::EarthRateRemoved {
+            removed: true,
+            latitude_deg: lat,
+            table_heading_deg: heading,
+            per_plateau_dps: stats.iter().map(|p| p.earth_dps).collect(),
+        });
+    }
+    if args.auto {
+        sections.auto = Some(fit::AutoPlateaus {
                 method: "steady runs of 0.2 s block means after a rest at the start, named in time order by the listed axes and rates".into(),
                 windows: input
                     .windows
@@ -441,43 +547,45 @@ fn main() -> ExitCode {
                     })
                     .collect(),
             });
-        }
-        sections.write_into(&mut cal);
-        let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
-        let figures = fit::axis_figures(&fit, &stats);
-        // The noise file is read first: a bad one is a usage error before anything is written.
-        let noise = args.noise.as_deref().map(NoiseReport::load).transpose()?;
-        let contents = report::Report {
-            source: &input.source,
-            fit: &fit,
-            stats: &stats,
-            table: &table,
-            figures: &figures,
-        };
-        for path in &args.report {
-            let format = ReportFormat::of(path, args.report_format);
-            let text = match format {
-                ReportFormat::Html => {
-                    let markdown = report::render(ReportFormat::Md, &contents)
-                        + &report::plateaus_md(&stats, &input.windows, args.trim_s)
-                        + &noise.as_ref().map_or(String::new(), report::noise_md);
-                    let mut inputs =
-                        vec![certificate::Input::of("Input", args.io.input.as_deref())?];
-                    if let Some(ev) = &args.events {
-                        inputs.push(certificate::Input::of("Event log", Some(ev))?);
-                    }
-                    if let Some(n) = &args.noise {
-                        inputs.push(certificate::Input::of("Noise parameters", Some(n))?);
-                    }
-                    let meta = certificate::Meta {
-                        title: "Gyroscope calibration certificate: rate test".into(),
-                        program: format!("gyro-fitk {}", env!("CARGO_PKG_VERSION")),
-                        instrument: args.instrument.clone(),
-                        inputs,
-                        facts: rate_test_facts(&args, &input, &stats),
-                    };
-                    let svg = certificate::figure(|p| plot::errors(p, &table))?;
-                    certificate::page(
+    }
+    sections.write_into(&mut cal);
+    let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
+    let figures = fit::axis_figures(&fit, &stats);
+    // The noise file is read first: a bad one is a usage error before anything is written.
+    let noise = args.noise.as_deref().map(NoiseReport::load).transpose()?;
+    let contents = report::Report {
+        source: &input.source,
+        fit: &fit,
+        stats: &stats,
+        table: &table,
+        figures: &figures,
+    };
+    for path in &args.common.report {
+        let format = ReportFormat::of(path, args.common.report_format);
+        let text = match format {
+            ReportFormat::Html => {
+                let markdown = report::render(ReportFormat::Md, &contents)
+                    + &report::plateaus_md(&stats, &input.windows, args.trim_s)
+                    + &noise.as_ref().map_or(String::new(), report::noise_md);
+                let mut inputs = vec![certificate::Input::of(
+                    "Input",
+                    args.common.io.input.as_deref(),
+                )?];
+                if let Some(ev) = &args.events {
+                    inputs.push(certificate::Input::of("Event log", Some(ev))?);
+                }
+                if let Some(n) = &args.noise {
+                    inputs.push(certificate::Input::of("Noise parameters", Some(n))?);
+                }
+                let meta = certificate::Meta {
+                    title: "Gyroscope calibration certificate: rate test".into(),
+                    program: format!("gyro-fitk {}", env!("CARGO_PKG_VERSION")),
+                    instrument: args.common.instrument.clone(),
+                    inputs,
+                    facts: rate_test_facts(args, &input, &stats),
+                };
+                let svg = plot::errors(&table)?;
+                certificate::page(
                         &meta,
                         &markdown,
                         &[(
@@ -485,32 +593,31 @@ fn main() -> ExitCode {
                             svg,
                         )],
                     )
-                }
-                f => report::render(f, &contents),
-            };
-            outs.write(path, text.as_bytes())?;
-        }
-        if let Some(path) = &args.plot {
-            outs.draw(path, |p| plot::errors(p, &table))?;
-        }
-        outs.finish()?;
-        let worst = table
-            .iter()
-            .map(|r| r.after_error().abs())
-            .fold(0.0, f64::max);
-        cli::note(format!(
-            "{} plateaus from {} records; largest after-calibration error {worst:.4} deg/s",
-            stats.len(),
-            input.records
-        ));
-        cal.write_stdout()
-    })
+            }
+            f => report::render(f, &contents),
+        };
+        outs.write(path, text.as_bytes())?;
+    }
+    if let Some(path) = &args.plot {
+        outs.write(path, plot::errors(&table)?.as_bytes())?;
+    }
+    outs.finish()?;
+    let worst = table
+        .iter()
+        .map(|r| r.after_error().abs())
+        .fold(0.0, f64::max);
+    cli::note(format!(
+        "{} plateaus from {} records; largest after-calibration error {worst:.4} deg/s",
+        stats.len(),
+        input.records
+    ));
+    cal.write_stdout()
 }
 
 /// The certificate's facts of a rate test: the run's date and span from the event log, the
 /// plateaus, the fit's settings.
 fn rate_test_facts(
-    args: &Cli,
+    args: &RateTest,
     input: &plateaus::Input,
     stats: &[gyrocal::fit::PlateauStats],
 ) -> Vec<(String, String)> {
@@ -607,10 +714,11 @@ fn remove_earth_rate(
     Ok(())
 }
 
-fn known_angle_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
+fn known_angle_main(args: &KnownAngle) -> Result<()> {
+    let mut outs = outputs(&args.common, &[args.sections.as_deref()], &[])?;
     let rate_hz = args
         .sample_rate_hz
-        .ok_or_else(|| Error::usage_msg("--ferraris needs --sample-rate-hz"))?;
+        .ok_or_else(|| Error::usage_msg("known-angle needs --sample-rate-hz"))?;
     let labels = match &args.sections {
         Some(p) => known_angle::Labels::load(p)?,
         None => known_angle::Labels::Column,
@@ -620,12 +728,16 @@ fn known_angle_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
         grav: args.grav,
         angle_deg: args.angle_deg,
     };
-    let (sol, source, counts) =
-        known_angle::run(args.io.input.as_deref(), &(&args.io).into(), &labels, &opts)?;
-    let mut cal = sol.calibration(args.unit_or("counts"))?;
-    keep_parts(&mut cal, args)?;
+    let (sol, source, counts) = known_angle::run(
+        args.common.io.input.as_deref(),
+        &(&args.common.io).into(),
+        &labels,
+        &opts,
+    )?;
+    let mut cal = sol.calibration(args.common.unit_or("counts"))?;
+    keep_parts(&mut cal, &args.common)?;
     gyrocal::ferraris::KnownAngleSections::new(counts, &source).write_into(&mut cal);
-    if !args.report.is_empty() {
+    if !args.common.report.is_empty() {
         let mut md = format!(
             "# Known-angle calibration\n\nFerraris et al. (1995) as imucal does it: six static poses and a rotation through {} deg about each axis, sampled at {rate_hz} Hz, local gravity {} m/s^2. Input: {}.\n\n## Sections\n\n| section | samples |\n|---|---|\n",
             args.angle_deg,
@@ -637,7 +749,7 @@ fn known_angle_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
         }
         md += &certificate::calibration_md(&cal.to_json());
         write_md_reports(
-            args,
+            &args.common,
             &mut outs,
             "Calibration certificate: known angles (gyro and accelerometer)",
             &md,
@@ -656,7 +768,8 @@ fn known_angle_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
     cal.write_stdout()
 }
 
-fn multi_position_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
+fn multi_position_main(args: &MultiPosition) -> Result<()> {
+    let mut outs = outputs(&args.common, &[], &[("--plot", args.plot.as_ref())])?;
     let opts = gyrocal::multipos::Options {
         init_rest_s: args.init_rest_s,
         window_s: args.rest_window_s,
@@ -669,17 +782,21 @@ fn multi_position_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
         },
         ..Default::default()
     };
-    let (sol, source) = multi_position::run(args.io.input.as_deref(), &(&args.io).into(), &opts)?;
-    let mut cal = multi_position::calibration(&sol, args.unit_or("counts"), &source)?;
-    keep_parts(&mut cal, args)?;
+    let (sol, source) = multi_position::run(
+        args.common.io.input.as_deref(),
+        &(&args.common.io).into(),
+        &opts,
+    )?;
+    let mut cal = multi_position::calibration(&sol, args.common.unit_or("counts"), &source)?;
+    keep_parts(&mut cal, &args.common)?;
     write_md_reports(
-        args,
+        &args.common,
         &mut outs,
         "Calibration certificate: multi-position (hand-held rests)",
         &multi_position::report(&sol, &source),
         &[(
             "The rest detector over the recording, and the residuals per rest and per turn before and after.",
-            &|p| multi_position::plot(p, &sol),
+            &|| multi_position::plot(&sol),
         )],
         vec![(
             "Method".into(),
@@ -687,7 +804,7 @@ fn multi_position_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
         )],
     )?;
     if let Some(path) = &args.plot {
-        outs.draw(path, |p| multi_position::plot(p, &sol))?;
+        outs.write(path, multi_position::plot(&sol)?.as_bytes())?;
     }
     outs.finish()?;
     cli::note(format!(
@@ -700,7 +817,7 @@ fn multi_position_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
     cal.write_stdout()
 }
 
-impl Cli {
+impl Common {
     /// The input unit given, or the mode's default.
     fn unit_or<'a>(&'a self, default: &'a str) -> &'a str {
         self.gyro_unit.as_deref().unwrap_or(default)
@@ -709,7 +826,7 @@ impl Cli {
 
 /// With --cal, the parts of FILE the fit did not make (accelerometer, g-sensitivity,
 /// magnetometer, temperature) are carried into `cal`; a file in another input unit is refused.
-fn keep_parts(cal: &mut gyrocal::cal::Calibration, args: &Cli) -> Result<()> {
+fn keep_parts(cal: &mut gyrocal::cal::Calibration, args: &Common) -> Result<()> {
     let Some(path) = &args.cal else {
         return Ok(());
     };
@@ -738,11 +855,19 @@ fn keep_parts(cal: &mut gyrocal::cal::Calibration, args: &Cli) -> Result<()> {
     Ok(())
 }
 
-fn thermal_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
-    let base = match &args.cal {
+fn thermal_main(args: &Thermal) -> Result<()> {
+    let mut outs = outputs(
+        &args.common,
+        &[],
+        &[
+            ("--plot", args.plot.as_ref()),
+            ("--px4-params", args.px4_params.as_ref()),
+        ],
+    )?;
+    let base = match &args.common.cal {
         Some(path) => {
             let base = gyrocal::cal::Calibration::load(path)?;
-            if let Some(unit) = &args.gyro_unit
+            if let Some(unit) = &args.common.gyro_unit
                 && unit != &base.input_unit
             {
                 return Err(Error::usage(
@@ -755,7 +880,7 @@ fn thermal_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
             }
             base
         }
-        None => thermal::identity(args.unit_or("deg/s"))?,
+        None => thermal::identity(args.common.unit_or("deg/s"))?,
     };
     let opts = gyrocal::thermal::Options {
         degree: usize::from(args.degree),
@@ -773,16 +898,20 @@ fn thermal_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
         .as_ref()
         .map(|path| thermal::px4_scale(&unit, usize::from(args.degree)).map(|s| (path, s)))
         .transpose()?;
-    let (fit, source) = thermal::run(args.io.input.as_deref(), &(&args.io).into(), &opts)?;
+    let (fit, source) = thermal::run(
+        args.common.io.input.as_deref(),
+        &(&args.common.io).into(),
+        &opts,
+    )?;
     let cal = thermal::calibration(&fit, base, &source)?;
     write_md_reports(
-        args,
+        &args.common,
         &mut outs,
         "Calibration certificate: gyro bias against temperature",
         &thermal::report(&fit, &source, &unit),
         &[(
             "The bias against temperature, binned means and the fitted polynomial with its 2-sigma band.",
-            &|p| thermal::plot(p, &fit, &unit),
+            &|| thermal::plot(&fit, &unit),
         )],
         vec![(
             "Method".into(),
@@ -794,7 +923,7 @@ fn thermal_main(args: &Cli, mut outs: cli::Outputs) -> Result<()> {
         )],
     )?;
     if let Some(path) = &args.plot {
-        outs.draw(path, |p| thermal::plot(p, &fit, &unit))?;
+        outs.write(path, thermal::plot(&fit, &unit)?.as_bytes())?;
     }
     if let Some((path, to_rad)) = px4 {
         outs.write(path, thermal::px4_params(&fit, to_rad).as_bytes())?;

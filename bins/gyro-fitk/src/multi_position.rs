@@ -1,4 +1,4 @@
-//! `--multi-position`: calibration by hand-held rests (lib `multipos`), its calibration file,
+//! `multi-position`: calibration by hand-held rests (lib `multipos`), its calibration file,
 //! report and figure.
 
 use std::fmt::Write as _;
@@ -7,11 +7,11 @@ use std::path::Path;
 use gyrocal::cal::{AccelModel, Calibration, matrix_json, vector_json};
 use gyrocal::multipos::{self, Options, Recording, Solution};
 use gyrocal::{Error, Result};
+use gyrocal_plot::plotters::prelude::*;
 use gyrocal_records::{Stream, StreamOptions};
 use nalgebra::Matrix3;
-use plotters::prelude::*;
 
-use crate::plot::{legend, panel};
+use crate::plot::panel;
 use crate::report::value_pm;
 use serde_json::json;
 
@@ -237,16 +237,17 @@ pub fn report(sol: &Solution, source: &str) -> String {
 }
 
 /// The figure: the detector's variance norm over the recording with the threshold and the
-/// rests used, and the residuals per rest and per turn before and after.
-pub fn plot(path: &Path, sol: &Solution) -> Result<()> {
-    let place = path.display().to_string();
-    let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
-    let root = SVGBackend::new(path, (1000, 900)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+/// rests used, and the residuals per rest and per turn before and after, as SVG text.
+pub fn plot(sol: &Solution) -> Result<String> {
+    gyrocal_plot::svg((1000, 900), |root| plot_on(root, sol))
+        .map_err(crate::plot::cannot_draw("the multi-position figure"))
+}
+
+fn plot_on(root: &gyrocal_plot::Area<'_>, sol: &Solution) -> std::result::Result<(), String> {
+    use gyrocal_plot::{Mark, NOTE, OTHER, Style, failed, key};
     let areas = root.split_evenly((3, 1));
-    let red = RGBColor(200, 40, 40);
-    let blue = RGBColor(30, 60, 200);
-    let green = RGBColor(30, 140, 30);
+    let rest = OTHER[3];
+    let threshold = OTHER[2];
 
     // The detector, on a log scale: one point in a hundred is enough to draw it.
     let n = sol.variance_norm.len();
@@ -259,49 +260,70 @@ pub fn plot(path: &Path, sol: &Solution) -> Result<()> {
     let top = pts.iter().map(|p| p.1).fold(floor * 10.0, f64::max) * 2.0;
     let end_t = n as f64 * dt;
     let th = sol.multiple * sol.init_variance_norm;
+    let (area, strip) = gyrocal_plot::beside(&areas[0], gyrocal_plot::KEY_WIDTH);
     let mut chart = panel(
-        &areas[0],
-        "Rest detector: windowed accelerometer variance norm, rests used shaded",
-        70,
+        &area,
+        "Rest detector: windowed accelerometer variance norm",
+        80,
     )
     .build_cartesian_2d(0.0..end_t, (floor..top).log_scale())
-    .map_err(|e| fail(e.to_string()))?;
+    .map_err(failed)?;
     chart
         .configure_mesh()
         .x_desc("time from the start, s (sample count x median interval)")
+        .y_desc("variance norm, unit^2")
         .draw()
-        .map_err(|e| fail(e.to_string()))?;
+        .map_err(failed)?;
     chart
         .draw_series(sol.rests.iter().map(|r| {
             Rectangle::new(
                 [(r.start as f64 * dt, floor), (r.end as f64 * dt, top)],
-                green.mix(0.2).filled(),
+                rest.mix(0.2).filled(),
             )
         }))
-        .map_err(|e| fail(e.to_string()))?;
+        .map_err(failed)?;
     chart
-        .draw_series(LineSeries::new(pts, blue.stroke_width(1)))
-        .map_err(|e| fail(e.to_string()))?;
+        .draw_series(LineSeries::new(pts, NOTE.stroke_width(1)))
+        .map_err(failed)?;
     chart
         .draw_series(LineSeries::new(
             vec![(0.0, th), (end_t, th)],
-            red.stroke_width(2),
+            threshold.stroke_width(2),
         ))
-        .map_err(|e| fail(e.to_string()))?
-        .label(format!("threshold {} x first rest", sol.multiple))
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
-    legend(&mut chart).map_err(fail)?;
+        .map_err(failed)?;
+    key(
+        &strip,
+        &[
+            (
+                "variance norm".into(),
+                Mark::Line(Style {
+                    colour: NOTE,
+                    thin: true,
+                }),
+            ),
+            (
+                format!("threshold, {} x first rest", sol.multiple),
+                Mark::Line(Style {
+                    colour: threshold,
+                    thin: false,
+                }),
+            ),
+            ("rests used (shaded)".into(), Mark::Dot(rest)),
+        ],
+    )?;
 
-    for (area, title, before, after) in [
+    for (area, title, unit, before, after) in [
         (
             &areas[1],
             "Accelerometer: |a| - 1 g per rest, before (closed-form start) and after",
+            "|a| - 1, g",
             &sol.accel.residual_before,
             &sol.accel.residual_after,
         ),
         (
             &areas[2],
-            "Gyro: gravity predicted by each turn against the next rest, deg, before (nominal scale) and after",
+            "Gyro: gravity predicted by each turn against the next rest",
+            "angle, deg",
             &sol.gyro.residual_before_deg,
             &sol.gyro.residual_after_deg,
         ),
@@ -318,27 +340,33 @@ pub fn plot(path: &Path, sol: &Solution) -> Result<()> {
             0.0
         };
         let count = before.len().max(after.len()).max(1);
-        let mut chart = panel(area, title, 70)
+        let (area, strip) = gyrocal_plot::beside(area, gyrocal_plot::KEY_WIDTH);
+        let mut chart = panel(&area, title, 80)
             .build_cartesian_2d(0.5..count as f64 + 0.5, lo..top)
-            .map_err(|e| fail(e.to_string()))?;
+            .map_err(failed)?;
         chart
             .configure_mesh()
             .x_desc("rest (turn: from this rest to the next)")
+            .y_desc(unit)
             .draw()
-            .map_err(|e| fail(e.to_string()))?;
-        for (v, c, label) in [(before, red, "before"), (after, blue, "after")] {
+            .map_err(failed)?;
+        let (was, now) = (OTHER[0], OTHER[1]);
+        for (v, c) in [(before, was), (after, now)] {
             chart
                 .draw_series(
                     v.iter()
                         .enumerate()
                         .map(|(i, &y)| Circle::new((i as f64 + 1.0, y), 3, c.filled())),
                 )
-                .map_err(|e| fail(e.to_string()))?
-                .label(label)
-                .legend(move |(x, y)| Circle::new((x + 10, y), 3, c.filled()));
+                .map_err(failed)?;
         }
-        legend(&mut chart).map_err(fail)?;
+        key(
+            &strip,
+            &[
+                ("before".into(), Mark::Dot(was)),
+                ("after".into(), Mark::Dot(now)),
+            ],
+        )?;
     }
-    root.present().map_err(|e| fail(e.to_string()))?;
     Ok(())
 }

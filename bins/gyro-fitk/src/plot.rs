@@ -1,13 +1,10 @@
 //! The before and after errors against the input rate, as SVG (the paper's Table 1 drawn), and
-//! the pieces every figure of gyro-fitk shares.
-
-use std::path::Path;
+//! the panel every figure of gyro-fitk draws on.
 
 use gyrocal::fit::TableRow;
 use gyrocal::plan::BodyAxis;
 use gyrocal::{Error, Result};
-use plotters::coord::Shift;
-use plotters::prelude::*;
+use gyrocal_plot::{self as plot, Mark, Style, plotters::coord::Shift, plotters::prelude::*};
 
 /// A panel of a figure: its caption, margin and label areas, as the multi-position and thermal
 /// figures draw them (`y_labels` wide enough for the numbers of its axis).
@@ -19,66 +16,27 @@ pub fn panel<'a, 'b, DB: DrawingBackend>(
     let mut b = ChartBuilder::on(area);
     b.caption(title, ("sans-serif", 16))
         .margin(10)
-        .x_label_area_size(30)
+        .x_label_area_size(35)
         .y_label_area_size(y_labels);
     b
 }
 
-/// A chart's legend on a framed white box, as every figure of gyro-fitk draws it.
-pub fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
-    chart: &mut ChartContext<'a, DB, CT>,
-) -> std::result::Result<(), String> {
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| e.to_string())
+/// A figure's drawing error, named by what it draws.
+pub fn cannot_draw(what: &str) -> impl Fn(String) -> Error + '_ {
+    move |e| Error::data(what, format!("cannot draw: {e}"))
 }
 
-/// A key beside the data, in its own strip of the figure, so that it covers no point: a short
-/// line in each entry's colour and its name.
-pub fn key<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    entries: &[(String, RGBColor)],
-) -> std::result::Result<(), String> {
-    for (i, (name, colour)) in entries.iter().enumerate() {
-        let y = 50 + 24 * i as i32;
-        area.draw(&PathElement::new(
-            vec![(8, y), (32, y)],
-            colour.stroke_width(2),
-        ))
-        .map_err(|e| e.to_string())?;
-        area.draw(&Circle::new((20, y), 3, colour.filled()))
-            .map_err(|e| e.to_string())?;
-        area.draw(&Text::new(
-            name.clone(),
-            (40, y - 7),
-            ("sans-serif", 14).into_font(),
-        ))
-        .map_err(|e| e.to_string())?;
-    }
-    Ok(())
+/// Table 1 drawn: each axis's error against the input rate, before (nominal scale) and after
+/// calibration, as SVG text.
+pub fn errors(table: &[TableRow]) -> Result<String> {
+    plot::svg((900, 700), |root| errors_on(root, table)).map_err(cannot_draw("the Table 1 figure"))
 }
 
-pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
-    let place = path.display().to_string();
-    let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
-    let root = SVGBackend::new(path, (900, 700)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+fn errors_on(root: &plot::Area<'_>, table: &[TableRow]) -> std::result::Result<(), String> {
     let (top, bottom) = root.split_vertically(350);
-    let colours = [
-        RGBColor(200, 40, 40),
-        RGBColor(30, 120, 30),
-        RGBColor(30, 60, 200),
-    ];
     for (panel, title, before) in [
-        (
-            top,
-            "Before calibration (nominal scale): error, deg/s",
-            true,
-        ),
-        (bottom, "After calibration: error, deg/s", false),
+        (top, "Before calibration (nominal scale)", true),
+        (bottom, "After calibration", false),
     ] {
         let err = |r: &TableRow| {
             if before {
@@ -89,7 +47,7 @@ pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
         };
         // The data on the left, the key in a strip on the right: the +100 deg/s points are
         // where a key inside the plot would go.
-        let (area, strip) = panel.split_horizontally(780);
+        let (area, strip) = plot::beside(&panel, plot::KEY_WIDTH - 50);
         let mut entries = Vec::new();
         let max_in = table.iter().map(|r| r.input_dps.abs()).fold(1.0, f64::max) * 1.1;
         let max_err = table.iter().map(|r| err(r).abs()).fold(1e-6, f64::max) * 1.2;
@@ -97,14 +55,15 @@ pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
             .caption(title, ("sans-serif", 18))
             .margin(12)
             .x_label_area_size(35)
-            .y_label_area_size(70)
+            .y_label_area_size(80)
             .build_cartesian_2d(-max_in..max_in, -max_err..max_err)
-            .map_err(|e| fail(e.to_string()))?;
+            .map_err(plot::failed)?;
         chart
             .configure_mesh()
             .x_desc("input rate, deg/s")
+            .y_desc("error, deg/s")
             .draw()
-            .map_err(|e| fail(e.to_string()))?;
+            .map_err(plot::failed)?;
         for (i, a) in [BodyAxis::X, BodyAxis::Y, BodyAxis::Z]
             .into_iter()
             .enumerate()
@@ -118,17 +77,22 @@ pub fn errors(path: &Path, table: &[TableRow]) -> Result<()> {
                 continue;
             }
             pts.sort_by(|p, q| p.0.total_cmp(&q.0));
-            let c = colours[i];
+            let style = Style {
+                colour: plot::AXIS[i],
+                thin: false,
+            };
             chart
-                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-                .map_err(|e| fail(e.to_string()))?;
-            entries.push((format!("{} axis", a.name()), c));
+                .draw_series(LineSeries::new(pts.clone(), style.line()))
+                .map_err(plot::failed)?;
+            entries.push((format!("{} axis", a.name()), Mark::Line(style)));
             chart
-                .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))
-                .map_err(|e| fail(e.to_string()))?;
+                .draw_series(
+                    pts.into_iter()
+                        .map(|p| Circle::new(p, 3, style.colour.filled())),
+                )
+                .map_err(plot::failed)?;
         }
-        key(&strip, &entries).map_err(fail)?;
+        plot::key(&strip, &entries)?;
     }
-    root.present().map_err(|e| fail(e.to_string()))?;
     Ok(())
 }

@@ -1,4 +1,4 @@
-//! `--thermal`: the gyro bias against temperature (lib `thermal`), its calibration file,
+//! `thermal`: the gyro bias against temperature (lib `thermal`), its calibration file,
 //! report, figure and PX4 parameters.
 
 use std::fmt::Write as _;
@@ -7,9 +7,9 @@ use std::path::Path;
 use gyrocal::cal::{Calibration, TemperatureModel};
 use gyrocal::thermal::{self, Options, Recording, ThermalFit};
 use gyrocal::{Error, Result};
+use gyrocal_plot::plotters::prelude::*;
 use gyrocal_records::{Stream, StreamOptions};
 use nalgebra::{Matrix3, Vector3};
-use plotters::prelude::*;
 use serde_json::json;
 
 use crate::report::value_pm;
@@ -193,18 +193,24 @@ pub fn report(fit: &ThermalFit, source: &str, unit: &str) -> String {
 }
 
 /// The figure: each axis's bin means against temperature with the fitted curve and its band
-/// of two standard errors.
-pub fn plot(path: &Path, fit: &ThermalFit, unit: &str) -> Result<()> {
-    let place = path.display().to_string();
-    let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
-    let root = SVGBackend::new(path, (900, 900)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+/// of two standard errors, in the axis's colour, as SVG text.
+pub fn plot(fit: &ThermalFit, unit: &str) -> Result<String> {
+    gyrocal_plot::svg((900, 900), |root| plot_on(root, fit, unit))
+        .map_err(crate::plot::cannot_draw("the thermal figure"))
+}
+
+fn plot_on(
+    root: &gyrocal_plot::Area<'_>,
+    fit: &ThermalFit,
+    unit: &str,
+) -> std::result::Result<(), String> {
+    use gyrocal_plot::{AXIS, Mark, Style, failed, key};
     let areas = root.split_evenly((3, 1));
     let (t0, t1) = (fit.t_min_c, fit.t_max_c);
     let pad = 0.05 * (t1 - t0);
-    let blue = RGBColor(30, 60, 200);
-    let red = RGBColor(200, 40, 40);
     for (axis, area) in areas.iter().enumerate() {
+        let colour = AXIS[axis];
+        let band_colour = gyrocal_plot::light(colour, 0.2);
         let curve: Vec<(f64, f64, f64)> = (0..=200)
             .map(|i| {
                 let t = t0 + (t1 - t0) * i as f64 / 200.0;
@@ -220,40 +226,58 @@ pub fn plot(path: &Path, fit: &ThermalFit, unit: &str) -> Result<()> {
             (a.min(y), b.max(y))
         });
         let margin = 0.1 * (hi - lo).max(1e-9);
-        let title = format!(
-            "{} axis: bias against temperature ({unit}), bins and fit with a 2-sigma band",
-            ["x", "y", "z"][axis]
-        );
-        let mut chart = crate::plot::panel(area, &title, 80)
+        let title = format!("{} axis: bias against temperature", ["x", "y", "z"][axis]);
+        let (area, strip) = gyrocal_plot::beside(area, gyrocal_plot::KEY_WIDTH);
+        let mut chart = crate::plot::panel(&area, &title, 90)
             .build_cartesian_2d((t0 - pad)..(t1 + pad), (lo - margin)..(hi + margin))
-            .map_err(|e| fail(e.to_string()))?;
+            .map_err(failed)?;
         chart
             .configure_mesh()
             .x_desc("temperature, deg C")
+            .y_desc(format!("bias, {unit}"))
             .draw()
-            .map_err(|e| fail(e.to_string()))?;
+            .map_err(failed)?;
         let band: Vec<(f64, f64)> = curve
             .iter()
             .map(|c| (c.0, c.1 + c.2))
             .chain(curve.iter().rev().map(|c| (c.0, c.1 - c.2)))
             .collect();
         chart
-            .draw_series(std::iter::once(Polygon::new(band, red.mix(0.2).filled())))
-            .map_err(|e| fail(e.to_string()))?;
-        chart
-            .draw_series(LineSeries::new(
-                curve.iter().map(|c| (c.0, c.1)),
-                red.stroke_width(2),
-            ))
-            .map_err(|e| fail(e.to_string()))?;
+            .draw_series(std::iter::once(Polygon::new(band, band_colour.filled())))
+            .map_err(failed)?;
         chart
             .draw_series(
                 fit.bins
                     .iter()
-                    .map(|b| Circle::new((b.temp_c, b.mean[axis]), 2, blue.filled())),
+                    .map(|b| Circle::new((b.temp_c, b.mean[axis]), 2, colour.mix(0.5).filled())),
             )
-            .map_err(|e| fail(e.to_string()))?;
+            .map_err(failed)?;
+        chart
+            .draw_series(LineSeries::new(
+                curve.iter().map(|c| (c.0, c.1)),
+                colour.stroke_width(2),
+            ))
+            .map_err(failed)?;
+        key(
+            &strip,
+            &[
+                ("bin means".into(), Mark::Dot(colour)),
+                (
+                    "fit".into(),
+                    Mark::Line(Style {
+                        colour,
+                        thin: false,
+                    }),
+                ),
+                (
+                    "2-sigma band".into(),
+                    Mark::Line(Style {
+                        colour: band_colour,
+                        thin: false,
+                    }),
+                ),
+            ],
+        )?;
     }
-    root.present().map_err(|e| fail(e.to_string()))?;
     Ok(())
 }

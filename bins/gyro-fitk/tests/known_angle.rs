@@ -1,4 +1,4 @@
-//! gyro-fitk --ferraris on imucal's two real sessions (mad-lab-fau/imucal, MIT; see
+//! gyro-fitk known-angle on imucal's two real sessions (mad-lab-fau/imucal, MIT; see
 //! `testdata/imucal/README.md`), against imucal 2.6.0's own results for them.
 //!
 //! How imucal's parameters map onto the contract's file (lib `ferraris`): with g the gravity
@@ -7,7 +7,7 @@
 //! the diagonal of the row lengths of `matrix` (and of `accel.matrix` / g) and R the rows
 //! divided by them. The test reads only those contract parts back into imucal's terms.
 //!
-//! Tolerance: the issue's 1e-6 relative. Same data and model, independent code: what differs
+//! Tolerance: 1e-6 relative. Same data and model, independent code: what differs
 //! is the order of summation (numpy's pairwise sums, ours sequential), about 1e-15 here.
 
 use gyrotest::{run, scratch, testdata};
@@ -82,7 +82,7 @@ fn session_a_matches_imucal_to_1e_6() {
     let out = run(
         EXE,
         &[
-            "--ferraris",
+            "known-angle",
             "--sample-rate-hz",
             "204.8",
             input.to_str().unwrap(),
@@ -103,7 +103,7 @@ fn session_b_matches_imucal_and_gyro_apply_reproduces_its_calibrated_samples() {
     let out = run(
         EXE,
         &[
-            "--ferraris",
+            "known-angle",
             "--sample-rate-hz",
             "102.4",
             "--gyro-unit",
@@ -174,7 +174,7 @@ fn sections_given_as_record_ranges_give_the_same_calibration() {
     let a = run(
         EXE,
         &[
-            "--ferraris",
+            "known-angle",
             "--sample-rate-hz",
             "204.8",
             input.to_str().unwrap(),
@@ -184,7 +184,7 @@ fn sections_given_as_record_ranges_give_the_same_calibration() {
     let b = run(
         EXE,
         &[
-            "--ferraris",
+            "known-angle",
             "--sample-rate-hz",
             "204.8",
             "--sections",
@@ -205,18 +205,18 @@ fn sections_given_as_record_ranges_give_the_same_calibration() {
 #[test]
 fn a_missing_section_and_bad_flags_are_refused() {
     let no_rot = "part,gx,gy,gz,ax,ay,az\nx_p,0,0,0,9.81,0,0\nx_a,0,0,0,-9.81,0,0\n";
-    run(EXE, &["--ferraris", "--sample-rate-hz", "100"], no_rot)
+    run(EXE, &["known-angle", "--sample-rate-hz", "100"], no_rot)
         .fails(1, "section y_p has no samples");
-    run(EXE, &["--ferraris"], no_rot).fails(2, "--sample-rate-hz");
-    run(EXE, &["--ferraris", "--sample-rate-hz=-5"], no_rot).fails(2, "--sample-rate-hz");
-    run(EXE, &["--sections", "x.json"], no_rot).fails(2, "--ferraris");
+    run(EXE, &["known-angle"], no_rot).fails(2, "--sample-rate-hz");
+    run(EXE, &["known-angle", "--sample-rate-hz=-5"], no_rot).fails(2, "--sample-rate-hz");
+    run(EXE, &["--sections", "x.json"], no_rot).fails(2, "--sections");
     let dir = scratch("ferraris-bad-sections");
     let bad = dir.join("s.json");
     std::fs::write(&bad, r#"{"x_q": {"start": 0, "end": 5}}"#).unwrap();
     run(
         EXE,
         &[
-            "--ferraris",
+            "known-angle",
             "--sample-rate-hz",
             "100",
             "--sections",
@@ -225,4 +225,23 @@ fn a_missing_section_and_bad_flags_are_refused() {
         no_rot,
     )
     .fails(2, "unknown section \"x_q\"");
+}
+
+/// `--ferraris`, the known-angle fit's flag before it was a subcommand, still works for one
+/// version, with a warning.
+#[test]
+fn the_old_ferraris_flag_works_with_a_warning() {
+    let input = testdata("imucal/sessionA.csv");
+    let args = ["--sample-rate-hz", "204.8", input.to_str().unwrap()];
+    let new = run(EXE, &[&["known-angle"][..], &args].concat(), "");
+    new.success();
+    let old = run(EXE, &[&["--ferraris"][..], &args].concat(), "");
+    old.success();
+    assert_eq!(old.stdout, new.stdout);
+    assert!(
+        old.stderr
+            .contains("--ferraris is now the subcommand `gyro-fitk known-angle`"),
+        "{}",
+        old.stderr
+    );
 }

@@ -1,4 +1,4 @@
-//! gyro-fitk --multi-position: imu_tk's own Xsens recording against the Xsens
+//! gyro-fitk multi-position: imu_tk's own Xsens recording against the Xsens
 //! factory values, the report and the figure, and the refusals a user meets.
 
 use gyrotest::{run, scratch, testdata};
@@ -21,7 +21,7 @@ fn diag(v: &Value, k: usize) -> f64 {
 /// is known to about 0.1 %, and the unit's factory calibration is itself that old.
 #[test]
 fn the_xsens_recording_gives_the_factory_scales() {
-    let out = run(EXE, &["--multi-position", &xsens()], "");
+    let out = run(EXE, &["multi-position", &xsens()], "");
     out.success();
     let cal: Value = serde_json::from_str(&out.stdout).unwrap();
     let g_local = 9.81744;
@@ -84,10 +84,10 @@ fn the_xsens_recording_gives_the_factory_scales() {
 #[test]
 fn the_coning_integration_agrees_with_the_exact_one() {
     let exact: Value =
-        serde_json::from_str(&run(EXE, &["--multi-position", &xsens()], "").stdout).unwrap();
+        serde_json::from_str(&run(EXE, &["multi-position", &xsens()], "").stdout).unwrap();
     let out = run(
         EXE,
-        &["--multi-position", "--integration", "coning", &xsens()],
+        &["multi-position", "--integration", "coning", &xsens()],
         "",
     );
     out.success();
@@ -110,7 +110,7 @@ fn the_report_and_the_figure_are_written() {
     let out = run(
         EXE,
         &[
-            "--multi-position",
+            "multi-position",
             "--report",
             md.to_str().unwrap(),
             "--plot",
@@ -137,26 +137,48 @@ fn refusals_name_what_is_missing() {
         .take(10_001)
         .map(|l| format!("{l}\n"))
         .collect();
-    run(EXE, &["--multi-position"], &short).fails(1, "12 are needed");
+    run(EXE, &["multi-position"], &short).fails(1, "12 are needed");
     // A first rest shorter than asked: the recording's is about 50 s.
     run(
         EXE,
-        &["--multi-position", "--init-rest-s", "60", &xsens()],
+        &["multi-position", "--init-rest-s", "60", &xsens()],
         "",
     )
     .fails(1, "within the first rest");
     // A recording shorter than the first rest alone.
     let tiny: String = text.lines().take(1001).map(|l| format!("{l}\n")).collect();
-    run(EXE, &["--multi-position"], &tiny).fails(1, "the first rest alone needs 30 s");
+    run(EXE, &["multi-position"], &tiny).fails(1, "the first rest alone needs 30 s");
     // Missing accelerometer columns: the contract's missing-column error.
-    run(EXE, &["--multi-position"], "t,gx,gy,gz\n0,1,2,3\n").fails(1, "column \"ax\"");
+    run(EXE, &["multi-position"], "t,gx,gy,gz\n0,1,2,3\n").fails(1, "column \"ax\"");
     // A bad number names its line and column; nothing is written.
     let mut bad = short.clone();
     bad.push_str("200.0,1,2,x,4,5,6\n");
-    let out = run(EXE, &["--multi-position"], &bad);
+    let out = run(EXE, &["multi-position"], &bad);
     out.fails(1, ":10002: column \"gz\"");
     assert!(out.stdout.is_empty());
     // Usage errors: too few rests asked for, and flags of another mode.
-    run(EXE, &["--multi-position", "--min-rests", "5", &xsens()], "").fails(2, "at least 10");
-    run(EXE, &["--init-rest-s", "40", &xsens()], "").fails(2, "--multi-position");
+    run(EXE, &["multi-position", "--min-rests", "5", &xsens()], "").fails(2, "at least 10");
+    run(EXE, &["--init-rest-s", "40", &xsens()], "").fails(2, "--init-rest-s");
+}
+
+/// The mode's old flag, from before the fits were subcommands, keeps working for one version:
+/// the same calibration, and a warning naming the subcommand.
+#[test]
+fn the_old_multi_position_flag_works_with_a_warning() {
+    let new = run(EXE, &["multi-position", &xsens()], "");
+    new.success();
+    let old = run(
+        EXE,
+        &["--init-rest-s", "30", "--multi-position", &xsens()],
+        "",
+    );
+    old.success();
+    assert_eq!(old.stdout, new.stdout);
+    assert!(
+        old.stderr
+            .contains("--multi-position is now the subcommand `gyro-fitk multi-position`"),
+        "{}",
+        old.stderr
+    );
+    assert!(!new.stderr.contains("is now"), "{}", new.stderr);
 }

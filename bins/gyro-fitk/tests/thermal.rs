@@ -1,4 +1,4 @@
-//! gyro-fitk --thermal through the command line: the file it writes, its report, figure and
+//! gyro-fitk thermal through the command line: the file it writes, its report, figure and
 //! PX4 parameters, and every refusal. The recordings are made here: a ramp at
 //! 10 Hz with a known cubic bias and a dither of +-6e-3 deg/s (the noise the bins need).
 
@@ -44,7 +44,7 @@ fn a_ramp_gives_the_file_report_figure_and_px4_parameters() {
     let out = run(
         EXE,
         &[
-            "--thermal",
+            "thermal",
             "--t-ref-c",
             "20",
             "--report",
@@ -100,7 +100,7 @@ fn with_cal_the_matrix_and_the_other_parts_are_kept() {
     .unwrap();
     let out = run(
         EXE,
-        &["--thermal", "--cal", base.to_str().unwrap()],
+        &["thermal", "--cal", base.to_str().unwrap()],
         &ramp(120.0, -10.0, 50.0),
     );
     out.success();
@@ -112,7 +112,7 @@ fn with_cal_the_matrix_and_the_other_parts_are_kept() {
     run(
         EXE,
         &[
-            "--thermal",
+            "thermal",
             "--cal",
             base.to_str().unwrap(),
             "--gyro-unit",
@@ -126,30 +126,25 @@ fn with_cal_the_matrix_and_the_other_parts_are_kept() {
 #[test]
 fn refusals_name_what_is_missing() {
     // No temp column: the contract's missing-column error.
-    run(EXE, &["--thermal"], "t,gx,gy,gz\n0,1,2,3\n").fails(1, "column \"temp\"");
+    run(EXE, &["thermal"], "t,gx,gy,gz\n0,1,2,3\n").fails(1, "column \"temp\"");
     // A span too narrow for the degree.
-    run(EXE, &["--thermal"], &ramp(60.0, 20.0, 30.0)).fails(1, "at least 15 deg C");
-    run(
-        EXE,
-        &["--thermal", "--degree", "1"],
-        &ramp(60.0, 20.0, 30.0),
-    )
-    .success();
+    run(EXE, &["thermal"], &ramp(60.0, 20.0, 30.0)).fails(1, "at least 15 deg C");
+    run(EXE, &["thermal", "--degree", "1"], &ramp(60.0, 20.0, 30.0)).success();
     // Too few samples a bin: 40 deg C in a minute.
-    run(EXE, &["--thermal"], &ramp(1.0, 0.0, 40.0)).fails(1, "temperature bins");
+    run(EXE, &["thermal"], &ramp(1.0, 0.0, 40.0)).fails(1, "temperature bins");
     // Not at rest.
     let mut moving = ramp(60.0, 0.0, 40.0);
     moving.push_str("3600.0,25,0,0,40\n");
-    run(EXE, &["--thermal"], &moving).fails(1, "--max-rate-dps");
+    run(EXE, &["thermal"], &moving).fails(1, "--max-rate-dps");
     // A bad number names its line and column.
     let mut bad = ramp(60.0, 0.0, 40.0);
     bad.push_str("3600.0,0,0,0,hot\n");
-    run(EXE, &["--thermal"], &bad).fails(1, ":36002: column \"temp\"");
+    run(EXE, &["thermal"], &bad).fails(1, ":36002: column \"temp\"");
     // PX4 wants deg/s or rad/s, and at most a cubic: usage errors, before any reading.
     run(
         EXE,
         &[
-            "--thermal",
+            "thermal",
             "--gyro-unit",
             "counts",
             "--px4-params",
@@ -160,12 +155,12 @@ fn refusals_name_what_is_missing() {
     .fails(2, "rad/s");
     run(
         EXE,
-        &["--thermal", "--degree", "4", "--px4-params", "/dev/null"],
+        &["thermal", "--degree", "4", "--px4-params", "/dev/null"],
         &ramp(120.0, -10.0, 50.0),
     )
     .fails(2, "third power");
-    run(EXE, &["--thermal", "--degree", "7"], "").fails(2, "--degree");
-    run(EXE, &["--degree", "2"], "").fails(2, "--thermal");
+    run(EXE, &["thermal", "--degree", "7"], "").fails(2, "--degree");
+    run(EXE, &["--degree", "2"], "").fails(2, "--degree");
     // A calibration file is not a record stream; --output is not a flag here.
-    run(EXE, &["--thermal", "--output", "csv"], "").fails(2, "--output");
+    run(EXE, &["thermal", "--output", "csv"], "").fails(2, "--output");
 }

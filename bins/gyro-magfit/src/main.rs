@@ -104,7 +104,7 @@ fn main() -> ExitCode {
         .map_err(|e| Error::data(&place, e.to_string()))?;
         let model = model_of(&fit, &place)?;
         if let Some(path) = &args.plot {
-            outs.draw(path, |p| plot::draw(p, &samples, &fit))?;
+            outs.write(path, plot::draw(&samples, &fit)?.as_bytes())?;
         }
         let report = report(&fit, &why, &samples, &place);
         let file = match base {
@@ -182,7 +182,7 @@ fn report_text(
                 "ellipsoid fit of the raw field (m_raw = S m + b_m), MATLAB magcal's eye, diag and sym".into(),
             )],
         };
-        let svg = gyrocal_certificate::figure(|p| plot::draw(p, samples, fit))?;
+        let svg = plot::draw(samples, fit)?;
         gyrocal_certificate::page(
             &meta,
             md,

@@ -1,12 +1,10 @@
 //! `--plot`: the samples in three projections before and after the correction, with the fitted
 //! ellipse and the circle of the corrected field.
 
-use std::path::Path;
-
 use gyrocal::magfit::MagFit;
 use gyrocal::{Error, Result};
+use gyrocal_plot::plotters::prelude::*;
 use nalgebra::{Matrix2, Vector3};
-use plotters::prelude::*;
 
 /// At most this many samples are drawn in each panel (every k-th), so that the SVG stays small.
 const MAX_POINTS: usize = 800;
@@ -37,9 +35,18 @@ fn outline(
         .collect()
 }
 
-pub fn draw(path: &Path, samples: &[Vector3<f64>], fit: &MagFit) -> Result<()> {
-    let place = path.display().to_string();
-    let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
+/// The figure, as SVG text.
+pub fn draw(samples: &[Vector3<f64>], fit: &MagFit) -> Result<String> {
+    gyrocal_plot::svg((1200, 820), |root| draw_on(root, samples, fit))
+        .map_err(|e| Error::data("the magnetometer figure", format!("cannot draw: {e}")))
+}
+
+fn draw_on(
+    root: &gyrocal_plot::Area<'_>,
+    samples: &[Vector3<f64>],
+    fit: &MagFit,
+) -> std::result::Result<(), String> {
+    let fail = |e: String| e;
     let step = samples.len().div_ceil(MAX_POINTS).max(1);
     let raw: Vec<Vector3<f64>> = samples.iter().step_by(step).copied().collect();
     let corrected: Vec<Vector3<f64>> = raw.iter().map(|m| fit.correct(m)).collect();
@@ -51,23 +58,23 @@ pub fn draw(path: &Path, samples: &[Vector3<f64>], fit: &MagFit) -> Result<()> {
     let ellipsoid = (fit.offset, s * fit.field);
     let sphere = (Vector3::zeros(), nalgebra::Matrix3::identity() * fit.field);
 
-    let root = SVGBackend::new(path, (1200, 820)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
     let (title, body) = root.split_vertically(40);
     title
         .titled(
             &format!(
-                "Magnetometer: {} fit, field {:.3}, residual {:.3} (input unit)",
+                "Magnetometer: {} fit, field {}, relative residual {} (samples grey, fit purple)",
                 fit.kind.name(),
-                fit.field,
-                fit.residual
+                gyrocal::numbers::sig(fit.field, 4),
+                gyrocal::numbers::sig(fit.residual, 3)
             ),
             ("sans-serif", 20),
         )
         .map_err(|e| fail(e.to_string()))?;
     let rows = body.split_evenly((2, 3));
-    let dot = RGBColor(30, 60, 200).mix(0.35);
-    let line = RGBColor(200, 40, 40);
+    // The planes belong to no one axis: the samples grey, the fitted curve the first other
+    // colour, neither one of the axes' colours.
+    let dot = gyrocal_plot::NOTE.mix(0.35);
+    let line = gyrocal_plot::OTHER[1];
     for (k, area) in rows.iter().enumerate() {
         let (after, plane) = (k >= 3, PLANES[k % 3]);
         let (pts, (c, l)) = if after {
@@ -114,8 +121,8 @@ pub fn draw(path: &Path, samples: &[Vector3<f64>], fit: &MagFit) -> Result<()> {
             .map_err(|e| fail(e.to_string()))?;
         chart
             .configure_mesh()
-            .x_desc(NAMES[plane.0])
-            .y_desc(NAMES[plane.1])
+            .x_desc(format!("{}, input unit", NAMES[plane.0]))
+            .y_desc(format!("{}, input unit", NAMES[plane.1]))
             .draw()
             .map_err(|e| fail(e.to_string()))?;
         chart
@@ -128,5 +135,5 @@ pub fn draw(path: &Path, samples: &[Vector3<f64>], fit: &MagFit) -> Result<()> {
             .draw_series(LineSeries::new(curve, line.stroke_width(2)))
             .map_err(|e| fail(e.to_string()))?;
     }
-    root.present().map_err(|e| fail(e.to_string()))
+    Ok(())
 }

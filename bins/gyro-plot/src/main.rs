@@ -6,8 +6,8 @@ use std::process::ExitCode;
 use clap::Parser;
 use gyrocal::{Error, Result};
 use gyrocal_cli::{self as cli, ReadArgs};
+use gyrocal_plot::{self as plot, plotters::prelude::*};
 use gyrocal_records::Stream;
-use plotters::prelude::*;
 
 /// Draw columns of a record stream against another (default `t`) as an SVG line chart.
 ///
@@ -106,7 +106,8 @@ fn main() -> ExitCode {
             .map(|s| reduce(s, args.points.max(2)))
             .collect();
         let lower = series.split_off(args.y.len());
-        outs.draw(&args.out, |path| draw(&args, path, &series, &lower))?;
+        let svg = draw(&args, &series, &lower)?;
+        outs.write(&args.out, svg.as_bytes())?;
         outs.finish()
     })
 }
@@ -150,84 +151,6 @@ fn pieces(s: &[(f64, f64)], jump: Option<f64>) -> Vec<&[(f64, f64)]> {
     out
 }
 
-/// Pixels at the right of each panel for its key.
-const KEY_WIDTH: u32 = 170;
-
-/// How a column is drawn: its colour and whether it is the thin partner of another.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Style {
-    colour: RGBColor,
-    thin: bool,
-}
-
-/// The axis colours every figure of the toolkit uses: x red, y green, z blue.
-const AXIS: [RGBColor; 3] = [
-    RGBColor(200, 40, 40),
-    RGBColor(30, 120, 30),
-    RGBColor(30, 60, 200),
-];
-
-/// Colours for columns of no axis, in order.
-const OTHER: [RGBColor; 4] = [
-    RGBColor(90, 90, 90),
-    RGBColor(150, 60, 170),
-    RGBColor(220, 130, 20),
-    RGBColor(20, 150, 160),
-];
-
-/// The axis a column belongs to: a name ending in x, y or z after a sensor's letter (`gx`,
-/// `ay`, `mz`, `before_gx`), or an Euler angle (roll is about x, pitch about y, heading about
-/// z); `truth_`, `before_`, `after_` and `_raw` are looked through.
-fn axis_of(name: &str) -> Option<usize> {
-    let base = name.strip_prefix("truth_").unwrap_or(name);
-    let base = base
-        .strip_prefix("before_")
-        .or_else(|| base.strip_prefix("after_"))
-        .unwrap_or(base);
-    let base = base.strip_suffix("_raw").unwrap_or(base);
-    match base {
-        "roll" => return Some(0),
-        "pitch" => return Some(1),
-        "heading" => return Some(2),
-        _ => {}
-    }
-    let b = base.as_bytes();
-    (b.len() == 2 && b[0].is_ascii_alphabetic())
-        .then(|| match b[1] {
-            b'x' => Some(0),
-            b'y' => Some(1),
-            b'z' => Some(2),
-            _ => None,
-        })
-        .flatten()
-}
-
-/// The style of each column: its axis's colour (others in turn from [`OTHER`]), drawn thin
-/// when it is the reference beside another of its axis (`truth_X`, `before_X`, `X_raw`).
-fn styles(names: &[String]) -> Vec<Style> {
-    // Columns of no axis take the next colour of OTHER; `truth_X` takes X's.
-    let mut plain: Vec<&str> = Vec::new();
-    names
-        .iter()
-        .map(|name| {
-            let thin =
-                name.starts_with("truth_") || name.starts_with("before_") || name.ends_with("_raw");
-            let colour = axis_of(name).map_or_else(
-                || {
-                    let base = name.strip_prefix("truth_").unwrap_or(name);
-                    let i = plain.iter().position(|n| *n == base).unwrap_or_else(|| {
-                        plain.push(base);
-                        plain.len() - 1
-                    });
-                    OTHER[i % OTHER.len()]
-                },
-                |a| AXIS[a],
-            );
-            Style { colour, thin }
-        })
-        .collect()
-}
-
 /// The smallest and largest x and y of some series, or None when they hold no point.
 fn bounds(series: &[Vec<(f64, f64)>]) -> Option<(f64, f64, f64, f64)> {
     let (mut x0, mut x1, mut y0, mut y1) = (
@@ -245,12 +168,8 @@ fn bounds(series: &[Vec<(f64, f64)>]) -> Option<(f64, f64, f64, f64)> {
     x0.is_finite().then_some((x0, x1, y0, y1))
 }
 
-fn draw(
-    args: &Cli,
-    path: &std::path::Path,
-    series: &[Vec<(f64, f64)>],
-    lower: &[Vec<(f64, f64)>],
-) -> Result<()> {
+/// The figure as SVG text: the columns of `series` in one panel, `lower`'s in a second below.
+fn draw(args: &Cli, series: &[Vec<(f64, f64)>], lower: &[Vec<(f64, f64)>]) -> Result<String> {
     let place = args.out.display().to_string();
     let fail = |e: String| Error::data(place.clone(), format!("cannot draw: {e}"));
     let Some((x0, x1, _, _)) = bounds(series).or(bounds(lower)) else {
@@ -264,8 +183,21 @@ fn draw(
         None => (x0, x1),
     };
     let height = if args.lower.is_empty() { 520 } else { 760 };
-    let root = SVGBackend::new(path, (1000, height)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+    plot::svg((1000, height), |root| {
+        panels(args, root, series, lower, x0, x1)
+    })
+    .map_err(fail)
+}
+
+/// The panels of [`draw`] on `root`.
+fn panels(
+    args: &Cli,
+    root: &plot::Area<'_>,
+    series: &[Vec<(f64, f64)>],
+    lower: &[Vec<(f64, f64)>],
+    x0: f64,
+    x1: f64,
+) -> std::result::Result<(), String> {
     // The contract's `t` is in seconds: its axis says so.
     let x_label =
         args.x_label
@@ -299,8 +231,7 @@ fn draw(
     };
     for (area, series, names, title, y_label) in panels {
         // The key has a strip of its own at the right, so that it covers no data.
-        let width = area.dim_in_pixel().0;
-        let (plot_area, key_area) = area.split_horizontally(width.saturating_sub(KEY_WIDTH));
+        let (plot_area, key_area) = plot::beside(&area, plot::KEY_WIDTH);
         let (y0, y1) = bounds(series).map_or((-1.0, 1.0), |b| (b.2, b.3));
         let pad = ((y1 - y0) * 0.05).max(1e-12);
         let mut chart = ChartBuilder::on(&plot_area)
@@ -309,73 +240,34 @@ fn draw(
             .x_label_area_size(40)
             .y_label_area_size(80)
             .build_cartesian_2d(x0..x1.max(x0 + 1e-9), (y0 - pad)..(y1 + pad))
-            .map_err(|e| fail(e.to_string()))?;
+            .map_err(plot::failed)?;
         chart
             .configure_mesh()
             .x_desc(x_label.as_str())
             .y_desc(y_label)
             .draw()
-            .map_err(|e| fail(e.to_string()))?;
-        let styles = styles(names);
+            .map_err(plot::failed)?;
+        let styles = plot::styles(names);
         for (s, style) in series.iter().zip(&styles) {
-            let line = style.colour.stroke_width(if style.thin { 1 } else { 2 });
             for piece in pieces(s, args.break_jumps) {
                 chart
-                    .draw_series(LineSeries::new(piece.iter().copied(), line))
-                    .map_err(|e| fail(e.to_string()))?;
+                    .draw_series(LineSeries::new(piece.iter().copied(), style.line()))
+                    .map_err(plot::failed)?;
             }
         }
-        for (i, (name, style)) in names.iter().zip(&styles).enumerate() {
-            let y = 40 + 22 * i as i32;
-            key_area
-                .draw(&PathElement::new(
-                    vec![(8, y), (32, y)],
-                    style.colour.stroke_width(if style.thin { 1 } else { 2 }),
-                ))
-                .map_err(|e| fail(e.to_string()))?;
-            key_area
-                .draw(&Text::new(
-                    name.clone(),
-                    (40, y - 7),
-                    ("sans-serif", 13).into_font(),
-                ))
-                .map_err(|e| fail(e.to_string()))?;
-        }
+        let entries: Vec<(String, plot::Mark)> = names
+            .iter()
+            .zip(&styles)
+            .map(|(n, s)| (n.clone(), plot::Mark::Line(*s)))
+            .collect();
+        plot::key(&key_area, &entries)?;
     }
-    root.present().map_err(|e| fail(e.to_string()))
+    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
-    use super::{AXIS, pieces, styles};
-
-    /// One colour per axis in every figure: a sensor's x, y and z, the Euler angle about each
-    /// axis, and a reference (truth, before, raw) in the same colour, thin.
-    #[test]
-    fn each_axis_has_its_colour_and_a_reference_is_thin() {
-        let names: Vec<String> = [
-            "gx",
-            "truth_heading",
-            "heading",
-            "before_gy",
-            "after_gy",
-            "gz_raw",
-            "ax",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        let st = styles(&names);
-        let colours: Vec<_> = st.iter().map(|s| s.colour).collect();
-        assert_eq!(
-            colours,
-            vec![
-                AXIS[0], AXIS[2], AXIS[2], AXIS[1], AXIS[1], AXIS[2], AXIS[0]
-            ]
-        );
-        let thin: Vec<bool> = st.iter().map(|s| s.thin).collect();
-        assert_eq!(thin, vec![false, true, false, true, false, true, false]);
-    }
+    use super::pieces;
 
     /// A heading that wraps from +179 to -179 deg is two pieces, not one with a vertical stroke.
     #[test]

@@ -62,7 +62,7 @@ enum Mode {
         #[arg(long, value_name = "SECONDS", alias = "rest-s", default_value_t = 10.0, value_parser = rest_seconds)]
         idle_s: f64,
     },
-    /// A hand-held multi-position session (gyro-fitk --multi-position's input): a first rest,
+    /// A hand-held multi-position session (gyro-fitk multi-position's input): a first rest,
     /// then rests in random orientations joined by turns about random axes. Writes raw.csv and
     /// truth.json (the instrument's gyro and accelerometer models and the rests' spans) into
     /// a folder.

@@ -7,7 +7,6 @@
 #![allow(unsafe_code)]
 
 use std::io::{Read, Write};
-use std::os::fd::{FromRawFd, OwnedFd};
 use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
 
@@ -103,29 +102,11 @@ fn the_manual_backend_without_a_terminal_exits_2_before_logging_a_start() {
     assert!(out.stdout.is_empty());
 }
 
-/// A pseudo-terminal pair: (master, slave).
-fn pty() -> (OwnedFd, OwnedFd) {
-    let (mut m, mut s) = (0, 0);
-    // SAFETY: openpty writes two descriptors into the locals; the name and settings may be null.
-    let r = unsafe {
-        libc::openpty(
-            &mut m,
-            &mut s,
-            std::ptr::null_mut(),
-            std::ptr::null(),
-            std::ptr::null(),
-        )
-    };
-    assert_eq!(r, 0, "openpty: {}", std::io::Error::last_os_error());
-    // SAFETY: both descriptors were just opened and are owned by nobody else.
-    unsafe { (OwnedFd::from_raw_fd(m), OwnedFd::from_raw_fd(s)) }
-}
-
 #[test]
 fn the_manual_backend_asks_the_operator_for_each_move_and_for_stop_at_the_end() {
     use std::os::fd::AsRawFd;
     let plan = plan_file("step-manual", PLAN);
-    let (master, slave) = pty();
+    let (master, slave) = gyrotest::pty(24, 80);
     let slave_fd = slave.as_raw_fd();
     let mut cmd = Command::new(EXE);
     cmd.args(["--plan", &plan, "--backend", "manual"])

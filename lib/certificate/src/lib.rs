@@ -287,23 +287,6 @@ pub fn page(meta: &Meta, markdown: &str, figures: &[(String, String)]) -> String
     s
 }
 
-/// A figure drawn by `draw` into a scratch file, read back as SVG text: the programs' figures
-/// draw to a path, and the page holds them inline.
-pub fn figure(draw: impl FnOnce(&Path) -> Result<()>) -> Result<String> {
-    let path = std::env::temp_dir().join(format!(
-        "gyrocal-figure-{}-{}.svg",
-        std::process::id(),
-        SystemTime::now()
-            .duration_since(SystemTime::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos())
-    ));
-    let drawn = draw(&path);
-    let text = std::fs::read_to_string(&path);
-    let _ = std::fs::remove_file(&path);
-    drawn?;
-    text.map_err(|e| Error::io(path.display().to_string(), e))
-}
-
 /// The parts of a calibration file (contract section 2 and 8) as Markdown tables: the gyro's
 /// matrix and bias, the accelerometer's, the g-sensitivity, the magnetometer's, the
 /// temperature polynomial; each when present.

@@ -49,11 +49,16 @@ pub fn run(program: &'static str, body: impl FnOnce() -> Result<()>) -> ExitCode
 /// `powershell`), made from the same definition that parses its flags, so that neither can
 /// drift from the program (`make install` writes them).
 pub fn parse<T: clap::Parser>() -> Result<T> {
+    parse_from(std::env::args_os().collect())
+}
+
+/// [`parse`] of the given arguments (the program's name first): for a program that rewrites
+/// its command line before clap sees it (a retired flag that became a subcommand).
+pub fn parse_from<T: clap::Parser>(args: Vec<std::ffi::OsString>) -> Result<T> {
     if let Some(what) = std::env::var_os("GYROCAL_GENERATE") {
         generate(T::command(), &what.to_string_lossy())?;
         std::process::exit(0);
     }
-    let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
     let parsed = T::try_parse_from(&args).map_err(|e| {
         if !e.use_stderr() {
             // Help and version: clap prints them on stdout and exits 0.

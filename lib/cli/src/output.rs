@@ -5,7 +5,7 @@
 //! be one of the inputs (by device and inode, so a link or another spelling of the same file is
 //! caught too), nor be named twice, and a temporary file is made beside it at once, which
 //! proves that its folder exists and can be written. The work writes into the temporary files
-//! ([`Outputs::write`], [`Outputs::draw`]); [`Outputs::finish`] renames them all onto their
+//! ([`Outputs::write`]); [`Outputs::finish`] renames them all onto their
 //! names only when every one is complete. A run that fails on the way leaves every file that
 //! was there as it was: the temporary files are removed when [`Outputs`] is dropped.
 //!
@@ -263,19 +263,6 @@ impl Outputs {
             Into::InPlace(held) => *held = bytes.to_vec(),
         }
         claim.written = true;
-        Ok(())
-    }
-
-    /// Lets `draw` write the claimed output `path` through a path of its own (a plotting
-    /// library that writes to a path): it gets the temporary file's path.
-    pub fn draw(&mut self, path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-        let claim = self.find(path)?;
-        match &claim.into {
-            Into::Temp(temp) => draw(temp.path())?,
-            // Drawn in place at once; nothing is left to write at the end.
-            Into::InPlace(_) => draw(&claim.path)?,
-        }
-        claim.written = matches!(claim.into, Into::Temp(_));
         Ok(())
     }
 

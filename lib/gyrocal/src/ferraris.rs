@@ -61,7 +61,7 @@ pub struct Solution {
     pub grav: f64,
 }
 
-/// What gyro-fitk `--ferraris` writes beside the calibration (extra keys of contract
+/// What gyro-fitk known-angle writes beside the calibration (extra keys of contract
 /// section 2): the samples of each section, in [`SECTIONS`] order, and the recording.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct KnownAngleSections {

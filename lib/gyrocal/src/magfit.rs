@@ -738,7 +738,7 @@ mod tests {
     fn matlab_documented_example() {
         // MATLAB's magcal documentation: the 441 points of ellipsoid(-50,20,100,30,20,50,20)
         // give the offset (-50, 20, 100), the correction diag(1.035744, 1.553616, 0.621447) and
-        // the field 30000^(1/3) (the semi-axes' geometric mean). Exact data: 1e-6 as the issue.
+        // the field 30000^(1/3) (the semi-axes' geometric mean). Exact data: 1e-6.
         let pts = matlab_ellipsoid([-50.0, 20.0, 100.0], [30.0, 20.0, 50.0], 20);
         assert_eq!(pts.len(), 441);
         for kind in [FitKind::Diag, FitKind::Sym] {

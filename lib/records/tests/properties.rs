@@ -282,7 +282,7 @@ fn read_table(text: &str, names: &[String]) -> (Vec<Vec<f64>>, gyrocal_core::Res
     (got, result, sink.text())
 }
 
-/// Things that are not a number, each a class of the foundation issue's bad input.
+/// Things that are not a number, each a class of bad input.
 fn bad_cell() -> impl Strategy<Value = String> {
     prop_oneof![
         Just(String::new()),

@@ -93,7 +93,7 @@ pub struct GyroConfig {
     pub bias_tempco_dps_per_c: f64,
     /// The bias against the die temperature T as a polynomial about `bias_t_ref_c`: row k
     /// (from 0) holds each axis's coefficient of (T - T_ref)^(k+1), deg/s per (deg C)^(k+1).
-    /// The truth that `gyro-fitk --thermal` fits (in counts: M times it, contract 8.3).
+    /// The truth that `gyro-fitk thermal` fits (in counts: M times it, contract 8.3).
     #[serde(default)]
     pub bias_poly_dps: Vec<[f64; 3]>,
     /// The reference temperature of `bias_poly_dps`, deg C.
