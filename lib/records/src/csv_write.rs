@@ -1,7 +1,8 @@
-//! CSV output: the writer of the record stream's output thread, and [`RecordWriter`] for
+//! Output formats: the sink a stream writes to (CSV or NDJSON), the CSV writer of the stream's
+//! output thread, and [`RecordWriter`] for
 //! programs whose output is a table of their own (gyro-allan, the simulator).
 
-use std::io::{self, IsTerminal, Write};
+use std::io::{self, BufWriter, IsTerminal, Write};
 
 use gyrocal_core::{Error, Result};
 use serde_json::{Map, Number, Value};
@@ -9,7 +10,31 @@ use serde_json::{Map, Number, Value};
 use crate::Format;
 use crate::csv_read::Record;
 use crate::row::Slot;
-use crate::writer::{BLOCK, Sink};
+
+/// Where a stream's records go: CSV through [`CsvOut`], NDJSON through a buffer.
+pub(crate) enum Sink {
+    Csv(CsvOut),
+    Ndjson(BufWriter<Box<dyn Write + Send>>),
+}
+
+/// The size of an output buffer.
+pub(crate) const BLOCK: usize = 64 * 1024;
+
+impl Sink {
+    pub(crate) fn new(format: Format, out: Box<dyn Write + Send>) -> Self {
+        match format {
+            Format::Csv => Sink::Csv(CsvOut::new(out, true)),
+            Format::Ndjson => Sink::Ndjson(BufWriter::with_capacity(BLOCK, out)),
+        }
+    }
+
+    pub(crate) fn flush(&mut self) -> io::Result<()> {
+        match self {
+            Sink::Csv(w) => w.flush(),
+            Sink::Ndjson(w) => w.flush(),
+        }
+    }
+}
 
 /// Numbers in a row that [`CsvOut::plain_record`] formats before it copies them.
 pub(crate) const NUM_GROUP: usize = 8;

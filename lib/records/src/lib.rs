@@ -26,11 +26,12 @@
 //! stream with an error that names the line and the column; everything before it has been
 //! written. With `skip_bad` such rows are counted and dropped instead.
 //!
-//! One file per concern: `stream` (opening, sniffing the format, the one record loop),
-//! `csv_read` and `ndjson` (the two input formats), `row` (a record as the program sees it),
-//! `writer` (the output thread) and `csv_write` (CSV output, also for programs that write a
-//! table of their own through [`RecordWriter`]). [`wit`] is the instrument's serial frames,
-//! which `gyro-capture` turns into records.
+//! One file per concern, each seeing only those before it, so that the modules form a chain
+//! without circles: `csv_read` (CSV input and the record it fills), `ndjson` (NDJSON input,
+//! its own reader type), `row` (a record as the program sees it), `csv_write` (the output
+//! sink, CSV or NDJSON, and [`RecordWriter`] for programs that write a table of their own),
+//! `writer` (the output thread), `stream` (opening, sniffing the format, the one record loop).
+//! [`wit`] is the instrument's serial frames, which `gyro-capture` turns into records.
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;

@@ -1,11 +1,57 @@
 //! NDJSON input: one flat JSON object a line, every key once.
 
-use std::io::{self, BufRead, Read};
+use std::io::{self, BufRead, BufReader, Read};
 
 use gyrocal_core::{Error, Result};
 use serde_json::{Map, Number, Value};
 
-use crate::stream::Reader;
+/// An NDJSON input: its lines, the number of the last one read (for messages), and an object
+/// read ahead and not yet handed out (the first record, whose keys are the columns).
+pub(crate) struct NdjsonReader<R> {
+    rdr: BufReader<R>,
+    buf: String,
+    line: u64,
+    pending: Option<Map<String, Value>>,
+}
+
+impl<R: Read> NdjsonReader<R> {
+    /// A reader of `rdr`, whose first line is line `after + 1` of the input.
+    pub(crate) fn new(rdr: BufReader<R>, after: u64) -> Self {
+        NdjsonReader {
+            rdr,
+            buf: String::new(),
+            line: after,
+            pending: None,
+        }
+    }
+
+    /// The number of the last line read.
+    pub(crate) fn line(&self) -> u64 {
+        self.line
+    }
+
+    /// Reads the first object and keeps it to be handed out again by [`Self::next`].
+    pub(crate) fn peek(&mut self, place: &str) -> Result<Option<&Map<String, Value>>> {
+        if self.pending.is_none() {
+            self.pending = self.read_object(place)?;
+        }
+        Ok(self.pending.as_ref())
+    }
+
+    /// The next object with the line it ends on, or `None` at the end of the input.
+    pub(crate) fn next(&mut self, place: &str) -> Result<Option<(Map<String, Value>, u64)>> {
+        let m = match self.pending.take() {
+            Some(m) => Some(m),
+            None => self.read_object(place)?,
+        };
+        Ok(m.map(|m| (m, self.line)))
+    }
+
+    /// Reads the next non-blank line as an object.
+    fn read_object(&mut self, place: &str) -> Result<Option<Map<String, Value>>> {
+        read_json(&mut self.rdr, &mut self.buf, &mut self.line, place)
+    }
+}
 
 /// A CSV field as a JSON value: a finite number stays a number, empty is null, else a string.
 pub(crate) fn csv_field_to_json(bytes: &[u8]) -> Value {
@@ -26,11 +72,13 @@ pub(crate) fn csv_field_to_json(bytes: &[u8]) -> Value {
     Value::String(s.into_owned())
 }
 
-/// Reads the next non-blank NDJSON line as an object.
-pub(crate) fn read_json(reader: &mut Reader, place: &str) -> Result<Option<Map<String, Value>>> {
-    let Reader::Ndjson { rdr, buf, line, .. } = reader else {
-        unreachable!("called on an NDJSON reader")
-    };
+/// Reads the next non-blank NDJSON line of `rdr` as an object, counting lines in `line`.
+fn read_json(
+    rdr: &mut impl BufRead,
+    buf: &mut String,
+    line: &mut u64,
+    place: &str,
+) -> Result<Option<Map<String, Value>>> {
     loop {
         buf.clear();
         // One byte more than the longest line allowed: a line that fills it is too long.

@@ -29,6 +29,10 @@ pub struct Finish<'a> {
     pub(crate) slots: &'a mut [Slot],
 }
 
+/// A program's finisher of each record, run on whichever thread has time (see
+/// [`crate::Stream::share_finish`]).
+pub(crate) type Finisher = std::sync::Arc<dyn Fn(&mut Finish<'_>) + Send + Sync>;
+
 impl Finish<'_> {
     /// The number the program set in `col` for this record, if it set one.
     pub fn get(&self, col: Col) -> Option<f64> {

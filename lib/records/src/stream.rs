@@ -11,9 +11,10 @@ use gyrocal_core::{Error, Kind, Result};
 use serde_json::{Map, Value};
 
 use crate::csv_read::{CsvReader, Record, read_error};
-use crate::ndjson::read_json;
-use crate::row::{Finish, Row, Slot};
-use crate::writer::{Batch, Batcher, RowWriter, Sink};
+use crate::ndjson::NdjsonReader;
+use crate::row::{Finish, Finisher, Row, Slot};
+use crate::csv_write::Sink;
+use crate::writer::{Batch, Batcher, RowWriter};
 use crate::{Col, EMPTY_INPUT, Format, StreamOptions, Summary};
 
 // ---------------------------------------------------------------------------------------------
@@ -87,12 +88,7 @@ pub(crate) enum Reader {
         rdr: CsvReader<Source>,
         header_line: u64,
     },
-    Ndjson {
-        rdr: BufReader<Source>,
-        buf: String,
-        line: u64,
-        pending: Option<Map<String, Value>>,
-    },
+    Ndjson(NdjsonReader<Source>),
 }
 
 /// A record stream from an input to stdout. See the module documentation.
@@ -121,9 +117,6 @@ pub struct Stream {
     /// Work that completes each record on either thread (see [`Stream::share_finish`]).
     pub(crate) finish: Option<Finisher>,
 }
-
-/// See [`Stream::share_finish`].
-pub(crate) type Finisher = Arc<dyn Fn(&mut Finish<'_>) + Send + Sync>;
 
 impl std::fmt::Debug for Stream {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -259,22 +252,13 @@ impl Stream {
                 )
             }
             Format::Ndjson => {
-                let rdr = BufReader::with_capacity(64 * 1024, buf);
-                let mut reader = Reader::Ndjson {
-                    rdr,
-                    buf: String::new(),
-                    line: blank_lines,
-                    pending: None,
-                };
-                let first = read_json(&mut reader, &place)?;
-                let Some(map) = first else {
+                let mut rdr =
+                    NdjsonReader::new(BufReader::with_capacity(64 * 1024, buf), blank_lines);
+                let Some(first) = rdr.peek(&place)? else {
                     return Err(Error::data(place, EMPTY_INPUT));
                 };
-                let columns = map.keys().cloned().collect();
-                if let Reader::Ndjson { pending, .. } = &mut reader {
-                    *pending = Some(map);
-                }
-                (reader, columns)
+                let columns = first.keys().cloned().collect();
+                (Reader::Ndjson(rdr), columns)
             }
         };
 
@@ -325,7 +309,7 @@ impl Stream {
         self.maybe_col(name).ok_or_else(|| {
             let line = match &self.reader {
                 Reader::Csv { header_line, .. } => *header_line,
-                Reader::Ndjson { line, .. } => *line,
+                Reader::Ndjson(rdr) => rdr.line(),
             };
             // The header is quoted through `clipped`: it is cut to a readable length and its
             // control characters are escaped, whatever the input holds.
@@ -572,18 +556,7 @@ impl Stream {
                 Ok(None) => Ok(None),
                 Err(e) => Err(read_error(&self.place, e)),
             },
-            r @ Reader::Ndjson { .. } => {
-                if let Reader::Ndjson { pending, line, .. } = r
-                    && let Some(m) = pending.take()
-                {
-                    return Ok(Some((Some(m), *line)));
-                }
-                let m = read_json(r, &self.place)?;
-                let Reader::Ndjson { line, .. } = r else {
-                    unreachable!("matched above")
-                };
-                Ok(m.map(|m| (Some(m), *line)))
-            }
+            Reader::Ndjson(rdr) => Ok(rdr.next(&self.place)?.map(|(m, line)| (Some(m), line))),
         }
     }
 

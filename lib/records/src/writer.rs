@@ -1,43 +1,18 @@
 //! The output thread of a [`crate::Stream`]: where processed records are formatted and written.
 
-use std::io::{self, BufWriter, Write};
+use std::io::{self, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, mpsc};
 
 use gyrocal_core::{Error, Result};
 use serde_json::{Map, Number, Value};
 
-use crate::Format;
 use crate::csv_read::{self, Record};
-use crate::csv_write::{CsvOut, NUM_GROUP};
+use crate::csv_write::{CsvOut, NUM_GROUP, Sink};
 use crate::ndjson::csv_field_to_json;
-use crate::row::{Finish, Slot};
-use crate::stream::Finisher;
+use crate::row::{Finish, Finisher, Slot};
 
 /// Where records go.
-pub(crate) enum Sink {
-    Csv(CsvOut),
-    Ndjson(BufWriter<Box<dyn Write + Send>>),
-}
-
-pub(crate) const BLOCK: usize = 64 * 1024;
-
-impl Sink {
-    pub(crate) fn new(format: Format, out: Box<dyn Write + Send>) -> Self {
-        match format {
-            Format::Csv => Sink::Csv(CsvOut::new(out, true)),
-            Format::Ndjson => Sink::Ndjson(BufWriter::with_capacity(BLOCK, out)),
-        }
-    }
-
-    pub(crate) fn flush(&mut self) -> io::Result<()> {
-        match self {
-            Sink::Csv(w) => w.flush(),
-            Sink::Ndjson(w) => w.flush(),
-        }
-    }
-}
-
 // ---------------------------------------------------------------------------------------------
 // The writer thread
 //
