@@ -11,9 +11,9 @@ use gyrocal_core::{Error, Kind, Result};
 use serde_json::{Map, Value};
 
 use crate::csv_read::{CsvReader, Record, read_error};
+use crate::csv_write::Sink;
 use crate::ndjson::NdjsonReader;
 use crate::row::{Finish, Finisher, Row, Slot};
-use crate::csv_write::Sink;
 use crate::writer::{Batch, Batcher, RowWriter};
 use crate::{Col, EMPTY_INPUT, Format, StreamOptions, Summary};
 

@@ -12,7 +12,6 @@ use crate::csv_write::{CsvOut, NUM_GROUP, Sink};
 use crate::ndjson::csv_field_to_json;
 use crate::row::{Finish, Finisher, Slot};
 
-/// Where records go.
 // ---------------------------------------------------------------------------------------------
 // The writer thread
 //
