@@ -31,7 +31,7 @@ pub fn run(input: Option<&Path>, io: &StreamOptions, opts: &Options) -> Result<(
         Ok(())
     })?;
     let place = s.place().to_string();
-    let sol = multipos::calibrate(&rec, opts).map_err(|e| Error::data(&place, e.0))?;
+    let sol = multipos::fit(&rec, opts).map_err(|e| Error::data(&place, e.0))?;
     Ok((sol, place))
 }
 

@@ -220,6 +220,8 @@ impl std::fmt::Display for InitError {
     }
 }
 
+impl std::error::Error for InitError {}
+
 /// Limits of the rest check, in degrees between a sample's direction and the window's mean.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RestLimits {

@@ -425,6 +425,8 @@ impl std::fmt::Display for InputError {
     }
 }
 
+impl std::error::Error for InputError {}
+
 fn check_inputs(
     gyro_dps: &Vector3<f64>,
     accel: &Vector3<f64>,

@@ -61,6 +61,8 @@ impl std::fmt::Display for Refusal {
     }
 }
 
+impl std::error::Error for Refusal {}
+
 /// The parameter storage and accessors that every least-squares problem of this crate gives
 /// the levenberg-marquardt crate's `LeastSquaresProblem` (dynamic sizes, the parameters in a
 /// field `p`), written once.

@@ -48,6 +48,8 @@ impl std::fmt::Display for Refused {
     }
 }
 
+impl std::error::Error for Refused {}
+
 /// The thin SVD of `a` with U and V, checked as the module says.
 pub fn svd(a: DMatrix<f64>) -> Result<SVD<f64, Dyn, Dyn>, Refused> {
     if let Some(v) = a.iter().find(|v| !v.is_finite()) {

@@ -243,7 +243,7 @@ fn percentile_of(v: &mut [f64], p: f64) -> f64 {
 }
 
 /// Runs the calibration.
-pub fn calibrate(rec: &Recording, opts: &Options) -> Result<Solution, Refusal> {
+pub fn fit(rec: &Recording, opts: &Options) -> Result<Solution, Refusal> {
     check_options(opts)?;
     let n = rec.len();
     let dt = check_recording(rec)?;
@@ -1314,7 +1314,7 @@ mod tests {
             ..Options::default()
         };
         for opts in [Options::default(), coning] {
-            let sol = calibrate(&rec, &opts).expect("calibrates");
+            let sol = fit(&rec, &opts).expect("calibrates");
             assert_eq!(sol.rests.len(), 25);
             let a_true_c = a_inv.try_inverse().unwrap();
             assert!(
@@ -1409,7 +1409,7 @@ mod tests {
             init_rest_s: 35.0,
             ..Options::default()
         };
-        calibrate(&rec, &o).expect("a first rest of exactly --init-rest-s");
+        fit(&rec, &o).expect("a first rest of exactly --init-rest-s");
     }
 
     #[test]
@@ -1418,7 +1418,7 @@ mod tests {
         // Too few rests: six turns give seven rests, the default needs 12.
         let few = session(m_g, b_g, a_inv, b_a, 6);
 
-        let e = calibrate(&few, &Options::default()).unwrap_err();
+        let e = fit(&few, &Options::default()).unwrap_err();
         assert!(
             e.0.contains("7 rests") && e.0.contains("12 are needed"),
             "{e}"
@@ -1429,12 +1429,12 @@ mod tests {
             init_rest_s: 40.0,
             ..Options::default()
         };
-        let e = calibrate(&rec, &o).unwrap_err();
+        let e = fit(&rec, &o).unwrap_err();
         assert!(e.0.contains("within the first rest"), "{e}");
         // Every turn about one axis: the gravity directions lie in a plane. Enough rests were
         // found, so the message does not say too few were.
         let planar = session_with(m_g, b_g, a_inv, b_a, 24, true, 1.5);
-        let e = calibrate(&planar, &Options::default()).unwrap_err();
+        let e = fit(&planar, &Options::default()).unwrap_err();
         assert!(e.0.contains("lie near a plane"), "{e}");
         assert!(e.0.contains("do not determine the accelerometer"), "{e}");
         assert!(!e.0.contains("at most"), "{e}");
@@ -1444,31 +1444,31 @@ mod tests {
         for i in first_turn..rec.len() {
             moving.push(rec.t[i], rec.gyro[i].into(), rec.accel[i].into());
         }
-        let e = calibrate(&moving, &Options::default()).unwrap_err();
+        let e = fit(&moving, &Options::default()).unwrap_err();
         assert!(e.0.contains("does not start at rest"), "{e}");
         // Turns of 60 to 130 deg in 0.1 s: up to 26 deg in one 10 ms sample.
         let fast = session_with(m_g, b_g, a_inv, b_a, 24, false, 0.1);
-        let e = calibrate(&fast, &Options::default()).unwrap_err();
+        let e = fit(&fast, &Options::default()).unwrap_err();
         assert!(e.0.contains("too fast for the sampling rate"), "{e}");
         // A dead accelerometer: no noise to detect rests by.
         let mut dead = rec.clone();
         dead.accel
             .iter_mut()
             .for_each(|a| *a = Vector3::new(1.0, 2.0, 3.0));
-        let e = calibrate(&dead, &Options::default()).unwrap_err();
+        let e = fit(&dead, &Options::default()).unwrap_err();
         assert!(e.0.contains("dead or constant"), "{e}");
         // A reading beyond range, and time that stands still.
         let mut huge = rec.clone();
         huge.gyro[500].x = 1e300;
         assert!(
-            calibrate(&huge, &Options::default())
+            fit(&huge, &Options::default())
                 .unwrap_err()
                 .0
                 .contains("sample 501")
         );
         let mut stuck = rec;
         stuck.t[800] = stuck.t[799];
-        let e = calibrate(&stuck, &Options::default()).unwrap_err();
+        let e = fit(&stuck, &Options::default()).unwrap_err();
         assert!(e.0.contains("time does not increase"), "{e}");
     }
 }

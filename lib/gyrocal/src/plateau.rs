@@ -50,6 +50,8 @@ impl std::fmt::Display for AddError {
     }
 }
 
+impl std::error::Error for AddError {}
+
 /// One plateau's running statistics.
 #[derive(Debug, Clone)]
 struct Running {

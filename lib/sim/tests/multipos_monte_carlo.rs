@@ -40,7 +40,7 @@ fn one(base: &SimConfig, k: u64, design: Option<u64>) -> Run {
         rec.push(s.t, s.sample.gyro, s.sample.accel_g);
     })
     .unwrap();
-    let sol = multipos::calibrate(&rec, &Options::default()).unwrap();
+    let sol = multipos::fit(&rec, &Options::default()).unwrap();
     // 25 rests, or one fewer where a turn was nearly about gravity: the accelerometer cannot
     // see it, and the rests on either side are one to the detector.
     assert!(sol.rests.len() >= 23, "run {k}: rests {:?}", sol.thresholds);
