@@ -787,7 +787,7 @@ fn multi_position_main(args: &MultiPosition) -> Result<()> {
         &(&args.common.io).into(),
         &opts,
     )?;
-    let mut cal = multi_position::calibration(&sol, args.common.unit_or("counts"), &source)?;
+    let mut cal = sol.calibration(args.common.unit_or("counts"), &source)?;
     keep_parts(&mut cal, &args.common)?;
     write_md_reports(
         &args.common,
@@ -903,7 +903,7 @@ fn thermal_main(args: &Thermal) -> Result<()> {
         &(&args.common.io).into(),
         &opts,
     )?;
-    let cal = thermal::calibration(&fit, base, &source)?;
+    let cal = fit.calibration(base, &source)?;
     write_md_reports(
         &args.common,
         &mut outs,
@@ -926,7 +926,7 @@ fn thermal_main(args: &Thermal) -> Result<()> {
         outs.write(path, thermal::plot(&fit, &unit)?.as_bytes())?;
     }
     if let Some((path, to_rad)) = px4 {
-        outs.write(path, thermal::px4_params(&fit, to_rad).as_bytes())?;
+        outs.write(path, gyrocal::px4::thermal_params(&fit, to_rad).as_bytes())?;
     }
     outs.finish()?;
     cli::note(format!(

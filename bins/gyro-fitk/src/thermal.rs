@@ -4,13 +4,12 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use gyrocal::cal::{Calibration, TemperatureModel};
+use gyrocal::cal::Calibration;
 use gyrocal::thermal::{self, Options, Recording, ThermalFit};
 use gyrocal::{Error, Result};
 use gyrocal_plot::plotters::prelude::*;
 use gyrocal_records::{Stream, StreamOptions};
 use nalgebra::{Matrix3, Vector3};
-use serde_json::json;
 
 use crate::report::value_pm;
 
@@ -36,41 +35,6 @@ pub fn run(
     let place = s.place().to_string();
     let fit = thermal::fit(&rec, opts).map_err(|e| Error::data(&place, e.0))?;
     Ok((fit, place))
-}
-
-/// The calibration: `base` (from --cal, or the identity in the input unit) with its bias
-/// replaced by the fitted bias at the reference and the temperature part set; the fit's
-/// figures under `thermal`.
-pub fn calibration(fit: &ThermalFit, base: Calibration, source: &str) -> Result<Calibration> {
-    let place = "thermal fit";
-    let mut cal = base;
-    cal.bias = fit.bias;
-    cal.temperature = Some(TemperatureModel::new(
-        fit.t_ref_c,
-        fit.t_min_c,
-        fit.t_max_c,
-        fit.poly.clone(),
-        place,
-    )?);
-    let v = |x: &Vector3<f64>| json!([x.x, x.y, x.z]);
-    cal.extra.insert(
-        "thermal".into(),
-        json!({
-            "method": "bias against temperature: temperature smoothed, samples binned by it, a polynomial in T - t_ref_c fitted to the bins' means by weighted least squares",
-            "source": source,
-            "degree": fit.poly.len(),
-            "bias_std_err": v(&fit.std_err[0]),
-            "bias_poly_std_err": fit.std_err[1..].iter().map(v).collect::<Vec<_>>(),
-            "reduced_chi2": v(&fit.reduced_chi2),
-            "bins": fit.bins.iter().map(|b| json!({
-                "temp_c": b.temp_c,
-                "samples": b.samples,
-                "mean": v(&b.mean),
-                "residual": v(&b.residual),
-            })).collect::<Vec<_>>(),
-        }),
-    );
-    Ok(cal)
 }
 
 /// The identity calibration in `input_unit`, for a fit without --cal.
@@ -107,32 +71,6 @@ pub fn px4_scale(input_unit: &str, degree: usize) -> Result<f64> {
         )));
     }
     Ok(to_rad)
-}
-
-/// PX4's gyro thermal calibration parameters (`TC_G0_*`), as `param set` lines for its shell.
-/// PX4 subtracts `X0 + X1 dT + X2 dT^2 + X3 dT^3`, `dT = clamp(T, TMIN, TMAX) - TREF`, from
-/// the gyro's rad/s: the fitted bias and polynomial times `to_rad` (from [`px4_scale`]).
-pub fn px4_params(fit: &ThermalFit, to_rad: f64) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "# gyrocal thermal calibration as PX4 gyro thermal compensation (rad/s; deg C).\n# Set TC_G0_ID to the gyro's device id (listed by `sensors status`) before use."
-    );
-    let _ = writeln!(s, "param set TC_G_ENABLE 1");
-    let _ = writeln!(s, "param set TC_G0_TREF {}", fit.t_ref_c);
-    let _ = writeln!(s, "param set TC_G0_TMIN {}", fit.t_min_c);
-    let _ = writeln!(s, "param set TC_G0_TMAX {}", fit.t_max_c);
-    for k in 0..=3 {
-        let c = match k {
-            0 => Some(fit.bias),
-            _ => fit.poly.get(k - 1).copied(),
-        }
-        .unwrap_or_else(Vector3::zeros);
-        for axis in 0..3 {
-            let _ = writeln!(s, "param set TC_G0_X{k}_{axis} {:e}", c[axis] * to_rad);
-        }
-    }
-    s
 }
 
 /// The report (Markdown).

@@ -46,6 +46,7 @@ pub mod magfit;
 pub mod multipos;
 pub mod plan;
 pub mod plateau;
+pub mod px4;
 pub mod thermal;
 
 pub use gyrocal_core::{Error, Result, error, json, numbers};

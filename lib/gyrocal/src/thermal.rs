@@ -20,7 +20,8 @@
 pub use crate::Refusal;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
-use crate::cal::MAX_TEMPERATURE_TERMS;
+use crate::cal::{Calibration, MAX_TEMPERATURE_TERMS, TemperatureModel};
+use serde_json::json;
 
 /// The fit's settings.
 #[derive(Debug, Clone)]
@@ -365,6 +366,44 @@ fn smoothed(t: &[f64], v: &[f64], window_s: f64) -> Vec<f64> {
             origin + (sum[hi] - sum[lo]) / (hi - lo) as f64
         })
         .collect()
+}
+
+impl ThermalFit {
+    /// The calibration: `base` (a file to start from, or the identity in the input unit)
+    /// with its bias replaced by the fitted bias at the reference and the temperature part
+    /// set; the fit's figures under `thermal`; `source` names the recording.
+    pub fn calibration(&self, base: Calibration, source: &str) -> crate::Result<Calibration> {
+        let fit = self;
+        let place = "thermal fit";
+        let mut cal = base;
+        cal.bias = fit.bias;
+        cal.temperature = Some(TemperatureModel::new(
+            fit.t_ref_c,
+            fit.t_min_c,
+            fit.t_max_c,
+            fit.poly.clone(),
+            place,
+        )?);
+        let v = |x: &Vector3<f64>| json!([x.x, x.y, x.z]);
+        cal.extra.insert(
+        "thermal".into(),
+        json!({
+            "method": "bias against temperature: temperature smoothed, samples binned by it, a polynomial in T - t_ref_c fitted to the bins' means by weighted least squares",
+            "source": source,
+            "degree": fit.poly.len(),
+            "bias_std_err": v(&fit.std_err[0]),
+            "bias_poly_std_err": fit.std_err[1..].iter().map(v).collect::<Vec<_>>(),
+            "reduced_chi2": v(&fit.reduced_chi2),
+            "bins": fit.bins.iter().map(|b| json!({
+                "temp_c": b.temp_c,
+                "samples": b.samples,
+                "mean": v(&b.mean),
+                "residual": v(&b.residual),
+            })).collect::<Vec<_>>(),
+        }),
+    );
+        Ok(cal)
+    }
 }
 
 #[cfg(test)]
