@@ -11,6 +11,10 @@
 //! Usage: gyrocal-bench BIN_DIR [ROWS...] [NAME...]   (default rows: 1000000 4000000; names
 //! stages decode fitk magfit multipos thermal allan bag run those alone).
 
+// The bench is a developer's tool run by `make bench`: a failed step is a failed run, and
+// stopping there with the step's panic is what it should do.
+#![allow(clippy::unwrap_used)]
+
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};

@@ -4,6 +4,9 @@
 //! without a single parse error. The digests are checked against coreutils' `sha256sum`, an
 //! implementation independent of the program's.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use gyrotest::{scratch, shell};
 use scraper::{Html, Selector};
 use serde_json::Value;

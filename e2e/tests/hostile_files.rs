@@ -3,6 +3,9 @@
 //! testdata/golden/sim-rate-test, as `G` below; the ROS readers' classes are gyro-bag's
 //! `tests/hostile.rs`.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use std::path::{Path, PathBuf};
 
 use gyrotest::{repo_root, scratch, shell, shell_limited};

@@ -7,6 +7,9 @@
 //! from the first rest as a user without a calibration would) fail by far, so they measure
 //! the calibration and not the session.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use gyrocal::attitude::rotation_vector_quat;
 use gyrotest::{scratch, shell};
 use nalgebra::{UnitQuaternion, Vector3};

@@ -6,6 +6,9 @@
 //! (the closed form below). A 10 s recording cannot reach that floor (its longest usable tau is a
 //! few seconds), so its B is only an upper bound and must be called so; ten minutes reach it.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use gyrotest::{scratch, shell};
 
 /// The tau of the first minimum of the Allan deviation of white noise `n` plus a

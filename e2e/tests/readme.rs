@@ -9,6 +9,9 @@
 //! programs, manual pages and completions land where the README says, without a second
 //! release build of the workspace inside the test.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use std::path::Path;
 
 use gyrotest::{programs, repo_root, scratch, shell, workspace_bin};

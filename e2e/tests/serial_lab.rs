@@ -2,6 +2,9 @@
 //! instrument, turntable-step drives the table, gyro-capture records, and every fault leaves
 //! the capture with intact records only and the table commanded to STOP.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};

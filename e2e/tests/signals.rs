@@ -3,6 +3,9 @@
 //! a second signal ends a stage that waits on a silent input at once (exit 130).
 //! (gyro-capture and turntable-step are tried over pseudo-terminals in `serial_lab.rs`.)
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use std::io::{BufRead, BufReader, Read, Write};
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc;

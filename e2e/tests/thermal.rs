@@ -3,6 +3,8 @@
 //! back, two hours each way, a cubic bias, the temperature in 0.125 deg C steps), and the same
 //! correction through PX4's parameters and PX4's formula, written here from its documentation.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
 // Axis and sample loops index several arrays at once; indices read clearer than zips here.
 #![allow(clippy::needless_range_loop)]
 

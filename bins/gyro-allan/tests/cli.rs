@@ -1,5 +1,8 @@
 //! gyro-allan run as a program.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use gyrotest::{run, scratch, testdata};
 
 const EXE: &str = env!("CARGO_BIN_EXE_gyro-allan");

@@ -1,5 +1,8 @@
 //! gyro-apply run as a program.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use gyrotest::{check_bad_inputs, check_bad_invocations, run, scratch, testdata};
 
 const EXE: &str = env!("CARGO_BIN_EXE_gyro-apply");

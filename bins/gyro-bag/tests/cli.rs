@@ -7,6 +7,9 @@
 //! 180/pi, m/s^2 over 9.80665, tesla times 1e6, the latest magnetometer and temperature at or
 //! before each record), so every format is checked against one independent truth.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use std::path::PathBuf;
 
 /// The fixtures' three topics, each in its column.

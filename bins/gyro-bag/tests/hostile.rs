@@ -2,6 +2,9 @@
 //! test here, with the fixed behaviour (contract sections 7 and 8.6). Bombs run under
 //! setrlimit (256 MiB of address space, 5 s of CPU) and must end within 5 s of wall time.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use std::path::{Path, PathBuf};
 
 use gyrotest::{Output, run, scratch, shell_limited, testdata};

@@ -2,6 +2,9 @@
 //! (`testdata/golden/sim-rate-test`: the Table 1 rates about z, x, y at 20 Hz, seed 2018).
 //! The event log and the simulator's own matrix are the independent truth.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use gyrotest::{run, testdata};
 use serde_json::Value;
 

@@ -1,5 +1,8 @@
 //! gyro-fitk run as a program, on small synthetic rate tests.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use gyrotest::run;
 
 const EXE: &str = env!("CARGO_BIN_EXE_gyro-fitk");

@@ -10,6 +10,9 @@
 //! Tolerance: 1e-6 relative. Same data and model, independent code: what differs
 //! is the order of summation (numpy's pairwise sums, ours sequential), about 1e-15 here.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use gyrotest::{run, scratch, testdata};
 use serde_json::Value;
 

@@ -1,6 +1,9 @@
 //! gyro-fitk multi-position: imu_tk's own Xsens recording against the Xsens
 //! factory values, the report and the figure, and the refusals a user meets.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use gyrotest::{run, scratch, testdata};
 use serde_json::Value;
 

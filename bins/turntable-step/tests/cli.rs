@@ -2,6 +2,8 @@
 //! backend driven through a pseudo-terminal the way an operator at the table would.
 //! (The ascii backend against the simulated table is tested in `e2e/tests/serial_lab.rs`.)
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
 // The manual backend talks to its controlling terminal, `/dev/tty`; giving the child one needs
 // `setsid` and `TIOCSCTTY` between fork and exec, which only libc offers.
 #![allow(unsafe_code)]

@@ -2,6 +2,9 @@
 //! places and with random bytes replaced, is opened, listed and read; each attempt must end
 //! with a value or an error within 10 s. The seeds are fixed, so a failure is reproducible.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use std::path::{Path, PathBuf};
 
 use gyrocal_bag::msg;

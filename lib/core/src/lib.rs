@@ -8,7 +8,6 @@
 //!   whose faults are usage errors.
 
 // Library code never unwraps user data; tests may (clippy.toml allows it there).
-#![warn(clippy::unwrap_used)]
 
 pub mod error;
 pub mod json;

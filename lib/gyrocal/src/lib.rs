@@ -30,7 +30,6 @@
 //! program that computes it, through `gyrocal_records::Stream::output_col`.
 
 // Library code never unwraps user data; tests may (clippy.toml allows it there).
-#![warn(clippy::unwrap_used)]
 
 pub mod allan;
 pub mod attitude;

@@ -6,6 +6,9 @@
 //! explore other cases, set `PROPTEST_RNG_SEED` (or raise `PROPTEST_CASES`). Failures are not
 //! persisted to files: a failing case is printed, shrunk, with the seed that found it.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use std::io::Write;
 use std::sync::{Arc, Mutex};
 

@@ -1,4 +1,7 @@
 //! gyrocal's Allan noise parameters read off simulated static gyros whose N, B and K are known.
+
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
 use gyrocal::allan::*;
 use gyrocal_sim::{Instrument, SimConfig};
 use nalgebra::{Rotation3, Vector3};

@@ -1,5 +1,8 @@
 //! gyrocal's fit on whole simulated rate tests (table dynamics, quantised counts, white noise),
 //! with a different random instrument each run.
+
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
 use gyrocal::fit::*;
 use gyrocal::plan::{BodyAxis, Plan};
 use gyrocal_sim::SimConfig;

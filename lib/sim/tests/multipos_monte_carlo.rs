@@ -12,6 +12,9 @@
 //!   about 7 %, so 25 % leaves room for that and tests what the fit reports.
 //! - With 24 rests (25 with the first) and this noise: the gyro's scales within 0.2 % and the
 //!   accelerometer's within 0.1 % (RMS over the runs and axes).
+
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
 use gyrocal::multipos::{self, Options, Recording};
 use gyrocal_sim::SimConfig;
 use gyrocal_sim::handheld::{self, Session};
