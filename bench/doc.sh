@@ -8,7 +8,7 @@ set -euo pipefail
 out=${1:?usage: doc.sh BENCH_OUTPUT}
 root=$(cd "$(dirname "$0")/.." && pwd)
 commit=$(git -C "$root" rev-parse --short HEAD 2>/dev/null || echo "not a git checkout")
-dirty=$(git -C "$root" status --porcelain 2>/dev/null | grep -q . && echo " with uncommitted changes" || true)
+dirty=$(git -C "$root" status --porcelain 2>/dev/null | grep -v " docs/benchmarks.md" | grep -q . && echo " with uncommitted changes" || true)
 cpu=$(awk -F': ' '/^model name/ { print $2; exit }' /proc/cpuinfo 2>/dev/null || true)
 
 cat <<HEAD
