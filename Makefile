@@ -40,14 +40,20 @@ COMPLETIONS := $(SHARE)/bash-completion/completions $(SHARE)/zsh/site-functions 
 install: release
 	$(MAKE) install-bins BIN_DIR=$(RELEASE_BIN)
 
+# The pages and scripts are made in a scratch folder first and then installed, so that an
+# installed file is replaced whole or not at all.
 install-bins:
 	install -d $(DEST)/bin $(SHARE)/man/man1 $(COMPLETIONS)
-	set -e; for p in $(PROGRAMS); do \
+	set -e; stage=$$(mktemp -d); trap 'rm -rf "$$stage"' EXIT; for p in $(PROGRAMS); do \
+		GYROCAL_GENERATE=man $(BIN_DIR)/$$p > $$stage/$$p.1; \
+		GYROCAL_GENERATE=bash $(BIN_DIR)/$$p > $$stage/$$p.bash; \
+		GYROCAL_GENERATE=zsh $(BIN_DIR)/$$p > $$stage/_$$p; \
+		GYROCAL_GENERATE=fish $(BIN_DIR)/$$p > $$stage/$$p.fish; \
 		install -m 755 $(BIN_DIR)/$$p $(DEST)/bin/$$p; \
-		GYROCAL_GENERATE=man $(BIN_DIR)/$$p > $(SHARE)/man/man1/$$p.1; \
-		GYROCAL_GENERATE=bash $(BIN_DIR)/$$p > $(SHARE)/bash-completion/completions/$$p; \
-		GYROCAL_GENERATE=zsh $(BIN_DIR)/$$p > $(SHARE)/zsh/site-functions/_$$p; \
-		GYROCAL_GENERATE=fish $(BIN_DIR)/$$p > $(SHARE)/fish/vendor_completions.d/$$p.fish; \
+		install -m 644 $$stage/$$p.1 $(SHARE)/man/man1/$$p.1; \
+		install -m 644 $$stage/$$p.bash $(SHARE)/bash-completion/completions/$$p; \
+		install -m 644 $$stage/_$$p $(SHARE)/zsh/site-functions/_$$p; \
+		install -m 644 $$stage/$$p.fish $(SHARE)/fish/vendor_completions.d/$$p.fish; \
 	done
 	@echo "installed $(words $(PROGRAMS)) programs into $(DEST)/bin (put it on PATH), man pages into $(SHARE)/man"
 

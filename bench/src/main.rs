@@ -618,22 +618,6 @@ fn best(mut f: impl FnMut() -> Measured) -> Measured {
     }
 }
 
-/// One field of a ROS 1 record header: length, then `name=value`.
-fn ros1_field(out: &mut Vec<u8>, name: &str, value: &[u8]) {
-    out.extend(((name.len() + 1 + value.len()) as u32).to_le_bytes());
-    out.extend(name.as_bytes());
-    out.push(b'=');
-    out.extend(value);
-}
-
-/// A ROS 1 record: header length, header, data length, data.
-fn ros1_record(out: &mut Vec<u8>, header: &[u8], data: &[u8]) {
-    out.extend((header.len() as u32).to_le_bytes());
-    out.extend(header);
-    out.extend((data.len() as u32).to_le_bytes());
-    out.extend(data);
-}
-
 fn ros1_time(ns: u64) -> [u8; 8] {
     let mut b = [0u8; 8];
     b[..4].copy_from_slice(&((ns / 1_000_000_000) as u32).to_le_bytes());
@@ -712,33 +696,33 @@ float64 z
 fn write_ros1_bag(path: &Path, n: u64) {
     let mut w = BufWriter::with_capacity(1 << 20, File::create(path).expect("create the bag"));
     let mut conn_hdr = Vec::new();
-    ros1_field(&mut conn_hdr, "op", &[0x07]);
-    ros1_field(&mut conn_hdr, "conn", &0u32.to_le_bytes());
-    ros1_field(&mut conn_hdr, "topic", b"/imu/data");
+    gyrotest::ros1::field(&mut conn_hdr, "op", &[0x07]);
+    gyrotest::ros1::field(&mut conn_hdr, "conn", &0u32.to_le_bytes());
+    gyrotest::ros1::field(&mut conn_hdr, "topic", b"/imu/data");
     let mut conn_data = Vec::new();
-    ros1_field(&mut conn_data, "topic", b"/imu/data");
-    ros1_field(&mut conn_data, "type", b"sensor_msgs/Imu");
-    ros1_field(
+    gyrotest::ros1::field(&mut conn_data, "topic", b"/imu/data");
+    gyrotest::ros1::field(&mut conn_data, "type", b"sensor_msgs/Imu");
+    gyrotest::ros1::field(
         &mut conn_data,
         "md5sum",
         b"6a62c6daae103f4ff57a132d6f95cec2",
     );
-    ros1_field(
+    gyrotest::ros1::field(
         &mut conn_data,
         "message_definition",
         IMU_DEFINITION.as_bytes(),
     );
     let mut connection = Vec::new();
-    ros1_record(&mut connection, &conn_hdr, &conn_data);
+    gyrotest::ros1::record(&mut connection, &conn_hdr, &conn_data);
 
     let bag_header = |index_pos: u64, chunks: u32| {
         let mut h = Vec::new();
-        ros1_field(&mut h, "op", &[0x03]);
-        ros1_field(&mut h, "index_pos", &index_pos.to_le_bytes());
-        ros1_field(&mut h, "conn_count", &1u32.to_le_bytes());
-        ros1_field(&mut h, "chunk_count", &chunks.to_le_bytes());
+        gyrotest::ros1::field(&mut h, "op", &[0x03]);
+        gyrotest::ros1::field(&mut h, "index_pos", &index_pos.to_le_bytes());
+        gyrotest::ros1::field(&mut h, "conn_count", &1u32.to_le_bytes());
+        gyrotest::ros1::field(&mut h, "chunk_count", &chunks.to_le_bytes());
         let mut r = Vec::new();
-        ros1_record(&mut r, &h, &vec![b' '; 4096 - h.len() - 8]);
+        gyrotest::ros1::record(&mut r, &h, &vec![b' '; 4096 - h.len() - 8]);
         r
     };
     w.write_all(b"#ROSBAG V2.0\n").unwrap();
@@ -756,29 +740,29 @@ fn write_ros1_bag(path: &Path, n: u64) {
         while i < n && chunk.len() < 1 << 20 {
             let (log, data) = imu_message(i, true);
             let mut h = Vec::new();
-            ros1_field(&mut h, "op", &[0x02]);
-            ros1_field(&mut h, "conn", &0u32.to_le_bytes());
-            ros1_field(&mut h, "time", &ros1_time(log));
+            gyrotest::ros1::field(&mut h, "op", &[0x02]);
+            gyrotest::ros1::field(&mut h, "conn", &0u32.to_le_bytes());
+            gyrotest::ros1::field(&mut h, "time", &ros1_time(log));
             index.extend(ros1_time(log));
             index.extend((chunk.len() as u32).to_le_bytes());
-            ros1_record(&mut chunk, &h, &data);
+            gyrotest::ros1::record(&mut chunk, &h, &data);
             first = first.min(log);
             last = last.max(log);
             count += 1;
             i += 1;
         }
         let mut h = Vec::new();
-        ros1_field(&mut h, "op", &[0x05]);
-        ros1_field(&mut h, "compression", b"none");
-        ros1_field(&mut h, "size", &(chunk.len() as u32).to_le_bytes());
+        gyrotest::ros1::field(&mut h, "op", &[0x05]);
+        gyrotest::ros1::field(&mut h, "compression", b"none");
+        gyrotest::ros1::field(&mut h, "size", &(chunk.len() as u32).to_le_bytes());
         let mut rec = Vec::new();
-        ros1_record(&mut rec, &h, &chunk);
+        gyrotest::ros1::record(&mut rec, &h, &chunk);
         let mut ih = Vec::new();
-        ros1_field(&mut ih, "op", &[0x04]);
-        ros1_field(&mut ih, "ver", &1u32.to_le_bytes());
-        ros1_field(&mut ih, "conn", &0u32.to_le_bytes());
-        ros1_field(&mut ih, "count", &count.to_le_bytes());
-        ros1_record(&mut rec, &ih, &index);
+        gyrotest::ros1::field(&mut ih, "op", &[0x04]);
+        gyrotest::ros1::field(&mut ih, "ver", &1u32.to_le_bytes());
+        gyrotest::ros1::field(&mut ih, "conn", &0u32.to_le_bytes());
+        gyrotest::ros1::field(&mut ih, "count", &count.to_le_bytes());
+        gyrotest::ros1::record(&mut rec, &ih, &index);
         w.write_all(&rec).unwrap();
         infos.push((pos, first, last, count));
         pos += rec.len() as u64;
@@ -787,17 +771,17 @@ fn write_ros1_bag(path: &Path, n: u64) {
     w.write_all(&connection).unwrap();
     for (chunk_pos, first, last, count) in &infos {
         let mut h = Vec::new();
-        ros1_field(&mut h, "op", &[0x06]);
-        ros1_field(&mut h, "ver", &1u32.to_le_bytes());
-        ros1_field(&mut h, "chunk_pos", &chunk_pos.to_le_bytes());
-        ros1_field(&mut h, "start_time", &ros1_time(*first));
-        ros1_field(&mut h, "end_time", &ros1_time(*last));
-        ros1_field(&mut h, "count", &1u32.to_le_bytes());
+        gyrotest::ros1::field(&mut h, "op", &[0x06]);
+        gyrotest::ros1::field(&mut h, "ver", &1u32.to_le_bytes());
+        gyrotest::ros1::field(&mut h, "chunk_pos", &chunk_pos.to_le_bytes());
+        gyrotest::ros1::field(&mut h, "start_time", &ros1_time(*first));
+        gyrotest::ros1::field(&mut h, "end_time", &ros1_time(*last));
+        gyrotest::ros1::field(&mut h, "count", &1u32.to_le_bytes());
         let mut d = Vec::new();
         d.extend(0u32.to_le_bytes());
         d.extend(count.to_le_bytes());
         let mut r = Vec::new();
-        ros1_record(&mut r, &h, &d);
+        gyrotest::ros1::record(&mut r, &h, &d);
         w.write_all(&r).unwrap();
     }
     let mut f = w.into_inner().expect("flush the bag");

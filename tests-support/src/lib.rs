@@ -633,3 +633,23 @@ pub fn shell_with_terminal_stderr(line: &str) -> Output {
         stderr: String::from_utf8_lossy(&stderr).into_owned(),
     }
 }
+
+/// Writers of ROS 1 bag records, from the format's layout (ROS wiki, Bags/Format/2.0), for
+/// tests and the bench that build recordings byte by byte.
+pub mod ros1 {
+    /// A header field: its length, `name=`, the value.
+    pub fn field(out: &mut Vec<u8>, name: &str, value: &[u8]) {
+        out.extend(((name.len() + 1 + value.len()) as u32).to_le_bytes());
+        out.extend(name.as_bytes());
+        out.push(b'=');
+        out.extend(value);
+    }
+
+    /// A record: header length, header, data length, data.
+    pub fn record(out: &mut Vec<u8>, header: &[u8], data: &[u8]) {
+        out.extend((header.len() as u32).to_le_bytes());
+        out.extend(header);
+        out.extend((data.len() as u32).to_le_bytes());
+        out.extend(data);
+    }
+}

@@ -41,37 +41,21 @@ fn bounded(path: &Path, args: &str) -> Output {
 // ---------------------------------------------------------------------------------------------
 // Writers of small hostile recordings, from the formats' layouts.
 
-/// A ROS 1 header field: its length, `name=`, the value.
-fn ros1_field(out: &mut Vec<u8>, name: &str, value: &[u8]) {
-    out.extend(((name.len() + 1 + value.len()) as u32).to_le_bytes());
-    out.extend(name.as_bytes());
-    out.push(b'=');
-    out.extend(value);
-}
-
-/// A ROS 1 record: header length, header, data length, data.
-fn ros1_record(out: &mut Vec<u8>, header: &[u8], data: &[u8]) {
-    out.extend((header.len() as u32).to_le_bytes());
-    out.extend(header);
-    out.extend((data.len() as u32).to_le_bytes());
-    out.extend(data);
-}
-
 /// A ROS 1 bag that was never closed (index_pos 0) holding one chunk of `compression`
 /// whose header states `size` bytes and whose data is `packed`.
 fn ros1_bag_with_chunk(compression: &str, size: u32, packed: &[u8]) -> Vec<u8> {
     let mut bag = b"#ROSBAG V2.0\n".to_vec();
     let mut h = Vec::new();
-    ros1_field(&mut h, "op", &[0x03]);
-    ros1_field(&mut h, "index_pos", &0u64.to_le_bytes());
-    ros1_field(&mut h, "conn_count", &0u32.to_le_bytes());
-    ros1_field(&mut h, "chunk_count", &0u32.to_le_bytes());
-    ros1_record(&mut bag, &h, &vec![b' '; 4096 - h.len() - 8]);
+    gyrotest::ros1::field(&mut h, "op", &[0x03]);
+    gyrotest::ros1::field(&mut h, "index_pos", &0u64.to_le_bytes());
+    gyrotest::ros1::field(&mut h, "conn_count", &0u32.to_le_bytes());
+    gyrotest::ros1::field(&mut h, "chunk_count", &0u32.to_le_bytes());
+    gyrotest::ros1::record(&mut bag, &h, &vec![b' '; 4096 - h.len() - 8]);
     let mut c = Vec::new();
-    ros1_field(&mut c, "op", &[0x05]);
-    ros1_field(&mut c, "compression", compression.as_bytes());
-    ros1_field(&mut c, "size", &size.to_le_bytes());
-    ros1_record(&mut bag, &c, packed);
+    gyrotest::ros1::field(&mut c, "op", &[0x05]);
+    gyrotest::ros1::field(&mut c, "compression", compression.as_bytes());
+    gyrotest::ros1::field(&mut c, "size", &size.to_le_bytes());
+    gyrotest::ros1::record(&mut bag, &c, packed);
     bag
 }
 

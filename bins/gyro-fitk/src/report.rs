@@ -301,6 +301,8 @@ pub fn value_pm(value: f64, se: f64) -> String {
 /// large value means the plateau means scatter more than their samples suggest, not that the
 /// standard errors are too small.
 fn chi_square_meaning(chi2: &[f64; 3]) -> String {
+    // Past 3 the value is no chance: for the 32 degrees of freedom of a 36-plateau test, 99.9 %
+    // of reduced chi-squares of a right model with independent samples lie below 1.9.
     let worst = chi2.iter().copied().fold(0.0, f64::max);
     let base = "The reduced chi-square compares the plateau means' scatter about the fit with \
 the scatter their own samples predict (1 when the samples are independent and the model fits).";

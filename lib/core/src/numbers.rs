@@ -16,12 +16,12 @@ pub fn with_se(value: f64, se: f64) -> (String, String) {
     let decimals = decimals_for(se);
     if decimals > 6 {
         // Beyond six decimals the zeros hide the digits: both get an exponent, the value as
-        // many significant digits as reach the error's second one.
+        // many significant digits as reach the error's second one (at most the 17 an f64 holds).
         let magnitude = |v: f64| v.abs().log10().floor() as i32;
         let digits = if value == 0.0 {
             1
         } else {
-            (magnitude(value) - magnitude(round_sig(se, 2)) + 2).max(1)
+            (magnitude(value) - magnitude(round_sig(se, 2)) + 2).clamp(1, 17)
         };
         return (sig(value, digits as usize), sig(se, 2));
     }
@@ -37,14 +37,14 @@ fn decimals_for(se: f64) -> usize {
     (1 - exp).max(0) as usize
 }
 
-/// `v` rounded to `n` significant digits.
+/// `v` rounded to `n` significant digits, through the decimal formatter, so that no power of
+/// ten is formed (one would overflow for a subnormal `v`, or underflow for a huge one).
 fn round_sig(v: f64, n: i32) -> f64 {
     if v == 0.0 || !v.is_finite() {
         return v;
     }
-    let exp = v.abs().log10().floor() as i32;
-    let factor = 10f64.powi(n - 1 - exp);
-    (v * factor).round() / factor
+    let digits = usize::try_from(n.max(1) - 1).unwrap_or(0);
+    format!("{v:.digits$e}").parse().unwrap_or(v)
 }
 
 /// `v` to `n` significant digits (at least one): plain decimals for magnitudes from 1e-4 to
@@ -111,5 +111,9 @@ mod tests {
         assert_eq!(sig(0.0, 3), "0");
         assert_eq!(sig(9.9996, 3), "10.0");
         assert_eq!(seconds(0.004999999999046318), "0.005");
+        // Magnitudes at the edges of f64 keep their digits.
+        assert_eq!(sig(4.9e-320, 2), "4.9e-320");
+        assert_eq!(sig(1.7e308, 2), "1.7e308");
+        assert_eq!(with_se(1.0, 3.3e-320).1, "3.3e-320");
     }
 }
