@@ -326,6 +326,57 @@ fn an_mcap_chunk_that_claims_gigabytes_is_refused_within_bounds() {
 }
 
 #[test]
+fn a_summary_channel_string_that_states_gigabytes_is_refused_within_bounds() {
+    // The input the MCAP fuzz target found: one byte of the fixture changed, in a Channel
+    // record of the summary, makes its message encoding state 4.1 GB in a record of a few
+    // dozen bytes.
+    let file = testdata("bag/mcap_zstd.mcap");
+    let whole = bag(&file, &["--topic", "/imu/data", "--time", "log"]);
+    whole.success();
+    let mut bytes = std::fs::read(&file).unwrap();
+    bytes[49_403] ^= 0xf5;
+    let path = scratch("gyro-bag-hostile").join("summary-channel.mcap");
+    std::fs::write(&path, &bytes).unwrap();
+    let out = bounded(&path, "--topic /imu/data --time log");
+    // The summary's CRC no longer matches, so the data section is read through: every
+    // message is there, and the damaged record after them is named.
+    assert_prefix(&out, &whole.lines(), "summary channel");
+    out.fails(
+        1,
+        "Channel record's message encoding needs 4110417923 bytes",
+    );
+    assert_eq!(out.lines().len(), whole.lines().len(), "every message");
+    bounded(&path, "--list").fails(1, "Channel record's message encoding");
+}
+
+#[test]
+fn a_channel_string_that_overruns_its_record_inside_a_chunk_is_refused_within_bounds() {
+    // A crafted file whose checksums do not give it away: the CRCs are zero (not stored),
+    // and the topic's length prefix in the chunk's Channel record states 4.1 GB.
+    let msgs: Vec<Vec<u8>> = (0..20)
+        .map(|i| cdr_imu(i, [0.1; 3], [0.0, 0.0, 9.8]))
+        .collect();
+    let path = scratch("gyro-bag-hostile").join("chunk-channel.mcap");
+    write_mcap(&path, &msgs, None, false);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let records = mcap_records(&bytes);
+    let &(_, chunk, _) = records.iter().find(|r| r.0 == 0x06).expect("a chunk");
+    let &(_, data_end, _) = records.iter().find(|r| r.0 == 0x0f).expect("a data end");
+    // The chunk's uncompressed CRC follows the opcode, the length, two times and a size.
+    bytes[chunk + 9 + 24..chunk + 9 + 28].fill(0);
+    bytes[data_end + 9..data_end + 13].fill(0);
+    let topic = bytes
+        .windows(8)
+        .position(|w| w == b"\x04\x00\x00\x00/imu")
+        .expect("the topic");
+    bytes[topic..topic + 4].copy_from_slice(&0xF5F5_0004u32.to_le_bytes());
+    std::fs::write(&path, &bytes).unwrap();
+    let out = bounded(&path, "--topic /imu");
+    out.fails(1, "Channel record's topic");
+    assert!(out.stderr.contains("4126474244"), "{}", out.stderr);
+}
+
+#[test]
 fn database_views_generated_columns_and_missing_tables_are_refused() {
     let rows = "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER, timestamp INTEGER, data BLOB);";
     for (case, sql, needle) in [

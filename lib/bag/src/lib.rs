@@ -20,6 +20,7 @@ use std::path::Path;
 use gyrocal_core::{Error, Result};
 
 pub mod mcapfile;
+mod mcaprec;
 pub mod msg;
 pub mod ros1;
 pub mod ros2;

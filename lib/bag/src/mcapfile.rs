@@ -1,20 +1,25 @@
-//! MCAP files, alone or as the storage of a ROS 2 bag, read with the `mcap` crate.
+//! MCAP files, alone or as the storage of a ROS 2 bag.
 //!
 //! Messages are read from the start, chunk after chunk, each chunk's CRC checked before any of
-//! its messages is handed over. With a summary section, the topics are known before the read
-//! and `--list` takes its counts from the summary's statistics and message indexes; without
-//! one (a recorder that died, a writer told to skip it) or when it does not parse, `--list`
-//! reads the file through.
+//! its messages is handed over, and the file's end checked after the last. With a summary
+//! section whose CRC matches, the topics are known before the read and `--list` takes its
+//! counts from the summary's statistics and message indexes; without one (a recorder that
+//! died, a writer told to skip it) or when it does not read, `--list` reads the file through.
+//!
+//! The `mcap` crate finds the records, inflates chunks and checks CRCs; every record it hands
+//! over is checked by [`crate::mcaprec::check`] before it is parsed, since the crate believes
+//! the lengths inside a record.
 
 use std::collections::HashMap;
 use std::fs::File;
 use std::io::{self, BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
-use gyrocal_core::{Error, Result};
-use mcap::Summary;
-use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+use gyrocal_core::{Error, Result, shown};
+use mcap::records::{Record, op};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
+use crate::mcaprec;
 use crate::msg::Encoding;
 use crate::source::{Feedback, OnMessage, Recording, Topic, Topics};
 
@@ -26,6 +31,19 @@ const RECORD_LIMIT: usize = 1 << 30;
 /// The most a compressed chunk is believed to inflate (see the ROS 1 reader's bound of the
 /// same name): a chunk that states more is a bomb.
 const MAX_INFLATION: usize = 256;
+
+/// The Footer record and the closing magic: opcode, length, three fields, magic.
+const FOOTER_AND_MAGIC: u64 = 1 + 8 + 20 + 8;
+
+/// What the summary section tells: the channels, their message counts, the chunks.
+#[derive(Debug, Default)]
+struct Summary {
+    /// (channel id, topic, schema name, message encoding), in the summary's order.
+    channels: Vec<(u16, String, String, String)>,
+    counts: Option<HashMap<u16, u64>>,
+    /// (chunk start, chunk length, message index length) of each chunk.
+    chunks: Vec<(u64, u64, u64)>,
+}
 
 /// An open MCAP file.
 pub struct Mcap {
@@ -48,7 +66,7 @@ impl Mcap {
     pub fn open(path: &Path) -> Result<Mcap> {
         let (place, mut file, len) = crate::source::open_file(path)?;
         let (summary, no_summary) = match read_summary(&mut file, len) {
-            Ok(Some(s)) if !s.chunk_indexes.is_empty() => (Some(s), None),
+            Ok(Some(s)) if !s.chunks.is_empty() => (Some(s), None),
             Ok(Some(_)) => (None, Some("its summary indexes no chunk".to_string())),
             Ok(None) => (None, Some("it has no summary section".to_string())),
             Err(e) => (None, Some(format!("its summary does not read ({e})"))),
@@ -90,17 +108,10 @@ impl Mcap {
 
     fn summary_topics(summary: &Summary) -> Topics {
         let mut topics = Topics::default();
-        let mut channels: Vec<_> = summary.channels.values().collect();
-        channels.sort_by_key(|c| c.id);
-        for c in channels {
-            let ty = c.schema.as_ref().map_or("", |s| s.name.as_str());
-            let i = topics.add(&c.topic, ty, Encoding::of(&c.message_encoding));
-            if let Some(stats) = &summary.stats {
-                topics.list[i].count += stats
-                    .channel_message_counts
-                    .get(&c.id)
-                    .copied()
-                    .unwrap_or(0);
+        for (id, topic, ty, encoding) in &summary.channels {
+            let i = topics.add(topic, ty, Encoding::of(encoding));
+            if let Some(counts) = &summary.counts {
+                topics.list[i].count += counts.get(id).copied().unwrap_or(0);
             }
         }
         topics
@@ -120,36 +131,122 @@ impl Mcap {
             .try_clone()
             .and_then(|mut f| f.seek(SeekFrom::Start(0)).map(|_| f))
             .map_err(|e| Error::io(&self.path, e))?;
-        let counting = Counting {
+        let mut input = Counting {
             inner: BufReader::with_capacity(1 << 16, file),
             feedback: self.feedback.clone(),
         };
         let mut topics = Topics::default();
-        let mut slot: HashMap<u16, (usize, Option<usize>, Option<Encoding>)> = HashMap::new();
+        let mut schemas: HashMap<u16, String> = HashMap::new();
+        let mut channels: HashMap<u16, Channel> = HashMap::new();
         // Every chunk's CRC is checked before any of its messages is handed over, and the
         // data section's at its end: a flipped bit is damage, never a reading.
-        let options = mcap::sans_io::LinearReaderOptions::default()
+        let options = LinearReaderOptions::default()
             .with_prevalidate_chunk_crcs(true)
             .with_validate_data_section_crc(true)
             .with_record_length_limit(self.record_limit());
-        for m in mcap::io::MessageReader::new_with_options(counting, options) {
-            let m = m.map_err(|e| self.damaged(e))?;
-            let c = &m.channel;
-            let &mut (i, w, enc) = slot.entry(c.id).or_insert_with(|| {
-                let ty = c.schema.as_ref().map_or("", |s| s.name.as_str());
-                let enc = Encoding::of(&c.message_encoding);
-                let i = topics.add(&c.topic, ty, enc);
-                (i, wanted.iter().position(|t| *t == c.topic), enc)
-            });
-            let t = log_ns(m.log_time);
-            topics.list[i].saw(t);
-            if let (Some(w), Some(enc), false) = (w, enc, list_only) {
-                let ty = c.schema.as_ref().map_or("", |s| s.name.as_str());
-                on(w, ty, t, enc, &m.data)?;
+        let mut reader = LinearReader::new_with_options(options);
+        let mut past_data_end = false;
+        while let Some(event) = reader.next_event() {
+            let (opcode, body) = match event.map_err(|e| self.damaged(e))? {
+                LinearReadEvent::ReadRequest(need) => {
+                    let n = input
+                        .read(reader.insert(need))
+                        .map_err(|e| Error::io(&self.path, e))?;
+                    reader.notify_read(n);
+                    continue;
+                }
+                LinearReadEvent::Record { opcode, data } => (opcode, data),
+            };
+            mcaprec::check(opcode, body).map_err(|e| self.damaged(e))?;
+            if past_data_end {
+                // The summary repeats what the data section told; only its framing (and the
+                // file's end, which the reader checks) matters here.
+                continue;
+            }
+            match opcode {
+                op::SCHEMA => {
+                    if let Record::Schema { header, .. } =
+                        mcap::parse_record(opcode, body).map_err(|e| self.damaged(e))?
+                    {
+                        schemas.entry(header.id).or_insert(header.name);
+                    }
+                }
+                op::CHANNEL => {
+                    if let Record::Channel(c) =
+                        mcap::parse_record(opcode, body).map_err(|e| self.damaged(e))?
+                    {
+                        let ty = schema_name(&schemas, c.schema_id)
+                            .map_err(|e| self.damaged(e))?
+                            .to_string();
+                        if let Some(seen) = channels.get(&c.id) {
+                            if seen.topic != c.topic {
+                                return Err(self.damaged(format!(
+                                    "channel {} is defined twice, as {} and as {}",
+                                    c.id,
+                                    shown(&seen.topic),
+                                    shown(&c.topic)
+                                )));
+                            }
+                            continue;
+                        }
+                        let enc = Encoding::of(&c.message_encoding);
+                        let topic_index = topics.add(&c.topic, &ty, enc);
+                        let wanted_as = wanted.iter().position(|t| *t == c.topic);
+                        channels.insert(
+                            c.id,
+                            Channel {
+                                topic: c.topic,
+                                topic_index,
+                                wanted_as,
+                                encoding: enc,
+                                ty,
+                            },
+                        );
+                    }
+                }
+                op::MESSAGE => {
+                    if let Record::Message { header, data } =
+                        mcap::parse_record(opcode, body).map_err(|e| self.damaged(e))?
+                    {
+                        let Some(c) = channels.get(&header.channel_id) else {
+                            return Err(self.damaged(format!(
+                                "a message on channel {}, which no Channel record before it defines",
+                                header.channel_id
+                            )));
+                        };
+                        let t = log_ns(header.log_time);
+                        topics.list[c.topic_index].saw(t);
+                        if let (Some(w), Some(enc), false) = (c.wanted_as, c.encoding, list_only) {
+                            on(w, &c.ty, t, enc, &data)?;
+                        }
+                    }
+                }
+                op::DATA_END => past_data_end = true,
+                _ => {}
             }
         }
         Ok(topics.list)
     }
+}
+
+/// A channel met in the data section.
+struct Channel {
+    topic: String,
+    topic_index: usize,
+    /// Its place among the topics asked for, if asked for.
+    wanted_as: Option<usize>,
+    encoding: Option<Encoding>,
+    ty: String,
+}
+
+/// The name of schema ID, "" for 0 (no schema); an id no Schema record defined is damage.
+fn schema_name(schemas: &HashMap<u16, String>, id: u16) -> std::result::Result<&str, String> {
+    if id == 0 {
+        return Ok("");
+    }
+    schemas.get(&id).map(String::as_str).ok_or_else(|| {
+        format!("a channel names schema {id}, which no Schema record before it defines")
+    })
 }
 
 impl Mcap {
@@ -161,19 +258,12 @@ impl Mcap {
         };
         let mut topics = Topics::default();
         let mut of_channel = HashMap::new();
-        let mut channels: Vec<_> = summary.channels.values().collect();
-        channels.sort_by_key(|c| c.id);
-        for c in channels {
-            let ty = c.schema.as_ref().map_or("", |s| s.name.as_str());
-            of_channel.insert(
-                c.id,
-                topics.add(&c.topic, ty, Encoding::of(&c.message_encoding)),
-            );
+        for (id, topic, ty, encoding) in &summary.channels {
+            of_channel.insert(*id, topics.add(topic, ty, Encoding::of(encoding)));
         }
         let mut buf = Vec::new();
-        for chunk in &summary.chunk_indexes {
-            let start = chunk.chunk_start_offset.saturating_add(chunk.chunk_length);
-            let len = chunk.message_index_length;
+        for &(chunk_start, chunk_length, len) in &summary.chunks {
+            let start = chunk_start.saturating_add(chunk_length);
             if start.saturating_add(len) > self.len || len > 1 << 30 {
                 return Err(format!(
                     "a message index at bytes {start}.. lies outside the file"
@@ -184,9 +274,12 @@ impl Mcap {
                 .seek(SeekFrom::Start(start))
                 .and_then(|_| self.file.read_exact(&mut buf))
                 .map_err(|e| e.to_string())?;
-            for record in mcap::read::LinearReader::sans_magic(&buf) {
-                if let mcap::records::Record::MessageIndex(index) =
-                    record.map_err(|e| e.to_string())?
+            mcaprec::each(&buf, start, |opcode, body| {
+                if opcode != op::MESSAGE_INDEX {
+                    return Ok(());
+                }
+                if let Record::MessageIndex(index) =
+                    mcap::parse_record(opcode, body).map_err(|e| e.to_string())?
                 {
                     let &i = of_channel.get(&index.channel_id).ok_or_else(|| {
                         format!("message index of unknown channel {}", index.channel_id)
@@ -195,7 +288,8 @@ impl Mcap {
                         topics.list[i].saw(log_ns(e.log_time));
                     }
                 }
-            }
+                Ok(())
+            })?;
         }
         Ok(topics.list)
     }
@@ -236,26 +330,89 @@ fn log_ns(t: u64) -> i64 {
     i64::try_from(t).unwrap_or(i64::MAX)
 }
 
-fn read_summary(file: &mut File, len: u64) -> mcap::McapResult<Option<Summary>> {
-    let mut reader = SummaryReader::new_with_options(
-        SummaryReaderOptions::default()
-            .with_file_size(len)
-            // Summary records are never compressed: none is longer than the file.
-            .with_record_length_limit(usize::try_from(len).unwrap_or(usize::MAX).min(RECORD_LIMIT)),
-    );
-    while let Some(event) = reader.next_event() {
-        match event? {
-            SummaryReadEvent::ReadRequest(need) => {
-                let n = file.read(reader.insert(need))?;
-                reader.notify_read(n);
-            }
-            SummaryReadEvent::SeekRequest(to) => {
-                let pos = file.seek(to)?;
-                reader.notify_seeked(pos);
-            }
-        }
+/// The summary section, found through the Footer, its CRC checked when the writer stored
+/// one, and every record in it checked before it is parsed. `None` when the file has none.
+fn read_summary(file: &mut File, len: u64) -> std::result::Result<Option<Summary>, String> {
+    if len < MAGIC.len() as u64 + FOOTER_AND_MAGIC {
+        return Err("the file is too short for a footer".into());
     }
-    Ok(reader.finish())
+    let footer_at = len - FOOTER_AND_MAGIC;
+    let mut footer = [0u8; FOOTER_AND_MAGIC as usize];
+    file.seek(SeekFrom::Start(footer_at))
+        .and_then(|_| file.read_exact(&mut footer))
+        .map_err(|e| e.to_string())?;
+    let word = |at: usize| {
+        let mut le = [0u8; 8];
+        le.copy_from_slice(&footer[at..at + 8]);
+        u64::from_le_bytes(le)
+    };
+    if footer[0] != op::FOOTER || word(1) != 20 || &footer[29..] != MAGIC {
+        return Err("it does not end with a Footer record and the magic".into());
+    }
+    let summary_start = word(9);
+    let stated_crc = u32::from_le_bytes([footer[25], footer[26], footer[27], footer[28]]);
+    if summary_start == 0 {
+        return Ok(None);
+    }
+    if summary_start < MAGIC.len() as u64 || summary_start > footer_at {
+        return Err(format!(
+            "the footer places it at byte {summary_start}, outside the file's records"
+        ));
+    }
+    let summary_len = footer_at - summary_start;
+    if summary_len > RECORD_LIMIT as u64 {
+        return Err(format!(
+            "it states {summary_len} bytes, more than is believed"
+        ));
+    }
+    // The CRC covers the summary and the footer up to the CRC itself.
+    let mut bytes = vec![0u8; summary_len as usize + 1 + 8 + 16];
+    file.seek(SeekFrom::Start(summary_start))
+        .and_then(|_| file.read_exact(&mut bytes))
+        .map_err(|e| e.to_string())?;
+    let crc = crc32fast::hash(&bytes);
+    if stated_crc != 0 && crc != stated_crc {
+        return Err(format!(
+            "its CRC is {crc:#010x}, the footer states {stated_crc:#010x}"
+        ));
+    }
+    bytes.truncate(summary_len as usize);
+    let mut summary = Summary::default();
+    let mut schemas = HashMap::new();
+    let mut channels = Vec::new();
+    mcaprec::each(&bytes, summary_start, |opcode, body| {
+        if !matches!(
+            opcode,
+            op::SCHEMA | op::CHANNEL | op::STATISTICS | op::CHUNK_INDEX
+        ) {
+            return Ok(());
+        }
+        match mcap::parse_record(opcode, body).map_err(|e| e.to_string())? {
+            Record::Schema { header, .. } => {
+                schemas.entry(header.id).or_insert(header.name);
+            }
+            Record::Channel(c) => channels.push(c),
+            Record::Statistics(s) => {
+                summary.counts = Some(s.channel_message_counts.into_iter().collect());
+            }
+            Record::ChunkIndex(c) => {
+                summary
+                    .chunks
+                    .push((c.chunk_start_offset, c.chunk_length, c.message_index_length))
+            }
+            _ => {}
+        }
+        Ok(())
+    })?;
+    channels.sort_by_key(|c| c.id);
+    channels.dedup_by_key(|c| c.id);
+    for c in channels {
+        let ty = schema_name(&schemas, c.schema_id)?.to_string();
+        summary
+            .channels
+            .push((c.id, c.topic, ty, c.message_encoding));
+    }
+    Ok(Some(summary))
 }
 
 /// A reader that reports the bytes it hands over.
