@@ -54,7 +54,7 @@ fn load(paths: &[PathBuf]) -> Result<Parts> {
     };
     for path in paths {
         let name = path.display().to_string();
-        let file = CalFile::load(path)?;
+        let file = cli::files::cal_file(path)?;
         let twice = |part: &str, first: &str| {
             Error::usage(
                 &name,

@@ -327,7 +327,7 @@ fn extract(rec: &mut dyn Recording, args: &Cli) -> Result<()> {
             None
         }
         // A usage error (a topic of another type) is found before any record is kept.
-        Err(e) if e.exit_code() == 2 => return Err(e),
+        Err(e) if e.kind() == gyrocal_core::error::Kind::Usage => return Err(e),
         Err(e) => Some(e),
     };
     if header_time {

@@ -12,7 +12,6 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, ValueEnum};
-use gyrocal::allan::NoiseReport;
 use gyrocal::fit::{self, FitOptions};
 use gyrocal::plan::BodyAxis;
 use gyrocal::{Error, Result};
@@ -552,7 +551,11 @@ fn rate_test_main(args: &RateTest) -> Result<()> {
     let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
     let figures = fit::axis_figures(&fit, &stats);
     // The noise file is read first: a bad one is a usage error before anything is written.
-    let noise = args.noise.as_deref().map(NoiseReport::load).transpose()?;
+    let noise = args
+        .noise
+        .as_deref()
+        .map(cli::files::noise_report)
+        .transpose()?;
     let contents = report::Report {
         source: &input.source,
         fit: &fit,
@@ -611,7 +614,7 @@ fn rate_test_main(args: &RateTest) -> Result<()> {
         stats.len(),
         input.records
     ));
-    cal.write_stdout()
+    cli::files::write_stdout(&cal.to_json_string())
 }
 
 /// The certificate's facts of a rate test: the run's date and span from the event log, the
@@ -765,7 +768,7 @@ fn known_angle_main(args: &KnownAngle) -> Result<()> {
         counts.iter().sum::<usize>()
     ));
     outs.finish()?;
-    cal.write_stdout()
+    cli::files::write_stdout(&cal.to_json_string())
 }
 
 fn multi_position_main(args: &MultiPosition) -> Result<()> {
@@ -814,7 +817,7 @@ fn multi_position_main(args: &MultiPosition) -> Result<()> {
         sol.accel.rms_g(),
         sol.gyro.rms_deg()
     ));
-    cal.write_stdout()
+    cli::files::write_stdout(&cal.to_json_string())
 }
 
 impl Common {
@@ -830,7 +833,7 @@ fn keep_parts(cal: &mut gyrocal::cal::Calibration, args: &Common) -> Result<()> 
     let Some(path) = &args.cal else {
         return Ok(());
     };
-    let base = gyrocal::cal::Calibration::load(path)?;
+    let base = cli::files::calibration(path)?;
     if base.input_unit != cal.input_unit {
         return Err(Error::usage(
             path.display().to_string(),
@@ -866,7 +869,7 @@ fn thermal_main(args: &Thermal) -> Result<()> {
     )?;
     let base = match &args.common.cal {
         Some(path) => {
-            let base = gyrocal::cal::Calibration::load(path)?;
+            let base = cli::files::calibration(path)?;
             if let Some(unit) = &args.common.gyro_unit
                 && unit != &base.input_unit
             {
@@ -940,7 +943,7 @@ fn thermal_main(args: &Thermal) -> Result<()> {
         fit.bias.y,
         fit.bias.z
     ));
-    cal.write_stdout()
+    cli::files::write_stdout(&cal.to_json_string())
 }
 
 /// `--min-rests`: a count of at least 10, the accelerometer's 9 parameters and one to judge

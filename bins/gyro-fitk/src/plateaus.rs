@@ -58,7 +58,7 @@ pub fn read(
     let t = s.input_col("t")?;
     let g = s.input_cols(["gx", "gy", "gz"])?;
     let windows = match events {
-        Some(p) => events::read_windows(p)?,
+        Some(p) => gyrocal_cli::files::windows(p)?,
         None => Vec::new(),
     };
     let mut labeller = events.map(|_| Labeller::new(windows.clone()));

@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use gyrocal::events::{self, Labeller};
+use gyrocal::events::Labeller;
 use gyrocal::kalman::{DEFAULT_GATE_COUNT, DEFAULT_GATE_SIGMA, DEFAULT_Q, RateFilter, Settings};
 use gyrocal::{Error, Result};
 use gyrocal_cli::{self as cli, IoArgs, Triple};
@@ -83,7 +83,7 @@ fn main() -> ExitCode {
         let r = match (args.r, args.bias_stability, &args.noise) {
             (Some(r), _, _) => r.0,
             (None, Some(s), _) => s.0.map(|x| x * x),
-            (None, None, Some(path)) => gyrocal::allan::NoiseReport::load(path)?.kalman_r,
+            (None, None, Some(path)) => cli::files::noise_report(path)?.kalman_r,
             (None, None, None) => {
                 return Err(Error::usage_msg(
                     "give --r VARIANCE, --bias-stability SIGMA or --noise FILE (gyro-allan measures it on a static recording)",
@@ -106,7 +106,7 @@ fn main() -> ExitCode {
             s.maybe_col("seg")
         };
         let mut labeller = match &args.events {
-            Some(p) => Some(Labeller::new(events::read_windows(p)?)),
+            Some(p) => Some(Labeller::new(cli::files::windows(p)?)),
             None => None,
         };
         let t_col = if labeller.is_some() {

@@ -85,7 +85,7 @@ fn main() -> ExitCode {
             outs.claim("--plot", p)?;
         }
         // The file is read first: a bad --cal is a usage error before any data is read.
-        let base = args.cal.as_deref().map(CalFile::load).transpose()?;
+        let base = args.cal.as_deref().map(cli::files::cal_file).transpose()?;
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
         let m = s.input_cols(["mx", "my", "mz"])?;
         let mut samples = Vec::new();
@@ -131,7 +131,7 @@ fn main() -> ExitCode {
             }
         }
         outs.finish()?;
-        file.write_stdout()
+        cli::files::write_stdout(&file.to_json_string())
     })
 }
 

@@ -8,7 +8,6 @@ use std::process::ExitCode;
 mod serve;
 
 use clap::{Parser, Subcommand};
-use gyrocal::plan::Plan;
 use gyrocal::{Error, Result};
 use gyrocal_cli as cli;
 use gyrocal_records::{Cell, Format, RecordWriter};
@@ -171,7 +170,7 @@ fn main() -> ExitCode {
             idle_s,
         } => {
             let cfg = SimConfig::load(&config)?;
-            let plan = Plan::load(&plan)?;
+            let plan = cli::files::plan(&plan)?;
             std::fs::create_dir_all(&out)
                 .map_err(|e| Error::io(out.display().to_string(), e).into_usage())?;
             let mut raw =

@@ -93,7 +93,7 @@ impl Log {
 fn main() -> ExitCode {
     cli::run("turntable-step", || {
         let args: Cli = cli::parse()?;
-        let plan = Plan::load(&args.plan)?;
+        let plan = cli::files::plan(&args.plan)?;
         let mut log = Log {
             out: std::io::stdout(),
         };

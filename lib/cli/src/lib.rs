@@ -10,7 +10,8 @@
 //! SIGTERM armed by [`stop_on_signals`]), the value parsers that state a flag's range once
 //! ([`positive`], [`non_negative`], [`at_least_one`], [`format_parser`], ...), [`Triple`] for
 //! per-axis values, [`progress_bar`] (on stderr, only on a terminal), and [`Outputs`], the
-//! files a program writes besides stdout (never over an input, whole or not at all).
+//! files a program writes besides stdout (never over an input, whole or not at all), and
+//! [`files`], which reads the toolkit's own files named on the command line.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -21,6 +22,7 @@ use std::sync::{Arc, OnceLock};
 use gyrocal_core::Result;
 use gyrocal_records::{Format, StreamOptions};
 
+pub mod files;
 pub mod output;
 pub use output::Outputs;
 
@@ -31,12 +33,25 @@ pub fn run(program: &'static str, body: impl FnOnce() -> Result<()>) -> ExitCode
     let _ = PROGRAM.set(program);
     match output::check_stdout_open().and_then(|()| body()) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) if e.is_broken_pipe() => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("{program}: {e}");
-            // exit_code() is 1 or 2 here; both fit in u8.
-            ExitCode::from(e.exit_code() as u8)
+            if !e.is_broken_pipe() {
+                eprintln!("{program}: {e}");
+            }
+            ExitCode::from(exit_code(&e))
         }
+    }
+}
+
+/// The exit code an error means (contract section 7): 0 when the reader of the output went
+/// away (`head`, a closed pipe), 1 for bad data or a device that misbehaved, 2 for bad usage
+/// (a flag, or a file named on the command line).
+pub fn exit_code(e: &gyrocal_core::Error) -> u8 {
+    if e.is_broken_pipe() {
+        return 0;
+    }
+    match e.kind() {
+        gyrocal_core::error::Kind::Data => 1,
+        gyrocal_core::error::Kind::Usage => 2,
     }
 }
 
@@ -454,5 +469,27 @@ impl clap::builder::ValueParserFactory for Triple {
     type Parser = clap::builder::ValueParser;
     fn value_parser() -> Self::Parser {
         clap::builder::ValueParser::new(|s: &str| s.parse::<Triple>())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gyrocal_core::Error;
+
+    #[test]
+    fn exit_codes_follow_the_contract() {
+        assert_eq!(exit_code(&Error::data("<stdin>:3", "bad")), 1);
+        assert_eq!(exit_code(&Error::usage("--cal", "bad")), 2);
+        let pipe = Error::io(
+            "<stdout>",
+            std::io::Error::from(std::io::ErrorKind::BrokenPipe),
+        );
+        assert_eq!(exit_code(&pipe), 0);
+        let full = Error::io("<stdout>", std::io::Error::other("disk full"));
+        assert_eq!(exit_code(&full), 1);
+        // A file named on the command line that cannot be read is the user's to fix.
+        let missing = Error::io("cal.json", std::io::Error::other("gone")).into_usage();
+        assert_eq!(exit_code(&missing), 2);
     }
 }

@@ -324,7 +324,7 @@ mod tests {
         let mut out = Outputs::new([Some(input.as_path())]).unwrap();
         for p in [&input, &link, &dir.join(".").join("raw.csv")] {
             let e = out.claim("--report", p).unwrap_err();
-            assert_eq!(e.exit_code(), 2);
+            assert_eq!(e.kind(), gyrocal_core::error::Kind::Usage);
             assert!(
                 e.to_string().contains("never writes over its own input"),
                 "{e}"
@@ -366,7 +366,7 @@ mod tests {
         let e = out
             .claim("--report", Path::new("/nonexistent/x.html"))
             .unwrap_err();
-        assert_eq!(e.exit_code(), 2);
+        assert_eq!(e.kind(), gyrocal_core::error::Kind::Usage);
         assert!(e.to_string().contains("cannot be written"), "{e}");
     }
 

@@ -1,18 +1,18 @@
-//! The one error type of the toolkit, and the exit code each kind maps to.
+//! The one error type of the toolkit: whose fault it is (the data's or the usage's), where,
+//! and what.
 //!
-//! Contract section 7: data and device problems exit 1, usage problems exit 2, and a reader that
-//! closed our stdout early is not an error at all (exit 0). Every message has the form
-//! `WHERE: WHAT`; the program name is put in front by `gyrocal_cli::run`.
+//! Every message has the form `WHERE: WHAT`; `gyrocal_cli::run` puts the program's name in
+//! front and `gyrocal_cli::exit_code` decides the exit code of each kind (contract section 7).
 
 use std::fmt;
 use std::io;
 
-/// What went wrong, at the level that decides the exit code.
+/// Whose fault an error is, which is what decides its exit code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
-    /// Bad input data or a misbehaving device: exit 1.
+    /// Bad input data or a misbehaving device.
     Data,
-    /// Bad flags, or a missing or invalid file named on the command line: exit 2.
+    /// Bad flags, or a missing or invalid file named on the command line.
     Usage,
 }
 
@@ -115,17 +115,6 @@ impl Error {
             .as_ref()
             .is_some_and(|e| e.kind() == io::ErrorKind::BrokenPipe)
     }
-
-    /// The exit code of contract section 7.
-    pub fn exit_code(&self) -> i32 {
-        if self.is_broken_pipe() {
-            return 0;
-        }
-        match self.kind {
-            Kind::Data => 1,
-            Kind::Usage => 2,
-        }
-    }
 }
 
 impl fmt::Display for Error {
@@ -200,16 +189,6 @@ pub fn read_named_file(path: &std::path::Path) -> Result<(String, String)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn exit_codes_follow_the_contract() {
-        assert_eq!(Error::data("<stdin>:3", "bad").exit_code(), 1);
-        assert_eq!(Error::usage("--cal", "bad").exit_code(), 2);
-        let pipe = Error::io("<stdout>", io::Error::from(io::ErrorKind::BrokenPipe));
-        assert_eq!(pipe.exit_code(), 0);
-        let full = Error::io("<stdout>", io::Error::other("disk full"));
-        assert_eq!(full.exit_code(), 1);
-    }
 
     #[test]
     fn message_is_place_then_what() {

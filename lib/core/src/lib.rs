@@ -1,7 +1,7 @@
 //! gyrocal-core: what every crate of the toolkit shares.
 //!
 //! - [`Error`] and [`Result`]: the one error type, a place (`<stdin>:12`, `cal.json`, `seg 3`)
-//!   and a message, and the exit code each kind maps to (contract section 7).
+//!   and a message, and whose fault it is (the data's or the usage's).
 //! - [`json`]: JSON read strictly (a key given twice is refused), for records and for files.
 //! - [`shown`]: text from a file, escaped and cut to a length fit for a message.
 //! - [`error::read_named_file`] and [`error::open_named_file`]: files named on the command line,

@@ -495,10 +495,11 @@ impl NoiseReport {
         serde_json::to_string_pretty(self).unwrap_or_default() + "\n"
     }
 
-    /// Reads a report named on the command line; a file that is not one is a usage error.
-    pub fn load(path: &std::path::Path) -> crate::Result<Self> {
-        let (place, text) = crate::error::read_named_file(path)?;
-        let value = crate::json::parse(&text)
+    /// Parses the text of a report named on the command line; `place` names it in errors. A
+    /// text that is not one is a usage error.
+    pub fn from_json_str(text: &str, place: &str) -> crate::Result<Self> {
+        let place = place.to_string();
+        let value = crate::json::parse(text)
             .map_err(|e| crate::Error::usage(&place, format!("not valid JSON: {e}")))?;
         let report: NoiseReport = serde_json::from_value(value).map_err(|e| {
             crate::Error::usage(&place, format!("not a gyro-allan noise report: {e}"))

@@ -6,7 +6,7 @@
 //! matrix-vector product. Optional parts: an accelerometer model `a = A^-1 (a_raw - a_0)`, a gyro
 //! g-sensitivity G with `w_b = M^-1 (w_g - w_0 - G a)`, and a magnetometer model
 //! `m = S^-1 (m_raw - b_m)` (contract section 8.2), which is also a file of its own
-//! ([`MagFile`], kind `gyrocal.mag.v1`). [`CalFile::load`] reads either kind.
+//! ([`MagFile`], kind `gyrocal.mag.v1`). [`CalFile::from_json_str`] reads either kind.
 //!
 //! ```
 //! use gyrocal::cal::Calibration;
@@ -297,12 +297,8 @@ pub enum CalFile {
 }
 
 impl CalFile {
-    /// Reads and validates a file of either kind; every problem is a usage error (exit 2).
-    pub fn load(path: &std::path::Path) -> Result<Self> {
-        let (place, text) = crate::error::read_named_file(path)?;
-        Self::from_json_str(&text, &place)
-    }
-
+    /// Parses and validates the JSON text of a file of either kind; `place` names it in
+    /// errors, every one a usage error (the file was named on the command line).
     pub fn from_json_str(text: &str, place: &str) -> Result<Self> {
         let mut obj = parse_object(text, place)?;
         match obj.get("kind").and_then(Value::as_str) {
@@ -330,11 +326,6 @@ impl CalFile {
         }
     }
 
-    /// Writes the file's text to stdout.
-    pub fn write_stdout(&self) -> Result<()> {
-        write_stdout(&self.to_json_string())
-    }
-
     /// The file's JSON.
     pub fn to_json(&self) -> Value {
         match self {
@@ -350,14 +341,6 @@ impl CalFile {
             CalFile::Mag(m) => layout(&m.to_json()),
         }
     }
-}
-
-fn write_stdout(text: &str) -> Result<()> {
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    out.write_all(text.as_bytes())
-        .and_then(|()| out.flush())
-        .map_err(|e| Error::io("<stdout>", e))
 }
 
 /// Parses a file's JSON object; a key given twice is refused (contract section 2).
@@ -473,13 +456,6 @@ impl Calibration {
         check_input_unit(input_unit, place)?;
         Self::new(matrix, bias, input_unit, place)
             .map_err(|e| Error::data(place, e.what().to_string()))
-    }
-
-    /// Reads and validates a calibration file. Every problem is a usage error (exit 2): the file
-    /// was named on the command line.
-    pub fn load(path: &std::path::Path) -> Result<Self> {
-        let (place, text) = crate::error::read_named_file(path)?;
-        Self::from_json_str(&text, &place)
     }
 
     /// Parses and validates the JSON text of a calibration file; `place` names it in errors.
@@ -613,11 +589,6 @@ impl Calibration {
             obj.insert(k.clone(), v.clone());
         }
         Value::Object(obj)
-    }
-
-    /// Writes the file's text to stdout, as gyro-fitk's modes end.
-    pub fn write_stdout(&self) -> Result<()> {
-        write_stdout(&self.to_json_string())
     }
 
     /// The file's text: one key per line, each value on that line (so a matrix reads as its
@@ -840,7 +811,7 @@ mod tests {
         ];
         for (text, want) in cases {
             let e = Calibration::from_json_str(&text, "cal.json").expect_err(&text);
-            assert_eq!(e.exit_code(), 2, "{text}");
+            assert_eq!(e.kind(), crate::error::Kind::Usage, "{text}");
             assert!(e.to_string().starts_with("cal.json: "), "{e}");
             assert!(e.what().contains(want), "{text}: got {e}, want {want}");
         }

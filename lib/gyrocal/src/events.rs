@@ -103,9 +103,9 @@ pub struct Window {
 /// have written: events in time order, one plateau at a time, each `seg` once. A `settled`
 /// without its `dwell_end` gives no plateau when the run was aborted (an `abort` follows it);
 /// without an abort it is an error, since the log was cut short or put together by hand.
-pub fn read_windows(path: &std::path::Path) -> Result<Vec<Window>> {
-    let place = path.display().to_string();
-    let f = crate::error::open_named_file(path)?;
+///
+/// LOG is the log's text, line by line; `place` names it in errors.
+pub fn parse_windows(log: impl BufRead, place: &str) -> Result<Vec<Window>> {
     // The plateau open now: its seg, where it began (line, t) and what it is.
     struct Open {
         seg: u32,
@@ -120,7 +120,7 @@ pub fn read_windows(path: &std::path::Path) -> Result<Vec<Window>> {
     let mut seen = std::collections::HashMap::<u32, usize>::new();
     let mut last_t = f64::NEG_INFINITY;
     let mut out = Vec::new();
-    for (i, line) in std::io::BufReader::new(f).lines().enumerate() {
+    for (i, line) in log.lines().enumerate() {
         let at = format!("{place}:{}", i + 1);
         let line = line.map_err(|e| Error::io(at.clone(), e))?;
         if line.trim().is_empty() {
@@ -246,7 +246,7 @@ impl std::fmt::Display for TimeGoesBack {
 }
 
 impl Labeller {
-    /// `windows` in time order, as [`read_windows`] returns them.
+    /// `windows` in time order, as [`parse_windows`] returns them.
     pub fn new(windows: Vec<Window>) -> Self {
         Labeller {
             windows,
@@ -293,9 +293,6 @@ mod tests {
 
     #[test]
     fn events_round_trip_and_delimit_plateaus() {
-        let dir = std::env::temp_dir().join(format!("gyrocal-events-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("events.ndjson");
         let lines = [
             Event::new(0.0, Kind::Start),
             Event::plateau(1.0, Kind::Command, 0, BodyAxis::Z, -100.0),
@@ -307,8 +304,7 @@ mod tests {
         ];
         let text: String = lines.iter().map(|e| e.to_line() + "\n").collect();
         assert!(text.starts_with("{\"t\":0.0,\"event\":\"start\"}\n{\"t\":1.0,\"event\":\"command\",\"seg\":0,\"axis\":\"z\",\"rate\":-100.0}\n"));
-        std::fs::write(&path, text).unwrap();
-        let w = read_windows(&path).unwrap();
+        let w = parse_windows(text.as_bytes(), "events.ndjson").unwrap();
         assert_eq!(
             w,
             [Window {
@@ -335,14 +331,11 @@ mod tests {
                 t: 12.0
             }
         );
-        let _ = std::fs::remove_dir_all(dir);
     }
 
     /// Logs no run could have written are refused, naming the line.
     #[test]
     fn logs_no_run_could_write_are_refused() {
-        let dir = std::env::temp_dir().join(format!("gyrocal-events-bad-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
         let settled = |t: f64, seg: u32| Event::plateau(t, Kind::Settled, seg, BodyAxis::Z, 10.0);
         let end = |t: f64, seg: u32| Event::plateau(t, Kind::DwellEnd, seg, BodyAxis::Z, 10.0);
         let cases: Vec<(Vec<String>, &str)> = vec![
@@ -384,15 +377,13 @@ mod tests {
             ),
         ];
         for (lines, want) in cases {
-            let path = dir.join("log.ndjson");
-            std::fs::write(&path, lines.join("\n") + "\n").unwrap();
-            let e = read_windows(&path).expect_err(want);
-            assert_eq!(e.exit_code(), 1);
+            let text = lines.join("\n") + "\n";
+            let e = parse_windows(text.as_bytes(), "log.ndjson").expect_err(want);
+            assert_eq!(e.kind(), crate::error::Kind::Data);
             assert!(
                 e.to_string().ends_with(want) || e.to_string().contains(want),
                 "got {e}\nwant {want}"
             );
         }
-        let _ = std::fs::remove_dir_all(dir);
     }
 }

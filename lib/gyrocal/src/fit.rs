@@ -677,7 +677,7 @@ mod tests {
         let rates = [-100.0, -50.0, 10.0, 100.0];
         let refused = |p: &[PlateauStats], want: &str| {
             let e = fit(p, FitOptions::default()).expect_err(want);
-            assert_eq!(e.exit_code(), 1, "{e}");
+            assert_eq!(e.kind(), crate::error::Kind::Data, "{e}");
             assert!(e.to_string().contains(want), "got {e}, want {want}");
         };
         // A dead sensor axis y: zero, or stuck at a constant, with no scatter.

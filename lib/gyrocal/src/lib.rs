@@ -1,8 +1,10 @@
 //! gyrocal: calibration of three-axis MEMS gyroscopes, after Cao & Zhang, "A New On-line
 //! Calibration Method Based on Three-axis MEMS Gyroscope". The algorithms alone: each is a
 //! settings struct and an update or fit function, with no command line, no record format and
-//! no threads; the files they define (calibration, plan, event log, noise report) are serde
-//! types read and written here.
+//! no threads and no file access; the files they define (calibration, plan, event log, noise
+//! report) are parsed from their text and laid out as text here, and `gyrocal-cli` reads
+//! and writes them. An error says whether the data or the usage is at fault; which exit code
+//! that means is decided in `gyrocal-cli` alone.
 //!
 //! The flow of a calibration, stage by stage, with what each takes and gives:
 //!

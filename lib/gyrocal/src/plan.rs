@@ -115,12 +115,6 @@ pub struct Plateau {
 }
 
 impl Plan {
-    /// Reads and checks a plan file; every problem is a usage error (exit 2).
-    pub fn load(path: &std::path::Path) -> Result<Self> {
-        let (place, text) = crate::error::read_named_file(path)?;
-        Self::from_toml_str(&text, &place)
-    }
-
     /// Parses and checks a plan; `place` names it in errors.
     pub fn from_toml_str(text: &str, place: &str) -> Result<Self> {
         let plan: Plan = toml::from_str(text)
@@ -335,7 +329,7 @@ mod tests {
         ];
         for (text, want) in cases {
             let e = Plan::from_toml_str(&text, "plan.toml").expect_err(want);
-            assert_eq!(e.exit_code(), 2);
+            assert_eq!(e.kind(), crate::error::Kind::Usage);
             assert!(e.to_string().contains(want), "got {e}, want {want}");
         }
     }
