@@ -377,6 +377,36 @@ fn a_channel_string_that_overruns_its_record_inside_a_chunk_is_refused_within_bo
 }
 
 #[test]
+fn a_record_longer_than_its_chunk_is_damage_naming_the_chunk() {
+    // The fuzz target's finding: a record inside an uncompressed chunk that states more
+    // bytes than the chunk has left (the mcap crate's own walk of a chunk underflows there).
+    let msgs: Vec<Vec<u8>> = (0..20)
+        .map(|i| cdr_imu(i, [0.1; 3], [0.0, 0.0, 9.8]))
+        .collect();
+    let path = scratch("gyro-bag-hostile").join("long-record.mcap");
+    write_mcap(&path, &msgs, None, false);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let records = mcap_records(&bytes);
+    let &(_, chunk, _) = records.iter().find(|r| r.0 == 0x06).expect("a chunk");
+    let &(_, data_end, _) = records.iter().find(|r| r.0 == 0x0f).expect("a data end");
+    bytes[chunk + 9 + 24..chunk + 9 + 28].fill(0);
+    bytes[data_end + 9..data_end + 13].fill(0);
+    // The chunk's records follow its header: two times, a size, the CRC, the compression
+    // string (empty) and the compressed size. The first is the Schema; make it a mile long.
+    let first = chunk + 9 + 8 + 8 + 8 + 4 + 4 + 8;
+    assert_eq!(bytes[first], 0x03, "the chunk starts with its schema");
+    bytes[first + 1..first + 9].copy_from_slice(&(1u64 << 20).to_le_bytes());
+    std::fs::write(&path, &bytes).unwrap();
+    let out = bounded(&path, "--topic /imu");
+    out.fails(1, "record at byte 0 of chunk 1 states 1048576 bytes");
+    assert!(
+        out.stdout.lines().count() <= 1,
+        "no message: {}",
+        out.stdout
+    );
+}
+
+#[test]
 fn database_views_generated_columns_and_missing_tables_are_refused() {
     let rows = "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER, timestamp INTEGER, data BLOB);";
     for (case, sql, needle) in [

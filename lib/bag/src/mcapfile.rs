@@ -6,9 +6,10 @@
 //! counts from the summary's statistics and message indexes; without one (a recorder that
 //! died, a writer told to skip it) or when it does not read, `--list` reads the file through.
 //!
-//! The `mcap` crate finds the records, inflates chunks and checks CRCs; every record it hands
-//! over is checked by [`crate::mcaprec::check`] before it is parsed, since the crate believes
-//! the lengths inside a record.
+//! The `mcap` crate frames the records and checks the data section's CRC; chunks are
+//! inflated here, no further than their header states. Every record, of the file or of a
+//! chunk, is checked by [`crate::mcaprec::check`] before the crate parses it, since the crate
+//! believes the lengths inside a record.
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -135,17 +136,23 @@ impl Mcap {
             inner: BufReader::with_capacity(1 << 16, file),
             feedback: self.feedback.clone(),
         };
-        let mut topics = Topics::default();
-        let mut schemas: HashMap<u16, String> = HashMap::new();
-        let mut channels: HashMap<u16, Channel> = HashMap::new();
-        // Every chunk's CRC is checked before any of its messages is handed over, and the
-        // data section's at its end: a flipped bit is damage, never a reading.
+        let mut seen = Linear {
+            wanted,
+            list_only,
+            topics: Topics::default(),
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+        };
+        // The crate frames the records and checks the data section's CRC at its end; chunks
+        // come whole, to be checked, inflated and walked here (the crate's own walk of a
+        // chunk believes the lengths of the records inside it).
         let options = LinearReaderOptions::default()
-            .with_prevalidate_chunk_crcs(true)
+            .with_emit_chunks(true)
             .with_validate_data_section_crc(true)
             .with_record_length_limit(self.record_limit());
         let mut reader = LinearReader::new_with_options(options);
         let mut past_data_end = false;
+        let mut chunks = 0u64;
         while let Some(event) = reader.next_event() {
             let (opcode, body) = match event.map_err(|e| self.damaged(e))? {
                 LinearReadEvent::ReadRequest(need) => {
@@ -164,68 +171,147 @@ impl Mcap {
                 continue;
             }
             match opcode {
-                op::SCHEMA => {
-                    if let Record::Schema { header, .. } =
-                        mcap::parse_record(opcode, body).map_err(|e| self.damaged(e))?
-                    {
-                        schemas.entry(header.id).or_insert(header.name);
-                    }
-                }
-                op::CHANNEL => {
-                    if let Record::Channel(c) =
-                        mcap::parse_record(opcode, body).map_err(|e| self.damaged(e))?
-                    {
-                        let ty = schema_name(&schemas, c.schema_id)
-                            .map_err(|e| self.damaged(e))?
-                            .to_string();
-                        if let Some(seen) = channels.get(&c.id) {
-                            if seen.topic != c.topic {
-                                return Err(self.damaged(format!(
-                                    "channel {} is defined twice, as {} and as {}",
-                                    c.id,
-                                    shown(&seen.topic),
-                                    shown(&c.topic)
-                                )));
-                            }
-                            continue;
-                        }
-                        let enc = Encoding::of(&c.message_encoding);
-                        let topic_index = topics.add(&c.topic, &ty, enc);
-                        let wanted_as = wanted.iter().position(|t| *t == c.topic);
-                        channels.insert(
-                            c.id,
-                            Channel {
-                                topic: c.topic,
-                                topic_index,
-                                wanted_as,
-                                encoding: enc,
-                                ty,
-                            },
-                        );
-                    }
-                }
-                op::MESSAGE => {
-                    if let Record::Message { header, data } =
-                        mcap::parse_record(opcode, body).map_err(|e| self.damaged(e))?
-                    {
-                        let Some(c) = channels.get(&header.channel_id) else {
-                            return Err(self.damaged(format!(
-                                "a message on channel {}, which no Channel record before it defines",
-                                header.channel_id
-                            )));
-                        };
-                        let t = log_ns(header.log_time);
-                        topics.list[c.topic_index].saw(t);
-                        if let (Some(w), Some(enc), false) = (c.wanted_as, c.encoding, list_only) {
-                            on(w, &c.ty, t, enc, &data)?;
-                        }
+                op::CHUNK => {
+                    chunks += 1;
+                    let records = self.inflate(body, chunks)?;
+                    for record in mcaprec::Records::new(&records, 0, Some(chunks)) {
+                        let (opcode, body) = record.map_err(|e| self.damaged(e))?;
+                        seen.record(self, opcode, body, on)?;
                     }
                 }
                 op::DATA_END => past_data_end = true,
-                _ => {}
+                _ => seen.record(self, opcode, body, on)?,
             }
         }
-        Ok(topics.list)
+        Ok(seen.topics.list)
+    }
+
+    /// The records of chunk N (counted from 1), from the body of its record: inflated to no
+    /// more than its header states (which must be believable for the file), and its CRC
+    /// checked when the writer stored one.
+    fn inflate(&self, body: &[u8], n: u64) -> Result<Vec<u8>> {
+        let Record::Chunk { header, data } =
+            mcap::parse_record(op::CHUNK, body).map_err(|e| self.damaged(e))?
+        else {
+            return Err(self.damaged(format!("chunk {n} is not a chunk")));
+        };
+        let want = header.uncompressed_size;
+        let limit = self.record_limit() as u64;
+        if want > limit {
+            return Err(self.damaged(format!(
+                "chunk {n} states {want} bytes inflated, more than the {limit} believed of a file of {} bytes",
+                self.len
+            )));
+        }
+        let mut out = Vec::new();
+        let read = match header.compression.as_str() {
+            "" => {
+                out.extend_from_slice(&data[..data.len().min(want as usize + 1)]);
+                Ok(out.len())
+            }
+            "zstd" => zstd::stream::read::Decoder::with_buffer(&data[..])
+                .and_then(|d| d.take(want + 1).read_to_end(&mut out)),
+            "lz4" => lz4_flex::frame::FrameDecoder::new(&data[..])
+                .take(want + 1)
+                .read_to_end(&mut out),
+            other => {
+                return Err(self.damaged(format!(
+                    "chunk {n} is compressed with {}, which is not read here (none, zstd and lz4 are)",
+                    shown(other)
+                )));
+            }
+        };
+        read.map_err(|e| self.damaged(format!("chunk {n} does not inflate ({e})")))?;
+        if out.len() as u64 != want {
+            return Err(self.damaged(format!(
+                "chunk {n} inflates to {}{} bytes where its header states {want}",
+                if out.len() as u64 > want {
+                    "more than "
+                } else {
+                    ""
+                },
+                out.len().min(want as usize)
+            )));
+        }
+        let crc = crc32fast::hash(&out);
+        if header.uncompressed_crc != 0 && crc != header.uncompressed_crc {
+            return Err(self.damaged(format!(
+                "chunk {n}'s CRC is {crc:#010x}, its header states {:#010x}",
+                header.uncompressed_crc
+            )));
+        }
+        Ok(out)
+    }
+}
+
+/// What the linear read has met so far, and what it was asked for.
+struct Linear<'w> {
+    wanted: &'w [String],
+    list_only: bool,
+    topics: Topics,
+    schemas: HashMap<u16, String>,
+    channels: HashMap<u16, Channel>,
+}
+
+impl Linear<'_> {
+    /// One record of the data section (or of a chunk), its layout checked.
+    fn record(
+        &mut self,
+        file: &Mcap,
+        opcode: u8,
+        body: &[u8],
+        on: &mut OnMessage<'_>,
+    ) -> Result<()> {
+        if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+            return Ok(());
+        }
+        match mcap::parse_record(opcode, body).map_err(|e| file.damaged(e))? {
+            Record::Schema { header, .. } => {
+                self.schemas.entry(header.id).or_insert(header.name);
+            }
+            Record::Channel(c) => {
+                let ty = schema_name(&self.schemas, c.schema_id)
+                    .map_err(|e| file.damaged(e))?
+                    .to_string();
+                if let Some(seen) = self.channels.get(&c.id) {
+                    if seen.topic != c.topic {
+                        return Err(file.damaged(format!(
+                            "channel {} is defined twice, as {} and as {}",
+                            c.id,
+                            shown(&seen.topic),
+                            shown(&c.topic)
+                        )));
+                    }
+                    return Ok(());
+                }
+                let encoding = Encoding::of(&c.message_encoding);
+                let topic_index = self.topics.add(&c.topic, &ty, encoding);
+                let wanted_as = self.wanted.iter().position(|t| *t == c.topic);
+                let channel = Channel {
+                    topic: c.topic,
+                    topic_index,
+                    wanted_as,
+                    encoding,
+                    ty,
+                };
+                self.channels.insert(c.id, channel);
+            }
+            Record::Message { header, data } => {
+                let Some(c) = self.channels.get(&header.channel_id) else {
+                    return Err(file.damaged(format!(
+                        "a message on channel {}, which no Channel record before it defines",
+                        header.channel_id
+                    )));
+                };
+                let t = log_ns(header.log_time);
+                self.topics.list[c.topic_index].saw(t);
+                if let (Some(w), Some(enc), false) = (c.wanted_as, c.encoding, self.list_only) {
+                    on(w, &c.ty, t, enc, &data)?;
+                }
+            }
+            _ => {}
+        }
+        Ok(())
     }
 }
 
@@ -274,9 +360,10 @@ impl Mcap {
                 .seek(SeekFrom::Start(start))
                 .and_then(|_| self.file.read_exact(&mut buf))
                 .map_err(|e| e.to_string())?;
-            mcaprec::each(&buf, start, |opcode, body| {
+            for record in mcaprec::Records::new(&buf, start, None) {
+                let (opcode, body) = record?;
                 if opcode != op::MESSAGE_INDEX {
-                    return Ok(());
+                    continue;
                 }
                 if let Record::MessageIndex(index) =
                     mcap::parse_record(opcode, body).map_err(|e| e.to_string())?
@@ -288,8 +375,7 @@ impl Mcap {
                         topics.list[i].saw(log_ns(e.log_time));
                     }
                 }
-                Ok(())
-            })?;
+            }
         }
         Ok(topics.list)
     }
@@ -380,12 +466,13 @@ fn read_summary(file: &mut File, len: u64) -> std::result::Result<Option<Summary
     let mut summary = Summary::default();
     let mut schemas = HashMap::new();
     let mut channels = Vec::new();
-    mcaprec::each(&bytes, summary_start, |opcode, body| {
+    for record in mcaprec::Records::new(&bytes, summary_start, None) {
+        let (opcode, body) = record?;
         if !matches!(
             opcode,
             op::SCHEMA | op::CHANNEL | op::STATISTICS | op::CHUNK_INDEX
         ) {
-            return Ok(());
+            continue;
         }
         match mcap::parse_record(opcode, body).map_err(|e| e.to_string())? {
             Record::Schema { header, .. } => {
@@ -402,8 +489,7 @@ fn read_summary(file: &mut File, len: u64) -> std::result::Result<Option<Summary
             }
             _ => {}
         }
-        Ok(())
-    })?;
+    }
     channels.sort_by_key(|c| c.id);
     channels.dedup_by_key(|c| c.id);
     for c in channels {

@@ -104,39 +104,73 @@ pub fn name(opcode: u8) -> &'static str {
     }
 }
 
-/// Calls ON with each record (opcode and body) of BYTES, a run of whole records that starts
-/// at byte BASE of the file, after [`check`]ing it. A record that overruns BYTES is an error
-/// naming its place.
-pub fn each(
-    bytes: &[u8],
+/// The records of BYTES, a run of whole records, each [`check`]ed: at byte BASE of the file,
+/// or at byte BASE of the inflated chunk CHUNK (counted from 1). A record that overruns BYTES
+/// or its own layout is an error naming its place, and the last item.
+pub struct Records<'a> {
+    bytes: &'a [u8],
+    at: usize,
     base: u64,
-    mut on: impl FnMut(u8, &[u8]) -> Result<(), String>,
-) -> Result<(), String> {
-    let mut at = 0usize;
-    while at < bytes.len() {
-        let place = base.saturating_add(at as u64);
-        let Some(head) = bytes.get(at..at + 9) else {
+    chunk: Option<u64>,
+}
+
+impl<'a> Records<'a> {
+    pub fn new(bytes: &'a [u8], base: u64, chunk: Option<u64>) -> Records<'a> {
+        Records {
+            bytes,
+            at: 0,
+            base,
+            chunk,
+        }
+    }
+
+    fn place(&self) -> String {
+        let at = self.base.saturating_add(self.at as u64);
+        match self.chunk {
+            Some(n) => format!("byte {at} of chunk {n}"),
+            None => format!("byte {at}"),
+        }
+    }
+
+    fn next_record(&mut self) -> Result<(u8, &'a [u8]), String> {
+        let Some(head) = self.bytes.get(self.at..self.at + 9) else {
             return Err(format!(
-                "a record at byte {place} is cut off within its opcode and length"
+                "a record at {} is cut off within its opcode and length",
+                self.place()
             ));
         };
         let opcode = head[0];
         let mut len = [0u8; 8];
         len.copy_from_slice(&head[1..9]);
         let len = u64::from_le_bytes(len);
-        let left = (bytes.len() - at - 9) as u64;
+        let left = (self.bytes.len() - self.at - 9) as u64;
         if len > left {
             return Err(format!(
-                "the {} record at byte {place} states {len} bytes where {left} remain",
-                name(opcode)
+                "the {} record at {} states {len} bytes where {left} remain",
+                name(opcode),
+                self.place()
             ));
         }
-        let body = &bytes[at + 9..at + 9 + len as usize];
-        check(opcode, body).map_err(|e| format!("{e} (the record at byte {place})"))?;
-        on(opcode, body)?;
-        at += 9 + len as usize;
+        let body = &self.bytes[self.at + 9..self.at + 9 + len as usize];
+        check(opcode, body).map_err(|e| format!("{e} (the record at {})", self.place()))?;
+        self.at += 9 + len as usize;
+        Ok((opcode, body))
     }
-    Ok(())
+}
+
+impl<'a> Iterator for Records<'a> {
+    type Item = Result<(u8, &'a [u8]), String>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.at >= self.bytes.len() {
+            return None;
+        }
+        let item = self.next_record();
+        if item.is_err() {
+            self.at = self.bytes.len();
+        }
+        Some(item)
+    }
 }
 
 /// A walk over one record's fields.
@@ -304,16 +338,16 @@ mod tests {
         let mut bytes = vec![op::DATA_END];
         bytes.extend_from_slice(&4u64.to_le_bytes());
         bytes.extend_from_slice(&[0u8; 4]);
-        let mut seen = Vec::new();
-        each(&bytes, 100, |op, body| {
-            seen.push((op, body.len()));
-            Ok(())
-        })
-        .expect("whole");
-        assert_eq!(seen, vec![(op::DATA_END, 4)]);
+        let seen: Vec<_> = Records::new(&bytes, 100, None)
+            .map(|r| r.map(|(op, body)| (op, body.len())))
+            .collect();
+        assert_eq!(seen, vec![Ok((op::DATA_END, 4))]);
         bytes.push(op::CHANNEL);
         bytes.extend_from_slice(&1000u64.to_le_bytes());
-        let e = each(&bytes, 100, |_, _| Ok(())).unwrap_err();
-        assert!(e.contains("Channel record at byte 113"), "{e}");
+        let mut records = Records::new(&bytes, 100, Some(2));
+        assert!(records.next().is_some_and(|r| r.is_ok()));
+        let e = records.next().and_then(|r| r.err()).expect("an overrun");
+        assert!(e.contains("Channel record at byte 113 of chunk 2"), "{e}");
+        assert!(records.next().is_none(), "nothing after an error");
     }
 }
