@@ -43,6 +43,7 @@ pub mod fit;
 pub mod fusion;
 pub mod kalman;
 pub mod linalg;
+mod lsq;
 pub mod magfit;
 pub mod multipos;
 pub mod plan;
@@ -64,23 +65,3 @@ impl std::fmt::Display for Refusal {
 }
 
 impl std::error::Error for Refusal {}
-
-/// The parameter storage and accessors that every least-squares problem of this crate gives
-/// the levenberg-marquardt crate's `LeastSquaresProblem` (dynamic sizes, the parameters in a
-/// field `p`), written once.
-macro_rules! lsq_parameters {
-    () => {
-        type ResidualStorage = nalgebra::Owned<f64, nalgebra::Dyn>;
-        type JacobianStorage = nalgebra::Owned<f64, nalgebra::Dyn, nalgebra::Dyn>;
-        type ParameterStorage = nalgebra::Owned<f64, nalgebra::Dyn>;
-
-        fn set_params(&mut self, x: &nalgebra::DVector<f64>) {
-            self.p.copy_from(x);
-        }
-
-        fn params(&self) -> nalgebra::DVector<f64> {
-            self.p.clone()
-        }
-    };
-}
-pub(crate) use lsq_parameters;

@@ -355,7 +355,7 @@ impl Geometric<'_> {
 }
 
 impl LeastSquaresProblem<f64, Dyn, Dyn> for Geometric<'_> {
-    crate::lsq_parameters!();
+    crate::lsq::lsq_parameters!();
 
     fn residuals(&self) -> Option<DVector<f64>> {
         let (w, b) = (self.w(), Vector3::new(self.p[0], self.p[1], self.p[2]));
