@@ -127,15 +127,7 @@ impl Mcap {
         if list_only {
             self.note_scan();
         }
-        let file = self
-            .file
-            .try_clone()
-            .and_then(|mut f| f.seek(SeekFrom::Start(0)).map(|_| f))
-            .map_err(|e| Error::io(&self.path, e))?;
-        let mut input = Counting {
-            inner: BufReader::with_capacity(1 << 16, file),
-            feedback: self.feedback.clone(),
-        };
+        let mut input = self.reader_at_start()?;
         let mut seen = Linear {
             wanted,
             list_only,
@@ -143,14 +135,7 @@ impl Mcap {
             schemas: HashMap::new(),
             channels: HashMap::new(),
         };
-        // The crate frames the records and checks the data section's CRC at its end; chunks
-        // come whole, to be checked, inflated and walked here (the crate's own walk of a
-        // chunk believes the lengths of the records inside it).
-        let options = LinearReaderOptions::default()
-            .with_emit_chunks(true)
-            .with_validate_data_section_crc(true)
-            .with_record_length_limit(self.record_limit());
-        let mut reader = LinearReader::new_with_options(options);
+        let mut reader = LinearReader::new_with_options(self.linear_options());
         let mut past_data_end = false;
         let mut chunks = 0u64;
         while let Some(event) = reader.next_event() {
@@ -184,6 +169,29 @@ impl Mcap {
             }
         }
         Ok(seen.topics.list)
+    }
+
+    /// The file from its first byte, its reads reported as progress.
+    fn reader_at_start(&self) -> Result<Counting<BufReader<File>>> {
+        let file = self
+            .file
+            .try_clone()
+            .and_then(|mut f| f.seek(SeekFrom::Start(0)).map(|_| f))
+            .map_err(|e| Error::io(&self.path, e))?;
+        Ok(Counting {
+            inner: BufReader::with_capacity(1 << 16, file),
+            feedback: self.feedback.clone(),
+        })
+    }
+
+    /// The crate frames the records and checks the data section's CRC at its end; chunks
+    /// come whole, to be checked, inflated and walked here (the crate's own walk of a chunk
+    /// believes the lengths of the records inside it).
+    fn linear_options(&self) -> LinearReaderOptions {
+        LinearReaderOptions::default()
+            .with_emit_chunks(true)
+            .with_validate_data_section_crc(true)
+            .with_record_length_limit(self.record_limit())
     }
 
     /// The records of chunk N (counted from 1), from the body of its record: inflated to no
@@ -419,6 +427,33 @@ fn log_ns(t: u64) -> i64 {
 /// The summary section, found through the Footer, its CRC checked when the writer stored
 /// one, and every record in it checked before it is parsed. `None` when the file has none.
 fn read_summary(file: &mut File, len: u64) -> std::result::Result<Option<Summary>, String> {
+    let Some((summary_start, stated_crc)) = read_footer(file, len)? else {
+        return Ok(None);
+    };
+    let footer_at = len - FOOTER_AND_MAGIC;
+    let summary_len = footer_at - summary_start;
+    if summary_len > RECORD_LIMIT as u64 {
+        return Err(format!(
+            "it states {summary_len} bytes, more than is believed"
+        ));
+    }
+    // The CRC covers the summary and the footer up to the CRC itself.
+    let mut bytes = vec![0u8; summary_len as usize + 1 + 8 + 16];
+    file.seek(SeekFrom::Start(summary_start))
+        .and_then(|_| file.read_exact(&mut bytes))
+        .map_err(|e| e.to_string())?;
+    let crc = crc32fast::hash(&bytes);
+    if stated_crc != 0 && crc != stated_crc {
+        return Err(format!(
+            "its CRC is {crc:#010x}, the footer states {stated_crc:#010x}"
+        ));
+    }
+    bytes.truncate(summary_len as usize);
+    summary_of(&bytes, summary_start).map(Some)
+}
+
+/// The Footer's summary start and summary CRC; `None` when it says there is no summary.
+fn read_footer(file: &mut File, len: u64) -> std::result::Result<Option<(u64, u32)>, String> {
     if len < MAGIC.len() as u64 + FOOTER_AND_MAGIC {
         return Err("the file is too short for a footer".into());
     }
@@ -445,28 +480,16 @@ fn read_summary(file: &mut File, len: u64) -> std::result::Result<Option<Summary
             "the footer places it at byte {summary_start}, outside the file's records"
         ));
     }
-    let summary_len = footer_at - summary_start;
-    if summary_len > RECORD_LIMIT as u64 {
-        return Err(format!(
-            "it states {summary_len} bytes, more than is believed"
-        ));
-    }
-    // The CRC covers the summary and the footer up to the CRC itself.
-    let mut bytes = vec![0u8; summary_len as usize + 1 + 8 + 16];
-    file.seek(SeekFrom::Start(summary_start))
-        .and_then(|_| file.read_exact(&mut bytes))
-        .map_err(|e| e.to_string())?;
-    let crc = crc32fast::hash(&bytes);
-    if stated_crc != 0 && crc != stated_crc {
-        return Err(format!(
-            "its CRC is {crc:#010x}, the footer states {stated_crc:#010x}"
-        ));
-    }
-    bytes.truncate(summary_len as usize);
+    Ok(Some((summary_start, stated_crc)))
+}
+
+/// The summary section's BYTES, which start at byte BASE of the file, read: every record
+/// checked before it is parsed.
+fn summary_of(bytes: &[u8], base: u64) -> std::result::Result<Summary, String> {
     let mut summary = Summary::default();
     let mut schemas = HashMap::new();
     let mut channels = Vec::new();
-    for record in mcaprec::Records::new(&bytes, summary_start, None) {
+    for record in mcaprec::Records::new(bytes, base, None) {
         let (opcode, body) = record?;
         if !matches!(
             opcode,
@@ -498,7 +521,7 @@ fn read_summary(file: &mut File, len: u64) -> std::result::Result<Option<Summary
             .channels
             .push((c.id, c.topic, ty, c.message_encoding));
     }
-    Ok(Some(summary))
+    Ok(summary)
 }
 
 /// A reader that reports the bytes it hands over.
