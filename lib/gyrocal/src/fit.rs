@@ -67,6 +67,45 @@ pub struct Fit {
 /// Fits `M` and `w_0` to plateaus. The errors say what the data lacks: a plateau with too few
 /// samples, too few plateaus, or inputs that do not separate three axes and a bias.
 pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
+    check_plateaus(plateaus, opts)?;
+    check_sensor_axes(plateaus)?;
+    let n = plateaus.len();
+    let design = DMatrix::from_fn(n, 4, |i, j| {
+        let p = &plateaus[i];
+        if j == 3 {
+            1.0
+        } else if j == p.axis.index() {
+            p.rate_dps + p.earth_dps[j]
+        } else {
+            p.earth_dps[j]
+        }
+    });
+    let design_svd = linalg::svd(design.clone()).map_err(|e| Error::data("plateaus", e.0))?;
+    if linalg::rcond(&design_svd) <= 1e-9 {
+        return Err(Error::data(
+            "plateaus",
+            "the rates do not separate scale from bias: give at least two different rates about one axis (or a plateau at rest)",
+        ));
+    }
+    let mut fit = Fit {
+        matrix: Matrix3::zeros(),
+        bias: Vector3::zeros(),
+        se_matrix: Matrix3::zeros(),
+        se_bias: Vector3::zeros(),
+        residuals: vec![[0.0; 3]; n],
+        rms: [0.0; 3],
+        chi2_red: [0.0; 3],
+    };
+    for r in 0..3 {
+        fit_row(plateaus, &design, r, &mut fit)?;
+    }
+    fit.check_rows()?;
+    Ok(fit)
+}
+
+/// Refuses plateaus that cannot give the 12 parameters: too few samples on one, no turn
+/// about a body axis, fewer than five, or statistics that are not numbers.
+fn check_plateaus(plateaus: &[PlateauStats], opts: FitOptions) -> Result<()> {
     for p in plateaus {
         if p.count < opts.min_samples {
             return Err(Error::data(
@@ -112,6 +151,12 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
             ));
         }
     }
+    Ok(())
+}
+
+/// Refuses a sensor axis whose means leave the range of f64 or that reads the same on
+/// every plateau.
+fn check_sensor_axes(plateaus: &[PlateauStats]) -> Result<()> {
     for (r, name) in SENSOR_AXES.iter().enumerate() {
         let largest = plateaus.iter().map(|p| p.mean[r].abs()).fold(0.0, f64::max);
         if let Some(what) = linalg::magnitude_problem(largest) {
@@ -133,120 +178,108 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
             ));
         }
     }
-    let design = DMatrix::from_fn(n, 4, |i, j| {
-        let p = &plateaus[i];
-        if j == 3 {
-            1.0
-        } else if j == p.axis.index() {
-            p.rate_dps + p.earth_dps[j]
-        } else {
-            p.earth_dps[j]
-        }
-    });
-    let design_svd = linalg::svd(design.clone()).map_err(|e| Error::data("plateaus", e.0))?;
-    if linalg::rcond(&design_svd) <= 1e-9 {
-        return Err(Error::data(
-            "plateaus",
-            "the rates do not separate scale from bias: give at least two different rates about one axis (or a plateau at rest)",
-        ));
-    }
+    Ok(())
+}
 
-    let mut matrix = Matrix3::zeros();
-    let mut bias = Vector3::zeros();
-    let mut se_matrix = Matrix3::zeros();
-    let mut se_bias = Vector3::zeros();
-    let mut residuals = vec![[0.0; 3]; n];
-    let mut rms = [0.0; 3];
-    let mut chi2_red = [0.0; 3];
-    for r in 0..3 {
-        let refused =
-            |e: linalg::Refused| Error::data("fit", format!("sensor axis {}: {e}", SENSOR_AXES[r]));
-        // sigma of a plateau mean. A plateau with no scatter at all (a noiseless simulation,
-        // a quantised constant) would get an infinite weight, so sigma is floored at a small
-        // fraction of the largest; when no plateau has any scatter, all weigh the same.
-        let sigma: Vec<f64> = plateaus
-            .iter()
-            .map(|p| p.std[r] / (p.count as f64).sqrt())
-            .collect();
-        let largest = sigma.iter().cloned().fold(0.0, f64::max);
-        let w: Vec<f64> = if largest > 0.0 {
-            let floor = largest * 1e-6;
-            sigma.iter().map(|s| 1.0 / s.max(floor)).collect()
-        } else {
-            vec![1.0; n]
-        };
-        let a = DMatrix::from_fn(n, 4, |i, j| design[(i, j)] * w[i]);
-        let b = DVector::from_fn(n, |i, _| plateaus[i].mean[r] * w[i]);
-        let svd = linalg::svd(a).map_err(refused)?;
-        let x = linalg::lstsq(&svd, &b, 1e-12).map_err(refused)?;
-        let mut ss = 0.0;
-        let mut rss = 0.0;
-        for (i, p) in plateaus.iter().enumerate() {
-            let model = (0..3).map(|c| design[(i, c)] * x[c]).sum::<f64>() + x[3];
-            residuals[i][r] = p.mean[r] - model;
-            ss += residuals[i][r].powi(2);
-            rss += (residuals[i][r] * w[i]).powi(2);
-        }
-        let dof = (n - 4) as f64;
-        chi2_red[r] = rss / dof;
-        // cov = V S^-2 V^T of the weighted problem, times the Birge ratio.
-        let v_t = svd
-            .v_t
-            .as_ref()
-            .ok_or_else(|| Error::data("fit", "SVD without V"))?;
-        let s_inv2 = svd.singular_values.map(|s| 1.0 / (s * s));
-        let cov = v_t.transpose() * DMatrix::from_diagonal(&s_inv2) * v_t * chi2_red[r];
-        for c in 0..3 {
-            matrix[(r, c)] = x[c];
-            se_matrix[(r, c)] = cov[(c, c)].sqrt();
-        }
-        bias[r] = x[3];
-        se_bias[r] = cov[(3, 3)].sqrt();
-        rms[r] = (ss / n as f64).sqrt();
+/// Row R of `M` and `w_0[R]`: the weighted least-squares solution of DESIGN against the
+/// plateau means of sensor axis R, its standard errors scaled by the Birge ratio, written
+/// into FIT with the row's residuals, RMS and reduced chi-square.
+fn fit_row(
+    plateaus: &[PlateauStats],
+    design: &DMatrix<f64>,
+    r: usize,
+    fit: &mut Fit,
+) -> Result<()> {
+    let n = plateaus.len();
+    let refused =
+        |e: linalg::Refused| Error::data("fit", format!("sensor axis {}: {e}", SENSOR_AXES[r]));
+    // sigma of a plateau mean. A plateau with no scatter at all (a noiseless simulation, a
+    // quantised constant) would get an infinite weight, so sigma is floored at a small
+    // fraction of the largest; when no plateau has any scatter, all weigh the same.
+    let sigma: Vec<f64> = plateaus
+        .iter()
+        .map(|p| p.std[r] / (p.count as f64).sqrt())
+        .collect();
+    let largest = sigma.iter().cloned().fold(0.0, f64::max);
+    let w: Vec<f64> = if largest > 0.0 {
+        let floor = largest * 1e-6;
+        sigma.iter().map(|s| 1.0 / s.max(floor)).collect()
+    } else {
+        vec![1.0; n]
+    };
+    let a = DMatrix::from_fn(n, 4, |i, j| design[(i, j)] * w[i]);
+    let b = DVector::from_fn(n, |i, _| plateaus[i].mean[r] * w[i]);
+    let svd = linalg::svd(a).map_err(refused)?;
+    let x = linalg::lstsq(&svd, &b, 1e-12).map_err(refused)?;
+    let mut ss = 0.0;
+    let mut rss = 0.0;
+    for (i, p) in plateaus.iter().enumerate() {
+        let model = (0..3).map(|c| design[(i, c)] * x[c]).sum::<f64>() + x[3];
+        fit.residuals[i][r] = p.mean[r] - model;
+        ss += fit.residuals[i][r].powi(2);
+        rss += (fit.residuals[i][r] * w[i]).powi(2);
     }
-    // A sensor axis that moves with nothing (noise about a constant) fits a row of M near
-    // zero, and the correction would divide by it.
-    // The largest element, not the Euclidean norm, which underflows on tiny rows.
-    let row_norm = |r: usize| matrix.row(r).amax();
-    let strongest = (0..3).map(row_norm).fold(0.0, f64::max);
-    for (r, name) in SENSOR_AXES.iter().enumerate() {
-        if row_norm(r).is_nan() || row_norm(r) <= 1e-6 * strongest {
-            return Err(Error::data(
-                "fit",
-                format!(
-                    "sensor axis {name} does not respond to rate: the largest element of its row of M is {:.3e}, against {:.3e} for the strongest axis",
-                    row_norm(r),
-                    strongest
-                ),
-            ));
-        }
+    let dof = (n - 4) as f64;
+    fit.chi2_red[r] = rss / dof;
+    // cov = V S^-2 V^T of the weighted problem, times the Birge ratio.
+    let v_t = svd
+        .v_t
+        .as_ref()
+        .ok_or_else(|| Error::data("fit", "SVD without V"))?;
+    let s_inv2 = svd.singular_values.map(|s| 1.0 / (s * s));
+    let cov = v_t.transpose() * DMatrix::from_diagonal(&s_inv2) * v_t * fit.chi2_red[r];
+    for c in 0..3 {
+        fit.matrix[(r, c)] = x[c];
+        fit.se_matrix[(r, c)] = cov[(c, c)].sqrt();
     }
-    let all_finite = matrix.iter().chain(bias.iter()).all(|v| v.is_finite())
-        && se_matrix
-            .iter()
-            .chain(se_bias.iter())
-            .all(|v| v.is_finite());
-    if !all_finite {
-        return Err(Error::data(
-            "fit",
-            "the fit's parameters or their errors are not finite numbers",
-        ));
-    }
-    Ok(Fit {
-        matrix,
-        bias,
-        se_matrix,
-        se_bias,
-        residuals,
-        rms,
-        chi2_red,
-    })
+    fit.bias[r] = x[3];
+    fit.se_bias[r] = cov[(3, 3)].sqrt();
+    fit.rms[r] = (ss / n as f64).sqrt();
+    Ok(())
 }
 
 /// The sensor axes' names, in row order.
 const SENSOR_AXES: [&str; 3] = ["x", "y", "z"];
 
 impl Fit {
+    /// Refuses a sensor axis that moves with nothing (noise about a constant): it fits a row
+    /// of `M` near zero, and the correction would divide by it; and parameters or errors
+    /// that are not finite.
+    fn check_rows(&self) -> Result<()> {
+        // The largest element, not the Euclidean norm, which underflows on tiny rows.
+        let row_norm = |r: usize| self.matrix.row(r).amax();
+        let strongest = (0..3).map(row_norm).fold(0.0, f64::max);
+        for (r, name) in SENSOR_AXES.iter().enumerate() {
+            if row_norm(r).is_nan() || row_norm(r) <= 1e-6 * strongest {
+                return Err(Error::data(
+                    "fit",
+                    format!(
+                        "sensor axis {name} does not respond to rate: the largest element of its row of M is {:.3e}, against {:.3e} for the strongest axis",
+                        row_norm(r),
+                        strongest
+                    ),
+                ));
+            }
+        }
+        let all_finite = self
+            .matrix
+            .iter()
+            .chain(self.bias.iter())
+            .all(|v| v.is_finite())
+            && self
+                .se_matrix
+                .iter()
+                .chain(self.se_bias.iter())
+                .all(|v| v.is_finite());
+        if !all_finite {
+            return Err(Error::data(
+                "fit",
+                "the fit's parameters or their errors are not finite numbers",
+            ));
+        }
+        Ok(())
+    }
+
     /// The calibration of this fit.
     pub fn calibration(&self, input_unit: &str) -> Result<Calibration> {
         Calibration::fitted(self.matrix, self.bias, input_unit, "fit")
