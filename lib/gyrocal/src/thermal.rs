@@ -137,6 +137,60 @@ fn refuse<T>(what: impl Into<String>) -> Result<T, Refusal> {
 
 /// Fits the bias against temperature.
 pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
+    check_input(rec, opts)?;
+    let smooth = smoothed(&rec.t, &rec.temp, opts.smooth_s);
+    let mut bins = binned(rec, &smooth, opts)?;
+    let params = opts.degree + 1;
+    let t_min = bins[0].temp_c;
+    let t_max = bins[bins.len() - 1].temp_c;
+    let t_ref = opts.t_ref_c.unwrap_or(0.5 * (t_min + t_max));
+    if !(t_ref.is_finite() && (t_min..=t_max).contains(&t_ref)) {
+        return refuse(format!(
+            "the reference temperature {t_ref} deg C is outside the range the bins cover ({t_min:.2} to {t_max:.2})"
+        ));
+    }
+    let mut coef = vec![Vector3::zeros(); params];
+    let mut std_err = vec![Vector3::zeros(); params];
+    let mut chi2 = Vector3::zeros();
+    let mut covariance: [DMatrix<f64>; 3] = std::array::from_fn(|_| DMatrix::zeros(params, params));
+    for axis in 0..3 {
+        let row = fit_axis(&bins, axis, t_ref, params)?;
+        for c in 0..params {
+            coef[c][axis] = row.beta[c];
+            std_err[c][axis] = row.cov[(c, c)].max(0.0).sqrt();
+        }
+        chi2[axis] = row.chi2;
+        for (b, r) in bins.iter_mut().zip(row.residuals.iter()) {
+            b.residual[axis] = *r;
+        }
+        covariance[axis] = row.cov;
+    }
+    let fit = ThermalFit {
+        t_ref_c: t_ref,
+        t_min_c: t_min,
+        t_max_c: t_max,
+        bias: coef[0],
+        poly: coef[1..].to_vec(),
+        std_err,
+        bins,
+        reduced_chi2: chi2,
+        covariance,
+    };
+    let finite = fit
+        .poly
+        .iter()
+        .chain(fit.std_err.iter())
+        .chain(std::iter::once(&fit.bias))
+        .all(|v| v.iter().all(|x| x.is_finite()));
+    if !finite {
+        return refuse("the fit gave a result that is not finite");
+    }
+    Ok(fit)
+}
+
+/// Refuses settings out of range and a recording that is short, not a temperature ramp at
+/// rest, or not made of numbers.
+fn check_input(rec: &Recording, opts: &Options) -> Result<(), Refusal> {
     let n = rec.t.len();
     if !(1..MAX_TEMPERATURE_TERMS).contains(&opts.degree) {
         return refuse(format!(
@@ -166,10 +220,13 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
             rec.temp[i]
         ));
     }
-    check_at_rest(rec, opts)?;
-    let smooth = smoothed(&rec.t, &rec.temp, opts.smooth_s);
+    check_at_rest(rec, opts)
+}
 
-    // Bins of the smoothed temperature.
+/// The samples' gyro means in bins of the SMOOTH temperature, the bins with fewer than
+/// `min_per_bin` samples dropped; refused when the ramp spans too little for the degree or
+/// leaves too few bins.
+fn binned(rec: &Recording, smooth: &[f64], opts: &Options) -> Result<Vec<Bin>, Refusal> {
     let lo = smooth.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = smooth.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let span = hi - lo;
@@ -188,6 +245,7 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
     }
     let count = (span / opts.bin_c).floor() as usize + 1;
     let mut sums = vec![(0usize, 0.0f64, Vector3::zeros(), Vector3::zeros()); count];
+    // About the first reading, so that the sums of squares keep their digits.
     let origin = rec.gyro[0];
     for (temp, g) in smooth.iter().zip(&rec.gyro) {
         let k = (((temp - lo) / opts.bin_c) as usize).min(count - 1);
@@ -198,7 +256,7 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
         s.2 += d;
         s.3 += d.component_mul(&d);
     }
-    let mut bins: Vec<Bin> = sums
+    let bins: Vec<Bin> = sums
         .iter()
         .filter(|s| s.0 >= opts.min_per_bin.max(2))
         .map(|&(m, t, s1, s2)| {
@@ -225,14 +283,20 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
             params + 2
         ));
     }
-    let t_min = bins[0].temp_c;
-    let t_max = bins[bins.len() - 1].temp_c;
-    let t_ref = opts.t_ref_c.unwrap_or(0.5 * (t_min + t_max));
-    if !(t_ref.is_finite() && (t_min..=t_max).contains(&t_ref)) {
-        return refuse(format!(
-            "the reference temperature {t_ref} deg C is outside the range the bins cover ({t_min:.2} to {t_max:.2})"
-        ));
-    }
+    Ok(bins)
+}
+
+/// One gyro axis's polynomial in temperature: coefficients, their covariance, the reduced
+/// chi-square and each bin's residual.
+struct AxisFit {
+    beta: DVector<f64>,
+    cov: DMatrix<f64>,
+    chi2: f64,
+    residuals: DVector<f64>,
+}
+
+/// The weighted polynomial of PARAMS terms in `temp - t_ref` through the bins' means of AXIS.
+fn fit_axis(bins: &[Bin], axis: usize, t_ref: f64, params: usize) -> Result<AxisFit, Refusal> {
     // Weights: the inverse variance of a mean of at most the median count of samples.
     let mut counts: Vec<usize> = bins.iter().map(|b| b.samples).collect();
     counts.sort_unstable();
@@ -240,77 +304,45 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
     let x = DMatrix::from_fn(bins.len(), params, |r, c| {
         (bins[r].temp_c - t_ref).powi(c as i32)
     });
-    let mut coef = vec![Vector3::zeros(); params];
-    let mut std_err = vec![Vector3::zeros(); params];
-    let mut chi2 = Vector3::zeros();
-    let mut covariance: [DMatrix<f64>; 3] = std::array::from_fn(|_| DMatrix::zeros(params, params));
-    for axis in 0..3 {
-        let var_true: Vec<f64> = bins.iter().map(|b| b.std_err[axis].powi(2)).collect();
-        if var_true.iter().any(|&v| v.is_nan() || v <= 0.0) {
-            return refuse(format!(
-                "gyro axis {}: a temperature bin shows no noise at all (a dead or constant axis)",
-                ["x", "y", "z"][axis]
-            ));
-        }
-        let w: Vec<f64> = bins
-            .iter()
-            .zip(&var_true)
-            .map(|(b, v)| 1.0 / (v * b.samples as f64 / (b.samples as f64).min(cap)))
-            .collect();
-        let y = DVector::from_fn(bins.len(), |r, _| bins[r].mean[axis]);
-        let xtw = DMatrix::from_fn(params, bins.len(), |c, r| x[(r, c)] * w[r]);
-        let normal = &xtw * &x;
-        let Some(inv) = crate::linalg::inverse_spd(&normal) else {
-            return refuse(
-                "the bins do not determine the polynomial: too few distinct temperatures",
-            );
-        };
-        let beta = &inv * (&xtw * &y);
-        let resid = &y - &x * &beta;
-        let dof = (bins.len() - params) as f64;
-        let chi = (0..bins.len())
-            .map(|r| resid[r] * resid[r] / var_true[r])
-            .sum::<f64>()
-            / dof;
-        // Sandwich: Cov = A X'W S W X A, S the means' true variances; scaled by the reduced
-        // chi-square where the bins scatter more than their noise.
-        let meat = DMatrix::from_fn(params, params, |a, b| {
-            (0..bins.len())
-                .map(|r| xtw[(a, r)] * var_true[r] * xtw[(b, r)])
-                .sum::<f64>()
-        });
-        let cov = &inv * meat * &inv * chi.max(1.0);
-        for c in 0..params {
-            coef[c][axis] = beta[c];
-            std_err[c][axis] = cov[(c, c)].max(0.0).sqrt();
-        }
-        chi2[axis] = chi;
-        covariance[axis] = cov;
-        for (r, b) in bins.iter_mut().enumerate() {
-            b.residual[axis] = resid[r];
-        }
+    let var_true: Vec<f64> = bins.iter().map(|b| b.std_err[axis].powi(2)).collect();
+    if var_true.iter().any(|&v| v.is_nan() || v <= 0.0) {
+        return refuse(format!(
+            "gyro axis {}: a temperature bin shows no noise at all (a dead or constant axis)",
+            ["x", "y", "z"][axis]
+        ));
     }
-    let fit = ThermalFit {
-        t_ref_c: t_ref,
-        t_min_c: t_min,
-        t_max_c: t_max,
-        bias: coef[0],
-        poly: coef[1..].to_vec(),
-        std_err,
-        bins,
-        reduced_chi2: chi2,
-        covariance,
-    };
-    let finite = fit
-        .poly
+    let w: Vec<f64> = bins
         .iter()
-        .chain(fit.std_err.iter())
-        .chain(std::iter::once(&fit.bias))
-        .all(|v| v.iter().all(|x| x.is_finite()));
-    if !finite {
-        return refuse("the fit gave a result that is not finite");
-    }
-    Ok(fit)
+        .zip(&var_true)
+        .map(|(b, v)| 1.0 / (v * b.samples as f64 / (b.samples as f64).min(cap)))
+        .collect();
+    let y = DVector::from_fn(bins.len(), |r, _| bins[r].mean[axis]);
+    let xtw = DMatrix::from_fn(params, bins.len(), |c, r| x[(r, c)] * w[r]);
+    let normal = &xtw * &x;
+    let Some(inv) = crate::linalg::inverse_spd(&normal) else {
+        return refuse("the bins do not determine the polynomial: too few distinct temperatures");
+    };
+    let beta = &inv * (&xtw * &y);
+    let residuals = &y - &x * &beta;
+    let dof = (bins.len() - params) as f64;
+    let chi2 = (0..bins.len())
+        .map(|r| residuals[r] * residuals[r] / var_true[r])
+        .sum::<f64>()
+        / dof;
+    // Sandwich: Cov = A X'W S W X A, S the means' true variances; scaled by the reduced
+    // chi-square where the bins scatter more than their noise.
+    let meat = DMatrix::from_fn(params, params, |a, b| {
+        (0..bins.len())
+            .map(|r| xtw[(a, r)] * var_true[r] * xtw[(b, r)])
+            .sum::<f64>()
+    });
+    let cov = &inv * meat * &inv * chi2.max(1.0);
+    Ok(AxisFit {
+        beta,
+        cov,
+        chi2,
+        residuals,
+    })
 }
 
 /// Refuses a recording that is not at rest: a corrected rate, less the recording's median,
