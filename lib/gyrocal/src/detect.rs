@@ -68,7 +68,74 @@ pub fn detect(
     rates: &[f64],
     o: &Options,
 ) -> Result<Vec<Window>> {
-    let place = "plateau detection";
+    let (dt, b) = check_input(t, g, axes, rates, o)?;
+    let tol = match o.tol {
+        Some(v) => [v; 3],
+        None => noise(g).map(|s| (6.0 * s / (b as f64).sqrt()).max(1e-9)),
+    };
+    let mut runs = steady_runs(t, g, b, dt, tol);
+    runs.retain(|r| r.end_t - r.start_t >= o.min_dwell_s);
+    let Some(rest) = runs.first().map(Run::mean) else {
+        return Err(Error::data(
+            PLACE,
+            "no steady run at all (see the shortest dwell and the steadiness tolerance)",
+        ));
+    };
+    let plateaus: Vec<&Run> = runs
+        .iter()
+        .skip(1)
+        .filter(|r| (0..3).any(|i| (r.mean()[i] - rest[i]).abs() > 20.0 * tol[i]))
+        .collect();
+    let want = axes.len() * rates.len();
+    let when = |rs: &[&Run]| -> String {
+        rs.iter()
+            .map(|r| format!("{:.1}-{:.1}", r.start_t - t[0], r.end_t - t[0]))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if plateaus.len() != want {
+        return Err(Error::data(
+            PLACE,
+            format!(
+                "found {} steady runs away from rest (seconds from the start: {}), but {} axes x {} rates make {want}; adjust the shortest dwell or the steadiness tolerance, or give an event log",
+                plateaus.len(),
+                when(&plateaus),
+                axes.len(),
+                rates.len()
+            ),
+        ));
+    }
+    for (k, axis) in axes.iter().enumerate() {
+        let runs = &plateaus[k * rates.len()..(k + 1) * rates.len()];
+        check_axis_runs(*axis, runs, &rest, rates, &when(runs))?;
+    }
+    Ok(plateaus
+        .iter()
+        .enumerate()
+        .map(|(i, r)| Window {
+            seg: i as u32,
+            axis: axes[i / rates.len()],
+            rate_dps: rates[i % rates.len()],
+            start_t: r.start_t,
+            end_t: r.end_t,
+            table_axis: None,
+            angles_deg: None,
+        })
+        .collect())
+}
+
+/// What errors of the detection name as their place.
+const PLACE: &str = "plateau detection";
+
+/// Refuses an axis order or rates that cannot be matched, and a recording too short, out of
+/// the range of f64 or constant; the sampling interval and the block length in samples.
+fn check_input(
+    t: &[f64],
+    g: &[Vec<f64>; 3],
+    axes: &[BodyAxis],
+    rates: &[f64],
+    o: &Options,
+) -> Result<(f64, usize)> {
     if let Some((_, a)) = axes
         .iter()
         .enumerate()
@@ -80,35 +147,32 @@ pub fn detect(
         ));
     }
     if rates.is_empty() || axes.is_empty() {
-        return Err(Error::usage(place, "needs the rates and the axis order"));
+        return Err(Error::usage(PLACE, "needs the rates and the axis order"));
     }
     let dt = crate::events::median_interval(t)
-        .ok_or_else(|| Error::data(place, "too few samples to find a sampling interval"))?;
+        .ok_or_else(|| Error::data(PLACE, "too few samples to find a sampling interval"))?;
     let b = ((o.block_s / dt).round() as usize).max(1);
     if t.len() < 4 * b {
-        return Err(Error::data(place, "the recording is too short for --auto"));
+        return Err(Error::data(PLACE, "the recording is too short for --auto"));
     }
     for (i, axis) in g.iter().enumerate() {
         let name = ["gx", "gy", "gz"][i];
         let largest = axis.iter().map(|v| v.abs()).fold(0.0, f64::max);
         if let Some(what) = crate::linalg::magnitude_problem(largest) {
-            return Err(Error::data(place, format!("sensor axis {name} {what}")));
+            return Err(Error::data(PLACE, format!("sensor axis {name} {what}")));
         }
     }
     if g.iter().all(|axis| axis.iter().all(|&v| v == axis[0])) {
         return Err(Error::data(
-            place,
+            PLACE,
             "every sensor axis is constant over the whole recording: no plateau can be found (a dead instrument, or the wrong columns)",
         ));
     }
-    let tol = match o.tol {
-        Some(v) => [v; 3],
-        None => {
-            let sigma = noise(g);
-            sigma.map(|s| (6.0 * s / (b as f64).sqrt()).max(1e-9))
-        }
-    };
-    // Steady runs of block means.
+    Ok((dt, b))
+}
+
+/// The runs of blocks of B samples whose means stay within TOL of the run's mean.
+fn steady_runs(t: &[f64], g: &[Vec<f64>; 3], b: usize, dt: f64, tol: [f64; 3]) -> Vec<Run> {
     let mut runs: Vec<Run> = Vec::new();
     let mut cur: Option<Run> = None;
     for start in (0..t.len() - b + 1).step_by(b) {
@@ -136,107 +200,70 @@ pub fn detect(
         };
     }
     runs.extend(cur);
-    runs.retain(|r| r.end_t - r.start_t >= o.min_dwell_s);
-    let Some(rest) = runs.first().map(Run::mean) else {
-        return Err(Error::data(
-            place,
-            "no steady run at all (see the shortest dwell and the steadiness tolerance)",
-        ));
-    };
-    let plateaus: Vec<&Run> = runs
+    runs
+}
+
+/// Refuses the RUNS given to body AXIS (seconds WHEN) unless one sensor axis, the one of
+/// AXIS, moves most in all of them, and its readings follow RATES in order.
+fn check_axis_runs(
+    axis: BodyAxis,
+    runs: &[&Run],
+    rest: &[f64; 3],
+    rates: &[f64],
+    when: &str,
+) -> Result<()> {
+    let dev: Vec<[f64; 3]> = runs
         .iter()
-        .skip(1)
-        .filter(|r| (0..3).any(|i| (r.mean()[i] - rest[i]).abs() > 20.0 * tol[i]))
+        .map(|r| {
+            let m = r.mean();
+            [0, 1, 2].map(|i| m[i] - rest[i])
+        })
         .collect();
-    let want = axes.len() * rates.len();
-    let when = |rs: &[&Run]| -> String {
-        rs.iter()
-            .map(|r| format!("{:.1}-{:.1}", r.start_t - t[0], r.end_t - t[0]))
-            .collect::<Vec<_>>()
-            .join(", ")
+    let dominant = |d: &[f64; 3]| {
+        (0..3)
+            .max_by(|&a, &b| d[a].abs().total_cmp(&d[b].abs()))
+            .unwrap_or(0)
     };
-    if plateaus.len() != want {
+    let s = dominant(&dev[0]);
+    if dev.iter().any(|d| dominant(d) != s) {
         return Err(Error::data(
-            place,
+            PLACE,
             format!(
-                "found {} steady runs away from rest (seconds from the start: {}), but {} axes x {} rates make {want}; adjust the shortest dwell or the steadiness tolerance, or give an event log",
-                plateaus.len(),
-                when(&plateaus),
-                axes.len(),
-                rates.len()
+                "the runs given to axis {} (seconds {when}) do not all move one sensor axis most: check the axis order",
+                axis.name()
             ),
         ));
     }
-    // Checks, axis by axis.
-    for (k, axis) in axes.iter().enumerate() {
-        let runs = &plateaus[k * rates.len()..(k + 1) * rates.len()];
-        let dev: Vec<[f64; 3]> = runs
-            .iter()
-            .map(|r| {
-                let m = r.mean();
-                [0, 1, 2].map(|i| m[i] - rest[i])
-            })
-            .collect();
-        let dominant = |d: &[f64; 3]| {
-            (0..3)
-                .max_by(|&a, &b| d[a].abs().total_cmp(&d[b].abs()))
-                .unwrap_or(0)
-        };
-        let s = dominant(&dev[0]);
-        if dev.iter().any(|d| dominant(d) != s) {
-            return Err(Error::data(
-                place,
-                format!(
-                    "the runs given to axis {} (seconds {}) do not all move one sensor axis most: check the axis order",
-                    axis.name(),
-                    when(runs)
-                ),
-            ));
-        }
-        if s != axis.index() {
-            return Err(Error::data(
-                place,
-                format!(
-                    "the runs given to axis {} (seconds {}) move sensor axis {} most: check the axis order (the instrument's axes are taken to be near the body's)",
-                    axis.name(),
-                    when(runs),
-                    ["x", "y", "z"][s]
-                ),
-            ));
-        }
-        // Readings in the order of the rates.
-        let mut order: Vec<usize> = (0..rates.len()).collect();
-        order.sort_by(|&a, &b| rates[a].total_cmp(&rates[b]));
-        let along: Vec<f64> = order.iter().map(|&i| dev[i][s]).collect();
-        let rising = along.windows(2).all(|w| w[1] > w[0]);
-        let falling = along.windows(2).all(|w| w[1] < w[0]);
-        if !(rising || falling) {
-            return Err(Error::data(
-                place,
-                format!(
-                    "the runs of axis {} do not follow the listed rates in order (readings {:?} for rates {:?}): check --rates",
-                    axis.name(),
-                    dev.iter()
-                        .map(|d| (d[s] * 1e3).round() / 1e3)
-                        .collect::<Vec<_>>(),
-                    rates
-                ),
-            ));
-        }
+    if s != axis.index() {
+        return Err(Error::data(
+            PLACE,
+            format!(
+                "the runs given to axis {} (seconds {when}) move sensor axis {} most: check the axis order (the instrument's axes are taken to be near the body's)",
+                axis.name(),
+                ["x", "y", "z"][s]
+            ),
+        ));
     }
-    Ok(plateaus
-        .iter()
-        .enumerate()
-        .map(|(i, r)| Window {
-            seg: i as u32,
-            axis: axes[i / rates.len()],
-            rate_dps: rates[i % rates.len()],
-            start_t: r.start_t,
-            end_t: r.end_t,
-            table_axis: None,
-            angles_deg: None,
-        })
-        .collect())
+    // Readings in the order of the rates.
+    let mut order: Vec<usize> = (0..rates.len()).collect();
+    order.sort_by(|&a, &b| rates[a].total_cmp(&rates[b]));
+    let along: Vec<f64> = order.iter().map(|&i| dev[i][s]).collect();
+    let rising = along.windows(2).all(|w| w[1] > w[0]);
+    let falling = along.windows(2).all(|w| w[1] < w[0]);
+    if !(rising || falling) {
+        return Err(Error::data(
+            PLACE,
+            format!(
+                "the runs of axis {} do not follow the listed rates in order (readings {:?} for rates {:?}): check --rates",
+                axis.name(),
+                dev.iter()
+                    .map(|d| (d[s] * 1e3).round() / 1e3)
+                    .collect::<Vec<_>>(),
+                rates
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Per-axis noise sigma of single samples from the first differences (a difference of two
