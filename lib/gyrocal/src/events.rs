@@ -106,20 +106,12 @@ pub struct Window {
 ///
 /// LOG is the log's text, line by line; `place` names it in errors.
 pub fn parse_windows(log: impl BufRead, place: &str) -> Result<Vec<Window>> {
-    // The plateau open now: its seg, where it began (line, t) and what it is.
-    struct Open {
-        seg: u32,
-        line: usize,
-        t: f64,
-        axis: BodyAxis,
-        rate: f64,
-        table_axis: Option<u8>,
-        angles_deg: Option<[f64; 2]>,
-    }
-    let mut open: Option<Open> = None;
-    let mut seen = std::collections::HashMap::<u32, usize>::new();
-    let mut last_t = f64::NEG_INFINITY;
-    let mut out = Vec::new();
+    let mut log_so_far = LogSoFar {
+        open: None,
+        seen: std::collections::HashMap::new(),
+        last_t: f64::NEG_INFINITY,
+        windows: Vec::new(),
+    };
     for (i, line) in log.lines().enumerate() {
         let at = format!("{place}:{}", i + 1);
         let line = line.map_err(|e| Error::io(at.clone(), e))?;
@@ -131,84 +123,11 @@ pub fn parse_windows(log: impl BufRead, place: &str) -> Result<Vec<Window>> {
             .map_err(|e| Error::data(&at, format!("not an event: {}", crate::json::message(&e))))?;
         let ev: Event = serde_json::from_value(value)
             .map_err(|e| Error::data(&at, format!("not an event: {e}")))?;
-        if !ev.t.is_finite() {
-            return Err(Error::data(&at, "t is not finite"));
-        }
-        if ev.t < last_t {
-            return Err(Error::data(
-                &at,
-                format!(
-                    "t = {} is before the previous event's {last_t}: the log is not in time order",
-                    ev.t
-                ),
-            ));
-        }
-        last_t = ev.t;
-        match ev.event {
-            Kind::Settled => {
-                let (Some(seg), Some(axis), Some(rate)) = (ev.seg, ev.axis.as_deref(), ev.rate)
-                else {
-                    return Err(Error::data(&at, "a settled event needs seg, axis and rate"));
-                };
-                let axis = BodyAxis::parse(axis)
-                    .ok_or_else(|| Error::data(&at, format!("axis {axis:?} is not x, y or z")))?;
-                if !rate.is_finite() {
-                    return Err(Error::data(&at, "rate is not finite"));
-                }
-                if let Some(o) = &open {
-                    return Err(Error::data(
-                        &at,
-                        format!(
-                            "seg {seg} settles while seg {} (settled on line {}) has not ended: plateaus must not overlap",
-                            o.seg, o.line
-                        ),
-                    ));
-                }
-                if let Some(first) = seen.insert(seg, i + 1) {
-                    return Err(Error::data(
-                        &at,
-                        format!("seg {seg} settles a second time (first on line {first})"),
-                    ));
-                }
-                open = Some(Open {
-                    seg,
-                    line: i + 1,
-                    t: ev.t,
-                    axis,
-                    rate,
-                    table_axis: ev.table_axis,
-                    angles_deg: ev.angles_deg,
-                });
-            }
-            Kind::DwellEnd => {
-                let seg = ev
-                    .seg
-                    .ok_or_else(|| Error::data(&at, "a dwell_end event needs seg"))?;
-                let o = open.take().filter(|o| o.seg == seg).ok_or_else(|| {
-                    Error::data(&at, format!("dwell_end of seg {seg} without its settled"))
-                })?;
-                if ev.t <= o.t {
-                    return Err(Error::data(
-                        &at,
-                        format!("dwell_end of seg {seg} is not after its settled"),
-                    ));
-                }
-                out.push(Window {
-                    seg,
-                    axis: o.axis,
-                    rate_dps: o.rate,
-                    start_t: o.t,
-                    end_t: ev.t,
-                    table_axis: o.table_axis,
-                    angles_deg: o.angles_deg,
-                });
-            }
-            // An aborted plateau gives no window: its dwell was not held to the end.
-            Kind::Abort => open = None,
-            Kind::Start | Kind::Command | Kind::Stop => {}
-        }
+        log_so_far
+            .event(ev, i + 1)
+            .map_err(|what| Error::data(&at, what))?;
     }
-    if let Some(o) = open {
+    if let Some(o) = log_so_far.open {
         return Err(Error::data(
             format!("{place}:{}", o.line),
             format!(
@@ -217,7 +136,107 @@ pub fn parse_windows(log: impl BufRead, place: &str) -> Result<Vec<Window>> {
             ),
         ));
     }
-    Ok(out)
+    Ok(log_so_far.windows)
+}
+
+/// The plateau open in a log: its seg, where it began (line, t) and what it is.
+struct Open {
+    seg: u32,
+    line: usize,
+    t: f64,
+    axis: BodyAxis,
+    rate: f64,
+    table_axis: Option<u8>,
+    angles_deg: Option<[f64; 2]>,
+}
+
+/// What the lines of a log read so far have told.
+struct LogSoFar {
+    open: Option<Open>,
+    /// The line each seg settled on.
+    seen: std::collections::HashMap<u32, usize>,
+    last_t: f64,
+    windows: Vec<Window>,
+}
+
+impl LogSoFar {
+    /// The event EV of line LINE; what is wrong with it, if anything.
+    fn event(&mut self, ev: Event, line: usize) -> std::result::Result<(), String> {
+        if !ev.t.is_finite() {
+            return Err("t is not finite".into());
+        }
+        if ev.t < self.last_t {
+            return Err(format!(
+                "t = {} is before the previous event's {}: the log is not in time order",
+                ev.t, self.last_t
+            ));
+        }
+        self.last_t = ev.t;
+        match ev.event {
+            Kind::Settled => self.settled(ev, line),
+            Kind::DwellEnd => self.dwell_end(ev),
+            // An aborted plateau gives no window: its dwell was not held to the end.
+            Kind::Abort => {
+                self.open = None;
+                Ok(())
+            }
+            Kind::Start | Kind::Command | Kind::Stop => Ok(()),
+        }
+    }
+
+    fn settled(&mut self, ev: Event, line: usize) -> std::result::Result<(), String> {
+        let (Some(seg), Some(axis), Some(rate)) = (ev.seg, ev.axis.as_deref(), ev.rate) else {
+            return Err("a settled event needs seg, axis and rate".into());
+        };
+        let axis =
+            BodyAxis::parse(axis).ok_or_else(|| format!("axis {axis:?} is not x, y or z"))?;
+        if !rate.is_finite() {
+            return Err("rate is not finite".into());
+        }
+        if let Some(o) = &self.open {
+            return Err(format!(
+                "seg {seg} settles while seg {} (settled on line {}) has not ended: plateaus must not overlap",
+                o.seg, o.line
+            ));
+        }
+        if let Some(first) = self.seen.insert(seg, line) {
+            return Err(format!(
+                "seg {seg} settles a second time (first on line {first})"
+            ));
+        }
+        self.open = Some(Open {
+            seg,
+            line,
+            t: ev.t,
+            axis,
+            rate,
+            table_axis: ev.table_axis,
+            angles_deg: ev.angles_deg,
+        });
+        Ok(())
+    }
+
+    fn dwell_end(&mut self, ev: Event) -> std::result::Result<(), String> {
+        let seg = ev.seg.ok_or("a dwell_end event needs seg")?;
+        let o = self
+            .open
+            .take()
+            .filter(|o| o.seg == seg)
+            .ok_or_else(|| format!("dwell_end of seg {seg} without its settled"))?;
+        if ev.t <= o.t {
+            return Err(format!("dwell_end of seg {seg} is not after its settled"));
+        }
+        self.windows.push(Window {
+            seg,
+            axis: o.axis,
+            rate_dps: o.rate,
+            start_t: o.t,
+            end_t: ev.t,
+            table_axis: o.table_axis,
+            angles_deg: o.angles_deg,
+        });
+        Ok(())
+    }
 }
 
 /// Finds the plateau of sample times in order, in one pass.
