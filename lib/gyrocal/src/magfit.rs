@@ -18,7 +18,7 @@
 //! standard errors come from the Jacobian at the solution.
 
 pub use crate::Refusal;
-use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
+use levenberg_marquardt::LeastSquaresProblem;
 use nalgebra::{DMatrix, DVector, Dyn, Matrix3, SymmetricEigen, Vector3};
 
 use crate::linalg::magnitude_problem;
@@ -505,61 +505,7 @@ fn fit_normalised(kind: FitKind, norm: &Normalised) -> Result<MagFit, Refusal> {
     let (mean, scale, us) = (norm.mean, norm.scale, &norm.us);
     let (b0, w0) = algebraic(kind, us)?;
     let np = 3 + kind.matrix_params();
-    let mut p0 = DVector::zeros(np);
-    p0.rows_mut(0, 3).copy_from(&b0);
-    match kind {
-        FitKind::Eye => p0[3] = w0.trace() / 3.0,
-        FitKind::Diag => {
-            for k in 0..3 {
-                p0[3 + k] = w0[(k, k)];
-            }
-        }
-        FitKind::Sym => {
-            for k in 0..3 {
-                p0[3 + k] = w0[(k, k)];
-            }
-            (p0[6], p0[7], p0[8]) = (w0[(0, 1)], w0[(0, 2)], w0[(1, 2)]);
-        }
-    }
-    let step = us.len().div_ceil(LM_SAMPLES).max(1);
-    let sub: Vec<Vector3<f64>> = us.iter().step_by(step).copied().collect();
-    let problem = Geometric {
-        kind,
-        us: &sub,
-        p: p0,
-    };
-    let (problem, report) = LevenbergMarquardt::new().minimize(problem);
-    // A stop short of convergence (patience, no improvement possible) is polished by the
-    // Gauss-Newton step and judged by the checks below; parameters that are not finite, or a
-    // problem the solver could not take, are refused here.
-    if report.termination.was_usage_issue() || !problem.p.iter().all(|v| v.is_finite()) {
-        return Err(Refusal(format!(
-            "the {} fit did not converge ({:?})",
-            kind.name(),
-            report.termination
-        )));
-    }
-    let mut problem = Geometric {
-        kind,
-        us,
-        p: problem.p,
-    };
-    let at_centre = || Refusal("a sample sits at the fitted centre".into());
-    let (mut jtj, jtr, mut rr) = problem.normal_equations().ok_or_else(at_centre)?;
-    if step > 1 {
-        // From the subsample's optimum to all samples': the two differ by the subsample's
-        // statistical error, a small step in which Gauss-Newton converges quadratically, so
-        // one step leaves nothing of it to the digits that matter. Kept only if it lowers the
-        // residual. (Each pass over a million samples is a tenth of a second.)
-        if let Some(delta) = jtj.clone().cholesky().map(|c| c.solve(&jtr)) {
-            let before = problem.p.clone();
-            problem.p -= &delta;
-            match problem.normal_equations() {
-                Some(next) if next.2 < rr => (jtj, _, rr) = next,
-                _ => problem.p = before,
-            }
-        }
-    }
+    let (problem, jtj, rr) = geometric(kind, us, start_params(kind, &b0, &w0))?;
     let w = problem.w();
     let b = Vector3::new(problem.p[0], problem.p[1], problem.p[2]);
     if sqrt_pd(&w).is_none() {
@@ -587,26 +533,8 @@ fn fit_normalised(kind: FitKind, norm: &Normalised) -> Result<MagFit, Refusal> {
     let f_u = det.powf(-1.0 / 3.0);
     let field = scale * f_u;
     let correction = w * f_u;
-    // Standard errors by the delta method: d F_u = -(F_u / 3) tr(W^-1 dW), and
-    // d(F_u W) = dF_u W + F_u dW for each basis direction.
-    let w_inv = w.try_inverse().unwrap_or_else(Matrix3::zeros);
-    let mut grad_f = DVector::zeros(np);
-    let mut grad_c: Vec<DVector<f64>> = vec![DVector::zeros(np); 9];
-    for k in 0..kind.matrix_params() {
-        let e = kind.basis(k);
-        let df = -(f_u / 3.0) * (w_inv * e).trace();
-        grad_f[3 + k] = df;
-        let dc = w * df + e * f_u;
-        for (idx, g) in grad_c.iter_mut().enumerate() {
-            g[3 + k] = dc[(idx % 3, idx / 3)];
-        }
-    }
-    let var = |g: &DVector<f64>| (g.transpose() * &cov * g)[(0, 0)].max(0.0);
-    let field_std_err = scale * var(&grad_f).sqrt();
-    let mut correction_std_err = Matrix3::zeros();
-    for (idx, g) in grad_c.iter().enumerate() {
-        correction_std_err[(idx % 3, idx / 3)] = var(g).sqrt();
-    }
+    let (field_unit_std_err, correction_std_err) = delta_method(kind, &w, f_u, &cov);
+    let field_std_err = scale * field_unit_std_err;
     let offset_std_err =
         Vector3::new(cov[(0, 0)], cov[(1, 1)], cov[(2, 2)]).map(|v| scale * v.max(0.0).sqrt());
     let result = MagFit {
@@ -633,6 +561,98 @@ fn fit_normalised(kind: FitKind, norm: &Normalised) -> Result<MagFit, Refusal> {
         )));
     }
     Ok(result)
+}
+
+/// The geometric fit's parameters from the algebraic fit's centre B0 and matrix W0.
+fn start_params(kind: FitKind, b0: &Vector3<f64>, w0: &Matrix3<f64>) -> DVector<f64> {
+    let mut p0 = DVector::zeros(3 + kind.matrix_params());
+    p0.rows_mut(0, 3).copy_from(b0);
+    match kind {
+        FitKind::Eye => p0[3] = w0.trace() / 3.0,
+        FitKind::Diag => {
+            for k in 0..3 {
+                p0[3 + k] = w0[(k, k)];
+            }
+        }
+        FitKind::Sym => {
+            for k in 0..3 {
+                p0[3 + k] = w0[(k, k)];
+            }
+            (p0[6], p0[7], p0[8]) = (w0[(0, 1)], w0[(0, 2)], w0[(1, 2)]);
+        }
+    }
+    p0
+}
+
+/// The geometric fit from P0 over the samples US: Levenberg-Marquardt on at most
+/// [`LM_SAMPLES`] of them, then one Gauss-Newton step over all. The problem at its end, with
+/// its J'J and residual sum of squares over all samples.
+fn geometric<'a>(
+    kind: FitKind,
+    us: &'a [Vector3<f64>],
+    p0: DVector<f64>,
+) -> Result<(Geometric<'a>, DMatrix<f64>, f64), Refusal> {
+    let step = us.len().div_ceil(LM_SAMPLES).max(1);
+    let sub: Vec<Vector3<f64>> = us.iter().step_by(step).copied().collect();
+    let start = Geometric {
+        kind,
+        us: &sub,
+        p: p0,
+    };
+    // A stop short of convergence (patience, no improvement possible) is polished by the
+    // Gauss-Newton step and judged by the fit's checks.
+    let at_centre = "a sample sits at the fitted centre";
+    let what = format!("the {} fit", kind.name());
+    let p = crate::lsq::minimise(start, &what, at_centre)?.problem.p;
+    let mut problem = Geometric { kind, us, p };
+    let (mut jtj, jtr, mut rr) = problem
+        .normal_equations()
+        .ok_or_else(|| Refusal(at_centre.into()))?;
+    if step > 1 {
+        // From the subsample's optimum to all samples': the two differ by the subsample's
+        // statistical error, a small step in which Gauss-Newton converges quadratically, so
+        // one step leaves nothing of it to the digits that matter. Kept only if it lowers the
+        // residual. (Each pass over a million samples is a tenth of a second.)
+        if let Some(delta) = jtj.clone().cholesky().map(|c| c.solve(&jtr)) {
+            let before = problem.p.clone();
+            problem.p -= &delta;
+            match problem.normal_equations() {
+                Some(next) if next.2 < rr => (jtj, _, rr) = next,
+                _ => problem.p = before,
+            }
+        }
+    }
+    Ok((problem, jtj, rr))
+}
+
+/// Standard errors of the normalised field `F_u = det(W)^(-1/3)` and of the correction
+/// `F_u W`, from the parameters' covariance COV by the delta method:
+/// `d F_u = -(F_u / 3) tr(W^-1 dW)` and `d(F_u W) = dF_u W + F_u dW` for each basis direction.
+fn delta_method(
+    kind: FitKind,
+    w: &Matrix3<f64>,
+    f_u: f64,
+    cov: &DMatrix<f64>,
+) -> (f64, Matrix3<f64>) {
+    let np = 3 + kind.matrix_params();
+    let w_inv = w.try_inverse().unwrap_or_else(Matrix3::zeros);
+    let mut grad_f = DVector::zeros(np);
+    let mut grad_c: Vec<DVector<f64>> = vec![DVector::zeros(np); 9];
+    for k in 0..kind.matrix_params() {
+        let e = kind.basis(k);
+        let df = -(f_u / 3.0) * (w_inv * e).trace();
+        grad_f[3 + k] = df;
+        let dc = w * df + e * f_u;
+        for (idx, g) in grad_c.iter_mut().enumerate() {
+            g[3 + k] = dc[(idx % 3, idx / 3)];
+        }
+    }
+    let var = |g: &DVector<f64>| (g.transpose() * cov * g)[(0, 0)].max(0.0);
+    let mut correction_std_err = Matrix3::zeros();
+    for (idx, g) in grad_c.iter().enumerate() {
+        correction_std_err[(idx % 3, idx / 3)] = var(g).sqrt();
+    }
+    (var(&grad_f).sqrt(), correction_std_err)
 }
 
 /// A richer fit is chosen over a simpler one only when it lowers the residual (relative to its
