@@ -593,9 +593,30 @@ pub fn noise_params(points: &[Point]) -> Result<NoiseParams, String> {
     } else {
         2f64.powi(largest.log2().round() as i32)
     };
-    // Weighted least squares in variance: var(sigma^2 estimate) = 2 sigma^4 / edf. The model's
-    // basis at tau: [1/tau^2, 1/tau, 1, tau]; coefficients >= 0 (exact NNLS over the 16
-    // subsets of this 4-term model).
+    let coef = noise_model(&usable, scale);
+    let root = |c: f64, f: f64| (c > 0.0).then(|| (f * c).sqrt() * scale);
+    let min = usable
+        .iter()
+        .min_by(|a, b| a.dev.total_cmp(&b.dev))
+        .copied()
+        .ok_or("no usable point")?;
+    Ok(NoiseParams {
+        n: root(coef[1], 1.0),
+        k: root(coef[3], 3.0),
+        q: root(coef[0], 1.0 / 3.0),
+        b: min.dev / FLICKER_FLOOR,
+        b_tau: min.tau,
+        min_dev: min.dev,
+        b_at_longest_tau: usable.iter().all(|p| p.tau <= min.tau),
+        sample_dev: points[0].dev,
+    })
+}
+
+/// The coefficients of the Allan variance model `[1/tau^2, 1/tau, 1, tau]` through the
+/// points USABLE, their deviations divided by SCALE: weighted least squares in variance
+/// (var(sigma^2 estimate) = 2 sigma^4 / edf), every coefficient >= 0 (exact NNLS over the
+/// 16 subsets of this 4-term model). Zeros when no subset can be fitted.
+fn noise_model(usable: &[&Point], scale: f64) -> [f64; 4] {
     let basis = |t: f64| [1.0 / (t * t), 1.0 / t, 1.0, t];
     let mut best: Option<(f64, [f64; 4])> = None;
     for mask in 1u32..16 {
@@ -633,23 +654,7 @@ pub fn noise_params(points: &[Point]) -> Result<NoiseParams, String> {
             best = Some((r, coef));
         }
     }
-    let coef = best.map_or([0.0; 4], |b| b.1);
-    let root = |c: f64, f: f64| (c > 0.0).then(|| (f * c).sqrt() * scale);
-    let min = usable
-        .iter()
-        .min_by(|a, b| a.dev.total_cmp(&b.dev))
-        .copied()
-        .ok_or("no usable point")?;
-    Ok(NoiseParams {
-        n: root(coef[1], 1.0),
-        k: root(coef[3], 3.0),
-        q: root(coef[0], 1.0 / 3.0),
-        b: min.dev / FLICKER_FLOOR,
-        b_tau: min.tau,
-        min_dev: min.dev,
-        b_at_longest_tau: usable.iter().all(|p| p.tau <= min.tau),
-        sample_dev: points[0].dev,
-    })
+    best.map_or([0.0; 4], |b| b.1)
 }
 
 /// The Allan variance of a first-order Gauss-Markov process of variance `sigma^2` and

@@ -140,49 +140,14 @@ impl Ferraris {
                 ),
             ));
         }
-        let mean = |v: &Vector3<f64>, s: usize| v / self.n[s] as f64;
-        let cols = |m: &[Vector3<f64>; 9], first: usize| {
-            Matrix3::from_columns(&[
-                mean(&m[first], first),
-                mean(&m[first + 2], first + 2),
-                mean(&m[first + 4], first + 4),
-            ])
-        };
         let g = o.grav;
-        // Accelerometer.
-        let (u_p, u_a) = (cols(&self.acc, 0), cols(&self.acc, 1));
-        let b_a = (u_p + u_a).diagonal() / 2.0;
-        let u_d = u_p - u_a;
-        let k_a = row_lengths(&u_d) / (2.0 * g);
-        for (r, axis) in ["x", "y", "z"].iter().enumerate() {
-            if !(k_a[(r, r)].is_finite() && k_a[(r, r)] > 0.0) {
-                return Err(Error::data(
-                    "ferraris",
-                    format!(
-                        "accelerometer axis {axis} reads the same in the six poses: it does not respond to gravity"
-                    ),
-                ));
-            }
-        }
-        let r_a = inverse_diag(&k_a) * u_d / (2.0 * g);
+        let (k_a, r_a, b_a) = self.accelerometer(g)?;
         // Gyro bias and g-sensitivity from the poses.
         let statics = 0..6;
         let n_static: usize = statics.clone().map(|s| self.n[s]).sum();
         let b_g = statics.map(|s| self.gyro[s]).sum::<Vector3<f64>>() / n_static as f64;
-        let k_ga = (cols(&self.gyro, 0) - cols(&self.gyro, 1)) / (2.0 * g);
-        // Gyro matrix from the rotations: the corrections are linear, so they apply to sums.
-        let acc_model = k_a * r_a;
-        let lu = acc_model.lu();
-        let mut w = Matrix3::zeros();
-        for (k, s) in (6..9).enumerate() {
-            let n = self.n[s] as f64;
-            let acc_sum = lu
-                .solve(&(self.acc[s] - b_a * n))
-                .ok_or_else(|| Error::data("ferraris", "the accelerometer's matrix is singular"))?;
-            let gyro_sum = self.gyro[s] - k_ga * acc_sum - b_g * n;
-            w.set_column(k, &(gyro_sum / o.rate_hz));
-        }
-        let m = w / o.angle_deg;
+        let k_ga = (self.pose_means(&self.gyro, 0) - self.pose_means(&self.gyro, 1)) / (2.0 * g);
+        let m = self.rotations(&(k_a * r_a), &b_a, &k_ga, &b_g, o)?;
         let k_g = row_lengths(&m);
         // A gyro axis that reads nothing in every rotation has no scale: name it rather than
         // divide by zero (the accelerometer's axes were checked above in the same way).
@@ -214,6 +179,58 @@ impl Ferraris {
             return Err(Error::data("ferraris", "the solution is not finite"));
         }
         Ok(sol)
+    }
+}
+
+impl Ferraris {
+    /// The mean readings of M in the three poses from section FIRST on, every other one (the
+    /// positive or the negative faces), as columns.
+    fn pose_means(&self, m: &[Vector3<f64>; 9], first: usize) -> Matrix3<f64> {
+        let mean = |s: usize| m[s] / self.n[s] as f64;
+        Matrix3::from_columns(&[mean(first), mean(first + 2), mean(first + 4)])
+    }
+
+    /// The accelerometer's scales, misalignment and bias from the six poses, G apart.
+    fn accelerometer(&self, g: f64) -> Result<(Matrix3<f64>, Matrix3<f64>, Vector3<f64>)> {
+        let (u_p, u_a) = (self.pose_means(&self.acc, 0), self.pose_means(&self.acc, 1));
+        let b_a = (u_p + u_a).diagonal() / 2.0;
+        let u_d = u_p - u_a;
+        let k_a = row_lengths(&u_d) / (2.0 * g);
+        for (r, axis) in ["x", "y", "z"].iter().enumerate() {
+            if !(k_a[(r, r)].is_finite() && k_a[(r, r)] > 0.0) {
+                return Err(Error::data(
+                    "ferraris",
+                    format!(
+                        "accelerometer axis {axis} reads the same in the six poses: it does not respond to gravity"
+                    ),
+                ));
+            }
+        }
+        let r_a = inverse_diag(&k_a) * u_d / (2.0 * g);
+        Ok((k_a, r_a, b_a))
+    }
+
+    /// The gyro's matrix (scales and misalignment together) from the three rotations: the
+    /// corrections are linear, so they apply to the sections' sums.
+    fn rotations(
+        &self,
+        acc_model: &Matrix3<f64>,
+        b_a: &Vector3<f64>,
+        k_ga: &Matrix3<f64>,
+        b_g: &Vector3<f64>,
+        o: &Options,
+    ) -> Result<Matrix3<f64>> {
+        let lu = acc_model.lu();
+        let mut w = Matrix3::zeros();
+        for (k, s) in (6..9).enumerate() {
+            let n = self.n[s] as f64;
+            let acc_sum = lu
+                .solve(&(self.acc[s] - b_a * n))
+                .ok_or_else(|| Error::data("ferraris", "the accelerometer's matrix is singular"))?;
+            let gyro_sum = self.gyro[s] - k_ga * acc_sum - b_g * n;
+            w.set_column(k, &(gyro_sum / o.rate_hz));
+        }
+        Ok(w / o.angle_deg)
     }
 }
 
