@@ -93,7 +93,11 @@ fn functions(lines: &[String]) -> Vec<(usize, String, usize)> {
         };
         let name: String = words
             .get(at + 1)
-            .map(|w| w.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect())
+            .map(|w| {
+                w.chars()
+                    .take_while(|c| c.is_alphanumeric() || *c == '_')
+                    .collect()
+            })
             .unwrap_or_default();
         // Braces for the body; brackets and parentheses so that a `;` inside the signature
         // (an array type) is not taken for the end of a declaration.
@@ -143,7 +147,11 @@ fn no_function_in_the_libraries_is_longer_than_80_lines() {
             }
         }
     }
-    assert!(long.is_empty(), "functions over 80 lines:\n{}", long.join("\n"));
+    assert!(
+        long.is_empty(),
+        "functions over 80 lines:\n{}",
+        long.join("\n")
+    );
 }
 
 #[test]
@@ -172,7 +180,10 @@ fn colours_are_defined_in_the_plot_crate_alone() {
             }
         }
     }
-    assert!(found.is_empty(), "colours defined outside lib/plot: {found:?}");
+    assert!(
+        found.is_empty(),
+        "colours defined outside lib/plot: {found:?}"
+    );
 }
 
 #[test]
@@ -251,7 +262,11 @@ fn the_algorithms_crate_touches_no_file_and_has_no_command_line() {
             }
         }
     }
-    assert!(found.is_empty(), "file or terminal access in lib/gyrocal:\n{}", found.join("\n"));
+    assert!(
+        found.is_empty(),
+        "file or terminal access in lib/gyrocal:\n{}",
+        found.join("\n")
+    );
     let manifest = std::fs::read_to_string(root().join("lib/gyrocal/Cargo.toml")).unwrap();
     let deps = manifest
         .split("[dependencies]")
@@ -260,7 +275,15 @@ fn the_algorithms_crate_touches_no_file_and_has_no_command_line() {
         .split("\n[")
         .next()
         .unwrap();
-    for heavy in ["clap", "indicatif", "polars", "plotters", "csv", "gyrocal-cli", "gyrocal-records"] {
+    for heavy in [
+        "clap",
+        "indicatif",
+        "polars",
+        "plotters",
+        "csv",
+        "gyrocal-cli",
+        "gyrocal-records",
+    ] {
         assert!(
             !deps.lines().any(|l| l.trim_start().starts_with(heavy)),
             "lib/gyrocal depends on {heavy}"

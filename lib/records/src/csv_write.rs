@@ -218,73 +218,7 @@ impl CsvOut {
                 continue;
             }
             if let Slot::Num(_) = slots[i] {
-                // A run of numbers that repeats the last run written at this column (a
-                // sensor read more slowly than the records come) is one copy.
-                let run = &mut self.runs[i];
-                let n = run.n;
-                let repeats = n > 0
-                    && (0..n).all(|k| {
-                        matches!(slots.get(i + k), Some(Slot::Num(v)) if v.to_bits() == run.bits[k])
-                    });
-                let copied_before = std::mem::replace(&mut run.copied, repeats);
-                if repeats {
-                    self.buf.extend_from_slice(&run.text);
-                    slots[i..i + n].fill(Slot::Keep);
-                    i += n;
-                    continue;
-                }
-                // A run of numbers is formatted first and copied after: the formatter writes
-                // each number with stores of several sizes, and reading it back at once
-                // would wait for them to reach the cache (a store-forwarding stall). A
-                // number that is the column's last one is copied from its text instead.
-                let start = self.buf.len();
-                let mut bits = [0; NUM_GROUP];
-                let (mut finite, mut hits) = (true, 0);
-                let mut text: [Option<&str>; NUM_GROUP] = [None; NUM_GROUP];
-                let mut n = 0;
-                for (buf, t) in nums.iter_mut().zip(&mut text) {
-                    let Some(&Slot::Num(v)) = slots.get(i + n) else {
-                        break;
-                    };
-                    slots[i + n] = Slot::Keep;
-                    bits[n] = v.to_bits();
-                    if !v.is_finite() {
-                        *t = Some("");
-                        finite = false;
-                    } else if self.last[i + n].bits != v.to_bits() {
-                        self.last[i + n].bits = v.to_bits();
-                        *t = Some(buf.format_finite(v));
-                    } else {
-                        hits += 1;
-                    }
-                    n += 1;
-                }
-                for (k, t) in text[..n].iter().enumerate() {
-                    if k > 0 {
-                        self.buf.push(b',');
-                    }
-                    let last = &mut self.last[i + k];
-                    match t {
-                        // A value that is not finite is an empty field and no column's last.
-                        Some("") => {}
-                        Some(t) => {
-                            push_short(&mut self.buf, t.as_bytes());
-                            last.remember(t.as_bytes());
-                        }
-                        None => push_short(&mut self.buf, last.text()),
-                    }
-                }
-                // Kept only where numbers repeat (some of this run's, or the whole run in the
-                // record before), so that columns that change in every record pay no copy.
-                let run = &mut self.runs[i];
-                run.n = 0;
-                if finite && (hits > 0 || copied_before) {
-                    run.n = n;
-                    run.bits = bits;
-                    run.text.clear();
-                    run.text.extend_from_slice(&self.buf[start..]);
-                }
-                i += n;
+                i += self.number_run(slots, i, nums);
                 continue;
             }
             if let Slot::Copy(j) = std::mem::replace(&mut slots[i], Slot::Keep) {
@@ -295,6 +229,83 @@ impl CsvOut {
         // More than one field, so end_record's rule for a lone empty field does not apply.
         self.fields = slots.len();
         self.end_record()
+    }
+
+    /// Writes the run of numbers that starts at slot I (up to [`NUM_GROUP`] of them) and marks
+    /// their slots kept; how many it wrote.
+    #[inline]
+    fn number_run(
+        &mut self,
+        slots: &mut [Slot],
+        i: usize,
+        nums: &mut [zmij::Buffer; NUM_GROUP],
+    ) -> usize {
+        // A run of numbers that repeats the last run written at this column (a
+        // sensor read more slowly than the records come) is one copy.
+        let run = &mut self.runs[i];
+        let n = run.n;
+        let repeats = n > 0
+            && (0..n).all(
+                |k| matches!(slots.get(i + k), Some(Slot::Num(v)) if v.to_bits() == run.bits[k]),
+            );
+        let copied_before = std::mem::replace(&mut run.copied, repeats);
+        if repeats {
+            self.buf.extend_from_slice(&run.text);
+            slots[i..i + n].fill(Slot::Keep);
+            return n;
+        }
+        // A run of numbers is formatted first and copied after: the formatter writes
+        // each number with stores of several sizes, and reading it back at once
+        // would wait for them to reach the cache (a store-forwarding stall). A
+        // number that is the column's last one is copied from its text instead.
+        let start = self.buf.len();
+        let mut bits = [0; NUM_GROUP];
+        let (mut finite, mut hits) = (true, 0);
+        let mut text: [Option<&str>; NUM_GROUP] = [None; NUM_GROUP];
+        let mut n = 0;
+        for (buf, t) in nums.iter_mut().zip(&mut text) {
+            let Some(&Slot::Num(v)) = slots.get(i + n) else {
+                break;
+            };
+            slots[i + n] = Slot::Keep;
+            bits[n] = v.to_bits();
+            if !v.is_finite() {
+                *t = Some("");
+                finite = false;
+            } else if self.last[i + n].bits != v.to_bits() {
+                self.last[i + n].bits = v.to_bits();
+                *t = Some(buf.format_finite(v));
+            } else {
+                hits += 1;
+            }
+            n += 1;
+        }
+        for (k, t) in text[..n].iter().enumerate() {
+            if k > 0 {
+                self.buf.push(b',');
+            }
+            let last = &mut self.last[i + k];
+            match t {
+                // A value that is not finite is an empty field and no column's last.
+                Some("") => {}
+                Some(t) => {
+                    push_short(&mut self.buf, t.as_bytes());
+                    last.remember(t.as_bytes());
+                }
+                None => push_short(&mut self.buf, last.text()),
+            }
+        }
+        // Kept only where numbers repeat (some of this run's, or the whole run in the
+        // record before), so that columns that change in every record pay no copy.
+        let run = &mut self.runs[i];
+        run.n = 0;
+        if finite && (hits > 0 || copied_before) {
+            run.n = n;
+            run.bits = bits;
+            run.text.clear();
+            run.text.extend_from_slice(&self.buf[start..]);
+        }
+        n
     }
 
     pub(crate) fn end_record(&mut self) -> io::Result<()> {

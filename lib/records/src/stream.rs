@@ -77,6 +77,86 @@ fn utf16(head: &[u8]) -> Option<&'static str> {
     }
 }
 
+/// Reads SRC up to its first byte that is not blank: that byte, the input from the start of
+/// its line on, and the count of whole blank lines before it. They are dropped (and counted,
+/// so that line numbers stay true); what was read is put back in front of the rest, so that
+/// the CSV reader reads straight from the source without a second buffer. A UTF-8
+/// byte-order mark (some Windows tools write one) is dropped first, so that it neither hides
+/// an NDJSON input's `{` nor becomes part of a CSV header. An input that is empty, blank or
+/// UTF-16 is an error.
+fn sniff(place: &str, mut src: FlushBeforeRead) -> Result<(u8, Source, u64)> {
+    const BOM: &[u8] = b"\xef\xbb\xbf";
+    let mut prefix = Vec::new();
+    let mut chunk = vec![0u8; 64 * 1024];
+    let first = loop {
+        let n = match src.read(&mut chunk) {
+            Ok(n) => n,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(Error::io(place, e)),
+        };
+        prefix.extend_from_slice(&chunk[..n]);
+        if n > 0 && prefix.len() < BOM.len() && BOM.starts_with(&prefix) {
+            continue;
+        }
+        if prefix.starts_with(BOM) {
+            prefix.drain(..BOM.len());
+        }
+        if let Some(i) = prefix.iter().position(|b| !b.is_ascii_whitespace()) {
+            break Some(i);
+        }
+        if n == 0 {
+            break None;
+        }
+    };
+    if let Some(what) = utf16(&prefix) {
+        return Err(Error::data(
+            format!("{place}:1"),
+            format!(
+                "the input is {what}; records are UTF-8 text (iconv -f UTF-16 -t UTF-8 converts it)"
+            ),
+        ));
+    }
+    let Some(first_at) = first else {
+        return Err(Error::data(place, EMPTY_INPUT));
+    };
+    let first = prefix[first_at];
+    let cut = prefix[..first_at]
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .map_or(0, |p| p + 1);
+    let blank_lines = prefix[..cut].iter().filter(|&&b| b == b'\n').count() as u64;
+    prefix.drain(..cut);
+    Ok((first, io::Cursor::new(prefix).chain(src), blank_lines))
+}
+
+/// A CSV reader over BUF, whose header is on the line after BLANK_LINES blank ones, and the
+/// header's columns: UTF-8, each once.
+fn open_csv(place: &str, buf: Source, blank_lines: u64) -> Result<(Reader, Vec<String>)> {
+    let mut rdr = CsvReader::new(buf, blank_lines + 1);
+    let mut header = Record::default();
+    let Some(line) = rdr.header(&mut header).map_err(|e| read_error(place, e))? else {
+        return Err(Error::data(place, EMPTY_INPUT));
+    };
+    let at = format!("{place}:{line}");
+    let mut columns = Vec::with_capacity(header.len());
+    for (i, h) in header.iter().enumerate() {
+        let name = String::from_utf8(h.to_vec())
+            .map_err(|_| Error::data(&at, format!("header field {} is not valid UTF-8", i + 1)))?;
+        if columns.contains(&name) {
+            return Err(Error::data(
+                &at,
+                format!("column \"{name}\" appears twice in the header"),
+            ));
+        }
+        columns.push(name);
+    }
+    let reader = Reader::Csv {
+        rdr,
+        header_line: line,
+    };
+    Ok((reader, columns))
+}
+
 /// An NDJSON record.
 pub(crate) type Object = Map<String, Value>;
 
@@ -162,95 +242,19 @@ impl Stream {
         opts: &StreamOptions,
     ) -> Result<Self> {
         let batcher = Rc::new(RefCell::new(None));
-        let mut src = FlushBeforeRead {
+        let src = FlushBeforeRead {
             inner: input,
             batcher: Rc::clone(&batcher),
         };
-
-        // Sniff: read until the first non-blank byte. Whole blank lines before it are dropped
-        // (and counted, so line numbers stay true); what was read is put back in front of the
-        // rest, so the CSV reader reads straight from the source without a second buffer.
-        // A UTF-8 byte-order mark (some Windows tools write one) is dropped first, so that it
-        // neither hides an NDJSON input's `{` nor becomes part of a CSV header.
-        const BOM: &[u8] = b"\xef\xbb\xbf";
-        let mut prefix = Vec::new();
-        let mut chunk = vec![0u8; 64 * 1024];
-        let first = loop {
-            let n = match src.read(&mut chunk) {
-                Ok(n) => n,
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-                Err(e) => return Err(Error::io(place.clone(), e)),
-            };
-            prefix.extend_from_slice(&chunk[..n]);
-            if n > 0 && prefix.len() < BOM.len() && BOM.starts_with(&prefix) {
-                continue;
-            }
-            if prefix.starts_with(BOM) {
-                prefix.drain(..BOM.len());
-            }
-            if let Some(i) = prefix.iter().position(|b| !b.is_ascii_whitespace()) {
-                break Some(i);
-            }
-            if n == 0 {
-                break None;
-            }
-        };
-        if let Some(what) = utf16(&prefix) {
-            return Err(Error::data(
-                format!("{place}:1"),
-                format!(
-                    "the input is {what}; records are UTF-8 text (iconv -f UTF-16 -t UTF-8 converts it)"
-                ),
-            ));
-        }
-        let Some(first_at) = first else {
-            return Err(Error::data(place, EMPTY_INPUT));
-        };
-        let first = prefix[first_at];
-        let cut = prefix[..first_at]
-            .iter()
-            .rposition(|&b| b == b'\n')
-            .map_or(0, |p| p + 1);
-        let blank_lines = prefix[..cut].iter().filter(|&&b| b == b'\n').count() as u64;
-        prefix.drain(..cut);
-        let buf = io::Cursor::new(prefix).chain(src);
-
+        let (first, buf, blank_lines) = sniff(&place, src)?;
         let input_format = if first == b'{' {
             Format::Ndjson
         } else {
             Format::Csv
         };
         let output_format = opts.output.unwrap_or(input_format);
-
         let (reader, columns) = match input_format {
-            Format::Csv => {
-                let mut rdr = CsvReader::new(buf, blank_lines + 1);
-                let mut header = Record::default();
-                let Some(line) = rdr.header(&mut header).map_err(|e| read_error(&place, e))? else {
-                    return Err(Error::data(place, EMPTY_INPUT));
-                };
-                let at = format!("{place}:{line}");
-                let mut columns = Vec::with_capacity(header.len());
-                for (i, h) in header.iter().enumerate() {
-                    let name = String::from_utf8(h.to_vec()).map_err(|_| {
-                        Error::data(&at, format!("header field {} is not valid UTF-8", i + 1))
-                    })?;
-                    if columns.contains(&name) {
-                        return Err(Error::data(
-                            &at,
-                            format!("column \"{name}\" appears twice in the header"),
-                        ));
-                    }
-                    columns.push(name);
-                }
-                (
-                    Reader::Csv {
-                        rdr,
-                        header_line: line,
-                    },
-                    columns,
-                )
-            }
+            Format::Csv => open_csv(&place, buf, blank_lines)?,
             Format::Ndjson => {
                 let mut rdr =
                     NdjsonReader::new(BufReader::with_capacity(64 * 1024, buf), blank_lines);
@@ -261,7 +265,6 @@ impl Stream {
                 (Reader::Ndjson(rdr), columns)
             }
         };
-
         let n_input = columns.len();
         Ok(Stream {
             place,

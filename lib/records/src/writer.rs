@@ -252,88 +252,113 @@ impl RowWriter {
         let rec = &row.csv;
         let slots = &mut row.slots;
         let res = match (&mut self.sink, row.json.take()) {
-            (Sink::Csv(w), None) => {
-                // The hot path: CSV in, CSV out, from a plain input line (most records).
-                if slots.len() > 1 && rec.is_plain() {
-                    w.plain_record(rec, slots, &mut self.nums)
-                } else {
-                    let mut input = rec.iter();
-                    for slot in slots.iter_mut() {
-                        let field = input.next();
-                        match std::mem::replace(slot, Slot::Keep) {
-                            Slot::Num(v) if v.is_finite() => {
-                                w.plain(self.nums[0].format_finite(v).as_bytes())
-                            }
-                            Slot::Num(_) => w.plain(b""),
-                            Slot::Keep => w.field(field.unwrap_or(b"")),
-                            Slot::Copy(j) => w.field(rec.get(j).unwrap_or(b"")),
-                        }
-                    }
-                    w.end_record()
-                }
-            }
-            (Sink::Ndjson(w), Some(mut m)) => {
-                // Value for value: the parsed object, with the program's columns replaced or
-                // appended (insertion keeps the place of an existing key). Copies read the
-                // input's values, so all are taken before anything is replaced.
-                let updates: Vec<(usize, Value)> = slots
-                    .iter_mut()
-                    .enumerate()
-                    .filter_map(|(i, slot)| match std::mem::replace(slot, Slot::Keep) {
-                        Slot::Keep => None,
-                        Slot::Num(v) => {
-                            Some((i, Number::from_f64(v).map_or(Value::Null, Value::Number)))
-                        }
-                        Slot::Copy(j) => {
-                            Some((i, m.get(&self.columns[j]).cloned().unwrap_or(Value::Null)))
-                        }
-                    })
-                    .collect();
-                for (i, v) in updates {
-                    m.insert(self.columns[i].clone(), v);
-                }
+            (Sink::Csv(w), None) => csv_from_csv(w, rec, slots, &mut self.nums),
+            (Sink::Ndjson(w), Some(m)) => {
+                let m = json_from_json(m, slots, &self.columns);
                 serde_json::to_writer(&mut *w, &m)
                     .map_err(io::Error::from)
                     .and_then(|()| w.write_all(b"\n"))
             }
             (Sink::Ndjson(w), None) => {
-                let mut m = Map::new();
-                for (i, slot) in slots.iter_mut().enumerate() {
-                    let v = match std::mem::replace(slot, Slot::Keep) {
-                        Slot::Num(v) => Number::from_f64(v).map_or(Value::Null, Value::Number),
-                        Slot::Keep => csv_field_to_json(rec.get(i).unwrap_or(b"")),
-                        Slot::Copy(j) => csv_field_to_json(rec.get(j).unwrap_or(b"")),
-                    };
-                    m.insert(self.columns[i].clone(), v);
-                }
+                let m = json_from_csv(rec, slots, &self.columns);
                 serde_json::to_writer(&mut *w, &m)
                     .map_err(io::Error::from)
                     .and_then(|()| w.write_all(b"\n"))
             }
-            (Sink::Csv(w), Some(m)) => {
-                // Keys beyond the header were refused on the reading side.
-                for (i, slot) in slots.iter_mut().enumerate() {
-                    let from = match std::mem::replace(slot, Slot::Keep) {
-                        Slot::Num(v) if v.is_finite() => {
-                            w.plain(self.nums[0].format_finite(v).as_bytes());
-                            continue;
-                        }
-                        Slot::Num(_) => {
-                            w.plain(b"");
-                            continue;
-                        }
-                        Slot::Keep => i,
-                        Slot::Copy(j) => j,
-                    };
-                    match m.get(&self.columns[from]) {
-                        None | Some(Value::Null) => w.plain(b""),
-                        Some(Value::String(s)) => w.field(s.as_bytes()),
-                        Some(other) => w.field(other.to_string().as_bytes()),
-                    }
-                }
-                w.end_record()
-            }
+            (Sink::Csv(w), Some(m)) => csv_from_json(w, &m, slots, &self.columns, &mut self.nums),
         };
         res.map_err(|e| Error::io("<stdout>", e))
     }
+}
+
+/// A CSV row of a CSV record REC with the program's SLOTS.
+fn csv_from_csv(
+    w: &mut CsvOut,
+    rec: &Record,
+    slots: &mut [Slot],
+    nums: &mut [zmij::Buffer; NUM_GROUP],
+) -> io::Result<()> {
+    // The hot path: CSV in, CSV out, from a plain input line (most records).
+    if slots.len() > 1 && rec.is_plain() {
+        return w.plain_record(rec, slots, nums);
+    }
+    let mut input = rec.iter();
+    for slot in slots.iter_mut() {
+        let field = input.next();
+        match std::mem::replace(slot, Slot::Keep) {
+            Slot::Num(v) if v.is_finite() => w.plain(nums[0].format_finite(v).as_bytes()),
+            Slot::Num(_) => w.plain(b""),
+            Slot::Keep => w.field(field.unwrap_or(b"")),
+            Slot::Copy(j) => w.field(rec.get(j).unwrap_or(b"")),
+        }
+    }
+    w.end_record()
+}
+
+/// An NDJSON record M with the program's SLOTS, value for value: the parsed object, with the
+/// program's columns replaced or appended (insertion keeps the place of an existing key).
+/// Copies read the input's values, so all are taken before anything is replaced.
+fn json_from_json(
+    mut m: Map<String, Value>,
+    slots: &mut [Slot],
+    columns: &[String],
+) -> Map<String, Value> {
+    let updates: Vec<(usize, Value)> = slots
+        .iter_mut()
+        .enumerate()
+        .filter_map(|(i, slot)| match std::mem::replace(slot, Slot::Keep) {
+            Slot::Keep => None,
+            Slot::Num(v) => Some((i, Number::from_f64(v).map_or(Value::Null, Value::Number))),
+            Slot::Copy(j) => Some((i, m.get(&columns[j]).cloned().unwrap_or(Value::Null))),
+        })
+        .collect();
+    for (i, v) in updates {
+        m.insert(columns[i].clone(), v);
+    }
+    m
+}
+
+/// An NDJSON record of a CSV record REC with the program's SLOTS.
+fn json_from_csv(rec: &Record, slots: &mut [Slot], columns: &[String]) -> Map<String, Value> {
+    let mut m = Map::new();
+    for (i, slot) in slots.iter_mut().enumerate() {
+        let v = match std::mem::replace(slot, Slot::Keep) {
+            Slot::Num(v) => Number::from_f64(v).map_or(Value::Null, Value::Number),
+            Slot::Keep => csv_field_to_json(rec.get(i).unwrap_or(b"")),
+            Slot::Copy(j) => csv_field_to_json(rec.get(j).unwrap_or(b"")),
+        };
+        m.insert(columns[i].clone(), v);
+    }
+    m
+}
+
+/// A CSV row of an NDJSON record M with the program's SLOTS. Keys beyond the header were
+/// refused on the reading side.
+fn csv_from_json(
+    w: &mut CsvOut,
+    m: &Map<String, Value>,
+    slots: &mut [Slot],
+    columns: &[String],
+    nums: &mut [zmij::Buffer; NUM_GROUP],
+) -> io::Result<()> {
+    for (i, slot) in slots.iter_mut().enumerate() {
+        let from = match std::mem::replace(slot, Slot::Keep) {
+            Slot::Num(v) if v.is_finite() => {
+                w.plain(nums[0].format_finite(v).as_bytes());
+                continue;
+            }
+            Slot::Num(_) => {
+                w.plain(b"");
+                continue;
+            }
+            Slot::Keep => i,
+            Slot::Copy(j) => j,
+        };
+        match m.get(&columns[from]) {
+            None | Some(Value::Null) => w.plain(b""),
+            Some(Value::String(s)) => w.field(s.as_bytes()),
+            Some(other) => w.field(other.to_string().as_bytes()),
+        }
+    }
+    w.end_record()
 }
