@@ -495,9 +495,11 @@ impl Bag {
         on: &mut OnMessage<'_>,
         list_only: bool,
     ) -> Result<Vec<Topic>> {
-        let mut topics = Topics::default();
-        // Connection id -> (topic index, wanted index).
-        let mut conns: HashMap<u32, (usize, Option<usize>)> = HashMap::new();
+        let mut seen = Scanned {
+            topics: Topics::default(),
+            conns: HashMap::new(),
+            wanted,
+        };
         let mut pos = MAGIC.len() as u64;
         self.file
             .seek(SeekFrom::Start(pos))
@@ -525,46 +527,12 @@ impl Bag {
             match op {
                 OP_CHUNK => {
                     chunks += 1;
-                    self.unpack_chunk(&h, pos)?;
-                    let mut found = Vec::new();
-                    self.each_inner(pos, |r| {
-                        match r {
-                            Inner::Connection {
-                                conn,
-                                topic,
-                                type_name,
-                            } => found.push((conn, topic, type_name)),
-                            Inner::Message { conn, log_ns, data } => {
-                                // A connection record comes before its first message; those
-                                // met in this chunk are registered as the chunk goes.
-                                for (c, topic, type_name) in found.drain(..) {
-                                    let i = topics.add(&topic, &type_name, Some(Encoding::Ros1));
-                                    conns.insert(c, (i, wanted.iter().position(|t| *t == topic)));
-                                }
-                                let Some(&(i, w)) = conns.get(&conn) else {
-                                    return Err(Error::data(
-                                        format!("{}: chunk at byte {pos}", self.path),
-                                        format!("message of connection {conn}, which no connection record defines"),
-                                    ));
-                                };
-                                topics.list[i].saw(log_ns);
-                                if let (Some(w), false) = (w, list_only) {
-                                    on(w, &topics.list[i].type_name, log_ns, Encoding::Ros1, data)?;
-                                }
-                            }
-                        }
-                        Ok(())
-                    })?;
-                    for (c, topic, type_name) in found {
-                        let i = topics.add(&topic, &type_name, Some(Encoding::Ros1));
-                        conns.insert(c, (i, wanted.iter().position(|t| *t == topic)));
-                    }
+                    self.scan_chunk(&h, pos, &mut seen, on, list_only)?;
                 }
                 OP_CONNECTION => {
                     let (conn, topic, type_name) =
                         connection(&h, &self.data_buf).map_err(|e| Error::data(self.at(pos), e))?;
-                    let i = topics.add(&topic, &type_name, Some(Encoding::Ros1));
-                    conns.insert(conn, (i, wanted.iter().position(|t| *t == topic)));
+                    seen.connection(conn, &topic, &type_name);
                 }
                 OP_BAG_HEADER | OP_INDEX_DATA | OP_CHUNK_INFO => {}
                 OP_MSG_DATA => {
@@ -582,6 +550,64 @@ impl Bag {
             }
             pos = next;
         }
+        self.check_scan_end(pos)?;
+        if chunks == 0 && self.len > MAGIC.len() as u64 + 4096 {
+            self.feedback
+                .note(&format!("{}: the bag holds no chunk", self.path));
+        }
+        Ok(seen.topics.list)
+    }
+
+    /// The chunk of header H at byte POS, unpacked and read record by record.
+    fn scan_chunk(
+        &mut self,
+        h: &Header,
+        pos: u64,
+        seen: &mut Scanned<'_>,
+        on: &mut OnMessage<'_>,
+        list_only: bool,
+    ) -> Result<()> {
+        self.unpack_chunk(h, pos)?;
+        let mut found = Vec::new();
+        self.each_inner(pos, |r| {
+            match r {
+                Inner::Connection {
+                    conn,
+                    topic,
+                    type_name,
+                } => found.push((conn, topic, type_name)),
+                Inner::Message { conn, log_ns, data } => {
+                    // A connection record comes before its first message; those met in this
+                    // chunk are registered as the chunk goes.
+                    for (c, topic, type_name) in found.drain(..) {
+                        seen.connection(c, &topic, &type_name);
+                    }
+                    let Some(&(i, w)) = seen.conns.get(&conn) else {
+                        return Err(Error::data(
+                            format!("{}: chunk at byte {pos}", self.path),
+                            format!(
+                                "message of connection {conn}, which no connection record defines"
+                            ),
+                        ));
+                    };
+                    seen.topics.list[i].saw(log_ns);
+                    if let (Some(w), false) = (w, list_only) {
+                        let ty = &seen.topics.list[i].type_name;
+                        on(w, ty, log_ns, Encoding::Ros1, data)?;
+                    }
+                }
+            }
+            Ok(())
+        })?;
+        for (c, topic, type_name) in found {
+            seen.connection(c, &topic, &type_name);
+        }
+        Ok(())
+    }
+
+    /// Refuses a scan that ended at POS before the index the bag header points to, or a bag
+    /// whose index was damaged.
+    fn check_scan_end(&self, pos: u64) -> Result<()> {
         if let Some(at) = self.index_pos {
             if pos < at {
                 return Err(Error::data(
@@ -602,11 +628,7 @@ impl Bag {
                 ));
             }
         }
-        if chunks == 0 && self.len > MAGIC.len() as u64 + 4096 {
-            self.feedback
-                .note(&format!("{}: the bag holds no chunk", self.path));
-        }
-        Ok(topics.list)
+        Ok(())
     }
 
     fn record_error(&self, e: RecordError, pos: u64) -> Error {
@@ -816,4 +838,20 @@ fn read_into(
     // n <= left <= the file's length, and MAX_RECORD bounds it below usize on 64 bits.
     buf.resize(n as usize, 0);
     r.read_exact(buf).map_err(RecordError::Io)
+}
+/// What a scan from the start has met: the topics, and each connection's topic and place
+/// among the topics asked for.
+struct Scanned<'w> {
+    topics: Topics,
+    /// Connection id -> (topic index, wanted index).
+    conns: HashMap<u32, (usize, Option<usize>)>,
+    wanted: &'w [String],
+}
+
+impl Scanned<'_> {
+    fn connection(&mut self, conn: u32, topic: &str, type_name: &str) {
+        let i = self.topics.add(topic, type_name, Some(Encoding::Ros1));
+        let w = self.wanted.iter().position(|t| t == topic);
+        self.conns.insert(conn, (i, w));
+    }
 }
