@@ -49,26 +49,7 @@ impl Folder {
                 format!("a folder, but not a ROS 2 bag: {why}"),
             )
         };
-        let meta = std::fs::metadata(&meta_path)
-            .map_err(|e| not_a_bag(format!("metadata.yaml cannot be read ({e})")))?;
-        if !meta.is_file() {
-            return Err(not_a_bag("metadata.yaml is not a regular file".into()));
-        }
-        if meta.len() > METADATA_LIMIT {
-            return Err(Error::usage(
-                &place,
-                format!(
-                    "{} bytes, more than any rosbag2 metadata ({} at most are read)",
-                    meta.len(),
-                    METADATA_LIMIT
-                ),
-            ));
-        }
-        let text = std::fs::read_to_string(&meta_path)
-            .map_err(|e| not_a_bag(format!("metadata.yaml cannot be read ({e})")))?;
-        check_yaml_shape(&text).map_err(|e| Error::usage(&place, e))?;
-        let docs = YamlLoader::load_from_str(&text)
-            .map_err(|e| Error::usage(&place, format!("not YAML: {e}")))?;
+        let docs = read_metadata(&meta_path, &place, &not_a_bag)?;
         let info = docs
             .first()
             .map(|d| &d["rosbag2_bagfile_information"])
@@ -86,42 +67,7 @@ impl Folder {
                 ),
             ));
         }
-        let names: Vec<&str> = match &info["relative_file_paths"] {
-            Yaml::Array(a) => a
-                .iter()
-                .map(|f| {
-                    f.as_str().ok_or_else(|| {
-                        Error::usage(&place, "relative_file_paths holds a non-string")
-                    })
-                })
-                .collect::<Result<_>>()?,
-            _ => return Err(Error::usage(&place, "no relative_file_paths list")),
-        };
-        if names.is_empty() {
-            return Err(Error::usage(&place, "relative_file_paths is empty"));
-        }
-        let mut files: Vec<PathBuf> = Vec::with_capacity(names.len());
-        for name in names {
-            let f = storage_file(dir, name).map_err(|e| {
-                Error::usage(
-                    &place,
-                    format!(
-                        "relative_file_paths entry {}: {e}",
-                        gyrocal_core::shown(name)
-                    ),
-                )
-            })?;
-            if files.contains(&f) {
-                return Err(Error::usage(
-                    &place,
-                    format!(
-                        "relative_file_paths names {} twice: its messages would be read twice",
-                        gyrocal_core::shown(name)
-                    ),
-                ));
-            }
-            files.push(f);
-        }
+        let files = storage_files(dir, info, &place)?;
         let mut parts: Vec<Box<dyn Recording>> = Vec::new();
         for f in &files {
             parts.push(match storage {
@@ -140,6 +86,76 @@ impl Folder {
         }
         Ok(Folder { parts })
     }
+}
+
+/// The YAML documents of a bag's metadata file: a regular file of at most
+/// [`METADATA_LIMIT`] bytes, without aliases or deep nesting.
+fn read_metadata(
+    meta_path: &Path,
+    place: &str,
+    not_a_bag: &dyn Fn(String) -> Error,
+) -> Result<Vec<Yaml>> {
+    let meta = std::fs::metadata(meta_path)
+        .map_err(|e| not_a_bag(format!("metadata.yaml cannot be read ({e})")))?;
+    if !meta.is_file() {
+        return Err(not_a_bag("metadata.yaml is not a regular file".into()));
+    }
+    if meta.len() > METADATA_LIMIT {
+        return Err(Error::usage(
+            place,
+            format!(
+                "{} bytes, more than any rosbag2 metadata ({} at most are read)",
+                meta.len(),
+                METADATA_LIMIT
+            ),
+        ));
+    }
+    let text = std::fs::read_to_string(meta_path)
+        .map_err(|e| not_a_bag(format!("metadata.yaml cannot be read ({e})")))?;
+    check_yaml_shape(&text).map_err(|e| Error::usage(place, e))?;
+    let docs = YamlLoader::load_from_str(&text)
+        .map_err(|e| Error::usage(place, format!("not YAML: {e}")))?;
+    Ok(docs)
+}
+
+/// The storage files the metadata INFO names, each checked to stay inside DIR, none twice.
+fn storage_files(dir: &Path, info: &Yaml, place: &str) -> Result<Vec<PathBuf>> {
+    let names: Vec<&str> = match &info["relative_file_paths"] {
+        Yaml::Array(a) => a
+            .iter()
+            .map(|f| {
+                f.as_str()
+                    .ok_or_else(|| Error::usage(place, "relative_file_paths holds a non-string"))
+            })
+            .collect::<Result<_>>()?,
+        _ => return Err(Error::usage(place, "no relative_file_paths list")),
+    };
+    if names.is_empty() {
+        return Err(Error::usage(place, "relative_file_paths is empty"));
+    }
+    let mut files: Vec<PathBuf> = Vec::with_capacity(names.len());
+    for name in names {
+        let f = storage_file(dir, name).map_err(|e| {
+            Error::usage(
+                place,
+                format!(
+                    "relative_file_paths entry {}: {e}",
+                    gyrocal_core::shown(name)
+                ),
+            )
+        })?;
+        if files.contains(&f) {
+            return Err(Error::usage(
+                place,
+                format!(
+                    "relative_file_paths names {} twice: its messages would be read twice",
+                    gyrocal_core::shown(name)
+                ),
+            ));
+        }
+        files.push(f);
+    }
+    Ok(files)
 }
 
 /// A storage file named by the metadata, as a path that stays inside the bag's folder: a
