@@ -94,6 +94,40 @@ struct Cursor<'a> {
 }
 
 impl<'a> Cursor<'a> {
+    /// A cursor at the first field of a message of encoding ENC: after ROS 1's nothing, or
+    /// after CDR's encapsulation header, which must be plain CDR of either byte order.
+    fn of(enc: Encoding, buf: &'a [u8]) -> Result<Self, DecodeError> {
+        match enc {
+            Encoding::Ros1 => Ok(Cursor {
+                buf,
+                pos: 0,
+                origin: 0,
+                align: false,
+                little: true,
+            }),
+            Encoding::Cdr => {
+                let little = match buf.get(..2) {
+                    Some([0x00, 0x01]) => true,
+                    Some([0x00, 0x00]) => false,
+                    Some(h) => {
+                        return Err(DecodeError(format!(
+                            "CDR encapsulation {:02x}{:02x} is not plain CDR (0000 or 0001)",
+                            h[0], h[1]
+                        )));
+                    }
+                    None => return Err(DecodeError("message shorter than its CDR header".into())),
+                };
+                Ok(Cursor {
+                    buf,
+                    pos: 4,
+                    origin: 4,
+                    align: true,
+                    little,
+                })
+            }
+        }
+    }
+
     fn take<const N: usize>(&mut self) -> Result<[u8; N], DecodeError> {
         if self.align {
             let rel = self.pos - self.origin;
@@ -170,35 +204,7 @@ impl<'a> Cursor<'a> {
 
 /// Decodes one message of type `ty`.
 pub fn decode(ty: MsgType, enc: Encoding, buf: &[u8]) -> Result<Decoded, DecodeError> {
-    let mut c = match enc {
-        Encoding::Ros1 => Cursor {
-            buf,
-            pos: 0,
-            origin: 0,
-            align: false,
-            little: true,
-        },
-        Encoding::Cdr => {
-            let little = match buf.get(..2) {
-                Some([0x00, 0x01]) => true,
-                Some([0x00, 0x00]) => false,
-                Some(h) => {
-                    return Err(DecodeError(format!(
-                        "CDR encapsulation {:02x}{:02x} is not plain CDR (0000 or 0001)",
-                        h[0], h[1]
-                    )));
-                }
-                None => return Err(DecodeError("message shorter than its CDR header".into())),
-            };
-            Cursor {
-                buf,
-                pos: 4,
-                origin: 4,
-                align: true,
-                little,
-            }
-        }
-    };
+    let mut c = Cursor::of(enc, buf)?;
     if c.buf.len() < c.pos {
         return Err(DecodeError("message shorter than its CDR header".into()));
     }

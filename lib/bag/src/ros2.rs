@@ -396,6 +396,35 @@ fn check_table(db: &Connection, table: &str, columns: &[&str]) -> std::result::R
     Ok(())
 }
 
+/// Refuses a database file of LEN bytes that is not as long as its header says: a cut
+/// database is damage, not a shorter recording.
+fn check_whole(place: &str, file: &mut std::fs::File, len: u64) -> Result<()> {
+    let mut head = Vec::with_capacity(100);
+    std::io::Read::read_to_end(&mut std::io::Read::take(file, 100), &mut head)
+        .map_err(|e| Error::io(place, e))?;
+    let (page, pages) = sqlite_header(&head)
+        .map_err(|e| Error::usage(place, format!("not a SQLite database: {e}")))?;
+    let whole = match pages {
+        Some(n) => len == n.saturating_mul(page),
+        None => len.is_multiple_of(page),
+    };
+    if !whole {
+        return Err(Error::data(
+            place,
+            match pages {
+                Some(n) => format!(
+                    "the database is cut off: its header states {n} pages of {page} bytes ({} bytes), the file has {len}; no message was read",
+                    n.saturating_mul(page)
+                ),
+                None => format!(
+                    "the database is cut off: {len} bytes is not a whole number of its {page}-byte pages; no message was read"
+                ),
+            },
+        ));
+    }
+    Ok(())
+}
+
 impl Sqlite {
     /// Opens a storage file read-only and immutable (SQLite writes nothing beside it, not even
     /// `-shm` or `-wal` files), with views, triggers and schema functions off and a bound on
@@ -404,30 +433,8 @@ impl Sqlite {
     pub fn open(path: &Path) -> Result<Sqlite> {
         let place = path.display().to_string();
         let (_, mut file, len) = crate::source::open_file(path)?;
-        let mut head = Vec::with_capacity(100);
-        std::io::Read::read_to_end(&mut std::io::Read::take(&mut file, 100), &mut head)
-            .map_err(|e| Error::io(&place, e))?;
+        check_whole(&place, &mut file, len)?;
         drop(file);
-        let (page, pages) = sqlite_header(&head)
-            .map_err(|e| Error::usage(&place, format!("not a SQLite database: {e}")))?;
-        let whole = match pages {
-            Some(n) => len == n.saturating_mul(page),
-            None => len % page == 0,
-        };
-        if !whole {
-            return Err(Error::data(
-                &place,
-                match pages {
-                    Some(n) => format!(
-                        "the database is cut off: its header states {n} pages of {page} bytes ({} bytes), the file has {len}; no message was read",
-                        n.saturating_mul(page)
-                    ),
-                    None => format!(
-                        "the database is cut off: {len} bytes is not a whole number of its {page}-byte pages; no message was read"
-                    ),
-                },
-            ));
-        }
         let mut wal = path.as_os_str().to_owned();
         wal.push("-wal");
         if std::fs::metadata(&wal).is_ok_and(|m| m.len() > 0) {
