@@ -217,41 +217,7 @@ pub fn page(meta: &Meta, markdown: &str, figures: &[(String, String)]) -> String
         "<h1>{}</h1>\n<table class=\"meta\">\n",
         esc(&meta.title)
     ));
-    let row = |s: &mut String, k: &str, v: &str| {
-        s.push_str(&format!("<tr><td>{}</td><td>{v}</td></tr>\n", esc(k)));
-    };
-    row(
-        &mut s,
-        "Instrument",
-        &esc(meta
-            .instrument
-            .as_deref()
-            .unwrap_or("not given (gyro-fitk --instrument ID)")),
-    );
-    for input in &meta.inputs {
-        row(
-            &mut s,
-            input.role,
-            &format!("<code>{}</code>", esc(&input.name)),
-        );
-        match &input.digest {
-            Ok(d) => row(
-                &mut s,
-                &format!("{}, SHA-256", input.role),
-                &format!("<span class=\"digest\">{d}</span>"),
-            ),
-            Err(why) => row(&mut s, &format!("{}, SHA-256", input.role), &esc(why)),
-        }
-    }
-    for (k, v) in &meta.facts {
-        row(&mut s, k, &esc(v));
-    }
-    row(
-        &mut s,
-        "Program",
-        &format!("{} (gyrocal)", esc(&meta.program)),
-    );
-    row(&mut s, "Issued", &issued());
+    header_rows(&mut s, meta);
     s.push_str("</table>\n</header>\n<main>\n");
     let body: String = markdown
         .lines()
@@ -262,21 +228,7 @@ pub fn page(meta: &Meta, markdown: &str, figures: &[(String, String)]) -> String
         .collect();
     pulldown_cmark::html::push_html(&mut s, inert(&body));
     s.push_str("</main>\n");
-    if !figures.is_empty() {
-        s.push_str("<section class=\"figures\">\n<h2>Figures</h2>\n");
-        for (caption, svg) in figures {
-            // plotters writes a bare <svg> element; an XML declaration, if any, cannot be inline.
-            let svg = match svg.find("<svg") {
-                Some(i) => &svg[i..],
-                None => svg.as_str(),
-            };
-            s.push_str(&format!(
-                "<figure>\n{svg}\n<figcaption>{}</figcaption>\n</figure>\n",
-                esc(caption)
-            ));
-        }
-        s.push_str("</section>\n");
-    }
+    figures_html(&mut s, figures);
     s.push_str(
         "<footer>Made by gyrocal from the inputs named above; their SHA-256 digests tie this page to them. \
          The parts and their models are those of gyrocal's calibration file (contract section 2): the gyro's \
@@ -287,37 +239,64 @@ pub fn page(meta: &Meta, markdown: &str, figures: &[(String, String)]) -> String
     s
 }
 
+/// The header table's rows: what was calibrated, the inputs with their digests, the facts,
+/// the program and when.
+fn header_rows(s: &mut String, meta: &Meta) {
+    let row = |s: &mut String, k: &str, v: &str| {
+        s.push_str(&format!("<tr><td>{}</td><td>{v}</td></tr>\n", esc(k)));
+    };
+    row(
+        s,
+        "Instrument",
+        &esc(meta
+            .instrument
+            .as_deref()
+            .unwrap_or("not given (gyro-fitk --instrument ID)")),
+    );
+    for input in &meta.inputs {
+        row(s, input.role, &format!("<code>{}</code>", esc(&input.name)));
+        match &input.digest {
+            Ok(d) => row(
+                s,
+                &format!("{}, SHA-256", input.role),
+                &format!("<span class=\"digest\">{d}</span>"),
+            ),
+            Err(why) => row(s, &format!("{}, SHA-256", input.role), &esc(why)),
+        }
+    }
+    for (k, v) in &meta.facts {
+        row(s, k, &esc(v));
+    }
+    row(s, "Program", &format!("{} (gyrocal)", esc(&meta.program)));
+    row(s, "Issued", &issued());
+}
+
+/// The figures, each inline SVG with its caption.
+fn figures_html(s: &mut String, figures: &[(String, String)]) {
+    if figures.is_empty() {
+        return;
+    }
+    s.push_str("<section class=\"figures\">\n<h2>Figures</h2>\n");
+    for (caption, svg) in figures {
+        // plotters writes a bare <svg> element; an XML declaration, if any, cannot be inline.
+        let svg = match svg.find("<svg") {
+            Some(i) => &svg[i..],
+            None => svg.as_str(),
+        };
+        s.push_str(&format!(
+            "<figure>\n{svg}\n<figcaption>{}</figcaption>\n</figure>\n",
+            esc(caption)
+        ));
+    }
+    s.push_str("</section>\n");
+}
+
 /// The parts of a calibration file (contract section 2 and 8) as Markdown tables: the gyro's
 /// matrix and bias, the accelerometer's, the g-sensitivity, the magnetometer's, the
 /// temperature polynomial; each when present.
 pub fn calibration_md(cal: &serde_json::Value) -> String {
     use std::fmt::Write;
     let mut s = String::new();
-    let num = |v: &serde_json::Value| v.as_f64().map_or("-".to_string(), |x| sig(x, 7));
-    let matrix =
-        |s: &mut String, title: &str, m: &serde_json::Value, b: Option<&serde_json::Value>| {
-            let _ = writeln!(s, "\n### {title}\n");
-            let head = if b.is_some() {
-                " | offset |\n|---|---|---|---|---|"
-            } else {
-                " |\n|---|---|---|---|"
-            };
-            let _ = writeln!(s, "| row | column x | column y | column z{head}");
-            for r in 0..3 {
-                let _ = write!(
-                    s,
-                    "| {} | {} | {} | {} |",
-                    ["x", "y", "z"][r],
-                    num(&m[r][0]),
-                    num(&m[r][1]),
-                    num(&m[r][2])
-                );
-                if let Some(b) = b {
-                    let _ = write!(s, " {} |", num(&b[r]));
-                }
-                s.push('\n');
-            }
-        };
     let _ = writeln!(s, "\n## Calibration file\n");
     let _ = writeln!(
         s,
@@ -325,7 +304,7 @@ pub fn calibration_md(cal: &serde_json::Value) -> String {
         md_code(cal["kind"].as_str().unwrap_or("?"))
     );
     if cal.get("matrix").is_some() {
-        matrix(
+        matrix_md(
             &mut s,
             &format!(
                 "Gyro: M and w_0 ({} in, {} out)",
@@ -337,7 +316,7 @@ pub fn calibration_md(cal: &serde_json::Value) -> String {
         );
     }
     if let Some(a) = cal.get("accel") {
-        matrix(
+        matrix_md(
             &mut s,
             "Accelerometer: A and a_0 (g)",
             &a["matrix"],
@@ -345,10 +324,10 @@ pub fn calibration_md(cal: &serde_json::Value) -> String {
         );
     }
     if let Some(g) = cal.get("g_sensitivity") {
-        matrix(&mut s, "g-sensitivity G (gyro input unit per g)", g, None);
+        matrix_md(&mut s, "g-sensitivity G (gyro input unit per g)", g, None);
     }
     if let Some(m) = cal.get("mag") {
-        matrix(
+        matrix_md(
             &mut s,
             "Magnetometer: S and b_m",
             &m["matrix"],
@@ -357,32 +336,69 @@ pub fn calibration_md(cal: &serde_json::Value) -> String {
         let _ = writeln!(
             s,
             "\nField strength of the corrected vectors: {}.",
-            num(&m["field"])
+            num_md(&m["field"])
         );
     }
     if let Some(t) = cal.get("temperature") {
-        let _ = writeln!(
-            s,
-            "\n### Gyro bias against temperature\n\nAbout {} deg C, held outside {} to {} deg C; coefficients per axis, lowest power first:\n",
-            num(&t["t_ref_c"]),
-            num(&t["t_min_c"]),
-            num(&t["t_max_c"])
-        );
-        let _ = writeln!(s, "| power | x | y | z |\n|---|---|---|---|");
-        if let Some(rows) = t["bias_poly"].as_array() {
-            for (k, c) in rows.iter().enumerate() {
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {} | {} |",
-                    k + 1,
-                    sig(c[0].as_f64().unwrap_or(f64::NAN), 5),
-                    sig(c[1].as_f64().unwrap_or(f64::NAN), 5),
-                    sig(c[2].as_f64().unwrap_or(f64::NAN), 5)
-                );
-            }
-        }
+        temperature_md(&mut s, t);
     }
     s
+}
+
+/// A number of a calibration file to seven significant digits, "-" when it is not one.
+fn num_md(v: &serde_json::Value) -> String {
+    v.as_f64().map_or("-".to_string(), |x| sig(x, 7))
+}
+
+/// A 3x3 matrix M (rows sensor axes) under TITLE, with the offset B as a fourth column.
+fn matrix_md(s: &mut String, title: &str, m: &serde_json::Value, b: Option<&serde_json::Value>) {
+    use std::fmt::Write;
+    let _ = writeln!(s, "\n### {title}\n");
+    let head = if b.is_some() {
+        " | offset |\n|---|---|---|---|---|"
+    } else {
+        " |\n|---|---|---|---|"
+    };
+    let _ = writeln!(s, "| row | column x | column y | column z{head}");
+    for r in 0..3 {
+        let _ = write!(
+            s,
+            "| {} | {} | {} | {} |",
+            ["x", "y", "z"][r],
+            num_md(&m[r][0]),
+            num_md(&m[r][1]),
+            num_md(&m[r][2])
+        );
+        if let Some(b) = b {
+            let _ = write!(s, " {} |", num_md(&b[r]));
+        }
+        s.push('\n');
+    }
+}
+
+/// The bias polynomial in temperature T, a row per power.
+fn temperature_md(s: &mut String, t: &serde_json::Value) {
+    use std::fmt::Write;
+    let _ = writeln!(
+        s,
+        "\n### Gyro bias against temperature\n\nAbout {} deg C, held outside {} to {} deg C; coefficients per axis, lowest power first:\n",
+        num_md(&t["t_ref_c"]),
+        num_md(&t["t_min_c"]),
+        num_md(&t["t_max_c"])
+    );
+    let _ = writeln!(s, "| power | x | y | z |\n|---|---|---|---|");
+    if let Some(rows) = t["bias_poly"].as_array() {
+        for (k, c) in rows.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} |",
+                k + 1,
+                sig(c[0].as_f64().unwrap_or(f64::NAN), 5),
+                sig(c[1].as_f64().unwrap_or(f64::NAN), 5),
+                sig(c[2].as_f64().unwrap_or(f64::NAN), 5)
+            );
+        }
+    }
 }
 
 #[cfg(test)]
