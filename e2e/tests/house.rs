@@ -210,6 +210,19 @@ fn the_records_crate_modules_form_a_chain() {
         uses.insert(module, targets);
     }
     assert!(uses.len() >= 5, "the modules were found: {uses:?}");
+    // Each type keeps its fields to its own module, behind methods.
+    for file in sources(&dir) {
+        let text = std::fs::read_to_string(&file).unwrap();
+        for (i, line) in code_lines(&text).iter().enumerate() {
+            let t = line.trim_start();
+            let field = t.strip_prefix("pub(crate) ").is_some_and(|rest| {
+                rest.split_once(':').is_some_and(|(name, _)| {
+                    !name.is_empty() && name.chars().all(|c| c.is_ascii_lowercase() || c == '_')
+                })
+            });
+            assert!(!field, "{}:{}: a field open to the crate: {t}", file.display(), i + 1);
+        }
+    }
     // Depth-first search for a cycle.
     fn visit<'a>(
         m: &'a str,

@@ -128,20 +128,27 @@ pub(crate) fn needs_quoting(f: &[u8]) -> bool {
 /// quotes, go straight into the buffer: the csv writer's per-field state machine was the
 /// largest cost of the writing thread. A test reads this output back with the csv crate.
 pub(crate) struct CsvOut {
-    pub(crate) out: Box<dyn Write + Send>,
-    pub(crate) buf: Vec<u8>,
-    pub(crate) fields: usize,
-    pub(crate) last_empty: bool,
+    out: Box<dyn Write + Send>,
+    buf: Vec<u8>,
+    fields: usize,
+    last_empty: bool,
     /// Whether a full block goes to `out` as soon as it is complete. The reading thread's
     /// renderer (see [`crate::writer::Batcher::send`]) keeps a whole batch in `buf` instead.
-    pub(crate) spill: bool,
+    spill: bool,
     /// Per output column, the last number written there (see [`LastNum`]).
-    pub(crate) last: Vec<LastNum>,
+    last: Vec<LastNum>,
     /// Per output column, the last run of numbers that started there (see [`LastRun`]).
-    pub(crate) runs: Vec<LastRun>,
+    runs: Vec<LastRun>,
 }
 
 impl CsvOut {
+    /// Hands what is buffered over to INTO (a rendering writer's bytes, for the output
+    /// thread), taking INTO's allocation in exchange.
+    pub(crate) fn take_bytes(&mut self, into: &mut Vec<u8>) {
+        std::mem::swap(&mut self.buf, into);
+        self.buf.clear();
+    }
+
     pub(crate) fn new(out: Box<dyn Write + Send>, spill: bool) -> Self {
         CsvOut {
             out,
@@ -352,11 +359,11 @@ impl CsvOut {
 
 /// Writes records that a program makes itself (capture, simulator), with a fixed list of columns.
 pub struct RecordWriter {
-    pub(crate) sink: Sink,
-    pub(crate) columns: Vec<String>,
-    pub(crate) flush_each: bool,
-    pub(crate) num: zmij::Buffer,
-    pub(crate) json: Map<String, Value>,
+    sink: Sink,
+    columns: Vec<String>,
+    flush_each: bool,
+    num: zmij::Buffer,
+    json: Map<String, Value>,
 }
 
 impl std::fmt::Debug for RecordWriter {

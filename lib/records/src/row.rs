@@ -12,21 +12,27 @@ use crate::csv_read::Record;
 /// One record handed to the closure of [`crate::Stream::for_each`].
 #[derive(Debug)]
 pub struct Row<'a> {
-    pub(crate) place: &'a str,
-    pub(crate) line: u64,
-    pub(crate) columns: &'a [String],
-    pub(crate) csv: Option<&'a Record>,
-    pub(crate) json: Option<&'a Map<String, Value>>,
-    pub(crate) slots: &'a mut [Slot],
+    place: &'a str,
+    line: u64,
+    columns: &'a [String],
+    csv: Option<&'a Record>,
+    json: Option<&'a Map<String, Value>>,
+    slots: &'a mut [Slot],
     /// The first column set to a value that is not finite, and the value.
-    pub(crate) not_finite: Option<(usize, f64)>,
+    not_finite: Option<(usize, f64)>,
 }
 
 /// A record's output columns between the program's closure and the writer: see
 /// [`crate::Stream::share_finish`].
 #[derive(Debug)]
 pub struct Finish<'a> {
-    pub(crate) slots: &'a mut [Slot],
+    slots: &'a mut [Slot],
+}
+
+impl<'a> Finish<'a> {
+    pub(crate) fn new(slots: &'a mut [Slot]) -> Finish<'a> {
+        Finish { slots }
+    }
 }
 
 /// A program's finisher of each record, run on whichever thread has time (see
@@ -56,6 +62,34 @@ pub(crate) enum Slot {
     Num(f64),
     /// The value of another input column, copied as it is (bytes in CSV, the value in NDJSON).
     Copy(usize),
+}
+
+impl<'a> Row<'a> {
+    /// Record LINE of PLACE, read as CSV (CSV) or NDJSON (JSON), with the program's output
+    /// SLOTS.
+    pub(crate) fn new(
+        place: &'a str,
+        line: u64,
+        columns: &'a [String],
+        csv: Option<&'a Record>,
+        json: Option<&'a Map<String, Value>>,
+        slots: &'a mut [Slot],
+    ) -> Row<'a> {
+        Row {
+            place,
+            line,
+            columns,
+            csv,
+            json,
+            slots,
+            not_finite: None,
+        }
+    }
+
+    /// The first column set to a value that is not finite, and the value.
+    pub(crate) fn not_finite(&self) -> Option<(usize, f64)> {
+        self.not_finite
+    }
 }
 
 impl Row<'_> {

@@ -26,8 +26,8 @@ use crate::{Col, EMPTY_INPUT, Format, StreamOptions, Summary};
 /// it. Reading a file, this happens once per 64 KiB block; reading a live capture, at every
 /// record.
 pub(crate) struct FlushBeforeRead {
-    pub(crate) inner: Box<dyn Read>,
-    pub(crate) batcher: Rc<RefCell<Option<Batcher>>>,
+    inner: Box<dyn Read>,
+    batcher: Rc<RefCell<Option<Batcher>>>,
 }
 
 impl Read for FlushBeforeRead {
@@ -173,29 +173,29 @@ pub(crate) enum Reader {
 
 /// A record stream from an input to stdout. See the module documentation.
 pub struct Stream {
-    pub(crate) place: String,
-    pub(crate) reader: Reader,
-    pub(crate) input_format: Format,
-    pub(crate) output_format: Format,
+    place: String,
+    reader: Reader,
+    input_format: Format,
+    output_format: Format,
     /// Input columns, then the ones the program appends.
-    pub(crate) columns: Vec<String>,
-    pub(crate) n_input: usize,
+    columns: Vec<String>,
+    n_input: usize,
     /// The output until [`Stream::for_each`] hands it to the writer thread.
-    pub(crate) output: Option<Box<dyn Write + Send>>,
-    pub(crate) batcher: Rc<RefCell<Option<Batcher>>>,
-    pub(crate) flush_each: bool,
-    pub(crate) skip_bad: bool,
-    pub(crate) stop: Option<fn() -> Arc<AtomicBool>>,
-    pub(crate) slots: Vec<Slot>,
-    pub(crate) rec: Record,
+    output: Option<Box<dyn Write + Send>>,
+    batcher: Rc<RefCell<Option<Batcher>>>,
+    flush_each: bool,
+    skip_bad: bool,
+    stop: Option<fn() -> Arc<AtomicBool>>,
+    slots: Vec<Slot>,
+    rec: Record,
     /// Records read ahead by [`Stream::look_ahead`], with their lines.
-    pub(crate) held: std::collections::VecDeque<(Record, Option<Object>, u64)>,
+    held: std::collections::VecDeque<(Record, Option<Object>, u64)>,
     /// Records skipped while looking ahead.
-    pub(crate) pre_summary: Summary,
+    pre_summary: Summary,
     /// The error that stopped a look-ahead, raised once the records before it are written.
-    pub(crate) deferred: Option<Error>,
+    deferred: Option<Error>,
     /// Work that completes each record on either thread (see [`Stream::share_finish`]).
-    pub(crate) finish: Option<Finisher>,
+    finish: Option<Finisher>,
 }
 
 impl std::fmt::Debug for Stream {
@@ -385,27 +385,24 @@ impl Stream {
         let (tx, rx) = mpsc::sync_channel::<Batch>(8);
         let (recycle_tx, recycled) = mpsc::sync_channel::<Batch>(12);
         let failed = Arc::new(AtomicBool::new(false));
-        let writer = RowWriter {
-            sink: Sink::new(self.output_format, output),
-            columns: self.columns.clone(),
-            nums: std::array::from_fn(|_| zmij::Buffer::new()),
-            finish: self.finish.clone(),
-        };
+        let writer = RowWriter::new(
+            Sink::new(self.output_format, output),
+            self.columns.clone(),
+            self.finish.clone(),
+        );
         let render = writer.renderer();
         let thread_failed = Arc::clone(&failed);
         let handle = std::thread::Builder::new()
             .name("gyrocal-writer".into())
             .spawn(move || writer.run(rx, recycle_tx, thread_failed))
             .map_err(|e| Error::io("<stdout>", e))?;
-        *self.batcher.borrow_mut() = Some(Batcher {
-            batch: Batch::new(),
+        *self.batcher.borrow_mut() = Some(Batcher::new(
             n_cols,
-            tx,
-            recycled,
-            failed: Arc::clone(&failed),
-            finish: self.finish.take(),
+            (tx, recycled),
+            Arc::clone(&failed),
+            self.finish.take(),
             render,
-        });
+        ));
         self.slots = vec![Slot::Keep; n_cols];
 
         let mut summary = std::mem::take(&mut self.pre_summary);
@@ -478,16 +475,15 @@ impl Stream {
             ));
         }
         let csv = json.is_none().then_some(&self.rec);
-        let mut row = Row {
-            place: &self.place,
+        let mut row = Row::new(
+            &self.place,
             line,
-            columns: &self.columns,
+            &self.columns,
             csv,
-            json: json.as_ref(),
-            slots: &mut self.slots,
-            not_finite: None,
-        };
-        let r = f(&mut row).and_then(|()| match row.not_finite {
+            json.as_ref(),
+            &mut self.slots,
+        );
+        let r = f(&mut row).and_then(|()| match row.not_finite() {
             // A result that overflowed (or a 0/0) is never written as an empty field.
             Some((c, v)) => Err(row.col_err(
                 Col(c),
@@ -593,15 +589,8 @@ impl Stream {
 
     /// The current record as a [`Row`] that sets nothing the stream writes.
     fn row<'a>(&'a self, json: Option<&'a Object>, line: u64, scratch: &'a mut [Slot]) -> Row<'a> {
-        Row {
-            place: &self.place,
-            line,
-            columns: &self.columns,
-            csv: json.is_none().then_some(&self.rec),
-            json,
-            slots: scratch,
-            not_finite: None,
-        }
+        let csv = json.is_none().then_some(&self.rec);
+        Row::new(&self.place, line, &self.columns, csv, json, scratch)
     }
 
     /// Reads records ahead without writing them, for as long as `f` returns true; they are

@@ -26,22 +26,22 @@ use crate::row::{Finish, Finisher, Slot};
 
 /// One processed record on its way to the writer.
 pub(crate) struct RowBuf {
-    pub(crate) csv: Record,
-    pub(crate) json: Option<Map<String, Value>>,
-    pub(crate) line: u64,
-    pub(crate) slots: Vec<Slot>,
+    csv: Record,
+    json: Option<Map<String, Value>>,
+    line: u64,
+    slots: Vec<Slot>,
 }
 
 pub(crate) struct Batch {
-    pub(crate) rows: Vec<RowBuf>,
-    pub(crate) len: usize,
-    pub(crate) flush: bool,
+    rows: Vec<RowBuf>,
+    len: usize,
+    flush: bool,
     /// The reading thread ran the stream's finisher on these rows (see [`crate::Stream::share_finish`]).
-    pub(crate) finished: bool,
+    finished: bool,
     /// The reading thread rendered these rows: `bytes` holds their CSV text, and the rows
     /// are only buffers to recycle.
-    pub(crate) rendered: bool,
-    pub(crate) bytes: Vec<u8>,
+    rendered: bool,
+    bytes: Vec<u8>,
 }
 
 impl Batch {
@@ -59,9 +59,7 @@ impl Batch {
 
 impl RowBuf {
     pub(crate) fn finish(&mut self, finish: &Finisher) {
-        finish(&mut Finish {
-            slots: &mut self.slots,
-        });
+        finish(&mut Finish::new(&mut self.slots));
     }
 }
 
@@ -69,18 +67,38 @@ pub(crate) const BATCH_ROWS: usize = 512;
 
 /// The reading side's end of the pipe to the writer thread.
 pub(crate) struct Batcher {
-    pub(crate) batch: Batch,
-    pub(crate) n_cols: usize,
-    pub(crate) tx: mpsc::SyncSender<Batch>,
-    pub(crate) recycled: mpsc::Receiver<Batch>,
-    pub(crate) failed: Arc<AtomicBool>,
-    pub(crate) finish: Option<Finisher>,
+    batch: Batch,
+    n_cols: usize,
+    tx: mpsc::SyncSender<Batch>,
+    recycled: mpsc::Receiver<Batch>,
+    failed: Arc<AtomicBool>,
+    finish: Option<Finisher>,
     /// The writer's work done on this thread, for a batch that finds the writer busy (CSV
     /// output only; NDJSON output shares only the finisher).
-    pub(crate) render: Option<RowWriter>,
+    render: Option<RowWriter>,
 }
 
 impl Batcher {
+    /// The reading thread's end of the writer: batches of N_COLS columns go over the
+    /// channels (to the writer, and back empty for reuse); FAILED is set by a writer that
+    /// stopped.
+    pub(crate) fn new(
+        n_cols: usize,
+        (tx, recycled): (mpsc::SyncSender<Batch>, mpsc::Receiver<Batch>),
+        failed: Arc<AtomicBool>,
+        finish: Option<Finisher>,
+        render: Option<RowWriter>,
+    ) -> Batcher {
+        Batcher {
+            batch: Batch::new(),
+            n_cols,
+            tx,
+            recycled,
+            failed,
+            finish,
+            render,
+        }
+    }
     pub(crate) fn new_batch(&self) -> Batch {
         self.recycled.try_recv().unwrap_or_else(|_| Batch::new())
     }
@@ -155,15 +173,26 @@ impl Batcher {
 
 /// The writing side: owns the sink and turns processed records into output bytes.
 pub(crate) struct RowWriter {
-    pub(crate) sink: Sink,
-    pub(crate) columns: Vec<String>,
+    sink: Sink,
+    columns: Vec<String>,
     /// Number formatters: a row's run of numbers is formatted into them before it is copied
     /// (see [`CsvOut::plain_record`]); elsewhere the first one serves.
-    pub(crate) nums: [zmij::Buffer; NUM_GROUP],
-    pub(crate) finish: Option<Finisher>,
+    nums: [zmij::Buffer; NUM_GROUP],
+    finish: Option<Finisher>,
 }
 
 impl RowWriter {
+    /// A writer of rows of COLUMNS to SINK, each completed by FINISH when the reading thread
+    /// left it to the writer.
+    pub(crate) fn new(sink: Sink, columns: Vec<String>, finish: Option<Finisher>) -> RowWriter {
+        RowWriter {
+            sink,
+            columns,
+            nums: std::array::from_fn(|_| zmij::Buffer::new()),
+            finish,
+        }
+    }
+
     /// The rendering twin of a CSV writer, for the reading thread: the same formatting, kept
     /// in memory for [`Batch::bytes`].
     pub(crate) fn renderer(&self) -> Option<RowWriter> {
@@ -183,8 +212,7 @@ impl RowWriter {
     pub(crate) fn render(&mut self, batch: &mut Batch) {
         let _ = self.write_rows(batch);
         if let Sink::Csv(out) = &mut self.sink {
-            std::mem::swap(&mut out.buf, &mut batch.bytes);
-            out.buf.clear();
+            out.take_bytes(&mut batch.bytes);
         }
         batch.finished = true;
         batch.rendered = true;
