@@ -62,8 +62,8 @@ fn code_lines(text: &str) -> Vec<String> {
                 '\'' => {
                     // A character literal ('{', '\n'), not a lifetime ('a).
                     let rest: String = chars.clone().take(3).collect();
-                    if rest.starts_with('\\') {
-                        if let Some(end) = rest[1..].find('\'') {
+                    if let Some(tail) = rest.strip_prefix('\\') {
+                        if let Some(end) = tail.find('\'') {
                             for _ in 0..end + 2 {
                                 chars.next();
                             }
@@ -220,7 +220,12 @@ fn the_records_crate_modules_form_a_chain() {
                     !name.is_empty() && name.chars().all(|c| c.is_ascii_lowercase() || c == '_')
                 })
             });
-            assert!(!field, "{}:{}: a field open to the crate: {t}", file.display(), i + 1);
+            assert!(
+                !field,
+                "{}:{}: a field open to the crate: {t}",
+                file.display(),
+                i + 1
+            );
         }
     }
     // Depth-first search for a cycle.

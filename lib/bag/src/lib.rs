@@ -14,6 +14,8 @@
 //! A damaged recording is an error after every message before the damage was handed over;
 //! a file that is no recording is a usage error (exit 2), as contract section 8.6 says.
 
+#![warn(missing_docs)]
+
 use std::io::Read;
 use std::path::Path;
 

@@ -24,6 +24,7 @@ use crate::mcaprec;
 use crate::msg::Encoding;
 use crate::source::{Feedback, OnMessage, Recording, Topic, Topics};
 
+/// The first bytes of every MCAP file.
 pub const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
 /// See [`Mcap::record_limit`].
@@ -64,6 +65,7 @@ impl std::fmt::Debug for Mcap {
 }
 
 impl Mcap {
+    /// Opens an MCAP file and reads its summary, when it has one that reads.
     pub fn open(path: &Path) -> Result<Mcap> {
         let (place, mut file, len) = crate::source::open_file(path)?;
         let (summary, no_summary) = match read_summary(&mut file, len) {

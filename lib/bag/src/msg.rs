@@ -20,12 +20,16 @@ use std::fmt;
 /// The message types gyro-bag decodes, by their ROS 1 names (ROS 2's insert `/msg/`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MsgType {
+    /// `sensor_msgs/Imu`: angular velocity and linear acceleration.
     Imu,
+    /// `sensor_msgs/MagneticField`.
     MagneticField,
+    /// `sensor_msgs/Temperature`.
     Temperature,
 }
 
 impl MsgType {
+    /// The type's ROS 1 name.
     pub fn name(self) -> &'static str {
         match self {
             MsgType::Imu => "sensor_msgs/Imu",
@@ -48,7 +52,9 @@ impl MsgType {
 /// How a message's bytes are serialised.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Encoding {
+    /// ROS 1 serialisation: little-endian, unaligned.
     Ros1,
+    /// CDR, as ROS 2 writes it: an encapsulation header, then aligned fields.
     Cdr,
 }
 

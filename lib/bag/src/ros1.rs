@@ -27,6 +27,7 @@ use gyrocal_core::{Error, Result};
 use crate::msg::Encoding;
 use crate::source::{Feedback, OnMessage, Recording, Topic, Topics};
 
+/// The version line every ROS 1 bag of format 2.0 starts with.
 pub const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
 
 const OP_MSG_DATA: u8 = 0x02;
@@ -196,6 +197,7 @@ struct Index {
 }
 
 impl Bag {
+    /// Opens a bag and reads its index, when it has one that reads.
     pub fn open(path: &Path) -> Result<Bag> {
         let (place, file, len) = crate::source::open_file(path)?;
         let mut bag = Bag {

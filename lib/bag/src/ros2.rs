@@ -17,6 +17,7 @@ use crate::mcapfile::Mcap;
 use crate::msg::Encoding;
 use crate::source::{Feedback, OnMessage, Recording, Topic, Topics};
 
+/// The first bytes of every SQLite database.
 pub const SQLITE_MAGIC: &[u8] = b"SQLite format 3\0";
 
 /// A ROS 2 bag folder: its storage files in order.
@@ -40,6 +41,7 @@ const METADATA_LIMIT: u64 = 1 << 20;
 const YAML_DEPTH: usize = 32;
 
 impl Folder {
+    /// Opens a ROS 2 bag folder: its `metadata.yaml` and every storage file it names.
     pub fn open(dir: &Path) -> Result<Folder> {
         let meta_path = dir.join("metadata.yaml");
         let place = meta_path.display().to_string();

@@ -22,17 +22,22 @@ pub(crate) fn open_file(path: &std::path::Path) -> Result<(String, std::fs::File
 /// One topic of a recording, with what is known of it (counts and times may need a full read).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Topic {
+    /// The topic's name (`/imu/data`).
     pub name: String,
+    /// Its message type, as the recording names it.
     pub type_name: String,
     /// None when the recording uses an encoding gyro-bag does not decode.
     pub encoding: Option<Encoding>,
+    /// Its messages, as far as they are known.
     pub count: u64,
-    /// Log times of the first and last message, in nanoseconds.
+    /// The log time of the first message, in nanoseconds.
     pub first_ns: Option<i64>,
+    /// The log time of the last message, in nanoseconds.
     pub last_ns: Option<i64>,
 }
 
 impl Topic {
+    /// A topic of no message yet.
     pub fn new(name: &str, type_name: &str, encoding: Option<Encoding>) -> Topic {
         Topic {
             name: name.to_string(),
@@ -55,6 +60,7 @@ impl Topic {
 /// Topics by name, in the order they were first met.
 #[derive(Debug, Default)]
 pub struct Topics {
+    /// The topics, in the order they were first met.
     pub list: Vec<Topic>,
     by_name: HashMap<String, usize>,
 }

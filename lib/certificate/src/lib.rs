@@ -9,6 +9,8 @@
 //! The date of issue is the current time, or `SOURCE_DATE_EPOCH` when set (the reproducible-
 //! builds convention), so that a page can be made again byte for byte.
 
+#![warn(missing_docs)]
+
 use std::io::Read;
 use std::path::Path;
 use std::time::{Duration, SystemTime};
@@ -20,7 +22,9 @@ use sha2::{Digest, Sha256};
 /// An input the calibration was made from.
 #[derive(Debug, Clone)]
 pub struct Input {
+    /// What the input was to the calibration (`recording`, `event log`).
     pub role: &'static str,
+    /// Its name as the user gave it.
     pub name: String,
     /// The SHA-256 of the file, or why there is none (standard input).
     pub digest: std::result::Result<String, String>,
@@ -47,10 +51,13 @@ impl Input {
 /// What the page's header states.
 #[derive(Debug, Clone)]
 pub struct Meta {
+    /// The page's title.
     pub title: String,
     /// The program that made the page, with its version (`gyro-fitk 0.1.0`).
     pub program: String,
+    /// The instrument's identifier, when the user gave one.
     pub instrument: Option<String>,
+    /// The inputs, in the order the page lists them.
     pub inputs: Vec<Input>,
     /// Further facts, in order: the run's date, the plan, the fit's settings.
     pub facts: Vec<(String, String)>,

@@ -95,6 +95,7 @@ impl Error {
         self.fatal || self.io.is_some()
     }
 
+    /// Whose fault the error is.
     pub fn kind(&self) -> Kind {
         self.kind
     }

@@ -7,6 +7,8 @@
 //! - [`error::read_named_file`] and [`error::open_named_file`]: files named on the command line,
 //!   whose faults are usage errors.
 
+#![warn(missing_docs)]
+
 // Library code never unwraps user data; tests may (clippy.toml allows it there).
 
 pub mod error;

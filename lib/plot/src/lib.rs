@@ -8,6 +8,8 @@
 //! written to a `String` ([`svg`]): a program writes it to a file, the certificate puts it in
 //! its page, and neither needs a scratch file.
 
+#![warn(missing_docs)]
+
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -91,7 +93,9 @@ pub fn axis_of(name: &str) -> Option<usize> {
 /// How a series is drawn: its colour, and whether it is the thin reference of another.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Style {
+    /// The colour of the series' axis.
     pub colour: RGBColor,
+    /// True for a reference (the truth, or the data before the correction): thin.
     pub thin: bool,
 }
 
@@ -140,7 +144,9 @@ pub fn beside<'a>(area: &Area<'a>, width: u32) -> (Area<'a>, Area<'a>) {
 /// How a key's entry is marked: a line (thin or not) or a dot.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Mark {
+    /// A line in a style.
     Line(Style),
+    /// A dot of a colour.
     Dot(RGBColor),
 }
 

@@ -377,9 +377,13 @@ impl std::fmt::Debug for RecordWriter {
 /// One value of a record made by a [`RecordWriter`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Cell<'a> {
+    /// A number, written in its shortest exact form; one that is not finite is an empty field.
     Num(f64),
+    /// An integer.
     Int(i64),
+    /// Text, quoted where CSV needs it.
     Text(&'a str),
+    /// No value: an empty field (`null` in NDJSON).
     Missing,
 }
 

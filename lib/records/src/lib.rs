@@ -33,6 +33,8 @@
 //! `writer` (the output thread), `stream` (opening, sniffing the format, the one record loop).
 //! [`wit`] is the instrument's serial frames, which `gyro-capture` turns into records.
 
+#![warn(missing_docs)]
+
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
@@ -49,7 +51,9 @@ pub(crate) const EMPTY_INPUT: &str = "empty input: expected a CSV header or NDJS
 /// A record stream's format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
+    /// Comma-separated values with a header line (contract section 1).
     Csv,
+    /// One JSON object a line.
     Ndjson,
 }
 

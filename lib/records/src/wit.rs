@@ -22,22 +22,32 @@
 //! assert_eq!(d.stats().skipped_bytes, 2);
 //! ```
 
+/// The first byte of every frame.
 pub const HEADER: u8 = 0x55;
+/// The kind of the device-time frame.
 pub const TIME: u8 = 0x50;
+/// The kind of the acceleration frame.
 pub const ACCEL: u8 = 0x51;
+/// The kind of the angular-rate frame.
 pub const RATE: u8 = 0x52;
+/// The kind of the angle frame (the instrument's own attitude, not used).
 pub const ANGLE: u8 = 0x53;
+/// The kind of the magnetic-field frame.
 pub const MAG: u8 = 0x54;
+/// A frame's length: header, kind, four little-endian words, checksum.
 pub const FRAME_LEN: usize = 11;
 
 /// Full scale of the documented conversions.
 pub const ACCEL_FULL_SCALE_G: f64 = 16.0;
+/// Full scale of the rate words, deg/s.
 pub const RATE_FULL_SCALE_DPS: f64 = 2000.0;
 
 /// One intact frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Frame {
+    /// The frame's kind (its second byte).
     pub kind: u8,
+    /// Its four signed words, in order.
     pub words: [i16; 4],
 }
 
@@ -106,8 +116,11 @@ pub const TEMP_STEP: i32 = 500;
 /// Counts kept by a [`Decoder`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Stats {
+    /// Frames decoded.
     pub frames: u64,
+    /// Frames refused for their checksum.
     pub bad_checksums: u64,
+    /// Bytes dropped while looking for a frame.
     pub skipped_bytes: u64,
 }
 
@@ -278,6 +291,7 @@ impl Decoder {
         self.buf.clear();
     }
 
+    /// The counts so far.
     pub fn stats(&self) -> Stats {
         Stats {
             frames: self.frames,
@@ -296,19 +310,28 @@ impl Decoder {
 /// record (one record per rate frame, as gyro-capture writes them).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Assembler {
+    /// The latest acceleration words.
     pub accel: Option<[i16; 3]>,
+    /// The latest magnetic-field words.
     pub mag: Option<[i16; 3]>,
+    /// The latest temperature word, in hundredths of a degree Celsius.
     pub temp: Option<i16>,
+    /// The latest device time, seconds since midnight.
     pub device_time_s: Option<f64>,
 }
 
 /// One instrument record, in raw words.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RawRecord {
+    /// The rate frame's words.
     pub gyro: [i16; 3],
+    /// The latest acceleration words, if one came.
     pub accel: Option<[i16; 3]>,
+    /// The latest magnetic-field words, if one came.
     pub mag: Option<[i16; 3]>,
+    /// The latest temperature, deg C.
     pub temp_c: Option<f64>,
+    /// The latest device time, seconds since midnight.
     pub device_time_s: Option<f64>,
 }
 
@@ -356,6 +379,7 @@ pub fn rate_dps(w: i16) -> f64 {
     f64::from(w) / 32768.0 * RATE_FULL_SCALE_DPS
 }
 
+/// An acceleration word in g.
 pub fn accel_g(w: i16) -> f64 {
     f64::from(w) / 32768.0 * ACCEL_FULL_SCALE_G
 }
