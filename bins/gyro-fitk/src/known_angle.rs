@@ -90,7 +90,7 @@ pub fn run(
     })?;
     let place = s.place().to_string();
     let sol = fr
-        .solve(o)
+        .fit(o)
         .map_err(|e| Error::data(&place, e.what().to_string()))?;
     Ok((sol, place, fr.counts()))
 }

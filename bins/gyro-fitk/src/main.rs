@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, ValueEnum};
-use gyrocal::fit::{self, FitOptions};
+use gyrocal::fit;
 use gyrocal::plan::BodyAxis;
 use gyrocal::{Error, Result};
 use gyrocal_certificate as certificate;
@@ -516,7 +516,7 @@ fn rate_test_main(args: &RateTest) -> Result<()> {
     }
     let fit = fit::fit(
         &stats,
-        FitOptions {
+        fit::Options {
             min_samples: args.min_samples,
         },
     )?;

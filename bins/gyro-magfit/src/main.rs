@@ -95,13 +95,14 @@ fn main() -> ExitCode {
         })?;
         cli::report_skipped(&summary);
         let place = s.place().to_string();
-        let (fit, why) = match args.fit {
-            FitArg::Auto => magfit::fit_auto(&samples),
-            FitArg::Eye => asked(FitKind::Eye, &samples),
-            FitArg::Diag => asked(FitKind::Diag, &samples),
-            FitArg::Sym => asked(FitKind::Sym, &samples),
-        }
-        .map_err(|e| Error::data(&place, e.to_string()))?;
+        let kind = match args.fit {
+            FitArg::Auto => None,
+            FitArg::Eye => Some(FitKind::Eye),
+            FitArg::Diag => Some(FitKind::Diag),
+            FitArg::Sym => Some(FitKind::Sym),
+        };
+        let (fit, why) = magfit::fit(&samples, &magfit::Options { kind })
+            .map_err(|e| Error::data(&place, e.to_string()))?;
         let model = model_of(&fit, &place)?;
         if let Some(path) = &args.plot {
             outs.write(path, plot::draw(&samples, &fit)?.as_bytes())?;
@@ -194,14 +195,6 @@ fn report_text(
     } else {
         md.to_string()
     })
-}
-
-/// One kind, as asked on the command line.
-fn asked(
-    kind: FitKind,
-    samples: &[Vector3<f64>],
-) -> std::result::Result<(MagFit, String), magfit::Refusal> {
-    magfit::fit(kind, samples).map(|f| (f, format!("asked for (--fit {})", kind.name())))
 }
 
 /// The file's part: S is the inverse of the fitted correction.

@@ -129,7 +129,7 @@ impl Ferraris {
         self.n
     }
 
-    pub fn solve(&self, o: &Options) -> Result<Solution> {
+    pub fn fit(&self, o: &Options) -> Result<Solution> {
         if let Some(s) = (0..9).find(|&s| self.n[s] == 0) {
             return Err(Error::data(
                 "ferraris",
@@ -320,7 +320,7 @@ mod tests {
             }
         }
         let s = fr
-            .solve(&Options {
+            .fit(&Options {
                 rate_hz: rate,
                 grav: g,
                 angle_deg: -360.0,
@@ -345,7 +345,7 @@ mod tests {
         let mut fr = Ferraris::default();
         fr.push(0, [0.0; 3], [9.81, 0.0, 0.0]);
         let e = fr
-            .solve(&Options {
+            .fit(&Options {
                 rate_hz: 100.0,
                 grav: 9.81,
                 angle_deg: -360.0,
@@ -377,7 +377,7 @@ mod tests {
                 f[k] = g;
                 push(6 + k, w, f, 200);
             }
-            fr.solve(&Options {
+            fr.fit(&Options {
                 rate_hz: 100.0,
                 grav: g,
                 angle_deg: -360.0,

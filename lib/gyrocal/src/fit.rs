@@ -39,14 +39,14 @@ pub struct PlateauStats {
 
 /// What must hold before a fit is attempted.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FitOptions {
+pub struct Options {
     /// Fewer samples than this on a plateau is an error.
     pub min_samples: usize,
 }
 
-impl Default for FitOptions {
+impl Default for Options {
     fn default() -> Self {
-        FitOptions { min_samples: 20 }
+        Options { min_samples: 20 }
     }
 }
 
@@ -66,7 +66,7 @@ pub struct Fit {
 
 /// Fits `M` and `w_0` to plateaus. The errors say what the data lacks: a plateau with too few
 /// samples, too few plateaus, or inputs that do not separate three axes and a bias.
-pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
+pub fn fit(plateaus: &[PlateauStats], opts: Options) -> Result<Fit> {
     check_plateaus(plateaus, opts)?;
     check_sensor_axes(plateaus)?;
     let n = plateaus.len();
@@ -105,7 +105,7 @@ pub fn fit(plateaus: &[PlateauStats], opts: FitOptions) -> Result<Fit> {
 
 /// Refuses plateaus that cannot give the 12 parameters: too few samples on one, no turn
 /// about a body axis, fewer than five, or statistics that are not numbers.
-fn check_plateaus(plateaus: &[PlateauStats], opts: FitOptions) -> Result<()> {
+fn check_plateaus(plateaus: &[PlateauStats], opts: Options) -> Result<()> {
     for p in plateaus {
         if p.count < opts.min_samples {
             return Err(Error::data(
@@ -649,7 +649,7 @@ mod tests {
         let m = Matrix3::new(17.77, 0.01, -0.2, 0.3, 49.4, 0.05, -0.07, 0.12, 17.82);
         let b = Vector3::new(-22.67, 100.717, -44.6);
         let p = plateaus(&m, &b, &[-100.0, -50.0, 10.0, 100.0]);
-        let f = fit(&p, FitOptions::default()).unwrap();
+        let f = fit(&p, Options::default()).unwrap();
         assert!(
             (f.matrix - m).abs().max() < 1e-10 * 50.0,
             "{}",
@@ -667,7 +667,7 @@ mod tests {
         let mut p = plateaus(&m, &b, &[-100.0, 100.0]);
         let few = [p[0].clone(), p[1].clone(), p[2].clone(), p[5].clone()];
         assert!(
-            fit(&few, FitOptions::default())
+            fit(&few, Options::default())
                 .unwrap_err()
                 .what()
                 .contains("4 plateau(s); the 12-parameter fit needs at least 5")
@@ -678,7 +678,7 @@ mod tests {
             .cloned()
             .collect();
         assert!(
-            fit(&no_y, FitOptions::default())
+            fit(&no_y, Options::default())
                 .unwrap_err()
                 .what()
                 .contains("no plateau turns about body y")
@@ -687,13 +687,13 @@ mod tests {
         let mut one_rate_more = one_rate.clone();
         one_rate_more.extend(one_rate.iter().cloned());
         assert!(
-            fit(&one_rate_more, FitOptions::default())
+            fit(&one_rate_more, Options::default())
                 .unwrap_err()
                 .what()
                 .contains("do not separate scale from bias")
         );
         p[3].count = 5;
-        let e = fit(&p, FitOptions::default()).unwrap_err();
+        let e = fit(&p, Options::default()).unwrap_err();
         assert_eq!(
             e.to_string(),
             "seg 3: 5 samples on this plateau, at least 20 are needed (a longer dwell or a smaller --trim-s)"
@@ -709,7 +709,7 @@ mod tests {
         let b = Vector3::new(-22.67, 100.717, -44.6);
         let rates = [-100.0, -50.0, 10.0, 100.0];
         let refused = |p: &[PlateauStats], want: &str| {
-            let e = fit(p, FitOptions::default()).expect_err(want);
+            let e = fit(p, Options::default()).expect_err(want);
             assert_eq!(e.kind(), crate::error::Kind::Data, "{e}");
             assert!(e.to_string().contains(want), "got {e}, want {want}");
         };
@@ -738,7 +738,7 @@ mod tests {
         for q in &mut p {
             q.std = [0.0; 3];
         }
-        let f = fit(&p, FitOptions::default()).unwrap();
+        let f = fit(&p, Options::default()).unwrap();
         assert!((f.matrix - m).abs().max() < 1e-9, "{}", f.matrix - m);
         // Readings beyond what their squares allow, either way.
         let huge = plateaus(&(m * 1e200), &(b * 1e200), &rates);
@@ -752,7 +752,7 @@ mod tests {
         // same rounding margin).
         for scale in [1e100, 1e-80] {
             let p = plateaus(&(m * scale), &(b * scale), &rates);
-            let f = fit(&p, FitOptions::default()).unwrap();
+            let f = fit(&p, Options::default()).unwrap();
             assert!(
                 (f.matrix / scale - m).abs().max() < 1e-9,
                 "{scale}: {}",
@@ -780,7 +780,7 @@ mod tests {
             &Vector3::new(5.0, 0.0, 0.0),
             &[-100.0, -10.0, 10.0, 100.0],
         );
-        let f = fit(&p, FitOptions::default()).unwrap();
+        let f = fit(&p, Options::default()).unwrap();
         let figs = axis_figures(&f, &p);
         assert!(
             (figs[0].misalignment_mrad[0].1 - 1.0).abs() < 1e-9,

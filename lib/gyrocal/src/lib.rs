@@ -20,6 +20,18 @@
 //!      or fusion::Ahrs         gx gy gz (deg/s), ax ay az, mx my mz, t -> the same
 //! ```
 //!
+//! Every calibration kind speaks the same way: its settings are an `Options` (with the
+//! defaults of the method's authors), and one `fit` takes the data and the options and gives
+//! the result or an error that implements `std::error::Error` ([`Error`] or [`Refusal`]):
+//!
+//! | kind | settings | fit | result |
+//! |---|---|---|---|
+//! | rate test (the paper's eq. 1 and 2) | [`fit::Options`] | [`fit::fit`] | [`fit::Fit`] |
+//! | multi-position, by hand | [`multipos::Options`] | [`multipos::fit`] | [`multipos::Solution`] |
+//! | bias against temperature | [`thermal::Options`] | [`thermal::fit`] | [`thermal::ThermalFit`] |
+//! | magnetometer hard and soft iron | [`magfit::Options`] | [`magfit::fit`] | [`magfit::MagFit`] |
+//! | known angles (Ferraris) | [`ferraris::Options`] | [`ferraris::Ferraris::fit`] | [`ferraris::Solution`] |
+//!
 //! Beside the flow: [`allan`] (noise of a static recording, and the filter's R, written as
 //! [`allan::NoiseReport`]), [`ferraris`] (known-angle calibration without a rate table),
 //! [`plan`] and [`events`] (the turntable's plan and log), [`linalg`] (decompositions that

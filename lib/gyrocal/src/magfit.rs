@@ -460,8 +460,28 @@ fn jacobian_row(
 /// errors, use every sample through the p x p normal equations.
 pub const LM_SAMPLES: usize = 20_000;
 
-/// Fits one kind. `samples` are raw field vectors in any unit.
-pub fn fit(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
+/// The fit's settings: the matrix it may use, or none to choose among them (`auto`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Options {
+    /// The kind of matrix; `None` tries each and keeps the simplest that fits well (see
+    /// [`AUTO_MIN_GAIN`]).
+    pub kind: Option<FitKind>,
+}
+
+/// Fits the samples (raw field vectors in any unit) as OPTS asks; the fit, and why its kind
+/// is the one.
+pub fn fit(samples: &[Vector3<f64>], opts: &Options) -> Result<(MagFit, String), Refusal> {
+    match opts.kind {
+        None => fit_auto(samples),
+        Some(kind) => {
+            let f = fit_kind(kind, samples)?;
+            Ok((f, format!("asked for (--fit {})", kind.name())))
+        }
+    }
+}
+
+/// Fits one kind.
+fn fit_kind(kind: FitKind, samples: &[Vector3<f64>]) -> Result<MagFit, Refusal> {
     let norm = Normalised::new(samples)?;
     fit_normalised(kind, &norm).map_err(|e| advise_simpler(kind, &norm, e))
 }
@@ -661,7 +681,7 @@ pub const AUTO_MIN_GAIN: f64 = 0.01;
 
 /// `auto`: the fits in order eye, diag, sym; each that succeeds replaces the choice when its
 /// residual is lower by more than [`AUTO_MIN_GAIN`]. Returns the choice and why.
-pub fn fit_auto(samples: &[Vector3<f64>]) -> Result<(MagFit, String), Refusal> {
+fn fit_auto(samples: &[Vector3<f64>]) -> Result<(MagFit, String), Refusal> {
     let norm = Normalised::new(samples)?;
     let mut best: Option<MagFit> = None;
     let mut notes = Vec::new();
@@ -762,7 +782,7 @@ mod tests {
         let pts = matlab_ellipsoid([-50.0, 20.0, 100.0], [30.0, 20.0, 50.0], 20);
         assert_eq!(pts.len(), 441);
         for kind in [FitKind::Diag, FitKind::Sym] {
-            let f = fit(kind, &pts).expect("fits");
+            let f = fit_kind(kind, &pts).expect("fits");
             let want = Matrix3::from_diagonal(&Vector3::new(1.035744, 1.553616, 0.621447));
             assert!(
                 (f.offset - Vector3::new(-50.0, 20.0, 100.0)).amax() < 1e-6,
@@ -784,7 +804,7 @@ mod tests {
         let (f, why) = fit_auto(&pts).expect("fits");
         assert_eq!(f.kind, FitKind::Diag, "{why}");
         // A sphere cannot fit it: the eye fit's residual is large.
-        let e = fit(FitKind::Eye, &pts).expect("a sphere is always some fit");
+        let e = fit_kind(FitKind::Eye, &pts).expect("a sphere is always some fit");
         assert!(e.residual > 1.0, "{}", e.residual);
     }
 
@@ -795,7 +815,7 @@ mod tests {
             p.y = 17.0;
         }
         for kind in [FitKind::Eye, FitKind::Diag, FitKind::Sym] {
-            let e = fit(kind, &pts).unwrap_err();
+            let e = fit_kind(kind, &pts).unwrap_err();
             assert!(e.0.contains("axis my reads 17 in every sample"), "{e}");
             assert!(!e.0.contains("one axis only"), "{e}");
         }
@@ -817,7 +837,7 @@ mod tests {
             })
             .collect();
         for kind in [FitKind::Eye, FitKind::Diag, FitKind::Sym] {
-            let e = fit(kind, &pts).unwrap_err();
+            let e = fit_kind(kind, &pts).unwrap_err();
             assert!(e.0.contains("stayed in one orientation"), "{e}");
             assert!(!e.0.contains("--fit"), "{e}");
         }
@@ -875,7 +895,7 @@ mod tests {
         let (mut zs_b, mut zs_w, mut zs_f) = (Vec::new(), Vec::new(), Vec::new());
         for _ in 0..150 {
             let pts = distorted(&mut rng, 400, &s, &b, f_true, 0.3);
-            let fit = fit(FitKind::Sym, &pts).expect("fits");
+            let fit = fit_kind(FitKind::Sym, &pts).expect("fits");
             for i in 0..3 {
                 zs_b.push((fit.offset[i] - b[i]) / fit.offset_std_err[i]);
             }
@@ -907,7 +927,7 @@ mod tests {
     #[test]
     fn refusals_say_what_to_do() {
         let pts = matlab_ellipsoid([-50.0, 20.0, 100.0], [30.0, 20.0, 50.0], 20);
-        let few = fit(FitKind::Sym, &pts[..10]).expect_err("too few");
+        let few = fit_kind(FitKind::Sym, &pts[..10]).expect_err("too few");
         assert!(
             few.0.contains("10 samples: a fit needs at least 30"),
             "{few}"
@@ -922,7 +942,7 @@ mod tests {
             })
             .collect();
         for kind in [FitKind::Eye, FitKind::Diag, FitKind::Sym] {
-            let e = fit(kind, &circle).expect_err("planar");
+            let e = fit_kind(kind, &circle).expect_err("planar");
             assert!(e.0.contains("lie close to a plane"), "{e}");
         }
         // Two circles (turns about x and about y): the diagonal ellipsoid is determined,
@@ -933,22 +953,22 @@ mod tests {
             two.push(Vector3::new(0.0, 20.0 * a.cos(), 30.0 * a.sin()));
             two.push(Vector3::new(25.0 * a.cos(), 0.0, 30.0 * a.sin()));
         }
-        assert!(fit(FitKind::Diag, &two).is_ok());
-        let e = fit(FitKind::Sym, &two).expect_err("undetermined");
+        assert!(fit_kind(FitKind::Diag, &two).is_ok());
+        let e = fit_kind(FitKind::Sym, &two).expect_err("undetermined");
         assert!(e.0.contains("do not determine a sym fit"), "{e}");
         let (f, _) = fit_auto(&two).expect("auto falls back on what is determined");
         assert_eq!(f.kind, FitKind::Diag);
         // Dead magnetometer; values beyond the range of its statistics.
         let dead = vec![Vector3::new(1.0, 2.0, 3.0); 50];
         assert!(
-            fit(FitKind::Eye, &dead)
+            fit_kind(FitKind::Eye, &dead)
                 .expect_err("dead")
                 .0
                 .contains("the same in every sample")
         );
         let huge: Vec<_> = pts.iter().map(|p| p * 1e160).collect();
         assert!(
-            fit(FitKind::Eye, &huge)
+            fit_kind(FitKind::Eye, &huge)
                 .expect_err("huge")
                 .0
                 .contains("beyond")

@@ -116,7 +116,7 @@ fn estimates_are_unbiased_and_their_standard_errors_are_right() {
         let cfg = SimConfig::from_toml_str(&toml, "mc").unwrap();
         let stats = rate_test(&cfg, &plan);
         assert_eq!(stats.len(), 18);
-        let f = fit(&stats, FitOptions::default()).unwrap();
+        let f = fit(&stats, Options::default()).unwrap();
         let mut zr = [0.0; 12];
         for r in 0..3 {
             for c in 0..3 {
