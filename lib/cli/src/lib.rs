@@ -13,6 +13,8 @@
 //! files a program writes besides stdout (never over an input, whole or not at all), and
 //! [`files`], which reads the toolkit's own files named on the command line.
 
+#![warn(missing_docs)]
+
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -78,7 +78,7 @@ pub fn factors(n_phase: usize, grid: Grid) -> Vec<usize> {
     out
 }
 
-/// Integrates rates into phase in place: returns x with x[0] = 0 and x[k+1] = x[k] + y[k] tau0.
+/// Integrates rates into phase in place: returns x with `x[0] = 0` and `x[k+1] = x[k] + y[k] tau0`.
 pub fn phase_from_rates(y: &[f64], tau0: f64) -> Vec<f64> {
     let mut x = Vec::with_capacity(y.len() + 1);
     let mut acc = 0.0;
@@ -214,6 +214,7 @@ impl Noise {
         }
     }
 
+    /// The exponent alpha of the power law of this noise type.
     pub fn alpha(self) -> i32 {
         match self {
             Noise::WhitePm => 2,
@@ -273,13 +274,21 @@ pub fn interval(sigma: f64, edf: f64, cl: f64) -> (f64, f64) {
 /// One point of an Allan curve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Point {
+    /// The averaging factor: tau = m tau0.
     pub m: usize,
+    /// The averaging time, seconds.
     pub tau: f64,
+    /// The overlapping Allan deviation at tau, in the rates' unit.
     pub dev: f64,
+    /// The terms of the overlapping sum.
     pub terms: usize,
+    /// The noise type that dominates at tau (from the local slope).
     pub noise: Noise,
+    /// The equivalent degrees of freedom of the estimate, for that noise type.
     pub edf: f64,
+    /// The lower end of the 68.3 % confidence interval.
     pub lo: f64,
+    /// The upper end of the 68.3 % confidence interval.
     pub hi: f64,
 }
 
@@ -367,8 +376,9 @@ pub struct NoiseParams {
     pub k: Option<f64>,
     /// Quantisation: u s; the -1 line is sqrt(3) Q / tau.
     pub q: Option<f64>,
-    /// Bias instability: the curve's minimum / 0.664, and where it is.
+    /// Bias instability: the curve's minimum / 0.664.
     pub b: f64,
+    /// The tau of the curve's minimum, seconds.
     pub b_tau: f64,
     /// The curve's minimum itself.
     pub min_dev: f64,
@@ -390,11 +400,14 @@ pub struct NoiseReport {
     pub kind: String,
     /// The recording analysed, as errors name it.
     pub source: String,
+    /// The samples of each axis analysed.
     pub samples: usize,
+    /// The sampling interval, seconds.
     pub tau0_s: f64,
     /// The rates' unit: `deg/s`, `rad/s` or `counts`; every figure of [`AxisNoise`] without a
     /// unit in its name is in it (`/sqrt(Hz)`, `/sqrt(s)`, `s` as the name says).
     pub unit: String,
+    /// The figures of each axis.
     pub axes: NoiseAxes,
     /// R of gyro-kalman per axis, squared unit: the zero-bias stability squared.
     pub kalman_r: [f64; 3],
@@ -406,8 +419,11 @@ pub struct NoiseReport {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NoiseAxes {
+    /// The x axis.
     pub gx: AxisNoise,
+    /// The y axis.
     pub gy: AxisNoise,
+    /// The z axis.
     pub gz: AxisNoise,
 }
 
@@ -417,22 +433,26 @@ pub struct NoiseAxes {
 pub struct AxisNoise {
     /// N, unit/sqrt(Hz); absent when the curve has no -1/2 slope.
     pub angle_random_walk_per_rt_hz: Option<f64>,
-    /// B (the curve's minimum / 0.664), unit, and the tau of that minimum.
+    /// B (the curve's minimum / 0.664), unit.
     pub bias_instability: f64,
+    /// The tau of the minimum B is read at, seconds.
     pub bias_instability_tau_s: f64,
     /// K, unit/sqrt(s).
     pub rate_random_walk_per_rt_s: Option<f64>,
     /// Q, unit s.
     pub quantisation_s: Option<f64>,
+    /// The curve's minimum, unit.
     pub allan_minimum: f64,
     /// The deviation at the shortest tau, whose square is the filter's R.
     pub zero_bias_stability: f64,
-    /// With an angle-rate unit: N in deg/sqrt(h), B in deg/h, K in deg/h/sqrt(h).
+    /// With an angle-rate unit: N in deg/sqrt(h) (and B, K below in deg/h and deg/h/sqrt(h)).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub angle_random_walk_deg_per_rt_h: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// B in deg/h.
     pub bias_instability_deg_per_h: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// K in deg/h/sqrt(h).
     pub rate_random_walk_deg_per_h_per_rt_h: Option<f64>,
 }
 
@@ -458,6 +478,7 @@ impl AxisNoise {
 }
 
 impl NoiseReport {
+    /// The `kind` of every report this version writes and reads.
     pub const KIND: &'static str = "gyrocal.noise.v1";
 
     /// The method text the report carries.

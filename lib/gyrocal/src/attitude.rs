@@ -38,8 +38,11 @@ use nalgebra::{Quaternion, Vector3};
 /// How the quaternion is propagated from one sample to the next.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Method {
-    /// Eq. (6); `normalize` rescales q to unit length after each step.
-    FirstOrder { normalize: bool },
+    /// Eq. (6).
+    FirstOrder {
+        /// Rescale q to unit length after each step.
+        normalize: bool,
+    },
     /// Eq. (5).
     Exact,
     /// Two-sample update with the coning correction.
@@ -83,6 +86,7 @@ pub struct Integrator {
 }
 
 impl Integrator {
+    /// An integrator by METHOD from the attitude Q0 (body to navigation frame).
     pub fn new(method: Method, q0: Quaternion<f64>) -> Self {
         Integrator {
             method,
@@ -120,6 +124,7 @@ impl Integrator {
         self.q
     }
 
+    /// The attitude now.
     pub fn quaternion(&self) -> Quaternion<f64> {
         self.q
     }
@@ -181,15 +186,27 @@ pub enum InitError {
     /// The mean accelerometer or magnetometer vector is (near) zero.
     NearZero(&'static str),
     /// The field is (nearly) parallel to gravity: heading is undefined.
-    FieldAlongGravity { angle_deg: f64 },
+    FieldAlongGravity {
+        /// The angle between them, degrees.
+        angle_deg: f64,
+    },
     /// A sensor's readings are beyond what a vector norm can square (see
     /// [`crate::linalg::magnitude_problem`]).
-    OutOfRange { sensor: &'static str, what: String },
+    OutOfRange {
+        /// `accelerometer` or `magnetometer`.
+        sensor: &'static str,
+        /// What is wrong with its readings.
+        what: String,
+    },
     /// A sample points too far from the window's mean: the instrument moved.
     Moving {
+        /// `accelerometer` or `magnetometer`.
         sensor: &'static str,
+        /// The sample's angle from the mean, degrees.
         angle_deg: f64,
+        /// The largest angle accepted, degrees.
         limit_deg: f64,
+        /// The sample's time, seconds.
         t: f64,
     },
 }
@@ -247,15 +264,18 @@ pub struct InitWindow {
 }
 
 impl InitWindow {
+    /// Appends one sample of the window.
     pub fn push(&mut self, t: f64, accel: [f64; 3], mag: [f64; 3]) {
         self.samples
             .push((t, Vector3::from(accel), Vector3::from(mag)));
     }
 
+    /// The samples so far.
     pub fn len(&self) -> usize {
         self.samples.len()
     }
 
+    /// True before the first sample.
     pub fn is_empty(&self) -> bool {
         self.samples.is_empty()
     }

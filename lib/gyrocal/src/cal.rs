@@ -56,8 +56,11 @@ pub fn vector_json(v: &Vector3<f64>) -> Value {
 /// `bias + sum_k bias_poly[k-1] (clamp(T, t_min_c, t_max_c) - t_ref_c)^k`, in the input unit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TemperatureModel {
+    /// The reference temperature, deg C: the bias is `bias` there.
     pub t_ref_c: f64,
+    /// The lowest temperature the fit covered, deg C: colder is held at it.
     pub t_min_c: f64,
+    /// The highest temperature the fit covered, deg C: warmer is held at it.
     pub t_max_c: f64,
     /// Row k - 1 holds the coefficients of `(T - t_ref)^k`.
     pub bias_poly: Vec<Vector3<f64>>,
@@ -124,6 +127,7 @@ impl TemperatureModel {
         out
     }
 
+    /// The model as the file holds it.
     pub fn to_json(&self) -> Value {
         json!({
             "t_ref_c": self.t_ref_c,
@@ -177,12 +181,19 @@ impl TemperatureModel {
 /// A loaded, validated calibration.
 #[derive(Debug, Clone)]
 pub struct Calibration {
+    /// `M` of eq. (1): rows sensor axes, columns body axes, input units per output unit.
     pub matrix: Matrix3<f64>,
+    /// `w_0` of eq. (1), the zero bias, input units.
     pub bias: Vector3<f64>,
+    /// The unit of the raw rates (`raw`, `deg/s`, ...).
     pub input_unit: String,
+    /// The unit of the corrected rates (`deg/s`).
     pub output_unit: String,
+    /// The accelerometer part, when the file has one.
     pub accel: Option<AccelModel>,
+    /// The gyro's sensitivity to specific force, input units per g, when the file has one.
     pub g_sensitivity: Option<Matrix3<f64>>,
+    /// The magnetometer part, when the file has one.
     pub mag: Option<MagModel>,
     /// The gyro bias against temperature (contract section 8.3).
     pub temperature: Option<TemperatureModel>,
@@ -196,13 +207,16 @@ pub struct Calibration {
 /// The optional accelerometer part: `a_raw = A a + a_0`, in g.
 #[derive(Debug, Clone)]
 pub struct AccelModel {
+    /// `A`: rows sensor axes, columns body axes.
     pub matrix: Matrix3<f64>,
+    /// `a_0`, g.
     pub bias: Vector3<f64>,
     /// The matrix's inverse, formed once (see [`checked_inverse`]).
     inv: Matrix3<f64>,
 }
 
 impl AccelModel {
+    /// The part of MATRIX and BIAS, refused (naming PLACE) when the matrix cannot be inverted.
     pub fn new(matrix: Matrix3<f64>, bias: Vector3<f64>, place: &str) -> Result<Self> {
         let inv = checked_inverse(&matrix, place, "accel.matrix")?;
         Ok(AccelModel { inv, matrix, bias })
@@ -218,14 +232,18 @@ impl AccelModel {
 /// strength is `field` (all in the input's unit).
 #[derive(Debug, Clone)]
 pub struct MagModel {
+    /// `S`: rows sensor axes, columns body axes.
     pub matrix: Matrix3<f64>,
+    /// `b_m`, the hard-iron offset.
     pub bias: Vector3<f64>,
+    /// The strength of the corrected field.
     pub field: f64,
     /// The matrix's inverse, formed once (see [`checked_inverse`]).
     inv: Matrix3<f64>,
 }
 
 impl MagModel {
+    /// The part of MATRIX, BIAS and FIELD, refused (naming PLACE) when the matrix cannot be inverted or the field is not a positive number.
     pub fn new(matrix: Matrix3<f64>, bias: Vector3<f64>, field: f64, place: &str) -> Result<Self> {
         let inv = checked_inverse(&matrix, place, "mag.matrix")?;
         check_vector(&bias, place, "mag.bias")?;
@@ -248,6 +266,7 @@ impl MagModel {
         apply_inverse(&self.inv, &(Vector3::from(m_raw) - self.bias))
     }
 
+    /// The part as the file holds it.
     pub fn to_json(&self) -> Value {
         json!({"matrix": matrix_json(&self.matrix), "bias": vector_json(&self.bias), "field": self.field})
     }
@@ -272,12 +291,14 @@ impl MagModel {
 /// A file that holds only the magnetometer part (kind `gyrocal.mag.v1`).
 #[derive(Debug, Clone)]
 pub struct MagFile {
+    /// The magnetometer part.
     pub mag: MagModel,
     /// Keys this version does not interpret, kept in order.
     pub extra: Map<String, Value>,
 }
 
 impl MagFile {
+    /// The file as JSON.
     pub fn to_json(&self) -> Value {
         let mut obj = Map::new();
         obj.insert("kind".into(), json!(MAG_KIND));
@@ -292,7 +313,9 @@ impl MagFile {
 /// A calibration file of either kind.
 #[derive(Debug, Clone)]
 pub enum CalFile {
+    /// A gyro calibration (kind `gyrocal.gyro.v1`), with its optional parts.
     Gyro(Box<Calibration>),
+    /// A magnetometer calibration alone (kind `gyrocal.mag.v1`).
     Mag(Box<MagFile>),
 }
 

@@ -30,7 +30,9 @@ use crate::plan::BodyAxis;
 /// Settings of [`detect`].
 #[derive(Debug, Clone, Copy)]
 pub struct Options {
+    /// The length of the blocks whose means are compared, seconds.
     pub block_s: f64,
+    /// The shortest steady run taken for a plateau, seconds.
     pub min_dwell_s: f64,
     /// The steadiness tolerance in input units; `None`: from the noise.
     pub tol: Option<f64>,

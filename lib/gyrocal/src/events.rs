@@ -13,26 +13,38 @@ use crate::plan::BodyAxis;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Kind {
+    /// The run began.
     Start,
+    /// The table was commanded to a plateau.
     Command,
+    /// The table reached the plateau's rate: the dwell begins.
     Settled,
+    /// The dwell ended: the plateau is over.
     DwellEnd,
+    /// The run ended and the table was commanded to rest.
     Stop,
+    /// The run was stopped early (a signal, a fault); `reason` says why.
     Abort,
 }
 
 /// One line of the log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Event {
+    /// Host time, seconds (the clock the records are stamped with).
     pub t: f64,
+    /// What happened.
     pub event: Kind,
     #[serde(skip_serializing_if = "Option::is_none", default)]
+    /// The plateau's seg number, on plateau events.
     pub seg: Option<u32>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
+    /// The body axis turned about (`x`, `y` or `z`), on plateau events.
     pub axis: Option<String>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
+    /// The plateau's rate, deg/s, on plateau events.
     pub rate: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
+    /// Why the run was aborted, on `abort`.
     pub reason: Option<String>,
     /// On `settled`: the table axis that turns (1 inner, 2 outer). An extension of contract
     /// section 3, which readers that do not know it ignore.
@@ -45,6 +57,7 @@ pub struct Event {
 }
 
 impl Event {
+    /// An event of KIND at T with no plateau.
     pub fn new(t: f64, event: Kind) -> Self {
         Event {
             t,
@@ -58,6 +71,7 @@ impl Event {
         }
     }
 
+    /// An event of a plateau: its seg, axis and rate.
     pub fn plateau(t: f64, event: Kind, seg: u32, axis: BodyAxis, rate: f64) -> Self {
         Event {
             t,
@@ -71,6 +85,7 @@ impl Event {
         }
     }
 
+    /// An `abort` at T, saying why.
     pub fn abort(t: f64, reason: impl Into<String>) -> Self {
         Event {
             reason: Some(reason.into()),
@@ -88,14 +103,20 @@ impl Event {
 /// A plateau as the log delimits it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Window {
+    /// The plateau's seg number.
     pub seg: u32,
+    /// The body axis turned about.
     pub axis: BodyAxis,
+    /// The plateau's rate, deg/s.
     pub rate_dps: f64,
+    /// When the dwell began (the `settled` event), host seconds.
     pub start_t: f64,
+    /// When it ended (the `dwell_end` event), host seconds.
     pub end_t: f64,
     /// From the `settled` event, when the log has them: the turning table axis and both
     /// angles at `start_t`.
     pub table_axis: Option<u8>,
+    /// The angles of both table axes, degrees, from the `settled` event.
     pub angles_deg: Option<[f64; 2]>,
 }
 
@@ -250,7 +271,9 @@ pub struct Labeller {
 /// A sample time before the one labelled last: [`Labeller`] needs records in time order.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimeGoesBack {
+    /// The time labelled last, seconds.
     pub last_t: f64,
+    /// The time that came after it, seconds.
     pub t: f64,
 }
 

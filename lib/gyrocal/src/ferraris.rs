@@ -33,6 +33,7 @@ pub const SECTIONS: [&str; 9] = [
 /// The method's settings (imucal's defaults: 9.81 and -360 deg, a clockwise turn).
 #[derive(Debug, Clone, Copy)]
 pub struct Options {
+    /// The sampling rate, Hz: the rotations' integrals are sums over it.
     pub rate_hz: f64,
     /// Gravity in the accelerometer's output unit per g: what the static poses measure.
     pub grav: f64,
@@ -51,13 +52,21 @@ pub struct Ferraris {
 /// The result in imucal's terms; [`Solution::calibration`] turns it into the contract's file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Solution {
+    /// The accelerometer's scales (diagonal), output units per g.
     pub k_a: Matrix3<f64>,
+    /// The accelerometer's axes in the body frame (rows of unit length).
     pub r_a: Matrix3<f64>,
+    /// The accelerometer's bias, output units.
     pub b_a: Vector3<f64>,
+    /// The gyro's scales (diagonal), output units per deg/s.
     pub k_g: Matrix3<f64>,
+    /// The gyro's axes in the body frame (rows of unit length).
     pub r_g: Matrix3<f64>,
+    /// The gyro's g-sensitivity, output units per unit of the accelerometer.
     pub k_ga: Matrix3<f64>,
+    /// The gyro's bias, output units.
     pub b_g: Vector3<f64>,
+    /// Gravity in the accelerometer's unit, as [`Options::grav`] gave it.
     pub grav: f64,
 }
 
@@ -65,21 +74,32 @@ pub struct Solution {
 /// section 2): the samples of each section, in [`SECTIONS`] order, and the recording.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct KnownAngleSections {
+    /// The samples of each section.
     pub samples: SectionCounts,
+    /// The recording fitted, as errors name it.
     pub source: String,
 }
 
 /// Samples per section.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SectionCounts {
+    /// In the static pose with the x axis along gravity.
     pub x_p: usize,
+    /// In the static pose with the x axis against gravity.
     pub x_a: usize,
+    /// In the static pose with the y axis along gravity.
     pub y_p: usize,
+    /// In the static pose with the y axis against gravity.
     pub y_a: usize,
+    /// In the static pose with the z axis along gravity.
     pub z_p: usize,
+    /// In the static pose with the z axis against gravity.
     pub z_a: usize,
+    /// In the rotation about x.
     pub x_rot: usize,
+    /// In the rotation about y.
     pub y_rot: usize,
+    /// In the rotation about z.
     pub z_rot: usize,
 }
 
@@ -125,10 +145,12 @@ impl Ferraris {
         self.acc[s] += Vector3::from(acc);
     }
 
+    /// The samples of each section so far, in [`SECTIONS`] order.
     pub fn counts(&self) -> [usize; 9] {
         self.n
     }
 
+    /// The solution, or why the sections do not give one (a section with no samples, an axis that does not respond).
     pub fn fit(&self, o: &Options) -> Result<Solution> {
         if let Some(s) = (0..9).find(|&s| self.n[s] == 0) {
             return Err(Error::data(

@@ -26,11 +26,17 @@ pub const EARTH_RATE_DPS: f64 = 7.292_115_9e-5 * 180.0 / std::f64::consts::PI;
 /// Statistics of one plateau, in the sensor's input unit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlateauStats {
+    /// The plateau's seg number (the event log's, or the order `--auto` found them in).
     pub seg: i64,
+    /// The body axis the table turned about.
     pub axis: BodyAxis,
+    /// The commanded rate, deg/s.
     pub rate_dps: f64,
+    /// Samples on the plateau after trimming.
     pub count: usize,
+    /// The mean reading of each sensor axis.
     pub mean: [f64; 3],
+    /// The standard deviation of each sensor axis's readings.
     pub std: [f64; 3],
     /// The mean body-frame Earth rate over the plateau, deg/s, when it is removed (gyro-fitk
     /// `--latitude`); zero otherwise. It adds to the plateau's input: `w_b = rate e_axis + earth`.
@@ -53,14 +59,19 @@ impl Default for Options {
 /// The fit: the calibration, its uncertainties and the residual of every plateau.
 #[derive(Debug, Clone)]
 pub struct Fit {
+    /// `M`: rows sensor axes, columns body axes (eq. 1).
     pub matrix: Matrix3<f64>,
+    /// `w_0`, the zero bias.
     pub bias: Vector3<f64>,
+    /// The standard errors of `M`'s elements.
     pub se_matrix: Matrix3<f64>,
+    /// The standard errors of `w_0`'s elements.
     pub se_bias: Vector3<f64>,
     /// Per plateau, measured minus modelled mean (input units).
     pub residuals: Vec<[f64; 3]>,
-    /// Per sensor axis: the weighted RMS residual (input units) and the reduced chi-square.
+    /// Per sensor axis, the RMS residual (input units).
     pub rms: [f64; 3],
+    /// Per sensor axis, the reduced chi-square of the weighted fit.
     pub chi2_red: [f64; 3],
 }
 
@@ -293,48 +304,69 @@ impl Fit {
 pub struct RateTestSections {
     /// Standard errors of `matrix` and `bias`.
     pub stderr: StdErrors,
+    /// How the fit was made and how well it fits.
     pub fit: FitSummary,
+    /// Every plateau's statistics and residual.
     pub plateaus: Vec<PlateauRecord>,
     /// The recording fitted, as errors name it.
     pub source: String,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Earth's rate, when it was removed from the inputs.
     pub earth_rate: Option<EarthRateRemoved>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// The plateaus, when `--auto` found them.
     pub auto: Option<AutoPlateaus>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The standard errors of a calibration's matrix and bias.
 pub struct StdErrors {
+    /// Of each element of `matrix`, in its place.
     pub matrix: [[f64; 3]; 3],
+    /// Of each element of `bias`.
     pub bias: [f64; 3],
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// How a rate-test fit was made and how well it fits.
 pub struct FitSummary {
+    /// The method, in words ([`FIT_METHOD`]).
     pub method: String,
     /// Per sensor axis, input units.
     pub rms: [f64; 3],
+    /// Per sensor axis, the reduced chi-square.
     pub chi2_red: [f64; 3],
+    /// Seconds trimmed from each end of every plateau.
     pub trim_s: f64,
 }
 
 /// One plateau's statistics and residual (input units), as the file lists them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlateauRecord {
+    /// The plateau's seg number.
     pub seg: i64,
+    /// The body axis turned about.
     pub axis: BodyAxis,
+    /// The commanded rate, deg/s.
     pub rate: f64,
+    /// Samples on the plateau.
     pub n: usize,
+    /// The mean reading of each sensor axis.
     pub mean: [f64; 3],
+    /// The standard deviation of each sensor axis's readings.
     pub std: [f64; 3],
+    /// Measured minus modelled mean, each sensor axis.
     pub residual: [f64; 3],
 }
 
 /// Earth's rate as it was removed (gyro-fitk `--latitude`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EarthRateRemoved {
+    /// Always true: the record exists when the rate was removed.
     pub removed: bool,
+    /// The site's latitude, degrees north.
     pub latitude_deg: f64,
+    /// The heading of the table's outer axis, degrees clockwise from north.
     pub table_heading_deg: f64,
     /// Per plateau, body frame, deg/s.
     pub per_plateau_dps: Vec<[f64; 3]>,
@@ -343,16 +375,24 @@ pub struct EarthRateRemoved {
 /// The plateaus `--auto` found.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AutoPlateaus {
+    /// How the plateaus were found, in words.
     pub method: String,
+    /// The plateaus, in order.
     pub windows: Vec<AutoWindow>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One plateau `--auto` found.
 pub struct AutoWindow {
+    /// Its seg number, in the order found.
     pub seg: u32,
+    /// The body axis it was taken to turn about.
     pub axis: BodyAxis,
+    /// The rate it was taken to be, deg/s.
     pub rate: f64,
+    /// Where it starts, seconds of the recording.
     pub start_t: f64,
+    /// Where it ends, seconds of the recording.
     pub end_t: f64,
 }
 
@@ -406,6 +446,7 @@ impl RateTestSections {
 /// plateaus.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AxisFigures {
+    /// The body axis of these figures.
     pub axis: BodyAxis,
     /// M's diagonal element: input units per deg/s.
     pub scale: f64,
@@ -414,10 +455,11 @@ pub struct AxisFigures {
     /// Scale fitted on positive rates minus that on negative ones, over their mean, in ppm;
     /// `None` unless the axis was measured at both signs.
     pub asymmetry_ppm: Option<f64>,
-    /// Misalignment of this sensor axis towards the two other body axes, mrad (M[r][c]/M[r][r]).
+    /// Misalignment of this sensor axis towards the two other body axes, mrad (`M[r][c] / M[r][r]`).
     pub misalignment_mrad: [(BodyAxis, f64); 2],
-    /// Zero bias, input units and deg/s.
+    /// Zero bias, input units.
     pub bias: f64,
+    /// Zero bias, deg/s.
     pub bias_dps: f64,
 }
 
@@ -485,16 +527,22 @@ pub fn axis_figures(fit: &Fit, plateaus: &[PlateauStats]) -> Vec<AxisFigures> {
 /// ("before") and with the fitted calibration ("after"), and both errors.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TableRow {
+    /// The body axis turned about.
     pub axis: BodyAxis,
+    /// The rate the table turned at, deg/s.
     pub input_dps: f64,
+    /// The reading with the nominal scale, deg/s.
     pub before_dps: f64,
+    /// The reading with the fitted calibration, deg/s.
     pub after_dps: f64,
 }
 
 impl TableRow {
+    /// The reading's error with the nominal scale, deg/s.
     pub fn before_error(&self) -> f64 {
         self.before_dps - self.input_dps
     }
+    /// The reading's error with the fitted calibration, deg/s.
     pub fn after_error(&self) -> f64 {
         self.after_dps - self.input_dps
     }
@@ -530,7 +578,9 @@ pub fn table1(
 /// table's rotated as `Rx(angle2) Rz(angle1)` (the mounting of `lib/sim/src/lib.rs`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Site {
+    /// The site's latitude, degrees north.
     pub latitude_deg: f64,
+    /// The heading of the outer axis 2, degrees clockwise from north.
     pub table_heading_deg: f64,
 }
 

@@ -174,13 +174,17 @@ impl Rejection {
 /// What the filter did on the last update.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Flags {
+    /// The filter is in its start-up, converging fast with a high gain.
     pub startup: bool,
+    /// The gyro was beyond its range: the filter is converging again.
     pub overrange_recovery: bool,
     /// The accelerometer was left out (error above threshold, or a zero vector).
     pub accel_ignored: bool,
     /// The magnetometer was left out (error above threshold, or none given).
     pub mag_ignored: bool,
+    /// The accelerometer is being let back in after a time left out.
     pub accel_recovery: bool,
+    /// The magnetometer is being let back in after a time left out.
     pub mag_recovery: bool,
 }
 
@@ -376,6 +380,7 @@ impl Ahrs {
         self.q = Quaternion::new(half.cos(), 0.0, 0.0, half.sin()) * self.q;
     }
 
+    /// The attitude now: body to ENU, scalar first.
     pub fn quaternion(&self) -> Quaternion<f64> {
         self.q
     }
@@ -385,6 +390,7 @@ impl Ahrs {
         self.bias.map(f64::to_degrees)
     }
 
+    /// What the last update did.
     pub fn flags(&self) -> Flags {
         Flags {
             startup: self.startup,
@@ -400,16 +406,22 @@ impl Ahrs {
 /// The sensor whose reading an update refused.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Sensor {
+    /// The gyro's reading.
     Gyro,
+    /// The accelerometer's reading.
     Accel,
+    /// The magnetometer's reading.
     Mag,
+    /// The time since the previous update.
     Interval,
 }
 
 /// Why an update refused its inputs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InputError {
+    /// Which input was refused.
     pub sensor: Sensor,
+    /// What is wrong with it.
     pub what: String,
 }
 

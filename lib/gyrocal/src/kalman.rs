@@ -64,15 +64,20 @@ impl Settings {
 /// One axis. `x` is the estimate, `p` its variance after the last update.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Scalar {
+    /// The estimate.
     pub x: f64,
-    /// `INFINITY` before the first sample with the diffuse prior.
+    /// Its variance; `INFINITY` before the first sample with the diffuse prior.
     pub p: f64,
+    /// The process noise variance added each step (Q).
     pub q: f64,
+    /// The measurement noise variance (R; the paper takes the zero-bias stability squared).
     pub r: f64,
     gain: f64,
 }
 
 impl Scalar {
+    /// A filter of process noise Q and measurement noise R, its first variance P0 (`None`:
+    /// the diffuse prior, which takes the first sample as it is).
     pub fn new(q: f64, r: f64, p0: Option<f64>) -> Self {
         Scalar {
             x: 0.0,
@@ -122,6 +127,7 @@ pub struct RateFilter {
 }
 
 impl RateFilter {
+    /// A filter of three axes with SETTINGS.
     pub fn new(settings: Settings) -> Self {
         let axes = std::array::from_fn(|i| Scalar::new(settings.q[i], settings.r[i], settings.p0));
         RateFilter {

@@ -43,6 +43,8 @@
 //! (a ROS bag, like the WitMotion frames, becomes records); a new output column is set by the
 //! program that computes it, through `gyrocal_records::Stream::output_col`.
 
+#![warn(missing_docs)]
+
 // Library code never unwraps user data; tests may (clippy.toml allows it there).
 
 pub mod allan;

@@ -26,12 +26,16 @@ use crate::linalg::magnitude_problem;
 /// Which matrix the fit may use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FitKind {
+    /// Hard iron only: `W` a multiple of the identity.
     Eye,
+    /// Hard iron and a scale per axis: `W` diagonal.
     Diag,
+    /// Hard and soft iron: `W` symmetric.
     Sym,
 }
 
 impl FitKind {
+    /// The kind as `--fit` names it.
     pub fn name(self) -> &'static str {
         match self {
             FitKind::Eye => "eye",
@@ -89,6 +93,7 @@ pub const MAX_DILUTION: f64 = 1000.0;
 /// A fitted magnetometer model.
 #[derive(Debug, Clone)]
 pub struct MagFit {
+    /// The kind of matrix fitted.
     pub kind: FitKind,
     /// `b`, the hard-iron offset, in the input unit.
     pub offset: Vector3<f64>,
@@ -98,8 +103,11 @@ pub struct MagFit {
     pub field: f64,
     /// RMS of `|W (m - b)| - F` over the samples, in the input unit.
     pub residual: f64,
+    /// The standard errors of `offset`'s elements.
     pub offset_std_err: Vector3<f64>,
+    /// The standard errors of `correction`'s elements.
     pub correction_std_err: Matrix3<f64>,
+    /// The standard error of `field`.
     pub field_std_err: f64,
 }
 

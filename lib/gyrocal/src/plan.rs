@@ -25,12 +25,16 @@ use crate::error::{Error, Result};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BodyAxis {
+    /// The body x axis.
     X,
+    /// The body y axis.
     Y,
+    /// The body z axis.
     Z,
 }
 
 impl BodyAxis {
+    /// The axis as an index: x 0, y 1, z 2.
     pub fn index(self) -> usize {
         match self {
             BodyAxis::X => 0,
@@ -39,10 +43,12 @@ impl BodyAxis {
         }
     }
 
+    /// The axis's name as files write it: `x`, `y` or `z`.
     pub fn name(self) -> &'static str {
         ["x", "y", "z"][self.index()]
     }
 
+    /// The axis named S (`x`, `y` or `z`), if it is one.
     pub fn parse(s: &str) -> Option<Self> {
         match s {
             "x" => Some(BodyAxis::X),
@@ -57,7 +63,9 @@ impl BodyAxis {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Position {
+    /// The table axis to move: 1 inner, 2 outer.
     pub axis: u8,
+    /// The angle to move it to, degrees.
     pub deg: f64,
 }
 
@@ -65,9 +73,13 @@ pub struct Position {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Step {
+    /// The body axis that turns about the turning table axis.
     pub axis: BodyAxis,
+    /// The table axis that turns: 1 inner, 2 outer.
     pub table_axis: u8,
+    /// The rates to hold in turn, deg/s.
     pub rates_dps: Vec<f64>,
+    /// Where to put the other table axis first, if anywhere.
     pub position: Option<Position>,
 }
 
@@ -76,13 +88,17 @@ pub struct Step {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Plan {
+    /// The fastest rate the table may be asked for, deg/s.
     pub max_rate_dps: f64,
+    /// How long the table settles after each change of rate before the dwell, seconds.
     pub settle_s: f64,
+    /// How long each plateau is held and recorded, seconds.
     pub dwell_s: f64,
     /// Longest wait for the table to report STABLE after a command.
     #[serde(default = "default_stable_timeout_s")]
     pub stable_timeout_s: f64,
     #[serde(rename = "step")]
+    /// The steps, in order.
     pub steps: Vec<Step>,
 }
 
@@ -104,9 +120,13 @@ pub const MAX_PLAN_S: f64 = 7.0 * 86_400.0;
 /// One plateau of a plan, in order.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Plateau {
+    /// Its seg number, counting from 0 over the whole plan.
     pub seg: u32,
+    /// The body axis turned about.
     pub axis: BodyAxis,
+    /// The table axis that turns.
     pub table_axis: u8,
+    /// The rate held, deg/s.
     pub rate_dps: f64,
     /// The position move that precedes this plateau (only on a step's first plateau).
     pub position: Option<Position>,

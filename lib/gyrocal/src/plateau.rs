@@ -29,10 +29,20 @@ use crate::plan::BodyAxis;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum AddError {
     /// The sample's plateau had another axis or rate on an earlier sample.
-    LabelChanged { seg: i64 },
+    LabelChanged {
+        /// The plateau's seg number.
+        seg: i64,
+    },
     /// Sensor axis `axis` (0, 1, 2) of this sample is beyond [`crate::linalg::MAX_READING`],
     /// or made the plateau's mean or scatter overflow: a value no sensor gives (1e300, say).
-    Overflow { seg: i64, axis: usize, value: f64 },
+    Overflow {
+        /// The plateau's seg number.
+        seg: i64,
+        /// The sensor axis.
+        axis: usize,
+        /// The value that overflowed.
+        value: f64,
+    },
 }
 
 impl std::fmt::Display for AddError {

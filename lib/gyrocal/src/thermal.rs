@@ -63,12 +63,16 @@ pub const SPAN_PER_DEGREE_C: f64 = 5.0;
 /// The recording: time (s), raw gyro readings (input units), reported temperature (deg C).
 #[derive(Debug, Clone, Default)]
 pub struct Recording {
+    /// Sample times, seconds.
     pub t: Vec<f64>,
+    /// Gyro readings at rest, input units.
     pub gyro: Vec<Vector3<f64>>,
+    /// The sensor's temperature at each sample, deg C.
     pub temp: Vec<f64>,
 }
 
 impl Recording {
+    /// Appends one sample.
     pub fn push(&mut self, t: f64, gyro: [f64; 3], temp: f64) {
         self.t.push(t);
         self.gyro.push(gyro.into());
@@ -79,10 +83,13 @@ impl Recording {
 /// One temperature bin.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bin {
+    /// The bin's mean temperature, deg C.
     pub temp_c: f64,
+    /// The samples in it.
     pub samples: usize,
-    /// Mean reading and its standard error, input units.
+    /// Mean reading, input units.
     pub mean: Vector3<f64>,
+    /// The mean's standard error, input units.
     pub std_err: Vector3<f64>,
     /// Mean less the fitted bias.
     pub residual: Vector3<f64>,
@@ -91,8 +98,11 @@ pub struct Bin {
 /// The fit: the bias at `t_ref_c` and the polynomial's coefficients, with standard errors.
 #[derive(Debug, Clone)]
 pub struct ThermalFit {
+    /// The reference temperature, deg C.
     pub t_ref_c: f64,
+    /// The lowest bin's temperature, deg C.
     pub t_min_c: f64,
+    /// The highest bin's temperature, deg C.
     pub t_max_c: f64,
     /// The bias at the reference temperature, input units.
     pub bias: Vector3<f64>,
@@ -100,6 +110,7 @@ pub struct ThermalFit {
     pub poly: Vec<Vector3<f64>>,
     /// Standard errors of the bias (row 0) and of each row of `poly` (rows 1..).
     pub std_err: Vec<Vector3<f64>>,
+    /// The bins fitted, in order of temperature.
     pub bins: Vec<Bin>,
     /// Reduced chi-square of each axis's fit against the bins' noise.
     pub reduced_chi2: Vector3<f64>,

@@ -6,14 +6,17 @@ use super::*;
 /// The accelerometer part: `a = C (a_raw - b)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AccelFit {
+    /// `C`, upper triangular, g per input unit.
     pub correction: Matrix3<f64>,
+    /// `b`, input units.
     pub bias: Vector3<f64>,
-    /// Standard errors of the six upper elements of `C` (row by row: c00 c01 c02 c11 c12 c22)
-    /// and of the bias.
+    /// Standard errors of the six upper elements of `C` (row by row: c00 c01 c02 c11 c12 c22).
     pub correction_std_err: [f64; 6],
+    /// Standard errors of the bias.
     pub bias_std_err: Vector3<f64>,
-    /// `|a| - 1` per rest, at the closed-form start and after the fit.
+    /// `|a| - 1` per rest at the closed-form start, g.
     pub residual_before: Vec<f64>,
+    /// `|a| - 1` per rest after the fit, g.
     pub residual_after: Vec<f64>,
 }
 
@@ -38,6 +41,7 @@ impl AccelFit {
         )
     }
 
+    /// The corrected specific force of a raw reading, g.
     pub fn correct(&self, a_raw: &Vector3<f64>) -> Vector3<f64> {
         self.correction * (a_raw - self.bias)
     }

@@ -6,7 +6,9 @@ use super::*;
 /// The gyro part: `w = G (w_raw - b)` in deg/s.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GyroFit {
+    /// `G`, deg/s per input unit.
     pub correction: Matrix3<f64>,
+    /// `b`, input units.
     pub bias: Vector3<f64>,
     /// Row by row.
     pub correction_std_err: Matrix3<f64>,
@@ -14,12 +16,14 @@ pub struct GyroFit {
     pub bias_std_err: Vector3<f64>,
     /// The standard error of the first rest's mean (white noise assumed).
     pub bias_rest_std_err: Vector3<f64>,
-    /// The nominal scale the fit started from, input units per deg/s, and where it came from.
+    /// The nominal scale the fit started from, input units per deg/s.
     pub nominal_scale: f64,
+    /// True when that scale was found from the data, not given.
     pub nominal_from_data: bool,
-    /// The angle (deg) between each turn's predicted and measured gravity, at the nominal
-    /// start and after the fit.
+    /// The angle (deg) between each turn's predicted and measured gravity at the nominal
+    /// start.
     pub residual_before_deg: Vec<f64>,
+    /// The same angles after the fit.
     pub residual_after_deg: Vec<f64>,
 }
 

@@ -104,22 +104,28 @@ fn refuse<T>(what: impl Into<String>) -> Result<T, Refusal> {
 /// The recording: time (s), raw gyro and raw accelerometer readings, sample by sample.
 #[derive(Debug, Clone, Default)]
 pub struct Recording {
+    /// Sample times, seconds.
     pub t: Vec<f64>,
+    /// Raw gyro readings, one per time.
     pub gyro: Vec<Vector3<f64>>,
+    /// Raw accelerometer readings, one per time.
     pub accel: Vec<Vector3<f64>>,
 }
 
 impl Recording {
+    /// Appends one sample.
     pub fn push(&mut self, t: f64, gyro: [f64; 3], accel: [f64; 3]) {
         self.t.push(t);
         self.gyro.push(gyro.into());
         self.accel.push(accel.into());
     }
 
+    /// The samples so far.
     pub fn len(&self) -> usize {
         self.t.len()
     }
 
+    /// True before the first sample.
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
@@ -128,9 +134,13 @@ impl Recording {
 /// A rest: samples `start..end` (end excluded).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rest {
+    /// The rest's first sample.
     pub start: usize,
+    /// The sample after its last.
     pub end: usize,
+    /// Its first sample's time, seconds.
     pub start_t: f64,
+    /// Its last sample's time, seconds.
     pub end_t: f64,
     /// Mean raw accelerometer reading.
     pub accel_mean: Vector3<f64>,
@@ -141,9 +151,11 @@ pub struct Rest {
 /// What the detector found at one threshold.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Threshold {
+    /// The multiple of the first rest's variance norm tried.
     pub multiple: f64,
     /// The threshold on the windowed variance norm, in squared accelerometer input units.
     pub threshold: f64,
+    /// The rests found at it.
     pub rests: usize,
     /// RMS of `|a| - 1` (g) over the rests after the accelerometer fit, or why there is none.
     pub accel_residual: Result<f64, String>,
@@ -152,16 +164,21 @@ pub struct Threshold {
 /// Everything a calibration found.
 #[derive(Debug, Clone)]
 pub struct Solution {
+    /// The accelerometer's fit.
     pub accel: AccelFit,
+    /// The gyro's fit.
     pub gyro: GyroFit,
+    /// The rests of the threshold used, in time order.
     pub rests: Vec<Rest>,
+    /// What every threshold tried found.
     pub thresholds: Vec<Threshold>,
     /// The multiple whose rests were used.
     pub multiple: f64,
-    /// The windowed variance norm per sample (what the detector compared), and the first
-    /// rest's, for a figure.
+    /// The windowed variance norm per sample (what the detector compared), for a figure.
     pub variance_norm: Vec<f64>,
+    /// The first rest's variance norm, which the thresholds are multiples of.
     pub init_variance_norm: f64,
+    /// The median sampling interval, seconds.
     pub sample_interval_s: f64,
     /// How the turns were integrated.
     pub integration: Integration,
