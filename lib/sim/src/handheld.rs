@@ -47,7 +47,9 @@ impl Default for Session {
 /// A rest's time span, s on the recording's clock.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RestSpan {
+    /// Where the rest begins.
     pub start_t: f64,
+    /// Where it ends.
     pub end_t: f64,
 }
 

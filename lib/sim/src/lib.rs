@@ -20,6 +20,8 @@
 //! limit (so a step overshoots and settles), carry a small rate ripple, and report STABLE once
 //! within a tolerance for a hold time, as the reference protocol's STATUS says.
 
+#![warn(missing_docs)]
+
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
@@ -36,21 +38,28 @@ pub mod rig;
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimConfig {
+    /// The seed of every random draw: the same seed, the same run.
     pub seed: u64,
     /// Instrument output rate, Hz.
     pub rate_hz: f64,
     /// Host clock at the start of a run, Unix epoch seconds.
     #[serde(default = "default_epoch")]
     pub start_epoch_s: f64,
+    /// The gyro's errors.
     pub gyro: GyroConfig,
+    /// The accelerometer's errors.
     #[serde(default)]
     pub accel: AccelConfig,
+    /// The magnetometer's errors and the field it sees.
     #[serde(default)]
     pub mag: MagConfig,
+    /// The turntable's dynamics.
     #[serde(default)]
     pub table: TableConfig,
+    /// Where the lab is.
     #[serde(default)]
     pub site: SiteConfig,
+    /// The die temperature.
     #[serde(default)]
     pub temperature: TemperatureConfig,
     /// The nominal (datasheet) scale and offset that "before calibration" figures use.
@@ -66,7 +75,9 @@ fn default_epoch() -> f64 {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GyroConfig {
+    /// M: counts per deg/s, rows sensor axes.
     pub matrix: Option<[[f64; 3]; 3]>,
+    /// M's inverse, as eq. (2) prints it.
     pub correction_matrix: Option<[[f64; 3]; 3]>,
     /// Zero bias w_0 in counts.
     pub bias_counts: [f64; 3],
@@ -115,6 +126,7 @@ fn default_range() -> f64 {
     32767.0
 }
 
+/// The accelerometer.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AccelConfig {
@@ -143,6 +155,7 @@ impl Default for AccelConfig {
     }
 }
 
+/// The magnetometer.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MagConfig {
@@ -152,7 +165,9 @@ pub struct MagConfig {
     /// default.
     #[serde(default = "identity3")]
     pub soft_iron: [[f64; 3]; 3],
+    /// The hard-iron offset, uT.
     pub hard_iron_ut: [f64; 3],
+    /// White noise of each sample, uT.
     pub noise_ut: f64,
 }
 
@@ -171,21 +186,27 @@ impl Default for MagConfig {
     }
 }
 
+/// The turntable's dynamics.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TableConfig {
+    /// The largest angular acceleration of an axis, deg/s^2.
     pub accel_limit_dps2: f64,
-    /// Natural frequency and damping of the rate loop (damping < 1 overshoots).
+    /// Natural frequency of the rate loop, Hz.
     pub natural_hz: f64,
+    /// Damping of the rate loop (below 1 it overshoots).
     pub damping: f64,
-    /// Rate ripple, relative to the rate, and its frequency.
+    /// Rate ripple, relative to the rate.
     pub ripple_rel: f64,
+    /// The ripple's frequency, Hz.
     pub ripple_hz: f64,
-    /// STABLE: within this of the command for `stable_hold_s`.
+    /// STABLE: within this of the command, deg/s, ...
     pub stable_tol_dps: f64,
+    /// ... for this long, seconds.
     pub stable_hold_s: f64,
-    /// Position moves: the rate used and the tolerance for STABLE.
+    /// The rate of position moves, deg/s.
     pub slew_dps: f64,
+    /// The tolerance of a position for STABLE, degrees.
     pub position_tol_deg: f64,
 }
 
@@ -205,14 +226,17 @@ impl Default for TableConfig {
     }
 }
 
+/// Where the lab is.
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct SiteConfig {
     /// Add Earth's rotation to the body rate.
     pub earth_rate: bool,
+    /// The latitude, degrees north.
     pub latitude_deg: f64,
 }
 
+/// The die temperature.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TemperatureConfig {
@@ -243,16 +267,20 @@ impl Default for TemperatureConfig {
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Datasheet {
+    /// Counts per deg/s of each axis.
     pub scale_counts_per_dps: [f64; 3],
+    /// Counts at rest of each axis.
     pub offset_counts: [f64; 3],
 }
 
 impl SimConfig {
+    /// The configuration in the TOML file PATH; every fault is a usage error.
     pub fn load(path: &std::path::Path) -> Result<Self> {
         let (place, text) = gyrocal::error::read_named_file(path)?;
         Self::from_toml_str(&text, &place)
     }
 
+    /// The configuration in TEXT; PLACE names it in errors.
     pub fn from_toml_str(text: &str, place: &str) -> Result<Self> {
         let cfg: SimConfig = toml::from_str(text).map_err(|e| {
             Error::usage(
@@ -288,8 +316,11 @@ impl SimConfig {
 pub struct Sample {
     /// Gyro output, counts (whole numbers when quantised).
     pub gyro: [f64; 3],
+    /// Accelerometer output, in its unit (g unless its matrix scales to counts).
     pub accel_g: [f64; 3],
+    /// Magnetometer output, uT.
     pub mag_ut: [f64; 3],
+    /// The reported die temperature, deg C.
     pub temp_c: f64,
 }
 
@@ -308,6 +339,7 @@ pub struct Instrument {
 }
 
 impl Instrument {
+    /// The instrument CFG describes, its random state seeded from it.
     pub fn new(cfg: &SimConfig) -> Result<Self> {
         let m = cfg.gyro_matrix("simulator config")?;
         let mut rng = ChaCha12Rng::seed_from_u64(cfg.seed);
@@ -406,21 +438,29 @@ impl Instrument {
 /// What a table axis is told to do.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Command {
+    /// Turn at a rate, deg/s.
     Rate(f64),
+    /// Move to an angle, degrees, and hold it.
     Position(f64),
+    /// Come to rest.
     Stop,
 }
 
 /// A table axis's STATUS word.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AxisState {
+    /// At rest.
     Stopped,
+    /// Changing its rate or position.
     Moving,
+    /// Holding its command within tolerance.
     Stable,
+    /// Faulted: it stopped and holds no command.
     Fault,
 }
 
 impl AxisState {
+    /// The state as the wire protocol says it (`STOPPED`, `MOVING`, `STABLE`, `FAULT`).
     pub fn word(self) -> &'static str {
         match self {
             AxisState::Stopped => "STOPPED",
@@ -434,11 +474,15 @@ impl AxisState {
 /// One table axis: rate loop with acceleration limit, and a position loop on top.
 #[derive(Debug, Clone)]
 pub struct TableAxis {
+    /// Its rate now, deg/s.
     pub rate_dps: f64,
     accel_dps2: f64,
+    /// Its angle now, degrees.
     pub angle_deg: f64,
+    /// What it was last told.
     pub command: Command,
     in_tol_s: f64,
+    /// True once it faulted.
     pub fault: bool,
 }
 
@@ -492,6 +536,7 @@ impl TableAxis {
         self.in_tol_s = if settled { self.in_tol_s + dt_s } else { 0.0 };
     }
 
+    /// Its STATUS word under the table's CFG.
     pub fn state(&self, cfg: &TableConfig) -> AxisState {
         if self.fault {
             return AxisState::Fault;
@@ -508,13 +553,16 @@ impl TableAxis {
 /// The dual-axis table: axis 1 (inner) and axis 2 (outer).
 #[derive(Debug, Clone)]
 pub struct Table {
+    /// Its dynamics.
     pub cfg: TableConfig,
+    /// Axis 1 (inner) and axis 2 (outer).
     pub axes: [TableAxis; 2],
     site: SiteConfig,
     t_s: f64,
 }
 
 impl Table {
+    /// A table at rest with dynamics CFG at SITE.
     pub fn new(cfg: TableConfig, site: SiteConfig) -> Self {
         Table {
             cfg,
@@ -524,6 +572,7 @@ impl Table {
         }
     }
 
+    /// Tells AXIS (1 or 2) to do C.
     pub fn command(&mut self, axis: u8, c: Command) {
         if let Some(a) = self.axes.get_mut(usize::from(axis).wrapping_sub(1)) {
             a.command = c;
@@ -531,6 +580,7 @@ impl Table {
         }
     }
 
+    /// Tells both axes to come to rest.
     pub fn stop_all(&mut self) {
         for a in &mut self.axes {
             a.command = Command::Stop;
@@ -538,6 +588,7 @@ impl Table {
         }
     }
 
+    /// Moves the table on by DT_S seconds.
     pub fn advance(&mut self, dt_s: f64) {
         for a in &mut self.axes {
             a.advance(&self.cfg, dt_s);
@@ -573,6 +624,7 @@ impl Table {
         w
     }
 
+    /// The STATUS word of AXIS (1 or 2).
     pub fn state(&self, axis: u8) -> AxisState {
         self.axes[usize::from(axis) - 1].state(&self.cfg)
     }

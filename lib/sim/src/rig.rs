@@ -13,7 +13,9 @@ use gyrocal::plan::Plan;
 /// One simulated sample with the truth behind it.
 #[derive(Debug, Clone, Copy)]
 pub struct TruthSample {
+    /// The host time, seconds.
     pub t: f64,
+    /// What the instrument put out.
     pub sample: Sample,
     /// True body rate, deg/s.
     pub rate_dps: Vector3<f64>,
@@ -24,7 +26,9 @@ pub struct TruthSample {
 /// The simulated lab on one clock.
 #[derive(Debug)]
 pub struct Rig {
+    /// The turntable.
     pub table: Table,
+    /// The instrument on it.
     pub instrument: Instrument,
     dt: f64,
     start: f64,
@@ -32,6 +36,7 @@ pub struct Rig {
 }
 
 impl Rig {
+    /// The lab CFG describes, the table at rest.
     pub fn new(cfg: &SimConfig) -> Result<Self> {
         Ok(Rig {
             table: Table::new(cfg.table.clone(), cfg.site.clone()),
