@@ -9,7 +9,7 @@ use gyrocal::attitude::{
 use gyrocal::fusion::{self, Ahrs, Sensor};
 use gyrocal::{Error, Result};
 use gyrocal_cli::{self as cli, IoArgs, Triple};
-use gyrocal_records::{Col, Repeat, Stream};
+use gyrocal_records::{Col, Repeat, Row, Stream};
 use nalgebra::{Quaternion, Vector3};
 
 /// Attitude from gyro rates: quaternion update (eq. 3 to 7) and Euler angles (eq. 8).
@@ -195,237 +195,37 @@ fn about_up(angle: f64) -> Quaternion<f64> {
 fn main() -> ExitCode {
     cli::run("gyro-attitude", || {
         let args: Cli = cli::parse()?;
-        let method = match args.method {
-            MethodArg::FirstOrder => Method::FirstOrder {
-                normalize: !args.no_normalize,
-            },
-            MethodArg::Exact => Method::Exact,
-            MethodArg::Coning => Method::Coning,
-        };
-        let to_rad = match args.gyro_unit {
-            GyroUnit::DegPerS => std::f64::consts::PI / 180.0,
-            GyroUnit::RadPerS => 1.0,
-        };
-
         let mut s = Stream::open(args.io.input.as_deref(), &(&args.io).into())?;
         let t = s.input_col("t")?;
         let g = s.input_cols(["gx", "gy", "gz"])?;
-        // Fusion's aiding sensors: the accelerometer always, the magnetometer where its
-        // columns are (all three: a partial set is an error naming what is missing).
-        let fusion_cols = if args.fusion {
-            let accel = s.input_cols(["ax", "ay", "az"])?;
-            let names = ["mx", "my", "mz"];
-            let mag = if args.no_mag || names.iter().all(|n| s.maybe_col(n).is_none()) {
-                None
-            } else {
-                Some(s.input_cols(names)?)
-            };
-            if mag.is_none() && args.init_s.is_some() {
-                return Err(Error::usage(
-                    "--init-s",
-                    "takes the initial heading from mx my mz, which this run does not use: leave it out (Fusion's start-up, heading 0) or give --init",
-                ));
-            }
-            Some((accel, mag))
-        } else {
-            None
-        };
-        let init_s = match (args.init_s, args.fusion) {
-            (Some(w), _) => Some(w),
-            (None, false) => Some(DEFAULT_INIT_S),
-            (None, true) => None,
-        };
-
+        let fusion_cols = fusion_columns(&args, &s)?;
         // Look ahead: the rest window (for the initial attitude) or a few records (for the
         // sampling interval). Both are bounded, so memory stays constant.
         let mut times = Vec::new();
-        let q0 = if let Some(Triple([p, r, h])) = args.init {
-            Some(from_euler(p.to_radians(), r.to_radians(), h.to_radians()))
-        } else if let Some(init_s) = init_s {
-            let a = s.input_cols(["ax", "ay", "az"])?;
-            let m = s.input_cols(["mx", "my", "mz"])?;
-            let mut window = InitWindow::default();
-            let mut lines = (0, 0);
-            let mut closed = false;
-            s.look_ahead(|row| {
-                let ti = row.f64(t)?;
-                if times.first().is_some_and(|&t0| ti - t0 >= init_s) {
-                    closed = true;
-                    return Ok(false);
-                }
-                times.push(ti);
-                lines = (if lines.0 == 0 { row.line() } else { lines.0 }, row.line());
-                window.push(
-                    ti,
-                    [row.f64(a[0])?, row.f64(a[1])?, row.f64(a[2])?],
-                    [row.f64(m[0])?, row.f64(m[1])?, row.f64(m[2])?],
-                );
-                Ok(true)
-            })?;
-            let place = format!("{}:{}-{}", s.place(), lines.0, lines.1);
-            if !closed && s.deferred_error().is_none() {
-                let span = times.last().zip(times.first()).map_or(0.0, |(b, a)| b - a);
-                return Err(Error::data(
-                    place,
-                    format!(
-                        "the recording ends {span} s after its start, within the --init-s window of {init_s} s: there is no rest window to take the attitude from and nothing after it to integrate (a shorter --init-s, or --init)"
-                    ),
-                ));
-            }
-            match window.solve(RestLimits::default(), args.declination_deg.to_radians()) {
-                Ok((p, r, h)) => Some(from_euler(p, r, h)),
-                // A bad record that cut the window short explains the failure better.
-                Err(e) => {
-                    return Err(s
-                        .take_deferred_error()
-                        .unwrap_or_else(|| Error::data(place, e.to_string())));
-                }
-            }
-        } else {
-            None
-        };
-        // The sampling interval is needed for the default --max-gap-s and for Fusion's
-        // nominal rate; with both given (or a window read), nothing more is held back and a
-        // live stream's first record goes out at once.
-        let need_period = args.max_gap_s.is_none()
-            || (args.fusion && args.sample_rate_hz.is_none() && args.nominal_rate_hz.is_none());
-        if times.is_empty() && need_period && args.sample_rate_hz.is_none() {
-            s.look_ahead(|row| {
-                times.push(row.f64(t)?);
-                Ok(times.len() < PERIOD_RECORDS)
-            })?;
-        }
-        let median = gyrocal::events::median_interval(&times);
-        let max_gap_s = match (args.max_gap_s, args.sample_rate_hz) {
-            (Some(g), _) => g,
-            (None, Some(hz)) => 10.0 / hz,
-            (None, None) => 10.0 * median.unwrap_or(0.1),
-        };
-
+        let q0 = initial_attitude(&args, &mut s, t, &mut times)?;
+        let timing = Timing::new(&args, &mut s, t, &mut times)?;
         let qc = [
             s.output_col("q0"),
             s.output_col("q1"),
             s.output_col("q2"),
             s.output_col("q3"),
         ];
-        let ec = [
-            s.output_col("pitch"),
-            s.output_col("roll"),
-            s.output_col("heading"),
-        ];
-        let compass = args.compass.then(|| s.output_col("compass"));
-        let mut prop = match fusion_cols {
-            None => Propagator::Gyro(Integrator::new(
-                method,
-                q0.unwrap_or_else(Quaternion::identity),
-            )),
-            Some((accel, mag)) => {
-                let settings = fusion::Settings {
-                    gain: args.fusion_gain,
-                    gyro_range_dps: args.gyro_range_dps,
-                    accel_rejection_deg: args.accel_rejection_deg,
-                    mag_rejection_deg: args.mag_rejection_deg,
-                    rejection_timeout_s: args.rejection_timeout_s,
-                    // One record alone has no interval: any rate serves, nothing integrates.
-                    sample_rate_hz: args
-                        .nominal_rate_hz
-                        .or(args.sample_rate_hz)
-                        .or(median.filter(|&m| m > 0.0).map(|m| 1.0 / m))
-                        .unwrap_or(100.0),
-                    bias_gain: args.bias_gain,
-                    ..fusion::Settings::default()
-                };
-                if let Some(problem) = settings.problem() {
-                    return Err(Error::usage_msg(format!("--fusion: {problem}")));
-                }
-                let mut ahrs = Box::new(Ahrs::new(settings));
-                let decl = args.declination_deg.to_radians();
-                if let Some(q) = q0 {
-                    ahrs.start_from(about_up(decl) * q);
-                }
-                let flags = args
-                    .flags
-                    .then(|| [s.output_col("accel_rejected"), s.output_col("mag_rejected")]);
-                Propagator::Fusion {
-                    ahrs,
-                    accel,
-                    mag,
-                    // A magnetometer read more slowly than the gyro repeats its fields.
-                    last_mag: Repeat::default(),
-                    flags,
-                    // No declination, no turn (a product with the identity costs as much).
-                    to_true: (decl != 0.0).then(|| about_up(-decl)),
-                }
-            }
+        share_euler(&args, &mut s, qc);
+        let mut prop = propagator(&args, &mut s, fusion_cols, q0, timing.median)?;
+        let to_rad = match args.gyro_unit {
+            GyroUnit::DegPerS => std::f64::consts::PI / 180.0,
+            GyroUnit::RadPerS => 1.0,
         };
-        // The Euler angles follow from the quaternion alone, so either of the stream's two
-        // threads can compute them (three arc functions a record, a sixth of the program's
-        // work): whichever has time does.
-        s.share_finish(move |out| {
-            let [Some(w), Some(i), Some(j), Some(k)] = qc.map(|c| out.get(c)) else {
-                return;
-            };
-            let (p, r, h) = euler_deg(Quaternion::new(w, i, j, k));
-            for (c, v) in ec.iter().zip([p, r, h]) {
-                out.set(*c, v);
-            }
-            if let Some(c) = compass {
-                out.set(c, compass_deg(h));
-            }
-        });
-        let fixed_dt = args.sample_rate_hz.map(|hz| 1.0 / hz);
-        let mut last_t: Option<f64> = None;
+        let mut timing = timing;
         let summary = s.for_each(|row| -> Result<()> {
             let ti = row.f64(t)?;
-            let w = [row.f64(g[0])? * to_rad, row.f64(g[1])? * to_rad, row.f64(g[2])? * to_rad];
-            // The first record has no interval: it is the start (gyro only) or an update of
-            // zero length (Fusion, whose start-up ramp counts it as Fusion's example does).
-            let dt = match last_t {
-                None => None,
-                Some(prev) => {
-                    let dt = ti - prev;
-                    if dt < 0.0 || (dt == 0.0 && fixed_dt.is_none()) {
-                        return Err(row.column_error(t, format!("time does not increase ({prev} then {ti}; see --sample-rate-hz for a live capture)")));
-                    }
-                    if dt > max_gap_s {
-                        return Err(row.column_error(t, format!("gap of {dt} s after t = {prev} (longest allowed {max_gap_s} s; see --max-gap-s)")));
-                    }
-                    Some(fixed_dt.unwrap_or(dt))
-                }
-            };
-            let q = match &mut prop {
-                Propagator::Gyro(att) => match dt {
-                    None => att.quaternion(),
-                    Some(dt) => att.step(w, dt),
-                },
-                Propagator::Fusion { ahrs, accel, mag, last_mag, flags, to_true } => {
-                    let read = |c: &[Col; 3]| -> Result<Vector3<f64>> {
-                        Ok(Vector3::new(row.f64(c[0])?, row.f64(c[1])?, row.f64(c[2])?))
-                    };
-                    let a = read(accel)?;
-                    let m = match mag {
-                        Some(c) => Some(row.f64s_or_repeat(*c, last_mag, Vector3::from)?),
-                        None => None,
-                    };
-                    let gyro_dps = Vector3::from(w).map(f64::to_degrees);
-                    let q = ahrs.update(gyro_dps, a, m, dt.unwrap_or(0.0)).map_err(|e| {
-                        let col = match e.sensor {
-                            Sensor::Gyro => g[0],
-                            Sensor::Accel => accel[0],
-                            Sensor::Mag => mag.map_or(accel[0], |m| m[0]),
-                            Sensor::Interval => t,
-                        };
-                        row.column_error(col, e.to_string())
-                    })?;
-                    if let Some([ca, cm]) = flags {
-                        let f = ahrs.flags();
-                        row.set(*ca, f64::from(u8::from(f.accel_ignored)));
-                        row.set(*cm, f64::from(u8::from(f.mag_ignored)));
-                    }
-                    to_true.map_or(q, |r| r * q)
-                }
-            };
-            last_t = Some(ti);
+            let w = [
+                row.f64(g[0])? * to_rad,
+                row.f64(g[1])? * to_rad,
+                row.f64(g[2])? * to_rad,
+            ];
+            let dt = timing.interval(row, t, ti)?;
+            let q = prop.update(row, w, dt, g[0], t)?;
             for (c, v) in qc.iter().zip([q.w, q.i, q.j, q.k]) {
                 row.set(*c, v);
             }
@@ -434,4 +234,284 @@ fn main() -> ExitCode {
         cli::report_skipped(&summary);
         Ok(())
     })
+}
+
+/// The columns of Fusion's aiding sensors: the accelerometer's, and the magnetometer's if it
+/// is used.
+type FusionCols = ([Col; 3], Option<[Col; 3]>);
+
+/// Fusion's aiding sensors: the accelerometer always, the magnetometer where its columns are
+/// (all three: a partial set is an error naming what is missing); `None` without `--fusion`.
+fn fusion_columns(args: &Cli, s: &Stream) -> Result<Option<FusionCols>> {
+    if !args.fusion {
+        return Ok(None);
+    }
+    let accel = s.input_cols(["ax", "ay", "az"])?;
+    let names = ["mx", "my", "mz"];
+    let mag = if args.no_mag || names.iter().all(|n| s.maybe_col(n).is_none()) {
+        None
+    } else {
+        Some(s.input_cols(names)?)
+    };
+    if mag.is_none() && args.init_s.is_some() {
+        return Err(Error::usage(
+            "--init-s",
+            "takes the initial heading from mx my mz, which this run does not use: leave it out (Fusion's start-up, heading 0) or give --init",
+        ));
+    }
+    Ok(Some((accel, mag)))
+}
+
+/// The attitude to start from: `--init`, or the rest window of the first `--init-s` seconds
+/// (read ahead, its times kept in TIMES), or none (Fusion's own start-up).
+fn initial_attitude(
+    args: &Cli,
+    s: &mut Stream,
+    t: Col,
+    times: &mut Vec<f64>,
+) -> Result<Option<Quaternion<f64>>> {
+    if let Some(Triple([p, r, h])) = args.init {
+        return Ok(Some(from_euler(
+            p.to_radians(),
+            r.to_radians(),
+            h.to_radians(),
+        )));
+    }
+    let init_s = match (args.init_s, args.fusion) {
+        (Some(w), _) => w,
+        (None, false) => DEFAULT_INIT_S,
+        (None, true) => return Ok(None),
+    };
+    let a = s.input_cols(["ax", "ay", "az"])?;
+    let m = s.input_cols(["mx", "my", "mz"])?;
+    let mut window = InitWindow::default();
+    let mut lines = (0, 0);
+    let mut closed = false;
+    s.look_ahead(|row| {
+        let ti = row.f64(t)?;
+        if times.first().is_some_and(|&t0| ti - t0 >= init_s) {
+            closed = true;
+            return Ok(false);
+        }
+        times.push(ti);
+        lines = (if lines.0 == 0 { row.line() } else { lines.0 }, row.line());
+        window.push(
+            ti,
+            [row.f64(a[0])?, row.f64(a[1])?, row.f64(a[2])?],
+            [row.f64(m[0])?, row.f64(m[1])?, row.f64(m[2])?],
+        );
+        Ok(true)
+    })?;
+    let place = format!("{}:{}-{}", s.place(), lines.0, lines.1);
+    if !closed && s.deferred_error().is_none() {
+        let span = times.last().zip(times.first()).map_or(0.0, |(b, a)| b - a);
+        return Err(Error::data(
+            place,
+            format!(
+                "the recording ends {span} s after its start, within the --init-s window of {init_s} s: there is no rest window to take the attitude from and nothing after it to integrate (a shorter --init-s, or --init)"
+            ),
+        ));
+    }
+    match window.solve(RestLimits::default(), args.declination_deg.to_radians()) {
+        Ok((p, r, h)) => Ok(Some(from_euler(p, r, h))),
+        // A bad record that cut the window short explains the failure better.
+        Err(e) => Err(s
+            .take_deferred_error()
+            .unwrap_or_else(|| Error::data(place, e.to_string()))),
+    }
+}
+
+/// The time step of each record: the interval of `t`, or the instrument's fixed interval
+/// (`--sample-rate-hz`), each checked against the longest gap allowed.
+struct Timing {
+    /// The median interval of the records read ahead, when any were.
+    median: Option<f64>,
+    max_gap_s: f64,
+    fixed_dt: Option<f64>,
+    last_t: Option<f64>,
+}
+
+impl Timing {
+    /// The timing of the run: the sampling interval is needed for the default --max-gap-s and
+    /// for Fusion's nominal rate; with both given (or a window read into TIMES), nothing more
+    /// is held back and a live stream's first record goes out at once.
+    fn new(args: &Cli, s: &mut Stream, t: Col, times: &mut Vec<f64>) -> Result<Timing> {
+        let need_period = args.max_gap_s.is_none()
+            || (args.fusion && args.sample_rate_hz.is_none() && args.nominal_rate_hz.is_none());
+        if times.is_empty() && need_period && args.sample_rate_hz.is_none() {
+            s.look_ahead(|row| {
+                times.push(row.f64(t)?);
+                Ok(times.len() < PERIOD_RECORDS)
+            })?;
+        }
+        let median = gyrocal::events::median_interval(times);
+        let max_gap_s = match (args.max_gap_s, args.sample_rate_hz) {
+            (Some(g), _) => g,
+            (None, Some(hz)) => 10.0 / hz,
+            (None, None) => 10.0 * median.unwrap_or(0.1),
+        };
+        Ok(Timing {
+            median,
+            max_gap_s,
+            fixed_dt: args.sample_rate_hz.map(|hz| 1.0 / hz),
+            last_t: None,
+        })
+    }
+
+    /// The step to the record at TI. The first record has none: it is the start (gyro only)
+    /// or an update of zero length (Fusion, whose start-up ramp counts it as Fusion's example
+    /// does).
+    fn interval(&mut self, row: &Row<'_>, t: Col, ti: f64) -> Result<Option<f64>> {
+        let dt = match self.last_t {
+            None => None,
+            Some(prev) => {
+                let dt = ti - prev;
+                if dt < 0.0 || (dt == 0.0 && self.fixed_dt.is_none()) {
+                    return Err(row.column_error(t, format!("time does not increase ({prev} then {ti}; see --sample-rate-hz for a live capture)")));
+                }
+                if dt > self.max_gap_s {
+                    return Err(row.column_error(t, format!("gap of {dt} s after t = {prev} (longest allowed {} s; see --max-gap-s)", self.max_gap_s)));
+                }
+                Some(self.fixed_dt.unwrap_or(dt))
+            }
+        };
+        self.last_t = Some(ti);
+        Ok(dt)
+    }
+}
+
+/// The filter the options ask for, starting from Q0 (or its own start).
+fn propagator(
+    args: &Cli,
+    s: &mut Stream,
+    fusion_cols: Option<FusionCols>,
+    q0: Option<Quaternion<f64>>,
+    median: Option<f64>,
+) -> Result<Propagator> {
+    let Some((accel, mag)) = fusion_cols else {
+        let method = match args.method {
+            MethodArg::FirstOrder => Method::FirstOrder {
+                normalize: !args.no_normalize,
+            },
+            MethodArg::Exact => Method::Exact,
+            MethodArg::Coning => Method::Coning,
+        };
+        let q0 = q0.unwrap_or_else(Quaternion::identity);
+        return Ok(Propagator::Gyro(Integrator::new(method, q0)));
+    };
+    let settings = fusion::Settings {
+        gain: args.fusion_gain,
+        gyro_range_dps: args.gyro_range_dps,
+        accel_rejection_deg: args.accel_rejection_deg,
+        mag_rejection_deg: args.mag_rejection_deg,
+        rejection_timeout_s: args.rejection_timeout_s,
+        // One record alone has no interval: any rate serves, nothing integrates.
+        sample_rate_hz: args
+            .nominal_rate_hz
+            .or(args.sample_rate_hz)
+            .or(median.filter(|&m| m > 0.0).map(|m| 1.0 / m))
+            .unwrap_or(100.0),
+        bias_gain: args.bias_gain,
+        ..fusion::Settings::default()
+    };
+    if let Some(problem) = settings.problem() {
+        return Err(Error::usage_msg(format!("--fusion: {problem}")));
+    }
+    let mut ahrs = Box::new(Ahrs::new(settings));
+    let decl = args.declination_deg.to_radians();
+    if let Some(q) = q0 {
+        ahrs.start_from(about_up(decl) * q);
+    }
+    let flags = args
+        .flags
+        .then(|| [s.output_col("accel_rejected"), s.output_col("mag_rejected")]);
+    Ok(Propagator::Fusion {
+        ahrs,
+        accel,
+        mag,
+        // A magnetometer read more slowly than the gyro repeats its fields.
+        last_mag: Repeat::default(),
+        flags,
+        // No declination, no turn (a product with the identity costs as much).
+        to_true: (decl != 0.0).then(|| about_up(-decl)),
+    })
+}
+
+/// The Euler angles (and the compass heading) follow from the quaternion alone, so either of
+/// the stream's two threads can compute them (three arc functions a record, a sixth of the
+/// program's work): whichever has time does.
+fn share_euler(args: &Cli, s: &mut Stream, qc: [Col; 4]) {
+    let ec = [
+        s.output_col("pitch"),
+        s.output_col("roll"),
+        s.output_col("heading"),
+    ];
+    let compass = args.compass.then(|| s.output_col("compass"));
+    s.share_finish(move |out| {
+        let [Some(w), Some(i), Some(j), Some(k)] = qc.map(|c| out.get(c)) else {
+            return;
+        };
+        let (p, r, h) = euler_deg(Quaternion::new(w, i, j, k));
+        for (c, v) in ec.iter().zip([p, r, h]) {
+            out.set(*c, v);
+        }
+        if let Some(c) = compass {
+            out.set(c, compass_deg(h));
+        }
+    });
+}
+
+impl Propagator {
+    /// The attitude after the record ROW's rates W (rad/s) over DT; an input Fusion refuses
+    /// is an error at its column (GX for the gyro, T for the interval).
+    fn update(
+        &mut self,
+        row: &mut Row<'_>,
+        w: [f64; 3],
+        dt: Option<f64>,
+        gx: Col,
+        t: Col,
+    ) -> Result<Quaternion<f64>> {
+        match self {
+            Propagator::Gyro(att) => Ok(match dt {
+                None => att.quaternion(),
+                Some(dt) => att.step(w, dt),
+            }),
+            Propagator::Fusion {
+                ahrs,
+                accel,
+                mag,
+                last_mag,
+                flags,
+                to_true,
+            } => {
+                let read = |c: &[Col; 3]| -> Result<Vector3<f64>> {
+                    Ok(Vector3::new(row.f64(c[0])?, row.f64(c[1])?, row.f64(c[2])?))
+                };
+                let a = read(accel)?;
+                let m = match mag {
+                    Some(c) => Some(row.f64s_or_repeat(*c, last_mag, Vector3::from)?),
+                    None => None,
+                };
+                let gyro_dps = Vector3::from(w).map(f64::to_degrees);
+                let q = ahrs
+                    .update(gyro_dps, a, m, dt.unwrap_or(0.0))
+                    .map_err(|e| {
+                        let col = match e.sensor {
+                            Sensor::Gyro => gx,
+                            Sensor::Accel => accel[0],
+                            Sensor::Mag => mag.map_or(accel[0], |m| m[0]),
+                            Sensor::Interval => t,
+                        };
+                        row.column_error(col, e.to_string())
+                    })?;
+                if let Some([ca, cm]) = flags {
+                    let f = ahrs.flags();
+                    row.set(*ca, f64::from(u8::from(f.accel_ignored)));
+                    row.set(*cm, f64::from(u8::from(f.mag_ignored)));
+                }
+                Ok(to_true.map_or(q, |r| r * q))
+            }
+        }
+    }
 }
