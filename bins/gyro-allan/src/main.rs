@@ -108,13 +108,7 @@ const AXES: [&str; 3] = ["gx", "gy", "gz"];
 fn main() -> ExitCode {
     cli::run("gyro-allan", || {
         let args: Cli = cli::parse()?;
-        let grid = match (args.per_decade, args.grid) {
-            (Some(0), _) => return Err(Error::usage("--per-decade", "must be at least 1")),
-            (Some(n), _) => Grid::PerDecade(n),
-            (None, GridArg::Octave) => Grid::Octave,
-            (None, GridArg::Decade) => Grid::Decade,
-            (None, GridArg::Dense) => Grid::PerDecade(10),
-        };
+        let grid = grid(&args)?;
         let mut outs = cli::Outputs::new([args.input.as_deref()])?;
         for (flag, path) in [
             ("--params", &args.params),
@@ -139,65 +133,8 @@ fn main() -> ExitCode {
             None => data.tau0.ok_or_else(|| Error::data(data.source.clone(), "cannot find the sampling interval from t (fewer than two increasing times); give --tau0 or --sample-rate-hz"))?,
         };
         let n = data.axes[0].len();
-        let n_phase = if args.phase { n } else { n + 1 };
-        // Too few samples for any tau is refused per axis, by allan::check_samples.
-        let factors = allan::factors(n_phase, grid);
-        let bar = cli::progress_bar(
-            3 * factors.len() as u64,
-            "gyro-allan {bar:40} {pos}/{len} taus",
-        );
-        // The three axes at once, one thread each (the work is memory-bound sums over the
-        // whole recording); each rate column is turned into phase in place, so no second copy
-        // of the recording is made.
-        let overlapping = !args.non_overlapping;
-        let phase_input = args.phase;
         let source = data.source.clone();
-        let results: Vec<Result<(Vec<Point>, NoiseParams)>> = std::thread::scope(|scope| {
-            let handles: Vec<_> = data
-                .axes
-                .into_iter()
-                .zip(AXES)
-                .map(|(mut x, axis)| {
-                    let (factors, bar) = (&factors, &bar);
-                    let source = &source;
-                    let bad = move |what: String| {
-                        Error::data(source.clone(), format!("axis {axis}: {what}"))
-                    };
-                    scope.spawn(move || {
-                        allan::check_samples(&x).map_err(bad)?;
-                        if !phase_input {
-                            allan::phase_in_place(&mut x, tau0);
-                        }
-                        let raw = allan::deviations(&x, tau0, factors, overlapping, || {
-                            if let Some(b) = bar {
-                                b.inc(1);
-                            }
-                        });
-                        let points = allan::annotate(&raw, x.len(), tau0, overlapping);
-                        let params = allan::noise_params(&points).map_err(bad)?;
-                        Ok((points, params))
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| {
-                    h.join().unwrap_or_else(|_| {
-                        Err(Error::data("gyro-allan", "an analysis thread failed"))
-                    })
-                })
-                .collect()
-        });
-        if let Some(b) = bar {
-            b.finish_and_clear();
-        }
-        let mut curves: Vec<Vec<Point>> = Vec::with_capacity(3);
-        let mut params: Vec<NoiseParams> = Vec::with_capacity(3);
-        for r in results {
-            let (c, p) = r?;
-            curves.push(c);
-            params.push(p);
-        }
+        let (curves, params) = analyse(&args, data.axes, &source, tau0, grid)?;
         if args.timing {
             let total = started.elapsed().as_secs_f64();
             cli::note(format!(
@@ -205,28 +142,7 @@ fn main() -> ExitCode {
                 total - read_s
             ));
         }
-
-        let mut names: Vec<String> = ["tau", "adev_gx", "adev_gy", "adev_gz"]
-            .map(String::from)
-            .to_vec();
-        for a in AXES {
-            names.push(format!("lo_{a}"));
-            names.push(format!("hi_{a}"));
-        }
-        let cols: Vec<&str> = names.iter().map(String::as_str).collect();
-        let mut out = RecordWriter::stdout(args.output, &cols, false)?;
-        let rows = curves.iter().map(Vec::len).min().unwrap_or(0);
-        for i in 0..rows {
-            let mut cells = vec![Cell::Num(curves[0][i].tau)];
-            cells.extend(curves.iter().map(|c| Cell::Num(c[i].dev)));
-            for c in &curves {
-                cells.push(Cell::Num(c[i].lo));
-                cells.push(Cell::Num(c[i].hi));
-            }
-            out.write(&cells)?;
-        }
-        out.flush()?;
-
+        write_curves(&args, &curves)?;
         for (a, p) in AXES.iter().zip(&params) {
             cli::note(summary_line(a, p, args.gyro_unit));
         }
@@ -238,30 +154,147 @@ fn main() -> ExitCode {
             "for gyro-kalman: --r {:e},{:e},{:e}",
             r[0], r[1], r[2]
         ));
-        if let Some(path) = &args.params {
-            let params: [NoiseParams; 3] = [params[0], params[1], params[2]];
-            let report = NoiseReport::new(
-                &data.source,
-                n,
-                tau0,
-                unit_name(args.gyro_unit),
-                to_dps(args.gyro_unit),
-                &params,
-            );
-            outs.write(path, report.to_json_string().as_bytes())?;
-        }
-        if let Some(path) = &args.imu_yaml {
-            outs.write(
-                path,
-                imu_yaml(&params, args.gyro_unit, 1.0 / tau0).as_bytes(),
-            )?;
-        }
-        if let Some(path) = &args.plot {
-            let svg = plot::curves(&curves, &params, unit_name(args.gyro_unit))?;
-            outs.write(path, svg.as_bytes())?;
-        }
+        write_files(&args, &mut outs, &source, n, tau0, &curves, &params)?;
         outs.finish()
     })
+}
+
+/// The taus the options ask for.
+fn grid(args: &Cli) -> Result<Grid> {
+    Ok(match (args.per_decade, args.grid) {
+        (Some(0), _) => return Err(Error::usage("--per-decade", "must be at least 1")),
+        (Some(n), _) => Grid::PerDecade(n),
+        (None, GridArg::Octave) => Grid::Octave,
+        (None, GridArg::Decade) => Grid::Decade,
+        (None, GridArg::Dense) => Grid::PerDecade(10),
+    })
+}
+
+/// The Allan curve and noise parameters of each axis of AXES (samples of SOURCE every TAU0
+/// seconds). The three axes at once, one thread each (the work is memory-bound sums over
+/// the whole recording); each rate column is turned into phase in place, so no second copy
+/// of the recording is made.
+fn analyse(
+    args: &Cli,
+    axes: [Vec<f64>; 3],
+    source: &str,
+    tau0: f64,
+    grid: Grid,
+) -> Result<(Vec<Vec<Point>>, Vec<NoiseParams>)> {
+    let n = axes[0].len();
+    let n_phase = if args.phase { n } else { n + 1 };
+    // Too few samples for any tau is refused per axis, by allan::check_samples.
+    let factors = allan::factors(n_phase, grid);
+    let bar = cli::progress_bar(
+        3 * factors.len() as u64,
+        "gyro-allan {bar:40} {pos}/{len} taus",
+    );
+    let overlapping = !args.non_overlapping;
+    let phase_input = args.phase;
+    let results: Vec<Result<(Vec<Point>, NoiseParams)>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = axes
+            .into_iter()
+            .zip(AXES)
+            .map(|(mut x, axis)| {
+                let (factors, bar) = (&factors, &bar);
+                let bad = move |what: String| {
+                    Error::data(source.to_string(), format!("axis {axis}: {what}"))
+                };
+                scope.spawn(move || {
+                    allan::check_samples(&x).map_err(bad)?;
+                    if !phase_input {
+                        allan::phase_in_place(&mut x, tau0);
+                    }
+                    let raw = allan::deviations(&x, tau0, factors, overlapping, || {
+                        if let Some(b) = bar {
+                            b.inc(1);
+                        }
+                    });
+                    let points = allan::annotate(&raw, x.len(), tau0, overlapping);
+                    let params = allan::noise_params(&points).map_err(bad)?;
+                    Ok((points, params))
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(Error::data("gyro-allan", "an analysis thread failed")))
+            })
+            .collect()
+    });
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let mut curves: Vec<Vec<Point>> = Vec::with_capacity(3);
+    let mut params: Vec<NoiseParams> = Vec::with_capacity(3);
+    for r in results {
+        let (c, p) = r?;
+        curves.push(c);
+        params.push(p);
+    }
+    Ok((curves, params))
+}
+
+/// The curves on stdout: tau, each axis's deviation, then each axis's confidence interval.
+fn write_curves(args: &Cli, curves: &[Vec<Point>]) -> Result<()> {
+    let mut names: Vec<String> = ["tau", "adev_gx", "adev_gy", "adev_gz"]
+        .map(String::from)
+        .to_vec();
+    for a in AXES {
+        names.push(format!("lo_{a}"));
+        names.push(format!("hi_{a}"));
+    }
+    let cols: Vec<&str> = names.iter().map(String::as_str).collect();
+    let mut out = RecordWriter::stdout(args.output, &cols, false)?;
+    let rows = curves.iter().map(Vec::len).min().unwrap_or(0);
+    for i in 0..rows {
+        let mut cells = vec![Cell::Num(curves[0][i].tau)];
+        cells.extend(curves.iter().map(|c| Cell::Num(c[i].dev)));
+        for c in curves {
+            cells.push(Cell::Num(c[i].lo));
+            cells.push(Cell::Num(c[i].hi));
+        }
+        out.write(&cells)?;
+    }
+    out.flush()
+}
+
+/// The files asked for: the noise report (`--params`), Kalibr's IMU YAML (`--imu-yaml`)
+/// and the figure (`--plot`).
+fn write_files(
+    args: &Cli,
+    outs: &mut cli::Outputs,
+    source: &str,
+    n: usize,
+    tau0: f64,
+    curves: &[Vec<Point>],
+    params: &[NoiseParams],
+) -> Result<()> {
+    if let Some(path) = &args.params {
+        let params: [NoiseParams; 3] = [params[0], params[1], params[2]];
+        let report = NoiseReport::new(
+            source,
+            n,
+            tau0,
+            unit_name(args.gyro_unit),
+            to_dps(args.gyro_unit),
+            &params,
+        );
+        outs.write(path, report.to_json_string().as_bytes())?;
+    }
+    if let Some(path) = &args.imu_yaml {
+        outs.write(
+            path,
+            imu_yaml(params, args.gyro_unit, 1.0 / tau0).as_bytes(),
+        )?;
+    }
+    if let Some(path) = &args.plot {
+        let svg = plot::curves(curves, params, unit_name(args.gyro_unit))?;
+        outs.write(path, svg.as_bytes())?;
+    }
+    Ok(())
 }
 
 /// What a recording of `span_s` seconds is too short to show, one line per term: the bias
