@@ -2,7 +2,7 @@
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 mod serve;
@@ -168,71 +168,7 @@ fn main() -> ExitCode {
             plan,
             out,
             idle_s,
-        } => {
-            let cfg = SimConfig::load(&config)?;
-            let plan = cli::files::plan(&plan)?;
-            std::fs::create_dir_all(&out)
-                .map_err(|e| Error::io(out.display().to_string(), e).into_usage())?;
-            let mut raw =
-                RecordWriter::new(Format::Csv, &RAW, create(out.join("raw.csv"))?, false)?;
-            let mut truth =
-                RecordWriter::new(Format::Csv, &TRUTH, create(out.join("truth.csv"))?, false)?;
-            let mut log = create(out.join("events.ndjson"))?;
-            let mut failure: Option<Error> = None;
-            let mut keep = |r: Result<()>| {
-                if let (Err(e), None) = (r, &failure) {
-                    failure = Some(e);
-                }
-            };
-            let mut log_failure = None;
-            let bar = cli::Progress::new(plan.plateaus().len() as u64, "plateaus");
-            let mut dwelt = 0;
-            let run = rig::run_plan(
-                &cfg,
-                &plan,
-                idle_s,
-                &mut |s| {
-                    keep(raw.write(&raw_cells(s)));
-                    let q = s.attitude.quaternion();
-                    let (p, r, h) = gyrocal::attitude::euler_deg(*q);
-                    keep(truth.write(&[
-                        Cell::Num(s.t),
-                        Cell::Num(s.rate_dps.x),
-                        Cell::Num(s.rate_dps.y),
-                        Cell::Num(s.rate_dps.z),
-                        Cell::Num(q.w),
-                        Cell::Num(q.i),
-                        Cell::Num(q.j),
-                        Cell::Num(q.k),
-                        Cell::Num(p),
-                        Cell::Num(r),
-                        Cell::Num(h),
-                    ]));
-                },
-                &mut |e| {
-                    if let Err(err) = writeln!(log, "{}", e.to_line()) {
-                        log_failure.get_or_insert(err);
-                    }
-                    if e.event == gyrocal::events::Kind::DwellEnd
-                        && let Some(bar) = &bar
-                    {
-                        dwelt += 1;
-                        bar.set(dwelt);
-                    }
-                },
-            );
-            drop(bar);
-            raw.flush()?;
-            truth.flush()?;
-            log.flush().map_err(|e| Error::io("events.ndjson", e))?;
-            if let Some(e) = failure {
-                return Err(e);
-            }
-            if let Some(e) = log_failure {
-                return Err(Error::io("events.ndjson", e));
-            }
-            run
-        }
+        } => record(&config, &plan, &out, idle_s),
         Mode::Handheld {
             config,
             out,
@@ -242,11 +178,6 @@ fn main() -> ExitCode {
             turn_s,
             seed,
         } => {
-            let cfg = SimConfig::load(&config)?;
-            std::fs::create_dir_all(&out)
-                .map_err(|e| Error::io(out.display().to_string(), e).into_usage())?;
-            let mut raw =
-                RecordWriter::new(Format::Csv, &RAW[..7], create(out.join("raw.csv"))?, false)?;
             let session = gyrocal_sim::handheld::Session {
                 first_rest_s,
                 rest_s,
@@ -255,59 +186,137 @@ fn main() -> ExitCode {
                 seed,
                 ..Default::default()
             };
-            let mut failure = None;
-            let spans = gyrocal_sim::handheld::run(&cfg, &session, &mut |s| {
-                if failure.is_none()
-                    && let Err(e) = raw.write(&raw_cells(s)[..7])
-                {
-                    failure = Some(e);
-                }
-            })?;
-            if let Some(e) = failure {
-                return Err(e);
-            }
-            raw.flush()?;
-            let m = gyrocal_sim::Instrument::new(&cfg)?.matrix();
-            let rows = |m: &[[f64; 3]; 3]| serde_json::json!(m);
-            let truth = serde_json::json!({
-                "gyro": {"matrix": gyrocal::cal::matrix_json(&m), "bias": cfg.gyro.bias_counts},
-                "accel": {"matrix": rows(&cfg.accel.matrix), "bias": cfg.accel.bias_g},
-                "rests": spans.iter().map(|r| [r.start_t, r.end_t]).collect::<Vec<_>>(),
-            });
-            let path = out.join("truth.json");
-            std::fs::write(&path, format!("{truth:#}\n"))
-                .map_err(|e| Error::io(path.display().to_string(), e))
+            handheld(&config, &out, &session)
         }
         Mode::Static {
             config,
             duration,
             output,
             seed,
-        } => {
-            let mut cfg = SimConfig::load(&config)?;
-            if let Some(s) = seed {
-                cfg.seed = s;
-            }
-            let mut w = RecordWriter::stdout(output, &RAW, false)?;
-            let mut failure = None;
-            let bar = cli::Progress::new(duration.ceil() as u64, "s");
-            let mut start = None;
-            rig::run_static(&cfg, duration, &mut |s| {
-                if let Some(bar) = &bar {
-                    let t0 = *start.get_or_insert(s.t);
-                    bar.set((s.t - t0) as u64);
-                }
-                if failure.is_none()
-                    && let Err(e) = w.write(&raw_cells(s))
-                {
-                    failure = Some(e);
-                }
-            })?;
-            drop(bar);
-            if let Some(e) = failure {
-                return Err(e);
-            }
-            w.flush()
-        }
+        } => static_recording(&config, duration, output, seed),
     })
+}
+
+/// `record`: the plan run on the simulated table, into OUT's raw.csv, truth.csv and
+/// events.ndjson.
+fn record(config: &Path, plan: &Path, out: &Path, idle_s: f64) -> Result<()> {
+    let cfg = SimConfig::load(config)?;
+    let plan = cli::files::plan(plan)?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| Error::io(out.display().to_string(), e).into_usage())?;
+    let mut raw = RecordWriter::new(Format::Csv, &RAW, create(out.join("raw.csv"))?, false)?;
+    let mut truth = RecordWriter::new(Format::Csv, &TRUTH, create(out.join("truth.csv"))?, false)?;
+    let mut log = create(out.join("events.ndjson"))?;
+    let mut failure: Option<Error> = None;
+    let mut keep = |r: Result<()>| {
+        if let (Err(e), None) = (r, &failure) {
+            failure = Some(e);
+        }
+    };
+    let mut log_failure = None;
+    let bar = cli::Progress::new(plan.plateaus().len() as u64, "plateaus");
+    let mut dwelt = 0;
+    let run = rig::run_plan(
+        &cfg,
+        &plan,
+        idle_s,
+        &mut |s| {
+            keep(raw.write(&raw_cells(s)));
+            let q = s.attitude.quaternion();
+            let (p, r, h) = gyrocal::attitude::euler_deg(*q);
+            keep(truth.write(&[
+                Cell::Num(s.t),
+                Cell::Num(s.rate_dps.x),
+                Cell::Num(s.rate_dps.y),
+                Cell::Num(s.rate_dps.z),
+                Cell::Num(q.w),
+                Cell::Num(q.i),
+                Cell::Num(q.j),
+                Cell::Num(q.k),
+                Cell::Num(p),
+                Cell::Num(r),
+                Cell::Num(h),
+            ]));
+        },
+        &mut |e| {
+            if let Err(err) = writeln!(log, "{}", e.to_line()) {
+                log_failure.get_or_insert(err);
+            }
+            if e.event == gyrocal::events::Kind::DwellEnd
+                && let Some(bar) = &bar
+            {
+                dwelt += 1;
+                bar.set(dwelt);
+            }
+        },
+    );
+    drop(bar);
+    raw.flush()?;
+    truth.flush()?;
+    log.flush().map_err(|e| Error::io("events.ndjson", e))?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    if let Some(e) = log_failure {
+        return Err(Error::io("events.ndjson", e));
+    }
+    run
+}
+
+/// `handheld`: a session of rests and turns by hand, into OUT's raw.csv and truth.json.
+fn handheld(config: &Path, out: &Path, session: &gyrocal_sim::handheld::Session) -> Result<()> {
+    let cfg = SimConfig::load(config)?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| Error::io(out.display().to_string(), e).into_usage())?;
+    let mut raw = RecordWriter::new(Format::Csv, &RAW[..7], create(out.join("raw.csv"))?, false)?;
+    let mut failure = None;
+    let spans = gyrocal_sim::handheld::run(&cfg, session, &mut |s| {
+        if failure.is_none()
+            && let Err(e) = raw.write(&raw_cells(s)[..7])
+        {
+            failure = Some(e);
+        }
+    })?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    raw.flush()?;
+    let m = gyrocal_sim::Instrument::new(&cfg)?.matrix();
+    let rows = |m: &[[f64; 3]; 3]| serde_json::json!(m);
+    let truth = serde_json::json!({
+        "gyro": {"matrix": gyrocal::cal::matrix_json(&m), "bias": cfg.gyro.bias_counts},
+        "accel": {"matrix": rows(&cfg.accel.matrix), "bias": cfg.accel.bias_g},
+        "rests": spans.iter().map(|r| [r.start_t, r.end_t]).collect::<Vec<_>>(),
+    });
+    let path = out.join("truth.json");
+    std::fs::write(&path, format!("{truth:#}\n"))
+        .map_err(|e| Error::io(path.display().to_string(), e))
+}
+
+/// `static`: the instrument at rest for DURATION seconds, on stdout.
+fn static_recording(config: &Path, duration: f64, output: Format, seed: Option<u64>) -> Result<()> {
+    let mut cfg = SimConfig::load(config)?;
+    if let Some(s) = seed {
+        cfg.seed = s;
+    }
+    let mut w = RecordWriter::stdout(output, &RAW, false)?;
+    let mut failure = None;
+    let bar = cli::Progress::new(duration.ceil() as u64, "s");
+    let mut start = None;
+    rig::run_static(&cfg, duration, &mut |s| {
+        if let Some(bar) = &bar {
+            let t0 = *start.get_or_insert(s.t);
+            bar.set((s.t - t0) as u64);
+        }
+        if failure.is_none()
+            && let Err(e) = w.write(&raw_cells(s))
+        {
+            failure = Some(e);
+        }
+    })?;
+    drop(bar);
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    w.flush()
 }
