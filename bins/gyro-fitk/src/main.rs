@@ -479,7 +479,56 @@ fn rate_test_main(args: &RateTest) -> Result<()> {
         &[args.events.as_deref(), args.noise.as_deref()],
         &[("--plot", args.plot.as_ref())],
     )?;
-    let input = if args.auto {
+    let input = rate_test_input(args)?;
+    let mut stats = input.stats.clone();
+    if let (Some(lat), Some(heading), Some(ev)) = (args.latitude, args.table_heading, &args.events)
+    {
+        remove_earth_rate(&mut stats, &input.windows, ev, lat, heading, args.trim_s)?;
+    }
+    let fit = fit::fit(
+        &stats,
+        fit::Options {
+            min_samples: args.min_samples,
+        },
+    )?;
+    let mut cal = fit.calibration(args.common.unit_or("counts"))?;
+    keep_parts(&mut cal, &args.common)?;
+    rate_test_sections(args, &fit, &stats, &input).write_into(&mut cal);
+    let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
+    let figures = fit::axis_figures(&fit, &stats);
+    // The noise file is read first: a bad one is a usage error before anything is written.
+    let noise = args
+        .noise
+        .as_deref()
+        .map(cli::files::noise_report)
+        .transpose()?;
+    let contents = report::Report {
+        source: &input.source,
+        fit: &fit,
+        stats: &stats,
+        table: &table,
+        figures: &figures,
+    };
+    write_rate_test_reports(args, &mut outs, &contents, &input, noise.as_ref())?;
+    if let Some(path) = &args.plot {
+        outs.write(path, plot::errors(&table)?.as_bytes())?;
+    }
+    outs.finish()?;
+    let worst = table
+        .iter()
+        .map(|r| r.after_error().abs())
+        .fold(0.0, f64::max);
+    cli::note(format!(
+        "{} plateaus from {} records; largest after-calibration error {worst:.4} deg/s",
+        stats.len(),
+        input.records
+    ));
+    cli::files::write_stdout(&cal.to_json_string())
+}
+
+/// The plateaus of the recording: from the event log, or found in the rates (`--auto`).
+fn rate_test_input(args: &RateTest) -> Result<plateaus::Input> {
+    if args.auto {
         let axes = args
             .axis_order
             .iter()
@@ -500,29 +549,25 @@ fn rate_test_main(args: &RateTest) -> Result<()> {
             &args.rates,
             &detect,
             args.trim_s,
-        )?
+        )
     } else {
         plateaus::read(
             args.common.io.input.as_deref(),
             &(&args.common.io).into(),
             args.events.as_deref(),
             args.trim_s,
-        )?
-    };
-    let mut stats = input.stats.clone();
-    if let (Some(lat), Some(heading), Some(ev)) = (args.latitude, args.table_heading, &args.events)
-    {
-        remove_earth_rate(&mut stats, &input.windows, ev, lat, heading, args.trim_s)?;
+        )
     }
-    let fit = fit::fit(
-        &stats,
-        fit::Options {
-            min_samples: args.min_samples,
-        },
-    )?;
-    let mut cal = fit.calibration(args.common.unit_or("counts"))?;
-    keep_parts(&mut cal, &args.common)?;
-    let mut sections = fit::RateTestSections::new(&fit, &stats, args.trim_s, &input.source);
+}
+
+/// What the calibration file carries of the fit beside its matrix and bias.
+fn rate_test_sections(
+    args: &RateTest,
+    fit: &fit::Fit,
+    stats: &[fit::PlateauStats],
+    input: &plateaus::Input,
+) -> fit::RateTestSections {
+    let mut sections = fit::RateTestSections::new(fit, stats, args.trim_s, &input.source);
     if let (Some(lat), Some(heading)) = (args.latitude, args.table_heading) {
         sections.earth_rate = Some(fit::EarthRateRemoved {
             removed: true,
@@ -547,29 +592,25 @@ fn rate_test_main(args: &RateTest) -> Result<()> {
                     .collect(),
             });
     }
-    sections.write_into(&mut cal);
-    let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
-    let figures = fit::axis_figures(&fit, &stats);
-    // The noise file is read first: a bad one is a usage error before anything is written.
-    let noise = args
-        .noise
-        .as_deref()
-        .map(cli::files::noise_report)
-        .transpose()?;
-    let contents = report::Report {
-        source: &input.source,
-        fit: &fit,
-        stats: &stats,
-        table: &table,
-        figures: &figures,
-    };
+    sections
+}
+
+/// Every `--report`, each in its format; the HTML one is the certificate.
+fn write_rate_test_reports(
+    args: &RateTest,
+    outs: &mut cli::Outputs,
+    contents: &report::Report<'_>,
+    input: &plateaus::Input,
+    noise: Option<&gyrocal::allan::NoiseReport>,
+) -> Result<()> {
+    let stats = contents.stats;
     for path in &args.common.report {
         let format = ReportFormat::of(path, args.common.report_format);
         let text = match format {
             ReportFormat::Html => {
-                let markdown = report::render(ReportFormat::Md, &contents)
-                    + &report::plateaus_md(&stats, &input.windows, args.trim_s)
-                    + &noise.as_ref().map_or(String::new(), report::noise_md);
+                let markdown = report::render(ReportFormat::Md, contents)
+                    + &report::plateaus_md(stats, &input.windows, args.trim_s)
+                    + &noise.map_or(String::new(), report::noise_md);
                 let mut inputs = vec![certificate::Input::of(
                     "Input",
                     args.common.io.input.as_deref(),
@@ -585,9 +626,9 @@ fn rate_test_main(args: &RateTest) -> Result<()> {
                     program: format!("gyro-fitk {}", env!("CARGO_PKG_VERSION")),
                     instrument: args.common.instrument.clone(),
                     inputs,
-                    facts: rate_test_facts(args, &input, &stats),
+                    facts: rate_test_facts(args, input, stats),
                 };
-                let svg = plot::errors(&table)?;
+                let svg = plot::errors(contents.table)?;
                 certificate::page(
                         &meta,
                         &markdown,
@@ -597,24 +638,11 @@ fn rate_test_main(args: &RateTest) -> Result<()> {
                         )],
                     )
             }
-            f => report::render(f, &contents),
+            f => report::render(f, contents),
         };
         outs.write(path, text.as_bytes())?;
     }
-    if let Some(path) = &args.plot {
-        outs.write(path, plot::errors(&table)?.as_bytes())?;
-    }
-    outs.finish()?;
-    let worst = table
-        .iter()
-        .map(|r| r.after_error().abs())
-        .fold(0.0, f64::max);
-    cli::note(format!(
-        "{} plateaus from {} records; largest after-calibration error {worst:.4} deg/s",
-        stats.len(),
-        input.records
-    ));
-    cli::files::write_stdout(&cal.to_json_string())
+    Ok(())
 }
 
 /// The certificate's facts of a rate test: the run's date and span from the event log, the
