@@ -135,24 +135,11 @@ fn main() -> ExitCode {
             {
                 break Ok(());
             }
-            let n = match &mut source {
-                Source::Serial(p) => match p.read(&mut buf) {
-                    Ok(0) => break Err(Error::data(&place, "the device closed the port")),
-                    Ok(n) => n,
-                    Err(e)
-                        if e.kind() == std::io::ErrorKind::TimedOut
-                            || e.kind() == std::io::ErrorKind::Interrupted =>
-                    {
-                        continue;
-                    }
-                    Err(e) => break Err(Error::data(&place, format!("the device vanished: {e}"))),
-                },
-                Source::Replay(r) => match r.read(&mut buf) {
-                    Ok(0) => break Ok(()),
-                    Ok(n) => n,
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                    Err(e) => break Err(Error::io(&place, e)),
-                },
+            let n = match source.read(&mut buf, &place) {
+                Ok(Some(0)) => break Ok(()),
+                Ok(Some(n)) => n,
+                Ok(None) => continue,
+                Err(e) => break Err(e),
             };
             let t = now_s();
             if let Err(e) = capture
@@ -171,20 +158,37 @@ fn main() -> ExitCode {
         if let Some(b) = bar {
             b.finish_and_clear();
         }
-        let st = capture.decoder.stats();
-        match args.protocol {
-            Protocol::Wit => cli::note(format!(
-                "{} records; {} frames, {} bad checksums, {} bytes skipped",
-                capture.records, st.frames, st.bad_checksums, st.skipped_bytes
-            )),
-            Protocol::Csv => cli::note(format!(
-                "{} records; {} lines not understood",
-                capture.records, capture.bad_lines
-            )),
-        }
+        capture.summarise(args.protocol);
         result?;
         flushed
     })
+}
+
+impl Source {
+    /// Reads what the source has into BUF: `Some(0)` at the end of a replayed file, `None`
+    /// when a port's read timed out or was interrupted (read again); a port that closed or
+    /// vanished is an error at PLACE.
+    fn read(&mut self, buf: &mut [u8], place: &str) -> Result<Option<usize>> {
+        let retry = |e: &std::io::Error| {
+            matches!(
+                e.kind(),
+                std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted
+            )
+        };
+        match self {
+            Source::Serial(p) => match p.read(buf) {
+                Ok(0) => Err(Error::data(place, "the device closed the port")),
+                Ok(n) => Ok(Some(n)),
+                Err(e) if retry(&e) => Ok(None),
+                Err(e) => Err(Error::data(place, format!("the device vanished: {e}"))),
+            },
+            Source::Replay(r) => match r.read(buf) {
+                Ok(n) => Ok(Some(n)),
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => Ok(None),
+                Err(e) => Err(Error::io(place, e)),
+            },
+        }
+    }
 }
 
 struct Capture {
@@ -199,6 +203,21 @@ struct Capture {
 }
 
 impl Capture {
+    /// The closing note on stderr: what was captured and what was dropped.
+    fn summarise(&self, protocol: Protocol) {
+        let st = self.decoder.stats();
+        match protocol {
+            Protocol::Wit => cli::note(format!(
+                "{} records; {} frames, {} bad checksums, {} bytes skipped",
+                self.records, st.frames, st.bad_checksums, st.skipped_bytes
+            )),
+            Protocol::Csv => cli::note(format!(
+                "{} records; {} lines not understood",
+                self.records, self.bad_lines
+            )),
+        }
+    }
+
     fn bytes(
         &mut self,
         bytes: &[u8],
