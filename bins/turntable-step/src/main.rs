@@ -11,7 +11,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use clap::{Parser, ValueEnum};
 use gyrocal::events::{Event, Kind};
-use gyrocal::plan::Plan;
+use gyrocal::plan::{Plan, Plateau};
 use gyrocal::{Error, Result};
 use gyrocal_cli as cli;
 use table::{Ascii, Manual, State, Table};
@@ -239,18 +239,7 @@ fn run(
             ));
         }
         if p.first_of_step {
-            table.stop()?;
-            for axis in [1, 2] {
-                wait_state(table, axis, State::Stopped, plan.stable_timeout_s, stop)?;
-            }
-            if let Some(pos) = p.position {
-                table.position(pos.axis, pos.deg)?;
-                log.emit(&Event {
-                    reason: Some(format!("POS {} {}", pos.axis, pos.deg)),
-                    ..Event::new(now_s(), Kind::Command)
-                })?;
-                wait_state(table, pos.axis, State::Stable, plan.stable_timeout_s, stop)?;
-            }
+            start_step(plan, p, table, log, stop)?;
         }
         table.rate(p.table_axis, p.rate_dps)?;
         log.emit(&Event::plateau(
@@ -303,6 +292,30 @@ fn run(
     }
     if let Some(b) = bar {
         b.finish_and_clear();
+    }
+    Ok(())
+}
+
+/// A step begins at rest: both axes stopped, then the other axis moved to the step's
+/// position, if it has one.
+fn start_step(
+    plan: &Plan,
+    p: &Plateau,
+    table: &mut dyn Table,
+    log: &mut Log,
+    stop: &AtomicBool,
+) -> Result<()> {
+    table.stop()?;
+    for axis in [1, 2] {
+        wait_state(table, axis, State::Stopped, plan.stable_timeout_s, stop)?;
+    }
+    if let Some(pos) = p.position {
+        table.position(pos.axis, pos.deg)?;
+        log.emit(&Event {
+            reason: Some(format!("POS {} {}", pos.axis, pos.deg)),
+            ..Event::new(now_s(), Kind::Command)
+        })?;
+        wait_state(table, pos.axis, State::Stable, plan.stable_timeout_s, stop)?;
     }
     Ok(())
 }
