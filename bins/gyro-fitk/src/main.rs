@@ -855,6 +855,27 @@ impl Common {
     }
 }
 
+/// The calibration the temperature model joins: `--cal`'s (in `--gyro-unit`, when both are
+/// given), or the identity in the unit given.
+fn thermal_base(common: &Common) -> Result<gyrocal::cal::Calibration> {
+    let Some(path) = &common.cal else {
+        return thermal::identity(common.unit_or("deg/s"));
+    };
+    let base = cli::files::calibration(path)?;
+    if let Some(unit) = &common.gyro_unit
+        && unit != &base.input_unit
+    {
+        return Err(Error::usage(
+            path.display().to_string(),
+            format!(
+                "input_unit: the file is in {:?}, --gyro-unit says {unit:?}",
+                base.input_unit
+            ),
+        ));
+    }
+    Ok(base)
+}
+
 /// With --cal, the parts of FILE the fit did not make (accelerometer, g-sensitivity,
 /// magnetometer, temperature) are carried into `cal`; a file in another input unit is refused.
 fn keep_parts(cal: &mut gyrocal::cal::Calibration, args: &Common) -> Result<()> {
@@ -886,6 +907,7 @@ fn keep_parts(cal: &mut gyrocal::cal::Calibration, args: &Common) -> Result<()> 
     Ok(())
 }
 
+/// The bias against temperature: the fit, its reports and PX4's parameters.
 fn thermal_main(args: &Thermal) -> Result<()> {
     let mut outs = outputs(
         &args.common,
@@ -895,24 +917,7 @@ fn thermal_main(args: &Thermal) -> Result<()> {
             ("--px4-params", args.px4_params.as_ref()),
         ],
     )?;
-    let base = match &args.common.cal {
-        Some(path) => {
-            let base = cli::files::calibration(path)?;
-            if let Some(unit) = &args.common.gyro_unit
-                && unit != &base.input_unit
-            {
-                return Err(Error::usage(
-                    path.display().to_string(),
-                    format!(
-                        "input_unit: the file is in {:?}, --gyro-unit says {unit:?}",
-                        base.input_unit
-                    ),
-                ));
-            }
-            base
-        }
-        None => thermal::identity(args.common.unit_or("deg/s"))?,
-    };
+    let base = thermal_base(&args.common)?;
     let opts = gyrocal::thermal::Options {
         degree: usize::from(args.degree),
         t_ref_c: args.t_ref_c,
