@@ -349,14 +349,14 @@ fn a_summary_channel_string_that_states_gigabytes_is_refused_within_bounds() {
     bounded(&path, "--list").fails(1, "Channel record's message encoding");
 }
 
-#[test]
-fn a_channel_string_that_overruns_its_record_inside_a_chunk_is_refused_within_bounds() {
-    // A crafted file whose checksums do not give it away: the CRCs are zero (not stored),
-    // and the topic's length prefix in the chunk's Channel record states 4.1 GB.
+/// An MCAP file of 20 messages in one uncompressed chunk and no summary, with its CRCs zero
+/// (not stored), so that a change to its bytes is not given away by a checksum: the path, the
+/// bytes and where the chunk record starts.
+fn mcap_without_crcs(name: &str) -> (PathBuf, Vec<u8>, usize) {
     let msgs: Vec<Vec<u8>> = (0..20)
         .map(|i| cdr_imu(i, [0.1; 3], [0.0, 0.0, 9.8]))
         .collect();
-    let path = scratch("gyro-bag-hostile").join("chunk-channel.mcap");
+    let path = scratch("gyro-bag-hostile").join(name);
     write_mcap(&path, &msgs, None, false);
     let mut bytes = std::fs::read(&path).unwrap();
     let records = mcap_records(&bytes);
@@ -365,6 +365,13 @@ fn a_channel_string_that_overruns_its_record_inside_a_chunk_is_refused_within_bo
     // The chunk's uncompressed CRC follows the opcode, the length, two times and a size.
     bytes[chunk + 9 + 24..chunk + 9 + 28].fill(0);
     bytes[data_end + 9..data_end + 13].fill(0);
+    (path, bytes, chunk)
+}
+
+#[test]
+fn a_channel_string_that_overruns_its_record_inside_a_chunk_is_refused_within_bounds() {
+    // The topic's length prefix in the chunk's Channel record states 4.1 GB.
+    let (path, mut bytes, _) = mcap_without_crcs("chunk-channel.mcap");
     let topic = bytes
         .windows(8)
         .position(|w| w == b"\x04\x00\x00\x00/imu")
@@ -380,17 +387,7 @@ fn a_channel_string_that_overruns_its_record_inside_a_chunk_is_refused_within_bo
 fn a_record_longer_than_its_chunk_is_damage_naming_the_chunk() {
     // The fuzz target's finding: a record inside an uncompressed chunk that states more
     // bytes than the chunk has left (the mcap crate's own walk of a chunk underflows there).
-    let msgs: Vec<Vec<u8>> = (0..20)
-        .map(|i| cdr_imu(i, [0.1; 3], [0.0, 0.0, 9.8]))
-        .collect();
-    let path = scratch("gyro-bag-hostile").join("long-record.mcap");
-    write_mcap(&path, &msgs, None, false);
-    let mut bytes = std::fs::read(&path).unwrap();
-    let records = mcap_records(&bytes);
-    let &(_, chunk, _) = records.iter().find(|r| r.0 == 0x06).expect("a chunk");
-    let &(_, data_end, _) = records.iter().find(|r| r.0 == 0x0f).expect("a data end");
-    bytes[chunk + 9 + 24..chunk + 9 + 28].fill(0);
-    bytes[data_end + 9..data_end + 13].fill(0);
+    let (path, mut bytes, chunk) = mcap_without_crcs("long-record.mcap");
     // The chunk's records follow its header: two times, a size, the CRC, the compression
     // string (empty) and the compressed size. The first is the Schema; make it a mile long.
     let first = chunk + 9 + 8 + 8 + 8 + 4 + 4 + 8;
