@@ -140,6 +140,9 @@ impl Mcap {
         let mut reader = LinearReader::new_with_options(self.linear_options());
         let mut past_data_end = false;
         let mut chunks = 0u64;
+        // One buffer and one zstd context for every chunk.
+        let mut scratch = Vec::new();
+        let mut zstd = None;
         while let Some(event) = reader.next_event() {
             let (opcode, body) = match event.map_err(|e| self.damaged(e))? {
                 LinearReadEvent::ReadRequest(need) => {
@@ -160,8 +163,8 @@ impl Mcap {
             match opcode {
                 op::CHUNK => {
                     chunks += 1;
-                    let records = self.inflate(body, chunks)?;
-                    for record in mcaprec::Records::new(&records, 0, Some(chunks)) {
+                    let records = self.inflate(body, chunks, &mut scratch, &mut zstd)?;
+                    for record in mcaprec::Records::new(records, 0, Some(chunks)) {
                         let (opcode, body) = record.map_err(|e| self.damaged(e))?;
                         seen.record(self, opcode, body, on)?;
                     }
@@ -199,7 +202,13 @@ impl Mcap {
     /// The records of chunk N (counted from 1), from the body of its record: inflated to no
     /// more than its header states (which must be believable for the file), and its CRC
     /// checked when the writer stored one.
-    fn inflate(&self, body: &[u8], n: u64) -> Result<Vec<u8>> {
+    fn inflate<'a>(
+        &self,
+        body: &'a [u8],
+        n: u64,
+        scratch: &'a mut Vec<u8>,
+        zstd: &mut Option<zstd::bulk::Decompressor<'static>>,
+    ) -> Result<&'a [u8]> {
         let Record::Chunk { header, data } =
             mcap::parse_record(op::CHUNK, body).map_err(|e| self.damaged(e))?
         else {
@@ -213,17 +222,41 @@ impl Mcap {
                 self.len
             )));
         }
-        let mut out = Vec::new();
+        let data: &'a [u8] = match data {
+            std::borrow::Cow::Borrowed(d) => d,
+            // parse_record borrows a record's body; an owned copy would be a new crate's way.
+            std::borrow::Cow::Owned(_) => {
+                return Err(self.damaged(format!("chunk {n}: its data was not borrowed")));
+            }
+        };
+        let out = scratch;
+        out.clear();
+        // What the header states is reserved at once (it is bounded above), but only if the
+        // allocator grants it: a refusal is an error, not an abort.
         let read = match header.compression.as_str() {
             "" => {
-                out.extend_from_slice(&data[..data.len().min(want as usize + 1)]);
+                let whole = &data[..data.len().min(want as usize + 1)];
+                if whole.len() as u64 == want {
+                    return self.check_crc(whole, header.uncompressed_crc, n);
+                }
+                out.extend_from_slice(whole);
                 Ok(out.len())
             }
-            "zstd" => zstd::stream::read::Decoder::with_buffer(&data[..])
-                .and_then(|d| d.take(want + 1).read_to_end(&mut out)),
-            "lz4" => lz4_flex::frame::FrameDecoder::new(&data[..])
-                .take(want + 1)
-                .read_to_end(&mut out),
+            "zstd" => self.reserve(out, want, n).and_then(|()| {
+                let d = match zstd {
+                    Some(d) => d,
+                    None => zstd.insert(
+                        zstd::bulk::Decompressor::new()
+                            .map_err(|e| self.damaged(format!("zstd: {e}")))?,
+                    ),
+                };
+                Ok(d.decompress_to_buffer(data, out))
+            })?,
+            "lz4" => self.reserve(out, want, n).map(|()| {
+                lz4_flex::frame::FrameDecoder::new(data)
+                    .take(want + 1)
+                    .read_to_end(out)
+            })?,
             other => {
                 return Err(self.damaged(format!(
                     "chunk {n} is compressed with {}, which is not read here (none, zstd and lz4 are)",
@@ -243,14 +276,27 @@ impl Mcap {
                 out.len().min(want as usize)
             )));
         }
-        let crc = crc32fast::hash(&out);
-        if header.uncompressed_crc != 0 && crc != header.uncompressed_crc {
+        self.check_crc(out, header.uncompressed_crc, n)
+    }
+
+    /// Room for WANT bytes in OUT, or an error naming chunk N if the allocator refuses it.
+    fn reserve(&self, out: &mut Vec<u8>, want: u64, n: u64) -> Result<()> {
+        out.try_reserve_exact(want as usize).map_err(|_| {
+            self.damaged(format!(
+                "chunk {n} states {want} bytes inflated, more than can be reserved"
+            ))
+        })
+    }
+
+    /// RECORDS, the inflated chunk N, if their CRC is STATED (or none was stored).
+    fn check_crc<'a>(&self, records: &'a [u8], stated: u32, n: u64) -> Result<&'a [u8]> {
+        let crc = crc32fast::hash(records);
+        if stated != 0 && crc != stated {
             return Err(self.damaged(format!(
-                "chunk {n}'s CRC is {crc:#010x}, its header states {:#010x}",
-                header.uncompressed_crc
+                "chunk {n}'s CRC is {crc:#010x}, its header states {stated:#010x}"
             )));
         }
-        Ok(out)
+        Ok(records)
     }
 }
 
