@@ -203,7 +203,7 @@ fn main() -> ExitCode {
         // sampling interval). Both are bounded, so memory stays constant.
         let mut times = Vec::new();
         let q0 = initial_attitude(&args, &mut s, t, &mut times)?;
-        let timing = Timing::new(&args, &mut s, t, &mut times)?;
+        let mut timing = Timing::new(&args, &mut s, t, &mut times)?;
         let qc = [
             s.output_col("q0"),
             s.output_col("q1"),
@@ -216,7 +216,6 @@ fn main() -> ExitCode {
             GyroUnit::DegPerS => std::f64::consts::PI / 180.0,
             GyroUnit::RadPerS => 1.0,
         };
-        let mut timing = timing;
         let summary = s.for_each(|row| -> Result<()> {
             let ti = row.f64(t)?;
             let w = [

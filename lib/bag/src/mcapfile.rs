@@ -222,9 +222,10 @@ impl Mcap {
                 self.len
             )));
         }
+        // parse_record borrows the chunk's data from BODY; the slice is taken out of the Cow
+        // so that the walk below keeps BODY's lifetime. A copy is never made.
         let data: &'a [u8] = match data {
             std::borrow::Cow::Borrowed(d) => d,
-            // parse_record borrows a record's body; an owned copy would be a new crate's way.
             std::borrow::Cow::Owned(_) => {
                 return Err(self.damaged(format!("chunk {n}: its data was not borrowed")));
             }

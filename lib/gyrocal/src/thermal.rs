@@ -164,8 +164,16 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
     let mut std_err = vec![Vector3::zeros(); params];
     let mut chi2 = Vector3::zeros();
     let mut covariance: [DMatrix<f64>; 3] = std::array::from_fn(|_| DMatrix::zeros(params, params));
+    // The design and the weights' cap are the same for every axis.
+    let x = DMatrix::from_fn(bins.len(), params, |r, c| {
+        (bins[r].temp_c - t_ref).powi(c as i32)
+    });
+    // Weights: the inverse variance of a mean of at most the median count of samples.
+    let mut counts: Vec<usize> = bins.iter().map(|b| b.samples).collect();
+    counts.sort_unstable();
+    let cap = counts[counts.len() / 2] as f64;
     for axis in 0..3 {
-        let row = fit_axis(&bins, axis, t_ref, params)?;
+        let row = fit_axis(&bins, axis, &x, cap)?;
         for c in 0..params {
             coef[c][axis] = row.beta[c];
             std_err[c][axis] = row.cov[(c, c)].max(0.0).sqrt();
@@ -306,15 +314,10 @@ struct AxisFit {
     residuals: DVector<f64>,
 }
 
-/// The weighted polynomial of PARAMS terms in `temp - t_ref` through the bins' means of AXIS.
-fn fit_axis(bins: &[Bin], axis: usize, t_ref: f64, params: usize) -> Result<AxisFit, Refusal> {
-    // Weights: the inverse variance of a mean of at most the median count of samples.
-    let mut counts: Vec<usize> = bins.iter().map(|b| b.samples).collect();
-    counts.sort_unstable();
-    let cap = counts[counts.len() / 2] as f64;
-    let x = DMatrix::from_fn(bins.len(), params, |r, c| {
-        (bins[r].temp_c - t_ref).powi(c as i32)
-    });
+/// The weighted polynomial of design X (a row per bin: the powers of `temp - t_ref`) through
+/// the bins' means of AXIS, each bin weighted as a mean of at most CAP samples.
+fn fit_axis(bins: &[Bin], axis: usize, x: &DMatrix<f64>, cap: f64) -> Result<AxisFit, Refusal> {
+    let params = x.ncols();
     let var_true: Vec<f64> = bins.iter().map(|b| b.std_err[axis].powi(2)).collect();
     if var_true.iter().any(|&v| v.is_nan() || v <= 0.0) {
         return refuse(format!(
@@ -329,12 +332,12 @@ fn fit_axis(bins: &[Bin], axis: usize, t_ref: f64, params: usize) -> Result<Axis
         .collect();
     let y = DVector::from_fn(bins.len(), |r, _| bins[r].mean[axis]);
     let xtw = DMatrix::from_fn(params, bins.len(), |c, r| x[(r, c)] * w[r]);
-    let normal = &xtw * &x;
+    let normal = &xtw * x;
     let Some(inv) = crate::linalg::inverse_spd(&normal) else {
         return refuse("the bins do not determine the polynomial: too few distinct temperatures");
     };
     let beta = &inv * (&xtw * &y);
-    let residuals = &y - &x * &beta;
+    let residuals = &y - x * &beta;
     let dof = (bins.len() - params) as f64;
     let chi2 = (0..bins.len())
         .map(|r| residuals[r] * residuals[r] / var_true[r])

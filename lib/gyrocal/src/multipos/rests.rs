@@ -111,9 +111,8 @@ pub(super) fn detect_rests(rec: &Recording, var: &[f64], th: f64, min_len: usize
 pub(super) struct FirstRest {
     /// The sample after it.
     pub(super) end: usize,
-    /// Half the detector's window, and the window, samples.
+    /// Half the detector's window, samples.
     pub(super) half: usize,
-    pub(super) window: usize,
     /// The accelerometer's variance norm over the window about each sample.
     pub(super) variance_norm: Vec<f64>,
     /// The variance norm over the first rest.
@@ -121,6 +120,11 @@ pub(super) struct FirstRest {
 }
 
 impl FirstRest {
+    /// The detector's window, samples: `half` either side of a sample, and the sample.
+    pub(super) fn window(&self) -> usize {
+        2 * self.half + 1
+    }
+
     /// The first rest of REC, refused if it is too short, dead or not a rest.
     pub(super) fn judge(rec: &Recording, opts: &Options, dt: f64) -> Result<FirstRest, Refusal> {
         let n = rec.len();
@@ -146,7 +150,6 @@ impl FirstRest {
         let first = FirstRest {
             end,
             half,
-            window,
             variance_norm,
             variance,
         };
@@ -205,7 +208,7 @@ impl Chosen {
         let mut best: Option<(f64, f64, Vec<Rest>, AccelFit)> = None;
         for &k in &opts.multiples {
             let th = k * first.variance;
-            let rests = detect_rests(rec, &first.variance_norm, th, first.window);
+            let rests = detect_rests(rec, &first.variance_norm, th, first.window());
             let accel = if rests.len() < opts.min_rests {
                 Err(format!(
                     "{} rests, fewer than the {} needed",
@@ -233,12 +236,12 @@ impl Chosen {
             });
         }
         let Some((_, multiple, rests, accel)) = best else {
-            return Err(no_threshold(&thresholds, opts, first.window as f64 * dt));
+            return Err(no_threshold(&thresholds, opts, first.window() as f64 * dt));
         };
         let found = &rests[0];
         let t0 = rec.t[0];
         if found.start > first.half
-            || found.end_t - t0 < opts.init_rest_s - first.window as f64 * dt
+            || found.end_t - t0 < opts.init_rest_s - first.window() as f64 * dt
         {
             return refuse(format!(
                 "the first rest found ends at t = {:.1} s, before the {} s that --init-rest-s asks: hold the instrument still that long before the first turn",
