@@ -17,3 +17,4 @@
 pub mod dataflash;
 mod input;
 pub mod ulog;
+pub mod write;

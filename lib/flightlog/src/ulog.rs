@@ -219,12 +219,19 @@ impl Formats {
             return Err(format!(
                 "format {} contains itself ({} -> {})",
                 shown(name),
-                stack.iter().map(|s| shown(s)).collect::<Vec<_>>().join(" -> "),
+                stack
+                    .iter()
+                    .map(|s| shown(s))
+                    .collect::<Vec<_>>()
+                    .join(" -> "),
                 shown(name)
             ));
         }
         if stack.len() >= MAX_NESTING {
-            return Err(format!("formats nest deeper than {MAX_NESTING} levels at {}", shown(name)));
+            return Err(format!(
+                "formats nest deeper than {MAX_NESTING} levels at {}",
+                shown(name)
+            ));
         }
         let items = self
             .raw
@@ -259,7 +266,10 @@ impl Formats {
         let size = self.size(name, &mut Vec::new())?;
         let mut fields = Vec::new();
         self.flatten(name, "", &mut 0, &mut fields);
-        while fields.last().is_some_and(|f: &Field| f.name.starts_with("_padding")) {
+        while fields
+            .last()
+            .is_some_and(|f: &Field| f.name.starts_with("_padding"))
+        {
             fields.pop();
         }
         let min_size = fields.last().map_or(0, |f| f.offset + f.scalar.size());
@@ -381,7 +391,10 @@ impl ULog {
     pub fn open(path: &Path) -> Result<ULog> {
         let mut input = Input::open(path)?;
         if !input.fill(16)? || !is_ulog(input.bytes()) {
-            return Err(Error::usage(input.place(), "not a ULog file (no ULog header)"));
+            return Err(Error::usage(
+                input.place(),
+                "not a ULog file (no ULog header)",
+            ));
         }
         let start_us = le_u64(&input.bytes()[8..16]);
         input.consume(16);
@@ -491,7 +504,10 @@ impl ULog {
 
     fn flag_bits(&mut self, at: u64, body: &[u8]) -> Result<()> {
         if body.len() < 40 {
-            return Err(self.damage(at, format!("a flag-bits message of {} bytes (40 needed)", body.len())));
+            return Err(self.damage(
+                at,
+                format!("a flag-bits message of {} bytes (40 needed)", body.len()),
+            ));
         }
         let incompat = &body[8..16];
         if incompat[0] & !1 != 0 || incompat[1..].iter().any(|&b| b != 0) {
@@ -557,7 +573,10 @@ impl ULog {
                 }
             }
             b'I' | b'M' if ty.starts_with("char[") => {
-                self.info.push((name.to_string(), String::from_utf8_lossy(value).into_owned()));
+                self.info.push((
+                    name.to_string(),
+                    String::from_utf8_lossy(value).into_owned(),
+                ));
             }
             _ => {}
         }
@@ -612,7 +631,10 @@ impl ULog {
                     }
                     let id = le_u16(body);
                     let Some(&(slot, wanted)) = ids.get(&id) else {
-                        return Err(self.damage(at, format!("data of message id {id}, which no subscription made")));
+                        return Err(self.damage(
+                            at,
+                            format!("data of message id {id}, which no subscription made"),
+                        ));
                     };
                     let payload = &body[2..];
                     let sub = &subs[slot];
@@ -629,7 +651,12 @@ impl ULog {
                         ));
                     }
                     if wanted {
-                        on(Data { slot, sub, payload, offset: at })?;
+                        on(Data {
+                            slot,
+                            sub,
+                            payload,
+                            offset: at,
+                        })?;
                     }
                 }
                 0 => return Err(self.damage(at, "a message of type 0: the file is damaged here")),
@@ -643,16 +670,23 @@ impl ULog {
         if body.len() < 4 {
             return Err(self.damage(at, "a subscription message shorter than 4 bytes"));
         }
-        let topic = String::from_utf8_lossy(&body[3..]).trim_end_matches('\0').to_string();
+        let topic = String::from_utf8_lossy(&body[3..])
+            .trim_end_matches('\0')
+            .to_string();
         let layout = self
             .formats
             .layout(&topic)
             .map_err(|e| self.damage(at, format!("subscription to {}: {e}", shown(&topic))))?;
         if layout.fields.first().is_none_or(|f| f.name != "timestamp") {
             // PX4's format rules put `uint64_t timestamp` first in every topic.
-            let ok = layout.field("timestamp").is_some_and(|f| f.scalar == Scalar::U64);
+            let ok = layout
+                .field("timestamp")
+                .is_some_and(|f| f.scalar == Scalar::U64);
             if !ok {
-                return Err(self.damage(at, format!("topic {} has no uint64_t timestamp", shown(&topic))));
+                return Err(self.damage(
+                    at,
+                    format!("topic {} has no uint64_t timestamp", shown(&topic)),
+                ));
             }
         }
         Ok(Subscription {
@@ -695,7 +729,15 @@ mod tests {
         ]);
         let l = f.layout("escs").unwrap();
         let names: Vec<&str> = l.fields.iter().map(|f| f.name.as_str()).collect();
-        assert_eq!(&names[..4], ["timestamp", "esc[0].timestamp", "esc[0].rpm", "esc[0]._padding0[0]"]);
+        assert_eq!(
+            &names[..4],
+            [
+                "timestamp",
+                "esc[0].timestamp",
+                "esc[0].rpm",
+                "esc[0]._padding0[0]"
+            ]
+        );
         assert_eq!(l.field("esc[1].rpm").unwrap().offset, 8 + 16 + 8);
         assert_eq!(l.field("v[1]").unwrap().offset, 8 + 32 + 4);
         assert_eq!(l.min_size, 8 + 32 + 8);
@@ -725,6 +767,11 @@ mod tests {
         assert!(f.layout("a").unwrap_err().contains("larger than a message"));
         assert!(parse_format("a:uint8_t[65536] x;").is_err());
         assert!(parse_format("a:uint8_t[-1] x;").is_err());
-        assert!(formats(&["a:nosuch x;"]).layout("a").unwrap_err().contains("no format"));
+        assert!(
+            formats(&["a:nosuch x;"])
+                .layout("a")
+                .unwrap_err()
+                .contains("no format")
+        );
     }
 }

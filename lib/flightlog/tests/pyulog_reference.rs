@@ -31,7 +31,14 @@ fn parse(path: &Path) -> (Parsed, ULog) {
                 let names = d.sub.layout.fields.iter().map(|f| f.name.clone()).collect();
                 (names, Vec::new(), Vec::new())
             });
-            e.1.push(d.sub.layout.fields.iter().map(|f| f.value(d.payload)).collect());
+            e.1.push(
+                d.sub
+                    .layout
+                    .fields
+                    .iter()
+                    .map(|f| f.value(d.payload))
+                    .collect(),
+            );
             e.2.push(d.sub.layout.field("timestamp").unwrap().unsigned(d.payload));
             Ok(())
         })
@@ -52,7 +59,9 @@ fn check(name: &str) {
         }
         let (topic, instance) = file.rsplit_once('_').unwrap();
         let key = (topic.to_string(), instance.parse::<u8>().unwrap());
-        let (names, rows, stamps) = parsed.get(&key).unwrap_or_else(|| panic!("{file} not read"));
+        let (names, rows, stamps) = parsed
+            .get(&key)
+            .unwrap_or_else(|| panic!("{file} not read"));
         let text = std::fs::read_to_string(&path).unwrap();
         let mut lines = text.lines();
         let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -62,24 +71,46 @@ fn check(name: &str) {
             assert!(names.iter().any(|n| n == h), "{file}: field {h} not read");
         }
         for (i, (w, got)) in want.iter().zip(rows).enumerate() {
-            assert_eq!(stamps[i], w[0].parse::<u64>().unwrap(), "{file} message {i}: timestamp");
+            assert_eq!(
+                stamps[i],
+                w[0].parse::<u64>().unwrap(),
+                "{file} message {i}: timestamp"
+            );
             for (h, cell) in header.iter().zip(w) {
                 let j = names.iter().position(|n| n == h).unwrap();
                 let r: f64 = cell.parse().unwrap();
-                assert_eq!(got[j].to_bits(), r.to_bits(), "{file} message {i}: {h}: {} vs {cell}", got[j]);
+                assert_eq!(
+                    got[j].to_bits(),
+                    r.to_bits(),
+                    "{file} message {i}: {h}: {} vs {cell}",
+                    got[j]
+                );
             }
         }
         seen += 1;
     }
-    assert_eq!(seen, parsed.len(), "{name}: topics read that pyulog did not list");
+    assert_eq!(
+        seen,
+        parsed.len(),
+        "{name}: topics read that pyulog did not list"
+    );
     let text = std::fs::read_to_string(dir.join("params.csv")).unwrap();
     let want: Vec<&str> = text.lines().skip(1).collect();
-    assert_eq!(want.len(), log.parameters().len(), "{name}: parameter count");
+    assert_eq!(
+        want.len(),
+        log.parameters().len(),
+        "{name}: parameter count"
+    );
     for line in want {
         let f: Vec<&str> = line.split(',').collect();
         let p = log.parameters().iter().find(|p| p.name == f[0]).unwrap();
         assert_eq!(p.integer, f[1] == "int32_t", "{}", f[0]);
-        assert_eq!(p.value.to_bits(), f[2].parse::<f64>().unwrap().to_bits(), "{}", f[0]);
+        assert_eq!(
+            p.value.to_bits(),
+            f[2].parse::<f64>().unwrap().to_bits(),
+            "{}",
+            f[0]
+        );
     }
 }
 
