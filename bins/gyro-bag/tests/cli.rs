@@ -581,15 +581,19 @@ fn a_topic_that_is_absent_or_of_another_type_is_exit_2() {
 
 #[test]
 fn what_is_no_recording_is_exit_2() {
+    // gyro-bag is gyro-import: a CSV file is a recording too, of one source that PATH names.
     let csv = testdata("broad/slow_rotation_B_cut.csv");
-    bag(&csv, &["--topic", "/imu"]).fails(2, "not a ROS 1 bag, a ROS 2 bag folder");
+    bag(&csv, &["--topic", "/imu"]).fails(2, "a CSV file is one source");
     run(EXE, &["/no/such/file.bag", "--topic", "/imu"], "").fails(2, "/no/such/file.bag");
     let empty = scratch("gyro-bag").join("empty.bag");
     std::fs::write(&empty, b"").unwrap();
-    bag(&empty, &["--topic", "/imu"]).fails(2, "not a ROS 1 bag");
+    bag(&empty, &["--topic", "/imu"]).fails(2, "not a recording gyro-import knows");
+    let garbage = scratch("gyro-bag").join("garbage.bag");
+    std::fs::write(&garbage, b"\x00\x01\x02binary").unwrap();
+    bag(&garbage, &["--topic", "/imu"]).fails(2, "not a recording gyro-import knows");
     let dir = scratch("gyro-bag").join("not_a_bag_dir");
     std::fs::create_dir_all(&dir).unwrap();
-    bag(&dir, &["--topic", "/imu"]).fails(2, "not a ROS 2 bag");
+    bag(&dir, &["--topic", "/imu"]).fails(2, "neither a ROS 2 bag");
     let old = scratch("gyro-bag").join("old.bag");
     std::fs::write(&old, b"#ROSBAG V1.2\n....").unwrap();
     bag(&old, &["--topic", "/imu"]).fails(2, "only 2.0 is read");

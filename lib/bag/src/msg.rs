@@ -77,6 +77,9 @@ pub struct Decoded {
     /// Imu: angular velocity then linear acceleration; MagneticField: the field and zeros;
     /// Temperature: the temperature and zeros.
     pub values: [f64; 6],
+    /// Imu: the orientation quaternion as the message states it, x, y, z, w (all zero when
+    /// the driver gives none); zeros for the other types.
+    pub orientation: [f64; 4],
 }
 
 /// Why a message could not be decoded.
@@ -232,9 +235,13 @@ pub fn decode(ty: MsgType, enc: Encoding, buf: &[u8]) -> Result<Decoded, DecodeE
     let stamp_ns = sec * 1_000_000_000 + i64::from(nsec);
     c.string()?;
     let mut values = [0.0; 6];
+    let mut orientation = [0.0; 4];
     match ty {
         MsgType::Imu => {
-            c.skip_f64(4 + 9)?;
+            for o in &mut orientation {
+                *o = c.f64()?;
+            }
+            c.skip_f64(9)?;
             values[..3].copy_from_slice(&c.vec3()?);
             c.skip_f64(9)?;
             values[3..].copy_from_slice(&c.vec3()?);
@@ -264,7 +271,11 @@ pub fn decode(ty: MsgType, enc: Encoding, buf: &[u8]) -> Result<Decoded, DecodeE
             ty.name()
         )));
     }
-    Ok(Decoded { stamp_ns, values })
+    Ok(Decoded {
+        stamp_ns,
+        values,
+        orientation,
+    })
 }
 
 #[cfg(test)]

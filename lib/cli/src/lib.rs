@@ -72,20 +72,37 @@ pub fn parse<T: clap::Parser>() -> Result<T> {
 /// [`parse`] of the given arguments (the program's name first): for a program that rewrites
 /// its command line before clap sees it (a retired flag that became a subcommand).
 pub fn parse_from<T: clap::Parser>(args: Vec<std::ffi::OsString>) -> Result<T> {
+    parse_command(T::command(), args)
+}
+
+/// [`parse`] for a program installed under a second name (`gyro-bag` is `gyro-import`): its
+/// help, manual page, completions and messages carry that name.
+pub fn parse_named<T: clap::Parser>(name: &'static str) -> Result<T> {
+    parse_command(
+        T::command().name(name).bin_name(name),
+        std::env::args_os().collect(),
+    )
+}
+
+fn parse_command<T: clap::Parser>(cmd: clap::Command, args: Vec<std::ffi::OsString>) -> Result<T> {
     if let Some(what) = std::env::var_os("GYROCAL_GENERATE") {
-        generate(T::command(), &what.to_string_lossy())?;
+        generate(cmd, &what.to_string_lossy())?;
         std::process::exit(0);
     }
-    let parsed = T::try_parse_from(&args).map_err(|e| {
-        if !e.use_stderr() {
-            // Help and version: clap prints them on stdout and exits 0.
-            e.exit();
-        }
-        let text = e.render().to_string();
-        let text = text.strip_prefix("error: ").unwrap_or(&text).trim_end();
-        gyrocal_core::Error::usage_msg(text.to_string())
-    })?;
-    for (old, new) in retired_names_used(&T::command(), &args) {
+    let parsed = cmd
+        .clone()
+        .try_get_matches_from(&args)
+        .and_then(|m| T::from_arg_matches(&m))
+        .map_err(|e| {
+            if !e.use_stderr() {
+                // Help and version: clap prints them on stdout and exits 0.
+                e.exit();
+            }
+            let text = e.render().to_string();
+            let text = text.strip_prefix("error: ").unwrap_or(&text).trim_end();
+            gyrocal_core::Error::usage_msg(text.to_string())
+        })?;
+    for (old, new) in retired_names_used(&cmd, &args) {
         note(format_args!(
             "--{old} is now --{new}; the old name still works in this version and goes in the next"
         ));

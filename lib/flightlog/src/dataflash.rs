@@ -220,6 +220,8 @@ pub struct Message<'a> {
     pub body: &'a [u8],
     /// The file offset of its header.
     pub offset: u64,
+    /// Multiplier ids to their values, as far as `MULT` messages have defined them.
+    pub mults: &'a HashMap<u8, f64>,
 }
 
 /// A DataFlash log.
@@ -334,6 +336,7 @@ impl DataFlash {
                 format: &format,
                 body,
                 offset: at,
+                mults: &self.mults,
             })?;
             self.input.consume(format.length);
         }

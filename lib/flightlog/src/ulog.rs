@@ -357,6 +357,15 @@ pub struct Data<'a> {
     pub offset: u64,
 }
 
+/// What [`ULog::read`] hands over, in file order.
+#[derive(Debug)]
+pub enum Event<'a> {
+    /// A new subscription: the caller answers whether its data is wanted.
+    Subscribe(&'a Subscription),
+    /// A data message of a wanted subscription.
+    Data(Data<'a>),
+}
+
 /// A ULog file, its definitions read.
 #[derive(Debug)]
 pub struct ULog {
@@ -583,14 +592,13 @@ impl ULog {
         Ok(())
     }
 
-    /// Reads the data section from its start, handing over every data message of the
-    /// subscriptions that `want` accepts (asked once per subscription, in the order the log
-    /// makes them). Returns the subscriptions and how the file ended; damage is an error
+    /// Reads the data section from its start, handing over each subscription as the log
+    /// makes it (`on` answers true for those whose data it wants) and every data message of
+    /// the wanted ones. Returns the subscriptions and how the file ended; damage is an error
     /// after every message before it was handed over.
     pub fn read(
         &mut self,
-        want: &mut dyn FnMut(&Subscription) -> bool,
-        on: &mut dyn FnMut(Data<'_>) -> Result<()>,
+        on: &mut dyn FnMut(Event<'_>) -> Result<bool>,
     ) -> Result<(Vec<Subscription>, End)> {
         self.input.seek(self.data_start)?;
         let mut subs: Vec<Subscription> = Vec::new();
@@ -618,7 +626,7 @@ impl ULog {
                     let body = body.to_vec();
                     let sub = self.subscribe(at, &body)?;
                     let id = le_u16(&body[1..3]);
-                    let wanted = want(&sub);
+                    let wanted = on(Event::Subscribe(&sub))?;
                     ids.insert(id, (subs.len(), wanted));
                     subs.push(sub);
                 }
@@ -651,12 +659,12 @@ impl ULog {
                         ));
                     }
                     if wanted {
-                        on(Data {
+                        on(Event::Data(Data {
                             slot,
                             sub,
                             payload,
                             offset: at,
-                        })?;
+                        }))?;
                     }
                 }
                 0 => return Err(self.damage(at, "a message of type 0: the file is damaged here")),

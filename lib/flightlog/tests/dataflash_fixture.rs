@@ -3,6 +3,9 @@
 //! pymavlink's DFReader reads the same file (testdata/dataflash/reference, written once by
 //! make_reference.py with pymavlink from PyPI).
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use gyrocal_flightlog::dataflash::{DataFlash, End};
 use gyrocal_flightlog::write::{DataFlashWriter, Value};
 

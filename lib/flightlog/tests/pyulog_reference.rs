@@ -3,10 +3,13 @@
 //! field's value widened to f64 against the shortest text that Python gives for the same
 //! widening, an integer field and the timestamp as integers.
 
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use gyrocal_flightlog::ulog::{End, ULog};
+use gyrocal_flightlog::ulog::{End, Event, ULog};
 
 const TOPICS: [&str; 6] = [
     "sensor_combined",
@@ -25,7 +28,11 @@ fn parse(path: &Path) -> (Parsed, ULog) {
     let mut log = ULog::open(path).unwrap();
     let mut out: Parsed = BTreeMap::new();
     let (_, end) = log
-        .read(&mut |s| TOPICS.contains(&s.topic.as_str()), &mut |d| {
+        .read(&mut |e| {
+            let d = match e {
+                Event::Subscribe(s) => return Ok(TOPICS.contains(&s.topic.as_str())),
+                Event::Data(d) => d,
+            };
             let key = (d.sub.topic.clone(), d.sub.instance);
             let e = out.entry(key).or_insert_with(|| {
                 let names = d.sub.layout.fields.iter().map(|f| f.name.clone()).collect();
@@ -40,7 +47,7 @@ fn parse(path: &Path) -> (Parsed, ULog) {
                     .collect(),
             );
             e.2.push(d.sub.layout.field("timestamp").unwrap().unsigned(d.payload));
-            Ok(())
+            Ok(true)
         })
         .unwrap();
     assert_eq!(end, End::Whole, "{}", path.display());
