@@ -64,7 +64,7 @@ pub fn ned_to_enu(q: [f64; 4]) -> [f64; 4] {
     // (0, s, s, 0); the product with q is written out.
     let s = std::f64::consts::FRAC_1_SQRT_2;
     let [w, x, y, z] = q;
-    [s * (-x - y), s * (w - z), s * (w + z), s * (x - y)]
+    [-s * (x + y), s * (w + z), s * (w - z), s * (y - x)]
 }
 
 /// The body-to-NED quaternion of roll, pitch and yaw in degrees (the aerospace z-y-x order).

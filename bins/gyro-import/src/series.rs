@@ -76,8 +76,14 @@ impl Series {
     }
 }
 
-/// Nanoseconds as seconds: the whole seconds exactly, then the fraction, one rounding each.
+/// Nanoseconds as seconds: correctly rounded (one division) while the count is exact in a
+/// double (104 days of nanoseconds, all of a flight log's microseconds); beyond, as a clock
+/// since 1970 is, the whole seconds exactly and then the fraction.
 pub fn seconds(ns: i64) -> f64 {
+    const EXACT: i64 = 1 << 53;
+    if (-EXACT..=EXACT).contains(&ns) {
+        return ns as f64 / 1e9;
+    }
     let s = ns.div_euclid(1_000_000_000);
     let n = ns.rem_euclid(1_000_000_000);
     s as f64 + n as f64 / 1e9
