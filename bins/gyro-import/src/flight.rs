@@ -91,6 +91,8 @@ struct Pick {
     attitude: Option<Attitude>,
     /// Values that may be missing (a temperature the driver does not measure is NaN).
     optional_from: usize,
+    /// For a ULog topic: its values, which `fields` index.
+    ulog: Vec<ulog::Element>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -127,7 +129,8 @@ impl Pick {
 
 /// The fields of a ULog topic that serve `role`, by PX4's names.
 fn ulog_pick(role: Role, layout: &ulog::Layout, accel_apart: bool) -> Option<Pick> {
-    let idx = |n: &str| layout.fields.iter().position(|f| f.name == n);
+    let elements = layout.elements();
+    let idx = |n: &str| elements.iter().position(|e| e.0 == n);
     let three = |base: &str| -> Option<Vec<usize>> {
         (0..3).map(|i| idx(&format!("{base}[{i}]"))).collect()
     };
@@ -140,6 +143,7 @@ fn ulog_pick(role: Role, layout: &ulog::Layout, accel_apart: bool) -> Option<Pic
         columns: Vec::new(),
         attitude: None,
         optional_from: usize::MAX,
+        ulog: Vec::new(),
     };
     let add = |p: &mut Pick, fields: Vec<usize>, factor: f64, cols: &[&'static str]| {
         p.factors.extend(std::iter::repeat_n(factor, fields.len()));
@@ -194,6 +198,7 @@ fn ulog_pick(role: Role, layout: &ulog::Layout, accel_apart: bool) -> Option<Pic
             pick.attitude = Some(Attitude::Quaternion);
         }
     }
+    pick.ulog = elements.into_iter().map(|e| e.1).collect();
     Some(pick)
 }
 
@@ -279,14 +284,12 @@ pub fn read_ulog(log: &mut ULog, place: &str, wanted: &[Wanted], accept_cut: boo
             let t_ns = i64::try_from(stamp.saturating_mul(1000)).unwrap_or(i64::MAX);
             for &k in by_slot.get(&d.slot).into_iter().flatten() {
                 let p = picks[k].as_ref().expect("a pick per wanted series");
-                let v = p
-                    .values(|i| d.sub.layout.fields[i].value(d.payload))
-                    .map_err(|e| {
-                        Error::data(
-                            format!("{place}: offset {}", d.offset),
-                            format!("{} message: {e}", shown(&d.sub.topic)),
-                        )
-                    })?;
+                let v = p.values(|i| p.ulog[i].value(d.payload)).map_err(|e| {
+                    Error::data(
+                        format!("{place}: offset {}", d.offset),
+                        format!("{} message: {e}", shown(&d.sub.topic)),
+                    )
+                })?;
                 series[k]
                     .as_mut()
                     .expect("a series per pick")
@@ -367,6 +370,7 @@ fn df_pick(
         columns: Vec::new(),
         attitude: None,
         optional_from: usize::MAX,
+        ulog: Vec::new(),
     };
     let add =
         |p: &mut Pick, fields: Vec<usize>, to_record: f64, default: f64, cols: &[&'static str]| {

@@ -357,7 +357,7 @@ fn dataflash_magnetometer_and_attitude_come_in_the_records_frame_and_units() {
     let q = [0, 1, 2, 3].map(|i| num(&first[q0 + i]));
     for axis in 0..3 {
         let e = [0, 1, 2].map(|i| f64::from(u8::from(i == axis)));
-        let n = [0, 1, 2].map(|i| ned[i][axis]);
+        let n = ned.map(|row| row[axis]);
         let want = [n[1], n[0], -n[2]];
         let got = rotate(q, e);
         for i in 0..3 {
@@ -407,12 +407,12 @@ fn euroc_imu_data_is_read_with_its_nanosecond_clock() {
     assert_eq!(rows[0][0], 1403636579.0 + 758555392.0 / 1e9);
     close(
         rows[0][1],
-        -0.099134701513277898f64.to_degrees(),
+        num("-0.099134701513277898").to_degrees(),
         UNIT_REL,
         "w_x",
     );
-    close(rows[0][4], 8.1476917083333333 / G, UNIT_REL, "a_x");
-    close(rows[3][6], -2.4680069166666665 / G, UNIT_REL, "a_z");
+    close(rows[0][4], num("8.1476917083333333") / G, UNIT_REL, "a_x");
+    close(rows[3][6], num("-2.4680069166666665") / G, UNIT_REL, "a_z");
 }
 
 #[test]

@@ -97,24 +97,58 @@ impl Scalar {
     }
 }
 
-/// One field of a flattened format: `gyro_rad[0]`, `timestamp`, `esc[2].rpm`.
+/// One field of a flattened format: `timestamp`, `esc[2].rpm`, or an array of a basic type
+/// kept whole (`gyro_rad`, three floats), so that a format's fields cost memory by their
+/// number, not by their arrays' lengths.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Field {
-    /// Its name, nested names joined with `.` and array elements as `[i]` (as pyulog names them).
+    /// Its name, nested names joined with `.` and array elements of nested types as `[i]`,
+    /// as pyulog names them; an array of a basic type has its name without an index.
     pub name: String,
+    /// Its stored type.
+    pub scalar: Scalar,
+    /// Its offset in a data message's payload, after the message id.
+    pub offset: usize,
+    /// How many values of `scalar` it holds: its length when it is an array, else `None`.
+    pub array: Option<usize>,
+}
+
+impl Field {
+    /// Its values, each with its name as pyulog gives it (`gyro_rad[0]`).
+    pub fn elements(&self) -> Vec<(String, Element)> {
+        let at = |i: usize| Element {
+            scalar: self.scalar,
+            offset: self.offset + i * self.scalar.size(),
+        };
+        match self.array {
+            None => vec![(self.name.clone(), at(0))],
+            Some(n) => (0..n)
+                .map(|i| (format!("{}[{i}]", self.name), at(i)))
+                .collect(),
+        }
+    }
+
+    fn end(&self) -> usize {
+        self.offset + self.array.unwrap_or(1) * self.scalar.size()
+    }
+}
+
+/// One value of a data message: its type and offset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Element {
     /// Its stored type.
     pub scalar: Scalar,
     /// Its offset in a data message's payload, after the message id.
     pub offset: usize,
 }
 
-impl Field {
-    /// The field's value in `data`, a payload at least as long as its layout's `min_size`.
+impl Element {
+    /// The value in `data`, a payload at least as long as its layout's `min_size`.
     pub fn value(&self, data: &[u8]) -> f64 {
         self.scalar.read(&data[self.offset..])
     }
 
-    /// The field's value as an unsigned integer (a `uint64_t` timestamp, exactly).
+    /// The value as an unsigned integer (a `uint64_t` timestamp, exactly).
     pub fn unsigned(&self, data: &[u8]) -> u64 {
         let b = &data[self.offset..];
         match self.scalar {
@@ -145,9 +179,30 @@ pub struct Layout {
 }
 
 impl Layout {
-    /// The field of that name.
-    pub fn field(&self, name: &str) -> Option<&Field> {
-        self.fields.iter().find(|f| f.name == name)
+    /// The value of that name: a field, or an element of an array (`gyro_rad[1]`).
+    pub fn field(&self, name: &str) -> Option<Element> {
+        if let Some(f) = self
+            .fields
+            .iter()
+            .find(|f| f.name == name && f.array.is_none())
+        {
+            return Some(f.elements()[0].1);
+        }
+        let (base, index) = name.strip_suffix(']')?.rsplit_once('[')?;
+        let i: usize = index.parse().ok()?;
+        let f = self
+            .fields
+            .iter()
+            .find(|f| f.name == base && f.array.is_some_and(|n| i < n))?;
+        Some(Element {
+            scalar: f.scalar,
+            offset: f.offset + i * f.scalar.size(),
+        })
+    }
+
+    /// Every value with its name as pyulog gives it, in order.
+    pub fn elements(&self) -> Vec<(String, Element)> {
+        self.fields.iter().flat_map(Field::elements).collect()
     }
 }
 
@@ -203,15 +258,23 @@ fn parse_format(text: &str) -> std::result::Result<(String, Vec<Item>), String> 
 #[derive(Debug, Default)]
 struct Formats {
     raw: HashMap<String, Vec<Item>>,
-    sizes: HashMap<String, usize>,
+    /// Each format's size in bytes and its number of fields once flattened.
+    sizes: HashMap<String, (usize, usize)>,
     layouts: HashMap<String, Arc<Layout>>,
+    /// How many more fields the log's layouts may make: a short file of formats that nest
+    /// arrays of structures would otherwise flatten into gigabytes.
+    budget: usize,
 }
 
 impl Formats {
     /// The size of format `name`, nesting followed: an unknown type, a cycle, nesting deeper
     /// than [`MAX_NESTING`] or a size beyond a message's payload is an error, found before
     /// anything of that size is made.
-    fn size(&mut self, name: &str, stack: &mut Vec<String>) -> std::result::Result<usize, String> {
+    fn size(
+        &mut self,
+        name: &str,
+        stack: &mut Vec<String>,
+    ) -> std::result::Result<(usize, usize), String> {
         if let Some(&s) = self.sizes.get(name) {
             return Ok(s);
         }
@@ -240,12 +303,18 @@ impl Formats {
             .ok_or_else(|| format!("no format {} is defined", shown(name)))?;
         stack.push(name.to_string());
         let mut total = 0usize;
+        let mut entries = 0usize;
         for it in &items {
-            let one = match Scalar::of(&it.type_name) {
-                Some(s) => s.size(),
-                None => self.size(&it.type_name, stack)?,
+            let n = it.array.unwrap_or(1);
+            let (one, fields) = match Scalar::of(&it.type_name) {
+                Some(s) => (s.size(), 1),
+                None => {
+                    let (size, fields) = self.size(&it.type_name, stack)?;
+                    (size, fields.saturating_mul(n))
+                }
             };
-            total = total.saturating_add(one.saturating_mul(it.array.unwrap_or(1)));
+            entries = entries.saturating_add(fields);
+            total = total.saturating_add(one.saturating_mul(n));
             if total > MAX_PAYLOAD {
                 return Err(format!(
                     "format {} is larger than a message can be ({MAX_PAYLOAD} bytes)",
@@ -254,8 +323,8 @@ impl Formats {
             }
         }
         stack.pop();
-        self.sizes.insert(name.to_string(), total);
-        Ok(total)
+        self.sizes.insert(name.to_string(), (total, entries));
+        Ok((total, entries))
     }
 
     /// Format `name` flattened into fields (made once, then shared).
@@ -263,8 +332,15 @@ impl Formats {
         if let Some(l) = self.layouts.get(name) {
             return Ok(l.clone());
         }
-        let size = self.size(name, &mut Vec::new())?;
-        let mut fields = Vec::new();
+        let (size, entries) = self.size(name, &mut Vec::new())?;
+        if entries > self.budget {
+            return Err(format!(
+                "format {} flattens into {entries} fields, more than a log of this size can state",
+                shown(name)
+            ));
+        }
+        self.budget -= entries;
+        let mut fields = Vec::with_capacity(entries);
         self.flatten(name, "", &mut 0, &mut fields);
         while fields
             .last()
@@ -272,7 +348,7 @@ impl Formats {
         {
             fields.pop();
         }
-        let min_size = fields.last().map_or(0, |f| f.offset + f.scalar.size());
+        let min_size = fields.last().map_or(0, Field::end);
         let layout = Arc::new(Layout {
             name: name.to_string(),
             fields,
@@ -289,23 +365,21 @@ impl Formats {
             return;
         };
         for it in items {
-            let scalar = Scalar::of(&it.type_name);
-            let one = |field: String, offset: &mut usize, out: &mut Vec<Field>| match scalar {
-                Some(s) => {
+            let name = format!("{prefix}{}", it.name);
+            match (Scalar::of(&it.type_name), it.array) {
+                (Some(s), array) => {
                     out.push(Field {
-                        name: field,
+                        name,
                         scalar: s,
                         offset: *offset,
+                        array,
                     });
-                    *offset += s.size();
+                    *offset += s.size() * array.unwrap_or(1);
                 }
-                None => self.flatten(&it.type_name, &format!("{field}."), offset, out),
-            };
-            match it.array {
-                None => one(format!("{prefix}{}", it.name), offset, out),
-                Some(n) => {
+                (None, None) => self.flatten(&it.type_name, &format!("{name}."), offset, out),
+                (None, Some(n)) => {
                     for i in 0..n {
-                        one(format!("{prefix}{}[{i}]", it.name), offset, out);
+                        self.flatten(&it.type_name, &format!("{name}[{i}]."), offset, out);
                     }
                 }
             }
@@ -407,10 +481,19 @@ impl ULog {
         }
         let start_us = le_u64(&input.bytes()[8..16]);
         input.consume(16);
+        // Each field takes at least a few bytes of some format message to state; sixteen
+        // fields a byte of file is far beyond what PX4 writes (a few hundred a kilobyte).
+        let budget = usize::try_from(input.len())
+            .unwrap_or(usize::MAX)
+            .saturating_mul(16)
+            .saturating_add(1 << 16);
         let mut log = ULog {
             input,
             start_us,
-            formats: Formats::default(),
+            formats: Formats {
+                budget,
+                ..Formats::default()
+            },
             params: Vec::new(),
             info: Vec::new(),
             appended: Vec::new(),
@@ -685,17 +768,15 @@ impl ULog {
             .formats
             .layout(&topic)
             .map_err(|e| self.damage(at, format!("subscription to {}: {e}", shown(&topic))))?;
-        if layout.fields.first().is_none_or(|f| f.name != "timestamp") {
-            // PX4's format rules put `uint64_t timestamp` first in every topic.
-            let ok = layout
-                .field("timestamp")
-                .is_some_and(|f| f.scalar == Scalar::U64);
-            if !ok {
-                return Err(self.damage(
-                    at,
-                    format!("topic {} has no uint64_t timestamp", shown(&topic)),
-                ));
-            }
+        // PX4's format rules give every topic a `uint64_t timestamp`.
+        if layout
+            .field("timestamp")
+            .is_none_or(|f| f.scalar != Scalar::U64)
+        {
+            return Err(self.damage(
+                at,
+                format!("topic {} has no uint64_t timestamp", shown(&topic)),
+            ));
         }
         Ok(Subscription {
             topic,
@@ -720,7 +801,10 @@ mod tests {
     use super::*;
 
     fn formats(list: &[&str]) -> Formats {
-        let mut f = Formats::default();
+        let mut f = Formats {
+            budget: 1 << 20,
+            ..Formats::default()
+        };
         for t in list {
             let (n, items) = parse_format(t).unwrap();
             f.raw.insert(n, items);
@@ -736,14 +820,15 @@ mod tests {
             "escs:uint64_t timestamp;esc[2] esc;float[2] v;uint8_t[3] _padding0;",
         ]);
         let l = f.layout("escs").unwrap();
-        let names: Vec<&str> = l.fields.iter().map(|f| f.name.as_str()).collect();
+        let names: Vec<String> = l.elements().into_iter().map(|e| e.0).collect();
         assert_eq!(
-            &names[..4],
+            &names[..5],
             [
                 "timestamp",
                 "esc[0].timestamp",
                 "esc[0].rpm",
-                "esc[0]._padding0[0]"
+                "esc[0]._padding0[0]",
+                "esc[0]._padding0[1]"
             ]
         );
         assert_eq!(l.field("esc[1].rpm").unwrap().offset, 8 + 16 + 8);

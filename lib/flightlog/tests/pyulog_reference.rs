@@ -35,15 +35,15 @@ fn parse(path: &Path) -> (Parsed, ULog) {
             };
             let key = (d.sub.topic.clone(), d.sub.instance);
             let e = out.entry(key).or_insert_with(|| {
-                let names = d.sub.layout.fields.iter().map(|f| f.name.clone()).collect();
+                let names = d.sub.layout.elements().into_iter().map(|e| e.0).collect();
                 (names, Vec::new(), Vec::new())
             });
             e.1.push(
                 d.sub
                     .layout
-                    .fields
+                    .elements()
                     .iter()
-                    .map(|f| f.value(d.payload))
+                    .map(|(_, f)| f.value(d.payload))
                     .collect(),
             );
             e.2.push(d.sub.layout.field("timestamp").unwrap().unsigned(d.payload));
