@@ -36,6 +36,7 @@ describe() {
     thermal) echo "gyro-fitk thermal on a two-hour ramp at 100 Hz, and gyro-apply with and without the temperature part (target within 10 %)." ;;
     allan) echo "gyro-allan on 10 million samples of three axes: reading against analysing (target: analysis under the read's time), and memory a sample (target near 24 bytes)." ;;
     bag) echo "gyro-bag on ROS 1 and MCAP recordings made at bench time, records to /dev/null (target at least 200 MB/s), and Python's rosbags on the same bag where it is installed." ;;
+    import) echo "gyro-import on a PX4 ULog and an ArduPilot DataFlash log made at bench time, laid out as flights log them (the IMU a sixth of a ULog's bytes), records to /dev/null (target at least 200 MB/s), and pyulog and pymavlink on the same files where they are installed." ;;
     *) echo "" ;;
     esac
 }

@@ -9,7 +9,7 @@
 //! streams in constant memory shows the same figure for both.
 //!
 //! Usage: gyrocal-bench BIN_DIR [ROWS...] [NAME...]   (default rows: 1000000 4000000; names
-//! stages decode fitk magfit multipos thermal allan bag run those alone).
+//! stages decode fitk magfit multipos thermal allan bag import run those alone).
 
 // The bench is a developer's tool run by `make bench`: a failed step is a failed run, and
 // stopping there with the step's panic is what it should do.
@@ -529,6 +529,9 @@ fn main() {
     if only("bag") {
         bench_bag(&bin_dir, &tmp);
     }
+    if only("import") {
+        bench_import(&bin_dir, &tmp);
+    }
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
@@ -917,5 +920,244 @@ print(n, time.perf_counter() - t0)
                 .unwrap_or("")
         ),
         Err(_) => println!("  no python3: no comparison with Python rosbags"),
+    }
+}
+
+/// A PX4 flight log of `ticks` 5 ms steps, laid out as a flight's: `sensor_combined` at
+/// 200 Hz among an estimator's states (200 Hz), the attitude and the actuator outputs
+/// (100 Hz each), so that the IMU is about a sixth of the bytes, as in PX4's own logs.
+fn write_ulog(path: &Path, ticks: u64) {
+    use gyrocal_flightlog::write::ULogWriter;
+    let out = BufWriter::with_capacity(1 << 20, File::create(path).expect("create the log"));
+    let mut w = ULogWriter::new(out, 0).unwrap();
+    w.format("sensor_combined:uint64_t timestamp;float[3] gyro_rad;uint32_t gyro_integral_dt;int32_t accelerometer_timestamp_relative;float[3] accelerometer_m_s2;uint32_t accelerometer_integral_dt;uint8_t accelerometer_clipping;uint8_t[3] _padding0;").unwrap();
+    w.format("estimator_states:uint64_t timestamp;float[24] states;float[24] covariances;uint8_t n_states;uint8_t[7] _padding0;").unwrap();
+    w.format("vehicle_attitude:uint64_t timestamp;float[4] q;")
+        .unwrap();
+    w.format("actuator_outputs:uint64_t timestamp;uint32_t noutputs;float[16] output;")
+        .unwrap();
+    w.param_f32("CAL_GYRO0_XOFF", 0.001).unwrap();
+    for (id, name) in [
+        "sensor_combined",
+        "estimator_states",
+        "vehicle_attitude",
+        "actuator_outputs",
+    ]
+    .iter()
+    .enumerate()
+    {
+        w.subscribe(id as u16, 0, name).unwrap();
+    }
+    let mut b = Vec::with_capacity(256);
+    for k in 0..ticks {
+        let us = 1_000_000 + k * 5000;
+        let x = (k as f32 * 0.001).sin();
+        b.clear();
+        b.extend(us.to_le_bytes());
+        for v in [0.01 * x, -0.02, 0.03 * x] {
+            b.extend(v.to_le_bytes());
+        }
+        b.extend(5000u32.to_le_bytes());
+        b.extend(0i32.to_le_bytes());
+        for v in [0.1 * x, 0.2, -9.8] {
+            b.extend(v.to_le_bytes());
+        }
+        b.extend(5000u32.to_le_bytes());
+        b.push(0);
+        w.data(0, &b).unwrap();
+        b.clear();
+        b.extend(us.to_le_bytes());
+        b.extend(std::iter::repeat_n(x.to_le_bytes(), 48).flatten());
+        b.push(24);
+        w.data(1, &b).unwrap();
+        if k % 2 == 0 {
+            b.clear();
+            b.extend(us.to_le_bytes());
+            for v in [1.0f32, 0.0, 0.0, x * 0.01] {
+                b.extend(v.to_le_bytes());
+            }
+            w.data(2, &b).unwrap();
+            b.clear();
+            b.extend(us.to_le_bytes());
+            b.extend(8u32.to_le_bytes());
+            b.extend(std::iter::repeat_n(1500f32.to_le_bytes(), 16).flatten());
+            w.data(3, &b).unwrap();
+        }
+    }
+    w.finish().unwrap();
+}
+
+/// An ArduPilot log of `ticks` 2.5 ms steps: two IMU instances at 400 Hz, with the EKF's
+/// `XKF1`, `ATT` and `RATE` at 100 Hz, as a flight's log holds them.
+fn write_dataflash(path: &Path, ticks: u64) {
+    use gyrocal_flightlog::write::{DataFlashWriter, Value::Num};
+    let out = BufWriter::with_capacity(1 << 20, File::create(path).expect("create the log"));
+    let mut w = DataFlashWriter::new(out).unwrap();
+    w.format(
+        50,
+        "IMU",
+        "QBffffffIIfBBHH",
+        "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz",
+    )
+    .unwrap();
+    w.format(
+        51,
+        "XKF1",
+        "QBccCfffffffccce",
+        "TimeUS,C,Roll,Pitch,Yaw,VN,VE,VD,dPD,PN,PE,PD,GX,GY,GZ,OH",
+    )
+    .unwrap();
+    w.format(
+        52,
+        "ATT",
+        "QccccCCCCB",
+        "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw,AEKF",
+    )
+    .unwrap();
+    w.format(
+        53,
+        "RATE",
+        "Qffffffffffff",
+        "TimeUS,RDes,R,ROut,PDes,P,POut,YDes,Y,YOut,ADes,A,AOut",
+    )
+    .unwrap();
+    for k in 0..ticks {
+        let us = (1_000_000 + k * 2500) as f64;
+        let x = (k as f64 * 0.001).sin();
+        for i in 0..2 {
+            let v = [
+                us,
+                f64::from(i),
+                0.01 * x,
+                -0.02,
+                0.03,
+                0.1 * x,
+                0.2,
+                -9.8,
+                0.0,
+                0.0,
+                40.0,
+                1.0,
+                1.0,
+                400.0,
+                400.0,
+            ];
+            w.message(50, &v.map(Num)).unwrap();
+        }
+        if k % 4 == 0 {
+            w.message(
+                51,
+                &[
+                    us, 0.0, 1.0, 2.0, 90.0, 0.1, 0.2, 0.3, 0.0, 1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 0.0,
+                ]
+                .map(Num),
+            )
+            .unwrap();
+            w.message(
+                52,
+                &[us, 1.0, 1.0, 2.0, 2.0, 90.0, 90.0, 0.0, 0.0, 0.0].map(Num),
+            )
+            .unwrap();
+            w.message(
+                53,
+                &[us, 0.0, x, 0.0, 0.0, x, 0.0, 0.0, x, 0.0, 0.0, x, 0.0].map(Num),
+            )
+            .unwrap();
+        }
+    }
+    w.finish().unwrap();
+}
+
+/// gyro-import on a PX4 ULog and an ArduPilot DataFlash log of at least 200 MB, made here
+/// and removed after, records to /dev/null (target at least 200 MB/s); and where pyulog and
+/// pymavlink are installed, each reading the IMU messages of the same file, in the same run.
+fn bench_import(bin_dir: &Path, tmp: &Path) {
+    let exe = bin_dir.join("gyro-import");
+    if !exe.exists() {
+        println!("\ngyro-import: not built, skipped");
+        return;
+    }
+    let ulg = tmp.join("bench.ulg");
+    write_ulog(&ulg, 720_000); // 60 min at 200 Hz, 232 MB
+    let bin = tmp.join("bench.bin");
+    write_dataflash(&bin, 1_600_000); // 67 min at 400 Hz, 230 MB
+    // pymavlink reads about 2 MB/s: it gets the first tenth of the same flight.
+    let tenth = tmp.join("bench-tenth.bin");
+    write_dataflash(&tenth, 160_000);
+    let empty = tmp.join("empty");
+    File::create(&empty).expect("create an empty stdin");
+    println!("gyro-import: flight logs made here, records on /dev/null");
+    let python = [
+        (
+            "pyulog",
+            "import sys, time\nfrom pyulog import ULog\nt0 = time.perf_counter()\nlog = ULog(sys.argv[1], ['sensor_combined'])\nn = len(log.get_dataset('sensor_combined').data['timestamp'])\nprint(n, time.perf_counter() - t0)",
+        ),
+        (
+            "pymavlink",
+            "import sys, time\nfrom pymavlink import DFReader\nt0 = time.perf_counter()\nlog = DFReader.DFReader_binary(sys.argv[1])\nn = 0\nwhile True:\n    m = log.recv_match(type='IMU')\n    if m is None:\n        break\n    n += 1\nprint(n, time.perf_counter() - t0)",
+        ),
+    ];
+    for ((what, path, args, python_on), (tool, script)) in [
+        ("PX4 ULog, sensor_combined", &ulg, vec![], &ulg),
+        (
+            "DataFlash, IMU instance 0",
+            &bin,
+            vec!["--topic", "IMU:0"],
+            &tenth,
+        ),
+    ]
+    .into_iter()
+    .zip(python)
+    {
+        let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) as f64;
+        let p = path.to_str().expect("a UTF-8 path");
+        let mut all = vec![p];
+        all.extend(args);
+        let m = best(|| measure(&exe, &all, &empty));
+        println!(
+            "  {what:<27} {:>6.0} MB  {:.3} s  {:>5.0} MB/s (target at least 200), peak {:.0} MiB",
+            bytes / 1e6,
+            m.seconds,
+            bytes / 1e6 / m.seconds,
+            m.max_rss_kib as f64 / 1024.0
+        );
+        let py_bytes = std::fs::metadata(python_on).map(|m| m.len()).unwrap_or(0) as f64;
+        let on_what = if python_on == path {
+            "the same file"
+        } else {
+            "the first tenth of it"
+        };
+        let out = Command::new("python3")
+            .args(["-c", script, python_on.to_str().expect("a UTF-8 path")])
+            .output();
+        match out {
+            Ok(o) if o.status.success() => {
+                let text = String::from_utf8_lossy(&o.stdout);
+                let secs: f64 = text
+                    .split_whitespace()
+                    .nth(1)
+                    .and_then(|s| s.parse().ok())
+                    .unwrap_or(f64::NAN);
+                let rate = py_bytes / 1e6 / secs;
+                println!(
+                    "  {tool} on {on_what}: {secs:.2} s, {rate:.1} MB/s; gyro-import reads {:.0}x faster",
+                    bytes / 1e6 / m.seconds / rate
+                );
+            }
+            Ok(o) if String::from_utf8_lossy(&o.stderr).contains("ModuleNotFoundError") => {
+                println!("  {tool} is not installed: no comparison (pip install {tool})")
+            }
+            Ok(o) => println!(
+                "  {tool} failed: {}",
+                String::from_utf8_lossy(&o.stderr)
+                    .lines()
+                    .last()
+                    .unwrap_or("")
+            ),
+            Err(_) => println!("  no python3: no comparison with {tool}"),
+        }
+    }
+    for f in [ulg, bin, tenth] {
+        let _ = std::fs::remove_file(f);
     }
 }

@@ -93,6 +93,10 @@ struct Pick {
     optional_from: usize,
     /// For a ULog topic: its values, which `fields` index.
     ulog: Vec<ulog::Element>,
+    /// For a DataFlash message: its time field, and the instance its messages must have
+    /// (when the type has an instance field and the source named the type itself).
+    time: Option<usize>,
+    instance: Option<u8>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -144,6 +148,8 @@ fn ulog_pick(role: Role, layout: &ulog::Layout, accel_apart: bool) -> Option<Pic
         attitude: None,
         optional_from: usize::MAX,
         ulog: Vec::new(),
+        time: None,
+        instance: None,
     };
     let add = |p: &mut Pick, fields: Vec<usize>, factor: f64, cols: &[&'static str]| {
         p.factors.extend(std::iter::repeat_n(factor, fields.len()));
@@ -230,9 +236,16 @@ fn cut_note(place: &str, at: u64, accept: bool) -> Option<Error> {
 }
 
 /// Reads the wanted topics of a ULog into series, the gyro's first.
-pub fn read_ulog(log: &mut ULog, place: &str, wanted: &[Wanted], accept_cut: bool) -> Result<Read> {
+/// With `stream`, the one source's records are written as they are read.
+pub fn read_ulog(
+    log: &mut ULog,
+    place: &str,
+    wanted: &[Wanted],
+    accept_cut: bool,
+    stream: Option<Format>,
+) -> Result<Read> {
     let accel_apart = wanted.iter().any(|w| w.role == Role::Accel);
-    let mut series: Vec<Option<Series>> = vec![None; wanted.len()];
+    let mut series: Vec<Option<Series>> = (0..wanted.len()).map(|_| None).collect();
     let mut picks: Vec<Option<Pick>> = vec![None; wanted.len()];
     // Subscription slot to the wanted entries it serves.
     let mut by_slot: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
@@ -251,10 +264,13 @@ pub fn read_ulog(log: &mut ULog, place: &str, wanted: &[Wanted], accept_cut: boo
                 }
                 match ulog_pick(w.role, &sub.layout, accel_apart) {
                     Some(p) => {
-                        series[k] = Some(Series::new(
-                            format!("{} {}", w.role.flag(), w.source),
-                            &p.columns,
-                        ));
+                        if series[k].is_none() {
+                            series[k] = Some(Series::make(
+                                format!("{} {}", w.role.flag(), w.source),
+                                &p.columns,
+                                stream,
+                            )?);
+                        }
                         picks[k] = Some(p);
                         by_slot.entry(slot).or_default().push(k);
                         any = true;
@@ -293,7 +309,7 @@ pub fn read_ulog(log: &mut ULog, place: &str, wanted: &[Wanted], accept_cut: boo
                 series[k]
                     .as_mut()
                     .expect("a series per pick")
-                    .push(t_ns, &v);
+                    .push(t_ns, &v)?;
             }
             Ok(true)
         }
@@ -371,6 +387,8 @@ fn df_pick(
         attitude: None,
         optional_from: usize::MAX,
         ulog: Vec::new(),
+        time: None,
+        instance: None,
     };
     let add =
         |p: &mut Pick, fields: Vec<usize>, to_record: f64, default: f64, cols: &[&'static str]| {
@@ -437,9 +455,10 @@ pub fn read_dataflash(
     place: &str,
     wanted: &[Wanted],
     accept_cut: bool,
+    stream: Option<Format>,
 ) -> Result<Read> {
     let accel_apart = wanted.iter().any(|w| w.role == Role::Accel);
-    let mut series: Vec<Option<Series>> = vec![None; wanted.len()];
+    let mut series: Vec<Option<Series>> = (0..wanted.len()).map(|_| None).collect();
     // Per message type: the picks made for it, at its first message (its FMTU is in by then).
     let mut picks: Vec<Option<Vec<(usize, Pick)>>> = vec![None; 256];
     let mut refused: Option<Error> = None;
@@ -463,10 +482,18 @@ pub fn read_dataflash(
                     continue;
                 }
                 match df_pick(m.mults, w.role, f, accel_apart) {
-                    Some(p) => {
-                        let s = series[k].get_or_insert_with(|| {
-                            Series::new(format!("{} {}", w.role.flag(), w.source), &p.columns)
-                        });
+                    Some(mut p) => {
+                        p.time = f.fields.iter().position(|x| x.name == "TimeUS");
+                        p.instance = (f.instance.is_some() && f.name == w.source.name)
+                            .then(|| w.source.instance.unwrap_or(0));
+                        if series[k].is_none() {
+                            series[k] = Some(Series::make(
+                                format!("{} {}", w.role.flag(), w.source),
+                                &p.columns,
+                                stream,
+                            )?);
+                        }
+                        let s = series[k].as_ref().expect("made above");
                         if s.columns != p.columns {
                             return Err(Error::data(
                                 format!("{place}: offset {}", m.offset),
@@ -511,7 +538,7 @@ pub fn read_dataflash(
             series[*k]
                 .as_mut()
                 .expect("a series per pick")
-                .push(t_ns, &v);
+                .push(t_ns, &v)?;
         }
         Ok(())
     });

@@ -398,6 +398,7 @@ pub fn read_csv(
     flag: &str,
     given: Option<&Layout>,
     rate_hz: Option<f64>,
+    live: Option<gyrocal_records::Format>,
 ) -> Result<(Series, Role, Option<Error>)> {
     let mut stream = Stream::open(Some(path), &StreamOptions::default())?;
     let header = stream.input_columns().to_vec();
@@ -413,14 +414,17 @@ pub fn read_csv(
         );
     }
     let names: Vec<&'static str> = cols.iter().map(|(n, _)| *n).collect();
-    let mut series = Series::new(
+    // A file that is not the gyro's is never streamed: it is refused or joined.
+    let live = live.filter(|_| role == Role::Gyro);
+    let mut series = Series::make(
         format!(
             "{flag} {} ({})",
             path.display(),
             layout.name.as_deref().unwrap_or("--layout")
         ),
         &names,
-    );
+        live,
+    )?;
     let clock = match &layout.time {
         Some(t) => Clock::Column(
             stream.input_col(&t.column).map_err(Error::into_usage)?,
@@ -463,8 +467,7 @@ pub fn read_csv(
                 ));
             }
         }
-        series.push(t, &values);
-        Ok(())
+        series.push(t, &values)
     });
     let failure = result.err();
     if let Some(e) = &failure

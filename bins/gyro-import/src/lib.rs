@@ -297,12 +297,11 @@ fn run(args: &Cli) -> Result<()> {
             if args.list {
                 return flight::list_ulog(&mut log, &place, args.output, args.accept_cut_end);
             }
-            flight::read_ulog(
-                &mut log,
-                &place,
-                &flight_wanted(args, "sensor_combined")?,
-                args.accept_cut_end,
-            )?
+            {
+                let wanted = flight_wanted(args, "sensor_combined")?;
+                let stream = (wanted.len() == 1).then_some(args.output);
+                flight::read_ulog(&mut log, &place, &wanted, args.accept_cut_end, stream)?
+            }
         }
         Kind::DataFlash => {
             let mut log = dataflash::DataFlash::open(&args.path)?;
@@ -314,12 +313,11 @@ fn run(args: &Cli) -> Result<()> {
             if args.list {
                 return flight::list_dataflash(&mut log, &place, args.output, args.accept_cut_end);
             }
-            flight::read_dataflash(
-                &mut log,
-                &place,
-                &flight_wanted(args, "IMU")?,
-                args.accept_cut_end,
-            )?
+            {
+                let wanted = flight_wanted(args, "IMU")?;
+                let stream = (wanted.len() == 1).then_some(args.output);
+                flight::read_dataflash(&mut log, &place, &wanted, args.accept_cut_end, stream)?
+            }
         }
         Kind::XioFolder | Kind::Csv => read_csv_kinds(args, kind)?,
     };
@@ -329,6 +327,24 @@ fn run(args: &Cli) -> Result<()> {
 /// Sorts the series, writes the records, and reports what was left out and why the read
 /// stopped, if it did.
 fn write(args: &Cli, mut series: Vec<Series>, failure: Option<Error>) -> Result<()> {
+    if series[0].is_streaming() {
+        let backwards = series[0].finish()?;
+        if backwards > 0 {
+            cli::note(format!(
+                "{backwards} record(s) are earlier than the record before them; they are written in the order the log has them"
+            ));
+        }
+        if failure.is_none() && series[0].is_empty() {
+            return Err(Error::data(
+                series[0].source.clone(),
+                format!(
+                    "no message in {}, so there is no record to write",
+                    args.path.display()
+                ),
+            ));
+        }
+        return failure.map_or(Ok(()), Err);
+    }
     for s in &mut series {
         s.sort();
     }
@@ -467,7 +483,8 @@ fn read_csv_kinds(args: &Cli, kind: Kind) -> Result<(Vec<Series>, Option<Error>)
     for (i, (flag_role, path)) in files.iter().enumerate() {
         let given = if i == 0 { layout.as_ref() } else { None };
         let flag = if i == 0 { "PATH" } else { flag_role.flag() };
-        let (s, role, failure) = layouts::read_csv(path, flag, given, args.sample_rate_hz)?;
+        let stream = (files.len() == 1).then_some(args.output);
+        let (s, role, failure) = layouts::read_csv(path, flag, given, args.sample_rate_hz, stream)?;
         if i == 0 && role != Role::Gyro {
             return Err(Error::usage(
                 path.display().to_string(),

@@ -211,7 +211,7 @@ pub fn read(
             } else {
                 v.len()
             };
-            series[s].push(t_ns, &v[..cut]);
+            series[s].push(t_ns, &v[..cut])?;
         }
         Ok(())
     });

@@ -12,8 +12,20 @@ pub const COLUMNS: [&str; 14] = [
     "ref_q3",
 ];
 
+/// A series written as its samples come: the only source, so nothing is joined, and memory
+/// stays that of one record however long the log.
+#[derive(Debug)]
+struct Live {
+    out: RecordWriter,
+    /// For each written column, the index of its value in a sample.
+    order: Vec<usize>,
+    written: usize,
+    backwards: u64,
+    last: i64,
+}
+
 /// The samples of one source, in the records' units.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Series {
     /// Which flag and source it comes from, for messages (`--mag-topic sensor_mag:0`).
     pub source: String,
@@ -23,6 +35,7 @@ pub struct Series {
     pub t_ns: Vec<i64>,
     /// The samples' values, `columns.len()` per sample.
     pub values: Vec<f64>,
+    live: Option<Box<Live>>,
 }
 
 impl Series {
@@ -33,24 +46,89 @@ impl Series {
             columns: columns.to_vec(),
             t_ns: Vec::new(),
             values: Vec::new(),
+            live: None,
         }
     }
 
-    /// Adds one sample.
-    pub fn push(&mut self, t_ns: i64, values: &[f64]) {
-        debug_assert_eq!(values.len(), self.columns.len());
-        self.t_ns.push(t_ns);
-        self.values.extend_from_slice(values);
+    /// A series kept for joining, or with `stream` one written as it comes
+    /// ([`Series::streaming`]).
+    pub fn make(
+        source: impl Into<String>,
+        columns: &[&'static str],
+        stream: Option<Format>,
+    ) -> Result<Series> {
+        match stream {
+            Some(f) => Series::streaming(source, columns, f),
+            None => Ok(Series::new(source, columns)),
+        }
     }
 
-    /// How many samples it has.
+    /// A series that writes each sample as a record at once, in file order: for a recording
+    /// read from one source alone.
+    pub fn streaming(
+        source: impl Into<String>,
+        columns: &[&'static str],
+        format: Format,
+    ) -> Result<Series> {
+        let mut s = Series::new(source, columns);
+        let order: Vec<usize> = COLUMNS
+            .iter()
+            .filter_map(|c| columns.iter().position(|x| x == c))
+            .collect();
+        let mut names = vec!["t"];
+        names.extend(order.iter().map(|&i| columns[i]));
+        s.live = Some(Box::new(Live {
+            out: RecordWriter::stdout(format, &names, false)?,
+            order,
+            written: 0,
+            backwards: 0,
+            last: i64::MIN,
+        }));
+        Ok(s)
+    }
+
+    /// Adds one sample (or, streaming, writes it).
+    pub fn push(&mut self, t_ns: i64, values: &[f64]) -> Result<()> {
+        debug_assert_eq!(values.len(), self.columns.len());
+        if let Some(live) = &mut self.live {
+            let mut cells = Vec::with_capacity(live.order.len() + 1);
+            cells.push(Cell::Num(seconds(t_ns)));
+            cells.extend(live.order.iter().map(|&i| Cell::Num(values[i])));
+            live.out.write(&cells)?;
+            live.written += 1;
+            if t_ns < live.last {
+                live.backwards += 1;
+            }
+            live.last = t_ns;
+            return Ok(());
+        }
+        self.t_ns.push(t_ns);
+        self.values.extend_from_slice(values);
+        Ok(())
+    }
+
+    /// How many samples it has (or has written).
     pub fn len(&self) -> usize {
-        self.t_ns.len()
+        self.live.as_ref().map_or(self.t_ns.len(), |l| l.written)
     }
 
     /// Whether it has none.
     pub fn is_empty(&self) -> bool {
-        self.t_ns.is_empty()
+        self.len() == 0
+    }
+
+    /// Whether it writes its samples as they come.
+    pub fn is_streaming(&self) -> bool {
+        self.live.is_some()
+    }
+
+    /// Ends a streaming series: flushes it, and returns how many of its records came earlier
+    /// than the one before them (written in file order, as the log has them).
+    pub fn finish(&mut self) -> Result<u64> {
+        match &mut self.live {
+            Some(l) => l.out.flush().map(|()| l.backwards),
+            None => Ok(0),
+        }
     }
 
     fn sample(&self, i: usize) -> &[f64] {

@@ -139,6 +139,8 @@ pub struct Format {
     pub fields: Vec<Field>,
     /// The field that tells the instance, when there is one.
     pub instance: Option<usize>,
+    /// Whether it is one of the messages that describe others (FMT, FMTU, UNIT, MULT).
+    pub special: bool,
 }
 
 impl Format {
@@ -201,7 +203,10 @@ impl Format {
             ));
         }
         let instance = fields.iter().position(|f| f.name == "I");
+        let special =
+            (type_id == FMT_TYPE && name == "FMT") || matches!(name, "FMTU" | "UNIT" | "MULT");
         Ok(Format {
+            special,
             type_id,
             name: name.to_string(),
             length: usize::from(length),
@@ -310,35 +315,42 @@ impl DataFlash {
                     ),
                 ));
             }
-            let Some(format) = self.formats[usize::from(b[2])].clone() else {
+            let t = usize::from(b[2]);
+            let Some((length, special)) = self.formats[t].as_ref().map(|f| (f.length, f.special))
+            else {
                 return Err(self.damage(
                     at,
-                    format!("a message of type {}, which no FMT before it states", b[2]),
+                    format!("a message of type {t}, which no FMT before it states"),
                 ));
             };
-            if !self.input.fill(format.length)? {
+            if !self.input.fill(length)? {
                 return Ok(End::Cut(at));
             }
-            let body = &self.input.bytes()[3..format.length];
-            match format.name.as_str() {
-                "FMT" if format.type_id == FMT_TYPE => {
-                    let body = body.to_vec();
+            if special {
+                // FMT, FMTU, UNIT and MULT change what the messages after them mean.
+                let format = self.formats[t].clone().expect("looked up above");
+                let body = self.input.bytes()[3..length].to_vec();
+                if format.type_id == FMT_TYPE {
                     self.take_format(at, &format, &body)?;
-                }
-                "FMTU" | "UNIT" | "MULT" => {
-                    let body = body.to_vec();
+                } else {
                     self.take_units(&format, &body);
                 }
-                _ => {}
+                on(Message {
+                    format: &format,
+                    body: &body,
+                    offset: at,
+                    mults: &self.mults,
+                })?;
+            } else {
+                let format = self.formats[t].as_deref().expect("looked up above");
+                on(Message {
+                    format,
+                    body: &self.input.bytes()[3..length],
+                    offset: at,
+                    mults: &self.mults,
+                })?;
             }
-            let body = &self.input.bytes()[3..format.length];
-            on(Message {
-                format: &format,
-                body,
-                offset: at,
-                mults: &self.mults,
-            })?;
-            self.input.consume(format.length);
+            self.input.consume(length);
         }
     }
 

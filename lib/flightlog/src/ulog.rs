@@ -686,7 +686,8 @@ impl ULog {
         self.input.seek(self.data_start)?;
         let mut subs: Vec<Subscription> = Vec::new();
         // Message id to (slot, wanted).
-        let mut ids: HashMap<u16, (usize, bool)> = HashMap::new();
+        // Message id to (slot, wanted), looked up for every data message: a table, not a map.
+        let mut ids: Vec<Option<(usize, bool)>> = vec![None; 1 << 16];
         let mut limits = self.appended.clone().into_iter();
         let mut limit = limits.next();
         loop {
@@ -710,18 +711,18 @@ impl ULog {
                     let sub = self.subscribe(at, &body)?;
                     let id = le_u16(&body[1..3]);
                     let wanted = on(Event::Subscribe(&sub))?;
-                    ids.insert(id, (subs.len(), wanted));
+                    ids[usize::from(id)] = Some((subs.len(), wanted));
                     subs.push(sub);
                 }
                 b'R' if size >= 2 => {
-                    ids.remove(&le_u16(body));
+                    ids[usize::from(le_u16(body))] = None;
                 }
                 b'D' => {
                     if size < 2 {
                         return Err(self.damage(at, "a data message without a message id"));
                     }
                     let id = le_u16(body);
-                    let Some(&(slot, wanted)) = ids.get(&id) else {
+                    let Some((slot, wanted)) = ids[usize::from(id)] else {
                         return Err(self.damage(
                             at,
                             format!("data of message id {id}, which no subscription made"),
