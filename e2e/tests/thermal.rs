@@ -13,6 +13,7 @@ use gyrotest::{scratch, shell};
 struct Rows {
     temp: Vec<f64>,
     gyro: Vec<[f64; 3]>,
+    accel: Vec<[f64; 3]>,
 }
 
 fn read(path: &std::path::Path) -> Rows {
@@ -20,14 +21,17 @@ fn read(path: &std::path::Path) -> Rows {
     let h = rdr.headers().unwrap().clone();
     let col = |name: &str| h.iter().position(|c| c == name).unwrap();
     let (g, temp) = ([col("gx"), col("gy"), col("gz")], col("temp"));
+    let a = [col("ax"), col("ay"), col("az")];
     let mut rows = Rows {
         temp: Vec::new(),
         gyro: Vec::new(),
+        accel: Vec::new(),
     };
     for rec in rdr.records() {
         let rec = rec.unwrap();
         rows.temp.push(rec[temp].parse().unwrap());
         rows.gyro.push(g.map(|i| rec[i].parse().unwrap()));
+        rows.accel.push(a.map(|i| rec[i].parse().unwrap()));
     }
     rows
 }
@@ -135,5 +139,56 @@ fn a_warming_fit_corrects_a_cooling_ramp_and_px4_agrees() {
     assert!(
         largest < 1e-6,
         "PX4's correction differs by {largest} deg/s"
+    );
+
+    // The accelerometer's drift (a cubic of a few milli-g in the simulator): the warming
+    // fit takes it off the cooling ramp, so that every 10 s mean of the corrected specific
+    // force, less its median (gravity and the bias at the reference), is within 4.5 of its
+    // deviations; uncorrected, most are far off.
+    let median = |v: &[[f64; 3]], a: usize| {
+        let mut x: Vec<f64> = v.iter().map(|r| r[a]).collect();
+        x.sort_by(f64::total_cmp);
+        x[x.len() / 2]
+    };
+    let m_corr = [0, 1, 2].map(|a| median(&corrected.accel, a));
+    let m_raw = [0, 1, 2].map(|a| median(&raw.accel, a));
+    let z_acc = window_z(&corrected.accel, |_| m_corr);
+    let z_acc_raw = window_z(&raw.accel, |_| m_raw);
+    let worst_acc = z_acc.iter().copied().fold(0.0, f64::max);
+    assert!(
+        worst_acc < 4.5,
+        "a corrected accelerometer mean is {worst_acc} deviations off"
+    );
+    assert!(
+        off(&z_acc_raw) > 0.8,
+        "raw accelerometer: {} of the means off",
+        off(&z_acc_raw)
+    );
+
+    // PX4's accelerometer correction, `data - thermal_offset` in m/s^2 with the TC_A0
+    // polynomial, is gyro-apply's (X0 is 0: PX4's own calibration keeps the bias at TREF).
+    let (tref, tmin, tmax) = (
+        param("TC_A0_TREF"),
+        param("TC_A0_TMIN"),
+        param("TC_A0_TMAX"),
+    );
+    let x: Vec<[f64; 3]> = (0..4)
+        .map(|k| [0, 1, 2].map(|a| param(&format!("TC_A0_X{k}_{a}"))))
+        .collect();
+    assert_eq!(param("TC_A_ENABLE"), 1.0);
+    let g = 9.80665;
+    let mut largest = 0.0f64;
+    for i in 0..raw.accel.len() {
+        let dt = raw.temp[i].clamp(tmin, tmax) - tref;
+        for a in 0..3 {
+            let offset = x[0][a] + x[1][a] * dt + x[2][a] * dt * dt + x[3][a] * dt * dt * dt;
+            let px4 = raw.accel[i][a] * g - offset;
+            largest = largest.max((px4 - corrected.accel[i][a] * g).abs());
+        }
+    }
+    // 1e-9 m/s^2: rounding of the shortest-form numbers on both sides, nothing else.
+    assert!(
+        largest < 1e-9,
+        "PX4's accelerometer correction differs by {largest} m/s^2"
     );
 }

@@ -111,7 +111,9 @@ fn main() -> ExitCode {
             .transpose()?;
         let temp = cal
             .as_ref()
-            .is_some_and(|c| c.temperature.is_some())
+            .is_some_and(|c| {
+                c.temperature.is_some() || c.accel.as_ref().is_some_and(|a| a.temperature.is_some())
+            })
             .then(|| s.input_col("temp"))
             .transpose()?;
         // A magnetometer is often read more slowly than the gyro: a reading repeated from the
@@ -128,18 +130,18 @@ fn main() -> ExitCode {
                 return Ok(());
             };
             let w_g = [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?];
+            let temp_c = temp.map(|c| row.f64(c)).transpose()?;
             let mut accel = None;
             if let Some(a) = a {
                 let mut v = [row.f64(a[0])?, row.f64(a[1])?, row.f64(a[2])?];
                 if let Some(model) = &cal.accel {
-                    v = model.correct(v);
+                    v = model.correct_at(v, temp_c);
                     for (c, x) in a.iter().zip(v) {
                         row.set(*c, x);
                     }
                 }
                 accel = Some(v);
             }
-            let temp_c = temp.map(|c| row.f64(c)).transpose()?;
             for (c, x) in g.iter().zip(cal.correct_gyro_at(w_g, accel, temp_c)) {
                 row.set(*c, x);
             }

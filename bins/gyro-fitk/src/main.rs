@@ -292,8 +292,9 @@ struct Thermal {
     #[arg(long, value_name = "DPS", default_value_t = 5.0, value_parser = cli::positive_up_to(1e5))]
     max_rate_dps: f64,
 
-    /// Write PX4's gyro thermal-compensation parameters (TC_G0_*, `param
-    /// set` lines) to FILE.
+    /// Write PX4's thermal-compensation parameters (`param set` lines) to
+    /// FILE: the gyro's TC_G0_*, and the accelerometer's TC_A0_* when the
+    /// input has `ax ay az` (in g).
     #[arg(long, value_name = "FILE")]
     px4_params: Option<PathBuf>,
 
@@ -934,12 +935,15 @@ fn thermal_main(args: &Thermal) -> Result<()> {
         .as_ref()
         .map(|path| thermal::px4_scale(&unit, usize::from(args.degree)).map(|s| (path, s)))
         .transpose()?;
-    let (fit, source) = thermal::run(
+    let (fit, source, accel) = thermal::run(
         args.common.io.input.as_deref(),
         &(&args.common.io).into(),
         &opts,
     )?;
-    let cal = fit.calibration(base, &source)?;
+    let mut cal = fit.calibration(base, &source)?;
+    if let Some(a) = &accel {
+        cal = thermal::with_accel(cal, a)?;
+    }
     write_md_reports(
         &args.common,
         &mut outs,
@@ -962,7 +966,8 @@ fn thermal_main(args: &Thermal) -> Result<()> {
         outs.write(path, thermal::plot(&fit, &unit)?.as_bytes())?;
     }
     if let Some((path, to_rad)) = px4 {
-        outs.write(path, gyrocal::px4::thermal_params(&fit, to_rad).as_bytes())?;
+        let params = gyrocal::px4::thermal_params(&fit, to_rad, accel.as_ref());
+        outs.write(path, params.as_bytes())?;
     }
     outs.finish()?;
     cli::note(format!(

@@ -13,28 +13,74 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::report::value_pm;
 
-/// Reads `t gx gy gz temp` and fits.
+/// How far, in g, an accelerometer reading may stray from its median in a static recording.
+const ACCEL_REST_G: f64 = 0.2;
+
+/// Reads `t gx gy gz temp` (and `ax ay az` when the input has them) and fits each.
 pub fn run(
     input: Option<&Path>,
     io: &StreamOptions,
     opts: &Options,
-) -> Result<(ThermalFit, String)> {
+) -> Result<(ThermalFit, String, Option<ThermalFit>)> {
     let mut s = Stream::open(input, io)?;
     s.input_col("t")?;
     let g = s.input_cols(["gx", "gy", "gz"])?;
     let temp = s.input_col("temp")?;
+    let a = match (s.maybe_col("ax"), s.maybe_col("ay"), s.maybe_col("az")) {
+        (Some(x), Some(y), Some(z)) => Some([x, y, z]),
+        _ => None,
+    };
     let mut rec = Recording::default();
+    let mut accel = Recording::default();
     crate::read_timed(&mut s, |row, t| {
-        rec.push(
-            t,
-            [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?],
-            row.f64(temp)?,
-        );
+        let temp = row.f64(temp)?;
+        rec.push(t, [row.f64(g[0])?, row.f64(g[1])?, row.f64(g[2])?], temp);
+        if let Some(a) = a {
+            accel.push(t, [row.f64(a[0])?, row.f64(a[1])?, row.f64(a[2])?], temp);
+        }
         Ok(())
     })?;
     let place = s.place().to_string();
     let fit = thermal::fit(&rec, opts).map_err(|e| Error::data(&place, e.0))?;
-    Ok((fit, place))
+    let accel_fit = match a {
+        None => None,
+        Some(_) => {
+            // The same model on the specific force: at rest it reads gravity plus its bias,
+            // which moves with the temperature as the gyro's does.
+            let a_opts = Options {
+                to_dps: Matrix3::identity(),
+                max_rate_dps: ACCEL_REST_G,
+                ..opts.clone()
+            };
+            let fit = thermal::fit(&accel, &a_opts).map_err(|e| {
+                let what = e.0.replace("deg/s", "g").replace("turns at", "moves by");
+                Error::data(&place, format!("ax ay az: {what}"))
+            })?;
+            Some(fit)
+        }
+    };
+    Ok((fit, place, accel_fit))
+}
+
+/// The calibration's accelerometer part with the accelerometer's change against temperature:
+/// `base`'s part (its bias taken as the bias at the reference temperature) or, without one,
+/// the identity with no bias, so that gyro-apply takes off the drift alone.
+pub fn with_accel(mut cal: Calibration, accel: &ThermalFit) -> Result<Calibration> {
+    let place = "thermal fit of ax ay az";
+    let mut part = match cal.accel.take() {
+        Some(p) => p,
+        None => gyrocal::cal::AccelModel::new(Matrix3::identity(), Vector3::zeros(), place)?,
+    };
+    let f = accel;
+    part.temperature = Some(gyrocal::cal::TemperatureModel::new(
+        f.t_ref_c,
+        f.t_min_c,
+        f.t_max_c,
+        f.poly.clone(),
+        place,
+    )?);
+    cal.accel = Some(part);
+    Ok(cal)
 }
 
 /// The identity calibration in `input_unit`, for a fit without --cal.

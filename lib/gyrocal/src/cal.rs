@@ -204,13 +204,16 @@ pub struct Calibration {
     inv: Matrix3<f64>,
 }
 
-/// The optional accelerometer part: `a_raw = A a + a_0`, in g.
+/// The optional accelerometer part: `a_raw = A a + a_0`, in g, with `a_0` moving with the
+/// temperature when the part has a `temperature` of its own (the same model as the gyro's).
 #[derive(Debug, Clone)]
 pub struct AccelModel {
     /// `A`: rows sensor axes, columns body axes.
     pub matrix: Matrix3<f64>,
     /// `a_0`, g.
     pub bias: Vector3<f64>,
+    /// The change of `a_0` with temperature (`gyro-fitk thermal` on `ax ay az`).
+    pub temperature: Option<TemperatureModel>,
     /// The matrix's inverse, formed once (see [`checked_inverse`]).
     inv: Matrix3<f64>,
 }
@@ -219,12 +222,36 @@ impl AccelModel {
     /// The part of MATRIX and BIAS, refused (naming PLACE) when the matrix cannot be inverted.
     pub fn new(matrix: Matrix3<f64>, bias: Vector3<f64>, place: &str) -> Result<Self> {
         let inv = checked_inverse(&matrix, place, "accel.matrix")?;
-        Ok(AccelModel { inv, matrix, bias })
+        Ok(AccelModel {
+            inv,
+            matrix,
+            bias,
+            temperature: None,
+        })
     }
 
     /// Corrected specific force in g.
     pub fn correct(&self, a_raw: [f64; 3]) -> [f64; 3] {
-        apply_inverse(&self.inv, &(Vector3::from(a_raw) - self.bias))
+        self.correct_at(a_raw, None)
+    }
+
+    /// Corrected specific force in g at a temperature (deg C): the bias is the part's at that
+    /// temperature when it has a temperature model.
+    pub fn correct_at(&self, a_raw: [f64; 3], temp_c: Option<f64>) -> [f64; 3] {
+        let mut rhs = Vector3::from(a_raw) - self.bias;
+        if let (Some(t), Some(temp)) = (&self.temperature, temp_c) {
+            rhs -= t.bias_change(temp);
+        }
+        apply_inverse(&self.inv, &rhs)
+    }
+
+    /// The part as the file holds it.
+    pub fn to_json(&self) -> Value {
+        let mut v = json!({"matrix": matrix_json(&self.matrix), "bias": vector_json(&self.bias)});
+        if let (Some(t), Value::Object(o)) = (&self.temperature, &mut v) {
+            o.insert("temperature".into(), t.to_json());
+        }
+        v
     }
 }
 
@@ -534,7 +561,12 @@ impl Calibration {
                     format!("accel.unit: {unit:?}, but specific force is in g"),
                 ));
             }
-            cal.accel = Some(AccelModel::new(m, b, place)?);
+            let mut model = AccelModel::new(m, b, place)?;
+            if let Some(t) = a.shift_remove("temperature") {
+                model.temperature =
+                    Some(TemperatureModel::from_json(t, place).map_err(|e| prefix(e, "accel."))?);
+            }
+            cal.accel = Some(model);
         }
         if obj.contains_key("g_sensitivity") {
             let g = take_matrix(&mut obj, "g_sensitivity", place)?;
@@ -594,10 +626,7 @@ impl Calibration {
         obj.insert("input_unit".into(), json!(self.input_unit));
         obj.insert("output_unit".into(), json!(self.output_unit));
         if let Some(a) = &self.accel {
-            obj.insert(
-                "accel".into(),
-                json!({"matrix": rows(&a.matrix), "bias": [a.bias.x, a.bias.y, a.bias.z]}),
-            );
+            obj.insert("accel".into(), a.to_json());
         }
         if let Some(g) = &self.g_sensitivity {
             obj.insert("g_sensitivity".into(), rows(g));

@@ -142,6 +142,17 @@ pub struct AccelConfig {
     /// Round the output to whole counts.
     #[serde(default)]
     pub quantise: bool,
+    /// The bias against the die temperature T as a polynomial about `bias_t_ref_c`: row k
+    /// - 1 holds the coefficients of `(T - t_ref)^k`, g (none by default).
+    #[serde(default)]
+    pub bias_poly_g: Vec<[f64; 3]>,
+    /// The reference temperature of `bias_poly_g`, deg C.
+    #[serde(default = "twenty_c")]
+    pub bias_t_ref_c: f64,
+}
+
+fn twenty_c() -> f64 {
+    20.0
 }
 
 impl Default for AccelConfig {
@@ -151,6 +162,8 @@ impl Default for AccelConfig {
             noise_g: 0.002,
             matrix: identity3(),
             quantise: false,
+            bias_poly_g: Vec::new(),
+            bias_t_ref_c: 20.0,
         }
     }
 }
@@ -414,6 +427,11 @@ impl Instrument {
         let a_m = Matrix3::from_fn(|r, c| self.cfg.accel.matrix[r][c]);
         // In this order, so that the identity gives the same numbers as before it existed.
         let mut a = a_m * up_b + Vector3::from(self.cfg.accel.bias_g) + a_m * noise;
+        let mut power = 1.0;
+        for c in &self.cfg.accel.bias_poly_g {
+            power *= temp - self.cfg.accel.bias_t_ref_c;
+            a += Vector3::from(*c) * power;
+        }
         if self.cfg.accel.quantise {
             a = a.map(f64::round);
         }
