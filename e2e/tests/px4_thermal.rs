@@ -1,11 +1,12 @@
 //! PX4's thermal calibration from its own log, end to end: a simulated 45-minute warm-up on
 //! the bench (testdata/sim/px4-thermal.toml, the gyro's and the accelerometer's bias a known
-//! cubic in temperature) written as the ULog PX4 logs for it (sensor_gyro, sensor_accel,
-//! sensor_baro in PX4's units), then `gyro-import | gyro-fitk thermal --px4-params`.
+//! cubic in temperature) written by `gyro-sim static --ulog` as the ULog PX4 logs for it
+//! (sensor_gyro, sensor_accel, sensor_baro in PX4's units), then
+//! `gyro-import | gyro-fitk thermal --px4-params`.
 //!
 //! The parameters are checked against the simulator's truth, and set beside those that
 //! PX4's own script (PX4-Autopilot's Tools/process_sensor_caldata.py) wrote for the same log
-//! (testdata/px4/thermal/, made once by make_px4_reference.sh; the test needs no Python):
+//! (testdata/px4/thermal/, made once by make_px4_reference.py; the test needs no Python):
 //! the log's SHA-256 is recorded there, so a change to the simulator or the writer that would
 //! leave the reference stale fails here first.
 
@@ -13,73 +14,11 @@
 #![allow(clippy::unwrap_used)]
 #![allow(clippy::needless_range_loop)]
 
-use std::collections::HashMap;
-use std::path::Path;
-
-use gyrocal_flightlog::write::ULogWriter;
 use gyrotest::{scratch, shell, testdata};
 use sha2::{Digest, Sha256};
+use std::collections::HashMap;
 
 const G: f64 = 9.80665;
-
-/// The simulator's CSV (t, gx.. deg/s, ax.. g, temp) as PX4's logger writes a thermal
-/// calibration's topics: rad/s, m/s^2, deg C, microseconds; a barometer at a tenth of the
-/// rate (PX4's script fits it too and stops without one).
-fn write_ulog(csv_path: &Path, out: &Path) {
-    let mut rdr = csv::Reader::from_path(csv_path).unwrap();
-    let h = rdr.headers().unwrap().clone();
-    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
-    let (t, g, a, temp) = (
-        col("t"),
-        [col("gx"), col("gy"), col("gz")],
-        [col("ax"), col("ay"), col("az")],
-        col("temp"),
-    );
-    let mut w = ULogWriter::new(Vec::new(), 0).unwrap();
-    w.format("sensor_gyro:uint64_t timestamp;uint64_t timestamp_sample;uint32_t device_id;float x;float y;float z;float temperature;uint32_t error_count;uint8_t samples;uint8_t[7] _padding0;").unwrap();
-    w.format("sensor_accel:uint64_t timestamp;uint64_t timestamp_sample;uint32_t device_id;float x;float y;float z;float temperature;uint32_t error_count;uint8_t[3] clip_counter;uint8_t samples;uint8_t[4] _padding0;").unwrap();
-    w.format("sensor_baro:uint64_t timestamp;uint64_t timestamp_sample;uint32_t device_id;float pressure;float temperature;uint32_t error_count;").unwrap();
-    w.subscribe(0, 0, "sensor_gyro").unwrap();
-    w.subscribe(1, 0, "sensor_accel").unwrap();
-    w.subscribe(2, 0, "sensor_baro").unwrap();
-    let mut b = Vec::with_capacity(64);
-    for (k, rec) in rdr.records().enumerate() {
-        let rec = rec.unwrap();
-        let v = |i: usize| rec[i].parse::<f64>().unwrap();
-        let us = (v(t) * 1e6).round() as u64;
-        let tc = v(temp) as f32;
-        let head = |b: &mut Vec<u8>, id: u32| {
-            b.clear();
-            b.extend(us.to_le_bytes());
-            b.extend(us.to_le_bytes());
-            b.extend(id.to_le_bytes());
-        };
-        head(&mut b, 2_490_378);
-        for i in g {
-            b.extend((v(i).to_radians() as f32).to_le_bytes());
-        }
-        b.extend(tc.to_le_bytes());
-        b.extend(0u32.to_le_bytes());
-        b.push(1);
-        w.data(0, &b).unwrap();
-        head(&mut b, 2_490_890);
-        for i in a {
-            b.extend(((v(i) * G) as f32).to_le_bytes());
-        }
-        b.extend(tc.to_le_bytes());
-        b.extend(0u32.to_le_bytes());
-        b.extend([0, 0, 0, 1]);
-        w.data(1, &b).unwrap();
-        if k % 10 == 0 {
-            head(&mut b, 6_620_190);
-            b.extend(101_325.0f32.to_le_bytes());
-            b.extend(tc.to_le_bytes());
-            b.extend(0u32.to_le_bytes());
-            w.data(2, &b).unwrap();
-        }
-    }
-    std::fs::write(out, w.finish().unwrap()).unwrap();
-}
 
 /// `name value` pairs of a parameter file: `param set NAME VALUE` lines, or QGroundControl's
 /// tab-separated `1 1 NAME VALUE TYPE` (PX4's script writes those).
@@ -121,11 +60,11 @@ fn a_px4_thermal_log_gives_px4_parameters_that_match_the_truth_and_px4s_own_scri
     let dir = scratch("px4-thermal");
     let d = dir.display();
     let out = shell(&format!(
-        "gyro-sim static --config testdata/sim/px4-thermal.toml --duration 2700 > {d}/ramp.csv"
+        "gyro-sim static --config testdata/sim/px4-thermal.toml --duration 2700 \
+         --ulog {d}/thermal.ulg > {d}/ramp.csv"
     ));
     assert_eq!(out.code, Some(0), "{}", out.stderr);
     let ulg = dir.join("thermal.ulg");
-    write_ulog(&dir.join("ramp.csv"), &ulg);
     let digest = format!("{:x}", Sha256::digest(std::fs::read(&ulg).unwrap()));
     let recorded =
         std::fs::read_to_string(testdata("px4/thermal/thermal.ulg.sha256")).unwrap_or_default();

@@ -14,6 +14,8 @@ use gyrocal_records::{Cell, Format, RecordWriter};
 use gyrocal_sim::SimConfig;
 use gyrocal_sim::rig::{self, TruthSample};
 
+mod ulog;
+
 /// The lab in simulation: a dual-axis turntable carrying an attitude instrument.
 ///
 /// `record` runs a whole rate test in-process, faster than real time, on one simulated clock
@@ -108,6 +110,11 @@ enum Mode {
         /// Override the config's seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// Also write the recording as a PX4 ULog (sensor_gyro, sensor_accel, sensor_baro in
+        /// PX4's units, the gyro taken as deg/s and the accelerometer as g), as PX4 logs a
+        /// thermal calibration.
+        #[arg(long, value_name = "FILE")]
+        ulog: Option<PathBuf>,
     },
 }
 
@@ -193,7 +200,8 @@ fn main() -> ExitCode {
             duration,
             output,
             seed,
-        } => static_recording(&config, duration, output, seed),
+            ulog,
+        } => static_recording(&config, duration, output, seed, ulog.as_deref()),
     })
 }
 
@@ -294,11 +302,23 @@ fn handheld(config: &Path, out: &Path, session: &gyrocal_sim::handheld::Session)
 }
 
 /// `static`: the instrument at rest for DURATION seconds, on stdout.
-fn static_recording(config: &Path, duration: f64, output: Format, seed: Option<u64>) -> Result<()> {
+fn static_recording(
+    config: &Path,
+    duration: f64,
+    output: Format,
+    seed: Option<u64>,
+    ulog: Option<&Path>,
+) -> Result<()> {
     let mut cfg = SimConfig::load(config)?;
     if let Some(s) = seed {
         cfg.seed = s;
     }
+    let mut outs = cli::Outputs::new([Some(config)])?;
+    if let Some(path) = ulog {
+        outs.claim("--ulog", path)?;
+    }
+    let io_err = |e: std::io::Error| Error::io("--ulog", e);
+    let mut log = ulog.map(|_| ulog::Log::new()).transpose().map_err(io_err)?;
     let mut w = RecordWriter::stdout(output, &RAW, false)?;
     let mut failure = None;
     let bar = cli::Progress::new(duration.ceil() as u64, "s");
@@ -313,10 +333,20 @@ fn static_recording(config: &Path, duration: f64, output: Format, seed: Option<u
         {
             failure = Some(e);
         }
+        if failure.is_none()
+            && let Some(l) = &mut log
+            && let Err(e) = l.push(s)
+        {
+            failure = Some(io_err(e));
+        }
     })?;
     drop(bar);
     if let Some(e) = failure {
         return Err(e);
     }
-    w.flush()
+    w.flush()?;
+    if let (Some(path), Some(l)) = (ulog, log) {
+        outs.write(path, &l.finish().map_err(io_err)?)?;
+    }
+    outs.finish()
 }

@@ -15,10 +15,9 @@ PX4's script is not a PyPI package and this machine cannot fetch it, so its step
 followed here, in this project's words, rather than the script run. The output is the
 script's: QGroundControl's tab-separated `1 1 NAME VALUE TYPE` lines.
 
-Usage: run `cargo test -p gyrocal-e2e --test px4_thermal` once (it writes the log and names
-it when the recorded digest does not match), then
-`python3 make_px4_reference.py target/.../px4-thermal/thermal.ulg` with pyulog 1.3.0, numpy
-and scipy installed.
+Usage: `gyro-sim static --config testdata/sim/px4-thermal.toml --duration 2700 --ulog
+thermal.ulg > /dev/null` (what e2e/tests/px4_thermal.rs runs), then
+`python3 make_px4_reference.py thermal.ulg` with pyulog 1.3.0, numpy and scipy installed.
 """
 import hashlib
 import os
