@@ -37,6 +37,14 @@ fn bar_on_terminal_only(program: &str, line: &str) {
 const BROAD: &str = "testdata/broad/slow_rotation_B_cut.csv";
 
 #[test]
+fn gyro_import_shows_its_reading_of_a_log_on_a_terminal() {
+    bar_on_terminal_only(
+        "gyro-import",
+        "gyro-import testdata/px4/sample_logging_tagged_and_default_params.ulg --topic sensor_gyro:0 --accel-topic sensor_accel:0 --keep-partial",
+    );
+}
+
+#[test]
 fn gyro_allan_shows_its_reading_on_a_terminal() {
     bar_on_terminal_only("gyro-allan", &format!("gyro-allan {BROAD}"));
 }

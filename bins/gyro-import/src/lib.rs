@@ -198,7 +198,7 @@ impl Role {
 pub fn main(name: &'static str) -> ExitCode {
     cli::run(name, || {
         let args: Cli = cli::parse_named(name)?;
-        run(&args)
+        run(&args, name)
     })
 }
 
@@ -270,7 +270,7 @@ fn kind_of(path: &Path) -> Result<Kind> {
     ))
 }
 
-fn run(args: &Cli) -> Result<()> {
+fn run(args: &Cli, program: &str) -> Result<()> {
     let kind = kind_of(&args.path)?;
     if kind != Kind::Ros && args.time != TimeSource::Header {
         return Err(Error::usage(
@@ -281,7 +281,8 @@ fn run(args: &Cli) -> Result<()> {
     let (series, failure) = match kind {
         Kind::Ros => {
             let mut rec = gyrocal_bag::open(&args.path)?;
-            feedback(rec.as_mut());
+            let bar = Bar::new(program, rec.size());
+            feedback(rec.as_mut(), &bar);
             if args.list {
                 return ros::list(rec.as_mut(), args.output);
             }
@@ -290,8 +291,8 @@ fn run(args: &Cli) -> Result<()> {
         Kind::ULog => {
             let mut log = ulog::ULog::open(&args.path)?;
             let place = args.path.display().to_string();
-            let bar = progress(log.size());
-            if let Some(b) = bar.clone() {
+            let bar = Bar::new(program, log.size());
+            if let Some(b) = bar.0.clone() {
                 log.set_progress(Box::new(move |n| b.inc(n)));
             }
             if args.list {
@@ -306,8 +307,8 @@ fn run(args: &Cli) -> Result<()> {
         Kind::DataFlash => {
             let mut log = dataflash::DataFlash::open(&args.path)?;
             let place = args.path.display().to_string();
-            let bar = progress(log.size());
-            if let Some(b) = bar.clone() {
+            let bar = Bar::new(program, log.size());
+            if let Some(b) = bar.0.clone() {
                 log.set_progress(Box::new(move |n| b.inc(n)));
             }
             if args.list {
@@ -369,15 +370,39 @@ fn write(args: &Cli, mut series: Vec<Series>, failure: Option<Error>) -> Result<
     failure.map_or(Ok(()), Err)
 }
 
-fn progress(size: u64) -> Option<indicatif::ProgressBar> {
-    cli::progress_bar(
-        size,
-        "{bytes}/{total_bytes} {wide_bar} {bytes_per_sec} eta {eta}",
-    )
+/// A bar by bytes read, for a recording of [`cli::PROGRESS_MIN_BYTES`] or more, on stderr when
+/// it is a terminal and stdout is not (the records would be drawn over); cleared when dropped.
+struct Bar(Option<indicatif::ProgressBar>);
+
+impl Bar {
+    fn new(program: &str, size: u64) -> Bar {
+        use std::io::IsTerminal;
+        if size < cli::PROGRESS_MIN_BYTES || std::io::stdout().is_terminal() {
+            return Bar(None);
+        }
+        let bar = cli::progress_bar(
+            size,
+            &format!(
+                "{program} {{bar:40}} {{bytes}}/{{total_bytes}} {{bytes_per_sec}}, {{eta}} left"
+            ),
+        );
+        if let Some(b) = &bar {
+            b.tick();
+        }
+        Bar(bar)
+    }
 }
 
-fn feedback(rec: &mut dyn gyrocal_bag::Recording) {
-    let bar = progress(rec.size());
+impl Drop for Bar {
+    fn drop(&mut self) {
+        if let Some(b) = &self.0 {
+            b.finish_and_clear();
+        }
+    }
+}
+
+fn feedback(rec: &mut dyn gyrocal_bag::Recording, bar: &Bar) {
+    let bar = bar.0.clone();
     let notes_bar = bar.clone();
     rec.set_feedback(gyrocal_bag::Feedback::new(
         move |n| {
