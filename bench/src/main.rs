@@ -32,23 +32,66 @@ fn measure(exe: &Path, args: &[&str], input: &Path) -> Measured {
 }
 
 /// Like [`measure`], and returns the child's stderr when `stderr` is piped.
-// The child is reaped by wait4 below (which also yields its rusage), not by Child::wait.
-#[allow(clippy::zombie_processes)]
+///
+/// The child is started by this program again, as a runner (`--measure`) that starts the
+/// program and waits for it: Linux counts in a process's peak memory the memory of the process
+/// it was forked from, so a child forked from the bench itself, which grows as it makes the
+/// larger inputs, would report the bench's peak instead of its own. The runner is small.
 fn measure_with(exe: &Path, args: &[&str], input: &Path, stderr: Stdio) -> (Measured, String) {
     use std::io::Read;
-    let stdin = File::open(input).expect("open the generated input");
-    let start = Instant::now();
-    let mut child = Command::new(exe)
+    let me = std::env::current_exe().expect("the bench's own path");
+    let mut child = Command::new(me)
+        .arg("--measure")
+        .arg(input)
+        .arg(exe)
         .args(args)
-        .stdin(stdin)
-        .stdout(Stdio::null())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
         .stderr(stderr)
         .spawn()
-        .unwrap_or_else(|e| panic!("cannot start {}: {e}", exe.display()));
+        .unwrap_or_else(|e| panic!("cannot start the runner for {}: {e}", exe.display()));
     let mut err = String::new();
     if let Some(mut e) = child.stderr.take() {
         let _ = e.read_to_string(&mut err);
     }
+    let mut out = String::new();
+    if let Some(mut o) = child.stdout.take() {
+        let _ = o.read_to_string(&mut out);
+    }
+    let status = child.wait().expect("wait for the runner");
+    assert!(status.success(), "{} {args:?} failed: {err}", exe.display());
+    let mut f = out.split_whitespace();
+    let seconds = f
+        .next()
+        .and_then(|v| v.parse().ok())
+        .expect("the runner's seconds");
+    let max_rss_kib = f
+        .next()
+        .and_then(|v| v.parse().ok())
+        .expect("the runner's peak");
+    (
+        Measured {
+            seconds,
+            max_rss_kib,
+        },
+        err,
+    )
+}
+
+/// `--measure INPUT EXE ARGS...`: runs `EXE ARGS < INPUT > /dev/null` with this process's
+/// stderr, prints its wall time and peak resident set (wait4), and exits as it did.
+// The child is reaped by wait4 below (which also yields its rusage), not by Child::wait.
+#[allow(clippy::zombie_processes)]
+fn run_measured(args: &[String]) -> ! {
+    let (input, exe, rest) = (&args[0], &args[1], &args[2..]);
+    let stdin = File::open(input).expect("open the generated input");
+    let start = Instant::now();
+    let child = Command::new(exe)
+        .args(rest)
+        .stdin(stdin)
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot start {exe}: {e}"));
     let pid = child.id() as libc::pid_t;
     let mut status = 0;
     let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
@@ -56,18 +99,9 @@ fn measure_with(exe: &Path, args: &[&str], input: &Path, stderr: Stdio) -> (Meas
     let r = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
     let seconds = start.elapsed().as_secs_f64();
     assert_eq!(r, pid, "wait4 failed");
-    assert!(
-        libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0,
-        "{} {args:?} failed: {err}",
-        exe.display()
-    );
-    (
-        Measured {
-            seconds,
-            max_rss_kib: usage.ru_maxrss,
-        },
-        err,
-    )
+    println!("{seconds} {}", usage.ru_maxrss);
+    let ok = libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0;
+    std::process::exit(if ok { 0 } else { 1 })
 }
 
 /// gyro-fitk on the rate test: 3 axes x 12 rates x 10 s dwell at 1 kHz, against
@@ -359,7 +393,11 @@ enum Input {
 
 fn main() {
     let mut args = std::env::args().skip(1);
-    let bin_dir = PathBuf::from(args.next().expect("usage: gyrocal-bench BIN_DIR [ROWS...]"));
+    let first = args.next().expect("usage: gyrocal-bench BIN_DIR [ROWS...]");
+    if first == "--measure" {
+        run_measured(&args.collect::<Vec<_>>());
+    }
+    let bin_dir = PathBuf::from(first);
     // Names instead of row counts run those benches alone: `gyrocal-bench target/release bag`.
     let (names, rows): (Vec<String>, Vec<String>) = args.partition(|a| a.parse::<usize>().is_err());
     let mut sizes: Vec<usize> = rows.iter().map(|a| a.parse().unwrap_or(0)).collect();

@@ -105,6 +105,21 @@ enum Attitude {
     Euler,
 }
 
+impl Default for Pick {
+    fn default() -> Self {
+        Pick {
+            fields: Vec::new(),
+            factors: Vec::new(),
+            columns: Vec::new(),
+            attitude: None,
+            optional_from: usize::MAX,
+            ulog: Vec::new(),
+            time: None,
+            instance: None,
+        }
+    }
+}
+
 impl Pick {
     /// The values of one message, in the records' units; `get` gives field `i`'s number.
     fn values(&self, get: impl Fn(usize) -> f64) -> std::result::Result<Vec<f64>, String> {
@@ -141,16 +156,7 @@ fn ulog_pick(role: Role, layout: &ulog::Layout, accel_apart: bool) -> Option<Pic
     let xyz = || -> Option<Vec<usize>> { ["x", "y", "z"].iter().map(|n| idx(n)).collect() };
     let deg = 180.0 / std::f64::consts::PI;
     let g = 1.0 / STANDARD_GRAVITY;
-    let mut pick = Pick {
-        fields: Vec::new(),
-        factors: Vec::new(),
-        columns: Vec::new(),
-        attitude: None,
-        optional_from: usize::MAX,
-        ulog: Vec::new(),
-        time: None,
-        instance: None,
-    };
+    let mut pick = Pick::default();
     let add = |p: &mut Pick, fields: Vec<usize>, factor: f64, cols: &[&'static str]| {
         p.factors.extend(std::iter::repeat_n(factor, fields.len()));
         p.fields.extend(fields);
@@ -380,16 +386,7 @@ fn df_pick(
             .map(|s| idx(&format!("{a}{s}")))
             .collect()
     };
-    let mut pick = Pick {
-        fields: Vec::new(),
-        factors: Vec::new(),
-        columns: Vec::new(),
-        attitude: None,
-        optional_from: usize::MAX,
-        ulog: Vec::new(),
-        time: None,
-        instance: None,
-    };
+    let mut pick = Pick::default();
     let add =
         |p: &mut Pick, fields: Vec<usize>, to_record: f64, default: f64, cols: &[&'static str]| {
             for &i in &fields {
