@@ -21,7 +21,12 @@ mod show;
 /// combined standard error and the z-score. Standard errors come from the fit's own figures
 /// in the file (a rate test's `stderr`, the thermal and multi-position reports).
 #[derive(Debug, Parser)]
-#[command(version, about, long_about)]
+#[command(
+    version,
+    about,
+    long_about,
+    after_help = "Examples:\n  gyro-cal show testdata/cal/paper-eq2.json\n  gyro-cal diff last-month.json today.json --max-z 4"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
