@@ -9,6 +9,7 @@ use gyrocal_core::{Error, Result, shown};
 use gyrocal_records::{Cell, Format, RecordWriter};
 
 mod diff;
+mod export;
 mod params;
 mod show;
 
@@ -61,6 +62,32 @@ enum Cmd {
         #[arg(long, value_name = "csv|ndjson", default_value = "csv", value_parser = cli::format_parser())]
         output: Format,
     },
+    /// A calibration as a flight stack's parameters, on stdout; what the format cannot hold
+    /// is stated on stderr as the largest error it leaves over the calibrated range.
+    #[command(
+        after_help = "Examples:\n  gyro-cal export --to px4 cal.json > gyrocal.params\n  gyro-cal export --to ardupilot --range-dps 500 cal.json > gyrocal.param"
+    )]
+    Export {
+        /// The calibration file.
+        #[arg(value_name = "CAL")]
+        cal: PathBuf,
+        /// The firmware.
+        #[arg(long, value_enum)]
+        to: export::Firmware,
+        /// PX4: `param set` lines for its shell instead of a QGroundControl file.
+        #[arg(long)]
+        nsh: bool,
+        /// For a gyro calibrated in counts: the driver's conversion, rad/s per count.
+        #[arg(long, value_name = "RAD_S_PER_COUNT", value_parser = cli::positive_up_to(1e3))]
+        sensor_scale: Option<f64>,
+        /// The largest rate the calibration covered, deg/s (by default the file's largest
+        /// plateau), over which the loss is stated.
+        #[arg(long, value_name = "DPS", value_parser = cli::positive_up_to(1e5))]
+        range_dps: Option<f64>,
+        /// PX4: the sensors' device id, for CAL_GYRO0_ID and CAL_ACC0_ID.
+        #[arg(long, value_name = "ID")]
+        device_id: Option<i64>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -74,8 +101,34 @@ fn main() -> ExitCode {
                 max_z,
                 output,
             } => diff_main(&a, &b, max_z, output),
+            Cmd::Export {
+                cal,
+                to,
+                nsh,
+                sensor_scale,
+                range_dps,
+                device_id,
+            } => {
+                let req = export::Request {
+                    to,
+                    nsh,
+                    sensor_scale,
+                    range_dps,
+                    device_id,
+                };
+                export_main(&cal, &req)
+            }
         }
     })
+}
+
+fn export_main(cal: &std::path::Path, req: &export::Request) -> Result<()> {
+    let c = cli::files::calibration(cal)?;
+    let x = export::export(&c, req)?;
+    for n in export::loss_note(&x, req) {
+        cli::note(n);
+    }
+    cli::files::write_stdout(&export::render(&x, req))
 }
 
 fn cell(v: Option<f64>) -> Cell<'static> {

@@ -1,0 +1,247 @@
+//! `export --to px4|ardupilot`: a calibration as the parameters a flight stack applies.
+//!
+//! What each firmware does with them, from its source:
+//! - PX4 (`src/lib/sensor_calibration/` of PX4-Autopilot): gyro `data - thermal_offset -
+//!   offset` in rad/s; accelerometer `(data - thermal_offset - offset) .* scale` in m/s^2.
+//! - ArduPilot (`AP_InertialSensor`): gyro `data - INS_GYROFFS`, rad/s; accelerometer
+//!   `(data - INS_ACCOFFS) .* INS_ACCSCAL`, m/s^2.
+//!
+//! gyrocal's correction is `M^-1 (w - w_0)` for the gyro and `A^-1 (a - a_0)` for the
+//! accelerometer. Neither firmware holds a gyro scale or misalignment, nor an accelerometer
+//! misalignment: the offsets and the accelerometer's diagonal are exported, and what the rest
+//! would have corrected is stated as the largest error it leaves over the calibrated range.
+
+use std::fmt::Write as _;
+
+use gyrocal::cal::Calibration;
+use gyrocal_core::{Error, Result};
+use nalgebra::{Matrix3, Vector3};
+
+/// m/s^2 per g (contract section 9.2).
+pub const STANDARD_GRAVITY: f64 = 9.80665;
+
+/// The firmwares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Firmware {
+    /// PX4: `CAL_GYRO0_*`, `CAL_ACC0_*`, `TC_*`; a QGroundControl parameter file.
+    Px4,
+    /// ArduPilot: `INS_GYROFFS_*`, `INS_ACCOFFS_*`, `INS_ACCSCAL_*`; a Mission Planner file.
+    Ardupilot,
+}
+
+/// How the export is asked for.
+#[derive(Debug, Clone)]
+pub struct Request {
+    /// The firmware.
+    pub to: Firmware,
+    /// PX4's shell lines (`param set`) instead of a parameter file.
+    pub nsh: bool,
+    /// The driver's conversion of one count to rad/s, for a gyro calibrated in counts.
+    pub sensor_scale: Option<f64>,
+    /// The largest rate the calibration covered, deg/s (the file's largest plateau when not given).
+    pub range_dps: Option<f64>,
+    /// The sensors' device ids, for the `_ID` parameters.
+    pub device_id: Option<i64>,
+}
+
+/// What the parameters leave uncorrected: the largest error per axis over the range.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Loss {
+    /// The gyro's, deg/s, over every rate within `range_dps` on each axis.
+    pub gyro_dps: Vector3<f64>,
+    /// The range it was taken over, deg/s.
+    pub range_dps: f64,
+    /// The accelerometer's, mg, over every specific force within 1 g on each axis.
+    pub accel_mg: Option<Vector3<f64>>,
+}
+
+/// The parameters, in order, and what they leave uncorrected.
+#[derive(Debug, Clone)]
+pub struct Export {
+    /// Name and value.
+    pub params: Vec<(String, f64)>,
+    /// The loss.
+    pub loss: Loss,
+}
+
+/// rad/s per unit of the gyro's input.
+fn gyro_to_rad(cal: &Calibration, sensor_scale: Option<f64>) -> Result<f64> {
+    match (cal.input_unit.as_str(), sensor_scale) {
+        ("deg/s", None) => Ok(std::f64::consts::PI / 180.0),
+        ("rad/s", None) => Ok(1.0),
+        ("deg/s" | "rad/s", Some(_)) => Err(Error::usage(
+            "--sensor-scale",
+            format!(
+                "the calibration's input is already in {}: no driver conversion applies",
+                cal.input_unit
+            ),
+        )),
+        (_, Some(k)) => Ok(k),
+        (unit, None) => Err(Error::usage_msg(format!(
+            "the calibration's input is in {unit:?}: a firmware's parameters are in the SI units its driver gives, so --sensor-scale must say how many rad/s one {unit} is (the driver's own conversion)"
+        ))),
+    }
+}
+
+/// The largest plateau rate of a rate test's file, deg/s.
+fn plateau_range(cal: &Calibration) -> Option<f64> {
+    let p = cal.extra.get("plateaus")?.as_array()?;
+    p.iter()
+        .filter_map(|x| x.get("rate")?.as_f64())
+        .map(f64::abs)
+        .fold(None, |m: Option<f64>, r| Some(m.map_or(r, |m| m.max(r))))
+}
+
+/// Row by row, the largest of `|E x|` over every `x` with `|x_i| <= r`: `r` times the row's
+/// sum of magnitudes (a linear map's largest value over a box is at a corner).
+fn box_max(e: &Matrix3<f64>, r: f64) -> Vector3<f64> {
+    Vector3::from_fn(|i, _| (0..3).map(|j| e[(i, j)].abs()).sum::<f64>() * r)
+}
+
+/// The parameters for `req.to`.
+pub fn export(cal: &Calibration, req: &Request) -> Result<Export> {
+    let to_rad = gyro_to_rad(cal, req.sensor_scale)?;
+    let range = req
+        .range_dps
+        .or_else(|| plateau_range(cal))
+        .ok_or_else(|| Error::usage("--range-dps", "the file holds no plateaus to take the calibrated range from: give the largest rate it covered"))?;
+    let offset = cal.bias * to_rad;
+    // The firmware reads C M w + C w_0 (rad/s) and takes off C w_0: it is left with C M w,
+    // where the truth is w; in deg/s the error is (C M 180/pi - I) w.
+    let e_gyro = cal.matrix * (to_rad * 180.0 / std::f64::consts::PI) - Matrix3::identity();
+    let mut params: Vec<(String, f64)> = Vec::new();
+    let (gyro_off, acc_off, acc_scale) = match req.to {
+        Firmware::Px4 => ("CAL_GYRO0_{A}OFF", "CAL_ACC0_{A}OFF", "CAL_ACC0_{A}SCALE"),
+        Firmware::Ardupilot => ("INS_GYROFFS_{A}", "INS_ACCOFFS_{A}", "INS_ACCSCAL_{A}"),
+    };
+    let name = |pattern: &str, axis: usize| pattern.replace("{A}", ["X", "Y", "Z"][axis]);
+    if let (Firmware::Px4, Some(id)) = (req.to, req.device_id) {
+        params.push(("CAL_GYRO0_ID".into(), id as f64));
+    }
+    for axis in 0..3 {
+        params.push((name(gyro_off, axis), offset[axis]));
+    }
+    let mut accel_mg = None;
+    if let Some(a) = &cal.accel {
+        if let (Firmware::Px4, Some(id)) = (req.to, req.device_id) {
+            params.push(("CAL_ACC0_ID".into(), id as f64));
+        }
+        let d = Matrix3::from_diagonal(&Vector3::from_fn(|i, _| 1.0 / a.matrix[(i, i)]));
+        for axis in 0..3 {
+            params.push((name(acc_off, axis), a.bias[axis] * STANDARD_GRAVITY));
+        }
+        for axis in 0..3 {
+            params.push((name(acc_scale, axis), d[(axis, axis)]));
+        }
+        // The firmware is left with D A a where the truth is a.
+        accel_mg = Some(box_max(&(d * a.matrix - Matrix3::identity()), 1.0) * 1e3);
+    }
+    if req.to == Firmware::Px4 {
+        // PX4 takes off the thermal offset as well as the offset: the offset holds the bias
+        // at the reference temperature, so the thermal polynomial starts from zero there.
+        if let Some(t) = &cal.temperature {
+            thermal(&mut params, "G", t, to_rad);
+        }
+        if let Some(t) = cal.accel.as_ref().and_then(|a| a.temperature.as_ref()) {
+            thermal(&mut params, "A", t, STANDARD_GRAVITY);
+        }
+    }
+    Ok(Export {
+        params,
+        loss: Loss {
+            gyro_dps: box_max(&e_gyro, range),
+            range_dps: range,
+            accel_mg,
+        },
+    })
+}
+
+/// PX4's `TC_{kind}0_*` of a temperature model whose unit is `to_si` SI units.
+fn thermal(
+    params: &mut Vec<(String, f64)>,
+    kind: &str,
+    t: &gyrocal::cal::TemperatureModel,
+    to_si: f64,
+) {
+    params.push((format!("TC_{kind}_ENABLE"), 1.0));
+    params.push((format!("TC_{kind}0_TREF"), t.t_ref_c));
+    params.push((format!("TC_{kind}0_TMIN"), t.t_min_c));
+    params.push((format!("TC_{kind}0_TMAX"), t.t_max_c));
+    for k in 0..4 {
+        for axis in 0..3 {
+            let c = match k {
+                0 => 0.0,
+                _ => t.bias_poly.get(k - 1).map_or(0.0, |c| c[axis]),
+            };
+            params.push((format!("TC_{kind}0_X{k}_{axis}"), c * to_si));
+        }
+    }
+}
+
+/// The parameters as the firmware's tools read them: QGroundControl's file or PX4's shell
+/// lines, or Mission Planner's `.param`.
+pub fn render(x: &Export, req: &Request) -> String {
+    let mut s = String::new();
+    match (req.to, req.nsh) {
+        (Firmware::Px4, true) => {
+            for (n, v) in &x.params {
+                let _ = writeln!(s, "param set {n} {}", value(n, *v));
+            }
+        }
+        (Firmware::Px4, false) => {
+            s.push_str("# Onboard parameters from gyrocal for Vehicle 1\n#\n# Vehicle-Id Component-Id Name Value Type\n");
+            for (n, v) in &x.params {
+                // MAVLink's types: 6 an int32, 9 a float.
+                let ty = if n.ends_with("_ID") || n.ends_with("_ENABLE") {
+                    6
+                } else {
+                    9
+                };
+                let _ = writeln!(s, "1\t1\t{n}\t{}\t{ty}", value(n, *v));
+            }
+        }
+        (Firmware::Ardupilot, _) => {
+            for (n, v) in &x.params {
+                let _ = writeln!(s, "{n},{}", value(n, *v));
+            }
+        }
+    }
+    s
+}
+
+fn value(name: &str, v: f64) -> String {
+    if name.ends_with("_ID") || name.ends_with("_ENABLE") {
+        format!("{}", v as i64)
+    } else if v == 0.0 || (1e-4..1e9).contains(&v.abs()) {
+        // The shortest text that reads back as the same double.
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// The note on stderr: what the format cannot hold, and the error that leaves.
+pub fn loss_note(x: &Export, req: &Request) -> Vec<String> {
+    let fw = match req.to {
+        Firmware::Px4 => "PX4",
+        Firmware::Ardupilot => "ArduPilot",
+    };
+    let l = &x.loss;
+    let mut notes = vec![format!(
+        "{fw} holds no gyro scale factor or misalignment: over +-{} deg/s on every axis the offsets alone leave up to {:.4}, {:.4}, {:.4} deg/s (x, y, z)",
+        l.range_dps, l.gyro_dps.x, l.gyro_dps.y, l.gyro_dps.z
+    )];
+    if let Some(a) = l.accel_mg {
+        notes.push(format!(
+            "{fw} holds no accelerometer misalignment: over +-1 g on every axis the offsets and scales leave up to {:.3}, {:.3}, {:.3} mg (x, y, z)",
+            a.x, a.y, a.z
+        ));
+    }
+    if req.sensor_scale.is_some() {
+        notes.push(format!(
+            "the offsets are in rad/s by --sensor-scale {}: the driver must convert counts by exactly that",
+            req.sensor_scale.unwrap_or(0.0)
+        ));
+    }
+    notes
+}

@@ -1,0 +1,328 @@
+//! `gyro-cal export` against each firmware's own correction, written here from its source
+//! (PX4-Autopilot's src/lib/sensor_calibration: gyro `data - thermal_offset - offset`,
+//! accelerometer `(data - thermal_offset - offset) .* scale`; ArduPilot's AP_InertialSensor:
+//! gyro `data - INS_GYROFFS`, accelerometer `(data - INS_ACCOFFS) .* INS_ACCSCAL`), in SI
+//! units. gyrocal's corrected samples come from gyro-apply on the same raw samples.
+
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+#![allow(clippy::needless_range_loop)]
+
+use std::collections::HashMap;
+
+use gyrotest::{Table, num, run, scratch, shell};
+
+const EXE: &str = env!("CARGO_BIN_EXE_gyro-cal");
+const G: f64 = 9.80665;
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+/// A calibration in deg/s and g: gyro M and w_0, accelerometer A and a_0, and a gyro
+/// temperature part; `full` adds the scale errors and misalignments no firmware holds.
+fn calibration(full: bool) -> String {
+    let (m, a) = if full {
+        (
+            "[[1.002, 0.0015, -0.0008], [0.0011, 0.9985, 0.0021], [-0.0006, 0.0009, 1.0012]]",
+            "[[1.01, 0.004, -0.002], [0.0, 0.985, 0.003], [0.0, 0.0, 1.02]]",
+        )
+    } else {
+        (
+            "[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]",
+            "[[1.01, 0.0, 0.0], [0.0, 0.985, 0.0], [0.0, 0.0, 1.02]]",
+        )
+    };
+    format!(
+        r#"{{"kind": "gyrocal.gyro.v1", "matrix": {m}, "bias": [0.31, -0.42, 0.17],
+"input_unit": "deg/s", "output_unit": "deg/s",
+"accel": {{"matrix": {a}, "bias": [0.012, -0.008, 0.021]}},
+"temperature": {{"t_ref_c": 30.0, "t_min_c": 10.0, "t_max_c": 50.0, "bias_poly": [[0.002, -0.001, 0.0015], [-3e-5, 2e-5, 1e-5]]}}}}"#
+    )
+}
+
+fn params(text: &str) -> HashMap<String, f64> {
+    text.lines()
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| {
+            let f: Vec<&str> = l
+                .split(['\t', ',', ' '])
+                .filter(|s| !s.is_empty())
+                .collect();
+            match f.as_slice() {
+                ["param", "set", n, v] | [_, _, n, v, _] | [n, v] => {
+                    Some((n.to_string(), v.parse().ok()?))
+                }
+                _ => None,
+            }
+        })
+        .collect()
+}
+
+/// Raw samples (`t gx gy gz ax ay az temp`, deg/s and g) of every corner of the calibrated
+/// box (rates +-range on each axis, specific force +-1 g on each) and 200 points inside it,
+/// made from the truth through the calibration's own model, with temperatures over its range.
+fn raw_samples(
+    m: [[f64; 3]; 3],
+    w0: [f64; 3],
+    a: [[f64; 3]; 3],
+    a0: [f64; 3],
+    range: f64,
+) -> (String, Vec<[f64; 3]>) {
+    let mut csv = String::from("t,gx,gy,gz,ax,ay,az,temp\n");
+    let mut truth = Vec::new();
+    let mut seed = 9u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    for k in 0..264 {
+        let u: [f64; 3] = if k < 8 {
+            [0, 1, 2].map(|i| if k >> i & 1 == 1 { 1.0 } else { -1.0 })
+        } else if k < 64 {
+            let c = (k - 8) % 8;
+            [0, 1, 2].map(|i| if c >> i & 1 == 1 { 1.0 } else { -1.0 })
+        } else {
+            [rnd(), rnd(), rnd()]
+        };
+        let w = u.map(|x| x * range);
+        let f = if k < 8 { u } else { [rnd(), rnd(), rnd()] };
+        let temp = 30.0 + 20.0 * rnd();
+        let raw_g = [0, 1, 2].map(|r| (0..3).map(|c| m[r][c] * w[c]).sum::<f64>() + w0[r]);
+        let raw_a = [0, 1, 2].map(|r| (0..3).map(|c| a[r][c] * f[c]).sum::<f64>() + a0[r]);
+        csv.push_str(&format!(
+            "{k},{},{},{},{},{},{},{temp}\n",
+            raw_g[0], raw_g[1], raw_g[2], raw_a[0], raw_a[1], raw_a[2]
+        ));
+        truth.push(w);
+    }
+    (csv, truth)
+}
+
+struct Case {
+    raw: Vec<[f64; 8]>,
+    corrected: Vec<[f64; 8]>,
+    params: HashMap<String, f64>,
+    stderr: String,
+}
+
+fn case(full: bool, to: &str, extra: &[&str]) -> Case {
+    let dir = scratch(&format!("gyro-cal-export-{to}-{full}"));
+    std::fs::write(dir.join("cal.json"), calibration(full)).unwrap();
+    let cal: serde_json::Value = serde_json::from_str(&calibration(full)).unwrap();
+    let mat = |v: &serde_json::Value| -> [[f64; 3]; 3] {
+        [0, 1, 2].map(|r| [0, 1, 2].map(|c| v[r][c].as_f64().unwrap()))
+    };
+    let vec3 = |v: &serde_json::Value| -> [f64; 3] { [0, 1, 2].map(|i| v[i].as_f64().unwrap()) };
+    let (csv, _) = raw_samples(
+        mat(&cal["matrix"]),
+        vec3(&cal["bias"]),
+        mat(&cal["accel"]["matrix"]),
+        vec3(&cal["accel"]["bias"]),
+        300.0,
+    );
+    std::fs::write(dir.join("raw.csv"), csv).unwrap();
+    let d = dir.display();
+    let out = shell(&format!(
+        "gyro-apply --cal {d}/cal.json {d}/raw.csv > {d}/corrected.csv"
+    ));
+    assert_eq!(out.code, Some(0), "{}", out.stderr);
+    let cal_path = dir.join("cal.json");
+    let mut args = vec![
+        "export",
+        "--to",
+        to,
+        cal_path.to_str().unwrap(),
+        "--range-dps",
+        "300",
+    ];
+    args.extend_from_slice(extra);
+    let out = run(EXE, &args, "");
+    out.success();
+    let rows = |path: &std::path::Path| -> Vec<[f64; 8]> {
+        Table::parse(&std::fs::read_to_string(path).unwrap())
+            .rows
+            .iter()
+            .map(|r| [0, 1, 2, 3, 4, 5, 6, 7].map(|i| num(&r[i])))
+            .collect()
+    };
+    Case {
+        raw: rows(&dir.join("raw.csv")),
+        corrected: rows(&dir.join("corrected.csv")),
+        params: params(&out.stdout),
+        stderr: out.stderr,
+    }
+}
+
+/// The firmware's corrected gyro (deg/s) and accelerometer (g) of one raw sample.
+fn firmware(c: &Case, to: &str, s: &[f64; 8]) -> ([f64; 3], [f64; 3]) {
+    let p = |n: &str| *c.params.get(n).unwrap_or_else(|| panic!("{n} missing"));
+    let axes = ["X", "Y", "Z"];
+    let mut gyro = [0.0; 3];
+    let mut accel = [0.0; 3];
+    for i in 0..3 {
+        let (goff, aoff, ascale) = match to {
+            "px4" => (
+                format!("CAL_GYRO0_{}OFF", axes[i]),
+                format!("CAL_ACC0_{}OFF", axes[i]),
+                format!("CAL_ACC0_{}SCALE", axes[i]),
+            ),
+            _ => (
+                format!("INS_GYROFFS_{}", axes[i]),
+                format!("INS_ACCOFFS_{}", axes[i]),
+                format!("INS_ACCSCAL_{}", axes[i]),
+            ),
+        };
+        let mut thermal = 0.0;
+        if to == "px4" {
+            let dt = s[7].clamp(p("TC_G0_TMIN"), p("TC_G0_TMAX")) - p("TC_G0_TREF");
+            thermal = (0..4)
+                .map(|k| p(&format!("TC_G0_X{k}_{i}")) * dt.powi(k))
+                .sum();
+        }
+        gyro[i] = (s[1 + i] * DEG - thermal - p(&goff)) / DEG;
+        accel[i] = (s[4 + i] * G - p(&aoff)) * p(&ascale) / G;
+    }
+    (gyro, accel)
+}
+
+/// Where the format holds every term (no misalignment, no gyro scale error), the firmware's
+/// correction is gyrocal's to 1e-6 relative (the issue's figure), with the temperature part
+/// for PX4.
+#[test]
+fn px4_and_ardupilot_parameters_correct_as_gyrocal_does_where_they_hold_every_term() {
+    for to in ["px4", "ardupilot"] {
+        let c = case(false, to, &[]);
+        for (s, want) in c.raw.iter().zip(&c.corrected) {
+            let (g, a) = firmware(&c, to, s);
+            for i in 0..3 {
+                // ArduPilot holds no temperature part here: compare it without one.
+                let w = if to == "px4" {
+                    want[1 + i]
+                } else {
+                    want[1 + i] + thermal_change(s[7], i)
+                };
+                assert!(
+                    (g[i] - w).abs() <= 1e-6 * w.abs().max(1.0),
+                    "{to} gyro {i}: {} vs {w}",
+                    g[i]
+                );
+                assert!(
+                    (a[i] - want[4 + i]).abs() <= 1e-6 * want[4 + i].abs().max(1.0),
+                    "{to} accel {i}"
+                );
+            }
+        }
+        assert!(
+            c.stderr.contains("0.0000, 0.0000, 0.0000 deg/s"),
+            "{}",
+            c.stderr
+        );
+    }
+}
+
+/// The file's gyro bias change at `temp` (its temperature part), deg/s, which ArduPilot's
+/// export leaves out.
+fn thermal_change(temp: f64, axis: usize) -> f64 {
+    let poly = [[0.002, -0.001, 0.0015], [-3e-5, 2e-5, 1e-5]];
+    let d = temp.clamp(10.0, 50.0) - 30.0;
+    poly[0][axis] * d + poly[1][axis] * d * d
+}
+
+/// The parsed figures of the loss note: the gyro's (deg/s) and the accelerometer's (mg).
+fn stated(stderr: &str, what: &str) -> [f64; 3] {
+    let line = stderr.lines().find(|l| l.contains(what)).unwrap();
+    let tail = line.split("up to ").nth(1).unwrap();
+    let nums: Vec<f64> = tail
+        .split([',', ' '])
+        .filter_map(|s| s.parse().ok())
+        .take(3)
+        .collect();
+    [nums[0], nums[1], nums[2]]
+}
+
+/// With misalignments and scale errors that no firmware holds, the largest difference
+/// between the firmware's correction and gyrocal's over the box equals the note's figure
+/// within 5 % (the box's corners are among the samples, where the largest lies).
+#[test]
+fn what_a_format_cannot_hold_is_stated_as_the_error_it_leaves() {
+    for to in ["px4", "ardupilot"] {
+        let c = case(true, to, &[]);
+        let mut worst_g = [0.0f64; 3];
+        let mut worst_a = [0.0f64; 3];
+        for (s, want) in c.raw.iter().zip(&c.corrected) {
+            let (g, a) = firmware(&c, to, s);
+            for i in 0..3 {
+                let w = if to == "px4" {
+                    want[1 + i]
+                } else {
+                    want[1 + i] + thermal_change(s[7], i)
+                };
+                worst_g[i] = worst_g[i].max((g[i] - w).abs());
+                worst_a[i] = worst_a[i].max((a[i] - want[4 + i]).abs() * 1e3);
+            }
+        }
+        let (sg, sa) = (
+            stated(&c.stderr, "gyro scale"),
+            stated(&c.stderr, "accelerometer misalignment"),
+        );
+        for i in 0..3 {
+            assert!(
+                (worst_g[i] - sg[i]).abs() <= 0.05 * sg[i],
+                "{to} gyro {i}: {} actual, {} stated",
+                worst_g[i],
+                sg[i]
+            );
+            assert!(
+                (worst_a[i] - sa[i]).abs() <= 0.05 * sa[i].max(1e-3),
+                "{to} accel {i}: {} actual, {} stated",
+                worst_a[i],
+                sa[i]
+            );
+        }
+    }
+}
+
+#[test]
+fn a_calibration_in_counts_needs_the_drivers_conversion() {
+    let dir = scratch("gyro-cal-counts");
+    let text =
+        calibration(false).replace("\"input_unit\": \"deg/s\"", "\"input_unit\": \"counts\"");
+    std::fs::write(dir.join("cal.json"), text).unwrap();
+    let p = dir.join("cal.json");
+    run(
+        EXE,
+        &[
+            "export",
+            "--to",
+            "px4",
+            p.to_str().unwrap(),
+            "--range-dps",
+            "300",
+        ],
+        "",
+    )
+    .fails(2, "--sensor-scale");
+    let out = run(
+        EXE,
+        &[
+            "export",
+            "--to",
+            "px4",
+            p.to_str().unwrap(),
+            "--range-dps",
+            "300",
+            "--sensor-scale",
+            "0.001",
+            "--nsh",
+        ],
+        "",
+    );
+    out.success();
+    // 0.31 counts at 0.001 rad/s a count.
+    assert!(
+        out.stdout.contains("param set CAL_GYRO0_XOFF 3.1e-4"),
+        "{}",
+        out.stdout
+    );
+    assert!(out.stderr.contains("--sensor-scale 0.001"));
+}
