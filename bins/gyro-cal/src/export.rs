@@ -20,13 +20,16 @@ use nalgebra::{Matrix3, Vector3};
 /// m/s^2 per g (contract section 9.2).
 pub const STANDARD_GRAVITY: f64 = 9.80665;
 
-/// The firmwares.
+/// The firmwares, and the other formats `export` and `import` know.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Firmware {
     /// PX4: `CAL_GYRO0_*`, `CAL_ACC0_*`, `TC_*`; a QGroundControl parameter file.
     Px4,
     /// ArduPilot: `INS_GYROFFS_*`, `INS_ACCOFFS_*`, `INS_ACCSCAL_*`; a Mission Planner file.
     Ardupilot,
+    /// imu_tk: `gyro.calib` and `acc.calib` (misalignment, scale, bias), into --out-dir.
+    #[value(name = "imu_tk")]
+    ImuTk,
 }
 
 /// How the export is asked for.
@@ -113,6 +116,12 @@ pub fn export(cal: &Calibration, req: &Request) -> Result<Export> {
     let (gyro_off, acc_off, acc_scale) = match req.to {
         Firmware::Px4 => ("CAL_GYRO0_{A}OFF", "CAL_ACC0_{A}OFF", "CAL_ACC0_{A}SCALE"),
         Firmware::Ardupilot => ("INS_GYROFFS_{A}", "INS_ACCOFFS_{A}", "INS_ACCSCAL_{A}"),
+        Firmware::ImuTk => {
+            return Err(Error::usage(
+                "--to imu_tk",
+                "imu_tk's files are written by --out-dir",
+            ));
+        }
     };
     let name = |pattern: &str, axis: usize| pattern.replace("{A}", ["X", "Y", "Z"][axis]);
     if let (Firmware::Px4, Some(id)) = (req.to, req.device_id) {
@@ -200,7 +209,7 @@ pub fn render(x: &Export, req: &Request) -> String {
                 let _ = writeln!(s, "1\t1\t{n}\t{}\t{ty}", value(n, *v));
             }
         }
-        (Firmware::Ardupilot, _) => {
+        (Firmware::Ardupilot | Firmware::ImuTk, _) => {
             for (n, v) in &x.params {
                 let _ = writeln!(s, "{n},{}", value(n, *v));
             }
@@ -225,6 +234,7 @@ pub fn loss_note(x: &Export, req: &Request) -> Vec<String> {
     let fw = match req.to {
         Firmware::Px4 => "PX4",
         Firmware::Ardupilot => "ArduPilot",
+        Firmware::ImuTk => "imu_tk",
     };
     let l = &x.loss;
     let mut notes = vec![format!(

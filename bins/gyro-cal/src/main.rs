@@ -10,6 +10,7 @@ use gyrocal_records::{Cell, Format, RecordWriter};
 
 mod diff;
 mod export;
+mod formats;
 mod params;
 mod show;
 
@@ -87,6 +88,26 @@ enum Cmd {
         /// PX4: the sensors' device id, for CAL_GYRO0_ID and CAL_ACC0_ID.
         #[arg(long, value_name = "ID")]
         device_id: Option<i64>,
+        /// For a format of several files (imu_tk): the folder they are written into.
+        #[arg(long, value_name = "DIR", required_if_eq("to", "imu_tk"))]
+        out_dir: Option<PathBuf>,
+    },
+    /// Another system's calibration read back into a calibration file, on stdout: PX4's or
+    /// ArduPilot's parameter file, or imu_tk's gyro.calib (and acc.calib; told apart by
+    /// their names, else in that order).
+    #[command(
+        after_help = "Examples:\n  gyro-cal import --from px4 vehicle.params > firmware.json\n  gyro-cal import --from imu_tk gyro.calib acc.calib --gyro-unit counts > imu_tk.json"
+    )]
+    Import {
+        /// The format.
+        #[arg(long, value_enum)]
+        from: export::Firmware,
+        /// The files.
+        #[arg(value_name = "FILE", required = true)]
+        files: Vec<PathBuf>,
+        /// imu_tk: the unit of the raw gyro readings its files were fitted to.
+        #[arg(long, value_name = "UNIT", default_value = "counts")]
+        gyro_unit: String,
     },
 }
 
@@ -108,7 +129,11 @@ fn main() -> ExitCode {
                 sensor_scale,
                 range_dps,
                 device_id,
+                out_dir,
             } => {
+                if to == export::Firmware::ImuTk {
+                    return imu_tk_main(&cal, out_dir.as_deref());
+                }
                 let req = export::Request {
                     to,
                     nsh,
@@ -118,6 +143,11 @@ fn main() -> ExitCode {
                 };
                 export_main(&cal, &req)
             }
+            Cmd::Import {
+                from,
+                files,
+                gyro_unit,
+            } => import_main(from, &files, &gyro_unit),
         }
     })
 }
@@ -129,6 +159,64 @@ fn export_main(cal: &std::path::Path, req: &export::Request) -> Result<()> {
         cli::note(n);
     }
     cli::files::write_stdout(&export::render(&x, req))
+}
+
+fn imu_tk_main(cal: &std::path::Path, out_dir: Option<&std::path::Path>) -> Result<()> {
+    let c = cli::files::calibration(cal)?;
+    let dir = out_dir
+        .ok_or_else(|| Error::usage("--out-dir", "imu_tk writes two files: give the folder"))?;
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Error::io(dir.display().to_string(), e).into_usage())?;
+    let mut outs = cli::Outputs::new([Some(cal)])?;
+    let place = cal.display().to_string();
+    let (t, k, b) = formats::imu_tk_split(&c.matrix, &c.bias, formats::IMU_TK_GYRO, &place)?;
+    let gyro = dir.join("gyro.calib");
+    outs.claim("--out-dir", &gyro)?;
+    outs.write(&gyro, formats::imu_tk_text(&t, &k, &b).as_bytes())?;
+    if let Some(a) = &c.accel {
+        let (t, k, b) = formats::imu_tk_split(&a.matrix, &a.bias, formats::IMU_TK_ACCEL, &place)?;
+        let acc = dir.join("acc.calib");
+        outs.claim("--out-dir", &acc)?;
+        outs.write(&acc, formats::imu_tk_text(&t, &k, &b).as_bytes())?;
+    }
+    if c.temperature.is_some() || c.mag.is_some() || c.g_sensitivity.is_some() {
+        cli::note(
+            "imu_tk holds no temperature, magnetometer or g-sensitivity part: they are not in its files",
+        );
+    }
+    outs.finish()
+}
+
+fn import_main(from: export::Firmware, files: &[PathBuf], gyro_unit: &str) -> Result<()> {
+    let cal = match from {
+        export::Firmware::ImuTk => {
+            let named = |word: &str| {
+                files.iter().find(|p| {
+                    p.file_name()
+                        .is_some_and(|n| n.to_string_lossy().contains(word))
+                })
+            };
+            let (gyro, accel) = match (named("gyro"), named("acc")) {
+                (Some(g), a) => (g, a),
+                (None, _) => (&files[0], files.get(1)),
+            };
+            if files.len() > 2 {
+                return Err(Error::usage_msg(
+                    "imu_tk has two files: gyro.calib and acc.calib",
+                ));
+            }
+            formats::from_imu_tk_files(gyro, accel.map(PathBuf::as_path), gyro_unit)?
+        }
+        fw => {
+            if files.len() != 1 {
+                return Err(Error::usage_msg("a firmware's parameters are one file"));
+            }
+            let (place, text) = gyrocal_core::error::read_named_file(&files[0])?;
+            let params = formats::read_params(&text, &place)?;
+            formats::from_firmware(&params, fw, &place)?
+        }
+    };
+    cli::files::write_stdout(&cal.to_json_string())
 }
 
 fn cell(v: Option<f64>) -> Cell<'static> {

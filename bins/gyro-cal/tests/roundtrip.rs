@@ -1,0 +1,174 @@
+//! Export then import: a calibration comes back in every term the format holds; imu_tk's
+//! files of the Xsens MTi's published calibration (testdata/imu_tk_xsens/SOURCES.md: the
+//! datasheet's scales, misalignments and nominal offsets) read in and written out again equal
+//! those numbers.
+
+// A test may unwrap: a failed unwrap is a failed test (the workspace lints forbid it elsewhere).
+#![allow(clippy::unwrap_used)]
+
+use gyrotest::{run, scratch};
+
+const EXE: &str = env!("CARGO_BIN_EXE_gyro-cal");
+
+const CAL: &str = r#"{"kind": "gyrocal.gyro.v1",
+"matrix": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "bias": [0.31, -0.42, 0.17],
+"input_unit": "deg/s", "output_unit": "deg/s",
+"accel": {"matrix": [[1.01, 0.0, 0.0], [0.0, 0.985, 0.0], [0.0, 0.0, 1.02]], "bias": [0.012, -0.008, 0.021]},
+"temperature": {"t_ref_c": 30.0, "t_min_c": 10.0, "t_max_c": 50.0, "bias_poly": [[0.002, -0.001, 0.0015], [-3e-5, 2e-5, 1e-5]]}}"#;
+
+fn json(text: &str) -> serde_json::Value {
+    serde_json::from_str(text).unwrap()
+}
+
+/// Every number of `want` (a JSON tree) is in `got` at the same place, within `rel`.
+fn same_numbers(got: &serde_json::Value, want: &serde_json::Value, rel: f64, at: &str) {
+    match (got, want) {
+        (_, serde_json::Value::Number(w)) => {
+            let (g, w) = (
+                got.as_f64().unwrap_or_else(|| panic!("{at}: {got}")),
+                w.as_f64().unwrap(),
+            );
+            assert!(
+                (g - w).abs() <= rel * w.abs().max(1e-300),
+                "{at}: {g} vs {w}"
+            );
+        }
+        (serde_json::Value::Array(g), serde_json::Value::Array(w)) => {
+            assert_eq!(g.len(), w.len(), "{at}");
+            for (i, (a, b)) in g.iter().zip(w).enumerate() {
+                same_numbers(a, b, rel, &format!("{at}[{i}]"));
+            }
+        }
+        (serde_json::Value::Object(g), serde_json::Value::Object(w)) => {
+            for (k, b) in w {
+                same_numbers(
+                    g.get(k).unwrap_or_else(|| panic!("{at}.{k} missing")),
+                    b,
+                    rel,
+                    &format!("{at}.{k}"),
+                );
+            }
+        }
+        _ => assert_eq!(got, want, "{at}"),
+    }
+}
+
+/// 1e-15: a unit's conversion and its inverse (deg/s to rad/s, g to m/s^2, a scale and its
+/// reciprocal) and the shortest decimal of each number, a few ulp in all.
+#[test]
+fn px4_and_ardupilot_exports_import_back_to_the_same_calibration() {
+    let dir = scratch("gyro-cal-roundtrip");
+    let path = dir.join("cal.json");
+    std::fs::write(&path, CAL).unwrap();
+    for to in ["px4", "ardupilot"] {
+        let out = run(
+            EXE,
+            &[
+                "export",
+                "--to",
+                to,
+                path.to_str().unwrap(),
+                "--range-dps",
+                "300",
+            ],
+            "",
+        );
+        out.success();
+        let params = dir.join(format!("{to}.params"));
+        std::fs::write(&params, &out.stdout).unwrap();
+        let back = run(EXE, &["import", "--from", to, params.to_str().unwrap()], "");
+        back.success();
+        let mut want = json(CAL);
+        if to == "ardupilot" {
+            // ArduPilot's export holds no temperature part yet.
+            want.as_object_mut().unwrap().remove("temperature");
+            assert!(!back.stdout.contains("\"temperature\""));
+        }
+        same_numbers(&json(&back.stdout), &want, 1e-15, to);
+    }
+}
+
+/// The Xsens MTi's datasheet calibration as imu_tk holds it: T the misalignment, K the
+/// reciprocal of the scale (counts per SI unit), B the nominal offsets (counts).
+fn xsens_files(dir: &std::path::Path) -> (std::path::PathBuf, std::path::PathBuf) {
+    let acc = "1 0 -0.01\n0.01 1 0.01\n0.02 0.01 1\n\n0.0024096385542168677 0 0\n0 0.002421307506053269 0\n0 0 0.0024096385542168677\n\n33123\n33276\n32360\n\n";
+    let gyro = "1 -0.01 -0.02\n0 1 0.04\n-0.01 0.01 1\n\n0.00020929259104227711 0 0\n0 0.00021017234131988231 0\n0 0 0.00020981955518254301\n\n32768\n32466\n32485\n\n";
+    let (a, g) = (dir.join("acc.calib"), dir.join("gyro.calib"));
+    std::fs::write(&a, acc).unwrap();
+    std::fs::write(&g, gyro).unwrap();
+    (a, g)
+}
+
+fn numbers(text: &str) -> Vec<f64> {
+    text.split_whitespace()
+        .map(|w| w.parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn imu_tks_files_of_the_xsens_calibration_read_in_and_write_out_unchanged() {
+    let dir = scratch("gyro-cal-imu-tk");
+    let (acc, gyro) = xsens_files(&dir);
+    let out = run(
+        EXE,
+        &[
+            "import",
+            "--from",
+            "imu_tk",
+            acc.to_str().unwrap(),
+            gyro.to_str().unwrap(),
+        ],
+        "",
+    );
+    out.success();
+    let cal = dir.join("xsens.json");
+    std::fs::write(&cal, &out.stdout).unwrap();
+    // The gyro's M is (pi/180) (T K)^-1: its diagonal near the datasheet's counts per rad/s
+    // times pi/180 (the misalignments move it by their products, a few 1e-4).
+    let v = json(&out.stdout);
+    for (i, s) in [4778.0, 4758.0, 4766.0].iter().enumerate() {
+        let m = v["matrix"][i][i].as_f64().unwrap();
+        let want = s * std::f64::consts::PI / 180.0;
+        assert!((m / want - 1.0).abs() < 1e-3, "{m} vs {want}");
+    }
+    assert_eq!(v["bias"][1].as_f64(), Some(32466.0));
+    let back = dir.join("back");
+    run(
+        EXE,
+        &[
+            "export",
+            "--to",
+            "imu_tk",
+            cal.to_str().unwrap(),
+            "--out-dir",
+            back.to_str().unwrap(),
+        ],
+        "",
+    )
+    .success();
+    for name in ["acc.calib", "gyro.calib"] {
+        let want = numbers(&std::fs::read_to_string(dir.join(name)).unwrap());
+        let got = numbers(&std::fs::read_to_string(back.join(name)).unwrap());
+        assert_eq!(got.len(), 21, "{name}");
+        // Two 3x3 inversions and a product: 1e-12 of each number (1e-15 absolute for zeros).
+        for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert!(
+                (g - w).abs() <= 1e-12 * w.abs() + 1e-15,
+                "{name} number {k}: {g} vs {w}"
+            );
+        }
+    }
+    // What is not an imu_tk file is refused, naming it.
+    std::fs::write(dir.join("bad.calib"), "1 2 3").unwrap();
+    run(
+        EXE,
+        &[
+            "import",
+            "--from",
+            "imu_tk",
+            dir.join("bad.calib").to_str().unwrap(),
+        ],
+        "",
+    )
+    .fails(2, "21");
+}
