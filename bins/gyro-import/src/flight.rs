@@ -323,12 +323,23 @@ pub fn read_ulog(
     if let Some(e) = refused {
         return Err(e);
     }
+    dropout_note(log, place);
     let failure = match result {
         Ok((_, End::Whole)) => None,
         Ok((_, End::Cut(at))) => cut_note(place, at, accept_cut),
         Err(e) => Some(e),
     };
     finish(wanted, series, seen, failure, place)
+}
+
+/// Says on stderr when the logger lost messages (its dropout markers).
+fn dropout_note(log: &ULog, place: &str) {
+    let (n, ms) = log.dropouts();
+    if n > 0 {
+        gyrocal_cli::note(format!(
+            "{place}: the logger records {n} dropout(s), {ms} ms in all: messages were lost there"
+        ));
+    }
 }
 
 /// Every wanted source was found; the series in the order asked.
@@ -555,12 +566,14 @@ pub fn read_dataflash(
 /// calibration parameters that the log's definitions store.
 pub fn list_ulog(log: &mut ULog, place: &str, format: Format, accept_cut: bool) -> Result<()> {
     let mut topics: Vec<(String, u64, Option<u64>, Option<u64>)> = Vec::new();
+    let mut device: Vec<Option<f64>> = Vec::new();
     let mut slots: Vec<usize> = Vec::new();
     let result = log.read(&mut |event| match event {
         ulog::Event::Subscribe(sub) => {
             let name = format!("{}:{}", sub.topic, sub.instance);
             let k = topics.iter().position(|t| t.0 == name).unwrap_or_else(|| {
                 topics.push((name, 0, None, None));
+                device.push(None);
                 topics.len() - 1
             });
             slots.push(k);
@@ -572,7 +585,11 @@ pub fn list_ulog(log: &mut ULog, place: &str, format: Format, accept_cut: bool) 
                 .layout
                 .field("timestamp")
                 .map_or(0, |f| f.unsigned(d.payload));
-            let e = &mut topics[slots[d.slot]];
+            let k = slots[d.slot];
+            if device[k].is_none() {
+                device[k] = d.sub.layout.field("device_id").map(|f| f.value(d.payload));
+            }
+            let e = &mut topics[k];
             e.1 += 1;
             e.2 = Some(e.2.map_or(t, |a| a.min(t)));
             e.3 = Some(e.3.map_or(t, |b| b.max(t)));
@@ -594,7 +611,8 @@ pub fn list_ulog(log: &mut ULog, place: &str, format: Format, accept_cut: bool) 
         })
         .map(|p| (p.name.clone(), p.value))
         .collect();
-    write_list(format, "ulog topic", &topics, &params)?;
+    dropout_note(log, place);
+    write_list(format, "ulog topic", &topics, &device, &params)?;
     failure.map_or(Ok(()), Err)
 }
 
@@ -641,14 +659,16 @@ pub fn list_dataflash(
         Ok(End::Cut(at)) => cut_note(place, at, accept_cut),
         Err(e) => Some(e),
     };
-    write_list(format, "dataflash message", &topics, &params)?;
+    write_list(format, "dataflash message", &topics, &[], &params)?;
     failure.map_or(Ok(()), Err)
 }
 
+/// The list as records; a topic's `value` is its device id where its messages carry one.
 fn write_list(
     format: Format,
     kind: &str,
     topics: &[(String, u64, Option<u64>, Option<u64>)],
+    device: &[Option<f64>],
     params: &[(String, f64)],
 ) -> Result<()> {
     let mut out = RecordWriter::stdout(
@@ -658,7 +678,7 @@ fn write_list(
         ],
         false,
     )?;
-    for (name, n, first, last) in topics {
+    for (k, (name, n, first, last)) in topics.iter().enumerate() {
         let span = first.zip(*last);
         let rate = span
             .filter(|&(a, b)| b > a && *n >= 2)
@@ -669,9 +689,14 @@ fn write_list(
             Cell::Text(kind),
             Cell::Int(i64::try_from(*n).unwrap_or(i64::MAX)),
             cell(rate),
-            cell(span.map(|s| s.0 as f64 * 1e-6)),
-            cell(span.map(|s| s.1 as f64 * 1e-6)),
-            Cell::Missing,
+            cell(span.map(|s| s.0 as f64 / 1e6)),
+            cell(span.map(|s| s.1 as f64 / 1e6)),
+            // Device ids are integers (bus, address and driver packed).
+            device
+                .get(k)
+                .copied()
+                .flatten()
+                .map_or(Cell::Missing, |v| Cell::Int(v as i64)),
         ])?;
     }
     for (name, v) in params {

@@ -206,6 +206,10 @@ fn list_of_a_ulog_gives_counts_and_calibration_parameters() {
             .unwrap();
         assert_eq!(num(&row[2]) as usize, n, "{stem}");
     }
+    // A sensor's device id, as its messages carry it (pyulog's reference has the field).
+    let (h, rows) = reference("sample_logging_tagged_and_default_params/sensor_gyro_0.csv");
+    let id = t.rows.iter().find(|r| &r[0] == "sensor_gyro:0").unwrap();
+    assert_eq!(num(&id[6]), field(&h, &rows[0], "device_id"));
     let params = std::fs::read_to_string(dir.join("params.csv")).unwrap();
     let mut seen = 0;
     for line in params.lines().skip(1) {

@@ -73,3 +73,30 @@ fn what_is_no_recording_is_a_usage_error() {
     std::fs::create_dir_all(&dir).unwrap();
     bounded(&dir, "").fails(2, "neither a ROS 2 bag");
 }
+
+#[test]
+fn the_loggers_dropouts_are_named_on_stderr() {
+    let mut w = ULogWriter::new(Vec::new(), 0).unwrap();
+    w.format("sensor_combined:uint64_t timestamp;float[3] gyro_rad;float[3] accelerometer_m_s2;")
+        .unwrap();
+    w.subscribe(0, 0, "sensor_combined").unwrap();
+    for k in 0u64..4 {
+        let mut b = (k * 5000).to_le_bytes().to_vec();
+        b.extend([0u8; 24]);
+        w.data(0, &b).unwrap();
+        if k == 1 {
+            w.message(b'O', &250u16.to_le_bytes()).unwrap();
+            w.message(b'O', &100u16.to_le_bytes()).unwrap();
+        }
+    }
+    let p = scratch("gyro-import-hostile").join("dropouts.ulg");
+    std::fs::write(&p, w.finish().unwrap()).unwrap();
+    let out = bounded(&p, "");
+    out.success();
+    assert!(
+        out.stderr.contains("2 dropout(s), 350 ms"),
+        "{}",
+        out.stderr
+    );
+    assert_eq!(out.stdout.lines().count(), 5, "every record is written");
+}

@@ -451,6 +451,7 @@ pub struct ULog {
     info: Vec<(String, String)>,
     appended: Vec<u64>,
     data_start: u64,
+    dropouts: (u64, u64),
 }
 
 fn le_u16(b: &[u8]) -> u16 {
@@ -498,6 +499,7 @@ impl ULog {
             info: Vec::new(),
             appended: Vec::new(),
             data_start: 16,
+            dropouts: (0, 0),
         };
         log.definitions()?;
         Ok(log)
@@ -521,6 +523,12 @@ impl ULog {
     /// The information messages (`sys_name`, `ver_hw`, ...), key and value as text.
     pub fn info(&self) -> &[(String, String)] {
         &self.info
+    }
+
+    /// The dropouts the last read met: how many, and their durations in milliseconds added up
+    /// (the logger writes one where its buffer overflowed and messages were lost).
+    pub fn dropouts(&self) -> (u64, u64) {
+        self.dropouts
     }
 
     /// Whether the log has data appended after its first data section.
@@ -688,6 +696,7 @@ impl ULog {
         // Message id to (slot, wanted).
         // Message id to (slot, wanted), looked up for every data message: a table, not a map.
         let mut ids: Vec<Option<(usize, bool)>> = vec![None; 1 << 16];
+        self.dropouts = (0, 0);
         let mut limits = self.appended.clone().into_iter();
         let mut limit = limits.next();
         loop {
@@ -716,6 +725,10 @@ impl ULog {
                 }
                 b'R' if size >= 2 => {
                     ids[usize::from(le_u16(body))] = None;
+                }
+                b'O' if size >= 2 => {
+                    self.dropouts.0 += 1;
+                    self.dropouts.1 += u64::from(le_u16(body));
                 }
                 b'D' => {
                     if size < 2 {
