@@ -320,7 +320,7 @@ fn a_calibration_in_counts_needs_the_drivers_conversion() {
     out.success();
     // 0.31 counts at 0.001 rad/s a count.
     assert!(
-        out.stdout.contains("param set CAL_GYRO0_XOFF 3.1e-4"),
+        out.stdout.contains("param set CAL_GYRO0_XOFF 0.00031"),
         "{}",
         out.stdout
     );
