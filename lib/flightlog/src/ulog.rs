@@ -743,18 +743,7 @@ impl ULog {
                     };
                     let payload = &body[2..];
                     let sub = &subs[slot];
-                    if payload.len() < sub.layout.min_size || payload.len() > sub.layout.size {
-                        return Err(self.damage(
-                            at,
-                            format!(
-                                "a {} message of {} bytes, where its format has {} (or {} with its padding)",
-                                shown(&sub.topic),
-                                payload.len(),
-                                sub.layout.min_size,
-                                sub.layout.size
-                            ),
-                        ));
-                    }
+                    self.check_size(at, sub, payload)?;
                     if wanted {
                         on(Event::Data(Data {
                             slot,
@@ -769,6 +758,23 @@ impl ULog {
             }
             self.input.consume(3 + size);
         }
+    }
+
+    /// A data message's payload must fit its format, with or without the padding at the end.
+    fn check_size(&self, at: u64, sub: &Subscription, payload: &[u8]) -> Result<()> {
+        if payload.len() < sub.layout.min_size || payload.len() > sub.layout.size {
+            return Err(self.damage(
+                at,
+                format!(
+                    "a {} message of {} bytes, where its format has {} (or {} with its padding)",
+                    shown(&sub.topic),
+                    payload.len(),
+                    sub.layout.min_size,
+                    sub.layout.size
+                ),
+            ));
+        }
+        Ok(())
     }
 
     fn subscribe(&mut self, at: u64, body: &[u8]) -> Result<Subscription> {
