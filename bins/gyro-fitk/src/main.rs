@@ -920,6 +920,7 @@ fn thermal_main(args: &Thermal) -> Result<()> {
     )?;
     let base = thermal_base(&args.common)?;
     let opts = gyrocal::thermal::Options {
+        sensor: gyrocal::thermal::Sensor::Gyro,
         degree: usize::from(args.degree),
         t_ref_c: args.t_ref_c,
         bin_c: args.bin_c,

@@ -48,15 +48,23 @@ pub fn run(
             // The same model on the specific force: at rest it reads gravity plus its bias,
             // which moves with the temperature as the gyro's does.
             let a_opts = Options {
+                sensor: thermal::Sensor::Accel,
                 to_dps: Matrix3::identity(),
                 max_rate_dps: ACCEL_REST_G,
                 ..opts.clone()
             };
-            let fit = thermal::fit(&accel, &a_opts).map_err(|e| {
-                let what = e.0.replace("deg/s", "g").replace("turns at", "moves by");
-                Error::data(&place, format!("ax ay az: {what}"))
-            })?;
-            Some(fit)
+            // The accelerometer comes with the gyro's recording: a dead or quantised axis of
+            // it is said, and the gyro's fit stands without it.
+            match thermal::fit(&accel, &a_opts) {
+                Ok(fit) => Some(fit),
+                Err(e) => {
+                    gyrocal_cli::note(format!(
+                        "{place}: ax ay az are left out of the thermal fit: {}",
+                        e.0
+                    ));
+                    None
+                }
+            }
         }
     };
     Ok((fit, place, accel_fit))

@@ -164,3 +164,37 @@ fn refusals_name_what_is_missing() {
     // A calibration file is not a record stream; --output is not a flag here.
     run(EXE, &["thermal", "--output", "csv"], "").fails(2, "--output");
 }
+
+/// The accelerometer rides along in the gyro's recording: a dead axis of it (every reading
+/// 0) is said on stderr and left out, and the gyro's fit, file and PX4 gyro parameters stand.
+#[test]
+fn a_dead_accelerometer_axis_leaves_the_gyros_thermal_fit_standing() {
+    let dir = scratch("fitk-thermal-dead-accel");
+    let px4 = dir.join("px4.txt");
+    let mut text = String::new();
+    for (i, line) in ramp(120.0, -10.0, 50.0).lines().enumerate() {
+        if i == 0 {
+            text += "t,gx,gy,gz,temp,ax,ay,az\n";
+        } else {
+            let dither = 1e-3 * (((i * 104729) % 11) as f64 - 5.0);
+            text += &format!("{line},0,{},{}\n", 0.01 + dither, 1.0 - dither);
+        }
+    }
+    let out = run(
+        EXE,
+        &["thermal", "--px4-params", px4.to_str().unwrap()],
+        &text,
+    );
+    out.success();
+    assert!(
+        out.stderr.contains("ax ay az are left out") && out.stderr.contains("accelerometer axis x"),
+        "{}",
+        out.stderr
+    );
+    let cal: Value = serde_json::from_str(&out.stdout).unwrap();
+    assert!(cal.get("accel").is_none());
+    assert_eq!(cal["temperature"]["bias_poly"].as_array().unwrap().len(), 3);
+    let params = std::fs::read_to_string(&px4).unwrap();
+    assert_eq!(params.matches("param set TC_G0_X").count(), 12);
+    assert_eq!(params.matches("param set TC_A0_").count(), 0);
+}

@@ -23,9 +23,31 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use crate::cal::{Calibration, MAX_TEMPERATURE_TERMS, TemperatureModel};
 use serde_json::json;
 
+/// Which sensor a recording's readings are: the fit is the same, the words of its refusals
+/// and its rest check are the sensor's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Sensor {
+    /// Rates, checked at rest in deg/s.
+    #[default]
+    Gyro,
+    /// Specific force, checked at rest in g from its median (gravity stays in the readings).
+    Accel,
+}
+
+impl Sensor {
+    fn name(self) -> &'static str {
+        match self {
+            Sensor::Gyro => "gyro",
+            Sensor::Accel => "accelerometer",
+        }
+    }
+}
+
 /// The fit's settings.
 #[derive(Debug, Clone)]
 pub struct Options {
+    /// Whose readings these are.
+    pub sensor: Sensor,
     /// Degree of the polynomial (1 to 5).
     pub degree: usize,
     /// Reference temperature, deg C; the middle of the range covered when `None`.
@@ -36,7 +58,8 @@ pub struct Options {
     pub min_per_bin: usize,
     /// The temperature's smoothing window, seconds.
     pub smooth_s: f64,
-    /// The largest corrected rate a static recording may show, deg/s.
+    /// The largest corrected rate a static recording may show, deg/s (for the
+    /// accelerometer: the largest reading from its median, g).
     pub max_rate_dps: f64,
     /// Input units to deg/s for the rest check (the inverse of the calibration's matrix, or
     /// the identity for an input already in deg/s).
@@ -46,6 +69,7 @@ pub struct Options {
 impl Default for Options {
     fn default() -> Self {
         Options {
+            sensor: Sensor::Gyro,
             degree: 3,
             t_ref_c: None,
             bin_c: 0.5,
@@ -173,7 +197,7 @@ pub fn fit(rec: &Recording, opts: &Options) -> Result<ThermalFit, Refusal> {
     counts.sort_unstable();
     let cap = counts[counts.len() / 2] as f64;
     for axis in 0..3 {
-        let row = fit_axis(&bins, axis, &x, cap)?;
+        let row = fit_axis(&bins, axis, &x, cap, opts.sensor)?;
         for c in 0..params {
             coef[c][axis] = row.beta[c];
             std_err[c][axis] = row.cov[(c, c)].max(0.0).sqrt();
@@ -316,12 +340,19 @@ struct AxisFit {
 
 /// The weighted polynomial of design X (a row per bin: the powers of `temp - t_ref`) through
 /// the bins' means of AXIS, each bin weighted as a mean of at most CAP samples.
-fn fit_axis(bins: &[Bin], axis: usize, x: &DMatrix<f64>, cap: f64) -> Result<AxisFit, Refusal> {
+fn fit_axis(
+    bins: &[Bin],
+    axis: usize,
+    x: &DMatrix<f64>,
+    cap: f64,
+    sensor: Sensor,
+) -> Result<AxisFit, Refusal> {
     let params = x.ncols();
     let var_true: Vec<f64> = bins.iter().map(|b| b.std_err[axis].powi(2)).collect();
     if var_true.iter().any(|&v| v.is_nan() || v <= 0.0) {
         return refuse(format!(
-            "gyro axis {}: a temperature bin shows no noise at all (a dead or constant axis)",
+            "{} axis {}: a temperature bin shows no noise at all (a dead or constant axis)",
+            sensor.name(),
             ["x", "y", "z"][axis]
         ));
     }
@@ -369,6 +400,15 @@ fn check_at_rest(rec: &Recording, opts: &Options) -> Result<(), Refusal> {
     });
     for (i, g) in rec.gyro.iter().enumerate() {
         let rate = opts.to_dps * (g - median);
+        if rate.amax() > opts.max_rate_dps && opts.sensor == Sensor::Accel {
+            return refuse(format!(
+                "sample {} (t = {}): the accelerometer reads {:.3} g from its median, more than the {} g a static recording may show: it must rest while the temperature moves",
+                i + 1,
+                rec.t[i],
+                rate.amax(),
+                opts.max_rate_dps
+            ));
+        }
         if rate.amax() > opts.max_rate_dps {
             return refuse(format!(
                 "sample {} (t = {}): the instrument turns at {:.2} deg/s, more than the {} deg/s a static recording may show (--max-rate-dps): it must rest while the temperature moves",
