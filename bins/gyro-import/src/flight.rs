@@ -93,9 +93,8 @@ struct Pick {
     optional_from: usize,
     /// For a ULog topic: its values, which `fields` index.
     ulog: Vec<ulog::Element>,
-    /// For a DataFlash message: its time field, and the instance its messages must have
-    /// (when the type has an instance field and the source named the type itself).
-    time: Option<usize>,
+    /// For a DataFlash message: the instance its messages must have (when the type has an
+    /// instance field and the source named the type itself).
     instance: Option<u8>,
 }
 
@@ -114,7 +113,6 @@ impl Default for Pick {
             attitude: None,
             optional_from: usize::MAX,
             ulog: Vec::new(),
-            time: None,
             instance: None,
         }
     }
@@ -298,12 +296,7 @@ pub fn read_ulog(
             Ok(any)
         }
         ulog::Event::Data(d) => {
-            let stamp = d
-                .sub
-                .layout
-                .field("timestamp")
-                .map_or(0, |f| f.unsigned(d.payload));
-            let t_ns = i64::try_from(stamp.saturating_mul(1000)).unwrap_or(i64::MAX);
+            let t_ns = us_to_ns(d.sub.time_us(d.payload));
             for &k in by_slot.get(&d.slot).into_iter().flatten() {
                 let p = picks[k].as_ref().expect("a pick per wanted series");
                 let v = p.values(|i| p.ulog[i].value(d.payload)).map_err(|e| {
@@ -332,6 +325,11 @@ pub fn read_ulog(
     finish(wanted, series, seen, failure, place)
 }
 
+/// A log's microseconds as the records' nanoseconds (a clock beyond 292 years held at the end).
+fn us_to_ns(us: u64) -> i64 {
+    i64::try_from(us.saturating_mul(1000)).unwrap_or(i64::MAX)
+}
+
 /// Says on stderr when the logger lost messages (its dropout markers).
 fn dropout_note(log: &ULog, place: &str) {
     let (n, ms) = log.dropouts();
@@ -346,7 +344,7 @@ fn dropout_note(log: &ULog, place: &str) {
 fn finish(
     wanted: &[Wanted],
     series: Vec<Option<Series>>,
-    seen: Vec<String>,
+    mut seen: Vec<String>,
     failure: Option<Error>,
     place: &str,
 ) -> Result<Read> {
@@ -356,7 +354,7 @@ fn finish(
             Some(s) => out.push(s),
             None if failure.is_some() => out.push(Series::new(String::new(), w.role.columns())),
             None => {
-                let mut seen = seen.clone();
+                seen.sort();
                 seen.dedup();
                 return Err(Error::usage(
                     format!("{} {}", w.role.flag(), w.source),
@@ -491,7 +489,6 @@ pub fn read_dataflash(
                 }
                 match df_pick(m.mults, w.role, f, accel_apart) {
                     Some(mut p) => {
-                        p.time = f.fields.iter().position(|x| x.name == "TimeUS");
                         p.instance = (f.instance.is_some() && f.name == w.source.name)
                             .then(|| w.source.instance.unwrap_or(0));
                         if series[k].is_none() {
@@ -528,15 +525,10 @@ pub fn read_dataflash(
         }
         let inst = f.instance_of(m.body);
         for (k, p) in picks[ty].iter().flatten() {
-            let w = &wanted[*k];
-            if f.instance.is_some()
-                && f.name == w.source.name
-                && inst != w.source.instance.unwrap_or(0)
-            {
+            if p.instance.is_some_and(|i| i != inst) {
                 continue;
             }
-            let t_us = f.field("TimeUS").map_or(0, |x| x.unsigned(m.body));
-            let t_ns = i64::try_from(t_us.saturating_mul(1000)).unwrap_or(i64::MAX);
+            let t_ns = us_to_ns(f.time_us_of(m.body).unwrap_or(0));
             let v = p.values(|i| f.fields[i].value(m.body)).map_err(|e| {
                 Error::data(
                     format!("{place}: offset {}", m.offset),
@@ -580,11 +572,7 @@ pub fn list_ulog(log: &mut ULog, place: &str, format: Format, accept_cut: bool) 
             Ok(true)
         }
         ulog::Event::Data(d) => {
-            let t = d
-                .sub
-                .layout
-                .field("timestamp")
-                .map_or(0, |f| f.unsigned(d.payload));
+            let t = d.sub.time_us(d.payload);
             let k = slots[d.slot];
             if device[k].is_none() {
                 device[k] = d.sub.layout.field("device_id").map(|f| f.value(d.payload));
@@ -625,6 +613,7 @@ pub fn list_dataflash(
     accept_cut: bool,
 ) -> Result<()> {
     let mut topics: Vec<(String, u64, Option<u64>, Option<u64>)> = Vec::new();
+    let mut index: HashMap<(u8, u8), usize> = HashMap::new();
     let mut params: Vec<(String, f64)> = Vec::new();
     let result = log.read(&mut |m| {
         let f = m.format;
@@ -640,12 +629,17 @@ pub fn list_dataflash(
                 }
             }
         }
-        let name = format!("{}:{}", f.name, f.instance_of(m.body));
-        let t = f.field("TimeUS").map(|x| x.unsigned(m.body));
-        let k = topics.iter().position(|x| x.0 == name).unwrap_or_else(|| {
-            topics.push((name, 0, None, None));
+        if f.type_id == dataflash::FMT_TYPE {
+            // A type stated again may take another name: its rows start anew.
+            let restated = f.fields[0].value(m.body) as u8;
+            index.retain(|(t, _), _| *t != restated);
+        }
+        let inst = f.instance_of(m.body);
+        let k = *index.entry((f.type_id, inst)).or_insert_with(|| {
+            topics.push((format!("{}:{inst}", f.name), 0, None, None));
             topics.len() - 1
         });
+        let t = f.time_us_of(m.body);
         let e = &mut topics[k];
         e.1 += 1;
         if let Some(t) = t {

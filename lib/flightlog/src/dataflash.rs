@@ -139,6 +139,8 @@ pub struct Format {
     pub fields: Vec<Field>,
     /// The field that tells the instance, when there is one.
     pub instance: Option<usize>,
+    /// The `TimeUS` field (microseconds since boot), when the type has one.
+    pub time_us: Option<usize>,
     /// Whether it is one of the messages that describe others (FMT, FMTU, UNIT, MULT).
     pub special: bool,
 }
@@ -203,6 +205,7 @@ impl Format {
             ));
         }
         let instance = fields.iter().position(|f| f.name == "I");
+        let time_us = fields.iter().position(|f| f.name == "TimeUS");
         let special =
             (type_id == FMT_TYPE && name == "FMT") || matches!(name, "FMTU" | "UNIT" | "MULT");
         Ok(Format {
@@ -212,7 +215,13 @@ impl Format {
             length: usize::from(length),
             fields,
             instance,
+            time_us,
         })
+    }
+
+    /// A message's `TimeUS`, when the type has one.
+    pub fn time_us_of(&self, body: &[u8]) -> Option<u64> {
+        self.time_us.map(|i| self.fields[i].unsigned(body))
     }
 }
 

@@ -407,6 +407,15 @@ pub struct Subscription {
     pub instance: u8,
     /// Its fields.
     pub layout: Arc<Layout>,
+    /// Its `uint64_t timestamp` (microseconds), found once for every message of it.
+    pub timestamp: Element,
+}
+
+impl Subscription {
+    /// The timestamp of one of its data messages, microseconds.
+    pub fn time_us(&self, payload: &[u8]) -> u64 {
+        self.timestamp.unsigned(payload)
+    }
 }
 
 /// How a read ended.
@@ -693,7 +702,6 @@ impl ULog {
     ) -> Result<(Vec<Subscription>, End)> {
         self.input.seek(self.data_start)?;
         let mut subs: Vec<Subscription> = Vec::new();
-        // Message id to (slot, wanted).
         // Message id to (slot, wanted), looked up for every data message: a table, not a map.
         let mut ids: Vec<Option<(usize, bool)>> = vec![None; 1 << 16];
         self.dropouts = (0, 0);
@@ -789,19 +797,20 @@ impl ULog {
             .layout(&topic)
             .map_err(|e| self.damage(at, format!("subscription to {}: {e}", shown(&topic))))?;
         // PX4's format rules give every topic a `uint64_t timestamp`.
-        if layout
+        let Some(timestamp) = layout
             .field("timestamp")
-            .is_none_or(|f| f.scalar != Scalar::U64)
-        {
+            .filter(|f| f.scalar == Scalar::U64)
+        else {
             return Err(self.damage(
                 at,
                 format!("topic {} has no uint64_t timestamp", shown(&topic)),
             ));
-        }
+        };
         Ok(Subscription {
             topic,
             instance: body[0],
             layout,
+            timestamp,
         })
     }
 }

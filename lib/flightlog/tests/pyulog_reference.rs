@@ -46,7 +46,7 @@ fn parse(path: &Path) -> (Parsed, ULog) {
                     .map(|(_, f)| f.value(d.payload))
                     .collect(),
             );
-            e.2.push(d.sub.layout.field("timestamp").unwrap().unsigned(d.payload));
+            e.2.push(d.sub.time_us(d.payload));
             Ok(true)
         })
         .unwrap();
