@@ -12,6 +12,7 @@ use gyrocal_core::{Error, Result, shown};
 use gyrocal_flightlog::dataflash::{self, DataFlash};
 use gyrocal_flightlog::ulog::{self, End, ULog};
 use gyrocal_records::{Cell, Format, RecordWriter};
+use nalgebra::{Quaternion, UnitQuaternion};
 
 use crate::series::Series;
 use crate::{Role, STANDARD_GRAVITY};
@@ -60,24 +61,19 @@ impl std::fmt::Display for Source {
 
 /// The records' attitude (body to ENU, scalar first) from a firmware's (body to NED).
 pub fn ned_to_enu(q: [f64; 4]) -> [f64; 4] {
-    // ENU from NED is the half turn about (north + east) / sqrt 2: the quaternion
-    // (0, s, s, 0); the product with q is written out.
+    // ENU from NED is the half turn about (north + east) / sqrt 2.
     let s = std::f64::consts::FRAC_1_SQRT_2;
-    let [w, x, y, z] = q;
-    [-s * (x + y), s * (w + z), s * (w - z), s * (y - x)]
+    let enu_from_ned = Quaternion::new(0.0, s, s, 0.0);
+    let out = enu_from_ned * Quaternion::new(q[0], q[1], q[2], q[3]);
+    [out.w, out.i, out.j, out.k]
 }
 
-/// The body-to-NED quaternion of roll, pitch and yaw in degrees (the aerospace z-y-x order).
+/// The body-to-NED quaternion of roll, pitch and yaw in degrees (the aerospace z-y-x order:
+/// nalgebra's Euler angles are the same rotation, `Rz(yaw) Ry(pitch) Rx(roll)`).
 pub fn euler_to_quaternion(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
-    let (sr, cr) = (roll.to_radians() / 2.0).sin_cos();
-    let (sp, cp) = (pitch.to_radians() / 2.0).sin_cos();
-    let (sy, cy) = (yaw.to_radians() / 2.0).sin_cos();
-    [
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ]
+    let q =
+        UnitQuaternion::from_euler_angles(roll.to_radians(), pitch.to_radians(), yaw.to_radians());
+    [q.w, q.i, q.j, q.k]
 }
 
 /// How one role's values come out of a message: the fields, each value's factor to the

@@ -28,7 +28,7 @@ const FMT_FORMAT: &str = "BBnNZ";
 
 /// The size in bytes of a format character's field, and the multiplier that the character
 /// itself implies (`c` is an int16 of hundredths), as ArduPilot's `LogStructure.h` states.
-fn char_size(c: u8) -> Option<(usize, f64)> {
+pub(crate) fn char_size(c: u8) -> Option<(usize, f64)> {
     Some(match c {
         b'b' | b'B' | b'M' => (1, 1.0),
         b'h' | b'H' | b'g' => (2, 1.0),

@@ -35,7 +35,7 @@ impl Input {
     /// Opens PATH; a file that cannot be opened is a usage error (it was named by the user).
     pub(crate) fn open(path: &std::path::Path) -> Result<Input> {
         let place = path.display().to_string();
-        let file = std::fs::File::open(path).map_err(|e| Error::io(&place, e).into_usage())?;
+        let file = gyrocal_core::error::open_named_file(path)?;
         let len = file
             .metadata()
             .map_err(|e| Error::io(&place, e).into_usage())?

@@ -5,7 +5,7 @@
 use std::collections::HashMap;
 use std::io::{self, Write};
 
-use crate::dataflash::{FMT_TYPE, HEAD};
+use crate::dataflash::{FMT_TYPE, HEAD, char_size};
 
 /// A value of a DataFlash field: a number (scaled back by its character's multiplier, so
 /// `c` takes degrees) or text.
@@ -51,16 +51,11 @@ impl<W: Write> DataFlashWriter<W> {
         format: &str,
         columns: &str,
     ) -> io::Result<()> {
+        // The reader's sizes; a character it does not know counts nothing, so that the
+        // reader refuses the FMT as it should.
         let size: usize = format
             .bytes()
-            .map(|c| match c {
-                b'b' | b'B' | b'M' => 1,
-                b'h' | b'H' | b'c' | b'C' | b'g' => 2,
-                b'i' | b'I' | b'f' | b'e' | b'E' | b'L' | b'n' => 4,
-                b'd' | b'q' | b'Q' => 8,
-                b'N' => 16,
-                _ => 64,
-            })
+            .map(|c| char_size(c).map_or(0, |s| s.0))
             .sum();
         self.formats.insert(type_id, format.to_string());
         self.message(
@@ -78,6 +73,13 @@ impl<W: Write> DataFlashWriter<W> {
     /// Writes one message of a stated type; values beyond the format's are ignored and
     /// missing ones are zero.
     pub fn message(&mut self, type_id: u8, values: &[Value<'_>]) -> io::Result<()> {
+        let b = self.encode(type_id, values);
+        self.out.write_all(&b)
+    }
+
+    /// The bytes [`DataFlashWriter::message`] writes, without writing them (a test cuts
+    /// them short).
+    pub fn encode(&self, type_id: u8, values: &[Value<'_>]) -> Vec<u8> {
         let format = self.formats.get(&type_id).cloned().unwrap_or_default();
         let mut b = Vec::with_capacity(64);
         b.extend_from_slice(&HEAD);
@@ -110,7 +112,7 @@ impl<W: Write> DataFlashWriter<W> {
                 _ => text_field(&mut b, s, 64),
             }
         }
-        self.out.write_all(&b)
+        b
     }
 
     /// Writes raw bytes (a cut message, damage).

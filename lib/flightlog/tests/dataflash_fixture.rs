@@ -164,27 +164,9 @@ fn fixture() -> Vec<u8> {
             w.message(ATT, &vals).unwrap();
         }
     }
-    // A flight cut at power-off: the first half of one more IMU message.
-    let mut last = DataFlashWriter::new(Vec::new()).unwrap();
-    last.format(
-        IMU,
-        "IMU",
-        "QBffffffIIfBBHH",
-        "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz",
-    )
-    .unwrap();
-    let skip = last.finish().unwrap().len();
-    let mut last = DataFlashWriter::new(Vec::new()).unwrap();
-    last.format(
-        IMU,
-        "IMU",
-        "QBffffffIIfBBHH",
-        "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz",
-    )
-    .unwrap();
-    last.message(IMU, &[Num(9e6), Num(0.0), Num(1.0)]).unwrap();
-    let last = last.finish().unwrap();
-    w.raw(&last[skip..skip + 20]).unwrap();
+    // A flight cut at power-off: the first 20 bytes of one more IMU message.
+    let last = w.encode(IMU, &[Num(9e6), Num(0.0), Num(1.0)]);
+    w.raw(&last[..20]).unwrap();
     w.finish().unwrap()
 }
 
