@@ -930,34 +930,39 @@ with AnyReader([Path(sys.argv[1])]) as r:
         n += 1
 print(n, time.perf_counter() - t0)
 "#;
+    match python_seconds("Python rosbags", "rosbags", script, bag) {
+        Ok(secs) => println!(
+            "  Python rosbags (AnyReader, deserialise each message): {secs:.3} s, {:.0} MB/s; gyro-bag is {:.1}x faster",
+            bytes / 1e6 / secs,
+            secs / ours
+        ),
+        Err(why) => println!("  {why}"),
+    }
+}
+
+/// Runs a Python reader's timing script on `path` (it prints a count and its seconds): the
+/// seconds, or what to say instead when it cannot run.
+fn python_seconds(tool: &str, package: &str, script: &str, path: &Path) -> Result<f64, String> {
     let out = Command::new("python3")
-        .args(["-c", script, bag.to_str().unwrap_or("")])
+        .args(["-c", script, path.to_str().unwrap_or("")])
         .output();
     match out {
-        Ok(o) if o.status.success() => {
-            let text = String::from_utf8_lossy(&o.stdout);
-            let secs: f64 = text
-                .split_whitespace()
-                .nth(1)
-                .and_then(|s| s.parse().ok())
-                .unwrap_or(f64::NAN);
-            println!(
-                "  Python rosbags (AnyReader, deserialise each message): {secs:.3} s, {:.0} MB/s; gyro-bag is {:.1}x faster",
-                bytes / 1e6 / secs,
-                secs / ours
-            );
-        }
-        Ok(o) if String::from_utf8_lossy(&o.stderr).contains("ModuleNotFoundError") => {
-            println!("  Python rosbags is not installed: no comparison (pip install rosbags)")
-        }
-        Ok(o) => println!(
-            "  Python rosbags failed on the bag: {}",
+        Ok(o) if o.status.success() => String::from_utf8_lossy(&o.stdout)
+            .split_whitespace()
+            .nth(1)
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| format!("{tool} printed no time")),
+        Ok(o) if String::from_utf8_lossy(&o.stderr).contains("ModuleNotFoundError") => Err(
+            format!("{tool} is not installed: no comparison (pip install {package})"),
+        ),
+        Ok(o) => Err(format!(
+            "{tool} failed: {}",
             String::from_utf8_lossy(&o.stderr)
                 .lines()
                 .last()
                 .unwrap_or("")
-        ),
-        Err(_) => println!("  no python3: no comparison with Python rosbags"),
+        )),
+        Err(_) => Err(format!("no python3: no comparison with {tool}")),
     }
 }
 
@@ -1165,34 +1170,15 @@ fn bench_import(bin_dir: &Path, tmp: &Path) {
         } else {
             "the first tenth of it"
         };
-        let out = Command::new("python3")
-            .args(["-c", script, python_on.to_str().expect("a UTF-8 path")])
-            .output();
-        match out {
-            Ok(o) if o.status.success() => {
-                let text = String::from_utf8_lossy(&o.stdout);
-                let secs: f64 = text
-                    .split_whitespace()
-                    .nth(1)
-                    .and_then(|s| s.parse().ok())
-                    .unwrap_or(f64::NAN);
+        match python_seconds(tool, tool, script, python_on) {
+            Ok(secs) => {
                 let rate = py_bytes / 1e6 / secs;
                 println!(
                     "  {tool} on {on_what}: {secs:.2} s, {rate:.1} MB/s; gyro-import reads {:.0}x faster",
                     bytes / 1e6 / m.seconds / rate
                 );
             }
-            Ok(o) if String::from_utf8_lossy(&o.stderr).contains("ModuleNotFoundError") => {
-                println!("  {tool} is not installed: no comparison (pip install {tool})")
-            }
-            Ok(o) => println!(
-                "  {tool} failed: {}",
-                String::from_utf8_lossy(&o.stderr)
-                    .lines()
-                    .last()
-                    .unwrap_or("")
-            ),
-            Err(_) => println!("  no python3: no comparison with {tool}"),
+            Err(why) => println!("  {why}"),
         }
     }
     for f in [ulg, bin, tenth] {
