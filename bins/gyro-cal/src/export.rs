@@ -87,12 +87,17 @@ fn gyro_to_rad(cal: &Calibration, sensor_scale: Option<f64>) -> Result<f64> {
 }
 
 /// The largest plateau rate of a rate test's file, deg/s.
+/// A plateau rate beyond this (deg/s) is no rate table's: the file's range is not believed.
+const MAX_RANGE_DPS: f64 = 1e5;
+
 fn plateau_range(cal: &Calibration) -> Option<f64> {
     let p = cal.extra.get("plateaus")?.as_array()?;
     p.iter()
         .filter_map(|x| x.get("rate")?.as_f64())
         .map(f64::abs)
         .fold(None, |m: Option<f64>, r| Some(m.map_or(r, |m| m.max(r))))
+        // A file whose plateaus are all at rest, or claim 1e300 deg/s, states no range.
+        .filter(|r| *r > 0.0 && *r <= MAX_RANGE_DPS)
 }
 
 /// Row by row, the largest of `|E x|` over every `x` with `|x_i| <= r`: `r` times the row's
@@ -107,7 +112,7 @@ pub fn export(cal: &Calibration, req: &Request) -> Result<Export> {
     let range = req
         .range_dps
         .or_else(|| plateau_range(cal))
-        .ok_or_else(|| Error::usage("--range-dps", "the file holds no plateaus to take the calibrated range from: give the largest rate it covered"))?;
+        .ok_or_else(|| Error::usage("--range-dps", "the file holds no plateaus with a rate to take the calibrated range from: give the largest rate it covered"))?;
     let offset = cal.bias * to_rad;
     // The firmware reads C M w + C w_0 (rad/s) and takes off C w_0: it is left with C M w,
     // where the truth is w; in deg/s the error is (C M 180/pi - I) w.
@@ -154,6 +159,16 @@ pub fn export(cal: &Calibration, req: &Request) -> Result<Export> {
         if let Some(t) = cal.accel.as_ref().and_then(|a| a.temperature.as_ref()) {
             thermal(&mut params, "A", t, STANDARD_GRAVITY);
         }
+    }
+    // A matrix can be invertible with a zero on its diagonal (axes swapped): no per-axis
+    // scale holds it, and a parameter of infinity must not reach a vehicle.
+    if let Some((n, v)) = params.iter().find(|(_, v)| !v.is_finite()) {
+        return Err(Error::usage(
+            n.clone(),
+            format!(
+                "would be {v}: the calibration's matrices cannot be held as per-axis offsets and scales"
+            ),
+        ));
     }
     Ok(Export {
         params,

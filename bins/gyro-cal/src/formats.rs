@@ -33,6 +33,14 @@ pub fn imu_tk_split(
         * c;
     let k = Matrix3::from_diagonal(&inv.diagonal());
     let t = Matrix3::from_fn(|i, j| inv[(i, j)] / inv[(j, j)]);
+    // An invertible matrix may still have a zero on its inverse's diagonal (axes swapped):
+    // imu_tk's scale-times-misalignment cannot hold it.
+    if !t.iter().all(|v| v.is_finite()) {
+        return Err(Error::usage(
+            place,
+            "the correction has a zero on its diagonal: imu_tk's unit-diagonal misalignment times scale cannot hold it",
+        ));
+    }
     Ok((t, k, *bias))
 }
 

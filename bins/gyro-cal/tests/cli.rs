@@ -103,17 +103,20 @@ fn rate_test(dir: &std::path::Path, seed: u64, scale_x: f64) -> std::path::PathB
 fn diff_of_two_runs_of_one_instrument_stays_within_its_errors_and_flags_another() {
     let dir = scratch("gyro-cal-diff");
     let (a, b) = (rate_test(&dir, 11, 1.0), rate_test(&dir, 12, 1.0));
-    let out = run(
-        EXE,
-        &[
-            "diff",
-            a.to_str().unwrap(),
-            b.to_str().unwrap(),
-            "--max-z",
-            "4",
-        ],
-        "",
-    );
+    let diff = |x: &std::path::Path, y: &std::path::Path| {
+        run(
+            EXE,
+            &[
+                "diff",
+                x.to_str().unwrap(),
+                y.to_str().unwrap(),
+                "--max-z",
+                "4",
+            ],
+            "",
+        )
+    };
+    let out = diff(&a, &b);
     out.success();
     let t = Table::parse(&out.stdout);
     let z: Vec<f64> = t
@@ -129,20 +132,12 @@ fn diff_of_two_runs_of_one_instrument_stays_within_its_errors_and_flags_another(
     // row smaller by as much). Its x-row elements change far beyond their errors; the rest
     // do not.
     let c = rate_test(&dir, 13, 1.002);
-    let out = run(
-        EXE,
-        &[
-            "diff",
-            a.to_str().unwrap(),
-            c.to_str().unwrap(),
-            "--max-z",
-            "4",
-        ],
-        "",
-    );
+    let out = diff(&a, &c);
     out.fails(1, "matrix[x][x]");
     let t = Table::parse(&out.stdout);
     let z = |name: &str| num(&t.rows.iter().find(|r| &r[1] == name).unwrap()[7]);
+    // 0.2 % of M's x scale (17.8 counts per deg/s) is 0.036, some 60 of the two runs'
+    // combined errors (6e-4): 20 leaves room for the noise of either fit.
     assert!(z("matrix[x][x]").abs() > 20.0, "{}", z("matrix[x][x]"));
     for other in ["matrix[y][y]", "matrix[z][z]", "bias[y]"] {
         assert!(z(other).abs() < 4.0, "{other}: {}", z(other));

@@ -195,12 +195,7 @@ fn px4_and_ardupilot_parameters_correct_as_gyrocal_does_where_they_hold_every_te
         for (s, want) in c.raw.iter().zip(&c.corrected) {
             let (g, a) = firmware(&c, to, s);
             for i in 0..3 {
-                // ArduPilot holds no temperature part here: compare it without one.
-                let w = if to == "px4" {
-                    want[1 + i]
-                } else {
-                    want[1 + i] + thermal_change(s[7], i)
-                };
+                let w = gyrocal_gyro(to, s, want, i);
                 assert!(
                     (g[i] - w).abs() <= 1e-6 * w.abs().max(1.0),
                     "{to} gyro {i}: {} vs {w}",
@@ -217,6 +212,15 @@ fn px4_and_ardupilot_parameters_correct_as_gyrocal_does_where_they_hold_every_te
             "{}",
             c.stderr
         );
+    }
+}
+
+/// gyrocal's corrected rate on axis `i`, as the firmware's export holds it: ArduPilot's has
+/// no temperature part, so its bias change goes back in.
+fn gyrocal_gyro(to: &str, raw: &[f64; 8], corrected: &[f64; 8], i: usize) -> f64 {
+    match to {
+        "px4" => corrected[1 + i],
+        _ => corrected[1 + i] + thermal_change(raw[7], i),
     }
 }
 
@@ -252,11 +256,7 @@ fn what_a_format_cannot_hold_is_stated_as_the_error_it_leaves() {
         for (s, want) in c.raw.iter().zip(&c.corrected) {
             let (g, a) = firmware(&c, to, s);
             for i in 0..3 {
-                let w = if to == "px4" {
-                    want[1 + i]
-                } else {
-                    want[1 + i] + thermal_change(s[7], i)
-                };
+                let w = gyrocal_gyro(to, s, want, i);
                 worst_g[i] = worst_g[i].max((g[i] - w).abs());
                 worst_a[i] = worst_a[i].max((a[i] - want[4 + i]).abs() * 1e3);
             }
@@ -325,4 +325,52 @@ fn a_calibration_in_counts_needs_the_drivers_conversion() {
         out.stdout
     );
     assert!(out.stderr.contains("--sensor-scale 0.001"));
+}
+
+/// An invertible matrix with zeros on its diagonal (two axes swapped) has no per-axis scale:
+/// every format refuses it by name rather than write infinity; a file whose plateaus are all
+/// at rest states no calibrated range.
+#[test]
+fn matrices_no_format_can_hold_are_refused_and_a_range_of_zero_is_none() {
+    let dir = scratch("gyro-cal-degenerate");
+    let swapped = calibration(false).replace(
+        "[[1.01, 0.0, 0.0], [0.0, 0.985, 0.0], [0.0, 0.0, 1.02]]",
+        "[[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]",
+    );
+    assert!(swapped.contains("[[0.0, 1.0, 0.0]"));
+    let p = dir.join("swapped.json");
+    std::fs::write(&p, &swapped).unwrap();
+    let p = p.to_str().unwrap();
+    run(EXE, &["export", "--to", "px4", p, "--range-dps", "300"], "").fails(2, "CAL_ACC0_XSCALE");
+    run(
+        EXE,
+        &["export", "--to", "ardupilot", p, "--range-dps", "300"],
+        "",
+    )
+    .fails(2, "INS_ACCSCAL_X");
+    let out = dir.join("imu_tk");
+    run(
+        EXE,
+        &[
+            "export",
+            "--to",
+            "imu_tk",
+            p,
+            "--out-dir",
+            out.to_str().unwrap(),
+        ],
+        "",
+    )
+    .fails(2, "zero on its diagonal");
+    assert!(
+        !out.join("acc.calib").exists() && !out.join("gyro.calib").exists(),
+        "nothing half-written"
+    );
+    let at_rest = calibration(false).replace(
+        "\"input_unit\": \"deg/s\",",
+        "\"input_unit\": \"deg/s\", \"plateaus\": [{\"rate\": 0.0}],",
+    );
+    let q = dir.join("at-rest.json");
+    std::fs::write(&q, at_rest).unwrap();
+    run(EXE, &["export", "--to", "px4", q.to_str().unwrap()], "").fails(2, "--range-dps");
 }

@@ -507,7 +507,12 @@ fn read_csv_kinds(args: &Cli, kind: Kind) -> Result<(Vec<Series>, Option<Error>)
     let mut series = Vec::new();
     for (i, (flag_role, path)) in files.iter().enumerate() {
         let given = if i == 0 { layout.as_ref() } else { None };
-        let flag = if i == 0 { "PATH" } else { flag_role.flag() };
+        // An export folder's files are PATH's; only a flag's file is named by its flag.
+        let flag = if i == 0 || kind == Kind::XioFolder {
+            "PATH"
+        } else {
+            flag_role.flag()
+        };
         let stream = (files.len() == 1).then_some(args.output);
         let (s, role, failure) = layouts::read_csv(path, flag, given, args.sample_rate_hz, stream)?;
         if i == 0 && role != Role::Gyro {
