@@ -294,7 +294,7 @@ struct Thermal {
 
     /// Write PX4's thermal-compensation parameters (`param set` lines) to
     /// FILE: the gyro's TC_G0_*, and the accelerometer's TC_A0_* when the
-    /// input has `ax ay az` (in g).
+    /// input has `ax ay az` (in g) and their fit is not refused (stderr says why).
     #[arg(long, value_name = "FILE")]
     px4_params: Option<PathBuf>,
 

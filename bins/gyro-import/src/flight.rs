@@ -356,7 +356,7 @@ fn finish(
                     format!("{} {}", w.role.flag(), w.source),
                     format!(
                         "no such topic or message in {place}; it has {}",
-                        seen.join(", ")
+                        seen.iter().map(|t| shown(t)).collect::<Vec<_>>().join(", ")
                     ),
                 ));
             }

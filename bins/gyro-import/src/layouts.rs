@@ -420,7 +420,7 @@ pub fn read_csv(
         format!(
             "{flag} {} ({})",
             path.display(),
-            layout.name.as_deref().unwrap_or("--layout")
+            layout.name.as_deref().map_or("--layout".into(), shown)
         ),
         &names,
         live,
@@ -438,7 +438,7 @@ pub fn read_csv(
                     path.display().to_string(),
                     format!(
                         "a {} file has no time column: give its rate with --sample-rate-hz",
-                        layout.name.as_deref().unwrap_or("CSV")
+                        layout.name.as_deref().map_or("CSV".into(), shown)
                     ),
                 ));
             }
