@@ -22,6 +22,8 @@ struct Live {
     written: usize,
     backwards: u64,
     last: i64,
+    /// One record's cells, kept between records.
+    cells: Vec<Cell<'static>>,
 }
 
 /// The samples of one source, in the records' units.
@@ -83,6 +85,7 @@ impl Series {
             written: 0,
             backwards: 0,
             last: i64::MIN,
+            cells: Vec::with_capacity(names.len()),
         }));
         Ok(s)
     }
@@ -91,10 +94,11 @@ impl Series {
     pub fn push(&mut self, t_ns: i64, values: &[f64]) -> Result<()> {
         debug_assert_eq!(values.len(), self.columns.len());
         if let Some(live) = &mut self.live {
-            let mut cells = Vec::with_capacity(live.order.len() + 1);
-            cells.push(Cell::Num(seconds(t_ns)));
-            cells.extend(live.order.iter().map(|&i| Cell::Num(values[i])));
-            live.out.write(&cells)?;
+            live.cells.clear();
+            live.cells.push(Cell::Num(seconds(t_ns)));
+            live.cells
+                .extend(live.order.iter().map(|&i| Cell::Num(values[i])));
+            live.out.write(&live.cells)?;
             live.written += 1;
             if t_ns < live.last {
                 live.backwards += 1;
@@ -145,10 +149,10 @@ impl Series {
         let mut order: Vec<usize> = (0..self.len()).collect();
         order.sort_by_key(|&i| self.t_ns[i]);
         let t = order.iter().map(|&i| self.t_ns[i]).collect();
-        let v = order
-            .iter()
-            .flat_map(|&i| self.sample(i).to_vec())
-            .collect();
+        let mut v = Vec::with_capacity(self.values.len());
+        for &i in &order {
+            v.extend_from_slice(self.sample(i));
+        }
         self.t_ns = t;
         self.values = v;
     }
