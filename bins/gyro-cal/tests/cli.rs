@@ -49,6 +49,7 @@ fn show_reads_scale_misalignment_and_bias_from_the_matrix() {
                 &format!("{}{}", axes[r], axes[c]),
                 "mrad",
             )[4]);
+            // A ratio times 1000, as here: values of tens of mrad, so 1e-12 is a few ulp.
             assert!((v - m[r][c] / m[r][r] * 1e3).abs() < 1e-12, "{v}");
         }
     }
@@ -64,6 +65,8 @@ fn show_reads_scale_misalignment_and_bias_from_the_matrix() {
             row[r] = w0[k];
         }
         let want = det(a) / det(m);
+        // Cramer's rule against the program's inverse: the matrix's condition number is about
+        // 3, so the two differ by a few 1e-15 relative; 1e-9 is room, not a guess.
         let got = num(&row(&t, "gyro", "bias_rate", axes[r], "deg/s")[4]);
         assert!((got - want).abs() < 1e-9 * want.abs(), "{got} vs {want}");
         let h = num(&row(&t, "gyro", "bias_rate", axes[r], "deg/h")[4]);
