@@ -70,7 +70,14 @@ struct Cli {
     #[arg(long, value_name = "FILE")]
     params: Option<PathBuf>,
 
-    /// Write a Kalibr-style imu.yaml (gyroscope noise density and random walk, rad/s units).
+    /// Also analyse the accelerometer's `ax ay az` (g), for its noise density and random
+    /// walk: its curves follow the gyro's columns, --params gains an `accel` part and
+    /// --imu-yaml Kalibr's accelerometer keys (m/s^2 units).
+    #[arg(long)]
+    accel: bool,
+
+    /// Write a Kalibr-style imu.yaml (noise densities and random walks in SI units; the
+    /// accelerometer's with --accel).
     #[arg(long, value_name = "FILE")]
     imu_yaml: Option<PathBuf>,
 
@@ -104,6 +111,7 @@ pub enum Unit {
 }
 
 const AXES: [&str; 3] = ["gx", "gy", "gz"];
+const ACCEL_AXES: [&str; 3] = ["ax", "ay", "az"];
 
 fn main() -> ExitCode {
     cli::run("gyro-allan", || {
@@ -120,7 +128,12 @@ fn main() -> ExitCode {
             }
         }
         let started = std::time::Instant::now();
-        let data = read::read(args.input.as_deref())?;
+        let names: Vec<&'static str> = if args.accel {
+            AXES.iter().chain(&ACCEL_AXES).copied().collect()
+        } else {
+            AXES.to_vec()
+        };
+        let data = read::read(args.input.as_deref(), &names)?;
         let read_s = started.elapsed().as_secs_f64();
         if data.axes[0].is_empty() {
             return Err(Error::data(
@@ -134,7 +147,7 @@ fn main() -> ExitCode {
         };
         let n = data.axes[0].len();
         let source = data.source.clone();
-        let (curves, params) = analyse(&args, data.axes, &source, tau0, grid)?;
+        let (curves, params) = analyse(&args, data.axes, &names, &source, tau0, grid)?;
         if args.timing {
             let total = started.elapsed().as_secs_f64();
             cli::note(format!(
@@ -142,14 +155,20 @@ fn main() -> ExitCode {
                 total - read_s
             ));
         }
-        write_curves(&args, &curves)?;
+        write_curves(&args, &names, &curves)?;
         for (a, p) in AXES.iter().zip(&params) {
             cli::note(summary_line(a, p, args.gyro_unit));
         }
-        for note in short_recording_notes(&params, n as f64 * tau0) {
+        for (a, p) in ACCEL_AXES.iter().zip(params.iter().skip(3)) {
+            cli::note(accel_summary_line(a, p));
+        }
+        for note in short_recording_notes(&params[..3], n as f64 * tau0) {
             cli::note(note);
         }
-        let r: Vec<f64> = params.iter().map(|p| p.sample_dev * p.sample_dev).collect();
+        let r: Vec<f64> = params[..3]
+            .iter()
+            .map(|p| p.sample_dev * p.sample_dev)
+            .collect();
         cli::note(format!(
             "for gyro-kalman: --r {:e},{:e},{:e}",
             r[0], r[1], r[2]
@@ -170,13 +189,14 @@ fn grid(args: &Cli) -> Result<Grid> {
     })
 }
 
-/// The Allan curve and noise parameters of each axis of AXES (samples of SOURCE every TAU0
-/// seconds). The three axes at once, one thread each (the work is memory-bound sums over
-/// the whole recording); each rate column is turned into phase in place, so no second copy
-/// of the recording is made.
+/// The Allan curve and noise parameters of each axis (named NAMES; samples of SOURCE every
+/// TAU0 seconds). The axes at once, one thread each (the work is memory-bound sums over the
+/// whole recording); each rate column is turned into phase in place, so no second copy of
+/// the recording is made.
 fn analyse(
     args: &Cli,
-    axes: [Vec<f64>; 3],
+    axes: Vec<Vec<f64>>,
+    names: &[&'static str],
     source: &str,
     tau0: f64,
     grid: Grid,
@@ -186,7 +206,7 @@ fn analyse(
     // Too few samples for any tau is refused per axis, by allan::check_samples.
     let factors = allan::factors(n_phase, grid);
     let bar = cli::progress_bar(
-        3 * factors.len() as u64,
+        (names.len() * factors.len()) as u64,
         "gyro-allan {bar:40} {pos}/{len} taus",
     );
     let overlapping = !args.non_overlapping;
@@ -194,7 +214,7 @@ fn analyse(
     let results: Vec<Result<(Vec<Point>, NoiseParams)>> = std::thread::scope(|scope| {
         let handles: Vec<_> = axes
             .into_iter()
-            .zip(AXES)
+            .zip(names.iter().copied())
             .map(|(mut x, axis)| {
                 let (factors, bar) = (&factors, &bar);
                 let bad = move |what: String| {
@@ -227,8 +247,8 @@ fn analyse(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let mut curves: Vec<Vec<Point>> = Vec::with_capacity(3);
-    let mut params: Vec<NoiseParams> = Vec::with_capacity(3);
+    let mut curves: Vec<Vec<Point>> = Vec::with_capacity(names.len());
+    let mut params: Vec<NoiseParams> = Vec::with_capacity(names.len());
     for r in results {
         let (c, p) = r?;
         curves.push(c);
@@ -237,24 +257,28 @@ fn analyse(
     Ok((curves, params))
 }
 
-/// The curves on stdout: tau, each axis's deviation, then each axis's confidence interval.
-fn write_curves(args: &Cli, curves: &[Vec<Point>]) -> Result<()> {
-    let mut names: Vec<String> = ["tau", "adev_gx", "adev_gy", "adev_gz"]
-        .map(String::from)
-        .to_vec();
-    for a in AXES {
-        names.push(format!("lo_{a}"));
-        names.push(format!("hi_{a}"));
+/// The curves on stdout: tau, then for the gyro (and the accelerometer after it) each axis's
+/// deviation followed by each axis's confidence interval.
+fn write_curves(args: &Cli, axes: &[&str], curves: &[Vec<Point>]) -> Result<()> {
+    let mut names: Vec<String> = vec!["tau".into()];
+    for sensor in axes.chunks(3) {
+        names.extend(sensor.iter().map(|a| format!("adev_{a}")));
+        for a in sensor {
+            names.push(format!("lo_{a}"));
+            names.push(format!("hi_{a}"));
+        }
     }
     let cols: Vec<&str> = names.iter().map(String::as_str).collect();
     let mut out = RecordWriter::stdout(args.output, &cols, false)?;
     let rows = curves.iter().map(Vec::len).min().unwrap_or(0);
     for i in 0..rows {
         let mut cells = vec![Cell::Num(curves[0][i].tau)];
-        cells.extend(curves.iter().map(|c| Cell::Num(c[i].dev)));
-        for c in curves {
-            cells.push(Cell::Num(c[i].lo));
-            cells.push(Cell::Num(c[i].hi));
+        for sensor in curves.chunks(3) {
+            cells.extend(sensor.iter().map(|c| Cell::Num(c[i].dev)));
+            for c in sensor {
+                cells.push(Cell::Num(c[i].lo));
+                cells.push(Cell::Num(c[i].hi));
+            }
         }
         out.write(&cells)?;
     }
@@ -272,26 +296,26 @@ fn write_files(
     curves: &[Vec<Point>],
     params: &[NoiseParams],
 ) -> Result<()> {
+    let gyro: [NoiseParams; 3] = [params[0], params[1], params[2]];
+    let mut report = NoiseReport::new(
+        source,
+        n,
+        tau0,
+        unit_name(args.gyro_unit),
+        to_dps(args.gyro_unit),
+        &gyro,
+    );
+    if let [ax, ay, az] = params[3..] {
+        report = report.with_accel(&[ax, ay, az]);
+    }
     if let Some(path) = &args.params {
-        let params: [NoiseParams; 3] = [params[0], params[1], params[2]];
-        let report = NoiseReport::new(
-            source,
-            n,
-            tau0,
-            unit_name(args.gyro_unit),
-            to_dps(args.gyro_unit),
-            &params,
-        );
         outs.write(path, report.to_json_string().as_bytes())?;
     }
     if let Some(path) = &args.imu_yaml {
-        outs.write(
-            path,
-            imu_yaml(params, args.gyro_unit, 1.0 / tau0).as_bytes(),
-        )?;
+        outs.write(path, imu_yaml(&report).as_bytes())?;
     }
     if let Some(path) = &args.plot {
-        let svg = plot::curves(curves, params, unit_name(args.gyro_unit))?;
+        let svg = plot::curves(&curves[..3], &params[..3], unit_name(args.gyro_unit))?;
         outs.write(path, svg.as_bytes())?;
     }
     Ok(())
@@ -373,38 +397,35 @@ fn summary_line(axis: &str, p: &NoiseParams, unit: Unit) -> String {
     s
 }
 
-fn imu_yaml(params: &[NoiseParams], unit: Unit, rate_hz: f64) -> String {
-    let to_rad = to_dps(unit).map(|f| f * std::f64::consts::PI / 180.0);
-    // The largest of the axes that show the term; None when no axis does (a recording too
-    // short for the +1/2 slope of rate random walk, say). A zero would tell Kalibr the term
-    // is absent, so an unmeasured one is left commented out for the user to fill in.
-    let worst =
-        |f: &dyn Fn(&NoiseParams) -> Option<f64>| params.iter().filter_map(f).reduce(f64::max);
-    let (scale, head, n_unit, k_unit) = match to_rad {
-        Some(r) => (
-            r,
-            "# Gyroscope noise from gyro-allan (the largest of the three axes), Kalibr's imu.yaml keys.\n\
-             # Accelerometer entries are not measured by gyro-allan and are left out.\n",
-            "rad/s/sqrt(Hz)",
-            "rad/s^2/sqrt(Hz)",
-        ),
-        None => (
-            1.0,
-            "# Gyroscope noise from gyro-allan in counts: calibrate first (gyro-apply) for rad/s.\n",
-            "counts/sqrt(Hz)",
-            "counts/s/sqrt(Hz)",
-        ),
+/// Kalibr's imu.yaml: the noise keys of the report, with a head saying where they come from.
+fn imu_yaml(report: &NoiseReport) -> String {
+    let noise = report.kalibr();
+    let head = match (noise.gyro_in_si, report.accel.is_some()) {
+        (false, _) => {
+            "# Noise from gyro-allan in counts: calibrate first (gyro-apply) for rad/s.\n"
+        }
+        (true, true) => {
+            "# Noise from gyro-allan (the largest of the three axes of each sensor), Kalibr's imu.yaml keys.\n"
+        }
+        (true, false) => {
+            "# Gyroscope noise from gyro-allan (the largest of the three axes), Kalibr's imu.yaml keys.\n# The accelerometer's entries need gyro-allan --accel.\n"
+        }
     };
-    let line = |key: &str, v: Option<f64>, unit: &str, slope: &str| match v {
-        Some(v) => format!("{key}: {:e}   # {unit}\n", v * scale),
-        None => format!(
-            "# {key}: not measured: no axis's curve shows the {slope} slope (record for longer)\n"
-        ),
-    };
+    format!("{head}{}", noise.yaml_lines())
+}
+
+/// The accelerometer's line on stderr, in g and in the units its datasheets quote.
+fn accel_summary_line(axis: &str, p: &NoiseParams) -> String {
+    let fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4e}"));
+    // g/sqrt(Hz) * 9.80665 = m/s^2/sqrt(Hz) = m/s/sqrt(s); * 60 = m/s/sqrt(h).
     format!(
-        "{head}{}{}update_rate: {rate_hz}\n",
-        line("gyroscope_noise_density", worst(&|p| p.n), n_unit, "-1/2"),
-        line("gyroscope_random_walk", worst(&|p| p.k), k_unit, "+1/2"),
+        "{axis}: N {} g/sqrt(Hz), B {:.4e} g at tau {:.3} s, K {} g/sqrt(s) (VRW {} m/s/sqrt(h), bias instability {:.4} mg)",
+        fmt(p.n),
+        p.b,
+        p.b_tau,
+        fmt(p.k),
+        p.n.map_or("-".to_string(), |n| format!("{:.4}", n * 9.80665 * 60.0)),
+        p.b * 1e3
     )
 }
 
@@ -422,6 +443,8 @@ mod tests {
             min_dev: 0.0066,
             b_at_longest_tau: false,
             sample_dev: 0.1,
+            n_interval: None,
+            k_interval: None,
         }
     }
 
@@ -434,7 +457,8 @@ mod tests {
             params(Some(0.03), None),
             params(None, None),
         ];
-        let y = imu_yaml(&p, Unit::DegPerS, 200.0);
+        let report = NoiseReport::new("t", 10, 0.005, "deg/s", Some(1.0), &p);
+        let y = imu_yaml(&report);
         let n = 0.03 * std::f64::consts::PI / 180.0;
         let line = y
             .lines()
@@ -453,6 +477,6 @@ mod tests {
             "{y}"
         );
         assert!(y.contains("# gyroscope_random_walk: not measured"), "{y}");
-        assert!(y.contains("update_rate: 200"));
+        assert!(y.contains("update_rate: 200.0"), "{y}");
     }
 }

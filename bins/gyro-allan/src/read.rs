@@ -21,26 +21,25 @@ use polars::prelude::*;
 
 pub struct Data {
     pub source: String,
-    /// gx, gy, gz.
-    pub axes: [Vec<f64>; 3],
+    /// One column per axis asked for, in that order.
+    pub axes: Vec<Vec<f64>>,
     /// The median sampling interval of `t`, if it has one.
     pub tau0: Option<f64>,
 }
 
-const COLUMNS: [&str; 4] = ["t", "gx", "gy", "gz"];
-
-/// Reads the recording at `path` (`None` or `-`: stdin). The file is opened once: a regular
-/// file may be read again from its start (the fast path, then the record reader if the fast
-/// path declines it), anything else (a FIFO, `<(command)`) is read once, by the record reader.
-pub fn read(path: Option<&Path>) -> Result<Data> {
+/// Reads the columns `axes` (and `t`) of the recording at `path` (`None` or `-`: stdin). The
+/// file is opened once: a regular file may be read again from its start (the fast path, then
+/// the record reader if the fast path declines it), anything else (a FIFO, `<(command)`) is
+/// read once, by the record reader.
+pub fn read(path: Option<&Path>, axes: &[&'static str]) -> Result<Data> {
     let Some(p) = path.filter(|p| *p != Path::new("-")) else {
-        return read_records("<stdin>".into(), Box::new(std::io::stdin()));
+        return read_records("<stdin>".into(), Box::new(std::io::stdin()), axes);
     };
     let place = p.display().to_string();
     let mut f = gyrocal::error::open_named_file(p)?;
     let regular = f.metadata().is_ok_and(|m| m.is_file());
     if !regular {
-        return read_records(place, Box::new(f));
+        return read_records(place, Box::new(f), axes);
     }
     let rewind =
         |f: &mut std::fs::File| std::io::Seek::rewind(f).map_err(|e| Error::io(place.clone(), e));
@@ -50,7 +49,7 @@ pub fn read(path: Option<&Path>) -> Result<Data> {
         .flatten();
     if is_csv(&mut f, &place)? {
         rewind(&mut f)?;
-        if let Some(d) = read_polars(&f, &place, bar.as_ref()) {
+        if let Some(d) = read_polars(&f, &place, bar.as_ref(), axes) {
             return Ok(d);
         }
     }
@@ -62,8 +61,9 @@ pub fn read(path: Option<&Path>) -> Result<Data> {
                 f,
                 Box::new(move |n| bar.set(n)),
             )),
+            axes,
         ),
-        None => read_records(place, Box::new(f)),
+        None => read_records(place, Box::new(f), axes),
     }
 }
 
@@ -77,15 +77,21 @@ fn is_csv(f: &mut std::fs::File, place: &str) -> Result<bool> {
 }
 
 /// Bytes of the file parsed at a time. Big enough that polars' threads share each piece well,
-/// small against the samples kept (24 bytes each): 10 M samples are 240 MB, a piece is 8 MiB.
+/// small against the samples kept (8 bytes an axis): 10 M samples of three axes are 240 MB, a
+/// piece is 8 MiB.
 const PIECE: usize = 8 << 20;
 
 /// The fast path; `None` sends the caller to the record reader (which explains any problem).
 ///
 /// The file is read in pieces of whole lines, each parsed by polars with the header line in
-/// front, and only gx, gy and gz are kept, so that memory stays near 24 bytes a sample (a
-/// memory-mapped whole-file read held the file's pages and all four columns at once).
-fn read_polars(file: &std::fs::File, place: &str, bar: Option<&cli::Progress>) -> Option<Data> {
+/// front, and only the axes asked for are kept, so that memory stays near 8 bytes an axis a
+/// sample (a memory-mapped whole-file read held the file's pages and every column at once).
+fn read_polars(
+    file: &std::fs::File,
+    place: &str,
+    bar: Option<&cli::Progress>,
+    names: &[&'static str],
+) -> Option<Data> {
     let size = file.metadata().ok()?.len();
     let mut reader = BufReader::with_capacity(1 << 16, file);
     let mut header = Vec::new();
@@ -94,7 +100,7 @@ fn read_polars(file: &std::fs::File, place: &str, bar: Option<&cli::Progress>) -
         return None;
     }
     let width = plain_header(&header)?;
-    let mut axes: [Vec<f64>; 3] = Default::default();
+    let mut axes: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
     let mut times = Times::default();
     let mut carry: Vec<u8> = Vec::new();
     let mut done = header.len() as u64;
@@ -123,7 +129,7 @@ fn read_polars(file: &std::fs::File, place: &str, bar: Option<&cli::Progress>) -
             return None;
         }
         if body > 0 {
-            let cols = parse_piece(buf)?;
+            let cols = parse_piece(buf, names)?;
             if axes[0].is_empty() {
                 // One more than the samples: the phase made from them in place is one longer.
                 let rows = cols[0].len() as u64;
@@ -217,17 +223,20 @@ fn plain_lines_bytewise(body: &[u8], width: usize) -> bool {
     !cr && (len == 0 && commas == 0 || commas == want)
 }
 
-/// t, gx, gy, gz of one piece (the header line and whole records), or `None` if a value is
-/// missing, malformed or not finite.
-fn parse_piece(buf: Vec<u8>) -> Option<[Vec<f64>; 4]> {
-    let names: Arc<[PlSmallStr]> = COLUMNS.iter().map(|c| PlSmallStr::from(*c)).collect();
+/// `t` and the columns `axes` of one piece (the header line and whole records), or `None` if a
+/// value is missing, malformed or not finite.
+fn parse_piece(buf: Vec<u8>, axes: &[&str]) -> Option<Vec<Vec<f64>>> {
+    let names: Arc<[PlSmallStr]> = std::iter::once("t")
+        .chain(axes.iter().copied())
+        .map(PlSmallStr::from)
+        .collect();
     let mut df = CsvReadOptions::default()
         .with_has_header(true)
         .with_columns(Some(names))
         .into_reader_with_file_handle(Cursor::new(buf))
         .finish()
         .ok()?;
-    let mut take = |name: &str| -> Option<Vec<f64>> {
+    let take = |name: &str| -> Option<Vec<f64>> {
         let col = df.drop_in_place(name).ok()?;
         let col = col.cast(&DataType::Float64).ok()?;
         let ca = col.f64().ok()?;
@@ -240,7 +249,10 @@ fn parse_piece(buf: Vec<u8>) -> Option<[Vec<f64>; 4]> {
         }
         v.iter().all(|x| x.is_finite()).then_some(v)
     };
-    Some([take("t")?, take("gx")?, take("gy")?, take("gz")?])
+    std::iter::once("t")
+        .chain(axes.iter().copied())
+        .map(take)
+        .collect()
 }
 
 /// The sampling interval: the median interval of `t` (`events::median_interval`), refined to
@@ -286,7 +298,7 @@ impl Times {
     }
 }
 
-fn read_records(place: String, input: Box<dyn Read>) -> Result<Data> {
+fn read_records(place: String, input: Box<dyn Read>, names: &[&'static str]) -> Result<Data> {
     let mut s = Stream::from_parts(
         place,
         input,
@@ -294,24 +306,22 @@ fn read_records(place: String, input: Box<dyn Read>) -> Result<Data> {
         false,
         &StreamOptions::default(),
     )?;
-    let cols = [
-        s.input_col("t")?,
-        s.input_col("gx")?,
-        s.input_col("gy")?,
-        s.input_col("gz")?,
-    ];
+    let t_col = s.input_col("t")?;
+    let cols = names
+        .iter()
+        .map(|n| s.input_col(n))
+        .collect::<Result<Vec<_>>>()?;
     let mut t = Vec::new();
-    let mut axes: [Vec<f64>; 3] = Default::default();
+    let mut axes: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
     s.read_each(|row| {
-        let v = [
-            row.f64(cols[0])?,
-            row.f64(cols[1])?,
-            row.f64(cols[2])?,
-            row.f64(cols[3])?,
-        ];
-        t.push(v[0]);
-        for (a, x) in axes.iter_mut().zip(&v[1..]) {
-            a.push(*x);
+        // Every value of the row is checked before any is kept.
+        let time = row.f64(t_col)?;
+        for &c in &cols {
+            row.f64(c)?;
+        }
+        t.push(time);
+        for (a, &c) in axes.iter_mut().zip(&cols) {
+            a.push(row.f64(c)?);
         }
         Ok(())
     })?;

@@ -388,6 +388,10 @@ pub struct NoiseParams {
     /// The Allan deviation at the shortest tau (the scatter of one sample, for white noise):
     /// the zero-bias stability the paper squares into the filter's R.
     pub sample_dev: f64,
+    /// The 95 % confidence interval of `n` (see [`term_interval`]).
+    pub n_interval: Option<(f64, f64)>,
+    /// The 95 % confidence interval of `k`, the same way.
+    pub k_interval: Option<(f64, f64)>,
 }
 
 /// gyro-allan's `--params` file, which gyro-kalman reads (`--noise`) for its R: the noise
@@ -413,6 +417,133 @@ pub struct NoiseReport {
     pub kalman_r: [f64; 3],
     /// How the figures were read off the curves.
     pub method: String,
+    /// The accelerometer's figures, when it was analysed (`gyro-allan --accel`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accel: Option<AccelNoiseAxes>,
+}
+
+/// The accelerometer's three axes of a [`NoiseReport`], from specific force in g.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AccelNoiseAxes {
+    /// Always `g`: the contract's unit of `ax ay az`.
+    pub unit: String,
+    /// The x axis.
+    pub ax: AccelAxisNoise,
+    /// The y axis.
+    pub ay: AccelAxisNoise,
+    /// The z axis.
+    pub az: AccelAxisNoise,
+}
+
+/// One accelerometer axis: [`NoiseParams`] of specific force, in g and in SI units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AccelAxisNoise {
+    /// White noise density (velocity random walk), g/sqrt(Hz).
+    pub velocity_random_walk_per_rt_hz: Option<f64>,
+    /// Its 95 % confidence interval.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_random_walk_interval: Option<[f64; 2]>,
+    /// The bias instability, g.
+    pub bias_instability: f64,
+    /// The tau it is read at, seconds.
+    pub bias_instability_tau_s: f64,
+    /// The bias's random walk (acceleration random walk), g/sqrt(s).
+    pub acceleration_random_walk_per_rt_s: Option<f64>,
+    /// Its 95 % confidence interval.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub acceleration_random_walk_interval: Option<[f64; 2]>,
+    /// The deviation at the shortest tau, g.
+    pub zero_bias_stability: f64,
+    /// The noise density in Kalibr's unit, m/s^2/sqrt(Hz) (9.80665 m/s^2 a g).
+    pub noise_density_m_s2_per_rt_hz: Option<f64>,
+    /// The random walk in Kalibr's unit, m/s^3/sqrt(Hz).
+    pub random_walk_m_s3_per_rt_hz: Option<f64>,
+    /// The bias instability, mg.
+    pub bias_instability_mg: f64,
+}
+
+/// m/s^2 per g, the standard acceleration of gravity.
+const G_SI: f64 = 9.80665;
+
+impl AccelAxisNoise {
+    /// The figures of `p`, an axis in g.
+    pub fn new(p: &NoiseParams) -> Self {
+        AccelAxisNoise {
+            velocity_random_walk_per_rt_hz: p.n,
+            velocity_random_walk_interval: p.n_interval.map(|(a, b)| [a, b]),
+            bias_instability: p.b,
+            bias_instability_tau_s: p.b_tau,
+            acceleration_random_walk_per_rt_s: p.k,
+            acceleration_random_walk_interval: p.k_interval.map(|(a, b)| [a, b]),
+            zero_bias_stability: p.sample_dev,
+            noise_density_m_s2_per_rt_hz: p.n.map(|n| n * G_SI),
+            random_walk_m_s3_per_rt_hz: p.k.map(|k| k * G_SI),
+            bias_instability_mg: p.b * 1e3,
+        }
+    }
+}
+
+/// The four noise terms Kalibr and OpenVINS read, each the largest of the axes that show it
+/// (None where no axis does: a zero would tell them the term is absent), in SI units when
+/// the report's unit allows: the gyro's in rad/s/sqrt(Hz) and rad/s^2/sqrt(Hz), the
+/// accelerometer's in m/s^2/sqrt(Hz) and m/s^3/sqrt(Hz).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KalibrNoise {
+    /// `gyroscope_noise_density`.
+    pub gyro_noise_density: Option<f64>,
+    /// `gyroscope_random_walk`.
+    pub gyro_random_walk: Option<f64>,
+    /// `accelerometer_noise_density`.
+    pub accel_noise_density: Option<f64>,
+    /// `accelerometer_random_walk`.
+    pub accel_random_walk: Option<f64>,
+    /// `update_rate`, Hz.
+    pub update_rate_hz: f64,
+    /// False when the gyro's figures are in counts (not converted).
+    pub gyro_in_si: bool,
+}
+
+impl KalibrNoise {
+    /// The YAML lines of the four terms and the rate, each with its unit; a term not
+    /// measured is a comment saying so.
+    pub fn yaml_lines(&self) -> String {
+        let (gn, gk) = if self.gyro_in_si {
+            ("rad/s/sqrt(Hz)", "rad/s^2/sqrt(Hz)")
+        } else {
+            ("counts/sqrt(Hz)", "counts/s/sqrt(Hz)")
+        };
+        let line = |key: &str, v: Option<f64>, unit: &str, slope: &str| match v {
+            Some(v) => format!("{key}: {v:e}   # {unit}\n"),
+            None => format!(
+                "# {key}: not measured: no axis's curve shows the {slope} slope (record for longer)\n"
+            ),
+        };
+        let mut s = line(
+            "gyroscope_noise_density",
+            self.gyro_noise_density,
+            gn,
+            "-1/2",
+        );
+        s += &line("gyroscope_random_walk", self.gyro_random_walk, gk, "+1/2");
+        if self.accel_noise_density.is_some() || self.accel_random_walk.is_some() {
+            s += &line(
+                "accelerometer_noise_density",
+                self.accel_noise_density,
+                "m/s^2/sqrt(Hz)",
+                "-1/2",
+            );
+            s += &line(
+                "accelerometer_random_walk",
+                self.accel_random_walk,
+                "m/s^3/sqrt(Hz)",
+                "+1/2",
+            );
+        }
+        // `{:?}` keeps the decimal point of a whole rate: YAML then types it as a float.
+        s + &format!("update_rate: {:?}\n", self.update_rate_hz)
+    }
 }
 
 /// The three axes of a [`NoiseReport`].
@@ -454,6 +585,12 @@ pub struct AxisNoise {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     /// K in deg/h/sqrt(h).
     pub rate_random_walk_deg_per_h_per_rt_h: Option<f64>,
+    /// N's 95 % confidence interval, unit/sqrt(Hz).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angle_random_walk_interval: Option<[f64; 2]>,
+    /// K's 95 % confidence interval, unit/sqrt(s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_random_walk_interval: Option<[f64; 2]>,
 }
 
 impl AxisNoise {
@@ -473,6 +610,8 @@ impl AxisNoise {
             bias_instability_deg_per_h: to_dps.map(|f| p.b * f * 3600.0),
             rate_random_walk_deg_per_h_per_rt_h: to_dps
                 .and_then(|f| p.k.map(|k| k * f * 3600.0 * 60.0)),
+            angle_random_walk_interval: p.n_interval.map(|(a, b)| [a, b]),
+            rate_random_walk_interval: p.k_interval.map(|(a, b)| [a, b]),
         }
     }
 }
@@ -507,6 +646,50 @@ impl NoiseReport {
             },
             kalman_r: params.map(|p| p.sample_dev * p.sample_dev),
             method: Self::METHOD.to_string(),
+            accel: None,
+        }
+    }
+
+    /// The report with the accelerometer's axes `p` (in g) added.
+    pub fn with_accel(mut self, p: &[NoiseParams; 3]) -> Self {
+        self.accel = Some(AccelNoiseAxes {
+            unit: "g".into(),
+            ax: AccelAxisNoise::new(&p[0]),
+            ay: AccelAxisNoise::new(&p[1]),
+            az: AccelAxisNoise::new(&p[2]),
+        });
+        self
+    }
+
+    /// Kalibr's four terms (see [`KalibrNoise`]).
+    pub fn kalibr(&self) -> KalibrNoise {
+        let to_rad = match self.unit.as_str() {
+            "deg/s" => Some(std::f64::consts::PI / 180.0),
+            "rad/s" => Some(1.0),
+            _ => None,
+        };
+        let g = [&self.axes.gx, &self.axes.gy, &self.axes.gz];
+        let worst = |v: &mut dyn Iterator<Item = Option<f64>>| v.flatten().reduce(f64::max);
+        let s = to_rad.unwrap_or(1.0);
+        let (an, ak) = match &self.accel {
+            Some(a) => {
+                let a = [&a.ax, &a.ay, &a.az];
+                (
+                    worst(&mut a.iter().map(|x| x.noise_density_m_s2_per_rt_hz)),
+                    worst(&mut a.iter().map(|x| x.random_walk_m_s3_per_rt_hz)),
+                )
+            }
+            None => (None, None),
+        };
+        KalibrNoise {
+            gyro_noise_density: worst(&mut g.iter().map(|x| x.angle_random_walk_per_rt_hz))
+                .map(|v| v * s),
+            gyro_random_walk: worst(&mut g.iter().map(|x| x.rate_random_walk_per_rt_s))
+                .map(|v| v * s),
+            accel_noise_density: an,
+            accel_random_walk: ak,
+            update_rate_hz: 1.0 / self.tau0_s,
+            gyro_in_si: to_rad.is_some(),
         }
     }
 
@@ -533,6 +716,18 @@ impl NoiseReport {
                     report.kind,
                     Self::KIND
                 ),
+            ));
+        }
+        if !(report.tau0_s.is_finite() && report.tau0_s > 0.0) {
+            return Err(crate::Error::usage(
+                &place,
+                "tau0_s: the sampling interval must be a positive number",
+            ));
+        }
+        if report.accel.as_ref().is_some_and(|a| a.unit != "g") {
+            return Err(crate::Error::usage(
+                &place,
+                "accel.unit: the accelerometer's figures are in g (the contract's unit of ax ay az)",
             ));
         }
         if report.kalman_r.iter().any(|r| !(r.is_finite() && *r > 0.0)) {
@@ -630,6 +825,8 @@ pub fn noise_params(points: &[Point]) -> Result<NoiseParams, String> {
         min_dev: min.dev,
         b_at_longest_tau: usable.iter().all(|p| p.tau <= min.tau),
         sample_dev: points[0].dev,
+        n_interval: term_interval(&usable, &coef, 1, 1.0, scale),
+        k_interval: term_interval(&usable, &coef, 3, 3.0, scale),
     })
 }
 
@@ -676,6 +873,36 @@ fn noise_model(usable: &[&Point], scale: f64) -> [f64; 4] {
         }
     }
     best.map_or([0.0; 4], |b| b.1)
+}
+
+/// The 95 % confidence interval of the model's term `j` (of `[1/tau^2, 1/tau, 1, tau]`,
+/// coefficients `coef` of deviations divided by `scale`), as the parameter `sqrt(f c_j)`.
+///
+/// The overlapping estimates of neighbouring taus share their data, so the fit's covariance
+/// (which takes them as independent) is far too narrow. The interval is instead that of the
+/// one point that tells the term best: the one where the term's share of the model variance,
+/// squared, times the point's degrees of freedom is largest. Its chi-square interval (NIST SP
+/// 1065, section 5.3) less the other terms' fitted share, over the term's basis function,
+/// bounds the coefficient.
+fn term_interval(
+    usable: &[&Point],
+    coef: &[f64; 4],
+    j: usize,
+    f: f64,
+    scale: f64,
+) -> Option<(f64, f64)> {
+    if coef[j] <= 0.0 {
+        return None;
+    }
+    let basis = |t: f64| [1.0 / (t * t), 1.0 / t, 1.0, t];
+    let model = |t: f64| (0..4).map(|k| coef[k] * basis(t)[k]).sum::<f64>();
+    let share = |p: &Point| coef[j] * basis(p.tau)[j] / model(p.tau);
+    let best = usable.iter().max_by(|a, b| share(a).total_cmp(&share(b)))?;
+    let (lo, hi) = interval(best.dev / scale, best.edf, 0.95);
+    let others = model(best.tau) - coef[j] * basis(best.tau)[j];
+    let bound = |d: f64| (f * ((d * d - others).max(0.0) / basis(best.tau)[j])).sqrt() * scale;
+    let (a, b) = (bound(lo), bound(hi));
+    (a.is_finite() && b.is_finite()).then_some((a, b))
 }
 
 /// The Allan variance of a first-order Gauss-Markov process of variance `sigma^2` and

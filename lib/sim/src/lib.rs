@@ -132,8 +132,12 @@ fn default_range() -> f64 {
 pub struct AccelConfig {
     /// Bias in the output unit (g unless `matrix` scales to counts).
     pub bias_g: [f64; 3],
-    /// White noise of each sample, g.
+    /// White noise of each sample, g: a noise density of `noise_g sqrt(dt)` g/sqrt(Hz).
     pub noise_g: f64,
+    /// The bias's random walk (Kalibr's `accelerometer_random_walk`, in g), g/sqrt(s):
+    /// the bias moves by this times sqrt(dt) times a unit normal each sample.
+    #[serde(default)]
+    pub random_walk_g_rts: f64,
     /// The model `a_raw = A (a + noise) + bias` (rows: accelerometer axes; output units per
     /// g): the identity by default, so that the output is in g. imu_tk's model makes `A`
     /// upper triangular (contract section 8.1).
@@ -160,6 +164,7 @@ impl Default for AccelConfig {
         AccelConfig {
             bias_g: [0.0; 3],
             noise_g: 0.002,
+            random_walk_g_rts: 0.0,
             matrix: identity3(),
             quantise: false,
             bias_poly_g: Vec::new(),
@@ -348,6 +353,7 @@ pub struct Instrument {
     rng: ChaCha12Rng,
     gm: Vector3<f64>,
     rrw: Vector3<f64>,
+    accel_walk: Vector3<f64>,
     elapsed_s: f64,
 }
 
@@ -370,6 +376,7 @@ impl Instrument {
             rng,
             gm,
             rrw: Vector3::zeros(),
+            accel_walk: Vector3::zeros(),
             elapsed_s: 0.0,
         })
     }
@@ -423,7 +430,13 @@ impl Instrument {
             *v = v.clamp(-g.range_counts, g.range_counts);
         }
         let up_b = c_bn.transpose() * Vector3::z();
-        let noise = self.normal3() * self.cfg.accel.noise_g;
+        let mut noise = self.normal3() * self.cfg.accel.noise_g;
+        // Drawn only when asked for, so that a recording without it keeps its numbers.
+        if self.cfg.accel.random_walk_g_rts > 0.0 {
+            let n = self.normal3();
+            self.accel_walk += n * (self.cfg.accel.random_walk_g_rts * dt_s.sqrt());
+            noise += self.accel_walk;
+        }
         let a_m = Matrix3::from_fn(|r, c| self.cfg.accel.matrix[r][c]);
         // In this order, so that the identity gives the same numbers as before it existed.
         let mut a = a_m * up_b + Vector3::from(self.cfg.accel.bias_g) + a_m * noise;
