@@ -30,6 +30,10 @@ pub enum Firmware {
     /// imu_tk: `gyro.calib` and `acc.calib` (misalignment, scale, bias), into --out-dir.
     #[value(name = "imu_tk")]
     ImuTk,
+    /// Kalibr: `imu.yaml`, the four noise terms of --noise.
+    Kalibr,
+    /// OpenVINS: `kalibr_imu_chain.yaml`, the noise of --noise and the intrinsics.
+    Openvins,
 }
 
 /// How the export is asked for.
@@ -68,7 +72,7 @@ pub struct Export {
 }
 
 /// rad/s per unit of the gyro's input.
-fn gyro_to_rad(cal: &Calibration, sensor_scale: Option<f64>) -> Result<f64> {
+pub fn gyro_to_rad(cal: &Calibration, sensor_scale: Option<f64>) -> Result<f64> {
     match (cal.input_unit.as_str(), sensor_scale) {
         ("deg/s", None) => Ok(std::f64::consts::PI / 180.0),
         ("rad/s", None) => Ok(1.0),
@@ -121,10 +125,10 @@ pub fn export(cal: &Calibration, req: &Request) -> Result<Export> {
     let (gyro_off, acc_off, acc_scale) = match req.to {
         Firmware::Px4 => ("CAL_GYRO0_{A}OFF", "CAL_ACC0_{A}OFF", "CAL_ACC0_{A}SCALE"),
         Firmware::Ardupilot => ("INS_GYROFFS_{A}", "INS_ACCOFFS_{A}", "INS_ACCSCAL_{A}"),
-        Firmware::ImuTk => {
+        Firmware::ImuTk | Firmware::Kalibr | Firmware::Openvins => {
             return Err(Error::usage(
-                "--to imu_tk",
-                "imu_tk's files are written by --out-dir",
+                "--to",
+                "not a firmware's parameter file: written by its own export",
             ));
         }
     };
@@ -224,7 +228,7 @@ pub fn render(x: &Export, req: &Request) -> String {
                 let _ = writeln!(s, "1\t1\t{n}\t{}\t{ty}", value(n, *v));
             }
         }
-        (Firmware::Ardupilot | Firmware::ImuTk, _) => {
+        (_, _) => {
             for (n, v) in &x.params {
                 let _ = writeln!(s, "{n},{}", value(n, *v));
             }
@@ -249,7 +253,7 @@ pub fn loss_note(x: &Export, req: &Request) -> Vec<String> {
     let fw = match req.to {
         Firmware::Px4 => "PX4",
         Firmware::Ardupilot => "ArduPilot",
-        Firmware::ImuTk => "imu_tk",
+        _ => "the format",
     };
     let l = &x.loss;
     let mut notes = vec![format!(

@@ -164,9 +164,7 @@ pub fn from_firmware(params: &[(String, f64)], fw: Firmware, place: &str) -> Res
     let axes = ["X", "Y", "Z"];
     let (goff, aoff, ascale) = match fw {
         Firmware::Px4 => ("CAL_GYRO0_{A}OFF", "CAL_ACC0_{A}OFF", "CAL_ACC0_{A}SCALE"),
-        Firmware::Ardupilot | Firmware::ImuTk => {
-            ("INS_GYROFFS_{A}", "INS_ACCOFFS_{A}", "INS_ACCSCAL_{A}")
-        }
+        _ => ("INS_GYROFFS_{A}", "INS_ACCOFFS_{A}", "INS_ACCSCAL_{A}"),
     };
     let pick = |pattern: &str| -> Option<Vector3<f64>> {
         let v: Option<Vec<f64>> = axes

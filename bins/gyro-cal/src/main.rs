@@ -13,6 +13,7 @@ mod export;
 mod formats;
 mod params;
 mod show;
+mod vio;
 
 /// Calibration files as a person reads them, and two of them compared.
 ///
@@ -66,7 +67,7 @@ enum Cmd {
     /// A calibration as a flight stack's parameters, on stdout; what the format cannot hold
     /// is stated on stderr as the largest error it leaves over the calibrated range.
     #[command(
-        after_help = "Examples:\n  gyro-cal export --to px4 cal.json > gyrocal.params\n  gyro-cal export --to ardupilot --range-dps 500 cal.json > gyrocal.param"
+        after_help = "Examples:\n  gyro-cal export --to px4 cal.json > gyrocal.params\n  gyro-cal export --to ardupilot --range-dps 500 cal.json > gyrocal.param\n  gyro-cal export --to openvins --noise noise.json cal.json > kalibr_imu_chain.yaml"
     )]
     Export {
         /// The calibration file.
@@ -91,6 +92,13 @@ enum Cmd {
         /// For a format of several files (imu_tk): the folder they are written into.
         #[arg(long, value_name = "DIR", required_if_eq("to", "imu_tk"))]
         out_dir: Option<PathBuf>,
+        /// Kalibr and OpenVINS: gyro-allan's noise report (`--params`, with `--accel`) of the
+        /// corrected recording.
+        #[arg(long, value_name = "FILE", required_if_eq_any([("to", "kalibr"), ("to", "openvins")]))]
+        noise: Option<PathBuf>,
+        /// Kalibr and OpenVINS: the IMU's topic.
+        #[arg(long, value_name = "TOPIC", default_value = "/imu0")]
+        rostopic: String,
     },
     /// Another system's calibration read back into a calibration file, on stdout: PX4's or
     /// ArduPilot's parameter file, or imu_tk's gyro.calib (and acc.calib; told apart by
@@ -130,9 +138,15 @@ fn main() -> ExitCode {
                 range_dps,
                 device_id,
                 out_dir,
+                noise,
+                rostopic,
             } => {
-                if to == export::Firmware::ImuTk {
-                    return imu_tk_main(&cal, out_dir.as_deref());
+                match to {
+                    export::Firmware::ImuTk => return imu_tk_main(&cal, out_dir.as_deref()),
+                    export::Firmware::Kalibr | export::Firmware::Openvins => {
+                        return vio_main(&cal, to, noise.as_deref(), &rostopic, sensor_scale);
+                    }
+                    _ => {}
                 }
                 let req = export::Request {
                     to,
@@ -187,6 +201,37 @@ fn imu_tk_main(cal: &std::path::Path, out_dir: Option<&std::path::Path>) -> Resu
     outs.finish()
 }
 
+fn vio_main(
+    cal: &std::path::Path,
+    to: export::Firmware,
+    noise: Option<&std::path::Path>,
+    rostopic: &str,
+    sensor_scale: Option<f64>,
+) -> Result<()> {
+    vio::check_topic(rostopic)?;
+    let c = cli::files::calibration(cal)?;
+    let path = noise.ok_or_else(|| {
+        Error::usage(
+            "--noise",
+            "Kalibr's and OpenVINS's files hold the noise: give gyro-allan's report",
+        )
+    })?;
+    let report = cli::files::noise_report(path)?;
+    let n = vio::noise(&report, &path.display().to_string())?;
+    let to_rad = export::gyro_to_rad(&c, sensor_scale)?;
+    let openvins = to == export::Firmware::Openvins;
+    let text = if openvins {
+        let x = vio::intrinsics(&c, to_rad, &cal.display().to_string())?;
+        vio::openvins_yaml(&n, rostopic, &x)
+    } else {
+        vio::kalibr_yaml(&n, rostopic)
+    };
+    for note in vio::notes(&c, &n, openvins, to_rad) {
+        cli::note(note);
+    }
+    cli::files::write_stdout(&text)
+}
+
 fn import_main(from: export::Firmware, files: &[PathBuf], gyro_unit: &str) -> Result<()> {
     let cal = match from {
         export::Firmware::ImuTk => {
@@ -206,6 +251,18 @@ fn import_main(from: export::Firmware, files: &[PathBuf], gyro_unit: &str) -> Re
                 ));
             }
             formats::from_imu_tk_files(gyro, accel.map(PathBuf::as_path), gyro_unit)?
+        }
+        export::Firmware::Kalibr => {
+            return Err(Error::usage_msg(
+                "Kalibr's imu.yaml holds only noise, no calibration: there is nothing to import",
+            ));
+        }
+        export::Firmware::Openvins => {
+            if files.len() != 1 {
+                return Err(Error::usage_msg("OpenVINS's intrinsics are one file"));
+            }
+            let (place, text) = gyrocal_core::error::read_named_file(&files[0])?;
+            vio::from_openvins(&text, &place)?
         }
         fw => {
             if files.len() != 1 {
