@@ -49,6 +49,8 @@ pub struct Request {
     pub range_dps: Option<f64>,
     /// The sensors' device ids, for the `_ID` parameters.
     pub device_id: Option<i64>,
+    /// The magnetometer's raw unit, for a file whose `mag` part states none.
+    pub mag_unit: Option<String>,
 }
 
 /// What the parameters leave uncorrected: the largest error per axis over the range.
@@ -60,6 +62,8 @@ pub struct Loss {
     pub range_dps: f64,
     /// The accelerometer's, mg, over every specific force within 1 g on each axis.
     pub accel_mg: Option<Vector3<f64>>,
+    /// The magnetometer's, mG, over every field of the part's strength.
+    pub mag_mgauss: Option<Vector3<f64>>,
 }
 
 /// The parameters, in order, and what they leave uncorrected.
@@ -154,6 +158,10 @@ pub fn export(cal: &Calibration, req: &Request) -> Result<Export> {
         // The firmware is left with D A a where the truth is a.
         accel_mg = Some(box_max(&(d * a.matrix - Matrix3::identity()), 1.0) * 1e3);
     }
+    let mag_mgauss = match &cal.mag {
+        Some(m) => Some(magnetometer(&mut params, m, req)?),
+        None => None,
+    };
     if req.to == Firmware::Px4 {
         // PX4 takes off the thermal offset as well as the offset: the offset holds the bias
         // at the reference temperature, so the thermal polynomial starts from zero there.
@@ -180,8 +188,73 @@ pub fn export(cal: &Calibration, req: &Request) -> Result<Export> {
             gyro_dps: box_max(&e_gyro, range),
             range_dps: range,
             accel_mg,
+            mag_mgauss,
         },
     })
+}
+
+/// The magnetometer's parameters. gyrocal corrects `S^-1 (m - b)`; PX4 `scale (data -
+/// offset)` in gauss, ArduPilot `matrix (data + offsets)` in milligauss, each matrix
+/// symmetric (a diagonal and three off-diagonals, XY, XZ, YZ): the symmetric part of `S^-1`
+/// is exported and what the rest would have corrected is the loss, over every field of the
+/// part's strength (the largest of `|e_i^T E m|` over `|m| = field` is `field |row_i(E)|`).
+fn magnetometer(
+    params: &mut Vec<(String, f64)>,
+    m: &gyrocal::cal::MagModel,
+    req: &Request,
+) -> Result<Vector3<f64>> {
+    let unit = req
+        .mag_unit
+        .as_deref()
+        .or(m.input_unit.as_deref())
+        .ok_or_else(|| Error::usage("--mag-unit", "the magnetometer part states no input_unit: say the unit of its raw field (uT, gauss or mG)"))?;
+    let to_gauss = gyrocal::cal::gauss_per(unit).ok_or_else(|| {
+        Error::usage(
+            "--mag-unit",
+            format!("a magnetometer in {unit} has no conversion to gauss this exporter knows"),
+        )
+    })?;
+    let inv = m
+        .matrix
+        .try_inverse()
+        .ok_or_else(|| Error::usage("mag.matrix", "cannot be inverted"))?;
+    let sym = (inv + inv.transpose()) / 2.0;
+    if (0..3).any(|i| sym[(i, i)] <= 0.0) {
+        return Err(Error::usage(
+            "mag.matrix",
+            "the correction's diagonal is not positive: neither firmware takes such a scale",
+        ));
+    }
+    let off = [(0, 1), (0, 2), (1, 2)];
+    let axes = ["X", "Y", "Z"];
+    for i in 0..3 {
+        let (n, v) = match req.to {
+            Firmware::Px4 => (format!("CAL_MAG0_{}OFF", axes[i]), m.bias[i] * to_gauss),
+            _ => (
+                format!("COMPASS_OFS_{}", axes[i]),
+                -m.bias[i] * to_gauss * 1e3,
+            ),
+        };
+        params.push((n, v));
+    }
+    for (i, a) in axes.iter().enumerate() {
+        let n = match req.to {
+            Firmware::Px4 => format!("CAL_MAG0_{a}SCALE"),
+            _ => format!("COMPASS_DIA_{a}"),
+        };
+        params.push((n, sym[(i, i)]));
+    }
+    for (k, a) in axes.iter().enumerate() {
+        let n = match req.to {
+            Firmware::Px4 => format!("CAL_MAG0_{a}ODIAG"),
+            _ => format!("COMPASS_ODI_{a}"),
+        };
+        params.push((n, sym[off[k]]));
+    }
+    let e = sym * m.matrix - Matrix3::identity();
+    Ok(Vector3::from_fn(|i, _| {
+        e.row(i).norm() * m.field * to_gauss * 1e3
+    }))
 }
 
 /// PX4's `TC_{kind}0_*` of a temperature model whose unit is `to_si` SI units.
@@ -264,6 +337,12 @@ pub fn loss_note(x: &Export, req: &Request) -> Vec<String> {
         notes.push(format!(
             "{fw} holds no accelerometer misalignment: over +-1 g on every axis the offsets and scales leave up to {:.3}, {:.3}, {:.3} mg (x, y, z)",
             a.x, a.y, a.z
+        ));
+    }
+    if let Some(m) = l.mag_mgauss {
+        notes.push(format!(
+            "{fw} holds only a symmetric magnetometer matrix: over every field of the part's strength its rotation part leaves up to {:.3}, {:.3}, {:.3} mG (x, y, z)",
+            m.x, m.y, m.z
         ));
     }
     if req.sensor_scale.is_some() {

@@ -89,6 +89,10 @@ enum Cmd {
         /// PX4: the sensors' device id, for CAL_GYRO0_ID and CAL_ACC0_ID.
         #[arg(long, value_name = "ID")]
         device_id: Option<i64>,
+        /// The magnetometer's raw unit (uT, gauss or mG), for a file whose `mag` part does
+        /// not state it (gyro-magfit --mag-unit writes it).
+        #[arg(long, value_name = "UNIT")]
+        mag_unit: Option<String>,
         /// For a format of several files (imu_tk): the folder they are written into.
         #[arg(long, value_name = "DIR", required_if_eq("to", "imu_tk"))]
         out_dir: Option<PathBuf>,
@@ -137,6 +141,7 @@ fn main() -> ExitCode {
                 sensor_scale,
                 range_dps,
                 device_id,
+                mag_unit,
                 out_dir,
                 noise,
                 rostopic,
@@ -154,6 +159,7 @@ fn main() -> ExitCode {
                     sensor_scale,
                     range_dps,
                     device_id,
+                    mag_unit,
                 };
                 export_main(&cal, &req)
             }

@@ -374,3 +374,162 @@ fn matrices_no_format_can_hold_are_refused_and_a_range_of_zero_is_none() {
     std::fs::write(&q, at_rest).unwrap();
     run(EXE, &["export", "--to", "px4", q.to_str().unwrap()], "").fails(2, "--range-dps");
 }
+
+/// A calibration whose magnetometer part is `m_raw = S m + b` in uT, strength 50 uT.
+fn mag_calibration(s: &str) -> String {
+    format!(
+        r#"{{"kind": "gyrocal.gyro.v1", "matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "bias": [0, 0, 0],
+"input_unit": "deg/s", "output_unit": "deg/s",
+"mag": {{"matrix": {s}, "bias": [12.5, -7.25, 30.0], "field": 50.0, "input_unit": "uT"}}}}"#
+    )
+}
+
+/// Fields of 50 uT in many directions (and along each row of a matrix's error, where the
+/// largest per-axis error sits) through `m_raw = S m + b`: the raw field and the truth.
+fn mag_samples(
+    s: &nalgebra::Matrix3<f64>,
+    b: &nalgebra::Vector3<f64>,
+) -> Vec<(nalgebra::Vector3<f64>, nalgebra::Vector3<f64>)> {
+    let mut dirs: Vec<nalgebra::Vector3<f64>> = Vec::new();
+    for i in 0..40 {
+        for j in 0..40 {
+            let (th, ph) = (
+                std::f64::consts::PI * (i as f64 + 0.5) / 40.0,
+                2.0 * std::f64::consts::PI * j as f64 / 40.0,
+            );
+            dirs.push(nalgebra::Vector3::new(
+                th.sin() * ph.cos(),
+                th.sin() * ph.sin(),
+                th.cos(),
+            ));
+        }
+    }
+    let inv = s.try_inverse().unwrap();
+    let sym = (inv + inv.transpose()) / 2.0;
+    let e = sym * s - nalgebra::Matrix3::identity();
+    for i in 0..3 {
+        let r = e.row(i).transpose();
+        if r.norm() > 0.0 {
+            dirs.push(r.normalize());
+            dirs.push(-r.normalize());
+        }
+    }
+    dirs.iter()
+        .map(|d| (s * (d * 50.0) + b, d * 50.0))
+        .collect()
+}
+
+/// PX4's magnetometer `scale (data - offset)` in gauss (Magnetometer.cpp: SCALE on the
+/// diagonal, ODIAG X, Y, Z at XY, XZ, YZ, symmetric) and ArduPilot's `matrix (data +
+/// offsets)` in milligauss (AP_Compass: DIA on the diagonal, ODI X, Y, Z at XY, XZ, YZ),
+/// each against the truth in mG: equal to 1e-6 when gyrocal's correction is symmetric, and
+/// otherwise the largest difference on each axis is the stated loss.
+#[test]
+fn magnetometer_parameters_correct_as_each_firmware_does_and_state_their_loss() {
+    let symmetric = "[[1.05, 0.02, -0.01], [0.02, 0.97, 0.015], [-0.01, 0.015, 1.02]]";
+    let skewed = "[[1.05, 0.03, -0.01], [0.01, 0.97, 0.025], [-0.02, 0.005, 1.02]]";
+    let dir = scratch("gyro-cal-export-mag");
+    for (s_text, exact) in [(symmetric, true), (skewed, false)] {
+        let cal = dir.join("cal.json");
+        std::fs::write(&cal, mag_calibration(s_text)).unwrap();
+        let v: serde_json::Value = serde_json::from_str(s_text).unwrap();
+        let s = nalgebra::Matrix3::from_fn(|r, c| v[r][c].as_f64().unwrap());
+        let b = nalgebra::Vector3::new(12.5, -7.25, 30.0);
+        for to in ["px4", "ardupilot"] {
+            let out = run(
+                EXE,
+                &[
+                    "export",
+                    "--to",
+                    to,
+                    "--range-dps",
+                    "300",
+                    cal.to_str().unwrap(),
+                ],
+                "",
+            );
+            out.success();
+            let p = params(&out.stdout);
+            let get = |n: &str| *p.get(n).unwrap_or_else(|| panic!("{n} in {}", out.stdout));
+            let (pre, post) = if to == "px4" {
+                ("CAL_MAG0_", "")
+            } else {
+                ("COMPASS_", "")
+            };
+            let name = |what: &str, a: &str| {
+                if to == "px4" {
+                    format!("{pre}{a}{what}{post}")
+                } else {
+                    format!("{pre}{what}_{a}")
+                }
+            };
+            let (dia, odi, ofs) = if to == "px4" {
+                ("SCALE", "ODIAG", "OFF")
+            } else {
+                ("DIA", "ODI", "OFS")
+            };
+            let d = [name(dia, "X"), name(dia, "Y"), name(dia, "Z")].map(|n| get(&n));
+            let o = [name(odi, "X"), name(odi, "Y"), name(odi, "Z")].map(|n| get(&n));
+            let f = [name(ofs, "X"), name(ofs, "Y"), name(ofs, "Z")].map(|n| get(&n));
+            let mat = nalgebra::Matrix3::new(d[0], o[0], o[1], o[0], d[1], o[2], o[1], o[2], d[2]);
+            let mut worst = nalgebra::Vector3::<f64>::zeros();
+            for (raw, truth) in mag_samples(&s, &b) {
+                // uT: 0.01 gauss, 10 mG.
+                let got_mg = if to == "px4" {
+                    mat * (raw * 0.01 - nalgebra::Vector3::from(f)) * 1e3
+                } else {
+                    mat * (raw * 10.0 + nalgebra::Vector3::from(f))
+                };
+                let diff = got_mg - truth * 10.0;
+                worst = worst.zip_map(&diff, |w, x| w.max(x.abs()));
+            }
+            if exact {
+                assert!(worst.max() < 1e-6 * 500.0, "{to}: {worst}");
+            } else {
+                let said = stated(&out.stderr, "symmetric magnetometer matrix");
+                for i in 0..3 {
+                    assert!(
+                        (worst[i] - said[i]).abs() <= 0.05 * said[i] + 1e-3,
+                        "{to} axis {i}: {worst} against {said:?}\n{}",
+                        out.stderr
+                    );
+                }
+            }
+        }
+    }
+    // A part without a unit needs --mag-unit.
+    let cal = dir.join("nounit.json");
+    std::fs::write(
+        &cal,
+        mag_calibration(symmetric).replace(r#", "input_unit": "uT""#, ""),
+    )
+    .unwrap();
+    run(
+        EXE,
+        &[
+            "export",
+            "--to",
+            "px4",
+            "--range-dps",
+            "300",
+            cal.to_str().unwrap(),
+        ],
+        "",
+    )
+    .fails(2, "--mag-unit");
+    run(
+        EXE,
+        &[
+            "export",
+            "--to",
+            "px4",
+            "--range-dps",
+            "300",
+            "--mag-unit",
+            "uT",
+            cal.to_str().unwrap(),
+        ],
+        "",
+    )
+    .success();
+}

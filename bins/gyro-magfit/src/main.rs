@@ -60,6 +60,11 @@ struct Cli {
     #[arg(long, value_name = "ID")]
     instrument: Option<String>,
 
+    /// The unit of `mx my mz` (uT, gauss, mG or counts), kept in the file as
+    /// `mag.input_unit`: gyro-cal needs it to export the part to a flight stack.
+    #[arg(long, value_name = "UNIT", value_parser = mag_unit)]
+    mag_unit: Option<String>,
+
     #[command(flatten)]
     io: ReadArgs,
 }
@@ -103,7 +108,8 @@ fn main() -> ExitCode {
         };
         let (fit, why) = magfit::fit(&samples, &magfit::Options { kind })
             .map_err(|e| Error::data(&place, e.to_string()))?;
-        let model = model_of(&fit, &place)?;
+        let mut model = model_of(&fit, &place)?;
+        model.input_unit = args.mag_unit.clone();
         if let Some(path) = &args.plot {
             outs.write(path, plot::draw(&samples, &fit)?.as_bytes())?;
         }
@@ -195,6 +201,12 @@ fn report_text(
     } else {
         md.to_string()
     })
+}
+
+fn mag_unit(s: &str) -> std::result::Result<String, String> {
+    gyrocal::cal::check_mag_unit(s, "--mag-unit")
+        .map(|()| s.to_string())
+        .map_err(|e| e.what().to_string())
 }
 
 /// The file's part: S is the inverse of the fitted correction.

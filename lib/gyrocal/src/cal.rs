@@ -265,8 +265,40 @@ pub struct MagModel {
     pub bias: Vector3<f64>,
     /// The strength of the corrected field.
     pub field: f64,
+    /// The unit of the raw field, when the file states it (`mag.input_unit`: one of
+    /// [`MAG_UNITS`]); the corrected field is in the same unit.
+    pub input_unit: Option<String>,
     /// The matrix's inverse, formed once (see [`checked_inverse`]).
     inv: Matrix3<f64>,
+}
+
+/// The magnetometer units a file may state (contract section 9.2).
+pub const MAG_UNITS: &[&str] = &["uT", "gauss", "mG", "counts"];
+
+/// Gauss per unit of a physical magnetometer unit (1 gauss = 100 uT = 1000 mG).
+pub fn gauss_per(unit: &str) -> Option<f64> {
+    match unit {
+        "uT" => Some(0.01),
+        "gauss" => Some(1.0),
+        "mG" => Some(1e-3),
+        _ => None,
+    }
+}
+
+/// Refuses a magnetometer unit not in [`MAG_UNITS`], naming PLACE.
+pub fn check_mag_unit(unit: &str, place: &str) -> Result<()> {
+    if MAG_UNITS.contains(&unit) {
+        Ok(())
+    } else {
+        Err(Error::usage(
+            place,
+            format!(
+                "mag.input_unit: unknown unit {} (known: {})",
+                gyrocal_core::shown(unit),
+                MAG_UNITS.join(", ")
+            ),
+        ))
+    }
 }
 
 impl MagModel {
@@ -285,6 +317,7 @@ impl MagModel {
             matrix,
             bias,
             field,
+            input_unit: None,
         })
     }
 
@@ -295,7 +328,11 @@ impl MagModel {
 
     /// The part as the file holds it.
     pub fn to_json(&self) -> Value {
-        json!({"matrix": matrix_json(&self.matrix), "bias": vector_json(&self.bias), "field": self.field})
+        let mut v = json!({"matrix": matrix_json(&self.matrix), "bias": vector_json(&self.bias), "field": self.field});
+        if let (Some(u), Value::Object(o)) = (&self.input_unit, &mut v) {
+            o.insert("input_unit".into(), json!(u));
+        }
+        v
     }
 
     fn from_json(v: Value, place: &str) -> Result<Self> {
@@ -311,7 +348,17 @@ impl MagModel {
             Some(f) => number(&f, "mag.field", place)?,
             None => return Err(Error::usage(place, "mag.field: missing")),
         };
-        MagModel::new(matrix, bias, field, place)
+        let input_unit = match m.shift_remove("input_unit") {
+            Some(Value::String(u)) => {
+                check_mag_unit(&u, place)?;
+                Some(u)
+            }
+            Some(_) => return Err(Error::usage(place, "mag.input_unit: not a string")),
+            None => None,
+        };
+        let mut part = MagModel::new(matrix, bias, field, place)?;
+        part.input_unit = input_unit;
+        Ok(part)
     }
 }
 
