@@ -227,13 +227,10 @@ fn magnetometer(
     }
     let off = [(0, 1), (0, 2), (1, 2)];
     let axes = ["X", "Y", "Z"];
-    for i in 0..3 {
+    for (i, a) in axes.iter().enumerate() {
         let (n, v) = match req.to {
-            Firmware::Px4 => (format!("CAL_MAG0_{}OFF", axes[i]), m.bias[i] * to_gauss),
-            _ => (
-                format!("COMPASS_OFS_{}", axes[i]),
-                -m.bias[i] * to_gauss * 1e3,
-            ),
+            Firmware::Px4 => (format!("CAL_MAG0_{a}OFF"), m.bias[i] * to_gauss),
+            _ => (format!("COMPASS_OFS_{a}"), -m.bias[i] * to_gauss * 1e3),
         };
         params.push((n, v));
     }
