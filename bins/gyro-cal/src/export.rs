@@ -34,6 +34,8 @@ pub enum Firmware {
     Kalibr,
     /// OpenVINS: `kalibr_imu_chain.yaml`, the noise of --noise and the intrinsics.
     Openvins,
+    /// imucal: its calibration JSON (import only).
+    Imucal,
 }
 
 /// How the export is asked for.
@@ -129,7 +131,7 @@ pub fn export(cal: &Calibration, req: &Request) -> Result<Export> {
     let (gyro_off, acc_off, acc_scale) = match req.to {
         Firmware::Px4 => ("CAL_GYRO0_{A}OFF", "CAL_ACC0_{A}OFF", "CAL_ACC0_{A}SCALE"),
         Firmware::Ardupilot => ("INS_GYROFFS_{A}", "INS_ACCOFFS_{A}", "INS_ACCSCAL_{A}"),
-        Firmware::ImuTk | Firmware::Kalibr | Firmware::Openvins => {
+        Firmware::ImuTk | Firmware::Kalibr | Firmware::Openvins | Firmware::Imucal => {
             return Err(Error::usage(
                 "--to",
                 "not a firmware's parameter file: written by its own export",

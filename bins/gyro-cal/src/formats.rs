@@ -246,3 +246,92 @@ pub fn from_imu_tk_files(
     }
     Ok(cal)
 }
+
+/// Gravity in m/s^2 as imucal's Ferraris method takes it (its `grav` default), and as
+/// `gyro-fitk known-angle` does: an accelerometer in m/s^2 is corrected into units of it.
+const IMUCAL_GRAVITY: f64 = 9.81;
+
+/// imucal's calibration JSON (`FerrarisCalibrationInfo` and `TurntableCalibrationInfo`,
+/// format 2.x): it corrects `a = R_a^-1 K_a^-1 (acc - b_a)` and `w = R_g^-1 K_g^-1 (gyr -
+/// K_ga a - b_g)`, so gyrocal's `A = K_a R_a` (times 9.81 for raw m/s^2 into g), `a_0 = b_a`,
+/// `M = K_g R_g`, `w_0 = b_g` and `G = K_ga` per m/s^2, times 9.81 per g.
+pub fn from_imucal(text: &str, place: &str) -> Result<Calibration> {
+    let v = gyrocal_core::json::parse(text)
+        .map_err(|e| Error::usage(place, format!("not valid JSON: {e}")))?;
+    let s = |k: &str| v.get(k).and_then(|x| x.as_str());
+    match (s("cal_type"), s("_format_version")) {
+        (Some("Ferraris" | "Turntable"), Some(ver)) if ver.starts_with("2.") => {}
+        (_, None) if v.get("K_a").is_some() => {
+            return Err(Error::usage(
+                place,
+                "an imucal file from before format 2.0: imucal's own loader converts it (load_calibration_info), then save it again",
+            ));
+        }
+        _ => {
+            return Err(Error::usage(
+                place,
+                "not an imucal calibration (cal_type Ferraris or Turntable, _format_version 2.x)",
+            ));
+        }
+    }
+    let m = |k: &str| -> Result<Matrix3<f64>> {
+        let bad = || Error::usage(place, format!("{k}: not a 3 x 3 matrix of finite numbers"));
+        let rows = v
+            .get(k)
+            .and_then(|x| x.as_array())
+            .filter(|r| r.len() == 3)
+            .ok_or_else(bad)?;
+        let mut out = Matrix3::zeros();
+        for (i, row) in rows.iter().enumerate() {
+            let cells = row.as_array().filter(|c| c.len() == 3).ok_or_else(bad)?;
+            for (j, c) in cells.iter().enumerate() {
+                out[(i, j)] = c.as_f64().filter(|x| x.is_finite()).ok_or_else(bad)?;
+            }
+        }
+        Ok(out)
+    };
+    let vec3 = |k: &str| -> Result<Vector3<f64>> {
+        let bad = || Error::usage(place, format!("{k}: not three finite numbers"));
+        let a = v
+            .get(k)
+            .and_then(|x| x.as_array())
+            .filter(|r| r.len() == 3)
+            .ok_or_else(bad)?;
+        let mut out = Vector3::zeros();
+        for (i, c) in a.iter().enumerate() {
+            out[i] = c.as_f64().filter(|x| x.is_finite()).ok_or_else(bad)?;
+        }
+        Ok(out)
+    };
+    let gyro_unit = match (s("from_gyr_unit"), s("gyr_unit")) {
+        (Some("deg/s"), Some("deg/s")) => "deg/s",
+        (Some("a.u."), Some("deg/s")) => "counts",
+        (f, t) => {
+            return Err(Error::usage(
+                place,
+                format!(
+                    "a gyro calibrated from {f:?} into {t:?}: this import reads deg/s or a.u. into deg/s"
+                ),
+            ));
+        }
+    };
+    let per_g = match (s("from_acc_unit"), s("acc_unit")) {
+        (Some("m/s^2"), Some("m/s^2")) => IMUCAL_GRAVITY,
+        (f, t) => {
+            return Err(Error::usage(
+                place,
+                format!(
+                    "an accelerometer calibrated from {f:?} into {t:?}: this import reads m/s^2 into m/s^2 (raw counts have no unit a calibration file can state for its accel part)"
+                ),
+            ));
+        }
+    };
+    let mut cal = Calibration::new(m("K_g")? * m("R_g")?, vec3("b_g")?, gyro_unit, place)?;
+    cal.accel = Some(AccelModel::new(
+        m("K_a")? * m("R_a")? * per_g,
+        vec3("b_a")?,
+        place,
+    )?);
+    cal.g_sensitivity = Some(m("K_ga")? * per_g);
+    Ok(cal)
+}

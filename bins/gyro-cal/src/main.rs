@@ -105,8 +105,8 @@ enum Cmd {
         rostopic: String,
     },
     /// Another system's calibration read back into a calibration file, on stdout: PX4's or
-    /// ArduPilot's parameter file, or imu_tk's gyro.calib (and acc.calib; told apart by
-    /// their names, else in that order).
+    /// ArduPilot's parameter file, imu_tk's gyro.calib (and acc.calib; told apart by their
+    /// names, else in that order), OpenVINS's kalibr_imu_chain.yaml or imucal's JSON.
     #[command(
         after_help = "Examples:\n  gyro-cal import --from px4 vehicle.params > firmware.json\n  gyro-cal import --from imu_tk gyro.calib acc.calib --gyro-unit counts > imu_tk.json"
     )]
@@ -150,6 +150,12 @@ fn main() -> ExitCode {
                     export::Firmware::ImuTk => return imu_tk_main(&cal, out_dir.as_deref()),
                     export::Firmware::Kalibr | export::Firmware::Openvins => {
                         return vio_main(&cal, to, noise.as_deref(), &rostopic, sensor_scale);
+                    }
+                    export::Firmware::Imucal => {
+                        return Err(Error::usage(
+                            "--to imucal",
+                            "imucal's files are read (import --from imucal), not written",
+                        ));
                     }
                     _ => {}
                 }
@@ -262,6 +268,13 @@ fn import_main(from: export::Firmware, files: &[PathBuf], gyro_unit: &str) -> Re
             return Err(Error::usage_msg(
                 "Kalibr's imu.yaml holds only noise, no calibration: there is nothing to import",
             ));
+        }
+        export::Firmware::Imucal => {
+            if files.len() != 1 {
+                return Err(Error::usage_msg("an imucal calibration is one file"));
+            }
+            let (place, text) = gyrocal_core::error::read_named_file(&files[0])?;
+            formats::from_imucal(&text, &place)?
         }
         export::Firmware::Openvins => {
             if files.len() != 1 {

@@ -172,3 +172,51 @@ fn imu_tks_files_of_the_xsens_calibration_read_in_and_write_out_unchanged() {
     )
     .fails(2, "21");
 }
+
+/// imucal's calibration of its session B, imported, applied by gyro-apply to the session's
+/// first 50 records, gives the records imucal itself calibrated (its regression data,
+/// `testdata/imucal`): acceleration in m/s^2 there and in units of imucal's 9.81 here.
+#[test]
+fn imucal_calibration_imported_corrects_as_imucal_does() {
+    let cal = gyrotest::testdata("imucal/sessionB_cal.json");
+    let out = run(
+        EXE,
+        &["import", "--from", "imucal", cal.to_str().unwrap()],
+        "",
+    );
+    out.success();
+    let dir = scratch("gyro-cal-imucal");
+    let path = dir.join("cal.json");
+    std::fs::write(&path, &out.stdout).unwrap();
+    let head = gyrotest::testdata("imucal/sessionB_head50.csv");
+    let apply = gyrotest::workspace_bin("gyro-apply");
+    let applied = run(
+        apply.to_str().unwrap(),
+        &["--cal", path.to_str().unwrap(), head.to_str().unwrap()],
+        "",
+    );
+    applied.success();
+    let want = std::fs::read_to_string(gyrotest::testdata("imucal/ferraris_example.csv")).unwrap();
+    let theirs: Vec<&str> = want.lines().collect();
+    let ours = applied.lines();
+    assert_eq!(ours.len(), theirs.len());
+    for (o, t) in ours[1..].iter().zip(&theirs[1..]) {
+        let o: Vec<f64> = o.split(',').map(|x| x.parse().unwrap()).collect();
+        let t: Vec<f64> = t.split(',').map(|x| x.parse().unwrap()).collect();
+        for i in 1..7 {
+            let scale = if i >= 4 { 9.81 } else { 1.0 };
+            // Values of order 10 (m/s^2) and 0.1 (deg/s): 1e-9 is far above the rounding of
+            // the same linear maps and far below any difference of model.
+            assert!((o[i] * scale - t[i]).abs() < 1e-9, "{o:?} vs {t:?}");
+        }
+    }
+    // imucal's files before format 2.0 are named as such.
+    let legacy = dir.join("legacy.json");
+    std::fs::write(&legacy, r#"{"K_a": [[1,0,0],[0,1,0],[0,0,1]]}"#).unwrap();
+    run(
+        EXE,
+        &["import", "--from", "imucal", legacy.to_str().unwrap()],
+        "",
+    )
+    .fails(2, "before format 2.0");
+}
