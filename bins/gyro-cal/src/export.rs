@@ -50,9 +50,32 @@ pub struct Request {
     /// The largest rate the calibration covered, deg/s (the file's largest plateau when not given).
     pub range_dps: Option<f64>,
     /// The sensors' device ids, for the `_ID` parameters.
-    pub device_id: Option<i64>,
+    pub ids: Ids,
     /// The magnetometer's raw unit, for a file whose `mag` part states none.
     pub mag_unit: Option<String>,
+}
+
+/// PX4's device ids of the gyro, accelerometer and magnetometer (`CAL_*0_ID`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Ids {
+    /// The gyro's.
+    pub gyro: Option<i64>,
+    /// The accelerometer's.
+    pub accel: Option<i64>,
+    /// The magnetometer's.
+    pub mag: Option<i64>,
+}
+
+impl Ids {
+    /// One id for the gyro and the accelerometer (an IMU's one device), none for a
+    /// magnetometer (another device).
+    pub fn same(id: Option<i64>) -> Self {
+        Ids {
+            gyro: id,
+            accel: id,
+            mag: None,
+        }
+    }
 }
 
 /// What the parameters leave uncorrected: the largest error per axis over the range.
@@ -139,7 +162,7 @@ pub fn export(cal: &Calibration, req: &Request) -> Result<Export> {
         }
     };
     let name = |pattern: &str, axis: usize| pattern.replace("{A}", ["X", "Y", "Z"][axis]);
-    if let (Firmware::Px4, Some(id)) = (req.to, req.device_id) {
+    if let (Firmware::Px4, Some(id)) = (req.to, req.ids.gyro) {
         params.push(("CAL_GYRO0_ID".into(), id as f64));
     }
     for axis in 0..3 {
@@ -147,7 +170,7 @@ pub fn export(cal: &Calibration, req: &Request) -> Result<Export> {
     }
     let mut accel_mg = None;
     if let Some(a) = &cal.accel {
-        if let (Firmware::Px4, Some(id)) = (req.to, req.device_id) {
+        if let (Firmware::Px4, Some(id)) = (req.to, req.ids.accel) {
             params.push(("CAL_ACC0_ID".into(), id as f64));
         }
         let d = Matrix3::from_diagonal(&Vector3::from_fn(|i, _| 1.0 / a.matrix[(i, i)]));
@@ -229,6 +252,9 @@ fn magnetometer(
     }
     let off = [(0, 1), (0, 2), (1, 2)];
     let axes = ["X", "Y", "Z"];
+    if let (Firmware::Px4, Some(id)) = (req.to, req.ids.mag) {
+        params.push(("CAL_MAG0_ID".into(), id as f64));
+    }
     for (i, a) in axes.iter().enumerate() {
         let (n, v) = match req.to {
             Firmware::Px4 => (format!("CAL_MAG0_{a}OFF"), m.bias[i] * to_gauss),

@@ -87,8 +87,12 @@ enum Cmd {
         #[arg(long, value_name = "DPS", value_parser = cli::positive_up_to(1e5))]
         range_dps: Option<f64>,
         /// PX4: the sensors' device id, for CAL_GYRO0_ID and CAL_ACC0_ID.
-        #[arg(long, value_name = "ID")]
+        #[arg(long, value_name = "ID", conflicts_with = "ids_from")]
         device_id: Option<i64>,
+        /// PX4: take CAL_GYRO0_ID, CAL_ACC0_ID and CAL_MAG0_ID from this flight log's
+        /// parameters (the sensors the vehicle holds in slot 0, where the export writes).
+        #[arg(long, value_name = "LOG.ulg")]
+        ids_from: Option<PathBuf>,
         /// The magnetometer's raw unit (uT, gauss or mG), for a file whose `mag` part does
         /// not state it (gyro-magfit --mag-unit writes it).
         #[arg(long, value_name = "UNIT")]
@@ -141,6 +145,7 @@ fn main() -> ExitCode {
                 sensor_scale,
                 range_dps,
                 device_id,
+                ids_from,
                 mag_unit,
                 out_dir,
                 noise,
@@ -159,12 +164,16 @@ fn main() -> ExitCode {
                     }
                     _ => {}
                 }
+                let ids = match &ids_from {
+                    Some(log) => ulog_ids(log, to)?,
+                    None => export::Ids::same(device_id),
+                };
                 let req = export::Request {
                     to,
                     nsh,
                     sensor_scale,
                     range_dps,
-                    device_id,
+                    ids,
                     mag_unit,
                 };
                 export_main(&cal, &req)
@@ -211,6 +220,33 @@ fn imu_tk_main(cal: &std::path::Path, out_dir: Option<&std::path::Path>) -> Resu
         );
     }
     outs.finish()
+}
+
+/// The slot-0 sensor ids a PX4 flight log's parameters hold.
+fn ulog_ids(log: &std::path::Path, to: export::Firmware) -> Result<export::Ids> {
+    if to != export::Firmware::Px4 {
+        return Err(Error::usage("--ids-from", "the _ID parameters are PX4's"));
+    }
+    let ulog = gyrocal_flightlog::ulog::ULog::open(log)?;
+    let get = |n: &str| {
+        ulog.parameters()
+            .iter()
+            .find(|p| p.name == n && p.integer)
+            .map(|p| p.value as i64)
+            .filter(|v| *v != 0)
+    };
+    let ids = export::Ids {
+        gyro: get("CAL_GYRO0_ID"),
+        accel: get("CAL_ACC0_ID"),
+        mag: get("CAL_MAG0_ID"),
+    };
+    if ids.gyro.is_none() {
+        return Err(Error::usage(
+            log.display().to_string(),
+            "the log's parameters hold no CAL_GYRO0_ID (or it is 0): no sensor is in slot 0",
+        ));
+    }
+    Ok(ids)
 }
 
 fn vio_main(

@@ -533,3 +533,58 @@ fn magnetometer_parameters_correct_as_each_firmware_does_and_state_their_loss() 
     )
     .success();
 }
+
+/// `--ids-from LOG` writes the slot-0 ids the log's parameters hold, as pyulog 1.3.0 read
+/// them (`testdata/px4/reference/sample_appended_multiple/params.csv`).
+#[test]
+fn device_ids_come_from_a_flight_logs_parameters() {
+    let refs = std::fs::read_to_string(gyrotest::testdata(
+        "px4/reference/sample_appended_multiple/params.csv",
+    ))
+    .unwrap();
+    let want = |name: &str| -> f64 {
+        refs.lines()
+            .find_map(|l| l.strip_prefix(&format!("{name},int32_t,")))
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let dir = scratch("gyro-cal-ids");
+    let cal = dir.join("cal.json");
+    std::fs::write(&cal, mag_calibration("[[1, 0, 0], [0, 1, 0], [0, 0, 1]]")).unwrap();
+    let log = gyrotest::testdata("px4/sample_appended_multiple.ulg");
+    let out = run(
+        EXE,
+        &[
+            "export",
+            "--to",
+            "px4",
+            "--range-dps",
+            "300",
+            "--ids-from",
+            log.to_str().unwrap(),
+            cal.to_str().unwrap(),
+        ],
+        "",
+    );
+    out.success();
+    let p = params(&out.stdout);
+    assert_eq!(p["CAL_GYRO0_ID"], want("CAL_GYRO0_ID"));
+    assert_eq!(p["CAL_MAG0_ID"], want("CAL_MAG0_ID"));
+    // ArduPilot has no such parameters.
+    run(
+        EXE,
+        &[
+            "export",
+            "--to",
+            "ardupilot",
+            "--range-dps",
+            "300",
+            "--ids-from",
+            log.to_str().unwrap(),
+            cal.to_str().unwrap(),
+        ],
+        "",
+    )
+    .fails(2, "PX4's");
+}
