@@ -274,35 +274,8 @@ pub fn from_imucal(text: &str, place: &str) -> Result<Calibration> {
             ));
         }
     }
-    let m = |k: &str| -> Result<Matrix3<f64>> {
-        let bad = || Error::usage(place, format!("{k}: not a 3 x 3 matrix of finite numbers"));
-        let rows = v
-            .get(k)
-            .and_then(|x| x.as_array())
-            .filter(|r| r.len() == 3)
-            .ok_or_else(bad)?;
-        let mut out = Matrix3::zeros();
-        for (i, row) in rows.iter().enumerate() {
-            let cells = row.as_array().filter(|c| c.len() == 3).ok_or_else(bad)?;
-            for (j, c) in cells.iter().enumerate() {
-                out[(i, j)] = c.as_f64().filter(|x| x.is_finite()).ok_or_else(bad)?;
-            }
-        }
-        Ok(out)
-    };
-    let vec3 = |k: &str| -> Result<Vector3<f64>> {
-        let bad = || Error::usage(place, format!("{k}: not three finite numbers"));
-        let a = v
-            .get(k)
-            .and_then(|x| x.as_array())
-            .filter(|r| r.len() == 3)
-            .ok_or_else(bad)?;
-        let mut out = Vector3::zeros();
-        for (i, c) in a.iter().enumerate() {
-            out[i] = c.as_f64().filter(|x| x.is_finite()).ok_or_else(bad)?;
-        }
-        Ok(out)
-    };
+    let m = |k: &str| numbers(&v, k, 3, place).map(|n| Matrix3::from_row_slice(&n));
+    let vec3 = |k: &str| numbers(&v, k, 1, place).map(|n| Vector3::from_column_slice(&n));
     let gyro_unit = match (s("from_gyr_unit"), s("gyr_unit")) {
         (Some("deg/s"), Some("deg/s")) => "deg/s",
         (Some("a.u."), Some("deg/s")) => "counts",
@@ -334,4 +307,39 @@ pub fn from_imucal(text: &str, place: &str) -> Result<Calibration> {
     )?);
     cal.g_sensitivity = Some(m("K_ga")? * per_g);
     Ok(cal)
+}
+
+/// The numbers of key `k` of `v`: three rows of `cols` finite numbers (`cols` 1: a flat list
+/// of three), row by row.
+fn numbers(v: &serde_json::Value, k: &str, cols: usize, place: &str) -> Result<Vec<f64>> {
+    let bad = || {
+        Error::usage(
+            place,
+            format!(
+                "{k}: not {} finite numbers",
+                if cols == 1 { "three" } else { "3 x 3" }
+            ),
+        )
+    };
+    let rows = v
+        .get(k)
+        .and_then(|x| x.as_array())
+        .filter(|r| r.len() == 3)
+        .ok_or_else(bad)?;
+    let mut out = Vec::with_capacity(3 * cols);
+    for row in rows {
+        let cells: Vec<&serde_json::Value> = if cols == 1 {
+            vec![row]
+        } else {
+            row.as_array()
+                .filter(|c| c.len() == cols)
+                .ok_or_else(bad)?
+                .iter()
+                .collect()
+        };
+        for c in cells {
+            out.push(c.as_f64().filter(|x| x.is_finite()).ok_or_else(bad)?);
+        }
+    }
+    Ok(out)
 }

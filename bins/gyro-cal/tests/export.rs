@@ -553,38 +553,17 @@ fn device_ids_come_from_a_flight_logs_parameters() {
     let cal = dir.join("cal.json");
     std::fs::write(&cal, mag_calibration("[[1, 0, 0], [0, 1, 0], [0, 0, 1]]")).unwrap();
     let log = gyrotest::testdata("px4/sample_appended_multiple.ulg");
-    let out = run(
-        EXE,
-        &[
-            "export",
-            "--to",
-            "px4",
-            "--range-dps",
-            "300",
-            "--ids-from",
-            log.to_str().unwrap(),
-            cal.to_str().unwrap(),
-        ],
-        "",
-    );
+    let export = |to: &str| {
+        let args = ["export", "--to", to, "--range-dps", "300", "--ids-from"];
+        let mut args: Vec<&str> = args.to_vec();
+        args.extend([log.to_str().unwrap(), cal.to_str().unwrap()]);
+        run(EXE, &args, "")
+    };
+    let out = export("px4");
     out.success();
     let p = params(&out.stdout);
     assert_eq!(p["CAL_GYRO0_ID"], want("CAL_GYRO0_ID"));
     assert_eq!(p["CAL_MAG0_ID"], want("CAL_MAG0_ID"));
     // ArduPilot has no such parameters.
-    run(
-        EXE,
-        &[
-            "export",
-            "--to",
-            "ardupilot",
-            "--range-dps",
-            "300",
-            "--ids-from",
-            log.to_str().unwrap(),
-            cal.to_str().unwrap(),
-        ],
-        "",
-    )
-    .fails(2, "PX4's");
+    export("ardupilot").fails(2, "PX4's");
 }

@@ -247,3 +247,52 @@ fn kalibr_yaml_has_the_four_noise_keys_and_says_it_holds_no_calibration() {
     bad.extend(["--rostopic", "/imu\n  Tw: x"]);
     run(EXE, &bad, "").fails(2, "not a ROS topic name");
 }
+
+/// Files from elsewhere are checked before they are believed: nesting past the parsers'
+/// limits, a matrix of the wrong shape, a file far larger than any the tools write, and a
+/// number that is not finite are each refused (exit 2) naming the file.
+#[test]
+fn hostile_openvins_and_imucal_files_are_refused_by_name() {
+    let dir = scratch("gyro-cal-hostile-import");
+    let cases: [(&str, &str, String, &str); 5] = [
+        (
+            "openvins",
+            "deep.yaml",
+            format!("imu0:\n  Tw: {}", "[".repeat(100_000)),
+            "not YAML",
+        ),
+        (
+            "openvins",
+            "shape.yaml",
+            "imu0:\n  Tw: [[1, 0], [0, 1]]\n".into(),
+            "imu0.Tw: not a 3 x 3",
+        ),
+        (
+            "openvins",
+            "big.yaml",
+            format!("imu0:\n  c: \"{}\"\n", "x".repeat(2 << 20)),
+            "larger than 1 MiB",
+        ),
+        (
+            "imucal",
+            "deep.json",
+            format!("{{\"K_a\": {}", "[".repeat(100_000)),
+            "not valid JSON",
+        ),
+        (
+            "imucal",
+            "inf.json",
+            std::fs::read_to_string(gyrotest::testdata("imucal/sessionB_cal.json"))
+                .unwrap()
+                .replacen("0.9967458650887003", "\"x\"", 1),
+            "K_a: not 3 x 3 finite numbers",
+        ),
+    ];
+    for (from, name, text, needle) in cases {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        let out = run(EXE, &["import", "--from", from, path.to_str().unwrap()], "");
+        out.fails(2, needle);
+        assert!(out.stderr.contains(name), "{}", out.stderr);
+    }
+}
