@@ -187,6 +187,9 @@ pub fn export(cal: &Calibration, req: &Request) -> Result<Export> {
         Some(m) => Some(magnetometer(&mut params, m, req)?),
         None => None,
     };
+    if req.to == Firmware::Ardupilot {
+        ardupilot_tcal(&mut params, cal, to_rad)?;
+    }
     if req.to == Firmware::Px4 {
         // PX4 takes off the thermal offset as well as the offset: the offset holds the bias
         // at the reference temperature, so the thermal polynomial starts from zero there.
@@ -280,6 +283,73 @@ fn magnetometer(
     Ok(Vector3::from_fn(|i, _| {
         e.row(i).norm() * m.field * to_gauss * 1e3
     }))
+}
+
+/// ArduPilot's temperature calibration of the first IMU (`INS_TCAL1_*`, AP_InertialSensor's
+/// `TCal::correct_sensor`): it takes off `P(T - tmid) - P(T_cal - tmid)`, T and T_cal clamped
+/// to [TMIN, TMAX], `tmid` their middle, P a cubic without a constant term whose coefficients
+/// are stored times 1e6, and T_cal the temperature the offsets hold (`INS_GYR1_CALTEMP`,
+/// `INS_ACC1_CALTEMP`). gyrocal's change is `D(T) = sum_k p_k (T - t_ref)^k`: with T_cal =
+/// t_ref, `P(x) = D(x + tmid) - D(tmid)` makes the two equal, its coefficients those of D
+/// expanded about tmid. The two sensors share one range.
+fn ardupilot_tcal(params: &mut Vec<(String, f64)>, cal: &Calibration, to_rad: f64) -> Result<()> {
+    let gyro = cal.temperature.as_ref();
+    let accel = cal.accel.as_ref().and_then(|a| a.temperature.as_ref());
+    let Some(range) = gyro.or(accel) else {
+        return Ok(());
+    };
+    let (tmin, tmax) = (range.t_min_c, range.t_max_c);
+    let tmid = (tmin + tmax) / 2.0;
+    for t in [gyro, accel].into_iter().flatten() {
+        if (t.t_min_c, t.t_max_c) != (tmin, tmax) {
+            return Err(Error::usage(
+                "temperature",
+                "the gyro's and the accelerometer's temperature parts cover different ranges: ArduPilot's INS_TCAL1 has one TMIN and TMAX for both",
+            ));
+        }
+        if t.bias_poly.len() > 3 {
+            return Err(Error::usage(
+                "temperature",
+                "a polynomial above the third order: ArduPilot's is cubic",
+            ));
+        }
+    }
+    if tmid <= 0.0 {
+        return Err(Error::usage(
+            "temperature",
+            "the range's middle is at or below 0 deg C, where ArduPilot turns its temperature calibration off",
+        ));
+    }
+    params.push(("INS_TCAL1_ENABLE".into(), 1.0));
+    params.push(("INS_TCAL1_TMIN".into(), tmin));
+    params.push(("INS_TCAL1_TMAX".into(), tmax));
+    for (t, kind, cal_temp, to_si) in [
+        (accel, "ACC", "INS_ACC1_CALTEMP", STANDARD_GRAVITY),
+        (gyro, "GYR", "INS_GYR1_CALTEMP", to_rad),
+    ] {
+        let Some(t) = t else { continue };
+        let d = tmid - t.t_ref_c;
+        // Coefficient j of D(x + tmid) = sum_k p_k (x + d)^k: sum over k >= j of
+        // p_k C(k, j) d^(k - j).
+        let binom = |k: usize, j: usize| {
+            [
+                [1.0, 0.0, 0.0, 0.0],
+                [1.0, 1.0, 0.0, 0.0],
+                [1.0, 2.0, 1.0, 0.0],
+                [1.0, 3.0, 3.0, 1.0],
+            ][k][j]
+        };
+        for j in 1..=3 {
+            let c: Vector3<f64> = (j..=t.bias_poly.len())
+                .map(|k| t.bias_poly[k - 1] * (binom(k, j) * d.powi((k - j) as i32)))
+                .sum();
+            for (axis, a) in ["X", "Y", "Z"].iter().enumerate() {
+                params.push((format!("INS_TCAL1_{kind}{j}_{a}"), c[axis] * to_si * 1e6));
+            }
+        }
+        params.push((cal_temp.into(), t.t_ref_c));
+    }
+    Ok(())
 }
 
 /// PX4's `TC_{kind}0_*` of a temperature model whose unit is `to_si` SI units.

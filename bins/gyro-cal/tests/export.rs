@@ -34,7 +34,7 @@ fn calibration(full: bool) -> String {
         r#"{{"kind": "gyrocal.gyro.v1", "matrix": {m}, "bias": [0.31, -0.42, 0.17],
 "input_unit": "deg/s", "output_unit": "deg/s",
 "accel": {{"matrix": {a}, "bias": [0.012, -0.008, 0.021]}},
-"temperature": {{"t_ref_c": 30.0, "t_min_c": 10.0, "t_max_c": 50.0, "bias_poly": [[0.002, -0.001, 0.0015], [-3e-5, 2e-5, 1e-5]]}}}}"#
+"temperature": {{"t_ref_c": 25.0, "t_min_c": 10.0, "t_max_c": 50.0, "bias_poly": [[0.002, -0.001, 0.0015], [-3e-5, 2e-5, 1e-5]]}}}}"#
     )
 }
 
@@ -172,13 +172,23 @@ fn firmware(c: &Case, to: &str, s: &[f64; 8]) -> ([f64; 3], [f64; 3]) {
                 format!("INS_ACCSCAL_{}", axes[i]),
             ),
         };
-        let mut thermal = 0.0;
-        if to == "px4" {
+        let thermal = if to == "px4" {
             let dt = s[7].clamp(p("TC_G0_TMIN"), p("TC_G0_TMAX")) - p("TC_G0_TREF");
-            thermal = (0..4)
+            (0..4)
                 .map(|k| p(&format!("TC_G0_X{k}_{i}")) * dt.powi(k))
-                .sum();
-        }
+                .sum()
+        } else {
+            // ArduPilot's TCal::correct_sensor: P(T - tmid) - P(T_cal - tmid), both clamped,
+            // P's coefficients stored times 1e6.
+            let (lo, hi) = (p("INS_TCAL1_TMIN"), p("INS_TCAL1_TMAX"));
+            let tmid = (lo + hi) / 2.0;
+            let poly = |x: f64| -> f64 {
+                (1..4)
+                    .map(|j| p(&format!("INS_TCAL1_GYR{j}_{}", axes[i])) * 1e-6 * x.powi(j))
+                    .sum()
+            };
+            poly(s[7].clamp(lo, hi) - tmid) - poly(p("INS_GYR1_CALTEMP").clamp(lo, hi) - tmid)
+        };
         gyro[i] = (s[1 + i] * DEG - thermal - p(&goff)) / DEG;
         accel[i] = (s[4 + i] * G - p(&aoff)) * p(&ascale) / G;
     }
@@ -187,7 +197,7 @@ fn firmware(c: &Case, to: &str, s: &[f64; 8]) -> ([f64; 3], [f64; 3]) {
 
 /// Where the format holds every term (no misalignment, no gyro scale error), the firmware's
 /// correction is gyrocal's to 1e-6 relative (the issue's figure), with the temperature part
-/// for PX4.
+/// (PX4's TC_G0, ArduPilot's INS_TCAL1 about the middle of its range, not the file's 25 deg C).
 #[test]
 fn px4_and_ardupilot_parameters_correct_as_gyrocal_does_where_they_hold_every_term() {
     for to in ["px4", "ardupilot"] {
@@ -195,7 +205,7 @@ fn px4_and_ardupilot_parameters_correct_as_gyrocal_does_where_they_hold_every_te
         for (s, want) in c.raw.iter().zip(&c.corrected) {
             let (g, a) = firmware(&c, to, s);
             for i in 0..3 {
-                let w = gyrocal_gyro(to, s, want, i);
+                let w = want[1 + i];
                 assert!(
                     (g[i] - w).abs() <= 1e-6 * w.abs().max(1.0),
                     "{to} gyro {i}: {} vs {w}",
@@ -213,23 +223,6 @@ fn px4_and_ardupilot_parameters_correct_as_gyrocal_does_where_they_hold_every_te
             c.stderr
         );
     }
-}
-
-/// gyrocal's corrected rate on axis `i`, as the firmware's export holds it: ArduPilot's has
-/// no temperature part, so its bias change goes back in.
-fn gyrocal_gyro(to: &str, raw: &[f64; 8], corrected: &[f64; 8], i: usize) -> f64 {
-    match to {
-        "px4" => corrected[1 + i],
-        _ => corrected[1 + i] + thermal_change(raw[7], i),
-    }
-}
-
-/// The file's gyro bias change at `temp` (its temperature part), deg/s, which ArduPilot's
-/// export leaves out.
-fn thermal_change(temp: f64, axis: usize) -> f64 {
-    let poly = [[0.002, -0.001, 0.0015], [-3e-5, 2e-5, 1e-5]];
-    let d = temp.clamp(10.0, 50.0) - 30.0;
-    poly[0][axis] * d + poly[1][axis] * d * d
 }
 
 /// The parsed figures of the loss note: the gyro's (deg/s) and the accelerometer's (mg).
@@ -256,7 +249,7 @@ fn what_a_format_cannot_hold_is_stated_as_the_error_it_leaves() {
         for (s, want) in c.raw.iter().zip(&c.corrected) {
             let (g, a) = firmware(&c, to, s);
             for i in 0..3 {
-                let w = gyrocal_gyro(to, s, want, i);
+                let w = want[1 + i];
                 worst_g[i] = worst_g[i].max((g[i] - w).abs());
                 worst_a[i] = worst_a[i].max((a[i] - want[4 + i]).abs() * 1e3);
             }
