@@ -328,28 +328,37 @@ fn ardupilot_tcal(params: &mut Vec<(String, f64)>, cal: &Calibration, to_rad: f6
         (gyro, "GYR", "INS_GYR1_CALTEMP", to_rad),
     ] {
         let Some(t) = t else { continue };
-        let d = tmid - t.t_ref_c;
-        // Coefficient j of D(x + tmid) = sum_k p_k (x + d)^k: sum over k >= j of
-        // p_k C(k, j) d^(k - j).
-        let binom = |k: usize, j: usize| {
-            [
-                [1.0, 0.0, 0.0, 0.0],
-                [1.0, 1.0, 0.0, 0.0],
-                [1.0, 2.0, 1.0, 0.0],
-                [1.0, 3.0, 3.0, 1.0],
-            ][k][j]
-        };
-        for j in 1..=3 {
-            let c: Vector3<f64> = (j..=t.bias_poly.len())
-                .map(|k| t.bias_poly[k - 1] * (binom(k, j) * d.powi((k - j) as i32)))
-                .sum();
+        let p = shift_poly(&t.bias_poly, tmid - t.t_ref_c);
+        for (j, c) in p.iter().enumerate() {
             for (axis, a) in ["X", "Y", "Z"].iter().enumerate() {
-                params.push((format!("INS_TCAL1_{kind}{j}_{a}"), c[axis] * to_si * 1e6));
+                params.push((
+                    format!("INS_TCAL1_{kind}{}_{a}", j + 1),
+                    c[axis] * to_si * 1e6,
+                ));
             }
         }
         params.push((cal_temp.into(), t.t_ref_c));
     }
     Ok(())
+}
+
+/// The cubic `D(x + d) - D(d)` for `D(y) = sum_k poly[k-1] y^k` (at most cubic): the same
+/// change of bias about an origin moved by `d`, its coefficients of x, x^2, x^3 (coefficient j
+/// is the sum over k >= j of `poly[k-1] C(k, j) d^(k-j)`).
+pub fn shift_poly(poly: &[Vector3<f64>], d: f64) -> [Vector3<f64>; 3] {
+    const BINOM: [[f64; 4]; 4] = [
+        [1.0, 0.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0, 0.0],
+        [1.0, 2.0, 1.0, 0.0],
+        [1.0, 3.0, 3.0, 1.0],
+    ];
+    let n = poly.len().min(3);
+    std::array::from_fn(|i| {
+        let j = i + 1;
+        (j..=n)
+            .map(|k| poly[k - 1] * (BINOM[k][j] * d.powi((k - j) as i32)))
+            .sum()
+    })
 }
 
 /// PX4's `TC_{kind}0_*` of a temperature model whose unit is `to_si` SI units.

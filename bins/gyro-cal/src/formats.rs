@@ -159,7 +159,12 @@ pub fn read_params(text: &str, place: &str) -> Result<Vec<(String, f64)>> {
 
 /// A calibration from a firmware's parameters: what the format holds (gyro offsets, the
 /// accelerometer's offsets and scales, PX4's thermal parts), the rest the identity.
-pub fn from_firmware(params: &[(String, f64)], fw: Firmware, place: &str) -> Result<Calibration> {
+pub fn from_firmware(
+    params: &[(String, f64)],
+    fw: Firmware,
+    mag_field: Option<f64>,
+    place: &str,
+) -> Result<Calibration> {
     let get = |n: &str| params.iter().rev().find(|(k, _)| k == n).map(|(_, v)| *v);
     let axes = ["X", "Y", "Z"];
     let (goff, aoff, ascale) = match fw {
@@ -183,11 +188,115 @@ pub fn from_firmware(params: &[(String, f64)], fw: Firmware, place: &str) -> Res
         }
         let a = Matrix3::from_diagonal(&scale.map(|s| 1.0 / s));
         let mut part = AccelModel::new(a, off / STANDARD_GRAVITY, place)?;
-        part.temperature = thermal(&get, "A", 1.0 / STANDARD_GRAVITY, place)?;
+        part.temperature = match fw {
+            Firmware::Px4 => thermal(&get, "A", 1.0 / STANDARD_GRAVITY, place)?,
+            _ => ardupilot_thermal(&get, "ACC", 1.0 / STANDARD_GRAVITY, place)?,
+        };
         cal.accel = Some(part);
     }
-    cal.temperature = thermal(&get, "G", 1.0 / RAD_PER_DEG, place)?;
+    cal.temperature = match fw {
+        Firmware::Px4 => thermal(&get, "G", 1.0 / RAD_PER_DEG, place)?,
+        _ => ardupilot_thermal(&get, "GYR", 1.0 / RAD_PER_DEG, place)?,
+    };
+    cal.mag = magnetometer(&get, fw, mag_field, place)?;
     Ok(cal)
+}
+
+/// ArduPilot's `INS_TCAL1_*` (see the export's `ardupilot_tcal`) as a temperature model
+/// about the temperature its offsets hold (`INS_{kind}1_CALTEMP`), in gyrocal's unit
+/// (`from_si` per SI unit), when enabled.
+fn ardupilot_thermal(
+    get: &dyn Fn(&str) -> Option<f64>,
+    kind: &str,
+    from_si: f64,
+    place: &str,
+) -> Result<Option<TemperatureModel>> {
+    // A sensor the export gave no coefficients (no temperature part) has none to read.
+    if get("INS_TCAL1_ENABLE") != Some(1.0) || get(&format!("INS_TCAL1_{kind}1_X")).is_none() {
+        return Ok(None);
+    }
+    let need = |n: String| {
+        get(&n)
+            .ok_or_else(|| Error::usage(place, format!("INS_TCAL1_ENABLE is 1 but {n} is missing")))
+    };
+    let (tmin, tmax) = (
+        need("INS_TCAL1_TMIN".into())?,
+        need("INS_TCAL1_TMAX".into())?,
+    );
+    // ArduPilot clamps the temperature its offsets hold into the range, as it does T.
+    let t_ref = need(format!("INS_{kind}1_CALTEMP"))?.clamp(tmin.min(tmax), tmax.max(tmin));
+    let mut p = Vec::new();
+    for j in 1..4 {
+        let mut c = Vector3::zeros();
+        for (axis, a) in ["X", "Y", "Z"].iter().enumerate() {
+            c[axis] = need(format!("INS_TCAL1_{kind}{j}_{a}"))? * 1e-6 * from_si;
+        }
+        p.push(c);
+    }
+    let mut poly = crate::export::shift_poly(&p, t_ref - (tmin + tmax) / 2.0).to_vec();
+    while poly.last().is_some_and(|c| c.iter().all(|v| *v == 0.0)) {
+        poly.pop();
+    }
+    if poly.is_empty() {
+        return Ok(None);
+    }
+    TemperatureModel::new(t_ref, tmin, tmax, poly, place).map(Some)
+}
+
+/// The magnetometer's parameters (PX4's `CAL_MAG0_*` in gauss, ArduPilot's `COMPASS_*` in
+/// milligauss, offsets added there) as a `mag` part, whose field strength the firmwares do
+/// not hold: given by `mag_field` (in their unit), else the part is left out, and said so.
+fn magnetometer(
+    get: &dyn Fn(&str) -> Option<f64>,
+    fw: Firmware,
+    mag_field: Option<f64>,
+    place: &str,
+) -> Result<Option<gyrocal::cal::MagModel>> {
+    let (off, dia, odi, unit, sign) = match fw {
+        Firmware::Px4 => (
+            "CAL_MAG0_{A}OFF",
+            "CAL_MAG0_{A}SCALE",
+            "CAL_MAG0_{A}ODIAG",
+            "gauss",
+            1.0,
+        ),
+        _ => (
+            "COMPASS_OFS_{A}",
+            "COMPASS_DIA_{A}",
+            "COMPASS_ODI_{A}",
+            "mG",
+            -1.0,
+        ),
+    };
+    let pick = |pattern: &str| -> Option<Vector3<f64>> {
+        let v: Option<Vec<f64>> = ["X", "Y", "Z"]
+            .iter()
+            .map(|a| get(&pattern.replace("{A}", a)))
+            .collect();
+        v.map(|v| Vector3::new(v[0], v[1], v[2]))
+    };
+    let Some(offsets) = pick(off) else {
+        return Ok(None);
+    };
+    let Some(field) = mag_field else {
+        gyrocal_cli::note(format!(
+            "the file has the magnetometer's parameters ({}), but not the field strength a calibration's mag part needs: give --mag-field (in {unit}) to read them",
+            off.replace("{A}", "X")
+        ));
+        return Ok(None);
+    };
+    // ArduPilot reads a diagonal of zeros as ones (never calibrated).
+    let d = pick(dia)
+        .filter(|d| *d != Vector3::zeros())
+        .unwrap_or_else(|| Vector3::repeat(1.0));
+    let o = pick(odi).unwrap_or_else(Vector3::zeros);
+    let sym = Matrix3::new(d.x, o.x, o.y, o.x, d.y, o.z, o.y, o.z, d.z);
+    let s = sym
+        .try_inverse()
+        .ok_or_else(|| Error::usage(place, "the magnetometer's matrix cannot be inverted"))?;
+    let mut part = gyrocal::cal::MagModel::new(s, offsets * sign, field, place)?;
+    part.input_unit = Some(unit.into());
+    Ok(Some(part))
 }
 
 /// PX4's `TC_{kind}0_*` as a temperature model in gyrocal's unit (`from_si` per SI unit),

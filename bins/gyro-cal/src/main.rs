@@ -124,6 +124,11 @@ enum Cmd {
         /// imu_tk: the unit of the raw gyro readings its files were fitted to.
         #[arg(long, value_name = "UNIT", default_value = "counts")]
         gyro_unit: String,
+        /// PX4 and ArduPilot: the strength of the corrected magnetic field (gauss for PX4,
+        /// milligauss for ArduPilot), which a calibration's mag part holds and the
+        /// firmwares do not; without it their magnetometer parameters are left out.
+        #[arg(long, value_name = "STRENGTH", value_parser = cli::positive_up_to(1e6))]
+        mag_field: Option<f64>,
     },
 }
 
@@ -182,7 +187,8 @@ fn main() -> ExitCode {
                 from,
                 files,
                 gyro_unit,
-            } => import_main(from, &files, &gyro_unit),
+                mag_field,
+            } => import_main(from, &files, &gyro_unit, mag_field),
         }
     })
 }
@@ -280,7 +286,12 @@ fn vio_main(
     cli::files::write_stdout(&text)
 }
 
-fn import_main(from: export::Firmware, files: &[PathBuf], gyro_unit: &str) -> Result<()> {
+fn import_main(
+    from: export::Firmware,
+    files: &[PathBuf],
+    gyro_unit: &str,
+    mag_field: Option<f64>,
+) -> Result<()> {
     let cal = match from {
         export::Firmware::ImuTk => {
             let named = |word: &str| {
@@ -325,7 +336,7 @@ fn import_main(from: export::Firmware, files: &[PathBuf], gyro_unit: &str) -> Re
             }
             let (place, text) = gyrocal_core::error::read_named_file(&files[0])?;
             let params = formats::read_params(&text, &place)?;
-            formats::from_firmware(&params, fw, &place)?
+            formats::from_firmware(&params, fw, mag_field, &place)?
         }
     };
     cli::files::write_stdout(&cal.to_json_string())

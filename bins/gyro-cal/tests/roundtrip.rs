@@ -78,13 +78,106 @@ fn px4_and_ardupilot_exports_import_back_to_the_same_calibration() {
         std::fs::write(&params, &out.stdout).unwrap();
         let back = run(EXE, &["import", "--from", to, params.to_str().unwrap()], "");
         back.success();
-        let mut want = json(CAL);
-        if to == "ardupilot" {
-            // ArduPilot's export holds no temperature part yet.
-            want.as_object_mut().unwrap().remove("temperature");
-            assert!(!back.stdout.contains("\"temperature\""));
+        same_numbers(&json(&back.stdout), &json(CAL), 1e-15, to);
+    }
+}
+
+/// A calibration with a temperature part on both sensors (t_ref away from the middle of the
+/// range, which ArduPilot's polynomial is about) and a magnetometer whose correction is
+/// symmetric (all the firmwares hold).
+const THERMAL_MAG: &str = r#"{"kind": "gyrocal.gyro.v1",
+"matrix": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "bias": [0.31, -0.42, 0.17],
+"input_unit": "deg/s", "output_unit": "deg/s",
+"accel": {"matrix": [[1.01, 0.0, 0.0], [0.0, 0.985, 0.0], [0.0, 0.0, 1.02]], "bias": [0.012, -0.008, 0.021],
+  "temperature": {"t_ref_c": 22.0, "t_min_c": 10.0, "t_max_c": 50.0, "bias_poly": [[1e-4, -2e-4, 5e-5], [2e-6, 1e-6, -3e-6], [1e-8, 0, -2e-8]]}},
+"temperature": {"t_ref_c": 25.0, "t_min_c": 10.0, "t_max_c": 50.0, "bias_poly": [[0.002, -0.001, 0.0015], [-3e-5, 2e-5, 1e-5]]},
+"mag": {"matrix": [[0.95, 0.02, -0.01], [0.02, 1.03, 0.015], [-0.01, 0.015, 0.98]], "bias": [12.5, -7.25, 30.0], "field": 50.0, "input_unit": "uT"}}"#;
+
+/// Each firmware's temperature parameters read back give the same bias at every temperature
+/// of the range (to 1e-12 of the largest change: the polynomial is moved to the middle of the
+/// range and back, which costs a few ulp of its terms), and the magnetometer's the same
+/// correction of every field (1e-12: an inverse and its inverse).
+#[test]
+fn temperature_and_magnetometer_parameters_import_back_to_the_same_corrections() {
+    let dir = scratch("gyro-cal-roundtrip-thermal");
+    let path = dir.join("cal.json");
+    std::fs::write(&path, THERMAL_MAG).unwrap();
+    let cal = json(THERMAL_MAG);
+    for (to, field, per_ut) in [("px4", "0.5", 0.01), ("ardupilot", "500", 10.0)] {
+        let out = run(
+            EXE,
+            &[
+                "export",
+                "--to",
+                to,
+                path.to_str().unwrap(),
+                "--range-dps",
+                "300",
+            ],
+            "",
+        );
+        out.success();
+        let params = dir.join(format!("{to}.params"));
+        std::fs::write(&params, &out.stdout).unwrap();
+        let back = run(
+            EXE,
+            &[
+                "import",
+                "--from",
+                to,
+                "--mag-field",
+                field,
+                params.to_str().unwrap(),
+            ],
+            "",
+        );
+        back.success();
+        let b = json(&back.stdout);
+        for (w, g) in [
+            (&cal["temperature"], &b["temperature"]),
+            (&cal["accel"]["temperature"], &b["accel"]["temperature"]),
+        ] {
+            let change = |m: &serde_json::Value, t: f64, axis: usize| -> f64 {
+                let d = t.clamp(
+                    m["t_min_c"].as_f64().unwrap(),
+                    m["t_max_c"].as_f64().unwrap(),
+                ) - m["t_ref_c"].as_f64().unwrap();
+                m["bias_poly"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .enumerate()
+                    .map(|(k, c)| c[axis].as_f64().unwrap() * d.powi(k as i32 + 1))
+                    .sum()
+            };
+            let largest = (0..=40)
+                .map(|i| change(w, 10.0 + i as f64, 0).abs())
+                .fold(0.0, f64::max);
+            for i in 0..=40 {
+                for axis in 0..3 {
+                    let t = 10.0 + i as f64;
+                    let (gc, wc) = (change(g, t, axis), change(w, t, axis));
+                    assert!(
+                        (gc - wc).abs() <= 1e-12 * largest,
+                        "{to} {t} C axis {axis}: {gc} vs {wc}"
+                    );
+                }
+            }
         }
-        same_numbers(&json(&back.stdout), &want, 1e-15, to);
+        // The magnetometer: the same correction of a raw field, in the firmware's unit.
+        let m =
+            |v: &serde_json::Value| nalgebra::Matrix3::from_fn(|r, c| v[r][c].as_f64().unwrap());
+        let v3 = |v: &serde_json::Value| nalgebra::Vector3::from_fn(|i, _| v[i].as_f64().unwrap());
+        let raw = nalgebra::Vector3::new(20.0, -35.0, 41.0);
+        let want = m(&cal["mag"]["matrix"]).try_inverse().unwrap()
+            * (raw - v3(&cal["mag"]["bias"]))
+            * per_ut;
+        let got =
+            m(&b["mag"]["matrix"]).try_inverse().unwrap() * (raw * per_ut - v3(&b["mag"]["bias"]));
+        assert!(
+            (got - want).norm() <= 1e-12 * want.norm(),
+            "{to}: {got} vs {want}"
+        );
     }
 }
 
