@@ -296,3 +296,42 @@ fn hostile_openvins_and_imucal_files_are_refused_by_name() {
         assert!(out.stderr.contains(name), "{}", out.stderr);
     }
 }
+
+/// Kalibr reads its IMU file with PyYAML. `testdata/kalibr/pyyaml_reference.json` is what
+/// PyYAML 6.0.3 read from `imu.yaml` (`make_reference.py`): gyro-cal still writes that file
+/// byte for byte from the same report, so PyYAML reads the four noise terms, `update_rate` as
+/// floats and `rostopic` as a string, with exactly the values written.
+#[test]
+fn kalibr_yaml_reads_in_pyyaml_as_kalibr_reads_it() {
+    let noise = gyrotest::testdata("kalibr/noise.json");
+    let cal = gyrotest::testdata("cal/identity.json");
+    let out = run(
+        EXE,
+        &[
+            "export",
+            "--to",
+            "kalibr",
+            "--noise",
+            noise.to_str().unwrap(),
+            cal.to_str().unwrap(),
+        ],
+        "",
+    );
+    out.success();
+    let committed = std::fs::read_to_string(gyrotest::testdata("kalibr/imu.yaml")).unwrap();
+    assert_eq!(out.stdout, committed);
+    let reference: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(gyrotest::testdata("kalibr/pyyaml_reference.json")).unwrap(),
+    )
+    .unwrap();
+    let ours = YamlLoader::load_from_str(&out.stdout).unwrap().remove(0);
+    let keys = reference["keys"].as_object().unwrap();
+    assert_eq!(keys.len(), 6, "{keys:?}");
+    for (k, v) in keys {
+        match v[0].as_str().unwrap() {
+            "float" => assert_eq!(ours[k.as_str()].as_f64(), v[1].as_f64(), "{k}"),
+            "str" => assert_eq!(ours[k.as_str()].as_str(), v[1].as_str(), "{k}"),
+            t => panic!("{k}: PyYAML read a {t}"),
+        }
+    }
+}
