@@ -2,7 +2,7 @@
 //! and its z-score (the change over that error), for a lab's acceptance of a new calibration
 //! against the last one.
 
-use crate::params::Param;
+use gyrocal::params::Param;
 
 /// One parameter's comparison.
 #[derive(Debug, Clone, PartialEq)]

@@ -11,9 +11,9 @@ use gyrocal_records::{Cell, Format, RecordWriter};
 mod diff;
 mod export;
 mod formats;
-mod params;
-mod show;
 mod vio;
+
+use gyrocal::{params, readings as show};
 
 /// Calibration files as a person reads them, and two of them compared.
 ///

@@ -60,9 +60,11 @@ pub mod linalg;
 mod lsq;
 pub mod magfit;
 pub mod multipos;
+pub mod params;
 pub mod plan;
 pub mod plateau;
 pub mod px4;
+pub mod readings;
 pub mod thermal;
 
 pub use gyrocal_core::{Error, Result, error, json, numbers};

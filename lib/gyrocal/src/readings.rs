@@ -1,8 +1,8 @@
-//! `show`: a calibration's parts as a person reads them: scale factors and their error in ppm
+//! A calibration's parts as a person reads them (`gyro-cal show`, `gyro-registry`): scale factors and their error in ppm
 //! of nominal, misalignments in mrad, biases as rates (deg/s and deg/h) or in mg, each with its
 //! standard error where the file has one (first-order propagation of the file's own errors).
 
-use gyrocal::cal::CalFile;
+use crate::cal::CalFile;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::params::{AXES, Param, of_file};

@@ -1,12 +1,12 @@
 //! A calibration file as a list of parameters, each with its standard error where the file
-//! states one: what `diff` compares and `show` starts from.
+//! states one: what `gyro-cal diff` compares and [`crate::readings`] starts from.
 //!
 //! Where the standard errors are: the rate test's `stderr` (`matrix` and `bias`, in the file's
 //! own terms), the thermal fit's `thermal.bias_std_err` and `bias_poly_std_err`, and the
 //! multi-position fit's `multi_position.gyro.bias_std_err` and `.accel.bias_std_err` (its
 //! matrices' errors are of the correction, not of the file's matrix, and are not carried over).
 
-use gyrocal::cal::{CalFile, Calibration, MagFile, TemperatureModel};
+use crate::cal::{CalFile, Calibration, MagFile, TemperatureModel};
 use nalgebra::{Matrix3, Vector3};
 use serde_json::Value;
 
