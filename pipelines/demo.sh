@@ -20,6 +20,10 @@
 #    fit's figure, report and PX4 parameters), then a cooling ramp of the same instrument
 #    corrected by gyro-apply with and without the temperature part: the drift-over-temperature
 #    figure before and after.
+# 7. The instrument's history: two more rate tests of the same instrument (other seeds: another
+#    day's noise and bias wander), the three calibrations kept by gyro-registry in registry.db
+#    a month apart, their trend (registry_trend.csv and .svg) and their bias and scale-factor
+#    repeatability.
 #
 # Needs: bash, awk, sed and the built programs in BIN_DIR. Writes everything into RUN_DIR
 # (default runs/demo-DATE). The simulator runs faster than real time on its own clock.
@@ -148,5 +152,19 @@ awk -F, 'NR > 1 { for (i = 2; i <= 7; i++) { v = $i < 0 ? -$i : $i; if (i <= 4 &
          END { printf "   cooling ramp, largest 10 s mean at rest: %.4f deg/s with the bias at 20 deg C only, %.4f deg/s with the temperature part\n", b, a }' \
     "$run/cooling_means.csv"
 
+echo "== 7. the instrument's history: three rate tests kept by gyro-registry"
+gyro-registry --db "$run/registry.db" add "$run/cal.json" --instrument SIM-2018 --date 2026-10-01 \
+    --certificate "$run/certificate.html" 2> /dev/null
+for seed in 2019 2020; do
+    sed "s/^seed = .*/seed = $seed/" "$cfg" > "$run/seed$seed.toml"
+    gyro-sim record --config "$run/seed$seed.toml" --plan "$root/testdata/sim/table1-plan.toml" --out "$run/ratetest$seed"
+    gyro-kalman --noise "$run/noise.json" --events "$run/ratetest$seed/events.ndjson" "$run/ratetest$seed/raw.csv" \
+        | gyro-fitk --events "$run/ratetest$seed/events.ndjson" --trim-s 0.5 --noise "$run/noise.json" 2> /dev/null > "$run/cal$seed.json"
+    month=$((seed - 2019 + 11))
+    gyro-registry --db "$run/registry.db" add "$run/cal$seed.json" --instrument SIM-2018 --date "2026-$month-01" 2> /dev/null
+done
+gyro-registry --db "$run/registry.db" trend --instrument SIM-2018 --plot "$run/registry_trend.svg" > "$run/registry_trend.csv"
+gyro-registry --db "$run/registry.db" repeatability --instrument SIM-2018 | sed 's/^/   /'
+
 end=$(date +%s.%N)
-echo "== done in $(awk -v a="$start" -v b="$end" 'BEGIN { printf "%.1f", b - a }') s; figures: $folder/{fig2,allan,table1,mag,attitude,thermal_fit,thermal_drift}.svg"
+echo "== done in $(awk -v a="$start" -v b="$end" 'BEGIN { printf "%.1f", b - a }') s; figures: $folder/{fig2,allan,table1,mag,attitude,thermal_fit,thermal_drift,registry_trend}.svg"

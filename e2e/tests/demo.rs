@@ -35,6 +35,9 @@ fn the_demo_runs_end_to_end_and_meets_table1() {
         "thermal_fit.svg",
         "thermal_drift.svg",
         "px4_params.txt",
+        "registry.db",
+        "registry_trend.csv",
+        "registry_trend.svg",
     ] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
