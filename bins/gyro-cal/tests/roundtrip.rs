@@ -53,6 +53,37 @@ fn same_numbers(got: &serde_json::Value, want: &serde_json::Value, rel: f64, at:
     }
 }
 
+/// The calibration at `path` exported to firmware `to` (over +-300 deg/s) and imported back
+/// with the flags `import`, in folder `dir`.
+fn export_import(
+    dir: &std::path::Path,
+    path: &std::path::Path,
+    to: &str,
+    import: &[&str],
+) -> gyrotest::Output {
+    let out = run(
+        EXE,
+        &[
+            "export",
+            "--to",
+            to,
+            path.to_str().unwrap(),
+            "--range-dps",
+            "300",
+        ],
+        "",
+    );
+    out.success();
+    let params = dir.join(format!("{to}.params"));
+    std::fs::write(&params, &out.stdout).unwrap();
+    let mut args = vec!["import", "--from", to];
+    args.extend_from_slice(import);
+    args.push(params.to_str().unwrap());
+    let back = run(EXE, &args, "");
+    back.success();
+    back
+}
+
 /// 1e-15: a unit's conversion and its inverse (deg/s to rad/s, g to m/s^2, a scale and its
 /// reciprocal) and the shortest decimal of each number, a few ulp in all.
 #[test]
@@ -61,23 +92,7 @@ fn px4_and_ardupilot_exports_import_back_to_the_same_calibration() {
     let path = dir.join("cal.json");
     std::fs::write(&path, CAL).unwrap();
     for to in ["px4", "ardupilot"] {
-        let out = run(
-            EXE,
-            &[
-                "export",
-                "--to",
-                to,
-                path.to_str().unwrap(),
-                "--range-dps",
-                "300",
-            ],
-            "",
-        );
-        out.success();
-        let params = dir.join(format!("{to}.params"));
-        std::fs::write(&params, &out.stdout).unwrap();
-        let back = run(EXE, &["import", "--from", to, params.to_str().unwrap()], "");
-        back.success();
+        let back = export_import(&dir, &path, to, &[]);
         same_numbers(&json(&back.stdout), &json(CAL), 1e-15, to);
     }
 }
@@ -104,34 +119,7 @@ fn temperature_and_magnetometer_parameters_import_back_to_the_same_corrections()
     std::fs::write(&path, THERMAL_MAG).unwrap();
     let cal = json(THERMAL_MAG);
     for (to, field, per_ut) in [("px4", "0.5", 0.01), ("ardupilot", "500", 10.0)] {
-        let out = run(
-            EXE,
-            &[
-                "export",
-                "--to",
-                to,
-                path.to_str().unwrap(),
-                "--range-dps",
-                "300",
-            ],
-            "",
-        );
-        out.success();
-        let params = dir.join(format!("{to}.params"));
-        std::fs::write(&params, &out.stdout).unwrap();
-        let back = run(
-            EXE,
-            &[
-                "import",
-                "--from",
-                to,
-                "--mag-field",
-                field,
-                params.to_str().unwrap(),
-            ],
-            "",
-        );
-        back.success();
+        let back = export_import(&dir, &path, to, &["--mag-field", field]);
         let b = json(&back.stdout);
         for (w, g) in [
             (&cal["temperature"], &b["temperature"]),

@@ -38,6 +38,24 @@ fn noise_report() -> String {
     )
 }
 
+/// `export --to TO --noise NOISE CAL`, which must succeed.
+fn export(cal: &std::path::Path, to: &str, noise: &std::path::Path) -> gyrotest::Output {
+    let out = run(
+        EXE,
+        &[
+            "export",
+            "--to",
+            to,
+            "--noise",
+            noise.to_str().unwrap(),
+            cal.to_str().unwrap(),
+        ],
+        "",
+    );
+    out.success();
+    out
+}
+
 fn yaml(text: &str) -> Yaml {
     let body = text.strip_prefix("%YAML:1.0").unwrap();
     YamlLoader::load_from_str(body).unwrap().remove(0)
@@ -161,20 +179,7 @@ fn openvins_file_read_back_equals_the_calibration_in_every_term_it_holds() {
     let dir = scratch("gyro-cal-openvins-back");
     std::fs::write(dir.join("cal.json"), CAL).unwrap();
     std::fs::write(dir.join("noise.json"), noise_report()).unwrap();
-    let (cal, noise) = (dir.join("cal.json"), dir.join("noise.json"));
-    let out = run(
-        EXE,
-        &[
-            "export",
-            "--to",
-            "openvins",
-            "--noise",
-            noise.to_str().unwrap(),
-            cal.to_str().unwrap(),
-        ],
-        "",
-    );
-    out.success();
+    let out = export(&dir.join("cal.json"), "openvins", &dir.join("noise.json"));
     std::fs::write(dir.join("chain.yaml"), &out.stdout).unwrap();
     let chain = dir.join("chain.yaml");
     let back = run(
@@ -303,21 +308,11 @@ fn hostile_openvins_and_imucal_files_are_refused_by_name() {
 /// floats and `rostopic` as a string, with exactly the values written.
 #[test]
 fn kalibr_yaml_reads_in_pyyaml_as_kalibr_reads_it() {
-    let noise = gyrotest::testdata("kalibr/noise.json");
-    let cal = gyrotest::testdata("cal/identity.json");
-    let out = run(
-        EXE,
-        &[
-            "export",
-            "--to",
-            "kalibr",
-            "--noise",
-            noise.to_str().unwrap(),
-            cal.to_str().unwrap(),
-        ],
-        "",
+    let out = export(
+        &gyrotest::testdata("cal/identity.json"),
+        "kalibr",
+        &gyrotest::testdata("kalibr/noise.json"),
     );
-    out.success();
     let committed = std::fs::read_to_string(gyrotest::testdata("kalibr/imu.yaml")).unwrap();
     assert_eq!(out.stdout, committed);
     let reference: serde_json::Value = serde_json::from_str(
