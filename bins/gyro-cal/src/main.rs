@@ -15,14 +15,16 @@ mod vio;
 
 use gyrocal::{params, readings as show};
 
-/// Calibration files as a person reads them, and two of them compared.
+/// Calibration files as a person reads them, compared, and taken to and from other systems.
 ///
 /// `show` gives each part of each file: the gyro's scale factors (and their error in ppm of
 /// nominal, for an input in deg/s or rad/s), misalignments in mrad, and its bias as a rate in
 /// deg/s and deg/h; the accelerometer's the same with its bias in mg; every other parameter
 /// as the file holds it. `diff` gives, parameter by parameter, the change from A to B, its
 /// combined standard error and the z-score. Standard errors come from the fit's own figures
-/// in the file (a rate test's `stderr`, the thermal and multi-position reports).
+/// in the file (a rate test's `stderr`, the thermal and multi-position reports). `export`
+/// writes PX4's, ArduPilot's, Kalibr's, OpenVINS's or imu_tk's parameters, stating on stderr
+/// what the format cannot hold; `import` reads them (and imucal's JSON) back.
 #[derive(Debug, Parser)]
 #[command(
     version,
