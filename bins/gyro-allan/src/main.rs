@@ -18,7 +18,8 @@ use gyrocal_records::{Cell, Format, RecordWriter};
 /// record by record) and writes `tau,adev_gx,adev_gy,adev_gz` with 68.3 % error bars
 /// (`lo_gx hi_gx ...`, chi-square with the equivalent degrees of freedom of the noise type the
 /// curve's local slope shows: NIST SP 1065, table 5). The overlapping estimator, from the
-/// cumulative sum, costs O(N) per tau.
+/// cumulative sum, costs O(N) per tau. With `--accel` the accelerometer's `ax ay az` (g) are
+/// analysed the same way, their columns after the gyro's (the figure stays the gyro's).
 ///
 /// Noise parameters per axis, on stderr and with `--params FILE` as JSON (IEEE Std 952 annex
 /// C): angle random walk N (slope -1/2 line at tau = 1 s), bias instability B (the minimum over
