@@ -140,6 +140,17 @@ struct RateTest {
     #[arg(long, value_name = "FILE")]
     events: Option<PathBuf>,
 
+    /// The laboratory and its rate table's own calibration (TOML, contract section 9.3): the
+    /// file gains `uncertainty`, a budget of every parameter in the manner of the GUM with
+    /// expanded uncertainties for 95 %.
+    #[arg(long, value_name = "FILE")]
+    lab: Option<PathBuf>,
+
+    /// With --lab: the instrument's reading step in its unit (1 for whole counts), which the
+    /// budget carries as its resolution; none when not given.
+    #[arg(long, value_name = "STEP", requires = "lab", value_parser = cli::positive_up_to(1e6))]
+    resolution: Option<f64>,
+
     /// Seconds dropped at the start of every plateau.
     #[arg(long, value_name = "SECONDS", default_value_t = 0.0, value_parser = cli::within(0.0, 3600.0))]
     trim_s: f64,
@@ -477,9 +488,21 @@ fn main() -> ExitCode {
 fn rate_test_main(args: &RateTest) -> Result<()> {
     let mut outs = outputs(
         &args.common,
-        &[args.events.as_deref(), args.noise.as_deref()],
+        &[
+            args.events.as_deref(),
+            args.noise.as_deref(),
+            args.lab.as_deref(),
+        ],
         &[("--plot", args.plot.as_ref())],
     )?;
+    // The lab file is read first: a bad one is a usage error before any data is read.
+    let lab = match &args.lab {
+        Some(p) => {
+            let (place, text) = gyrocal::error::read_named_file(p)?;
+            Some(gyrocal::uncertainty::Lab::from_toml_str(&text, &place)?)
+        }
+        None => None,
+    };
     let input = rate_test_input(args)?;
     let mut stats = input.stats.clone();
     if let (Some(lat), Some(heading), Some(ev)) = (args.latitude, args.table_heading, &args.events)
@@ -495,6 +518,13 @@ fn rate_test_main(args: &RateTest) -> Result<()> {
     let mut cal = fit.calibration(args.common.unit_or("counts"))?;
     keep_parts(&mut cal, &args.common)?;
     rate_test_sections(args, &fit, &stats, &input).write_into(&mut cal);
+    if let Some(lab) = &lab {
+        let resolution = args.resolution.unwrap_or(0.0);
+        let table = lab.table();
+        let budgets = gyrocal::uncertainty::rate_test(&stats, &fit, &table, resolution);
+        cal.extra
+            .insert("uncertainty".into(), budgets.to_json(&table));
+    }
     let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
     let figures = fit::axis_figures(&fit, &stats);
     // The noise file is read first: a bad one is a usage error before anything is written.

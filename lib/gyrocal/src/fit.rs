@@ -81,16 +81,7 @@ pub fn fit(plateaus: &[PlateauStats], opts: Options) -> Result<Fit> {
     check_plateaus(plateaus, opts)?;
     check_sensor_axes(plateaus)?;
     let n = plateaus.len();
-    let design = DMatrix::from_fn(n, 4, |i, j| {
-        let p = &plateaus[i];
-        if j == 3 {
-            1.0
-        } else if j == p.axis.index() {
-            p.rate_dps + p.earth_dps[j]
-        } else {
-            p.earth_dps[j]
-        }
-    });
+    let design = design(plateaus);
     let design_svd = linalg::svd(design.clone()).map_err(|e| Error::data("plateaus", e.0))?;
     if linalg::rcond(&design_svd) <= 1e-9 {
         return Err(Error::data(
@@ -192,6 +183,39 @@ fn check_sensor_axes(plateaus: &[PlateauStats]) -> Result<()> {
     Ok(())
 }
 
+/// The weight of each plateau in the fit of sensor axis `r`: one over the standard error of
+/// its mean. A plateau with no scatter at all (a noiseless simulation, a quantised constant)
+/// would get an infinite weight, so that error is floored at a small fraction of the
+/// largest; when no plateau has any scatter, all weigh the same.
+pub fn row_weights(plateaus: &[PlateauStats], r: usize) -> Vec<f64> {
+    let sigma: Vec<f64> = plateaus
+        .iter()
+        .map(|p| p.std[r] / (p.count as f64).sqrt())
+        .collect();
+    let largest = sigma.iter().cloned().fold(0.0, f64::max);
+    if largest > 0.0 {
+        let floor = largest * 1e-6;
+        sigma.iter().map(|s| 1.0 / s.max(floor)).collect()
+    } else {
+        vec![1.0; plateaus.len()]
+    }
+}
+
+/// The rate test's design: one row a plateau, the body rate about x, y, z (the table's rate
+/// about the plateau's axis plus Earth's) and 1 for the bias.
+pub fn design(plateaus: &[PlateauStats]) -> DMatrix<f64> {
+    DMatrix::from_fn(plateaus.len(), 4, |i, j| {
+        let p = &plateaus[i];
+        if j == 3 {
+            1.0
+        } else if j == p.axis.index() {
+            p.rate_dps + p.earth_dps[j]
+        } else {
+            p.earth_dps[j]
+        }
+    })
+}
+
 /// Row R of `M` and `w_0[R]`: the weighted least-squares solution of DESIGN against the
 /// plateau means of sensor axis R, its standard errors scaled by the Birge ratio, written
 /// into FIT with the row's residuals, RMS and reduced chi-square.
@@ -204,20 +228,7 @@ fn fit_row(
     let n = plateaus.len();
     let refused =
         |e: linalg::Refused| Error::data("fit", format!("sensor axis {}: {e}", SENSOR_AXES[r]));
-    // sigma of a plateau mean. A plateau with no scatter at all (a noiseless simulation, a
-    // quantised constant) would get an infinite weight, so sigma is floored at a small
-    // fraction of the largest; when no plateau has any scatter, all weigh the same.
-    let sigma: Vec<f64> = plateaus
-        .iter()
-        .map(|p| p.std[r] / (p.count as f64).sqrt())
-        .collect();
-    let largest = sigma.iter().cloned().fold(0.0, f64::max);
-    let w: Vec<f64> = if largest > 0.0 {
-        let floor = largest * 1e-6;
-        sigma.iter().map(|s| 1.0 / s.max(floor)).collect()
-    } else {
-        vec![1.0; n]
-    };
+    let w = row_weights(plateaus, r);
     let a = DMatrix::from_fn(n, 4, |i, j| design[(i, j)] * w[i]);
     let b = DVector::from_fn(n, |i, _| plateaus[i].mean[r] * w[i]);
     let svd = linalg::svd(a).map_err(refused)?;

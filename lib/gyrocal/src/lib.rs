@@ -66,6 +66,7 @@ pub mod plateau;
 pub mod px4;
 pub mod readings;
 pub mod thermal;
+pub mod uncertainty;
 
 pub use gyrocal_core::{Error, Result, error, json, numbers};
 

@@ -226,6 +226,15 @@ pub struct TableConfig {
     pub slew_dps: f64,
     /// The tolerance of a position for STABLE, degrees.
     pub position_tol_deg: f64,
+    /// The error of the table's rate, ppm: it turns at `1 + e` times what it is told (and
+    /// reports). Zero by default.
+    #[serde(default)]
+    pub rate_error_ppm: f64,
+    /// The rotation of the table's rate axes from the mount's reference, arcsec, as a
+    /// rotation vector in body axes: every table rate reaches the instrument turned by it.
+    /// Zero by default.
+    #[serde(default)]
+    pub misalignment_arcsec: [f64; 3],
 }
 
 impl Default for TableConfig {
@@ -240,6 +249,8 @@ impl Default for TableConfig {
             stable_hold_s: 0.2,
             slew_dps: 30.0,
             position_tol_deg: 0.005,
+            rate_error_ppm: 0.0,
+            misalignment_arcsec: [0.0; 3],
         }
     }
 }
@@ -647,6 +658,16 @@ impl Table {
         let a1 = self.axes[0].angle_deg.to_radians();
         let axis2_b = Vector3::new(a1.cos(), -a1.sin(), 0.0);
         let mut w = Vector3::z() * self.rate_with_ripple(0) + axis2_b * self.rate_with_ripple(1);
+        // The table's own errors, applied only when it has them (so that a table without
+        // them gives the same numbers as before they existed).
+        if self.cfg.rate_error_ppm != 0.0 {
+            w *= 1.0 + self.cfg.rate_error_ppm * 1e-6;
+        }
+        if self.cfg.misalignment_arcsec != [0.0; 3] {
+            let phi = Vector3::from(self.cfg.misalignment_arcsec)
+                * (std::f64::consts::PI / 180.0 / 3600.0);
+            w = Rotation3::new(phi) * w;
+        }
         if self.site.earth_rate {
             let lat = self.site.latitude_deg.to_radians();
             let earth_n = Vector3::new(0.0, lat.cos(), lat.sin()) * EARTH_RATE_DPS;
