@@ -136,3 +136,39 @@ fn without_table_uncertainty_u_is_the_type_a_part_and_the_file_says_so() {
         "{first}"
     );
 }
+
+/// `--monte-carlo N` propagates the same inputs through the fit itself (JCGM 101). The model
+/// is linear in them to first order, so its 95 % half-widths must agree with the budget's U:
+/// within 10 %, which holds the two effects that part them (the budget's Student t of 32
+/// degrees of freedom against the Monte Carlo's normal draws, 4 % on a parameter whose U is
+/// mostly Type A; 20,000 trials fix a 95 % half-width to about 1 %).
+#[test]
+fn the_monte_carlo_of_the_fit_agrees_with_the_budget() {
+    let dir = scratch("uncertainty-monte-carlo");
+    let cal = run(
+        &dir,
+        &config(3, 30.0, [5.0, -10.0, 3.0]),
+        &lab(RATE_PPM, ALIGN_ARCSEC),
+        "--resolution 1 --monte-carlo 20000",
+    );
+    let u = &cal["uncertainty"];
+    let mc = &u["monte_carlo"];
+    assert_eq!(mc["trials"], 20000);
+    for r in 0..3 {
+        for c in 0..3 {
+            let (a, b) = (
+                mc["matrix"][r][c].as_f64().unwrap(),
+                u["matrix"][r][c].as_f64().unwrap(),
+            );
+            assert!(
+                (a / b - 1.0).abs() < 0.1,
+                "matrix {r}{c}: {a} against U {b}"
+            );
+        }
+        let (a, b) = (
+            mc["bias"][r].as_f64().unwrap(),
+            u["bias"][r].as_f64().unwrap(),
+        );
+        assert!((a / b - 1.0).abs() < 0.1, "bias {r}: {a} against U {b}");
+    }
+}

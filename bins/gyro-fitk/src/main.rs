@@ -151,6 +151,11 @@ struct RateTest {
     #[arg(long, value_name = "STEP", requires = "lab", value_parser = cli::positive_up_to(1e6))]
     resolution: Option<f64>,
 
+    /// With --lab: also propagate the same inputs through the fit itself, N times (JCGM 101),
+    /// and give its 95 % half-widths beside the budget's U (`uncertainty.monte_carlo`).
+    #[arg(long, value_name = "N", requires = "lab", value_parser = clap::value_parser!(u32).range(100..=1_000_000))]
+    monte_carlo: Option<u32>,
+
     /// Seconds dropped at the start of every plateau.
     #[arg(long, value_name = "SECONDS", default_value_t = 0.0, value_parser = cli::within(0.0, 3600.0))]
     trim_s: f64,
@@ -522,8 +527,14 @@ fn rate_test_main(args: &RateTest) -> Result<()> {
         let resolution = args.resolution.unwrap_or(0.0);
         let table = lab.table();
         let budgets = gyrocal::uncertainty::rate_test(&stats, &fit, &table, resolution);
-        cal.extra
-            .insert("uncertainty".into(), budgets.to_json(&table));
+        let mut part = budgets.to_json(&table);
+        if let Some(n) = args.monte_carlo {
+            let mc = monte_carlo_part(&stats, &fit, &table, resolution, n, &budgets)?;
+            if let serde_json::Value::Object(o) = &mut part {
+                o.insert("monte_carlo".into(), mc);
+            }
+        }
+        cal.extra.insert("uncertainty".into(), part);
     }
     let table = fit::table1(&cal, &stats, args.nominal_scale.0, args.nominal_offset.0);
     let figures = fit::axis_figures(&fit, &stats);
@@ -589,6 +600,40 @@ fn rate_test_input(args: &RateTest) -> Result<plateaus::Input> {
             args.trim_s,
         )
     }
+}
+
+/// The Monte Carlo's half-widths (`uncertainty.monte_carlo`), and the largest ratio of one to
+/// the budget's U on stderr.
+fn monte_carlo_part(
+    stats: &[fit::PlateauStats],
+    fit: &fit::Fit,
+    table: &gyrocal::uncertainty::Table,
+    resolution: f64,
+    trials: u32,
+    budgets: &gyrocal::uncertainty::Budgets,
+) -> Result<serde_json::Value> {
+    let (m, b) =
+        gyrocal::uncertainty::monte_carlo(stats, fit, table, resolution, trials as usize, 2018)?;
+    let (um, ub) = budgets.expanded();
+    let ratios: Vec<f64> = m
+        .iter()
+        .zip(um.iter())
+        .chain(b.iter().zip(ub.iter()))
+        .filter(|(_, u)| **u > 0.0)
+        .map(|(mc, u)| mc / u)
+        .collect();
+    let (lo, hi) = ratios
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(l, h), r| (l.min(*r), h.max(*r)));
+    cli::note(format!(
+        "Monte Carlo of {trials} trials: its 95 % half-widths are {lo:.3} to {hi:.3} times the budget's U"
+    ));
+    Ok(serde_json::json!({
+        "trials": trials,
+        "matrix": (0..3).map(|r| (0..3).map(|c| m[(r, c)]).collect::<Vec<_>>()).collect::<Vec<_>>(),
+        "bias": [b.x, b.y, b.z],
+        "method": "JCGM 101:2008: the inputs drawn from their distributions and the plateaus fitted again; half the 2.5 % to 97.5 % width of each parameter",
+    }))
 }
 
 /// What the calibration file carries of the fit beside its matrix and bias.

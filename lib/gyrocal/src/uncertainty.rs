@@ -388,6 +388,67 @@ impl Budgets {
     }
 }
 
+/// A Monte Carlo propagation of the same inputs through the fit itself (JCGM 101:2008): each
+/// trial draws the table's rate error, its misalignment and each plateau's own rate error from
+/// normal distributions of the stated standard uncertainties, each reading's rounding from a
+/// rectangular one (as the mean of N readings: normal, `q / sqrt(12 N)`), and each plateau
+/// mean's noise from the fit's own scatter (a parametric bootstrap of the Type A part); makes
+/// the plateau means the fitted instrument would read under them; and fits them again. The
+/// result is each parameter's 95 % half-width: half the distance between the 2.5 % and
+/// 97.5 % points of its trials (the probabilistically symmetric interval, JCGM 101 5.3.3),
+/// which the budget's U is to be compared with.
+pub fn monte_carlo(
+    plateaus: &[PlateauStats],
+    fitted: &Fit,
+    table: &Table,
+    resolution: f64,
+    trials: usize,
+    seed: u64,
+) -> crate::Result<(Matrix3<f64>, Vector3<f64>)> {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    let mut rng = rand_chacha::ChaCha12Rng::seed_from_u64(seed);
+    let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+    let u_phi = table.alignment_arcsec / 3600.0 * std::f64::consts::PI / 180.0;
+    let opts = fit::Options { min_samples: 1 };
+    let mut draws: Vec<[f64; 12]> = Vec::with_capacity(trials);
+    for _ in 0..trials {
+        let e = table.rate_ppm * 1e-6 * normal();
+        let phi = Vector3::new(normal(), normal(), normal()) * u_phi;
+        let rot = nalgebra::Rotation3::new(phi);
+        let mut trial = plateaus.to_vec();
+        for (p, q) in trial.iter_mut().zip(plateaus) {
+            let rate = (q.rate_dps + table.rate_dps * normal()) * (1.0 + e);
+            let table_w = rot * Vector3::ith(q.axis.index(), rate);
+            let w = table_w + Vector3::from(q.earth_dps);
+            let y = fitted.matrix * w + fitted.bias;
+            for r in 0..3 {
+                let se = q.std[r] / (q.count as f64).sqrt() * fitted.chi2_red[r].sqrt();
+                let round = resolution / (12.0 * q.count as f64).sqrt();
+                p.mean[r] = y[r] + se * normal() + round * normal();
+            }
+        }
+        let f = fit::fit(&trial, opts)?;
+        let mut d = [0.0; 12];
+        for r in 0..3 {
+            for c in 0..3 {
+                d[3 * r + c] = f.matrix[(r, c)];
+            }
+            d[9 + r] = f.bias[r];
+        }
+        draws.push(d);
+    }
+    let half = |k: usize| {
+        let mut v: Vec<f64> = draws.iter().map(|d| d[k]).collect();
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+        (at(0.975) - at(0.025)) / 2.0
+    };
+    let m = Matrix3::from_fn(|r, c| half(3 * r + c));
+    let b = Vector3::from_fn(|r, _| half(9 + r));
+    Ok((m, b))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
