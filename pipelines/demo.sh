@@ -7,7 +7,8 @@
 # 3. The rate test: the Table 1 rates about every body axis, the instrument mounted once
 #    (testdata/sim/table1-plan.toml), filtered, then fitted by gyro-fitk: cal.json, the report
 #    with our Table 1 beside the paper's, the calibration certificate (certificate.html, with
-#    the noise of step 1), the errors figure.
+#    the noise of step 1), the errors figure; the file carries the uncertainty budget of an
+#    example lab's table (testdata/lab/example.toml).
 # 4. The magnetometer: the instrument on a board whose iron distorts the field (soft and hard
 #    iron), turned around on the table and fitted by gyro-magfit; the initial heading of the
 #    manoeuvre that follows, without and with that correction, against the truth.
@@ -22,8 +23,8 @@
 #    figure before and after.
 # 7. The instrument's history: two more rate tests of the same instrument (other seeds: another
 #    day's noise and bias wander), the three calibrations kept by gyro-registry in registry.db
-#    a month apart, their trend (registry_trend.csv and .svg) and their bias and scale-factor
-#    repeatability.
+#    a month apart, their trend (registry_trend.csv and .svg, with U as the bars) and their
+#    bias and scale-factor repeatability.
 #
 # Needs: bash, awk, sed and the built programs in BIN_DIR. Writes everything into RUN_DIR
 # (default runs/demo-DATE). The simulator runs faster than real time on its own clock.
@@ -60,6 +61,7 @@ gyro-kalman --noise "$run/noise.json" --events "$run/ratetest/events.ndjson" --k
 gyro-fitk --events "$run/ratetest/events.ndjson" --trim-s 0.5 \
     --nominal-scale 18.2,50.5,18.2 --nominal-offset=-12,90,-55.8 \
     --instrument "simulated ($(basename "$cfg"))" --noise "$run/noise.json" \
+    --lab "$root/testdata/lab/example.toml" --resolution 1 \
     --report "$run/report.md" --report "$run/certificate.html" --plot "$run/table1.svg" \
     "$run/ratetest/filtered.csv" > "$run/cal.json"
 echo
@@ -159,7 +161,8 @@ for seed in 2019 2020; do
     sed "s/^seed = .*/seed = $seed/" "$cfg" > "$run/seed$seed.toml"
     gyro-sim record --config "$run/seed$seed.toml" --plan "$root/testdata/sim/table1-plan.toml" --out "$run/ratetest$seed"
     gyro-kalman --noise "$run/noise.json" --events "$run/ratetest$seed/events.ndjson" "$run/ratetest$seed/raw.csv" \
-        | gyro-fitk --events "$run/ratetest$seed/events.ndjson" --trim-s 0.5 --noise "$run/noise.json" 2> /dev/null > "$run/cal$seed.json"
+        | gyro-fitk --events "$run/ratetest$seed/events.ndjson" --trim-s 0.5 --noise "$run/noise.json" \
+            --lab "$root/testdata/lab/example.toml" --resolution 1 2> /dev/null > "$run/cal$seed.json"
     month=$((seed - 2019 + 11))
     gyro-registry --db "$run/registry.db" add "$run/cal$seed.json" --instrument SIM-2018 --date "2026-$month-01" 2> /dev/null
 done

@@ -287,6 +287,19 @@ impl Registry {
             })
     }
 
+    /// The calibration file of each of an instrument's runs, by run.
+    pub fn cal_texts(&self, instrument: &str) -> Result<Vec<(i64, String)>> {
+        let mut st = self
+            .db
+            .prepare("SELECT id, cal_json FROM runs WHERE instrument = ?1 ORDER BY run_date, id")
+            .map_err(|e| self.bad(e))?;
+        let rows = st
+            .query_map(params![instrument], |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(|e| self.bad(e))?;
+        rows.collect::<std::result::Result<_, _>>()
+            .map_err(|e| self.bad(e))
+    }
+
     /// Every reading of an instrument's runs, oldest run first.
     pub fn readings(&self, instrument: &str) -> Result<Vec<Reading>> {
         let mut st = self

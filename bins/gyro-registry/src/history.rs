@@ -46,7 +46,12 @@ pub fn trend_main(
     }
     out.flush()?;
     if let Some(p) = plot {
-        let svg = draw(instrument, &readings)
+        let expanded: Vec<(i64, Expanded)> = reg
+            .cal_texts(instrument)?
+            .iter()
+            .filter_map(|(run, text)| Some((*run, Expanded::of(text)?)))
+            .collect();
+        let svg = draw(instrument, &readings, &expanded)
             .map_err(|e| Error::data("the trend figure", format!("cannot draw: {e}")))?;
         outs.write(p, svg.as_bytes())?;
     }
@@ -169,11 +174,68 @@ fn days(readings: &[Reading]) -> Vec<f64> {
     readings.iter().map(|r| t(&r.run_date) - first).collect()
 }
 
+/// The expanded uncertainties a calibration file carries (`gyro-fitk --lab`): U of the
+/// matrix's diagonal and of the bias, and the diagonal itself (the bias as a rate is `w_0 /
+/// M_ii` to first order, so its U is `U(w_0) / |M_ii|`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Expanded {
+    scale_u: [f64; 3],
+    bias_u: [f64; 3],
+    scale: [f64; 3],
+}
+
+impl Expanded {
+    /// The figures of a file's text, when it has an `uncertainty` part.
+    pub fn of(text: &str) -> Option<Expanded> {
+        let v = gyrocal_core::json::parse(text).ok()?;
+        let u = v.get("uncertainty")?;
+        let num = |x: &serde_json::Value| x.as_f64().filter(|f| f.is_finite() && *f >= 0.0);
+        let mut e = Expanded {
+            scale_u: [0.0; 3],
+            bias_u: [0.0; 3],
+            scale: [0.0; 3],
+        };
+        for i in 0..3 {
+            e.scale_u[i] = num(&u["matrix"][i][i])?;
+            e.bias_u[i] = num(&u["bias"][i])?;
+            e.scale[i] = v["matrix"][i][i]
+                .as_f64()
+                .filter(|f| f.is_finite() && *f != 0.0)?;
+        }
+        Some(e)
+    }
+}
+
+/// The bar of one reading: U where its run's file has it, else two standard errors.
+fn bar(r: &Reading, expanded: &[(i64, Expanded)]) -> f64 {
+    let axis = ["x", "y", "z"].iter().position(|a| *a == r.axis);
+    let e = expanded
+        .iter()
+        .find(|(run, _)| *run == r.run)
+        .map(|(_, e)| e);
+    match (e, axis, r.quantity.as_str()) {
+        (Some(e), Some(i), "scale") => e.scale_u[i],
+        (Some(e), Some(i), "bias_rate") if r.unit == "deg/h" => {
+            e.bias_u[i] / e.scale[i].abs() * 3600.0
+        }
+        _ => 2.0 * r.std_err.unwrap_or(0.0),
+    }
+}
+
 /// The gyro's scale factors (ppm from each axis's mean) and biases (deg/h from each axis's
-/// mean) against the days
-/// since the first run, one colour per axis, error bars of two standard errors.
-fn draw(instrument: &str, readings: &[Reading]) -> std::result::Result<String, String> {
+/// mean) against the days since the first run, one colour per axis, error bars of U where a
+/// run's file has it (else two standard errors).
+fn draw(
+    instrument: &str,
+    readings: &[Reading],
+    expanded: &[(i64, Expanded)],
+) -> std::result::Result<String, String> {
     let d = days(readings);
+    let runs = readings
+        .iter()
+        .map(|r| r.run)
+        .collect::<std::collections::BTreeSet<_>>()
+        .len();
     let pick = |quantity: &str, unit: Option<&str>| -> Vec<Vec<(f64, f64, f64)>> {
         ["x", "y", "z"]
             .iter()
@@ -187,7 +249,7 @@ fn draw(instrument: &str, readings: &[Reading]) -> std::result::Result<String, S
                             && r.axis == *axis
                             && unit.is_none_or(|u| r.unit == u)
                     })
-                    .map(|(r, t)| (*t, r.value, 2.0 * r.std_err.unwrap_or(0.0)))
+                    .map(|(r, t)| (*t, r.value, bar(r, expanded)))
                     .collect()
             })
             .collect()
@@ -228,7 +290,11 @@ fn draw(instrument: &str, readings: &[Reading]) -> std::result::Result<String, S
                 )
             })
             .chain(std::iter::once((
-                "bars: 2 standard errors".to_string(),
+                match (expanded.len(), runs) {
+                    (0, _) => "bars: 2 standard errors".to_string(),
+                    (n, all) if n == all => "bars: U (95 %)".to_string(),
+                    _ => "bars: U, or 2 s.e.".to_string(),
+                },
                 gyrocal_plot::Mark::Line(gyrocal_plot::Style {
                     colour: gyrocal_plot::NOTE,
                     thin: true,
@@ -290,4 +356,41 @@ fn panel(
             .map_err(gyrocal_plot::failed)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reading(run: i64, quantity: &str, unit: &str, std_err: f64) -> Reading {
+        Reading {
+            run,
+            run_date: "2026-12-01T00:00:00Z".into(),
+            part: "gyro".into(),
+            quantity: quantity.into(),
+            axis: "y".into(),
+            unit: unit.into(),
+            value: 1.0,
+            std_err: Some(std_err),
+        }
+    }
+
+    /// A run whose file has U is drawn with it (the bias as a rate: U(w_0) / |M_yy| in deg/h);
+    /// a run without, with two standard errors.
+    #[test]
+    fn bars_are_u_where_a_file_has_it_and_two_standard_errors_else() {
+        let text = r#"{"matrix": [[1, 0, 0], [0, -50, 0], [0, 0, 1]], "uncertainty": {"matrix": [[0.1, 0, 0], [0, 0.02, 0], [0, 0, 0.3]], "bias": [0.5, 0.25, 0.75]}}"#;
+        let e = vec![(1, Expanded::of(text).unwrap())];
+        assert_eq!(
+            bar(&reading(1, "scale", "counts per deg/s", 0.004), &e),
+            0.02
+        );
+        let b = bar(&reading(1, "bias_rate", "deg/h", 0.004), &e);
+        assert!((b - 0.25 / 50.0 * 3600.0).abs() < 1e-12, "{b}");
+        assert_eq!(
+            bar(&reading(2, "scale", "counts per deg/s", 0.004), &e),
+            0.008
+        );
+        assert!(Expanded::of(r#"{"matrix": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}"#).is_none());
+    }
 }

@@ -87,7 +87,8 @@ enum Cmd {
         #[arg(long, value_name = "ID")]
         instrument: String,
         /// Draw the gyro's scale factors (ppm) and biases (deg/h) over time, each axis about
-        /// its mean, with bars of two standard errors.
+        /// its mean, with bars of U where a file has it (gyro-fitk --lab), else of two
+        /// standard errors.
         #[arg(long, value_name = "FILE.svg")]
         plot: Option<PathBuf>,
         /// Output format.
