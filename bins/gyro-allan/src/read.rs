@@ -298,7 +298,11 @@ impl Times {
     }
 }
 
+/// The most columns a recording is read for: the gyro's and the accelerometer's.
+const MAX_AXES: usize = 6;
+
 fn read_records(place: String, input: Box<dyn Read>, names: &[&'static str]) -> Result<Data> {
+    debug_assert!(names.len() <= MAX_AXES);
     let mut s = Stream::from_parts(
         place,
         input,
@@ -314,14 +318,15 @@ fn read_records(place: String, input: Box<dyn Read>, names: &[&'static str]) -> 
     let mut t = Vec::new();
     let mut axes: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
     s.read_each(|row| {
-        // Every value of the row is checked before any is kept.
+        // Every value of the row is read (and checked) before any is kept.
         let time = row.f64(t_col)?;
-        for &c in &cols {
-            row.f64(c)?;
+        let mut values = [0.0; MAX_AXES];
+        for (v, &c) in values.iter_mut().zip(&cols) {
+            *v = row.f64(c)?;
         }
         t.push(time);
-        for (a, &c) in axes.iter_mut().zip(&cols) {
-            a.push(row.f64(c)?);
+        for (a, v) in axes.iter_mut().zip(values) {
+            a.push(v);
         }
         Ok(())
     })?;

@@ -527,6 +527,15 @@ fn rate_test_main(args: &RateTest) -> Result<()> {
         let resolution = args.resolution.unwrap_or(0.0);
         let table = lab.table();
         let budgets = gyrocal::uncertainty::rate_test(&stats, &fit, &table, resolution);
+        if let Some(b) = budgets.parameters.iter().find(|b| !b.expanded.is_finite()) {
+            return Err(Error::data(
+                "--lab",
+                format!(
+                    "the uncertainty of {} is not a finite number: the plateaus' design cannot carry the budget",
+                    b.parameter
+                ),
+            ));
+        }
         let mut part = budgets.to_json(&table);
         if let Some(n) = args.monte_carlo {
             let mc = monte_carlo_part(&stats, &fit, &table, resolution, n, &budgets)?;

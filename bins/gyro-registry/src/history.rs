@@ -105,7 +105,7 @@ pub fn repeatability(readings: &[Reading]) -> Vec<Repeat> {
             let b = series(part, bias_q, axis, Some(bias_unit));
             if b.len() >= 2 {
                 out.push(Repeat {
-                    part: if part == "gyro" { "gyro" } else { "accel" },
+                    part,
                     quantity: "bias_repeatability",
                     axis: axis.into(),
                     value: spread(&b).0,
@@ -117,7 +117,7 @@ pub fn repeatability(readings: &[Reading]) -> Vec<Repeat> {
             if s.len() >= 2 {
                 let (sd, mean) = spread(&s);
                 out.push(Repeat {
-                    part: if part == "gyro" { "gyro" } else { "accel" },
+                    part,
                     quantity: "scale_factor_repeatability",
                     axis: axis.into(),
                     value: sd / mean.abs() * 1e6,

@@ -168,9 +168,14 @@ fn add_main(
 ) -> Result<()> {
     let (place, text) = gyrocal_core::error::read_named_file(cal)?;
     let file = gyrocal::cal::CalFile::from_json_str(&text, &place)?;
-    let from_file = gyrocal_core::json::parse(&text)
-        .ok()
-        .and_then(|v| v.get("instrument")?.as_str().map(String::from));
+    let extra = match &file {
+        gyrocal::cal::CalFile::Gyro(c) => &c.extra,
+        gyrocal::cal::CalFile::Mag(m) => &m.extra,
+    };
+    let from_file = extra
+        .get("instrument")
+        .and_then(|v| v.as_str())
+        .map(String::from);
     let instrument = instrument.or(from_file).ok_or_else(|| {
         Error::usage(
             "--instrument",
